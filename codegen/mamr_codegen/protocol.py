@@ -1,0 +1,367 @@
+"""The one definition of the MAMR wire protocol, parameter table and EEPROM layout.
+
+Everything both sides of the serial link must agree on lives here as plain data: framing
+constants, the CRC-16 and its check value, message ids and field layouts, the enums carried in
+fields, the parameter table (ids, units, defaults, ranges) and the EEPROM image layout. Two
+consumers read it:
+
+* :mod:`mamr_codegen.protocol_emit` turns it into ``firmware/include/mamr_protocol.h``
+  (``python -m mamr_codegen.protocol`` regenerates that header and the tables of
+  ``docs/protocol.md``; ``--check`` fails when either is stale);
+* :mod:`mamr_host.protocol` packs and unpacks frames from the same objects at run time.
+
+:func:`protocol_hash` digests the whole definition; the firmware reports it in INFO so the host
+can refuse a board that speaks a different protocol, by name rather than by garbled bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+#: Bumped by hand only for changes the hash cannot express (e.g. a changed meaning of a field).
+PROTOCOL_VERSION = 1
+
+#: Default serial speed. 250000 baud is an exact divider of 16 MHz (0 % error) on the ATmega328P
+#: and on the UNO's 16U2 USB bridge, and is accepted by CH340 clones; 25 kB/s is ~5x what a
+#: 100 Hz pose + telemetry stream needs. platformio.ini's monitor_speed must equal it (tested).
+DEFAULT_BAUD = 250000
+
+# --- Framing -------------------------------------------------------------------------------
+#: Frame delimiter: frames are COBS-encoded so the payload never contains it.
+FRAME_DELIMITER = 0x00
+#: Decoded payload = msg id (u8) + seq (u16 LE) + body + CRC-16 (u16 LE over id, seq, body).
+FRAME_HEADER_LEN = 3
+FRAME_CRC_LEN = 2
+#: Largest body any message may carry; bounds the firmware's receive and transmit buffers.
+FRAME_MAX_BODY = 48
+
+# --- CRC-16/CCITT-FALSE (a.k.a. CRC-16/IBM-3740): the one checksum of every frame ------------
+CRC16_NAME = "CRC-16/CCITT-FALSE"
+CRC16_POLY = 0x1021
+CRC16_INIT = 0xFFFF
+CRC16_REFLECT = False
+CRC16_XOROUT = 0x0000
+#: CRC of the ASCII bytes "123456789": both sides test their implementation against it.
+CRC16_CHECK = 0x29B1
+
+#: Little-endian field types: name -> (struct code, size in bytes, C type).
+TYPES: dict[str, tuple[str, int, str]] = {
+    "u8": ("B", 1, "uint8_t"),
+    "i8": ("b", 1, "int8_t"),
+    "u16": ("H", 2, "uint16_t"),
+    "i16": ("h", 2, "int16_t"),
+    "u32": ("I", 4, "uint32_t"),
+    "i32": ("i", 4, "int32_t"),
+}
+
+
+@dataclass(frozen=True)
+class Field:
+    """One little-endian field of a message body."""
+
+    name: str
+    type: str
+    unit: str
+    doc: str
+    enum: str | None = None  # name of the Enum whose values this field carries
+
+    @property
+    def size(self) -> int:
+        return TYPES[self.type][1]
+
+
+@dataclass(frozen=True)
+class Message:
+    """One message: id, direction (``host->robot`` or ``robot->host``), body layout."""
+
+    name: str
+    id: int
+    direction: str
+    doc: str
+    fields: tuple[Field, ...] = ()
+
+    @property
+    def body_len(self) -> int:
+        return sum(f.size for f in self.fields)
+
+    def offsets(self) -> list[int]:
+        """Byte offset of each field inside the body."""
+        out, pos = [], 0
+        for f in self.fields:
+            out.append(pos)
+            pos += f.size
+        return out
+
+
+@dataclass(frozen=True)
+class Enum:
+    """Named values carried in u8 fields (modes, NAK reasons, EEPROM status, flag bits)."""
+
+    name: str
+    doc: str
+    values: tuple[tuple[str, int, str], ...]
+
+    def by_value(self, value: int) -> str | None:
+        for name, val, _doc in self.values:
+            if val == value:
+                return name
+        return None
+
+
+@dataclass(frozen=True)
+class Param:
+    """One runtime parameter: stored as int32 in RAM and EEPROM, range-checked on SET."""
+
+    id: int
+    name: str
+    unit: str
+    default: int | str  # an int, or the name of a C macro from the generated LUT header
+    min: int
+    max: int
+    doc: str
+
+
+F = Field
+H2R, R2H = "host->robot", "robot->host"
+
+MESSAGES: tuple[Message, ...] = (
+    Message("POSE", 0x01, H2R, "One mocap sample; a valid one runs one control step and is "
+            "answered by TELEMETRY.", (
+                F("t_us", "u32", "us", "capture timestamp on the host clock (wraps)"),
+                F("x_um", "i32", "um", "x of the robot's centre in the world frame"),
+                F("y_um", "i32", "um", "y of the robot's centre in the world frame"),
+                F("yaw_bam", "u16", "BAM", "heading, 65536 per turn, CCW from world x"),
+                F("valid", "u8", "bool", "1 = tracked; 0 = mocap lost the body (step skipped)"),
+            )),
+    Message("GOAL", 0x02, H2R, "Set the parking goal (the goal_* parameters, not saved). "
+            "NAK BUSY while driving.", (
+                F("x_um", "i32", "um", "goal x in the world frame"),
+                F("y_um", "i32", "um", "goal y in the world frame"),
+                F("beta_bam", "i16", "BAM", "goal heading beta (the paper's frame change)"),
+                F("free_x", "u8", "bool", "1 = stop once y and theta converge (x free)"),
+            )),
+    Message("START", 0x03, H2R, "Arm: enter ALIGN from IDLE, SAFE, STOPPED or PARKED. ACK."),
+    Message("STOP", 0x04, H2R, "Stop now: drive off, both brakes on, mode STOPPED. Always "
+            "accepted. ACK."),
+    Message("SET_PARAM", 0x05, H2R, "Set one parameter in RAM (range-checked). ACK or NAK.", (
+        F("param_id", "u8", "", "parameter id (table below)"),
+        F("value", "i32", "param unit", "new value"),
+    )),
+    Message("GET_PARAM", 0x06, H2R, "Read one parameter: answered by PARAM or NAK.", (
+        F("param_id", "u8", "", "parameter id"),
+    )),
+    Message("INFO_REQ", 0x07, H2R, "Ask for INFO."),
+    Message("SAVE_PARAMS", 0x08, H2R, "Persist the RAM parameters to EEPROM. ACK; NAK BUSY "
+            "while driving."),
+    Message("LOAD_DEFAULTS", 0x09, H2R, "Reset RAM parameters to the compiled defaults (not "
+            "saved). ACK; NAK BUSY while driving."),
+    Message("TELEMETRY", 0x81, R2H, "One per control step (per valid POSE).", (
+        F("pose_seq", "u16", "", "seq of the POSE frame this step used"),
+        F("pose_t_us", "u32", "us", "that pose's capture timestamp"),
+        F("mode", "u8", "enum", "mode after the step", "MODE"),
+        F("outputs", "u8", "bits", "bit0 brake1, bit1 brake2 (after the step)", "OUTPUT"),
+        F("drive_mN", "i16", "mN", "drive force command"),
+        F("e_x_um", "i32", "um", "x error in the goal frame (x_d' - x')"),
+        F("e_y_um", "i32", "um", "y error in the goal frame (y_d' - y')"),
+        F("e_theta_bam", "i16", "BAM", "heading error beta - yaw, wrapped"),
+        F("de_theta_bam_s", "i16", "BAM/s", "filtered heading-error rate (-yaw rate)"),
+        F("lut_f_raw", "i16", "raw", "fuzzy LUT output F, raw (see MAMR_LUT_OUT_SCALE)"),
+        F("compute_us", "u16", "us", "control-step compute time measured by the HAL"),
+        F("crc_errors", "u16", "count", "frames dropped for a bad CRC (wraps)"),
+        F("framing_errors", "u16", "count", "frames dropped: bad COBS, too short or too long"),
+        F("unknown_msgs", "u16", "count", "frames with an unknown id or wrong body length"),
+        F("pose_rejects", "u16", "count", "POSE frames rejected (invalid flag, range, time)"),
+        F("pose_gaps", "u16", "count", "POSE seq numbers skipped (lost frames)"),
+        F("tx_overruns", "u16", "count", "robot frames dropped because the link was busy"),
+    )),
+    Message("INFO", 0x82, R2H, "Firmware identity and state (answer to INFO_REQ).", (
+        F("fw_version", "u16", "", "firmware version, major*256 + minor"),
+        F("protocol_version", "u8", "", "PROTOCOL_VERSION"),
+        F("protocol_hash", "u32", "", "protocol_hash() of this definition"),
+        F("lut_spec_hash", "u32", "", "MAMR_LUT_SPEC_HASH of the compiled fuzzy table"),
+        F("eeprom_status", "u8", "enum", "what init found in EEPROM", "EEPROM_STATUS"),
+        F("mode", "u8", "enum", "current mode", "MODE"),
+        F("param_count", "u8", "", "number of parameters (ids 0..count-1)"),
+    )),
+    Message("PARAM", 0x83, R2H, "One parameter with its range (answer to GET_PARAM).", (
+        F("param_id", "u8", "", "parameter id"),
+        F("value", "i32", "param unit", "current RAM value"),
+        F("min", "i32", "param unit", "smallest accepted value"),
+        F("max", "i32", "param unit", "largest accepted value"),
+        F("default", "i32", "param unit", "compiled default"),
+    )),
+    Message("ACK", 0x84, R2H, "Command accepted.", (
+        F("msg_id", "u8", "", "id of the accepted frame"),
+        F("msg_seq", "u16", "", "seq of the accepted frame"),
+    )),
+    Message("NAK", 0x85, R2H, "Command refused; nothing changed.", (
+        F("msg_id", "u8", "", "id of the refused frame"),
+        F("msg_seq", "u16", "", "seq of the refused frame"),
+        F("reason", "u8", "enum", "why", "NAK_REASON"),
+    )),
+)
+
+ENUMS: tuple[Enum, ...] = (
+    Enum("MODE", "Controller mode (TELEMETRY.mode, INFO.mode).", (
+        ("IDLE", 0, "from reset: drive off, brakes off; waits for START"),
+        ("SAFE", 1, "no valid pose for timeout_ms while driving: drive off, brakes on; "
+                    "until START"),
+        ("STOPPED", 2, "after STOP: drive off, brakes on; until START"),
+        ("ALIGN", 3, "constant drive, fuzzy brakes, until y and theta converge"),
+        ("APPROACH_X", 4, "saturated P drive on e_x with a minimum force, fuzzy brakes"),
+        ("PARKED", 5, "goal reached: drive off, brakes per parked_brakes"),
+    )),
+    Enum("NAK_REASON", "NAK.reason.", (
+        ("UNKNOWN_MSG", 1, "message id not known to this firmware"),
+        ("BAD_LENGTH", 2, "body length differs from the layout"),
+        ("BAD_PARAM_ID", 3, "no parameter with that id"),
+        ("OUT_OF_RANGE", 4, "value outside [min, max] of the parameter or field"),
+        ("BUSY", 5, "not allowed while driving (ALIGN, APPROACH_X): STOP first"),
+        ("NOT_FOR_ROBOT", 6, "a robot->host message was sent to the robot"),
+    )),
+    Enum("EEPROM_STATUS", "INFO.eeprom_status: what mamr_core_init found.", (
+        ("OK", 0, "parameters loaded from EEPROM"),
+        ("BLANK", 1, "erased EEPROM (all 0xFF): defaults"),
+        ("SHORT", 2, "image shorter than the layout: defaults"),
+        ("BAD_MAGIC", 3, "not a mamr image: defaults"),
+        ("BAD_LAYOUT", 4, "written by firmware with another parameter table: defaults"),
+        ("BAD_CRC", 5, "corrupt image: defaults"),
+        ("BAD_RANGE", 6, "a stored value is out of range: defaults"),
+    )),
+    Enum("OUTPUT", "TELEMETRY.outputs bits.", (
+        ("BRAKE1", 0x01, "brake 1 (on +y_r, the robot's left) energised"),
+        ("BRAKE2", 0x02, "brake 2 (on -y_r, the robot's right) energised"),
+    )),
+)
+
+P = Param
+PARAMS: tuple[Param, ...] = (
+    P(0, "align_drive_mN", "mN", 4000, -20000, 20000, "constant drive force in ALIGN"),
+    P(1, "kp_x_mN_per_m", "mN/m", 4000, 0, 20000, "APPROACH_X gain: F = kp * e_x"),
+    P(2, "drive_max_mN", "mN", 6000, 0, 20000, "APPROACH_X saturation |F| <= max"),
+    P(3, "drive_min_mN", "mN", 1500, 0, 20000,
+      "APPROACH_X minimum |F| (keeps the motor out of its dead zone)"),
+    P(4, "tol_y_um", "um", 20000, 0, 1000000, "convergence band on |e_y|"),
+    P(5, "tol_theta_bam", "BAM", 364, 0, 16384, "convergence band on |e_theta| (364 = 2 deg)"),
+    P(6, "tol_x_um", "um", 20000, 0, 1000000, "APPROACH_X -> PARKED when |e_x| <= tol_x"),
+    P(7, "dwell_ms", "ms", 500, 0, 60000, "y and theta must stay converged this long"),
+    P(8, "brake_on_raw", "raw", "MAMR_LUT_BRAKE_ON_RAW", 0, 32767,
+      "Algorithm 1: |F| >= on engages a brake"),
+    P(9, "brake_off_raw", "raw", "MAMR_LUT_BRAKE_OFF_RAW", 0, 32767,
+      "Algorithm 1 hysteresis: an engaged brake releases when |F| < off "
+      "(off >= on means no hysteresis)"),
+    P(10, "timeout_ms", "ms", 250, 20, 5000, "no valid pose this long while driving -> SAFE"),
+    P(11, "rate_alpha_q8", "1/256", 96, 1, 256,
+      "heading-rate low-pass: y += alpha/256 * (x - y); 256 = no filter"),
+    P(12, "goal_x_um", "um", 2300000, -100000000, 100000000, "goal x (world frame)"),
+    P(13, "goal_y_um", "um", 0, -100000000, 100000000, "goal y (world frame)"),
+    P(14, "goal_beta_bam", "BAM", 0, -32768, 32767, "goal heading beta"),
+    P(15, "free_x", "bool", 0, 0, 1, "1 = PARKED once y and theta converge (x free)"),
+    P(16, "parked_brakes", "bool", 0, 0, 1, "brakes in PARKED: 0 off (the paper), 1 on"),
+)
+
+#: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).
+POSE_LIMIT_UM = 100000000
+
+# --- EEPROM image: magic u16, layout u16, params i32 x N, CRC-16 u16 (all LE) ---------------
+EEPROM_MAGIC = 0x524D  # "MR" in little-endian byte order
+
+
+def canonical() -> dict:
+    """The definition as plain JSON-able data: what the hash covers and the host may dump."""
+    return {
+        "protocol_version": PROTOCOL_VERSION,
+        "default_baud": DEFAULT_BAUD,
+        "framing": {"delimiter": FRAME_DELIMITER, "header_len": FRAME_HEADER_LEN,
+                    "crc_len": FRAME_CRC_LEN, "max_body": FRAME_MAX_BODY},
+        "crc16": {"name": CRC16_NAME, "poly": CRC16_POLY, "init": CRC16_INIT,
+                  "reflect": CRC16_REFLECT, "xorout": CRC16_XOROUT, "check": CRC16_CHECK},
+        "messages": [{"name": m.name, "id": m.id, "direction": m.direction,
+                      "fields": [[f.name, f.type, f.enum] for f in m.fields]}
+                     for m in MESSAGES],
+        "enums": [{"name": e.name, "values": [[n, v] for n, v, _ in e.values]} for e in ENUMS],
+        "params": [param_layout_entry(p) for p in PARAMS],
+        "pose_limit_um": POSE_LIMIT_UM,
+        "eeprom_magic": EEPROM_MAGIC,
+    }
+
+
+def param_layout_entry(p: Param) -> list:
+    """What of a parameter the EEPROM layout depends on (docs may change freely)."""
+    return [p.id, p.name, p.unit, p.default, p.min, p.max]
+
+
+def _digest(obj) -> bytes:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).digest()
+
+
+def protocol_hash() -> int:
+    """32-bit digest of :func:`canonical` (reported by the firmware in INFO)."""
+    return int.from_bytes(_digest(canonical())[:4], "little")
+
+
+def eeprom_layout_hash() -> int:
+    """16-bit digest of the parameter table: an image from another table is refused."""
+    return int.from_bytes(_digest([param_layout_entry(p) for p in PARAMS])[:2], "little")
+
+
+def eeprom_image_len() -> int:
+    """Bytes of the EEPROM image: magic, layout hash, one int32 per parameter, CRC."""
+    return 2 + 2 + 4 * len(PARAMS) + 2
+
+
+@dataclass
+class Problems:
+    """Collects every inconsistency of the definition before anything is emitted."""
+
+    items: list[str] = field(default_factory=list)
+
+    def check(self, ok: bool, msg: str) -> None:
+        if not ok:
+            self.items.append(msg)
+
+
+def validate() -> list[str]:
+    """Return a list of problems (empty when the definition is consistent)."""
+    p = Problems()
+    ids = [m.id for m in MESSAGES]
+    p.check(len(ids) == len(set(ids)), "duplicate message id")
+    p.check(len({m.name for m in MESSAGES}) == len(MESSAGES), "duplicate message name")
+    enum_names = {e.name for e in ENUMS}
+    for m in MESSAGES:
+        p.check(0 < m.id < 256, f"message {m.name}: id {m.id} not in 1..255")
+        p.check(m.direction in (H2R, R2H), f"message {m.name}: bad direction {m.direction!r}")
+        p.check((m.id >= 0x80) == (m.direction == R2H),
+                f"message {m.name}: robot->host ids are 0x80..0xFF, host->robot below")
+        p.check(m.body_len <= FRAME_MAX_BODY,
+                f"message {m.name}: body {m.body_len} B > FRAME_MAX_BODY {FRAME_MAX_BODY}")
+        names = [f.name for f in m.fields]
+        p.check(len(names) == len(set(names)), f"message {m.name}: duplicate field name")
+        for f in m.fields:
+            p.check(f.type in TYPES, f"message {m.name}.{f.name}: unknown type {f.type!r}")
+            p.check(f.enum is None or f.enum in enum_names,
+                    f"message {m.name}.{f.name}: enum {f.enum!r} is not defined")
+    for i, prm in enumerate(PARAMS):
+        p.check(prm.id == i, f"param {prm.name}: id {prm.id}, expected {i} (ids are dense)")
+        p.check(-2**31 <= prm.min <= prm.max < 2**31, f"param {prm.name}: bad range")
+        if isinstance(prm.default, int):
+            p.check(prm.min <= prm.default <= prm.max,
+                    f"param {prm.name}: default {prm.default} outside [{prm.min}, {prm.max}]")
+        else:
+            p.check(prm.default.startswith("MAMR_LUT_"),
+                    f"param {prm.name}: symbolic default {prm.default!r} must be a LUT macro")
+    p.check(len(PARAMS) < 256, "more than 255 parameters")
+    return p.items
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m mamr_codegen.protocol``: regenerate (or ``--check``) header and doc tables."""
+    from .protocol_emit import main as emit_main
+
+    return emit_main(argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
