@@ -1,0 +1,721 @@
+/*
+ * mamr PIL harness: runs the real ATmega328P firmware ELF in libsimavr at 16 MHz and bridges it,
+ * in lockstep, to a Python parent (mamr_host.pil.board.PilBoard).
+ *
+ * Built at run time by mamr_host.pil.build against Debian's libsimavr-dev (simavr 1.6).
+ *
+ * Usage: mamr-pil-harness [--mcu NAME] [--freq HZ] [--pca9685 ADDR7|off] [--pwm-poll CYCLES] ELF
+ *
+ * Protocol (ASCII lines; commands on stdin, replies and events on the original stdout; simavr's
+ * own chatter is redirected to stderr so it can never corrupt the stream):
+ *   startup       -> "HELLO mamr-pil 1 mcu=<name> freq=<hz> flash=<bytes>" or "ERR <msg>", exit 2
+ *   RUN <cycle> [<stop-kinds>]  run until avr->cycle >= <cycle>, or right after the first event
+ *                 whose kind letter is in <stop-kinds> (e.g. "UP"); events stream out first, then
+ *                 "OK <cycle> <target|event|halted> <running|sleeping|done|crashed>"
+ *   RX <hex>      queue bytes for UART0 RX (sent back to back at the configured baud rate)
+ *                 -> "OK <queued>"
+ *   PEEK <addr> <n>  read n bytes of data space (hex addr) -> "OK <hex>"
+ *   SYM <name>    address of an ELF symbol -> "OK <hex addr> <flash|data>" or "ERR ..."
+ *   PCA           all 256 emulated PCA9685 registers -> "OK <512 hex digits>"
+ *   INFO          -> "OK cycle=<n> state=<s> sleep_cycles=<n> rx_queued=<n> rx_lost=<n> ..."
+ *   QUIT          -> "OK bye", exit 0
+ * Events (cycle = decimal CPU cycle stamp; every stamp <= the cycle in the RUN reply that follows):
+ *   U <cycle> <hh>            UART0 TX byte, stamped when its stop bit has left the pin
+ *   R <cycle> <hh>            UART0 RX byte handed to the MCU (RXC raised: stop bit received)
+ *   X <cycle> <hh> <why>      UART0 RX byte lost: "overrun" (two bytes already unread) or "rx_off"
+ *   P <cycle> <port><bit> <0|1|Z>   GPIO level change of a pin of port B/C/D (Z = input)
+ *   I <cycle> <aa> W <rr> <vv>  PCA9685 register write;  "R <rr> <vv>" a read;
+ *   I <cycle> <aa> E          end (STOP) of a transaction to the emulated device;
+ *   I <cycle> <aa> N          address <aa> (7-bit) not acknowledged: no such device on the bus
+ *   W <cycle> <register> <value>  PWM register change (OCR0A..OCR2B, TCCR0A/1A/2A), polled
+ *   S <cycle> <done|crashed> <pc hex>  the firmware halted (sleep with interrupts off / crash)
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <inttypes.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "sim_avr.h"
+#include "sim_elf.h"
+#include "sim_irq.h"
+#include "sim_io.h"
+#include "sim_cycle_timers.h"
+#include "avr_ioport.h"
+#include "avr_twi.h"
+#include "avr_uart.h"
+
+/* simavr declares the UART FIFO type in its header; the accessors are static inlines we define. */
+DEFINE_FIFO(uint16_t, uart_fifo);
+
+/* ATmega328P data-space addresses (datasheet, register summary). */
+enum {
+	REG_UCSR0A = 0xC0, REG_UCSR0B = 0xC1, REG_UCSR0C = 0xC2,
+	REG_UBRR0L = 0xC4, REG_UBRR0H = 0xC5,
+	BIT_U2X0 = 1, BIT_RXEN0 = 4, BIT_UCSZ02 = 2,
+};
+
+#define EM_AVR_MACHINE 83      /* ELF e_machine of Atmel AVR */
+#define AVR5_ARCH 5            /* e_flags architecture of the ATmega328P (avr5) */
+#define RX_HW_BUFFER 2         /* the 328P's receive buffer holds two unread bytes */
+#define TXQ_SIZE 256           /* bytes on the TX wire at once: 2 suffice, this is slack */
+
+/* PWM-related registers polled for the H-bridge build. */
+static const struct { const char *name; uint16_t lo, hi; } pwm_regs[] = {
+	{ "TCCR0A", 0x44, 0 }, { "OCR0A", 0x47, 0 }, { "OCR0B", 0x48, 0 },
+	{ "TCCR1A", 0x80, 0 }, { "OCR1A", 0x88, 0x89 }, { "OCR1B", 0x8A, 0x8B },
+	{ "TCCR2A", 0xB0, 0 }, { "OCR2A", 0xB3, 0 }, { "OCR2B", 0xB4, 0 },
+};
+#define N_PWM (sizeof(pwm_regs) / sizeof(pwm_regs[0]))
+
+typedef struct pca9685_t {
+	int enabled;
+	uint8_t addr7;          /* 7-bit bus address */
+	uint8_t regs[256];
+	uint8_t ptr;            /* register pointer */
+	int selected;           /* addressed since the last START */
+	int have_ptr;           /* first written byte (the pointer) already received */
+} pca9685_t;
+
+typedef struct tx_slot_t { avr_cycle_count_t done; uint8_t byte; } tx_slot_t;
+
+typedef struct harness_t {
+	avr_t *avr;
+	FILE *out;              /* protocol stream (the original stdout) */
+	elf_firmware_t fw;
+	avr_uart_t *uart;       /* simavr's UART0 module: timing and RX FIFO live there */
+	/* UART TX: bytes on the wire, reported when their stop bit is out */
+	tx_slot_t txq[TXQ_SIZE];
+	unsigned tx_head, tx_tail;
+	avr_cycle_count_t tx_line_free;
+	/* UART RX: host bytes not yet on the wire */
+	uint8_t *rxq;
+	size_t rx_len, rx_pos, rx_cap;
+	int rx_busy;            /* a byte is being shifted in */
+	uint8_t rx_byte;
+	unsigned long rx_lost;
+	/* GPIO: last reported level per port B, C, D and pin ('0', '1', 'Z') */
+	char pin_level[3][8];
+	/* PWM poll */
+	avr_cycle_count_t pwm_period;
+	uint16_t pwm_last[N_PWM];
+	pca9685_t pca;
+	avr_irq_t *twi_in;
+	/* run control */
+	const char *stop_kinds;
+	int stop_hit;
+	avr_cycle_count_t sleep_cycles;
+	int halted_reported;
+} harness_t;
+
+static harness_t H;
+
+/* One line of the protocol; every event goes through here so the stop check is in one place. */
+static void emit_event(char kind, const char *fmt, ...)
+{
+	va_list ap;
+	fputc(kind, H.out);
+	fputc(' ', H.out);
+	va_start(ap, fmt);
+	vfprintf(H.out, fmt, ap);
+	va_end(ap);
+	fputc('\n', H.out);
+	if (H.stop_kinds && strchr(H.stop_kinds, kind))
+		H.stop_hit = 1;
+}
+
+/* Fatal start-up error: one "ERR" line for the parent, the same on stderr for humans. */
+static void die(const char *fmt, ...)
+{
+	char msg[1024];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(msg, sizeof msg, fmt, ap);
+	va_end(ap);
+	fprintf(H.out ? H.out : stdout, "ERR %s\n", msg);
+	fflush(H.out ? H.out : stdout);
+	fprintf(stderr, "mamr-pil-harness: %s\n", msg);
+	exit(2);
+}
+
+/* simavr logs to stdout by default: route everything to stderr, prefixed. */
+static void harness_logger(avr_t *avr, const int level, const char *fmt, va_list ap)
+{
+	(void)avr;
+	if (level > LOG_WARNING)
+		return;
+	fputs("simavr: ", stderr);
+	vfprintf(stderr, fmt, ap);
+}
+
+/* Replace simavr's wall-clock throttling while the CPU sleeps: we want simulated time only. */
+static void harness_sleep(avr_t *avr, avr_cycle_count_t how_long)
+{
+	(void)avr;
+	(void)how_long;
+}
+
+/* ------------------------------------------------------------------ UART timing */
+
+/* Cycles one UART0 frame takes on the wire, from UBRR0, U2X0 and the frame format. */
+static avr_cycle_count_t uart_cycles_per_byte(avr_t *avr)
+{
+	uint32_t ubrr = avr->data[REG_UBRR0L] | ((avr->data[REG_UBRR0H] & 0x0F) << 8);
+	uint32_t per_bit = (ubrr + 1) * ((avr->data[REG_UCSR0A] & (1 << BIT_U2X0)) ? 8 : 16);
+	uint8_t c = avr->data[REG_UCSR0C];
+	int size = ((c >> 1) & 3) | ((avr->data[REG_UCSR0B] & (1 << BIT_UCSZ02)) ? 4 : 0);
+	static const int data_bits[8] = { 5, 6, 7, 8, 8, 8, 8, 9 };
+	int parity = ((c >> 4) & 3) ? 1 : 0;
+	int stop = (c & (1 << 3)) ? 2 : 1;
+	return per_bit * (avr_cycle_count_t)(1 + data_bits[size] + parity + stop);
+}
+
+/* Find simavr's UART0 module in the IO list (its avr_io_t is the struct's first member). */
+static avr_uart_t *find_uart0(avr_t *avr)
+{
+	for (avr_io_t *io = avr->io_port; io; io = io->next) {
+		if (io->kind && strcmp(io->kind, "uart") == 0 && ((avr_uart_t *)io)->name == '0')
+			return (avr_uart_t *)io;
+	}
+	return NULL;
+}
+
+/* ------------------------------------------------------------------ UART TX */
+
+/* Timer: report every TX byte whose stop bit has left the pin by `when`. */
+static avr_cycle_count_t tx_done_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	(void)param;
+	while (H.tx_tail != H.tx_head && H.txq[H.tx_tail % TXQ_SIZE].done <= when) {
+		tx_slot_t *s = &H.txq[H.tx_tail % TXQ_SIZE];
+		emit_event('U', "%" PRIu64 " %02x", (uint64_t)s->done, s->byte);
+		H.tx_tail++;
+	}
+	return H.tx_tail != H.tx_head ? H.txq[H.tx_tail % TXQ_SIZE].done : 0;
+}
+
+/* The firmware wrote UDR0: the byte starts when the shift register is free (UDR buffers one). */
+static void uart_tx_hook(avr_irq_t *irq, uint32_t value, void *param)
+{
+	(void)irq;
+	(void)param;
+	avr_t *avr = H.avr;
+	avr_cycle_count_t cpb = uart_cycles_per_byte(avr);
+	/* simavr 1.6 counts a parity bit that 8N1 does not have; correct its TX pacing (the
+	 * cycle timer that raises UDRE is registered right after this hook returns). */
+	if (H.uart)
+		H.uart->cycles_per_byte = cpb;
+	avr_cycle_count_t start = avr->cycle > H.tx_line_free ? avr->cycle : H.tx_line_free;
+	H.tx_line_free = start + cpb;
+	if (H.tx_head - H.tx_tail >= TXQ_SIZE) {
+		fprintf(stderr, "mamr-pil-harness: TX queue overflow, byte %02x dropped\n", value & 0xFF);
+		return;
+	}
+	int was_empty = H.tx_head == H.tx_tail;
+	H.txq[H.tx_head % TXQ_SIZE] = (tx_slot_t){ .done = H.tx_line_free, .byte = value & 0xFF };
+	H.tx_head++;
+	if (was_empty)
+		avr_cycle_timer_register(avr, H.tx_line_free - avr->cycle, tx_done_timer, NULL);
+}
+
+/* ------------------------------------------------------------------ UART RX */
+
+static avr_cycle_count_t rx_bit_timer(avr_t *avr, avr_cycle_count_t when, void *param);
+
+/* Put the next host byte on the RX wire; it reaches the MCU one frame time later. */
+static void rx_start_next(avr_t *avr, avr_cycle_count_t delay_from_now)
+{
+	if (H.rx_busy || H.rx_pos >= H.rx_len)
+		return;
+	H.rx_busy = 1;
+	H.rx_byte = H.rxq[H.rx_pos++];
+	avr_cycle_timer_register(avr, delay_from_now + uart_cycles_per_byte(avr), rx_bit_timer, NULL);
+}
+
+/* Timer: a byte's stop bit has arrived. Deliver it the way the hardware does: into the receive
+ * buffer (at most two unread bytes, a third is an overrun) with RXC raised. simavr's own RX
+ * pump is bypassed because it keeps RXC raised for every queued byte, which would hand bytes to
+ * the firmware before they have finished arriving. */
+static avr_cycle_count_t rx_bit_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)param;
+	avr_uart_t *u = H.uart;
+	uint8_t b = H.rx_byte;
+	H.rx_busy = 0;
+	if (!(avr->data[REG_UCSR0B] & (1 << BIT_RXEN0))) {
+		H.rx_lost++;
+		emit_event('X', "%" PRIu64 " %02x rx_off", (uint64_t)when, b);
+	} else if (uart_fifo_get_read_size(&u->input) >= RX_HW_BUFFER) {
+		H.rx_lost++;
+		emit_event('X', "%" PRIu64 " %02x overrun", (uint64_t)when, b);
+	} else {
+		uart_fifo_write(&u->input, b);
+		/* simavr's UDR read throttles "too fast" reads relative to these two fields */
+		u->rxc_raise_time = when;
+		u->rx_cnt = 0;
+		avr_raise_interrupt(avr, &u->rxc);
+		emit_event('R', "%" PRIu64 " %02x", (uint64_t)when, b);
+	}
+	if (H.rx_pos < H.rx_len) {
+		/* back to back: the next start bit follows this stop bit */
+		H.rx_busy = 1;
+		H.rx_byte = H.rxq[H.rx_pos++];
+		return when + uart_cycles_per_byte(avr);
+	}
+	H.rx_pos = H.rx_len = 0;
+	return 0;
+}
+
+/* Append host bytes to the RX queue and start the wire if it is idle. */
+static void rx_queue(const uint8_t *data, size_t n)
+{
+	if (H.rx_pos > 0 && H.rx_pos == H.rx_len)
+		H.rx_pos = H.rx_len = 0;
+	if (H.rx_len + n > H.rx_cap) {
+		size_t cap = H.rx_cap ? H.rx_cap : 256;
+		while (cap < H.rx_len + n)
+			cap *= 2;
+		H.rxq = realloc(H.rxq, cap);
+		if (!H.rxq)
+			die("out of memory for the RX queue");
+		H.rx_cap = cap;
+	}
+	memcpy(H.rxq + H.rx_len, data, n);
+	H.rx_len += n;
+	rx_start_next(H.avr, 0);
+}
+
+/* ------------------------------------------------------------------ GPIO */
+
+/* Any PORT/DDR change of port B/C/D: report the pins whose visible level changed. */
+static void gpio_hook(avr_irq_t *irq, uint32_t value, void *param)
+{
+	(void)irq;
+	(void)value;
+	static const struct { char name; uint16_t port, ddr; } ports[3] = {
+		{ 'B', 0x25, 0x24 }, { 'C', 0x28, 0x27 }, { 'D', 0x2B, 0x2A },
+	};
+	int i = (int)(intptr_t)param;
+	uint8_t port = H.avr->data[ports[i].port], ddr = H.avr->data[ports[i].ddr];
+	for (int bit = 0; bit < 8; bit++) {
+		char level = (ddr >> bit) & 1 ? (char)('0' + ((port >> bit) & 1)) : 'Z';
+		if (level != H.pin_level[i][bit]) {
+			H.pin_level[i][bit] = level;
+			emit_event('P', "%" PRIu64 " %c%d %c", (uint64_t)H.avr->cycle, ports[i].name, bit,
+					level);
+		}
+	}
+}
+
+/* ------------------------------------------------------------------ PWM registers */
+
+static uint16_t pwm_read(int i)
+{
+	uint16_t v = H.avr->data[pwm_regs[i].lo];
+	if (pwm_regs[i].hi)
+		v |= (uint16_t)H.avr->data[pwm_regs[i].hi] << 8;
+	return v;
+}
+
+/* Timer: report PWM registers that changed since the last poll (resolution = poll period). */
+static avr_cycle_count_t pwm_poll_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	(void)param;
+	for (size_t i = 0; i < N_PWM; i++) {
+		uint16_t v = pwm_read((int)i);
+		if (v != H.pwm_last[i]) {
+			H.pwm_last[i] = v;
+			emit_event('W', "%" PRIu64 " %s %u", (uint64_t)when, pwm_regs[i].name, v);
+		}
+	}
+	return when + H.pwm_period;
+}
+
+/* ------------------------------------------------------------------ PCA9685 on TWI */
+
+/* PCA9685 power-on register values (datasheet section 7.3). */
+static void pca_reset(pca9685_t *p)
+{
+	memset(p->regs, 0, sizeof p->regs);
+	p->regs[0x00] = 0x11;                   /* MODE1: SLEEP | ALLCALL */
+	p->regs[0x01] = 0x04;                   /* MODE2: OUTDRV */
+	p->regs[0x02] = 0xE2;                   /* SUBADR1..3, ALLCALLADR */
+	p->regs[0x03] = 0xE4;
+	p->regs[0x04] = 0xE8;
+	p->regs[0x05] = 0xE0;
+	for (int led = 0; led < 16; led++)
+		p->regs[0x06 + 4 * led + 3] = 0x10; /* LEDn_OFF_H: full off */
+	p->regs[0xFD] = 0x10;                   /* ALL_LED_OFF_H */
+	p->regs[0xFE] = 0x1E;                   /* PRE_SCALE: 200 Hz */
+}
+
+/* Next register after an access: auto-increment only when MODE1.AI is set. */
+static void pca_advance(pca9685_t *p)
+{
+	if (!(p->regs[0x00] & 0x20))
+		return;
+	if (p->ptr == 0x45)
+		p->ptr = 0x00;      /* LED15_OFF_H wraps to MODE1 */
+	else
+		p->ptr++;
+}
+
+/* The master drove the bus: answer as a PCA9685 would (the ACK must be raised synchronously). */
+static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
+{
+	(void)irq;
+	(void)param;
+	pca9685_t *p = &H.pca;
+	avr_twi_msg_irq_t m;
+	m.u.v = value;
+	uint8_t msg = m.u.twi.msg, addr = m.u.twi.addr, data = m.u.twi.data;
+	uint64_t now = H.avr->cycle;
+
+	if (msg & TWI_COND_STOP) {
+		if (p->selected)
+			emit_event('I', "%" PRIu64 " %02x E", now, p->addr7);
+		p->selected = 0;
+	}
+	if (msg & TWI_COND_START) {
+		p->selected = 0;
+		if (addr == 0)
+			return;         /* bare START condition: the address byte follows */
+		if (p->enabled && (addr >> 1) == p->addr7) {
+			p->selected = 1;
+			p->have_ptr = 0;
+			avr_raise_irq(H.twi_in, avr_twi_irq_msg(TWI_COND_ACK, addr, 1));
+		} else {
+			emit_event('I', "%" PRIu64 " %02x N", now, addr >> 1);
+		}
+		return;
+	}
+	if (!p->selected)
+		return;
+	if (msg & TWI_COND_WRITE) {
+		avr_raise_irq(H.twi_in, avr_twi_irq_msg(TWI_COND_ACK, addr, 1));
+		if (!p->have_ptr) {
+			p->ptr = data;
+			p->have_ptr = 1;
+			return;
+		}
+		uint8_t reg = p->ptr;
+		p->regs[reg] = data;
+		emit_event('I', "%" PRIu64 " %02x W %02x %02x", now, p->addr7, reg, data);
+		pca_advance(p);
+	} else if (msg & TWI_COND_READ) {
+		uint8_t reg = p->ptr;
+		avr_raise_irq(H.twi_in, avr_twi_irq_msg(TWI_COND_READ, addr, p->regs[reg]));
+		emit_event('I', "%" PRIu64 " %02x R %02x %02x", now, p->addr7, reg, p->regs[reg]);
+		pca_advance(p);
+	}
+}
+
+/* ------------------------------------------------------------------ loading */
+
+/* Check the file is an AVR ELF for the avr5 core before simavr sees it, for a clear message. */
+static void check_elf(const char *path)
+{
+	unsigned char hdr[52];
+	FILE *f = fopen(path, "rb");
+	if (!f)
+		die("cannot open firmware ELF %s: %s", path, strerror(errno));
+	size_t n = fread(hdr, 1, sizeof hdr, f);
+	fclose(f);
+	if (n < sizeof hdr || memcmp(hdr, "\x7f" "ELF", 4) != 0)
+		die("%s is not an ELF file (build the firmware with avr-gcc, -mmcu=atmega328p)", path);
+	unsigned machine = hdr[18] | (hdr[19] << 8);
+	if (hdr[4] != 1 || machine != EM_AVR_MACHINE)
+		die("%s is an ELF for machine %u, not an AVR (83): wrong compiler?", path, machine);
+	uint32_t flags = hdr[36] | (hdr[37] << 8) | (hdr[38] << 16) | ((uint32_t)hdr[39] << 24);
+	if ((flags & 0x7F) != AVR5_ARCH)
+		die("%s is built for AVR architecture avr%u, the ATmega328P is avr5 "
+				"(wrong -mmcu?)", path, (unsigned)(flags & 0x7F));
+}
+
+static void load_firmware(const char *path, const char *mcu, uint32_t freq)
+{
+	check_elf(path);
+	if (elf_read_firmware(path, &H.fw) != 0)
+		die("simavr could not read firmware ELF %s", path);
+	if (H.fw.mmcu[0] && strcmp(H.fw.mmcu, mcu) != 0)
+		die("%s declares MCU %s (.mmcu section), the harness simulates %s", path, H.fw.mmcu, mcu);
+	H.avr = avr_make_mcu_by_name(mcu);
+	if (!H.avr)
+		die("simavr does not know MCU %s", mcu);
+	if (H.fw.flashsize > H.avr->flashend + 1u)
+		die("%s needs %u bytes of flash, the %s has %u", path, H.fw.flashsize, mcu,
+				H.avr->flashend + 1u);
+	avr_init(H.avr);
+	H.fw.frequency = freq;  /* the ELF rarely carries it; the UNO's crystal decides */
+	avr_load_firmware(H.avr, &H.fw);
+	H.avr->frequency = freq;
+	H.avr->log = LOG_WARNING;
+	H.avr->sleep = harness_sleep;
+}
+
+/* Wire the harness to simavr's UART0, GPIO ports, TWI and the PWM poll. */
+static void attach_peripherals(avr_cycle_count_t pwm_period)
+{
+	avr_t *avr = H.avr;
+	uint32_t flags = 0;  /* no usleep() on RX polling, no console echo of UART bytes */
+	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+	H.uart = find_uart0(avr);
+	if (!H.uart)
+		die("simavr's %s model has no UART0", avr->mmcu);
+	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+			uart_tx_hook, NULL);
+
+	static const char port_names[3] = { 'B', 'C', 'D' };
+	for (int i = 0; i < 3; i++) {
+		memset(H.pin_level[i], 'Z', 8);  /* reset: every pin is an input */
+		for (int irq = IOPORT_IRQ_PIN0; irq <= IOPORT_IRQ_PIN7; irq++)
+			avr_irq_register_notify(
+					avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(port_names[i]), irq),
+					gpio_hook, (void *)(intptr_t)i);
+		avr_irq_register_notify(
+				avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(port_names[i]),
+						IOPORT_IRQ_DIRECTION_ALL),
+				gpio_hook, (void *)(intptr_t)i);
+	}
+
+	H.twi_in = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
+	avr_irq_t *twi_out = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT);
+	if (!H.twi_in || !twi_out)
+		die("simavr's %s model has no TWI", avr->mmcu);
+	avr_irq_register_notify(twi_out, twi_hook, NULL);
+	pca_reset(&H.pca);
+
+	H.pwm_period = pwm_period;
+	for (size_t i = 0; i < N_PWM; i++)
+		H.pwm_last[i] = pwm_read((int)i);
+	if (pwm_period)
+		avr_cycle_timer_register(avr, pwm_period, pwm_poll_timer, NULL);
+}
+
+/* ------------------------------------------------------------------ commands */
+
+static const char *state_name(int state)
+{
+	switch (state) {
+	case cpu_Sleeping: return "sleeping";
+	case cpu_Done: return "done";
+	case cpu_Crashed: return "crashed";
+	default: return "running";
+	}
+}
+
+static int halted(void)
+{
+	return H.avr->state == cpu_Done || H.avr->state == cpu_Crashed;
+}
+
+/* Timer at the RUN target: bounds a sleeping CPU's jump to the next timer. */
+static avr_cycle_count_t target_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	(void)when;
+	(void)param;
+	return 0;
+}
+
+/* RUN: the tight loop. Events are produced by the hooks as the CPU runs. */
+static void cmd_run(avr_cycle_count_t target, const char *stop_kinds)
+{
+	avr_t *avr = H.avr;
+	H.stop_kinds = stop_kinds && *stop_kinds ? stop_kinds : NULL;
+	H.stop_hit = 0;
+	if (target > avr->cycle && !halted())
+		avr_cycle_timer_register(avr, target - avr->cycle, target_timer, NULL);
+	while (avr->cycle < target && !H.stop_hit && !halted()) {
+		avr_cycle_count_t before = avr->cycle;
+		avr_run(avr);
+		if (avr->state == cpu_Sleeping)
+			H.sleep_cycles += avr->cycle - before;
+	}
+	avr_cycle_timer_cancel(avr, target_timer, NULL);
+	H.stop_kinds = NULL;
+	const char *reason = "target";
+	if (halted()) {
+		reason = "halted";
+		if (!H.halted_reported) {
+			H.halted_reported = 1;
+			fprintf(H.out, "S %" PRIu64 " %s %x\n", (uint64_t)avr->cycle,
+					state_name(avr->state), (unsigned)avr->pc);
+		}
+	} else if (H.stop_hit) {
+		reason = "event";
+	}
+	fprintf(H.out, "OK %" PRIu64 " %s %s\n", (uint64_t)avr->cycle, reason,
+			state_name(avr->state));
+}
+
+static int hex_value(int c)
+{
+	if (c >= '0' && c <= '9') return c - '0';
+	if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+	if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+	return -1;
+}
+
+static void cmd_rx(const char *hex)
+{
+	size_t n = strlen(hex);
+	if (n % 2) {
+		fprintf(H.out, "ERR RX needs an even number of hex digits\n");
+		return;
+	}
+	uint8_t *buf = malloc(n / 2 + 1);
+	for (size_t i = 0; i < n / 2; i++) {
+		int hi = hex_value(hex[2 * i]), lo = hex_value(hex[2 * i + 1]);
+		if (hi < 0 || lo < 0) {
+			free(buf);
+			fprintf(H.out, "ERR RX: bad hex digit at %zu\n", 2 * i);
+			return;
+		}
+		buf[i] = (uint8_t)(hi << 4 | lo);
+	}
+	rx_queue(buf, n / 2);
+	free(buf);
+	fprintf(H.out, "OK %zu\n", H.rx_len - H.rx_pos + (size_t)H.rx_busy);
+}
+
+static void cmd_peek(unsigned long addr, unsigned long n)
+{
+	if (addr > H.avr->ramend || n > H.avr->ramend + 1ul - addr) {
+		fprintf(H.out, "ERR PEEK %#lx+%lu is outside data space (RAMEND %#x)\n", addr, n,
+				H.avr->ramend);
+		return;
+	}
+	fputs("OK ", H.out);
+	for (unsigned long i = 0; i < n; i++)
+		fprintf(H.out, "%02x", H.avr->data[addr + i]);
+	fputc('\n', H.out);
+}
+
+static void cmd_sym(const char *name)
+{
+	for (uint32_t i = 0; i < H.fw.symbolcount; i++) {
+		avr_symbol_t *s = H.fw.symbol[i];
+		if (s && strcmp(s->symbol, name) == 0) {
+			/* avr-ld puts data space at 0x800000 in the ELF's address space */
+			if (s->addr >= 0x800000 && s->addr < 0x810000)
+				fprintf(H.out, "OK %x data\n", s->addr - 0x800000);
+			else
+				fprintf(H.out, "OK %x flash\n", s->addr);
+			return;
+		}
+	}
+	fprintf(H.out, "ERR no symbol %s in the ELF\n", name);
+}
+
+static void cmd_info(void)
+{
+	fprintf(H.out, "OK cycle=%" PRIu64 " state=%s pc=%x sleep_cycles=%" PRIu64
+			" rx_queued=%zu rx_lost=%lu uart_cycles_per_byte=%" PRIu64 " pca9685=%s\n",
+			(uint64_t)H.avr->cycle, state_name(H.avr->state), (unsigned)H.avr->pc,
+			(uint64_t)H.sleep_cycles, H.rx_len - H.rx_pos + (size_t)H.rx_busy, H.rx_lost,
+			(uint64_t)uart_cycles_per_byte(H.avr), H.pca.enabled ? "on" : "off");
+}
+
+/* Read commands until QUIT or EOF (the parent went away). */
+static void command_loop(void)
+{
+	char *line = NULL;
+	size_t cap = 0;
+	ssize_t len;
+	while ((len = getline(&line, &cap, stdin)) >= 0) {
+		while (len > 0 && (line[len - 1] == '\n' || line[len - 1] == '\r'))
+			line[--len] = 0;
+		char cmd[16] = "", arg1[256] = "", arg2[64] = "";
+		char *rest = NULL;
+		int n = sscanf(line, "%15s %255s %63s", cmd, arg1, arg2);
+		if (n <= 0)
+			continue;
+		if (strcmp(cmd, "RUN") == 0 && n >= 2) {
+			cmd_run(strtoull(arg1, NULL, 10), n >= 3 ? arg2 : NULL);
+		} else if (strcmp(cmd, "RX") == 0) {
+			rest = line + 2;
+			while (*rest == ' ')
+				rest++;
+			cmd_rx(rest);
+		} else if (strcmp(cmd, "PEEK") == 0 && n == 3) {
+			cmd_peek(strtoul(arg1, NULL, 16), strtoul(arg2, NULL, 10));
+		} else if (strcmp(cmd, "SYM") == 0 && n >= 2) {
+			cmd_sym(arg1);
+		} else if (strcmp(cmd, "PCA") == 0) {
+			fputs("OK ", H.out);
+			for (int i = 0; i < 256; i++)
+				fprintf(H.out, "%02x", H.pca.regs[i]);
+			fputc('\n', H.out);
+		} else if (strcmp(cmd, "INFO") == 0) {
+			cmd_info();
+		} else if (strcmp(cmd, "QUIT") == 0) {
+			fprintf(H.out, "OK bye\n");
+			fflush(H.out);
+			break;
+		} else {
+			fprintf(H.out, "ERR unknown or malformed command: %.60s\n", line);
+		}
+		fflush(H.out);
+	}
+	free(line);
+}
+
+static void usage(void)
+{
+	die("usage: mamr-pil-harness [--mcu NAME] [--freq HZ] [--pca9685 ADDR7|off] "
+			"[--pwm-poll CYCLES] FIRMWARE.elf");
+}
+
+int main(int argc, char **argv)
+{
+	/* Keep the protocol on the original stdout; anything simavr prints goes to stderr. */
+	int proto_fd = dup(STDOUT_FILENO);
+	if (proto_fd < 0 || dup2(STDERR_FILENO, STDOUT_FILENO) < 0)
+		return 2;
+	H.out = fdopen(proto_fd, "w");
+	if (!H.out)
+		return 2;
+	setvbuf(H.out, NULL, _IOFBF, 1 << 16);
+	avr_global_logger_set(harness_logger);
+
+	const char *mcu = "atmega328p", *elf = NULL;
+	uint32_t freq = 16000000;
+	unsigned long pwm_period = 256;
+	H.pca.enabled = 1;
+	H.pca.addr7 = 0x60;
+	for (int i = 1; i < argc; i++) {
+		if (strcmp(argv[i], "--mcu") == 0 && i + 1 < argc) {
+			mcu = argv[++i];
+		} else if (strcmp(argv[i], "--freq") == 0 && i + 1 < argc) {
+			freq = (uint32_t)strtoul(argv[++i], NULL, 10);
+		} else if (strcmp(argv[i], "--pca9685") == 0 && i + 1 < argc) {
+			const char *a = argv[++i];
+			H.pca.enabled = strcmp(a, "off") != 0;
+			if (H.pca.enabled)
+				H.pca.addr7 = (uint8_t)strtoul(a, NULL, 0);
+		} else if (strcmp(argv[i], "--pwm-poll") == 0 && i + 1 < argc) {
+			pwm_period = strtoul(argv[++i], NULL, 10);
+		} else if (argv[i][0] == '-' || elf) {
+			usage();
+		} else {
+			elf = argv[i];
+		}
+	}
+	if (!elf)
+		usage();
+	if (freq == 0)
+		die("--freq must be positive");
+	load_firmware(elf, mcu, freq);
+	attach_peripherals(pwm_period);
+	fprintf(H.out, "HELLO mamr-pil 1 mcu=%s freq=%u flash=%u\n", mcu, freq, H.fw.flashsize);
+	fflush(H.out);
+	command_loop();
+	return 0;
+}
