@@ -1,0 +1,17 @@
+"""Processor-in-the-loop: the real ATmega328P firmware ELF in simavr, in lockstep with Python.
+
+- :mod:`.build` compiles the C harness (``harness.c``) against libsimavr, cached by content.
+- :mod:`.board` drives it: :class:`PilBoard` (UART0, GPIO, PCA9685 on I2C, PWM registers).
+- :mod:`.measure` turns the cycle-stamped history into latencies.
+"""
+
+from .board import (F_CPU_HZ, History, I2cEvent, I2cWrite, LostByte, PilBoard, PilError,
+                    PinEvent, PwmEvent, RunResult, UartByte)
+from .build import build_harness, default_build_dir
+from .measure import FrameLatency, frame_end_to_pin_latency
+
+__all__ = [
+    "F_CPU_HZ", "FrameLatency", "History", "I2cEvent", "I2cWrite", "LostByte", "PilBoard",
+    "PilError", "PinEvent", "PwmEvent", "RunResult", "UartByte", "build_harness",
+    "default_build_dir", "frame_end_to_pin_latency",
+]

@@ -1,0 +1,42 @@
+"""Measurements over a PIL run's cycle-stamped history (pure functions, no simulation)."""
+
+from __future__ import annotations
+
+from bisect import bisect_left
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+from .board import PinEvent, UartByte
+
+
+@dataclass(frozen=True)
+class FrameLatency:
+    """From a frame's end byte reaching the MCU to the first watched pin change it caused.
+
+    ``pin_event`` is ``None`` when no watched pin changed before the next frame ended (the
+    controller kept its brake states)."""
+    end_cycle: int
+    pin_event: PinEvent | None
+
+    @property
+    def cycles(self) -> int | None:
+        return None if self.pin_event is None else self.pin_event.cycle - self.end_cycle
+
+
+def frame_end_to_pin_latency(rx: Sequence[UartByte], pins: Sequence[PinEvent], *,
+                             end_byte: int = 0x00,
+                             watch: Iterable[str] | None = None) -> list[FrameLatency]:
+    """One entry per received ``end_byte`` (COBS frames end with 0x00): the first change of a
+    pin in ``watch`` (e.g. ``{"D7", "D8"}``; all pins if ``None``) at or after that byte and
+    before the next end byte."""
+    watched = None if watch is None else {p.upper() for p in watch}
+    changes = [p for p in pins if watched is None or p.pin in watched]
+    stamps = [p.cycle for p in changes]
+    ends = [b.cycle for b in rx if b.value == end_byte]
+    out = []
+    for i, end in enumerate(ends):
+        limit = ends[i + 1] if i + 1 < len(ends) else None
+        j = bisect_left(stamps, end)
+        hit = changes[j] if j < len(changes) and (limit is None or stamps[j] < limit) else None
+        out.append(FrameLatency(end, hit))
+    return out
