@@ -1,0 +1,181 @@
+"""PIL harness against a bare avr-libc firmware (fixtures/bare_echo.c): UART, pins, lockstep.
+
+At 250000 baud (UBRR0 = 7, U2X0) one 8N1 frame is 10 bits x 64 cycles = 640 cycles: RX and TX
+stamps are exact multiples of it, which is what the timing assertions check.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from mamr_host.pil import PilBoard, PilError, frame_end_to_pin_latency
+
+FRAME = 640            # cycles per UART frame at 250 kbaud, 8N1, 16 MHz
+BOOT = 1_000           # cycles: the fixture has configured UART and pins well before this
+
+
+def booted(elf) -> PilBoard:
+    board = PilBoard(elf)
+    board.run_until(BOOT)
+    return board
+
+
+def test_boot_pins_are_deterministic_and_early(bare_elf):
+    runs = []
+    for _ in range(2):
+        with PilBoard(bare_elf) as board:
+            board.run_until(BOOT)
+            runs.append(board.pin_events())
+    assert runs[0] == runs[1]
+    by_pin = {}
+    for ev in runs[0]:
+        by_pin.setdefault(ev.pin, []).append(ev)
+    # DDRB makes B0 and B5 outputs at 0 (same instruction), then PB5 goes high after UART init.
+    assert [e.level for e in by_pin["B5"]] == [0, 1]
+    assert [e.level for e in by_pin["B0"]] == [0]
+    assert by_pin["B0"][0].cycle == by_pin["B5"][0].cycle
+    assert 0 < by_pin["B5"][0].cycle < by_pin["B5"][1].cycle < 200
+    assert set(by_pin) == {"B0", "B5"}
+
+
+def test_uart_echo_round_trip_at_baud_rate(bare_elf):
+    with booted(bare_elf) as board:
+        start = board.cycle
+        board.write(b"hello")
+        board.run_cycles(8 * FRAME)
+        assert board.read() == b"hello"
+        rx = board.history.uart_rx
+        # back-to-back RX: byte k is complete exactly (k + 1) frames after the write
+        assert [b.cycle - start for b in rx] == [FRAME * (k + 1) for k in range(5)]
+        tx = board.history.uart_tx
+        # the echo starts a few instructions after RX and takes one frame on the wire
+        first_echo = tx[0].cycle - rx[0].cycle
+        assert FRAME < first_echo < FRAME + 64
+        assert all(b.cycle - a.cycle >= FRAME for a, b in zip(tx, tx[1:]))
+
+
+def test_read_drains_and_stamps_are_monotonic(bare_elf):
+    with booted(bare_elf) as board:
+        board.write(b"ab")
+        board.run_cycles(4 * FRAME)
+        stamped = board.read_stamped()
+        assert [b.value for b in stamped] == list(b"ab")
+        assert board.read() == b""
+        assert stamped[0].cycle < stamped[1].cycle <= board.cycle
+
+
+def test_lockstep_steps_never_see_future_and_match_one_long_run(bare_elf):
+    payload = b"xyz\x00w\x00"
+    with booted(bare_elf) as board:
+        board.write(payload)
+        board.run_cycles(12 * FRAME)
+        reference = (board.history.uart_tx, board.history.uart_rx, board.history.pins)
+    with booted(bare_elf) as board:
+        board.write(payload)
+        end = board.cycle + 12 * FRAME
+        previous = board.cycle
+        lists = (board.history.uart_tx, board.history.uart_rx, board.history.pins)
+        seen = [len(events) for events in lists]  # boot events came before
+        while board.cycle < end:
+            target = min(board.cycle + 97, end)  # odd step: not aligned to anything
+            result = board.run_until(target)
+            assert 0 <= result.cycle - target <= 4  # at most one instruction past the target
+            for i, events in enumerate(lists):
+                assert all(previous <= e.cycle <= result.cycle for e in events[seen[i]:])
+                seen[i] = len(events)
+            previous = result.cycle
+        stepped = (board.history.uart_tx, board.history.uart_rx, board.history.pins)
+    # lockstep granularity does not change what the firmware does, to the cycle
+    assert stepped == reference
+
+
+def test_stop_on_pin_returns_at_the_event(bare_elf):
+    with booted(bare_elf) as board:
+        board.write(b"k\x00")
+        result = board.run_until(board.cycle + 100 * FRAME, stop_on=["pin"])
+        assert result.reason == "event"
+        ev = board.pin_events()[-1]
+        assert (ev.pin, ev.level) == ("B0", 1)
+        assert 0 <= result.cycle - ev.cycle <= 4
+        assert board.pin_level("B0") == 1
+
+
+def test_frame_end_to_pin_latency_is_small_and_deterministic(bare_elf):
+    latencies = []
+    for _ in range(2):
+        with booted(bare_elf) as board:
+            board.write(b"pose\x00pose\x00")
+            board.run_cycles(14 * FRAME)
+            lat = frame_end_to_pin_latency(board.history.uart_rx, board.history.pins,
+                                           end_byte=0x00, watch=["B0"])
+            latencies.append([x.cycles for x in lat])
+    assert latencies[0] == latencies[1]
+    assert len(latencies[0]) == 2
+    # polled loop: RXC seen, UDR read, compare, PINB write -- a handful of instructions
+    assert all(0 < c < 40 for c in latencies[0])
+
+
+def test_rx_overrun_loses_bytes_like_the_hardware(bare_elf):
+    with booted(bare_elf) as board:
+        board.write(b"S123456")   # 'S' stalls 12.5 frames: 2 bytes fit the RX buffer
+        board.run_cycles(30 * FRAME)
+        assert board.read() == b"12"
+        assert bytes(x.value for x in board.history.lost) == b"3456"
+        assert {x.reason for x in board.history.lost} == {"overrun"}
+        assert board.info()["rx_lost"] == "4"
+
+
+def test_halt_is_reported_and_time_stops(bare_elf):
+    with booted(bare_elf) as board:
+        board.write(b"Q")
+        result = board.run_cycles(10 * FRAME)
+        assert (result.reason, result.state) == ("halted", "done")
+        assert board.halted
+        again = board.run_cycles(10 * FRAME)
+        assert again.cycle == result.cycle
+
+
+def test_crash_is_reported(bare_elf):
+    with booted(bare_elf) as board:
+        board.write(b"J")
+        result = board.run_cycles(100 * FRAME)
+        assert result.state == "crashed"
+        assert board.state == "crashed"
+
+
+def test_peek_reads_io_registers(bare_elf):
+    with booted(bare_elf) as board:
+        ddrb, portb = board.peek(0x24, 2)
+        assert ddrb == 0b0010_0001 and portb & 0b0010_0000
+        assert board.peek(0xC4, 1) == bytes([7])   # UBRR0L: 250 kbaud with U2X0
+        with pytest.raises(PilError, match="outside data space"):
+            board.peek(0x900, 1)
+
+
+def test_missing_elf_is_a_clear_error(tmp_path, harness):
+    with pytest.raises(PilError, match="firmware ELF not found"):
+        PilBoard(tmp_path / "nope.elf", harness=harness)
+
+
+def test_non_avr_file_is_refused(tmp_path, harness):
+    text = tmp_path / "firmware.elf"
+    text.write_text("not an elf\n")
+    with pytest.raises(PilError, match="not an ELF"):
+        PilBoard(text, harness=harness)
+    with pytest.raises(PilError, match="not an AVR"):
+        PilBoard(harness, harness=harness)  # the harness itself: an x86-64 ELF
+
+
+def test_wrong_mcu_is_refused(bare_elf, harness):
+    with pytest.raises(PilError, match="does not know MCU"):
+        PilBoard(bare_elf, mcu="atmega9999", harness=harness)
+
+
+def test_elf_for_another_avr_core_is_refused(tmp_path, harness):
+    import subprocess
+    from pil_avr_build import FIXTURES
+    elf = tmp_path / "mega.elf"
+    subprocess.run(["avr-gcc", "-mmcu=atmega2560", "-Os", str(FIXTURES / "busy_loop.c"),
+                    "-o", str(elf)], check=True)
+    with pytest.raises(PilError, match="avr6"):
+        PilBoard(elf, harness=harness)
