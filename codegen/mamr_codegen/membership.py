@@ -1,0 +1,134 @@
+"""Membership functions with MATLAB's exact definitions (Fuzzy Logic Toolbox).
+
+Each function takes a numpy array ``x`` and the parameter vector in MATLAB's order, and returns
+an array of degrees in [0, 1]. ``check_params`` validates a parameter vector and returns a
+reason string when it is unusable, so the spec loader can report it against the right key.
+
+Parameter orders (as in MATLAB, which ``.fis`` files use):
+
+========  ==============  =====================================================
+name      params          shape
+========  ==============  =====================================================
+trimf     [a b c]         triangle, feet a and c, peak b
+trapmf    [a b c d]       trapezoid, feet a and d, shoulders b and c
+gaussmf   [sigma c]       exp(-(x - c)^2 / (2 sigma^2))
+sigmf     [a c]           1 / (1 + exp(-a (x - c))); a < 0 falls, a > 0 rises
+smf       [a b]           S-curve: 0 up to a, quadratic spline, 1 from b on
+zmf       [a b]           Z-curve: 1 up to a, quadratic spline, 0 from b on
+========  ==============  =====================================================
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+MembershipFn = Callable[[np.ndarray, tuple[float, ...]], np.ndarray]
+
+
+def trimf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Triangle; a == b or b == c give a vertical edge exactly as MATLAB does."""
+    a, b, c = p
+    y = np.zeros_like(x, dtype=float)
+    if a != b:
+        rising = (a < x) & (x < b)
+        y = np.where(rising, (x - a) / (b - a), y)
+    if b != c:
+        falling = (b < x) & (x < c)
+        y = np.where(falling, (c - x) / (c - b), y)
+    return np.where(x == b, 1.0, y)
+
+
+def trapmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Trapezoid as the minimum of a rising and a falling edge (MATLAB's construction)."""
+    a, b, c, d = p
+    rise = np.where(x >= b, 1.0, 0.0)
+    if a != b:
+        rise = np.where((a <= x) & (x < b), (x - a) / (b - a), rise)
+    fall = np.where(x <= c, 1.0, 0.0)
+    if c != d:
+        fall = np.where((c < x) & (x <= d), (d - x) / (d - c), fall)
+    return np.minimum(rise, fall)
+
+
+def gaussmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Gaussian bell of width sigma centred on c."""
+    sigma, c = p
+    return np.exp(-((x - c) ** 2) / (2.0 * sigma * sigma))
+
+
+def sigmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Logistic sigmoid; evaluated on the side that cannot overflow exp()."""
+    a, c = p
+    z = a * (np.asarray(x, dtype=float) - c)
+    ez = np.exp(-np.abs(z))
+    return np.where(z >= 0, 1.0 / (1.0 + ez), ez / (1.0 + ez))
+
+
+def smf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """S-shaped spline; with a >= b MATLAB degenerates it to a step at (a + b) / 2."""
+    a, b = p
+    x = np.asarray(x, dtype=float)
+    if a >= b:
+        return np.where(x >= (a + b) / 2.0, 1.0, 0.0)
+    mid = (a + b) / 2.0
+    lower = 2.0 * ((x - a) / (b - a)) ** 2
+    upper = 1.0 - 2.0 * ((b - x) / (b - a)) ** 2
+    y = np.where(x <= a, 0.0, np.where(x <= mid, lower, upper))
+    return np.where(x >= b, 1.0, y)
+
+
+def zmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Z-shaped spline, the mirror of smf; with a >= b a step at (a + b) / 2."""
+    a, b = p
+    x = np.asarray(x, dtype=float)
+    if a >= b:
+        return np.where(x <= (a + b) / 2.0, 1.0, 0.0)
+    mid = (a + b) / 2.0
+    upper = 1.0 - 2.0 * ((x - a) / (b - a)) ** 2
+    lower = 2.0 * ((x - b) / (b - a)) ** 2
+    y = np.where(x <= a, 1.0, np.where(x <= mid, upper, lower))
+    return np.where(x >= b, 0.0, y)
+
+
+FUNCTIONS: dict[str, MembershipFn] = {
+    "trimf": trimf,
+    "trapmf": trapmf,
+    "gaussmf": gaussmf,
+    "sigmf": sigmf,
+    "smf": smf,
+    "zmf": zmf,
+}
+
+PARAM_NAMES: dict[str, tuple[str, ...]] = {
+    "trimf": ("a", "b", "c"),
+    "trapmf": ("a", "b", "c", "d"),
+    "gaussmf": ("sigma", "c"),
+    "sigmf": ("a", "c"),
+    "smf": ("a", "b"),
+    "zmf": ("a", "b"),
+}
+
+
+def check_params(kind: str, params: tuple[float, ...]) -> str | None:
+    """Why ``params`` cannot shape a ``kind`` membership function, or None when they can."""
+    names = PARAM_NAMES[kind]
+    if len(params) != len(names):
+        return f"{len(names)} numbers [{' '.join(names)}]"
+    if not all(np.isfinite(params)):
+        return "finite numbers"
+    if kind == "trimf" and not params[0] <= params[1] <= params[2]:
+        return "a <= b <= c"
+    if kind == "trapmf" and not params[0] <= params[1] <= params[2] <= params[3]:
+        return "a <= b <= c <= d"
+    if kind == "gaussmf" and params[0] == 0:
+        return "sigma != 0"
+    if kind == "sigmf" and params[0] == 0:
+        return "a != 0 (a zero slope is a constant 0.5)"
+    return None
+
+
+def evaluate(kind: str, params: tuple[float, ...], x: np.ndarray) -> np.ndarray:
+    """Degree of membership of ``x`` in the ``kind`` function shaped by ``params``."""
+    return FUNCTIONS[kind](np.asarray(x, dtype=float), tuple(float(v) for v in params))
