@@ -188,9 +188,9 @@ MESSAGES: tuple[Message, ...] = (
     Message("PARAM", 0x83, R2H, "One parameter with its range (answer to GET_PARAM).", (
         F("param_id", "u8", "", "parameter id"),
         F("value", "i32", "param unit", "current RAM value"),
-        F("min", "i32", "param unit", "smallest accepted value"),
-        F("max", "i32", "param unit", "largest accepted value"),
-        F("default", "i32", "param unit", "compiled default"),
+        F("min_value", "i32", "param unit", "smallest accepted value"),
+        F("max_value", "i32", "param unit", "largest accepted value"),
+        F("default_value", "i32", "param unit", "compiled default"),
     )),
     Message("ACK", 0x84, R2H, "Command accepted.", (
         F("msg_id", "u8", "", "id of the accepted frame"),
@@ -323,6 +323,14 @@ class Problems:
             self.items.append(msg)
 
 
+#: Field names that would break the generated C or the Arduino build (Arduino.h defines min/max).
+_RESERVED = frozenset("auto break case char const continue default do double else enum extern "
+                      "float for goto if inline int long register restrict return short signed "
+                      "sizeof static struct switch typedef union unsigned void volatile while "
+                      "bool class delete new operator private public template this min max abs "
+                      "round".split())
+
+
 def validate() -> list[str]:
     """Return a list of problems (empty when the definition is consistent)."""
     p = Problems()
@@ -340,6 +348,8 @@ def validate() -> list[str]:
         names = [f.name for f in m.fields]
         p.check(len(names) == len(set(names)), f"message {m.name}: duplicate field name")
         for f in m.fields:
+            p.check(f.name not in _RESERVED,
+                    f"message {m.name}.{f.name}: a C/C++ keyword or Arduino macro name")
             p.check(f.type in TYPES, f"message {m.name}.{f.name}: unknown type {f.type!r}")
             p.check(f.enum is None or f.enum in enum_names,
                     f"message {m.name}.{f.name}: enum {f.enum!r} is not defined")

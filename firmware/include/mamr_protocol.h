@@ -7,7 +7,7 @@
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
 #define MAMR_PROTOCOL_VERSION 1u
-#define MAMR_PROTOCOL_HASH 0xED16BB79UL /* reported in INFO */
+#define MAMR_PROTOCOL_HASH 0x828CD712UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -369,31 +369,31 @@ static inline void mamr_msg_info_pack(const mamr_msg_info_t *m, uint8_t *b)
 #define MAMR_MSG_PARAM_LEN 17u
 #define MAMR_PARAM_PARAM_ID_OFS 0u
 #define MAMR_PARAM_VALUE_OFS 1u
-#define MAMR_PARAM_MIN_OFS 5u
-#define MAMR_PARAM_MAX_OFS 9u
-#define MAMR_PARAM_DEFAULT_OFS 13u
+#define MAMR_PARAM_MIN_VALUE_OFS 5u
+#define MAMR_PARAM_MAX_VALUE_OFS 9u
+#define MAMR_PARAM_DEFAULT_VALUE_OFS 13u
 typedef struct {
     uint8_t param_id; /* parameter id */
     int32_t value; /* current RAM value [param unit] */
-    int32_t min; /* smallest accepted value [param unit] */
-    int32_t max; /* largest accepted value [param unit] */
-    int32_t default; /* compiled default [param unit] */
+    int32_t min_value; /* smallest accepted value [param unit] */
+    int32_t max_value; /* largest accepted value [param unit] */
+    int32_t default_value; /* compiled default [param unit] */
 } mamr_msg_param_t;
 static inline void mamr_msg_param_unpack(mamr_msg_param_t *m, const uint8_t *b)
 {
     m->param_id = b[0];
     m->value = (int32_t)mamr_get_u32le(b + 1);
-    m->min = (int32_t)mamr_get_u32le(b + 5);
-    m->max = (int32_t)mamr_get_u32le(b + 9);
-    m->default = (int32_t)mamr_get_u32le(b + 13);
+    m->min_value = (int32_t)mamr_get_u32le(b + 5);
+    m->max_value = (int32_t)mamr_get_u32le(b + 9);
+    m->default_value = (int32_t)mamr_get_u32le(b + 13);
 }
 static inline void mamr_msg_param_pack(const mamr_msg_param_t *m, uint8_t *b)
 {
     b[0] = (uint8_t)m->param_id;
     mamr_put_u32le(b + 1, (uint32_t)m->value);
-    mamr_put_u32le(b + 5, (uint32_t)m->min);
-    mamr_put_u32le(b + 9, (uint32_t)m->max);
-    mamr_put_u32le(b + 13, (uint32_t)m->default);
+    mamr_put_u32le(b + 5, (uint32_t)m->min_value);
+    mamr_put_u32le(b + 9, (uint32_t)m->max_value);
+    mamr_put_u32le(b + 13, (uint32_t)m->default_value);
 }
 
 /* ACK (robot->host): Command accepted. */

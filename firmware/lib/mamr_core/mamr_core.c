@@ -1,0 +1,355 @@
+/* mamr firmware core: message dispatch, reply queue and transmit path (see mamr_core.h). */
+#include "mamr_core.h"
+
+#include "mamr_lut.h" /* mamr_lut_spec_hash() for INFO */
+
+#if MAMR_PROTOCOL_ABI != 1
+#error "mamr_protocol.h has another shape: regenerate it with python -m mamr_codegen.protocol"
+#endif
+
+size_t mamr_core_sizeof(void)
+{
+    return sizeof(mamr_core_t);
+}
+
+void mamr_core_init(mamr_core_t *self, const uint8_t *eeprom_image, uint16_t len)
+{
+    *self = (mamr_core_t){0};
+    mamr_ctrl_init(&self->ctrl);
+    mamr_frame_rx_reset(&self->rx);
+    self->eeprom_status = mamr_params_load(&self->params, eeprom_image, len);
+}
+
+/* Queue an answer; when the queue is full the answer is lost and counted. */
+static void reply(mamr_core_t *self, uint8_t msg, const uint8_t *req, uint8_t arg)
+{
+    if (self->reply_count >= MAMR_CORE_REPLY_SLOTS) {
+        self->counters.tx_overruns++;
+        return;
+    }
+    uint8_t at = (uint8_t)((self->reply_head + self->reply_count) % MAMR_CORE_REPLY_SLOTS);
+    self->replies[at].msg = msg;
+    self->replies[at].req_id = req[0];
+    self->replies[at].req_seq = mamr_get_u16le(req + 1);
+    self->replies[at].arg = arg;
+    self->reply_count++;
+}
+
+static void nak(mamr_core_t *self, const uint8_t *req, uint8_t reason)
+{
+    reply(self, MAMR_MSG_NAK, req, reason);
+}
+
+/* ACK when reason is 0, else NAK with it. */
+static void answer(mamr_core_t *self, const uint8_t *req, uint8_t reason)
+{
+    reply(self, reason ? MAMR_MSG_NAK : MAMR_MSG_ACK, req, reason);
+}
+
+/* Snapshot what a control step produced for the next TELEMETRY. */
+static void queue_telemetry(mamr_core_t *self, uint16_t seq, uint32_t t_us)
+{
+    const mamr_ctrl_t *c = &self->ctrl;
+    if (self->telemetry_pending) {
+        self->counters.tx_overruns++; /* the previous step's report was never sent */
+    }
+    mamr_msg_telemetry_t *t = &self->telemetry;
+    t->pose_seq = seq;
+    t->pose_t_us = t_us;
+    t->mode = c->mode;
+    t->outputs = (uint8_t)((c->brake1 ? MAMR_OUTPUT_BRAKE1 : 0u) |
+                           (c->brake2 ? MAMR_OUTPUT_BRAKE2 : 0u));
+    t->drive_mN = c->drive_mN;
+    t->e_x_um = c->err.e_x_um;
+    t->e_y_um = c->err.e_y_um;
+    t->e_theta_bam = c->err.e_theta_bam;
+    t->de_theta_bam_s = c->err.de_theta_bam_s;
+    t->lut_f_raw = c->err.lut_f_raw;
+    t->compute_us = 0;
+    self->telemetry_pending = 1;
+}
+
+/* Count skipped POSE seq numbers (a wrapped forward jump; repeats and reorders count none). */
+static void track_pose_seq(mamr_core_t *self, uint16_t seq)
+{
+    if (self->have_pose_seq) {
+        uint16_t gap = (uint16_t)(seq - self->last_pose_seq - 1u);
+        if (gap != 0 && gap < 0x8000u) {
+            self->counters.pose_gaps = (uint16_t)(self->counters.pose_gaps + gap);
+        }
+    }
+    self->have_pose_seq = 1;
+    self->last_pose_seq = seq;
+}
+
+static void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body, uint32_t now_us)
+{
+    mamr_msg_pose_t pose;
+    mamr_msg_pose_unpack(&pose, body);
+    uint16_t seq = mamr_get_u16le(req + 1);
+    track_pose_seq(self, seq);
+    if (!mamr_ctrl_pose(&self->ctrl, &self->params, &pose, now_us)) {
+        self->counters.pose_rejects++;
+        return;
+    }
+    self->steps++;
+    queue_telemetry(self, seq, pose.t_us);
+}
+
+/* GOAL: the four goal parameters at once, all or nothing. */
+static uint8_t apply_goal(mamr_core_t *self, const uint8_t *body)
+{
+    mamr_msg_goal_t g;
+    mamr_msg_goal_unpack(&g, body);
+    mamr_params_t next = self->params;
+    uint8_t r = mamr_params_set(&next, MAMR_PARAM_GOAL_X_UM, g.x_um);
+    if (!r) r = mamr_params_set(&next, MAMR_PARAM_GOAL_Y_UM, g.y_um);
+    if (!r) r = mamr_params_set(&next, MAMR_PARAM_GOAL_BETA_BAM, g.beta_bam);
+    if (!r) r = mamr_params_set(&next, MAMR_PARAM_FREE_X, g.free_x);
+    if (!r) self->params = next;
+    return r;
+}
+
+/* Commands that change configuration; refused while driving so tuning never jolts the robot. */
+static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const uint8_t *body)
+{
+    if (mamr_ctrl_driving(&self->ctrl)) {
+        nak(self, req, MAMR_NAK_REASON_BUSY);
+        return;
+    }
+    uint8_t r = 0;
+    if (id == MAMR_MSG_GOAL) {
+        r = apply_goal(self, body);
+    } else if (id == MAMR_MSG_SET_PARAM) {
+        mamr_msg_set_param_t s;
+        mamr_msg_set_param_unpack(&s, body);
+        r = mamr_params_set(&self->params, s.param_id, s.value);
+    } else if (id == MAMR_MSG_SAVE_PARAMS) {
+        self->eeprom_dirty = 1;
+    } else {
+        mamr_params_defaults(&self->params);
+    }
+    answer(self, req, r);
+}
+
+/* Body length of each host->robot message, or -1 for an id the robot does not accept. */
+static int16_t expected_len(uint8_t id)
+{
+    switch (id) {
+    case MAMR_MSG_POSE: return MAMR_MSG_POSE_LEN;
+    case MAMR_MSG_GOAL: return MAMR_MSG_GOAL_LEN;
+    case MAMR_MSG_START: return MAMR_MSG_START_LEN;
+    case MAMR_MSG_STOP: return MAMR_MSG_STOP_LEN;
+    case MAMR_MSG_SET_PARAM: return MAMR_MSG_SET_PARAM_LEN;
+    case MAMR_MSG_GET_PARAM: return MAMR_MSG_GET_PARAM_LEN;
+    case MAMR_MSG_INFO_REQ: return MAMR_MSG_INFO_REQ_LEN;
+    case MAMR_MSG_SAVE_PARAMS: return MAMR_MSG_SAVE_PARAMS_LEN;
+    case MAMR_MSG_LOAD_DEFAULTS: return MAMR_MSG_LOAD_DEFAULTS_LEN;
+    default: return -1;
+    }
+}
+
+/* One CRC-valid payload: id, seq, body. */
+static void dispatch(mamr_core_t *self, const uint8_t *req, uint8_t body_len, uint32_t now_us)
+{
+    uint8_t id = req[0];
+    const uint8_t *body = req + MAMR_FRAME_HEADER_LEN;
+    int16_t want = expected_len(id);
+    if (want < 0 || want != body_len) {
+        self->counters.unknown_msgs++;
+        nak(self, req, want < 0 ? (id & 0x80u ? MAMR_NAK_REASON_NOT_FOR_ROBOT
+                                              : MAMR_NAK_REASON_UNKNOWN_MSG)
+                                : MAMR_NAK_REASON_BAD_LENGTH);
+        return;
+    }
+    switch (id) {
+    case MAMR_MSG_POSE:
+        on_pose(self, req, body, now_us);
+        break;
+    case MAMR_MSG_START:
+        mamr_ctrl_start(&self->ctrl, now_us);
+        answer(self, req, 0);
+        break;
+    case MAMR_MSG_STOP:
+        mamr_ctrl_stop(&self->ctrl);
+        answer(self, req, 0);
+        break;
+    case MAMR_MSG_GET_PARAM:
+        if (body[0] < MAMR_PARAM_COUNT) {
+            reply(self, MAMR_MSG_PARAM, req, body[0]);
+        } else {
+            nak(self, req, MAMR_NAK_REASON_BAD_PARAM_ID);
+        }
+        break;
+    case MAMR_MSG_INFO_REQ:
+        reply(self, MAMR_MSG_INFO, req, 0);
+        break;
+    default: /* GOAL, SET_PARAM, SAVE_PARAMS, LOAD_DEFAULTS */
+        on_config(self, req, id, body);
+        break;
+    }
+}
+
+void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t now_us)
+{
+    /* Time first, so a pose that arrives after a silent gap still finds the robot SAFE even if
+     * the HAL never polled in between. */
+    mamr_ctrl_poll(&self->ctrl, &self->params, now_us);
+    for (uint16_t i = 0; i < n; i++) {
+        switch (mamr_frame_rx_byte(&self->rx, bytes[i])) {
+        case MAMR_FRAME_OK:
+            dispatch(self, self->rx.buf,
+                     (uint8_t)(self->rx.len - MAMR_FRAME_HEADER_LEN - MAMR_FRAME_CRC_LEN), now_us);
+            break;
+        case MAMR_FRAME_ERR_CRC:
+            self->counters.crc_errors++;
+            break;
+        case MAMR_FRAME_ERR_COBS:
+        case MAMR_FRAME_ERR_SHORT:
+        case MAMR_FRAME_ERR_LONG:
+            self->counters.framing_errors++;
+            break;
+        default:
+            break;
+        }
+    }
+}
+
+void mamr_core_poll(mamr_core_t *self, uint32_t now_us)
+{
+    mamr_ctrl_poll(&self->ctrl, &self->params, now_us);
+}
+
+/* Body of a queued answer; returns its message id (the body length follows from it). */
+static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_t *body,
+                          uint8_t *len)
+{
+    if (r->msg == MAMR_MSG_INFO) {
+        mamr_msg_info_t m = {MAMR_FW_VERSION, MAMR_PROTOCOL_VERSION, MAMR_PROTOCOL_HASH,
+                             mamr_lut_spec_hash(), self->eeprom_status, self->ctrl.mode,
+                             MAMR_PARAM_COUNT};
+        mamr_msg_info_pack(&m, body);
+        *len = MAMR_MSG_INFO_LEN;
+    } else if (r->msg == MAMR_MSG_PARAM) {
+        mamr_param_spec_t spec = {0, 0, 0};
+        mamr_param_spec(r->arg, &spec);
+        mamr_msg_param_t m = {r->arg, self->params.v[r->arg], spec.min_value, spec.max_value,
+                              spec.default_value};
+        mamr_msg_param_pack(&m, body);
+        *len = MAMR_MSG_PARAM_LEN;
+    } else if (r->msg == MAMR_MSG_NAK) {
+        mamr_msg_nak_t m = {r->req_id, r->req_seq, r->arg};
+        mamr_msg_nak_pack(&m, body);
+        *len = MAMR_MSG_NAK_LEN;
+    } else {
+        mamr_msg_ack_t m = {r->req_id, r->req_seq};
+        mamr_msg_ack_pack(&m, body);
+        *len = MAMR_MSG_ACK_LEN;
+    }
+    return r->msg;
+}
+
+/* Encode the next frame to send into tx_buf: answers first, then telemetry. */
+static void load_next_frame(mamr_core_t *self)
+{
+    uint8_t body[MAMR_FRAME_MAX_BODY];
+    uint8_t len = 0;
+    uint8_t id;
+    if (self->reply_count) {
+        id = reply_body(self, &self->replies[self->reply_head], body, &len);
+        self->reply_head = (uint8_t)((self->reply_head + 1u) % MAMR_CORE_REPLY_SLOTS);
+        self->reply_count--;
+    } else if (self->telemetry_pending) {
+        mamr_msg_telemetry_t *t = &self->telemetry;
+        const mamr_counters_t *k = &self->counters;
+        t->crc_errors = k->crc_errors;
+        t->framing_errors = k->framing_errors;
+        t->unknown_msgs = k->unknown_msgs;
+        t->pose_rejects = k->pose_rejects;
+        t->pose_gaps = k->pose_gaps;
+        t->tx_overruns = k->tx_overruns;
+        mamr_msg_telemetry_pack(t, body);
+        len = MAMR_MSG_TELEMETRY_LEN;
+        id = MAMR_MSG_TELEMETRY;
+        self->telemetry_pending = 0;
+    } else {
+        return;
+    }
+    self->tx_len = (uint8_t)mamr_frame_encode(self->tx_buf, sizeof self->tx_buf, id,
+                                              self->tx_seq++, body, len);
+    self->tx_pos = 0;
+}
+
+uint16_t mamr_core_tx(mamr_core_t *self, uint8_t *out, uint16_t cap)
+{
+    uint16_t n = 0;
+    while (n < cap) {
+        if (self->tx_pos >= self->tx_len) {
+            self->tx_len = 0;
+            load_next_frame(self);
+            if (self->tx_len == 0) {
+                break;
+            }
+        }
+        out[n++] = self->tx_buf[self->tx_pos++];
+    }
+    return n;
+}
+
+void mamr_core_outputs(const mamr_core_t *self, mamr_outputs_t *out)
+{
+    out->brake1 = self->ctrl.brake1;
+    out->brake2 = self->ctrl.brake2;
+    out->drive_mN = self->ctrl.drive_mN;
+    out->mode = self->ctrl.mode;
+}
+
+void mamr_core_set_compute_us(mamr_core_t *self, uint16_t us)
+{
+    if (self->telemetry_pending) {
+        self->telemetry.compute_us = us;
+    }
+}
+
+uint16_t mamr_core_steps(const mamr_core_t *self)
+{
+    return self->steps;
+}
+
+uint8_t mamr_core_eeprom_dirty(const mamr_core_t *self)
+{
+    return self->eeprom_dirty;
+}
+
+uint16_t mamr_core_eeprom_image(mamr_core_t *self, uint8_t *out, uint16_t cap)
+{
+    uint16_t n = mamr_params_store(&self->params, out, cap);
+    if (n) {
+        self->eeprom_dirty = 0;
+    }
+    return n;
+}
+
+uint8_t mamr_core_mode(const mamr_core_t *self)
+{
+    return self->ctrl.mode;
+}
+
+uint8_t mamr_core_eeprom_status(const mamr_core_t *self)
+{
+    return self->eeprom_status;
+}
+
+void mamr_core_counters(const mamr_core_t *self, mamr_counters_t *out)
+{
+    *out = self->counters;
+}
+
+uint8_t mamr_core_param(const mamr_core_t *self, uint8_t id, int32_t *value)
+{
+    if (id >= MAMR_PARAM_COUNT) {
+        return 0;
+    }
+    *value = self->params.v[id];
+    return 1;
+}

@@ -1,0 +1,123 @@
+/* mamr firmware core: the whole robot behind four calls, with no hardware and no globals.
+ *
+ * The sketch (firmware/src), the host SIL library and the fuzzers all drive the same object:
+ *   bytes in    mamr_core_rx(self, bytes, n, now_us)   serial bytes; a valid POSE runs one
+ *                                                      control step and queues TELEMETRY
+ *   time        mamr_core_poll(self, now_us)           pose timeout -> SAFE
+ *   bytes out   mamr_core_tx(self, out, cap)           encoded frames to send, drained in pieces
+ *   actuators   mamr_core_outputs(self, &out)          brakes and drive command to apply
+ * Time is HAL microseconds (uint32_t, wrapping, compared by unsigned difference); the core never
+ * reads a clock. Parameters persist through an EEPROM image the HAL loads and stores.
+ *
+ * The struct is public only so the sketch can allocate it statically; treat it as opaque.
+ * ctypes users allocate mamr_core_sizeof() bytes. */
+#ifndef MAMR_CORE_H
+#define MAMR_CORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "mamr_ctrl.h"
+#include "mamr_frame.h"
+#include "mamr_params.h"
+#include "mamr_protocol.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define MAMR_FW_VERSION 0x0100u /* major * 256 + minor, reported in INFO */
+#define MAMR_CORE_REPLY_SLOTS 4u /* queued ACK/NAK/PARAM/INFO answers */
+
+/* Actuator commands for the HAL. */
+typedef struct {
+    uint8_t brake1;   /* 1 = energise brake 1 (+y_r side, the robot's left) */
+    uint8_t brake2;   /* 1 = energise brake 2 (-y_r side, the robot's right) */
+    int16_t drive_mN; /* drive wheel force [mN]; + pushes forward along +x_r */
+    uint8_t mode;     /* MAMR_MODE_* (for the status LED) */
+} mamr_outputs_t;
+
+/* A queued answer to a command, encoded when the link has room. */
+typedef struct {
+    uint8_t msg;     /* MAMR_MSG_ACK, _NAK, _PARAM or _INFO */
+    uint8_t req_id;  /* id of the request */
+    uint16_t req_seq;/* seq of the request */
+    uint8_t arg;     /* NAK reason, or PARAM id */
+} mamr_reply_t;
+
+/* Link error counters (uint16, wrapping), reported in every TELEMETRY. */
+typedef struct {
+    uint16_t crc_errors;     /* frames with a bad CRC */
+    uint16_t framing_errors; /* bad COBS, too short or too long */
+    uint16_t unknown_msgs;   /* unknown id or wrong body length */
+    uint16_t pose_rejects;   /* POSE frames refused by validation */
+    uint16_t pose_gaps;      /* POSE seq numbers skipped */
+    uint16_t tx_overruns;    /* robot frames dropped because the link was busy */
+} mamr_counters_t;
+
+typedef struct mamr_core {
+    mamr_params_t params;     /* RAM parameters (MAMR_PARAM_* ids) */
+    mamr_ctrl_t ctrl;         /* controller state and outputs */
+    mamr_frame_rx_t rx;       /* frame being received */
+    mamr_counters_t counters; /* link and pose error counters */
+    mamr_msg_telemetry_t telemetry; /* last step's report, counters filled when encoded */
+    uint8_t telemetry_pending;      /* 1 = telemetry not yet encoded */
+    mamr_reply_t replies[MAMR_CORE_REPLY_SLOTS]; /* FIFO of answers */
+    uint8_t reply_head;       /* index of the oldest answer */
+    uint8_t reply_count;      /* answers queued */
+    uint8_t tx_buf[MAMR_FRAME_MAX_ENCODED + 1u]; /* frame being sent (with delimiter) */
+    uint8_t tx_len;           /* bytes of tx_buf in use */
+    uint8_t tx_pos;           /* bytes of tx_buf already handed to the HAL */
+    uint16_t tx_seq;          /* seq of the next robot frame */
+    uint16_t last_pose_seq;   /* seq of the previous POSE frame (gap counting) */
+    uint8_t have_pose_seq;    /* 1 = last_pose_seq is meaningful */
+    uint8_t eeprom_status;    /* MAMR_EEPROM_STATUS_* found by init */
+    uint8_t eeprom_dirty;     /* 1 = SAVE_PARAMS asked the HAL to persist the image */
+    uint16_t steps;           /* control steps run (wraps) */
+} mamr_core_t;
+
+/* sizeof(mamr_core_t), for callers that allocate it (ctypes). */
+size_t mamr_core_sizeof(void);
+
+/* Reset state (IDLE, outputs off) and load parameters from an EEPROM image. A NULL, blank,
+ * short or corrupt image gives the defaults; INFO.eeprom_status says which. */
+void mamr_core_init(mamr_core_t *self, const uint8_t *eeprom_image, uint16_t len);
+
+/* Bytes received from the serial link at HAL time now_us. */
+void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t now_us);
+
+/* Let time pass: a driving robot with no valid pose for timeout_ms goes SAFE. */
+void mamr_core_poll(mamr_core_t *self, uint32_t now_us);
+
+/* Copy up to cap encoded bytes to send into out; returns how many (0 = nothing to send). */
+uint16_t mamr_core_tx(mamr_core_t *self, uint8_t *out, uint16_t cap);
+
+/* Current actuator commands. */
+void mamr_core_outputs(const mamr_core_t *self, mamr_outputs_t *out);
+
+/* Control-step compute time measured by the HAL; lands in the TELEMETRY not yet sent. */
+void mamr_core_set_compute_us(mamr_core_t *self, uint16_t us);
+
+/* Control steps run so far (wraps): the HAL compares it around mamr_core_rx to know whether
+ * that call ran a step worth timing. */
+uint16_t mamr_core_steps(const mamr_core_t *self);
+
+/* 1 after SAVE_PARAMS until the HAL has taken the image. */
+uint8_t mamr_core_eeprom_dirty(const mamr_core_t *self);
+
+/* Write the EEPROM image (MAMR_EEPROM_IMAGE_LEN bytes) into out and clear the dirty flag;
+ * returns the length, or 0 if cap is too small. */
+uint16_t mamr_core_eeprom_image(mamr_core_t *self, uint8_t *out, uint16_t cap);
+
+/* Plain accessors for SIL and tests. */
+uint8_t mamr_core_mode(const mamr_core_t *self);
+uint8_t mamr_core_eeprom_status(const mamr_core_t *self);
+void mamr_core_counters(const mamr_core_t *self, mamr_counters_t *out);
+/* Parameter value by id; returns 0 for an unknown id. */
+uint8_t mamr_core_param(const mamr_core_t *self, uint8_t id, int32_t *value);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* MAMR_CORE_H */

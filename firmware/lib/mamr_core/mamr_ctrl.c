@@ -1,0 +1,242 @@
+/* Parking controller (see mamr_ctrl.h). */
+#include "mamr_ctrl.h"
+
+#include "mamr_fix.h"
+#include "mamr_lut.h"
+
+#define MAMR_US_PER_MS 1000UL
+
+void mamr_ctrl_init(mamr_ctrl_t *c)
+{
+    *c = (mamr_ctrl_t){0};
+    c->mode = MAMR_MODE_IDLE;
+}
+
+/* Forget pose history, so the next pose neither fails the monotonic check nor yields a rate
+ * across a gap. */
+static void forget_history(mamr_ctrl_t *c)
+{
+    c->have_pose = 0;
+    c->rate_q4 = 0;
+    c->converged = 0;
+    c->brake_state = 0;
+}
+
+void mamr_ctrl_start(mamr_ctrl_t *c, uint32_t now_us)
+{
+    forget_history(c);
+    c->mode = MAMR_MODE_ALIGN;
+    c->last_rx_us = now_us;
+    /* Nothing moves until the first valid pose has run a step. */
+    c->drive_mN = 0;
+    c->brake1 = 0;
+    c->brake2 = 0;
+}
+
+/* Drive off, both brakes on: the robot stops against its brakes. */
+static void outputs_halt(mamr_ctrl_t *c)
+{
+    c->drive_mN = 0;
+    c->brake1 = 1;
+    c->brake2 = 1;
+}
+
+void mamr_ctrl_stop(mamr_ctrl_t *c)
+{
+    c->mode = MAMR_MODE_STOPPED;
+    outputs_halt(c);
+}
+
+uint8_t mamr_ctrl_driving(const mamr_ctrl_t *c)
+{
+    return c->mode == MAMR_MODE_ALIGN || c->mode == MAMR_MODE_APPROACH_X;
+}
+
+void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
+{
+    uint32_t timeout_us = (uint32_t)p->v[MAMR_PARAM_TIMEOUT_MS] * MAMR_US_PER_MS;
+    if (mamr_ctrl_driving(c) && (uint32_t)(now_us - c->last_rx_us) > timeout_us) {
+        c->mode = MAMR_MODE_SAFE;
+        outputs_halt(c);
+    }
+}
+
+int8_t mamr_ctrl_algorithm1(int8_t prev, int16_t f_raw, int32_t on_raw, int32_t off_raw)
+{
+    int32_t off = off_raw < on_raw ? off_raw : on_raw;
+    if (f_raw >= on_raw) {
+        return 1;
+    }
+    if (f_raw <= -on_raw) {
+        return -1;
+    }
+    if (prev > 0 && f_raw > off) {
+        return 1;
+    }
+    if (prev < 0 && f_raw < -off) {
+        return -1;
+    }
+    return 0;
+}
+
+int16_t mamr_ctrl_approach_drive(int32_t e_x_um, const mamr_params_t *p)
+{
+    /* mm keeps kp * e within int32: |e| <= 1e5 mm, kp <= 2e4 mN/m -> 2e9 < 2^31. */
+    int32_t e_mm = mamr_clamp32(e_x_um / 1000, -100000, 100000);
+    int32_t f = e_mm * p->v[MAMR_PARAM_KP_X_MN_PER_M] / 1000;
+    int32_t fmax = p->v[MAMR_PARAM_DRIVE_MAX_MN];
+    int32_t fmin = p->v[MAMR_PARAM_DRIVE_MIN_MN];
+    if (fmin > fmax) {
+        fmin = fmax; /* the saturation wins over the dead-zone offset */
+    }
+    if (e_x_um > 0 && f < fmin) {
+        f = fmin;
+    } else if (e_x_um < 0 && f > -fmin) {
+        f = -fmin;
+    }
+    return mamr_sat16(mamr_clamp32(f, -fmax, fmax));
+}
+
+void mamr_ctrl_goal_errors(const mamr_params_t *p, int32_t x_um, int32_t y_um, uint16_t yaw_bam,
+                           mamr_ctrl_errors_t *err)
+{
+    /* The paper's frame change: rotate the world by -beta about the goal so that parking at
+     * heading beta becomes parking along the x' axis with theta_d' = 0. */
+    uint16_t beta = (uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM];
+    int16_t cb = mamr_cos_q14(beta);
+    int16_t sb = mamr_sin_q14(beta);
+    int32_t dx = x_um - p->v[MAMR_PARAM_GOAL_X_UM]; /* |d| <= 2e8 < 2^30 */
+    int32_t dy = y_um - p->v[MAMR_PARAM_GOAL_Y_UM];
+    int32_t xg = mamr_mul_q14(dx, cb) + mamr_mul_q14(dy, sb);
+    int32_t yg = mamr_mul_q14(dy, cb) - mamr_mul_q14(dx, sb);
+    err->e_x_um = -xg;
+    err->e_y_um = -yg;
+    err->e_theta_bam = mamr_bam_diff(beta, yaw_bam);
+}
+
+/* Raw heading-error rate -d(yaw)/dt from two poses dt_us apart, saturated to int16 BAM/s. */
+static int16_t raw_rate(int16_t dyaw, uint32_t dt_us)
+{
+    int32_t d = -(int32_t)dyaw;
+    int32_t r;
+    if (mamr_abs32(d) <= 2147) {
+        r = (int32_t)(d * 1000000L / (int32_t)dt_us); /* exact: |d| * 1e6 < 2^31 */
+    } else {
+        /* Large steps: 1e6 = 62500 * 16, so divide dt by 16 first (|d| * 62500 < 2^31). */
+        int32_t dt16 = (int32_t)(dt_us >> 4);
+        r = dt16 > 0 ? (int32_t)(d * 62500L / dt16) : (d > 0 ? 32767 : -32768);
+    }
+    return mamr_sat16(r);
+}
+
+/* Update the filtered rate; a pose after a gap (no history) restarts the filter at zero. */
+static void update_rate(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
+{
+    if (!c->have_pose) {
+        c->rate_q4 = 0;
+        return;
+    }
+    int16_t raw = raw_rate(mamr_bam_diff(pose->yaw_bam, c->last_yaw_bam),
+                           (uint32_t)(pose->t_us - c->last_t_us));
+    int32_t alpha = p->v[MAMR_PARAM_RATE_ALPHA_Q8];
+    c->rate_q4 += (((int32_t)raw * 16 - c->rate_q4) * alpha) >> 8;
+}
+
+/* Accept only tracked, in-range poses whose timestamp increases while the stream is fresh. */
+static uint8_t pose_acceptable(const mamr_ctrl_t *c, const mamr_msg_pose_t *pose)
+{
+    if (pose->valid != 1) {
+        return 0;
+    }
+    if (pose->x_um < -MAMR_POSE_LIMIT_UM || pose->x_um > MAMR_POSE_LIMIT_UM ||
+        pose->y_um < -MAMR_POSE_LIMIT_UM || pose->y_um > MAMR_POSE_LIMIT_UM) {
+        return 0;
+    }
+    return !c->have_pose || (int32_t)(pose->t_us - c->last_t_us) > 0;
+}
+
+/* Track how long y and theta have stayed inside their bands; true once for dwell_ms. */
+static uint8_t converged_for_dwell(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
+{
+    uint8_t inside = mamr_abs32(c->err.e_y_um) <= p->v[MAMR_PARAM_TOL_Y_UM] &&
+                     mamr_abs32(c->err.e_theta_bam) <= p->v[MAMR_PARAM_TOL_THETA_BAM];
+    if (!inside) {
+        c->converged = 0;
+        return 0;
+    }
+    if (!c->converged) {
+        c->converged = 1;
+        c->converged_since_us = now_us;
+    }
+    uint32_t dwell_us = (uint32_t)p->v[MAMR_PARAM_DWELL_MS] * MAMR_US_PER_MS;
+    return (uint32_t)(now_us - c->converged_since_us) >= dwell_us;
+}
+
+/* Mode transitions of the driving sequence. */
+static void advance_sequence(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
+{
+    if (c->mode == MAMR_MODE_ALIGN && converged_for_dwell(c, p, now_us)) {
+        c->mode = p->v[MAMR_PARAM_FREE_X] ? MAMR_MODE_PARKED : MAMR_MODE_APPROACH_X;
+    } else if (c->mode == MAMR_MODE_APPROACH_X &&
+               mamr_abs32(c->err.e_x_um) <= p->v[MAMR_PARAM_TOL_X_UM]) {
+        c->mode = MAMR_MODE_PARKED;
+    }
+}
+
+/* Actuator commands for the current mode. */
+static void set_outputs(mamr_ctrl_t *c, const mamr_params_t *p)
+{
+    switch (c->mode) {
+    case MAMR_MODE_ALIGN:
+    case MAMR_MODE_APPROACH_X: {
+        c->drive_mN = c->mode == MAMR_MODE_ALIGN
+                          ? (int16_t)p->v[MAMR_PARAM_ALIGN_DRIVE_MN]
+                          : mamr_ctrl_approach_drive(c->err.e_x_um, p);
+        /* Braking a wheel turns the robot towards it when pushed forward and away from it
+         * when pushed backward: a negative drive swaps the brakes. */
+        int8_t side = c->drive_mN < 0 ? (int8_t)-c->brake_state : c->brake_state;
+        c->brake1 = side > 0;
+        c->brake2 = side < 0;
+        break;
+    }
+    case MAMR_MODE_PARKED:
+        c->drive_mN = 0;
+        c->brake1 = c->brake2 = (uint8_t)(p->v[MAMR_PARAM_PARKED_BRAKES] != 0);
+        break;
+    case MAMR_MODE_SAFE:
+    case MAMR_MODE_STOPPED:
+        outputs_halt(c);
+        break;
+    default: /* IDLE: nothing moves before START */
+        c->drive_mN = 0;
+        c->brake1 = c->brake2 = 0;
+        break;
+    }
+}
+
+uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
+                       uint32_t now_us)
+{
+    uint32_t timeout_us = (uint32_t)p->v[MAMR_PARAM_TIMEOUT_MS] * MAMR_US_PER_MS;
+    if (c->have_pose && (uint32_t)(now_us - c->last_rx_us) > timeout_us) {
+        c->have_pose = 0; /* stale stream: a restarted host may send any timestamp */
+    }
+    if (!pose_acceptable(c, pose)) {
+        return 0;
+    }
+    mamr_ctrl_goal_errors(p, pose->x_um, pose->y_um, pose->yaw_bam, &c->err);
+    update_rate(c, p, pose);
+    c->err.de_theta_bam_s = mamr_sat16(c->rate_q4 / 16);
+    int16_t e_y_mm = mamr_sat16(c->err.e_y_um / 1000);
+    c->err.lut_f_raw = mamr_lut_eval(c->err.e_theta_bam, e_y_mm, c->err.de_theta_bam_s);
+    c->brake_state = mamr_ctrl_algorithm1(c->brake_state, c->err.lut_f_raw,
+                                          p->v[MAMR_PARAM_BRAKE_ON_RAW],
+                                          p->v[MAMR_PARAM_BRAKE_OFF_RAW]);
+    advance_sequence(c, p, now_us);
+    set_outputs(c, p);
+    c->have_pose = 1;
+    c->last_rx_us = now_us;
+    c->last_t_us = pose->t_us;
+    c->last_yaw_bam = pose->yaw_bam;
+    return 1;
+}

@@ -1,0 +1,69 @@
+/* The parking controller: pose validation, goal-frame errors, heading-rate estimate, fuzzy
+ * lookup, Algorithm 1 (threshold band + hysteresis), the ALIGN -> APPROACH_X -> PARKED sequence
+ * and the safety rules. Integer-only; time is passed in by the caller. */
+#ifndef MAMR_CTRL_H
+#define MAMR_CTRL_H
+
+#include <stdint.h>
+
+#include "mamr_params.h"
+#include "mamr_protocol.h"
+
+/* What one control step computed (reported in TELEMETRY). */
+typedef struct {
+    int32_t e_x_um;         /* x error in the goal frame, x_d' - x' [um] */
+    int32_t e_y_um;         /* y error in the goal frame, y_d' - y' [um] */
+    int16_t e_theta_bam;    /* beta - yaw, wrapped [BAM] */
+    int16_t de_theta_bam_s; /* filtered d(e_theta)/dt = -yaw rate [BAM/s] */
+    int16_t lut_f_raw;      /* fuzzy output F [raw, MAMR_LUT_OUT_SCALE per unit] */
+} mamr_ctrl_errors_t;
+
+/* Controller state. Zeroed by mamr_ctrl_init; no hidden globals. */
+typedef struct {
+    /* Actuator commands, valid in every mode. */
+    int16_t drive_mN;       /* drive force command [mN], + pushes the robot forward (+x_r) */
+    uint8_t brake1;         /* 1 = brake 1 (+y_r side, left) energised */
+    uint8_t brake2;         /* 1 = brake 2 (-y_r side, right) energised */
+    uint8_t mode;           /* MAMR_MODE_* */
+    int8_t brake_state;     /* Algorithm 1 memory: +1 F is P, -1 F is N, 0 neither */
+    uint8_t have_pose;      /* 1 = last_* below describe an accepted pose */
+    uint8_t converged;      /* 1 = y and theta inside their bands since converged_since_us */
+    uint32_t converged_since_us; /* HAL time convergence began [us] */
+    uint32_t last_rx_us;    /* HAL time of the last accepted pose, or of START [us] */
+    uint32_t last_t_us;     /* capture time of the last accepted pose [us, host clock] */
+    uint16_t last_yaw_bam;  /* yaw of the last accepted pose [BAM] */
+    int32_t rate_q4;        /* filtered de_theta [BAM/s, Q4: 16 per BAM/s] */
+    mamr_ctrl_errors_t err; /* what the last step computed */
+} mamr_ctrl_t;
+
+/* Reset state: IDLE, outputs off. */
+void mamr_ctrl_init(mamr_ctrl_t *c);
+
+/* Arm (START): ALIGN with fresh history; the pose timeout starts counting at now_us. */
+void mamr_ctrl_start(mamr_ctrl_t *c, uint32_t now_us);
+
+/* STOP: drive off, both brakes on, mode STOPPED. */
+void mamr_ctrl_stop(mamr_ctrl_t *c);
+
+/* True while the robot is being driven (ALIGN, APPROACH_X). */
+uint8_t mamr_ctrl_driving(const mamr_ctrl_t *c);
+
+/* Time passes: SAFE if driving and no valid pose for timeout_ms. */
+void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
+
+/* One pose: returns 1 if it was accepted and a control step ran, 0 if rejected (state kept). */
+uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
+                       uint32_t now_us);
+
+/* Algorithm 1 with a threshold band: new brake state (+1, 0, -1) from F and the previous
+ * state. |F| >= on engages; an engaged side holds while |F| > off (off >= on: no hysteresis). */
+int8_t mamr_ctrl_algorithm1(int8_t prev, int16_t f_raw, int32_t on_raw, int32_t off_raw);
+
+/* APPROACH_X drive: kp * e_x saturated to +-max, at least +-min (dead zone) when e_x != 0. */
+int16_t mamr_ctrl_approach_drive(int32_t e_x_um, const mamr_params_t *p);
+
+/* Goal-frame errors of a pose (rotation by -beta about the goal). */
+void mamr_ctrl_goal_errors(const mamr_params_t *p, int32_t x_um, int32_t y_um, uint16_t yaw_bam,
+                           mamr_ctrl_errors_t *err);
+
+#endif /* MAMR_CTRL_H */

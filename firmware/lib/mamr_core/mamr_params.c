@@ -1,0 +1,113 @@
+/* Parameter store and EEPROM image (see mamr_params.h). */
+#include "mamr_params.h"
+
+#include "mamr_frame.h"
+#include "mamr_lut_table.h" /* symbolic defaults: MAMR_LUT_BRAKE_ON_RAW / _OFF_RAW */
+
+#define MAMR_EEPROM_VALUES_AT 4u /* after magic and layout digest */
+
+uint8_t mamr_param_spec(uint8_t id, mamr_param_spec_t *spec)
+{
+    /* A switch rather than a const table: on the AVR a plain const array would be copied into
+     * the 2 KB of RAM, while immediates stay in flash. */
+    switch (id) {
+#define MAMR_PARAM_CASE(pid, def, lo, hi) \
+    case pid:                             \
+        spec->min_value = (lo);           \
+        spec->max_value = (hi);           \
+        spec->default_value = (def);      \
+        return 1;
+        MAMR_PARAM_TABLE(MAMR_PARAM_CASE)
+#undef MAMR_PARAM_CASE
+    default:
+        return 0;
+    }
+}
+
+void mamr_params_defaults(mamr_params_t *p)
+{
+    mamr_param_spec_t spec;
+    for (uint8_t id = 0; id < MAMR_PARAM_COUNT; id++) {
+        p->v[id] = mamr_param_spec(id, &spec) ? spec.default_value : 0;
+    }
+}
+
+uint8_t mamr_params_set(mamr_params_t *p, uint8_t id, int32_t value)
+{
+    mamr_param_spec_t spec;
+    if (!mamr_param_spec(id, &spec)) {
+        return MAMR_NAK_REASON_BAD_PARAM_ID;
+    }
+    if (value < spec.min_value || value > spec.max_value) {
+        return MAMR_NAK_REASON_OUT_OF_RANGE;
+    }
+    p->v[id] = value;
+    return 0;
+}
+
+/* True when every byte is 0xFF, the state of an erased AVR EEPROM. */
+static uint8_t image_blank(const uint8_t *image, uint16_t len)
+{
+    for (uint16_t i = 0; i < len; i++) {
+        if (image[i] != 0xFFu) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Classify an image without touching the parameters. */
+static uint8_t image_check(const uint8_t *image, uint16_t len)
+{
+    if (len == 0 || image_blank(image, len < MAMR_EEPROM_IMAGE_LEN ? len : MAMR_EEPROM_IMAGE_LEN)) {
+        return MAMR_EEPROM_STATUS_BLANK;
+    }
+    if (len < MAMR_EEPROM_IMAGE_LEN) {
+        return MAMR_EEPROM_STATUS_SHORT;
+    }
+    if (mamr_get_u16le(image) != MAMR_EEPROM_MAGIC) {
+        return MAMR_EEPROM_STATUS_BAD_MAGIC;
+    }
+    if (mamr_get_u16le(image + 2) != MAMR_EEPROM_LAYOUT) {
+        return MAMR_EEPROM_STATUS_BAD_LAYOUT;
+    }
+    uint16_t n = MAMR_EEPROM_IMAGE_LEN - 2u;
+    if (mamr_crc16(image, n) != mamr_get_u16le(image + n)) {
+        return MAMR_EEPROM_STATUS_BAD_CRC;
+    }
+    return MAMR_EEPROM_STATUS_OK;
+}
+
+uint8_t mamr_params_load(mamr_params_t *p, const uint8_t *image, uint16_t len)
+{
+    mamr_params_defaults(p);
+    uint8_t status = image ? image_check(image, len) : MAMR_EEPROM_STATUS_BLANK;
+    if (status != MAMR_EEPROM_STATUS_OK) {
+        return status;
+    }
+    mamr_params_t loaded;
+    for (uint8_t id = 0; id < MAMR_PARAM_COUNT; id++) {
+        int32_t v = (int32_t)mamr_get_u32le(image + MAMR_EEPROM_VALUES_AT + 4u * id);
+        loaded.v[id] = p->v[id];
+        if (mamr_params_set(&loaded, id, v) != 0) {
+            return MAMR_EEPROM_STATUS_BAD_RANGE; /* p still holds the defaults */
+        }
+    }
+    *p = loaded;
+    return MAMR_EEPROM_STATUS_OK;
+}
+
+uint16_t mamr_params_store(const mamr_params_t *p, uint8_t *out, uint16_t cap)
+{
+    if (cap < MAMR_EEPROM_IMAGE_LEN) {
+        return 0;
+    }
+    mamr_put_u16le(out, MAMR_EEPROM_MAGIC);
+    mamr_put_u16le(out + 2, MAMR_EEPROM_LAYOUT);
+    for (uint8_t id = 0; id < MAMR_PARAM_COUNT; id++) {
+        mamr_put_u32le(out + MAMR_EEPROM_VALUES_AT + 4u * id, (uint32_t)p->v[id]);
+    }
+    uint16_t n = MAMR_EEPROM_IMAGE_LEN - 2u;
+    mamr_put_u16le(out + n, mamr_crc16(out, n));
+    return MAMR_EEPROM_IMAGE_LEN;
+}
