@@ -97,3 +97,14 @@ def test_outline_and_brake_points_in_the_global_frame():
     length = p.alpha - p.x_drive + 2 * p.outline_margin
     assert np.ptp(poly[:, 1]) == pytest.approx(length)
     assert np.ptp(poly[:, 0]) == pytest.approx(p.y1 - p.y2 + 2 * p.outline_margin)
+
+
+def test_contact_modes_and_speed():
+    robot = Robot("paper_093")
+    s = robot.at_rest(brake1=1)
+    assert robot.contact_modes(s) == ("stick", "off")
+    s = robot.step(s, 1, 0, 3.0, 0.5)  # pivots on brake 1: stuck, still stuck
+    assert robot.contact_modes(s) == ("stick", "off")
+    assert robot.speed(s) == pytest.approx(math.hypot(s.xdot_r, robot.params.alpha * s.thetadot))
+    s = robot.step(State(xdot_r=0.5), 1, 0, 15.0, 0.2)  # pushed harder than it can hold
+    assert robot.contact_modes(s) == ("slide", "off")

@@ -132,6 +132,16 @@ class Robot:
         p = self.params
         return (state.xdot_r - p.y1 * state.thetadot, state.xdot_r - p.y2 * state.thetadot)
 
+    def speed(self, state: State) -> float:
+        """m/s, magnitude of the velocity of G: hypot(xdot_r, ydot_r)."""
+        return math.hypot(state.xdot_r, self.ydot_r(state))
+
+    def contact_modes(self, state: State, v_tol: float = 1e-9) -> tuple[str, str]:
+        """Per brake: "off" (not engaged), "stick" (|slip| <= v_tol m/s) or "slide"."""
+        slips = self.slip_velocities(state)
+        return tuple("off" if e == 0.0 else ("stick" if abs(v) <= v_tol else "slide")
+                     for e, v in zip(state.brakes.engagement, slips))
+
     def body_to_global(self, state: State, xr: float, yr: float) -> tuple[float, float]:
         """Global (x, y) in m of the body point (xr, yr) m."""
         c, s = math.cos(state.theta), math.sin(state.theta)
