@@ -48,3 +48,8 @@ def busy_elf(harness: Path, pil_build_dir: Path) -> Path:
 @pytest.fixture(scope="session")
 def sketch_elf(harness: Path, pil_build_dir: Path) -> Path:
     return build_sketch("sketch_wire.cpp", pil_build_dir / "fixtures")
+
+
+@pytest.fixture(scope="session")
+def wdt_elf(harness: Path, pil_build_dir: Path) -> Path:
+    return build_bare("wdt_reset.c", pil_build_dir / "fixtures")

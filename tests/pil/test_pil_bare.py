@@ -179,3 +179,19 @@ def test_elf_for_another_avr_core_is_refused(tmp_path, harness):
                     "-o", str(elf)], check=True)
     with pytest.raises(PilError, match="avr6"):
         PilBoard(elf, harness=harness)
+
+
+def test_watchdog_reset_reboots_and_is_reported(wdt_elf):
+    with PilBoard(wdt_elf) as board:
+        board.run_until(600_000)
+        resets = board.history.resets
+        assert len(resets) == 2
+        # WDTO_15MS: 2048 cycles of the 128 kHz watchdog oscillator = 16 ms = 256000 cycles
+        assert all(abs(b - a - 256_000) < 200 for a, b in zip([0, *resets], resets))
+        assert board.read() == b"BBB"                  # one banner per boot
+        levels = [(e.cycle, e.level) for e in board.pin_events() if e.pin == "B5"]
+        # reset returns PB5 to an input (Z) until the new boot drives it again
+        assert [lv for _, lv in levels] == [0, 1, None, 0, 1, None, 0, 1]
+        assert levels[2][0] == resets[0]
+        assert board.info()["resets"] == "2"
+        assert board.state == "running"

@@ -115,6 +115,7 @@ class History:
     i2c: list[I2cEvent]
     pwm: list[PwmEvent]
     lost: list[LostByte]
+    resets: list[int]      # cycles at which the MCU was reset (watchdog)
 
 
 class PilBoard:
@@ -137,7 +138,7 @@ class PilBoard:
         self._stderr: IO[bytes] = tempfile.TemporaryFile()
         self._proc: subprocess.Popen[bytes] | None = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr)
-        self.history = History([], [], [], [], [], [])
+        self.history = History([], [], [], [], [], [], [])
         self._tx_unread: list[UartByte] = []
         self._pins_unread: list[PinEvent] = []
         self._i2c_unread: list[I2cEvent] = []
@@ -253,7 +254,7 @@ class PilBoard:
         return self.peek(self.symbol_address(name), n)
 
     def info(self) -> dict[str, str]:
-        """Harness counters: cycle, state, pc, sleep_cycles, rx_queued, rx_lost, ..."""
+        """Harness counters: cycle, state, pc, sleep_cycles, rx_queued, rx_lost, resets, ..."""
         return dict(item.split("=", 1) for item in self._command("INFO").split())
 
     # ------------------------------------------------------------------ lifetime
@@ -354,6 +355,9 @@ class PilBoard:
             ev = PwmEvent(cycle, rest[0], int(rest[1]))
             self.history.pwm.append(ev)
             self._pwm_unread.append(ev)
+        elif kind == "S" and rest[0] == "reset":
+            self.history.resets.append(cycle)
+            log.warning("PIL: MCU reset at cycle %d (watchdog?)", cycle)
         elif kind == "S":
             self._state, self.halt_pc = rest[0], int(rest[1], 16)
             log.warning("PIL: firmware %s at cycle %d (pc=0x%x)", rest[0], cycle, self.halt_pc)

@@ -29,6 +29,7 @@
  *   I <cycle> <aa> N          address <aa> (7-bit) not acknowledged: no such device on the bus
  *   W <cycle> <register> <value>  PWM register change (OCR0A..OCR2B, TCCR0A/1A/2A), polled
  *   S <cycle> <done|crashed> <pc hex>  the firmware halted (sleep with interrupts off / crash)
+ *   S <cycle> reset <pc hex>  the MCU was reset (watchdog); the run goes on from the vector
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -106,6 +107,9 @@ typedef struct harness_t {
 	pca9685_t pca;
 	avr_irq_t *twi_in;
 	/* run control */
+	avr_io_t reset_watch;   /* our own IO module: simavr calls its reset() on every MCU reset */
+	unsigned long resets;
+	avr_cycle_count_t run_target;
 	const char *stop_kinds;
 	int stop_hit;
 	avr_cycle_count_t sleep_cycles;
@@ -416,6 +420,34 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 	}
 }
 
+/* ------------------------------------------------------------------ MCU reset */
+
+static avr_cycle_count_t target_timer(avr_t *avr, avr_cycle_count_t when, void *param);
+
+/* simavr reset the MCU (watchdog, or a jump through the reset vector is not one): it cleared
+ * every IO register without raising IRQs and cancelled all cycle timers, ours included. */
+static void reset_hook(avr_io_t *io)
+{
+	(void)io;
+	avr_t *avr = H.avr;
+	H.resets++;
+	emit_event('S', "%" PRIu64 " reset %x", (uint64_t)avr->cycle, (unsigned)avr->pc);
+	for (int i = 0; i < 3; i++)
+		gpio_hook(NULL, 0, (void *)(intptr_t)i);     /* outputs fall back to inputs */
+	H.tx_tail = H.tx_head;                           /* frames on the wire are cut off */
+	H.tx_line_free = avr->cycle;
+	if (H.rx_busy) {                                 /* the byte being received is lost */
+		H.rx_busy = 0;
+		H.rx_lost++;
+		emit_event('X', "%" PRIu64 " %02x reset", (uint64_t)avr->cycle, H.rx_byte);
+		rx_start_next(avr, 0);
+	}
+	if (H.pwm_period)
+		avr_cycle_timer_register(avr, H.pwm_period, pwm_poll_timer, NULL);
+	if (H.run_target > avr->cycle)
+		avr_cycle_timer_register(avr, H.run_target - avr->cycle, target_timer, NULL);
+}
+
 /* ------------------------------------------------------------------ loading */
 
 /* Check the file is an AVR ELF for the avr5 core before simavr sees it, for a clear message. */
@@ -496,6 +528,10 @@ static void attach_peripherals(avr_cycle_count_t pwm_period)
 		H.pwm_last[i] = pwm_read((int)i);
 	if (pwm_period)
 		avr_cycle_timer_register(avr, pwm_period, pwm_poll_timer, NULL);
+
+	/* registered after avr_init()'s own reset, so it only sees resets during the run */
+	H.reset_watch = (avr_io_t){ .kind = "mamr-pil-reset-watch", .reset = reset_hook };
+	avr_register_io(avr, &H.reset_watch);
 }
 
 /* ------------------------------------------------------------------ commands */
@@ -530,6 +566,7 @@ static void cmd_run(avr_cycle_count_t target, const char *stop_kinds)
 	avr_t *avr = H.avr;
 	H.stop_kinds = stop_kinds && *stop_kinds ? stop_kinds : NULL;
 	H.stop_hit = 0;
+	H.run_target = target;
 	if (target > avr->cycle && !halted())
 		avr_cycle_timer_register(avr, target - avr->cycle, target_timer, NULL);
 	while (avr->cycle < target && !H.stop_hit && !halted()) {
@@ -539,6 +576,7 @@ static void cmd_run(avr_cycle_count_t target, const char *stop_kinds)
 			H.sleep_cycles += avr->cycle - before;
 	}
 	avr_cycle_timer_cancel(avr, target_timer, NULL);
+	H.run_target = 0;
 	H.stop_kinds = NULL;
 	const char *reason = "target";
 	if (halted()) {
@@ -617,10 +655,10 @@ static void cmd_sym(const char *name)
 static void cmd_info(void)
 {
 	fprintf(H.out, "OK cycle=%" PRIu64 " state=%s pc=%x sleep_cycles=%" PRIu64
-			" rx_queued=%zu rx_lost=%lu uart_cycles_per_byte=%" PRIu64 " pca9685=%s\n",
+			" rx_queued=%zu rx_lost=%lu resets=%lu uart_cycles_per_byte=%" PRIu64 " pca9685=%s\n",
 			(uint64_t)H.avr->cycle, state_name(H.avr->state), (unsigned)H.avr->pc,
 			(uint64_t)H.sleep_cycles, H.rx_len - H.rx_pos + (size_t)H.rx_busy, H.rx_lost,
-			(uint64_t)uart_cycles_per_byte(H.avr), H.pca.enabled ? "on" : "off");
+			H.resets, (uint64_t)uart_cycles_per_byte(H.avr), H.pca.enabled ? "on" : "off");
 }
 
 /* Read commands until QUIT or EOF (the parent went away). */
