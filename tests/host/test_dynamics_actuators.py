@@ -1,7 +1,6 @@
 """Drive models (ideal force, DC motor with dead zone) and the brake actuation delay."""
 
 import pytest
-
 from mamr_host.dynamics import BrakeActuator, BrakeState, DCMotorDrive, Robot, State, get_preset
 
 

@@ -3,9 +3,8 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.optimize import minimize
-
 from mamr_host.dynamics import implicit_coulomb_step, regularised_coulomb
+from scipy.optimize import minimize
 
 
 def objective(q, q_star, a, contacts):

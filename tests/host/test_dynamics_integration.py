@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from mamr_host.dynamics import Robot, State, get_preset, simulate
+from scipy.integrate import solve_ivp
 
 # A fuzzy-controller-like brake sequence: (start time s, brake1, brake2), constant push except
 # while both brakes are on (the SAFE state), including short pulses and a both-brakes stop.

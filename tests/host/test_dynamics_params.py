@@ -4,9 +4,17 @@ import dataclasses
 import math
 
 import pytest
-
-from mamr_host.dynamics import (PRESETS, BrakeActuator, DCMotorDrive, IdealDrive, ParameterError,
-                                Robot, RobotParams, State, get_preset)
+from mamr_host.dynamics import (
+    PRESETS,
+    BrakeActuator,
+    DCMotorDrive,
+    IdealDrive,
+    ParameterError,
+    Robot,
+    RobotParams,
+    State,
+    get_preset,
+)
 from mamr_host.errors import UserError
 
 

@@ -1,12 +1,12 @@
 """Physical properties of the model that must hold for any state and input (hypothesis)."""
 
+import itertools
 import math
 
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-
 from mamr_host.dynamics import PRESETS, BrakeActuator, DCMotorDrive, Robot, State, get_preset
 
 IDEAL_PRESETS = ["paper", "paper_093", "high_friction", "high_friction_093"]
@@ -38,7 +38,7 @@ def test_point_b_never_slides_sideways(name, s0, brakes, force):
     robot = Robot(name)
     p = robot.params
     states = run(robot, s0, brakes, [force] * len(brakes), dt=robot.substep)
-    for a, b in zip(states, states[1:]):
+    for a, b in itertools.pairwise(states):
         (xa, ya), (xb, yb) = robot.point_b(a), robot.point_b(b)
         # Point b moves on an arc tangent to the heading, so its chord follows the mean heading.
         mid = 0.5 * (a.theta + b.theta)
@@ -53,7 +53,7 @@ def test_kinetic_energy_never_rises_without_drive(name, s0, brakes):
     robot = Robot(name)
     states = run(robot, s0, brakes, [0.0] * len(brakes))
     energy = [robot.kinetic_energy(s) for s in states]
-    for before, after in zip(energy, energy[1:]):
+    for before, after in itertools.pairwise(energy):
         assert after <= before * (1 + 1e-12) + 1e-15
 
 

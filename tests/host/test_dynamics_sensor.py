@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mamr_host.dynamics import MocapParams, MocapSensor, ParameterError, wrap_angle
 
 

@@ -13,15 +13,39 @@ docs/dynamics.md gives the equations, every deviation from the paper, and the pr
 
 from .friction import implicit_coulomb_step, regularised_coulomb
 from .model import DEFAULT_SUBSTEP, Robot, se2_increment
-from .params import (PRESETS, BrakeActuator, DCMotorDrive, IdealDrive, ParameterError,
-                     RobotParams, get_preset)
+from .params import (
+                     PRESETS,
+                     BrakeActuator,
+                     DCMotorDrive,
+                     IdealDrive,
+                     ParameterError,
+                     RobotParams,
+                     get_preset,
+)
 from .sensor import MocapParams, MocapSensor, PoseSample, wrap_angle
 from .simulate import Controller, Trajectory, simulate
 from .state import BrakeState, State
 
 __all__ = [
-    "BrakeActuator", "BrakeState", "Controller", "DCMotorDrive", "DEFAULT_SUBSTEP", "IdealDrive",
-    "MocapParams", "MocapSensor", "PRESETS", "ParameterError", "PoseSample", "Robot",
-    "RobotParams", "State", "Trajectory", "get_preset", "implicit_coulomb_step",
-    "regularised_coulomb", "se2_increment", "simulate", "wrap_angle",
+                     "DEFAULT_SUBSTEP",
+                     "PRESETS",
+                     "BrakeActuator",
+                     "BrakeState",
+                     "Controller",
+                     "DCMotorDrive",
+                     "IdealDrive",
+                     "MocapParams",
+                     "MocapSensor",
+                     "ParameterError",
+                     "PoseSample",
+                     "Robot",
+                     "RobotParams",
+                     "State",
+                     "Trajectory",
+                     "get_preset",
+                     "implicit_coulomb_step",
+                     "regularised_coulomb",
+                     "se2_increment",
+                     "simulate",
+                     "wrap_angle",
 ]

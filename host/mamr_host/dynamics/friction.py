@@ -13,8 +13,8 @@ reference right-hand side of the paper's equations, valid away from zero slip.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from itertools import product
-from typing import Sequence
 
 
 def regularised_coulomb(v: float, capacity: float, v_eps: float) -> float:

@@ -20,7 +20,6 @@ Each sub-step is split so that every physical guarantee holds exactly in discret
 from __future__ import annotations
 
 import math
-from typing import Union
 
 import numpy as np
 
@@ -51,7 +50,7 @@ def se2_increment(theta: float, u: float, w: float, r: float, h: float) -> tuple
 class Robot:
     """The MAMR's dynamics for one parameter set; reentrant (all state is in :class:`State`)."""
 
-    def __init__(self, params: Union[RobotParams, str] = "paper",
+    def __init__(self, params: RobotParams | str = "paper",
                  substep: float = DEFAULT_SUBSTEP) -> None:
         """``params``: a RobotParams or a preset name; ``substep``: internal step in s."""
         self.params = get_preset(params) if isinstance(params, str) else params

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Union
 
 from ..errors import UserError
 
@@ -63,7 +62,7 @@ class DCMotorDrive:
                 f"{self.force_max} N, or the motor could never move the robot")
 
 
-Drive = Union[IdealDrive, DCMotorDrive]
+Drive = IdealDrive | DCMotorDrive
 
 
 @dataclass(frozen=True)
@@ -143,7 +142,7 @@ class RobotParams:
         """m, x_r of the omni drive wheel: -2*alpha, since G is the centroid of the contacts."""
         return -2.0 * self.alpha
 
-    def replace(self, **changes) -> "RobotParams":
+    def replace(self, **changes) -> RobotParams:
         """A copy with ``changes`` applied (validated); unknown names raise ParameterError."""
         names = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(changes) - names)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -66,13 +65,13 @@ class MocapSensor:
     """Stateful mocap model: call :meth:`update` with the true pose after each simulation step."""
 
     def __init__(self, params: MocapParams = MocapParams(),
-                 rng: Optional[np.random.Generator] = None, t0: float = 0.0) -> None:
+                 rng: np.random.Generator | None = None, t0: float = 0.0) -> None:
         """``rng``: source of all noise and dropouts (default: seeded with 0); ``t0``: start, s."""
         self.params = params
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._period = 1.0 / params.rate_hz
         self._next_frame = math.ceil(t0 / self._period - 1e-9)
-        self._last: Optional[Tuple[float, Tuple[float, float, float]]] = None
+        self._last: tuple[float, tuple[float, float, float]] | None = None
         self._in_flight: deque[PoseSample] = deque()
         self._dropping = False
         p = params
@@ -82,7 +81,7 @@ class MocapSensor:
         self._p_leave = 1.0 / burst
         self._p_enter = p.dropout_prob * self._p_leave / (1.0 - p.dropout_prob)
 
-    def update(self, t: float, pose: Tuple[float, float, float]) -> List[PoseSample]:
+    def update(self, t: float, pose: tuple[float, float, float]) -> list[PoseSample]:
         """Show the sensor the true pose (x m, y m, theta rad) at time t (s, non-decreasing);
         returns the frames that arrive by t, oldest first."""
         if self._last is not None and t < self._last[0]:
@@ -100,7 +99,7 @@ class MocapSensor:
             out.append(self._in_flight.popleft())
         return out
 
-    def _capture(self, tc: float, pose: Tuple[float, float, float]) -> PoseSample:
+    def _capture(self, tc: float, pose: tuple[float, float, float]) -> PoseSample:
         """One frame at capture time tc from the true pose: dropout draw, then noise."""
         p = self.params
         flip = self.rng.random()

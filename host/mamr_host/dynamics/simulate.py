@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Optional, Tuple
 
 import numpy as np
 
@@ -13,7 +13,7 @@ from .params import ParameterError
 from .state import State
 
 # controller(t s, state) -> (brake1 0/1, brake2 0/1, F_d N), called once per control period.
-Controller = Callable[[float, State], Tuple[int, int, float]]
+Controller = Callable[[float, State], tuple[int, int, float]]
 
 
 @dataclass(frozen=True)
@@ -32,18 +32,18 @@ class Trajectory:
     F_d: np.ndarray  # N, drive command
     engagement1: np.ndarray  # -, brake 1 engagement in [0, 1]
     engagement2: np.ndarray  # -, brake 2 engagement in [0, 1]
-    states: Tuple[State, ...]  # the full states, same rows
+    states: tuple[State, ...]  # the full states, same rows
 
 
 def simulate(robot: Robot, state0: State, controller: Controller, duration: float,
-             control_dt: float = 0.01, stop: Optional[Callable[[State], bool]] = None
+             control_dt: float = 0.01, stop: Callable[[State], bool] | None = None
              ) -> Trajectory:
     """Run ``controller`` every ``control_dt`` s for ``duration`` s (or until ``stop(state)``)."""
     if not (math.isfinite(duration) and duration >= 0.0):
         raise ParameterError(f"simulate duration = {duration!r} s must be >= 0")
     if not (math.isfinite(control_dt) and control_dt > 0.0):
         raise ParameterError(f"simulate control_dt = {control_dt!r} s must be > 0")
-    n = int(round(duration / control_dt))
+    n = round(duration / control_dt)
     states = [state0]
     commands = []
     state = state0
@@ -56,7 +56,7 @@ def simulate(robot: Robot, state0: State, controller: Controller, duration: floa
             break
     commands.append(commands[-1] if commands else (0, 0, 0.0))
     cmd = np.array(commands, dtype=float)
-    col = lambda name: np.array([getattr(s, name) for s in states], dtype=float)  # noqa: E731
+    col = lambda name: np.array([getattr(s, name) for s in states], dtype=float)
     return Trajectory(
         t=col("t"), x=col("x"), y=col("y"), theta=col("theta"), xdot_r=col("xdot_r"),
         thetadot=col("thetadot"), brake1=cmd[:, 0].astype(int), brake2=cmd[:, 1].astype(int),

@@ -29,7 +29,7 @@ class BrakeState:
                                      f"{self.engagement}")
 
     @classmethod
-    def settled(cls, brake1: int, brake2: int) -> "BrakeState":
+    def settled(cls, brake1: int, brake2: int) -> BrakeState:
         """Brakes that have been held at (brake1, brake2) long enough to be fully settled."""
         cmd = (int(bool(brake1)), int(bool(brake2)))
         return cls(command=cmd, engagement=(float(cmd[0]), float(cmd[1])), target=cmd)
