@@ -18,7 +18,7 @@ from itertools import product
 
 
 def regularised_coulomb(v: float, capacity: float, v_eps: float) -> float:
-    """N, smooth Coulomb force opposing slip ``v`` (m/s): ``-capacity * v / sqrt(v^2 + v_eps^2)``."""
+    """N, smooth Coulomb force opposing slip ``v`` (m/s): -capacity * v / sqrt(v^2 + v_eps^2)."""
     return -capacity * v / math.sqrt(v * v + v_eps * v_eps)
 
 

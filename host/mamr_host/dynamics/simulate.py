@@ -56,7 +56,10 @@ def simulate(robot: Robot, state0: State, controller: Controller, duration: floa
             break
     commands.append(commands[-1] if commands else (0, 0, 0.0))
     cmd = np.array(commands, dtype=float)
-    col = lambda name: np.array([getattr(s, name) for s in states], dtype=float)
+
+    def col(name: str) -> np.ndarray:
+        return np.array([getattr(s, name) for s in states], dtype=float)
+
     return Trajectory(
         t=col("t"), x=col("x"), y=col("y"), theta=col("theta"), xdot_r=col("xdot_r"),
         thetadot=col("thetadot"), brake1=cmd[:, 0].astype(int), brake2=cmd[:, 1].astype(int),
