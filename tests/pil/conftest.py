@@ -53,3 +53,8 @@ def sketch_elf(harness: Path, pil_build_dir: Path) -> Path:
 @pytest.fixture(scope="session")
 def wdt_elf(harness: Path, pil_build_dir: Path) -> Path:
     return build_bare("wdt_reset.c", pil_build_dir / "fixtures")
+
+
+@pytest.fixture(scope="session")
+def sleep_elf(harness: Path, pil_build_dir: Path) -> Path:
+    return build_bare("sleep_tick.c", pil_build_dir / "fixtures")

@@ -195,3 +195,18 @@ def test_watchdog_reset_reboots_and_is_reported(wdt_elf):
         assert levels[2][0] == resets[0]
         assert board.info()["resets"] == "2"
         assert board.state == "running"
+
+
+def test_sleeping_firmware_keeps_time_and_stops_at_the_target(sleep_elf):
+    with PilBoard(sleep_elf) as board:
+        for k in range(1, 51):
+            target = k * 2_003                   # not a multiple of the tick
+            result = board.run_until(target)
+            assert result.reason == "target" and 0 <= result.cycle - target <= 4
+        toggles = [e.cycle for e in board.pin_events() if e.pin == "B2" and e.level is not None]
+        assert result.state == "sleeping"
+        info = board.info()
+    periods = {b - a for a, b in zip(toggles[1:], toggles[2:])}
+    assert periods == {2000}                     # the timer, not the RUN steps, sets the pace
+    assert len(toggles) >= 49
+    assert int(info["sleep_cycles"]) > 0.9 * result.cycle
