@@ -107,3 +107,28 @@ def test_contact_modes_and_speed():
     assert robot.speed(s) == pytest.approx(math.hypot(s.xdot_r, robot.params.alpha * s.thetadot))
     s = robot.step(State(xdot_r=0.5), 1, 0, 15.0, 0.2)  # pushed harder than it can hold
     assert robot.contact_modes(s) == ("slide", "off")
+
+
+def mode_switches(robot, force, duration=4.0):
+    """(number of stick/slide changes of brake 1, time of the first change) pivoting on it."""
+    state = robot.at_rest(brake1=1)
+    h = robot.substep
+    modes = []
+    for _ in range(round(duration / h)):
+        state = robot.step(state, 1, 0, force, h)
+        modes.append(robot.contact_modes(state)[0])
+    changes = [k * h for k in range(1, len(modes)) if modes[k] != modes[k - 1]]
+    return len(changes), changes[0] if changes else None
+
+
+@pytest.mark.parametrize("name, share", [("paper_093", 0.98), ("paper_093", 1.02),
+                                         ("paper", 1.02), ("prototype", 0.98)])
+def test_stick_slip_boundary_does_not_chatter(name, share):
+    # Push near the most a stuck brake holds; the centripetal demand then breaks it loose later.
+    p = get_preset(name)
+    hold = p.brake_capacity[0] * (p.I + p.m * (p.alpha ** 2 + p.y1 ** 2)) / p.inertia_b
+    coarse = mode_switches(Robot(name), share * hold)
+    fine = mode_switches(Robot(name, substep=5e-4), share * hold)
+    assert coarse[0] == fine[0] <= 2
+    if coarse[1] is not None:
+        assert coarse[1] == pytest.approx(fine[1], abs=0.03)

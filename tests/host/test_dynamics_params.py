@@ -41,6 +41,13 @@ def test_high_friction_is_heavier_and_grippier():
     assert get_preset("high_friction_093").alpha == 0.093
 
 
+def test_dc_presets_change_only_the_drive():
+    for name, base in (("paper_093_dc", "paper_093"), ("high_friction_093_dc", "high_friction_093")):
+        p = get_preset(name)
+        assert isinstance(p.drive, DCMotorDrive)
+        assert p.replace(drive=IdealDrive()) == get_preset(base)
+
+
 def test_every_preset_builds_a_robot():
     for name, params in PRESETS.items():
         assert Robot(name).params is params

@@ -167,6 +167,10 @@ PRESETS: dict[str, RobotParams] = {
     "high_friction": _PAPER.replace(**_HIGH_FRICTION),
     # The increased-friction runs on the plausible geometry.
     "high_friction_093": _PAPER.replace(alpha=0.093, **_HIGH_FRICTION),
+    # The paper's equations with the plausible geometry and the drive the paper describes (a DC
+    # motor with a dead zone): bounded speed under a constant F_d, stops when F_d = 0.
+    "paper_093_dc": _PAPER.replace(alpha=0.093, drive=DCMotorDrive()),
+    "high_friction_093_dc": _PAPER.replace(alpha=0.093, drive=DCMotorDrive(), **_HIGH_FRICTION),
     # Our best guess at the real prototype: small wheelbase, inertia of a 0.40 m x 0.35 m plate
     # of 6.8 kg (m*(a^2+b^2)/12 = 0.16 kg*m^2), DC-motor drive, ~20 ms solenoid pull-in and
     # ~30 ms drop-out (typical for a 12 V push solenoid of this size).
