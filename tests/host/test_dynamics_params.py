@@ -99,7 +99,16 @@ def test_bad_step_inputs():
             robot.step(s, 0, 0, 1.0, dt)
     with pytest.raises(ParameterError, match="F_d"):
         robot.step(s, 0, 0, math.nan, 0.01)
+    with pytest.raises(ParameterError, match="brake1"):
+        robot.step(s, 0.5, 0, 1.0, 0.01)
     with pytest.raises(ParameterError, match="substep"):
         Robot("paper", substep=0.0)
     with pytest.raises(ParameterError, match="State.x"):
         State(x=math.nan)
+
+
+def test_numpy_scalars_are_accepted_as_plain_floats():
+    import numpy as np
+    robot = Robot("paper_093")
+    s = robot.step(State(x=np.float32(0.5)), np.int64(1), 0, np.float32(2.0), np.float64(0.01))
+    assert type(s.x) is float and type(State(y=np.float64(1.0)).y) is float

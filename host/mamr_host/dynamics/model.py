@@ -20,6 +20,7 @@ Each sub-step is split so that every physical guarantee holds exactly in discret
 from __future__ import annotations
 
 import math
+from numbers import Real
 
 import numpy as np
 
@@ -56,7 +57,7 @@ class Robot:
         self.params = get_preset(params) if isinstance(params, str) else params
         if not isinstance(self.params, RobotParams):
             raise ParameterError(f"Robot needs RobotParams or a preset name, got {params!r}")
-        if not (isinstance(substep, (int, float)) and 1e-6 <= substep <= 0.05):
+        if not (isinstance(substep, Real) and 1e-6 <= substep <= 0.05):
             raise ParameterError(f"Robot substep = {substep!r} s must be in [1e-6, 0.05]")
         self.substep = float(substep)
 
@@ -67,10 +68,12 @@ class Robot:
 
         ``dt`` is split into equal sub-steps no longer than ``self.substep``.
         """
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
+        if not (isinstance(dt, Real) and math.isfinite(dt) and dt > 0.0):
             raise ParameterError(f"step dt = {dt!r} s must be a positive finite number")
-        if not (isinstance(F_d, (int, float)) and math.isfinite(F_d)):
+        if not (isinstance(F_d, Real) and math.isfinite(F_d)):
             raise ParameterError(f"step F_d = {F_d!r} N must be a finite number")
+        if brake1 not in (0, 1) or brake2 not in (0, 1):
+            raise ParameterError(f"step brake1, brake2 = {brake1!r}, {brake2!r} must be 0 or 1")
         p = self.params
         n = max(1, math.ceil(dt / self.substep - 1e-9))
         h = dt / n
@@ -88,7 +91,7 @@ class Robot:
                                            (1.0, 0.0, h * stiction)))
             dx, dy = se2_increment(th, u, -p.alpha * r, r, h)
             x, y, th = x + dx, y + dy, th + r * h
-        return State(x=x, y=y, theta=th, xdot_r=u, thetadot=r, t=t0 + dt, brakes=brakes)
+        return State(x=x, y=y, theta=th, xdot_r=u, thetadot=r, t=t0 + float(dt), brakes=brakes)
 
     def _velocity_substep(self, u, r, h, force, damping, contacts):
         """(xdot_r, thetadot) after one sub-step: gyroscopic, drive, then friction."""

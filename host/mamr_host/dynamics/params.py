@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from numbers import Real
 
 from ..errors import UserError
 
@@ -21,7 +22,7 @@ class ParameterError(UserError, ValueError):
 def _check(cls_name: str, name: str, value: float, *, low: float = -math.inf,
            high: float = math.inf, low_open: bool = False) -> None:
     """Raise ParameterError unless ``value`` is a finite number in [low, high] (or (low, high])."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+    if not isinstance(value, Real) or isinstance(value, bool) or not math.isfinite(value):
         raise ParameterError(f"{cls_name}.{name} must be a finite number, got {value!r}")
     if value < low or (low_open and value == low) or value > high:
         bracket = "(" if low_open else "["

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from numbers import Real
 
 from .params import ParameterError
 
@@ -50,8 +51,10 @@ class State:
     def __post_init__(self) -> None:
         for name in ("x", "y", "theta", "xdot_r", "thetadot", "t"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not isinstance(value, Real) or isinstance(value, bool) or not math.isfinite(value):
                 raise ParameterError(f"State.{name} must be a finite number, got {value!r}")
+            # Plain floats (not numpy scalars) keep states comparable and cheap to copy.
+            object.__setattr__(self, name, float(value))
 
     @property
     def pose(self) -> tuple[float, float, float]:
