@@ -38,8 +38,10 @@ def test_pca9685_register_writes_are_decoded(ready_board):
     assert all(isinstance(w, I2cWrite) for w in writes)
     cycles = [w.cycle for w in writes]
     assert cycles == sorted(cycles) and len(set(cycles)) == len(cycles)
-    # consecutive bytes of one transaction: 9 SCL periods at 100 kHz (160 cycles) or more
-    assert all(b - a >= 9 * 16 for a, b in zip(cycles[1:], cycles[2:]))
+    # consecutive bytes of one transaction: 9 SCL periods at 100 kHz (TWBR = 72: 160 cycles
+    # each, the harness's correction of simavr's 1 us/bit) plus the Wire ISR's own work
+    scl = 16 + 2 * 72
+    assert all(9 * scl <= b - a < 9 * scl + 200 for a, b in zip(cycles[1:], cycles[2:]))
     regs = ready_board.pca9685_registers()
     assert regs[0x00] == 0x20 and regs[0x26:0x2A] == bytes([0, 0, 0, 0x08])
     assert regs[0xFE] == 0x1E                                  # PRE_SCALE untouched: reset value

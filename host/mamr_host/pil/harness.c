@@ -17,7 +17,8 @@
  *   PEEK <addr> <n>  read n bytes of data space (hex addr) -> "OK <hex>"
  *   SYM <name>    address of an ELF symbol -> "OK <hex addr> <flash|data>" or "ERR ..."
  *   PCA           all 256 emulated PCA9685 registers -> "OK <512 hex digits>"
- *   INFO          -> "OK cycle=<n> state=<s> sleep_cycles=<n> rx_queued=<n> rx_lost=<n> ..."
+ *   INFO          -> "OK cycle=<n> state=<s> pc=<hex> sleep_cycles=<n> rx_queued=<n> rx_lost=<n>
+ *                    resets=<n> uart_cycles_per_byte=<n> twi_stretched=<n> pca9685=<on|off>"
  *   QUIT          -> "OK bye", exit 0
  * Events (cycle = decimal CPU cycle stamp; every stamp <= the cycle in the RUN reply that follows):
  *   U <cycle> <hh>            UART0 TX byte, stamped when its stop bit has left the pin
@@ -30,6 +31,10 @@
  *   W <cycle> <register> <value>  PWM register change (OCR0A..OCR2B, TCCR0A/1A/2A), polled
  *   S <cycle> <done|crashed> <pc hex>  the firmware halted (sleep with interrupts off / crash)
  *   S <cycle> reset <pc hex>  the MCU was reset (watchdog); the run goes on from the vector
+ *
+ * Fidelity notes: UART frames take exactly (1 + data + parity + stop) bit times from UBRR0/U2X0
+ * both ways; TWI bytes take 9 SCL periods from TWBR/TWPS (simavr's own pacing is corrected,
+ * except for an address nobody acknowledges, which simavr 1.6 also reports as a data NACK).
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -106,6 +111,9 @@ typedef struct harness_t {
 	uint16_t pwm_last[N_PWM];
 	pca9685_t pca;
 	avr_irq_t *twi_in;
+	avr_io_t *twi;          /* simavr's TWI module: the param of its state-machine timer */
+	avr_cycle_count_t twi_msg_cycle;
+	unsigned long twi_stretched;
 	/* run control */
 	avr_io_t reset_watch;   /* our own IO module: simavr calls its reset() on every MCU reset */
 	unsigned long resets;
@@ -370,11 +378,37 @@ static void pca_advance(pca9685_t *p)
 		p->ptr++;
 }
 
+/* simavr 1.6 paces each TWI byte (8 bits + ACK) at one microsecond per bit, whatever TWBR
+ * says: a 100 kHz bus would run ten times too fast and the firmware's blocking Wire calls would
+ * look cheap. Right after simavr schedules its "byte done" timer, stretch it to the real bus
+ * time: 9 SCL periods of (16 + 2 * TWBR * 4^TWPS) CPU cycles (datasheet, 22.5.2). */
+static avr_cycle_count_t twi_stretch_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)when;
+	(void)param;
+	const avr_cycle_count_t simavr_byte = 9ull * avr->frequency / 1000000ull;
+	uint32_t div = 16u + 2u * avr->data[0xB8] * (1u << (2 * (avr->data[0xB9] & 3)));
+	for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next) {
+		if (t->param != H.twi || t->when - H.twi_msg_cycle != simavr_byte)
+			continue;
+		avr_cycle_timer_t fn = t->timer;
+		avr_cycle_count_t due = H.twi_msg_cycle + 9ull * div;
+		avr_cycle_timer_cancel(avr, fn, H.twi);
+		avr_cycle_timer_register(avr, due > avr->cycle ? due - avr->cycle : 0, fn, H.twi);
+		H.twi_stretched++;
+		break;
+	}
+	return 0;
+}
+
 /* The master drove the bus: answer as a PCA9685 would (the ACK must be raised synchronously). */
 static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq;
 	(void)param;
+	/* simavr registers its byte timer after this hook returns: fix it up one cycle later */
+	H.twi_msg_cycle = H.avr->cycle;
+	avr_cycle_timer_register(H.avr, 1, twi_stretch_timer, NULL);
 	pca9685_t *p = &H.pca;
 	avr_twi_msg_irq_t m;
 	m.u.v = value;
@@ -521,6 +555,9 @@ static void attach_peripherals(avr_cycle_count_t pwm_period)
 	if (!H.twi_in || !twi_out)
 		die("simavr's %s model has no TWI", avr->mmcu);
 	avr_irq_register_notify(twi_out, twi_hook, NULL);
+	for (avr_io_t *io = avr->io_port; io; io = io->next)
+		if (io->kind && strcmp(io->kind, "twi") == 0)
+			H.twi = io;
 	pca_reset(&H.pca);
 
 	H.pwm_period = pwm_period;
@@ -655,10 +692,10 @@ static void cmd_sym(const char *name)
 static void cmd_info(void)
 {
 	fprintf(H.out, "OK cycle=%" PRIu64 " state=%s pc=%x sleep_cycles=%" PRIu64
-			" rx_queued=%zu rx_lost=%lu resets=%lu uart_cycles_per_byte=%" PRIu64 " pca9685=%s\n",
+			" rx_queued=%zu rx_lost=%lu resets=%lu uart_cycles_per_byte=%" PRIu64 " twi_stretched=%lu pca9685=%s\n",
 			(uint64_t)H.avr->cycle, state_name(H.avr->state), (unsigned)H.avr->pc,
 			(uint64_t)H.sleep_cycles, H.rx_len - H.rx_pos + (size_t)H.rx_busy, H.rx_lost,
-			H.resets, (uint64_t)uart_cycles_per_byte(H.avr), H.pca.enabled ? "on" : "off");
+			H.resets, (uint64_t)uart_cycles_per_byte(H.avr), H.twi_stretched, H.pca.enabled ? "on" : "off");
 }
 
 /* Read commands until QUIT or EOF (the parent went away). */
