@@ -1,0 +1,98 @@
+// mamr UNO firmware: the HAL loop around the portable core.
+//
+// Serial bytes go into the core with the time they arrived; the core's encoded replies go back
+// out as fast as the UART buffer takes them; the core's actuator commands drive the brakes and
+// the motor. All control logic is in firmware/lib/mamr_core; this file only moves bytes, time
+// and pin states. See docs/hardware.md for wiring and docs/protocol.md for the link.
+#include <Arduino.h>
+#include <EEPROM.h>
+
+#include "mamr_core.h"
+#include "mamr_hal.h"
+
+static mamr_core_t g_core; // the one core instance (the core itself has no globals)
+static bool g_drive_fault;
+static uint32_t g_drive_retry_ms; // last attempt to bring a missing motor driver up
+
+// Load the parameter image from EEPROM and start the core (defaults if blank or corrupt).
+static void core_begin(void)
+{
+    uint8_t image[MAMR_EEPROM_IMAGE_LEN];
+    for (uint16_t i = 0; i < sizeof image; i++) {
+        image[i] = EEPROM.read((int)i);
+    }
+    mamr_core_init(&g_core, image, sizeof image);
+}
+
+// Feed every received byte to the core; time the calls that ran a control step.
+static void pump_rx(void)
+{
+    uint8_t buf[32];
+    int avail;
+    while ((avail = Serial.available()) > 0) {
+        uint16_t n = avail < (int)sizeof buf ? (uint16_t)avail : (uint16_t)sizeof buf;
+        for (uint16_t i = 0; i < n; i++) {
+            buf[i] = (uint8_t)Serial.read();
+        }
+        uint16_t steps = mamr_core_steps(&g_core);
+        uint32_t t0 = micros();
+        mamr_core_rx(&g_core, buf, n, t0);
+        uint32_t dt = micros() - t0;
+        if (mamr_core_steps(&g_core) != steps) {
+            mamr_core_set_compute_us(&g_core, dt > 0xFFFFu ? 0xFFFFu : (uint16_t)dt);
+        }
+    }
+}
+
+// Hand the core's pending bytes to the UART without ever blocking on a full buffer.
+static void pump_tx(void)
+{
+    uint8_t buf[32];
+    int room = Serial.availableForWrite();
+    if (room <= 0) {
+        return;
+    }
+    uint16_t n = mamr_core_tx(&g_core, buf, room < (int)sizeof buf ? (uint16_t)room : sizeof buf);
+    if (n) {
+        Serial.write(buf, n);
+    }
+}
+
+// After SAVE_PARAMS, write the image (update() skips unchanged bytes to spare the cells).
+static void persist_params(void)
+{
+    if (!mamr_core_eeprom_dirty(&g_core)) {
+        return;
+    }
+    uint8_t image[MAMR_EEPROM_IMAGE_LEN];
+    uint16_t n = mamr_core_eeprom_image(&g_core, image, sizeof image);
+    for (uint16_t i = 0; i < n; i++) {
+        EEPROM.update((int)i, image[i]);
+    }
+}
+
+void setup()
+{
+    mamr_hal_safe_pins(); // outputs off from reset, before anything that could fail
+    core_begin();
+    Serial.begin(MAMR_PROTOCOL_DEFAULT_BAUD);
+    g_drive_fault = !mamr_hal_drive_begin();
+}
+
+void loop()
+{
+    pump_rx();
+    mamr_core_poll(&g_core, micros());
+    mamr_outputs_t out;
+    mamr_core_outputs(&g_core, &out);
+    uint32_t now_ms = millis();
+    mamr_hal_brakes(out.brake1, out.brake2, now_ms);
+    if (g_drive_fault && out.drive_mN == 0 && now_ms - g_drive_retry_ms >= 1000u) {
+        g_drive_retry_ms = now_ms; // shield powered late or bus recovered: try once a second
+        g_drive_fault = !mamr_hal_drive_begin();
+    }
+    mamr_hal_drive(out.drive_mN);
+    mamr_hal_led(out.mode, g_drive_fault, now_ms);
+    pump_tx();
+    persist_params();
+}

@@ -1,0 +1,75 @@
+// Brakes (TIP120 low-side switches with flyback diodes) and the status LED.
+#include <Arduino.h>
+
+#include "mamr_hal.h"
+
+static const uint8_t BRAKE_PIN[2] = {MAMR_PIN_BRAKE1, MAMR_PIN_BRAKE2};
+static uint8_t g_brake_on[2];       // last applied state
+static uint32_t g_brake_since_ms[2]; // when it engaged
+static uint8_t g_brake_held[2];      // 1 = already dropped to the hold duty
+
+void mamr_hal_safe_pins(void)
+{
+    for (uint8_t i = 0; i < 2; i++) {
+        digitalWrite(BRAKE_PIN[i], LOW);
+        pinMode(BRAKE_PIN[i], OUTPUT);
+        g_brake_on[i] = 0;
+    }
+#if defined(MAMR_DRIVE_HBRIDGE) && MAMR_DRIVE_HBRIDGE
+    digitalWrite(MAMR_PIN_HB_PWM, LOW);
+    pinMode(MAMR_PIN_HB_PWM, OUTPUT);
+#endif
+    pinMode(MAMR_PIN_LED, OUTPUT);
+}
+
+// One brake: full current to pull the plunger in, then a lower PWM that still holds it, so
+// the solenoid does not overheat during long ALIGN phases.
+static void brake_apply(uint8_t i, uint8_t on, uint32_t now_ms)
+{
+    if (!on) {
+        if (g_brake_on[i]) {
+            digitalWrite(BRAKE_PIN[i], LOW);
+        }
+        g_brake_on[i] = 0;
+        return;
+    }
+    if (!g_brake_on[i]) {
+        g_brake_on[i] = 1;
+        g_brake_held[i] = 0;
+        g_brake_since_ms[i] = now_ms;
+        digitalWrite(BRAKE_PIN[i], HIGH);
+    } else if (!g_brake_held[i] && MAMR_BRAKE_HOLD_DUTY < 255 &&
+               (uint32_t)(now_ms - g_brake_since_ms[i]) >= MAMR_BRAKE_PULLIN_MS) {
+        g_brake_held[i] = 1;
+        analogWrite(BRAKE_PIN[i], MAMR_BRAKE_HOLD_DUTY);
+    }
+}
+
+void mamr_hal_brakes(uint8_t brake1, uint8_t brake2, uint32_t now_ms)
+{
+    brake_apply(0, brake1, now_ms);
+    brake_apply(1, brake2, now_ms);
+}
+
+// LED patterns: 8 slots of 125 ms per second, bit i = LED on in slot i (docs/hardware.md).
+static uint8_t led_pattern(uint8_t mode, bool fault)
+{
+    if (fault) {
+        return 0x15; // three short flashes: motor driver not answering
+    }
+    switch (mode) {
+    case MAMR_MODE_IDLE: return 0x01;       // heartbeat
+    case MAMR_MODE_SAFE: return 0x05;       // double flash
+    case MAMR_MODE_STOPPED: return 0x0F;    // 1 Hz blink
+    case MAMR_MODE_ALIGN: return 0x55;      // 4 Hz blink
+    case MAMR_MODE_APPROACH_X: return 0x33; // 2 Hz blink
+    case MAMR_MODE_PARKED: return 0xFF;     // steady
+    default: return 0x00;
+    }
+}
+
+void mamr_hal_led(uint8_t mode, bool fault, uint32_t now_ms)
+{
+    uint8_t slot = (uint8_t)((now_ms / 125u) & 7u);
+    digitalWrite(MAMR_PIN_LED, (led_pattern(mode, fault) >> slot) & 1u ? HIGH : LOW);
+}

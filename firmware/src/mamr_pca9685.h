@@ -1,0 +1,14 @@
+// Minimal PCA9685 driver over Wire: just what the Adafruit Motor Shield V2 needs.
+#ifndef MAMR_PCA9685_H
+#define MAMR_PCA9685_H
+
+#include <stdint.h>
+
+// Wake the chip at I2C address addr with PWM frequency freq_hz; all channels off.
+// Returns false if the chip did not answer.
+bool mamr_pca9685_begin(uint8_t addr, uint16_t freq_hz);
+
+// Channel ch (0..15) duty in 1/4096: 0 = fully off, 4096 = fully on. False on an I2C error.
+bool mamr_pca9685_duty(uint8_t addr, uint8_t ch, uint16_t duty);
+
+#endif

@@ -1,0 +1,275 @@
+"""Offline firmware builds: the UNO image with Debian's avr-gcc, and the core as a host library.
+
+The PlatformIO registry is not reachable from CI machines, so this module rebuilds what
+``pio run`` would, from the same sources and the flags in ``platformio.ini``:
+
+* :func:`build_firmware` compiles ``firmware/src`` (the sketch), ``firmware/lib/mamr_core`` and
+  Debian's Arduino AVR core + Wire for the board of an ``[env:...]``, links ``firmware.elf`` and
+  ``firmware.hex``, measures flash and static RAM against the ``custom_mamr_*_budget`` options, and
+  lists any soft-float routine that got linked.
+* :func:`build_core_library` compiles the portable core with the host gcc into a shared library
+  for SIL runs and tests (cached by a content hash of sources, headers and flags).
+
+Object files are cached per build directory; a changed command line or dependency rebuilds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import UserError
+from .firmware_build_ini import read_env
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_ARDUINO_AVR = Path("/usr/share/arduino/hardware/arduino/avr")
+CORE_DIR_REL = Path("firmware/lib/mamr_core")
+INCLUDE_DIR_REL = Path("firmware/include")
+SRC_DIR_REL = Path("firmware/src")
+
+#: Board id (platformio ``board``) -> MCU, clock, Arduino variant and board macro.
+BOARDS = {
+    "uno": ("atmega328p", 16000000, "standard", "ARDUINO_AVR_UNO"),
+    "nanoatmega328": ("atmega328p", 16000000, "eightanaloginputs", "ARDUINO_AVR_NANO"),
+}
+
+#: libgcc soft-float entry points: any of them in the image means float arithmetic was linked.
+SOFT_FLOAT = re.compile(r"^__(add|sub|mul|div|neg|cmp|eq|ne|lt|le|gt|ge|unord)sf3?$|"
+                        r"^__(fix|fixuns)sf[sd]i$|^__float(un)?s[id]sf$|^__fp_\w+$|"
+                        r"^(sin|cos|tan|atan2?|sqrt|pow|exp|log|floor|ceil|fmod|round|lround)f?$")
+
+# Flags Arduino's platform.txt uses for every compile (PlatformIO's atmelavr builder matches).
+_COMMON = ["-Os", "-g", "-ffunction-sections", "-fdata-sections", "-flto", "-MMD"]
+_CFLAGS = ["-std=gnu11", "-fno-fat-lto-objects"]
+_CXXFLAGS = ["-std=gnu++11", "-fpermissive", "-fno-exceptions", "-fno-threadsafe-statics",
+             "-Wno-error=narrowing"]
+_LDFLAGS = ["-Os", "-g", "-flto", "-fuse-linker-plugin", "-Wl,--gc-sections"]
+# Debian's Arduino core + avr-gcc 5.4: WString.cpp needs DECIMAL_DIG, which that libc lacks.
+_ARDUINO_EXTRA = ["-DDECIMAL_DIG=9", "-w"]
+
+
+@dataclass
+class BuildResult:
+    """What :func:`build_firmware` produced and measured."""
+
+    env: str
+    elf: Path
+    hex: Path
+    flash_bytes: int  # .text + .data (initialised data is stored in flash too)
+    ram_bytes: int  # .data + .bss + .noinit (static RAM; the stack is what remains)
+    flash_budget: int
+    ram_budget: int
+    float_symbols: list[str] = field(default_factory=list)
+    core_float_refs: list[str] = field(default_factory=list)
+
+    @property
+    def over_budget(self) -> list[str]:
+        out = []
+        if self.flash_bytes > self.flash_budget:
+            out.append(f"flash {self.flash_bytes} B > budget {self.flash_budget} B")
+        if self.ram_bytes > self.ram_budget:
+            out.append(f"static RAM {self.ram_bytes} B > budget {self.ram_budget} B")
+        return out
+
+    def summary(self) -> str:
+        return (f"{self.elf}\nflash {self.flash_bytes} / {self.flash_budget} B, "
+                f"static RAM {self.ram_bytes} / {self.ram_budget} B "
+                f"(env {self.env}; soft-float routines linked: "
+                f"{', '.join(self.float_symbols) or 'none'})")
+
+
+def _tool(name: str) -> str:
+    path = shutil.which(name)
+    if not path:
+        raise UserError(f"{name} not found on PATH: install Debian's gcc-avr and avr-libc "
+                        f"(apt-get install gcc-avr avr-libc arduino-core-avr)")
+    return path
+
+
+def _run(cmd: list[str], what: str) -> str:
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise UserError(f"{what} failed (exit {proc.returncode}):\n{' '.join(cmd)}\n"
+                        f"{proc.stderr.strip() or proc.stdout.strip()}")
+    return proc.stdout
+
+
+def _deps_newer(obj: Path, depfile: Path) -> bool:
+    """True when a dependency listed in the gcc .d file is newer than the object."""
+    try:
+        text = depfile.read_text().replace("\\\n", " ")
+    except OSError:
+        return True
+    mtime = obj.stat().st_mtime
+    for dep in text.split(":", 1)[-1].split():
+        try:
+            if Path(dep).stat().st_mtime > mtime:
+                return True
+        except OSError:
+            return True
+    return False
+
+
+def _compile(cmd: list[str], src: Path, obj: Path) -> None:
+    """Compile src into obj unless the cached object has the same command and fresh deps."""
+    stamp = obj.with_suffix(".cmd")
+    line = " ".join(cmd)
+    if (obj.exists() and stamp.exists() and stamp.read_text() == line
+            and not _deps_newer(obj, obj.with_suffix(".d"))):
+        return
+    obj.parent.mkdir(parents=True, exist_ok=True)
+    _run(cmd + ["-c", str(src), "-o", str(obj)], f"compiling {src}")
+    stamp.write_text(line)
+
+
+def _sources(folder: Path, recursive: bool = False) -> list[Path]:
+    pattern = "**/*" if recursive else "*"
+    return sorted(p for p in folder.glob(pattern) if p.suffix in (".c", ".cpp", ".S"))
+
+
+def _command(src: Path, base: list[str], extra: list[str]) -> list[str]:
+    gcc = _tool("avr-g++" if src.suffix == ".cpp" else "avr-gcc")
+    if src.suffix == ".S":
+        lang = ["-x", "assembler-with-cpp"]
+    else:
+        lang = _CXXFLAGS if src.suffix == ".cpp" else _CFLAGS
+    return [gcc] + _COMMON + lang + base + extra
+
+
+def _sizes(elf: Path) -> dict[str, int]:
+    out = _run([_tool("avr-size"), "-A", str(elf)], "avr-size")
+    sizes = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
+            sizes[parts[0]] = int(parts[1])
+    return sizes
+
+
+def float_symbols(obj_or_elf: Path, undefined_only: bool = False) -> list[str]:
+    """Soft-float routines defined in (or, with undefined_only, referenced by) an AVR file."""
+    cmd = [_tool("avr-nm")] + (["-u"] if undefined_only else []) + [str(obj_or_elf)]
+    names = [line.split()[-1] for line in _run(cmd, "avr-nm").splitlines() if line.strip()]
+    return sorted({n for n in names if SOFT_FLOAT.match(n)})
+
+
+def _core_float_refs(base: list[str], out_dir: Path) -> list[str]:
+    """Compile the portable core alone without LTO and list float routines it calls."""
+    refs: set[str] = set()
+    for src in _sources(ROOT / CORE_DIR_REL):
+        obj = out_dir / "core-check" / (src.stem + ".o")
+        cmd = [_tool("avr-gcc"), "-Os", "-std=gnu11", "-ffunction-sections", "-MMD"] + base
+        _compile(cmd, src, obj)
+        refs |= set(float_symbols(obj, undefined_only=True))
+    return sorted(refs)
+
+
+def build_firmware(env: str = "uno", out_dir: Path | None = None,
+                   arduino_dir: Path | None = None, project_dir: Path = ROOT,
+                   jobs: int | None = None) -> BuildResult:
+    """Build the UNO image of platformio.ini's ``[env:<env>]`` offline; see the module doc."""
+    cfg = read_env(project_dir / "platformio.ini", env)
+    board = cfg.get("board", "")
+    if board not in BOARDS:
+        raise UserError(f"{project_dir / 'platformio.ini'} [env:{env}] board: expected one of "
+                        f"{', '.join(BOARDS)}, found {board!r}")
+    mcu, f_cpu, variant, board_macro = BOARDS[board]
+    mcu = cfg.get("board_build.mcu", mcu)
+    f_cpu = int(cfg.get("board_build.f_cpu", str(f_cpu)).rstrip("Ll"))
+    arduino = Path(arduino_dir or os.environ.get("MAMR_ARDUINO_AVR", DEFAULT_ARDUINO_AVR))
+    core_src = arduino / "cores" / "arduino"
+    if not (core_src / "Arduino.h").exists():
+        raise UserError(f"Arduino AVR core not found at {arduino} (expected cores/arduino/"
+                        f"Arduino.h): apt-get install arduino-core-avr, or set MAMR_ARDUINO_AVR")
+    out = Path(out_dir or project_dir / "build" / "firmware" / env)
+    wire = arduino / "libraries" / "Wire" / "src"
+    includes = [project_dir / INCLUDE_DIR_REL, project_dir / CORE_DIR_REL, core_src,
+                arduino / "variants" / variant, wire, wire / "utility",
+                arduino / "libraries" / "EEPROM" / "src"]
+    base = [f"-mmcu={mcu}", f"-DF_CPU={f_cpu}L", "-DARDUINO=10807", f"-D{board_macro}",
+            "-DARDUINO_ARCH_AVR"] + [f"-I{p}" for p in includes]
+    user_flags = [f for f in cfg.build_flags if not f.startswith("-I")]
+    jobs_list = []
+    for src in _sources(project_dir / SRC_DIR_REL) + _sources(project_dir / CORE_DIR_REL):
+        extra = user_flags + ["-Werror"]
+        obj = out / "obj" / "mamr" / src.relative_to(project_dir).with_suffix(src.suffix + ".o")
+        jobs_list.append((_command(src, base, extra), src, obj))
+    for folder, tag in ((core_src, "arduino"), (wire, "wire")):
+        for src in _sources(folder, recursive=True):
+            obj = out / "obj" / tag / src.relative_to(folder).with_suffix(src.suffix + ".o")
+            jobs_list.append((_command(src, base, user_flags + _ARDUINO_EXTRA), src, obj))
+    with ThreadPoolExecutor(max_workers=jobs or os.cpu_count() or 1) as pool:
+        for fut in [pool.submit(_compile, *j) for j in jobs_list]:
+            fut.result()
+    elf, hexfile = out / "firmware.elf", out / "firmware.hex"
+    own = [str(j[2]) for j in jobs_list if j[2].parts[len(out.parts) + 1] == "mamr"]
+    # The Arduino core and Wire go into an archive, as in the Arduino IDE and PlatformIO, so
+    # only the objects something references get linked (IPAddress, Tone, ... stay out).
+    archive = out / "libframework.a"
+    archive.unlink(missing_ok=True)
+    _run([_tool("avr-gcc-ar"), "rcs", str(archive)]
+         + [str(j[2]) for j in jobs_list if str(j[2]) not in own], "archiving the Arduino core")
+    _run([_tool("avr-gcc"), f"-mmcu={mcu}"] + _LDFLAGS + ["-o", str(elf)] + own
+         + [str(archive), "-lm"], "linking firmware.elf")
+    _run([_tool("avr-objcopy"), "-O", "ihex", "-R", ".eeprom", str(elf), str(hexfile)],
+         "avr-objcopy")
+    s = _sizes(elf)
+    return BuildResult(
+        env=env, elf=elf, hex=hexfile,
+        flash_bytes=s.get(".text", 0) + s.get(".data", 0),
+        ram_bytes=s.get(".data", 0) + s.get(".bss", 0) + s.get(".noinit", 0),
+        flash_budget=cfg.budget("custom_mamr_flash_budget"),
+        ram_budget=cfg.budget("custom_mamr_ram_budget"),
+        float_symbols=float_symbols(elf),
+        core_float_refs=_core_float_refs(base + user_flags, out))
+
+
+# --- host shared library of the core (SIL, tests, fuzzers) ----------------------------------
+
+HOST_CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror"]
+
+
+def core_sources(project_dir: Path = ROOT) -> tuple[list[Path], list[Path]]:
+    """The core's C files and every header they may include (core + generated)."""
+    core = project_dir / CORE_DIR_REL
+    inc = project_dir / INCLUDE_DIR_REL
+    return sorted(core.glob("*.c")), sorted(core.glob("*.h")) + sorted(inc.glob("*.h"))
+
+
+def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
+    """Compile the firmware core for the host into ``out_dir``; returns the shared library.
+
+    The file name carries a hash of every source, header and flag, so a cached library is
+    reused exactly when nothing changed, and several versions can coexist (xdist, bisects).
+    """
+    compiler = cc or os.environ.get("CC", "gcc")
+    if not shutil.which(compiler):
+        raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
+    sources, headers = core_sources(project_dir)
+    if not sources:
+        raise UserError(f"no C sources in {project_dir / CORE_DIR_REL}")
+    digest = hashlib.sha256(" ".join([compiler] + HOST_CFLAGS).encode())
+    for path in sources + headers:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lib = out_dir / f"libmamr_core-{digest.hexdigest()[:16]}.so"
+    if lib.exists():
+        return lib
+    with tempfile.NamedTemporaryFile(dir=out_dir, suffix=".so", delete=False) as tmp:
+        tmp_path = Path(tmp.name)
+    try:
+        _run([compiler] + HOST_CFLAGS + [f"-I{project_dir / INCLUDE_DIR_REL}",
+             f"-I{project_dir / CORE_DIR_REL}", "-o", str(tmp_path)] + [str(s) for s in sources],
+             "compiling the firmware core for the host")
+        os.replace(tmp_path, lib)  # atomic: concurrent builders never see half a library
+    finally:
+        tmp_path.unlink(missing_ok=True)
+    return lib
