@@ -42,10 +42,10 @@ def test_splitting_a_step_at_substep_boundaries_changes_nothing():
     assert one == two
 
 
-def paper_ode(robot, b1, b2, force):
+def paper_ode(robot, b1, b2, force, v_eps=1e-6):
     def rhs(_t, z):
         s = State(x=z[0], y=z[1], theta=z[2], xdot_r=z[3], thetadot=z[4])
-        return robot.derivatives(s, b1, b2, force, v_eps=1e-6)
+        return robot.derivatives(s, b1, b2, force, v_eps=v_eps)
     return rhs
 
 
@@ -132,3 +132,24 @@ def test_stick_slip_boundary_does_not_chatter(name, share):
     assert coarse[0] == fine[0] <= 2
     if coarse[1] is not None:
         assert coarse[1] == pytest.approx(fine[1], abs=0.03)
+
+
+@pytest.mark.parametrize("name", ["paper_093", "paper_093_dc"])
+def test_stick_mode_is_the_limit_of_the_papers_regularised_model(name):
+    # The paper's ODE with v/|v| smoothed at 1e-5 m/s, solved by a stiff solver between brake
+    # switches, sticks and slides like the exact stepper does: the stick mode is no extra
+    # physics, it is what the paper's equations mean at zero slip.
+    robot = Robot(name, substep=2.5e-4)
+    z = np.array([0.0, 0.6, 0.0, 0.0, 0.0])
+    state = robot.at_rest(y=0.6)
+    ends = [start for start, _, _ in SEQUENCE[1:]] + [10.0]
+    for (start, b1, b2), end in zip(SEQUENCE, ends):
+        force = 0.0 if (b1 and b2) else 4.0
+        ref = solve_ivp(paper_ode(robot, b1, b2, force, v_eps=1e-5), (start, end), z,
+                        method="Radau", rtol=1e-8, atol=1e-10, dense_output=True)
+        for _ in range(round((end - start) / 0.02)):
+            state = robot.step(state, b1, b2, force, 0.02)
+            zt = ref.sol(state.t)
+            assert math.hypot(zt[0] - state.x, zt[1] - state.y) < 5e-4
+            assert abs(zt[2] - state.theta) < math.radians(0.05)
+        z = ref.y[:, -1]
