@@ -1,0 +1,331 @@
+"""Controllers behind one interface, so the closed loop never knows which one it drives.
+
+* ``sil``: the firmware core built for the host (:class:`SilEngine`): POSE frames go in as bytes
+  through the parser the UNO uses, TELEMETRY frames come back as bytes;
+* ``float``: the Python float design (:class:`FloatEngine`): the same sequence and safety rules
+  written in floating point around the float fuzzy inference, i.e. the controller the fixed-point
+  firmware approximates. Comparing the two measures what the LUT and the integer maths cost;
+* ``pil``: the AVR image in simavr (:mod:`mamr_host.sil.pil_engine`).
+
+Every engine takes poses in physical units and reports :class:`Telemetry` in physical units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mamr_codegen import protocol as definition
+from mamr_codegen.inference import FloatEngine as FuzzyFloat
+from mamr_codegen.lut import compile_lut
+from mamr_codegen.spec import DEFAULT_SPEC, load_spec
+
+from .. import protocol
+from ..dynamics.sensor import PoseSample
+from ..errors import UserError
+from ..scenarios import Goal
+from .core import FirmwareCore
+
+BAM_PER_TURN = 65536
+US = 1_000_000
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """What one control step reported, in physical units."""
+
+    t: float  # s, host time the step ran
+    pose_seq: int
+    mode: str  # MODE enum name
+    brake1: int  # 0/1
+    brake2: int  # 0/1
+    drive: float  # N
+    F: float  # fuzzy output, output units
+    e_x: float  # m, goal frame
+    e_y: float  # m, goal frame
+    e_theta: float  # deg
+    de_theta: float  # deg/s
+
+
+def mode_name(value: int) -> str:
+    return protocol.enum_name("MODE", value)
+
+
+# --- physical <-> wire ----------------------------------------------------------------------
+
+def to_um(m: float) -> int:
+    return int(round(m * 1e6))
+
+
+def to_bam(rad: float) -> int:
+    """Angle in rad -> unsigned binary angle (wraps)."""
+    return int(round(rad / (2.0 * math.pi) * BAM_PER_TURN)) % BAM_PER_TURN
+
+
+def to_bam_signed(rad: float) -> int:
+    v = to_bam(rad)
+    return v - BAM_PER_TURN if v >= BAM_PER_TURN // 2 else v
+
+
+def bam_to_deg(bam: int) -> float:
+    return bam * 360.0 / BAM_PER_TURN
+
+
+def pose_fields(sample: PoseSample) -> dict:
+    """POSE body of a mocap sample; an invalid sample is sent as invalid, never held."""
+    ok = sample.valid and all(math.isfinite(v) for v in (sample.x, sample.y, sample.theta))
+    limit = definition.POSE_LIMIT_UM
+    x_um, y_um = (to_um(sample.x), to_um(sample.y)) if ok else (0, 0)
+    if not (-limit <= x_um <= limit and -limit <= y_um <= limit):
+        ok, x_um, y_um = False, 0, 0
+    return {"t_us": to_um(sample.t) & 0xFFFFFFFF, "x_um": x_um, "y_um": y_um,
+            "yaw_bam": to_bam(sample.theta) if ok else 0, "valid": 1 if ok else 0}
+
+
+def goal_params(goal: Goal) -> dict[str, int]:
+    """The goal as firmware parameters."""
+    return {"goal_x_um": to_um(goal.x), "goal_y_um": to_um(goal.y),
+            "goal_beta_bam": to_bam_signed(goal.beta), "free_x": int(goal.free_x)}
+
+
+def default_params(spec_path=DEFAULT_SPEC) -> dict[str, int]:
+    """The firmware's compiled parameter defaults (LUT-derived ones from the spec)."""
+    lut = _lut_for(str(spec_path))
+    symbols = {"MAMR_LUT_BRAKE_ON_RAW": lut.brake_on_raw, "MAMR_LUT_BRAKE_OFF_RAW": lut.brake_off_raw}
+    return {p.name: (symbols[p.default] if isinstance(p.default, str) else p.default)
+            for p in definition.PARAMS}
+
+
+_LUTS: dict = {}
+
+
+def _lut_for(spec_path: str):
+    if spec_path not in _LUTS:
+        _LUTS[spec_path] = compile_lut(load_spec(spec_path))
+    return _LUTS[spec_path]
+
+
+# --- SIL ------------------------------------------------------------------------------------
+
+class SilEngine:
+    """The firmware core built for the host, spoken to in frames as over the serial link."""
+
+    name = "sil"
+
+    def __init__(self, eeprom: bytes | None = None) -> None:
+        self.core = FirmwareCore(eeprom)
+        self.reader = protocol.FrameReader()
+        self.seq = 0
+        self.out_scale = _lut_for(str(DEFAULT_SPEC)).out_scale
+        self.now_us = 0
+
+    def _send(self, name: str, t: float, **fields) -> list[protocol.Frame]:
+        self.now_us = to_um(t)
+        self.core.rx(protocol.encode_frame(name, self.seq, **fields), self.now_us)
+        self.seq = (self.seq + 1) & 0xFFFF
+        return self.reader.feed(self.core.tx())
+
+    def _command(self, name: str, t: float, **fields) -> None:
+        frames = self._send(name, t, **fields)
+        naks = [f for f in frames if f.name == "NAK"]
+        if naks:
+            reason = protocol.enum_name("NAK_REASON", naks[0].fields["reason"])
+            raise UserError(f"firmware refused {name} {fields}: NAK {reason}")
+
+    def configure(self, goal: Goal, params: dict[str, int], t: float = 0.0) -> None:
+        """Set parameters and goal, then START (as ``mamr-host stream`` does)."""
+        for name, value in {**params, **goal_params(goal)}.items():
+            self._command("SET_PARAM", t, param_id=protocol.param_by_name(name).id, value=value)
+        self._command("START", t)
+
+    def stop(self, t: float) -> None:
+        self._command("STOP", t)
+
+    def pose(self, t: float, sample: PoseSample) -> Telemetry | None:
+        frames = self._send("POSE", t, **pose_fields(sample))
+        tel = [f for f in frames if f.name == "TELEMETRY"]
+        return self._telemetry(t, tel[-1].fields, tel[-1]) if tel else None
+
+    def poll(self, t: float) -> None:
+        self.now_us = to_um(t)
+        self.core.poll(self.now_us)
+
+    def outputs(self) -> tuple[int, int, float]:
+        o = self.core.outputs()
+        return o.brake1, o.brake2, o.drive_mN / 1000.0
+
+    def current_mode(self) -> str:
+        return mode_name(self.core.mode)
+
+    def _telemetry(self, t: float, f: dict, frame) -> Telemetry:
+        return telemetry_from_fields(t, f, self.out_scale)
+
+    def close(self) -> None:
+        pass
+
+
+def telemetry_from_fields(t: float, f: dict, out_scale: int) -> Telemetry:
+    """TELEMETRY frame fields -> physical units (shared by the SIL and PIL engines)."""
+    bits = f["outputs"]
+    return Telemetry(
+        t=t, pose_seq=f["pose_seq"], mode=mode_name(f["mode"]), brake1=bits & 1,
+        brake2=(bits >> 1) & 1, drive=f["drive_mN"] / 1000.0, F=f["lut_f_raw"] / out_scale,
+        e_x=f["e_x_um"] / 1e6, e_y=f["e_y_um"] / 1e6, e_theta=bam_to_deg(f["e_theta_bam"]),
+        de_theta=bam_to_deg(f["de_theta_bam_s"]))
+
+
+# --- float design ---------------------------------------------------------------------------
+
+def _wrap(a: float) -> float:
+    return math.remainder(a, 2.0 * math.pi)
+
+
+class FloatEngine:
+    """The controller of ``firmware/lib/mamr_core/mamr_ctrl.c`` in floating point.
+
+    Same modes, rules, parameters and their units; the fuzzy output comes from the float
+    Mamdani inference of the spec instead of the table, and nothing is quantised.
+    """
+
+    name = "float"
+
+    def __init__(self, spec_path=DEFAULT_SPEC) -> None:
+        self.fuzzy = FuzzyFloat(load_spec(spec_path))
+        self.out_scale = _lut_for(str(spec_path)).out_scale
+        self.p = default_params(spec_path)
+        self.mode = "IDLE"
+        self.b1 = self.b2 = 0
+        self.drive = 0.0
+        self._forget()
+        self.last_rx = 0.0
+
+    def _forget(self) -> None:
+        self.have_pose = False
+        self.rate = 0.0  # rad/s, filtered -yaw rate
+        self.converged_since: float | None = None
+        self.side = 0
+
+    def configure(self, goal: Goal, params: dict[str, int], t: float = 0.0) -> None:
+        unknown = set(params) - set(self.p)
+        if unknown:
+            raise UserError(f"unknown firmware parameter(s) {sorted(unknown)}")
+        self.p.update(params)
+        self.p.update(goal_params(goal))
+        self._forget()
+        self.mode, self.last_rx = "ALIGN", t
+        self.b1 = self.b2 = 0
+        self.drive = 0.0
+
+    def stop(self, t: float) -> None:
+        self.mode, self.b1, self.b2, self.drive = "STOPPED", 1, 1, 0.0
+
+    def _driving(self) -> bool:
+        return self.mode in ("ALIGN", "APPROACH_X")
+
+    def poll(self, t: float) -> None:
+        if self._driving() and t - self.last_rx > self.p["timeout_ms"] / 1000.0:
+            self.mode, self.b1, self.b2, self.drive = "SAFE", 1, 1, 0.0
+
+    def outputs(self) -> tuple[int, int, float]:
+        return self.b1, self.b2, self.drive
+
+    def current_mode(self) -> str:
+        return self.mode
+
+    def _approach_drive(self, e_x: float) -> float:
+        p = self.p
+        fmax, fmin = p["drive_max_mN"] / 1000.0, min(p["drive_min_mN"], p["drive_max_mN"]) / 1000.0
+        f = p["kp_x_mN_per_m"] / 1000.0 * e_x
+        if e_x > 0:
+            f = max(f, fmin)
+        elif e_x < 0:
+            f = min(f, -fmin)
+        return max(-fmax, min(fmax, f))
+
+    def _algorithm1(self, F: float) -> int:
+        on = self.p["brake_on_raw"] / self.out_scale
+        off = min(self.p["brake_off_raw"], self.p["brake_on_raw"]) / self.out_scale
+        if F >= on:
+            return 1
+        if F <= -on:
+            return -1
+        if self.side > 0 and F > off:
+            return 1
+        if self.side < 0 and F < -off:
+            return -1
+        return 0
+
+    def pose(self, t: float, s: PoseSample) -> Telemetry | None:
+        p = self.p
+        if self.have_pose and t - self.last_rx > p["timeout_ms"] / 1000.0:
+            self.have_pose = False
+        if not (s.valid and all(math.isfinite(v) for v in (s.x, s.y, s.theta))):
+            return None
+        if self.have_pose and s.t <= self.last_t:
+            return None
+        beta = p["goal_beta_bam"] * 2.0 * math.pi / BAM_PER_TURN
+        dx, dy = s.x - p["goal_x_um"] / 1e6, s.y - p["goal_y_um"] / 1e6
+        cb, sb = math.cos(beta), math.sin(beta)
+        e_x, e_y = -(dx * cb + dy * sb), -(dy * cb - dx * sb)
+        e_th = _wrap(beta - s.theta)
+        if self.have_pose:
+            raw = -_wrap(s.theta - self.last_yaw) / (s.t - self.last_t)
+            self.rate += p["rate_alpha_q8"] / 256.0 * (raw - self.rate)
+        else:
+            self.rate = 0.0
+        F = float(self.fuzzy(math.degrees(e_th), e_y, math.degrees(self.rate)))
+        self.side = self._algorithm1(F)
+        self._advance(t, e_x, e_y, e_th)
+        self._set_outputs(e_x)
+        self.have_pose, self.last_rx, self.last_t, self.last_yaw = True, t, s.t, s.theta
+        return Telemetry(t=t, pose_seq=0, mode=self.mode, brake1=self.b1, brake2=self.b2,
+                         drive=self.drive, F=F, e_x=e_x, e_y=e_y, e_theta=math.degrees(e_th),
+                         de_theta=math.degrees(self.rate))
+
+    def _advance(self, t: float, e_x: float, e_y: float, e_th: float) -> None:
+        p = self.p
+        if self.mode == "ALIGN":
+            inside = (abs(e_y) * 1e6 <= p["tol_y_um"]
+                      and abs(e_th) / (2 * math.pi) * BAM_PER_TURN <= p["tol_theta_bam"])
+            if not inside:
+                self.converged_since = None
+            else:
+                if self.converged_since is None:
+                    self.converged_since = t
+                if t - self.converged_since >= p["dwell_ms"] / 1000.0 - 1e-9:
+                    self.mode = "PARKED" if p["free_x"] else "APPROACH_X"
+        elif self.mode == "APPROACH_X" and abs(e_x) * 1e6 <= p["tol_x_um"]:
+            self.mode = "PARKED"
+
+    def _set_outputs(self, e_x: float) -> None:
+        if self._driving():
+            self.drive = (self.p["align_drive_mN"] / 1000.0 if self.mode == "ALIGN"
+                          else self._approach_drive(e_x))
+            side = -self.side if self.drive < 0 else self.side
+            self.b1, self.b2 = int(side > 0), int(side < 0)
+        elif self.mode == "PARKED":
+            self.drive = 0.0
+            self.b1 = self.b2 = int(self.p["parked_brakes"] != 0)
+        elif self.mode in ("SAFE", "STOPPED"):
+            self.b1, self.b2, self.drive = 1, 1, 0.0
+        else:
+            self.b1, self.b2, self.drive = 0, 0, 0.0
+
+    def close(self) -> None:
+        pass
+
+
+ENGINES = ("sil", "float", "pil")
+
+
+def make_engine(name: str, **kwargs):
+    """An engine by name; ``pil`` needs the firmware ELF (see :mod:`mamr_host.sil.pil_engine`)."""
+    if name == "sil":
+        return SilEngine(**kwargs)
+    if name == "float":
+        return FloatEngine(**kwargs)
+    if name == "pil":
+        from .pil_engine import PilEngine
+
+        return PilEngine(**kwargs)
+    raise UserError(f"unknown engine {name!r}; valid: {', '.join(ENGINES)}")
