@@ -153,3 +153,11 @@ def test_stick_mode_is_the_limit_of_the_papers_regularised_model(name):
             assert math.hypot(zt[0] - state.x, zt[1] - state.y) < 5e-4
             assert abs(zt[2] - state.theta) < math.radians(0.05)
         z = ref.y[:, -1]
+
+
+def test_the_api_example_in_the_docs_runs():
+    from pathlib import Path
+    doc = Path(__file__).resolve().parents[2] / "docs" / "dynamics.md"
+    text = doc.read_text()
+    code = text.split("## API summary", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    exec(compile(code, str(doc), "exec"), {})  # noqa: S102 -- our own committed doc
