@@ -210,3 +210,26 @@ def test_sleeping_firmware_keeps_time_and_stops_at_the_target(sleep_elf):
     assert periods == {2000}                     # the timer, not the RUN steps, sets the pace
     assert len(toggles) >= 49
     assert int(info["sleep_cycles"]) > 0.9 * result.cycle
+
+
+def test_profiled_function_cycles_are_exact(bare_elf):
+    with booted(bare_elf) as board:
+        board.profile("stall")
+        board.write(b"SS")
+        result = board.run_cycles(40 * FRAME, stop_on=["call"])
+        assert result.reason == "event"
+        first = board.calls()
+        board.run_cycles(40 * FRAME)
+        calls = first + board.calls()
+    assert [c.name for c in calls] == ["stall", "stall"]
+    # _delay_loop_2(2000) is 4 cycles per turn; the rest is the ldi/call-free body and ret
+    assert all(8000 <= c.cycles <= 8012 for c in calls)
+    assert calls[0].cycles == calls[1].cycles
+
+
+def test_profiling_an_unknown_function_is_refused(bare_elf):
+    with booted(bare_elf) as board:
+        with pytest.raises(PilError, match="no function uart_get"):
+            board.profile("uart_get")                  # inlined away by -Os
+        with pytest.raises(PilError, match="unknown stop_on"):
+            board.run_cycles(10, stop_on=["bogus"])

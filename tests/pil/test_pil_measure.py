@@ -30,3 +30,14 @@ def test_other_end_byte_and_all_pins():
     frames = rx((10, 0x7E), (20, 0x00))
     lat = frame_end_to_pin_latency(frames, [pin(10, "C0", 0)], end_byte=0x7E)
     assert [x.cycles for x in lat] == [0]
+
+
+def test_call_stats():
+    import pytest
+    from mamr_host.pil import FunctionCall, call_stats
+    calls = [FunctionCall(0, "step", 100), FunctionCall(10, "other", 5),
+             FunctionCall(20, "step", 300)]
+    st = call_stats(calls, "step")
+    assert (st.count, st.mean, st.min, st.max) == (2, 200.0, 100, 300)
+    with pytest.raises(ValueError, match="no completed call of nope"):
+        call_stats(calls, "nope")

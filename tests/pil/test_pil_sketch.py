@@ -93,3 +93,24 @@ def test_more_than_the_64_byte_rx_buffer_arrives_intact(ready_board):
     ready_board.run_cycles(210 * FRAME)
     assert ready_board.read() == data
     assert ready_board.history.lost == []
+
+
+def test_blocking_wire_writes_cost_their_bus_time(sketch_elf):
+    results = []
+    for _ in range(2):
+        with PilBoard(sketch_elf) as board:
+            board.profile("_ZL9pca_writehPKhh")        # static pca_write(reg, data, n)
+            board.run_until(READY_BY)
+            results.append([c.cycles for c in board.calls()])
+    assert results[0] == results[1]                   # deterministic to the cycle
+    one, four = results[0]
+    scl = 16 + 2 * 72
+    # address + register + n data bytes, 9 SCL periods each, plus the Wire library's work
+    assert 3 * 9 * scl < one < 3 * 9 * scl + 1500
+    assert 6 * 9 * scl < four < 6 * 9 * scl + 1500
+
+
+def test_uno_pin_names_match_the_sketch_pins(ready_board):
+    from mamr_host.pil import uno_pin
+    assert ready_board.pin_level(uno_pin(7)) == 0     # BRAKE_PIN, an output, low
+    assert uno_pin(9) == "B1" and uno_pin("A3") == "C3"

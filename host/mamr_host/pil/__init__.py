@@ -6,13 +6,14 @@
 - :mod:`.pca9685` rebuilds the Motor Shield's drive command from the I2C register writes.
 """
 
-from .board import (F_CPU_HZ, History, I2cEvent, I2cWrite, LostByte, PilBoard, PilError,
-                    PinEvent, PwmEvent, RunResult, UartByte)
+from .board import (F_CPU_HZ, FunctionCall, History, I2cEvent, I2cWrite, LostByte, PilBoard,
+                    PilError, PinEvent, PwmEvent, RunResult, UartByte, uno_pin)
 from .build import build_harness, default_build_dir
-from .measure import FrameLatency, frame_end_to_pin_latency
+from .measure import CallStats, FrameLatency, call_stats, frame_end_to_pin_latency
 from .pca9685 import Pca9685Mirror, channel_duty, motor_command
 
 __all__ = [
+    "CallStats", "FunctionCall", "call_stats", "uno_pin",
     "F_CPU_HZ", "FrameLatency", "History", "I2cEvent", "I2cWrite", "LostByte", "PilBoard",
     "PilError", "PinEvent", "PwmEvent", "RunResult", "UartByte", "build_harness",
     "default_build_dir", "frame_end_to_pin_latency", "Pca9685Mirror", "channel_duty",

@@ -33,11 +33,28 @@ log = logging.getLogger(__name__)
 F_CPU_HZ = 16_000_000
 PROTOCOL_VERSION = "1"
 # Event kind names accepted by ``stop_on`` -> the harness's one-letter event kinds.
-STOP_KINDS = {"uart": "U", "rx": "R", "pin": "P", "i2c": "I", "pwm": "W"}
+STOP_KINDS = {"uart": "U", "rx": "R", "pin": "P", "i2c": "I", "pwm": "W", "call": "F"}
 
 
 class PilError(UserError):
     """The harness refused a request or died; the message carries its own explanation."""
+
+
+def uno_pin(pin: int | str) -> str:
+    """The ATmega328P port pin behind an Arduino UNO pin: 7 -> "D7", 8 -> "B0", "A0" -> "C0"."""
+    if isinstance(pin, str) and pin.upper().startswith("A") and pin[1:].isdigit():
+        n = int(pin[1:])
+        if 0 <= n <= 5:
+            return f"C{n}"
+    elif isinstance(pin, int) or (isinstance(pin, str) and pin.isdigit()):
+        n = int(pin)
+        if 0 <= n <= 7:
+            return f"D{n}"
+        if 8 <= n <= 13:
+            return f"B{n - 8}"
+        if 14 <= n <= 19:
+            return f"C{n - 14}"
+    raise PilError(f"PIL: {pin!r} is not an Arduino UNO pin (0-19 or A0-A5)")
 
 
 @dataclass(frozen=True)
@@ -99,6 +116,15 @@ class PwmEvent:
 
 
 @dataclass(frozen=True)
+class FunctionCall:
+    """One call of a profiled function: entered at ``cycle``, returned ``cycles`` later
+    (interrupts taken meanwhile included: that is what the firmware's time budget sees)."""
+    cycle: int
+    name: str
+    cycles: int
+
+
+@dataclass(frozen=True)
 class RunResult:
     """Why a run returned: ``target`` reached, a stop ``event``, or the firmware ``halted``."""
     cycle: int
@@ -116,6 +142,7 @@ class History:
     pwm: list[PwmEvent]
     lost: list[LostByte]
     resets: list[int]      # cycles at which the MCU was reset (watchdog)
+    calls: list[FunctionCall]
 
 
 class PilBoard:
@@ -138,11 +165,12 @@ class PilBoard:
         self._stderr: IO[bytes] = tempfile.TemporaryFile()
         self._proc: subprocess.Popen[bytes] | None = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr)
-        self.history = History([], [], [], [], [], [], [])
+        self.history = History([], [], [], [], [], [], [], [])
         self._tx_unread: list[UartByte] = []
         self._pins_unread: list[PinEvent] = []
         self._i2c_unread: list[I2cEvent] = []
         self._pwm_unread: list[PwmEvent] = []
+        self._calls_unread: list[FunctionCall] = []
         self._levels: dict[str, int | None] = {}
         self._cycle = 0
         self._state = "running"
@@ -176,9 +204,13 @@ class PilBoard:
     # ------------------------------------------------------------------ running
     def run_until(self, cycle: int, *, stop_on: Iterable[str] = ()) -> RunResult:
         """Simulate until ``cycle`` (or just after the first event of a kind in ``stop_on``:
-        ``uart``, ``rx``, ``pin``, ``i2c``, ``pwm``). No event later than the returned cycle
+        ``uart``, ``rx``, ``pin``, ``i2c``, ``pwm``, ``call``). No event later than the returned cycle
         is reported, and a later run never reports one earlier than it."""
-        kinds = "".join(STOP_KINDS[k] for k in stop_on) if stop_on else ""
+        unknown = sorted(set(stop_on) - set(STOP_KINDS))
+        if unknown:
+            raise PilError(f"PIL: unknown stop_on kind(s) {', '.join(unknown)}; "
+                           f"choose from {', '.join(STOP_KINDS)}")
+        kinds = "".join(STOP_KINDS[k] for k in stop_on)
         reply = self._command(f"RUN {int(cycle)} {kinds}".rstrip())
         cyc, reason, state = reply.split()
         self._cycle, self._state = int(cyc), state
@@ -236,6 +268,17 @@ class PilBoard:
     def pca9685_registers(self) -> bytes:
         """The emulated PCA9685's 256 registers now."""
         return bytes.fromhex(self._command("PCA"))
+
+    # ------------------------------------------------------------------ profiling
+    def profile(self, function: str) -> int:
+        """Time every later call of firmware function ``function`` (ELF symbol; C++ names
+        mangled); returns its flash byte address. Calls land in ``history.calls``."""
+        return int(self._command(f"PROFILE {function}"), 16)
+
+    def calls(self) -> list[FunctionCall]:
+        """Profiled calls completed since the last call of this method."""
+        out, self._calls_unread = self._calls_unread, []
+        return out
 
     # ------------------------------------------------------------------ memory
     def peek(self, addr: int, n: int) -> bytes:
@@ -355,6 +398,10 @@ class PilBoard:
             ev = PwmEvent(cycle, rest[0], int(rest[1]))
             self.history.pwm.append(ev)
             self._pwm_unread.append(ev)
+        elif kind == "F":
+            call = FunctionCall(cycle, rest[0], int(rest[1]))
+            self.history.calls.append(call)
+            self._calls_unread.append(call)
         elif kind == "S" and rest[0] == "reset":
             self.history.resets.append(cycle)
             log.warning("PIL: MCU reset at cycle %d (watchdog?)", cycle)

@@ -16,6 +16,7 @@
  *                 -> "OK <queued>"
  *   PEEK <addr> <n>  read n bytes of data space (hex addr) -> "OK <hex>"
  *   SYM <name>    address of an ELF symbol -> "OK <hex addr> <flash|data>" or "ERR ..."
+ *   PROFILE <fn>  time every later call of ELF function <fn> (F events) -> "OK <hex addr>"
  *   PCA           all 256 emulated PCA9685 registers -> "OK <512 hex digits>"
  *   INFO          -> "OK cycle=<n> state=<s> pc=<hex> sleep_cycles=<n> rx_queued=<n> rx_lost=<n>
  *                    resets=<n> uart_cycles_per_byte=<n> twi_stretched=<n> pca9685=<on|off>"
@@ -29,12 +30,13 @@
  *   I <cycle> <aa> E          end (STOP) of a transaction to the emulated device;
  *   I <cycle> <aa> N          address <aa> (7-bit) not acknowledged: no such device on the bus
  *   W <cycle> <register> <value>  PWM register change (OCR0A..OCR2B, TCCR0A/1A/2A), polled
+ *   F <cycle> <fn> <cycles>   a profiled function, called at <cycle>, returned <cycles> later
  *   S <cycle> <done|crashed> <pc hex>  the firmware halted (sleep with interrupts off / crash)
  *   S <cycle> reset <pc hex>  the MCU was reset (watchdog); the run goes on from the vector
  *
  * Fidelity notes: UART frames take exactly (1 + data + parity + stop) bit times from UBRR0/U2X0
- * both ways; TWI bytes take 9 SCL periods from TWBR/TWPS (simavr's own pacing is corrected,
- * except for an address nobody acknowledges, which simavr 1.6 also reports as a data NACK).
+ * both ways; TWI address and data bytes take 9 SCL periods from TWBR/TWPS (simavr's own
+ * pacing is corrected). simavr 1.6 reports an unacknowledged address as a data NACK (0x30).
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -69,6 +71,7 @@ enum {
 #define AVR5_ARCH 5            /* e_flags architecture of the ATmega328P (avr5) */
 #define RX_HW_BUFFER 2         /* the 328P's receive buffer holds two unread bytes */
 #define TXQ_SIZE 256           /* bytes on the TX wire at once: 2 suffice, this is slack */
+#define MAX_PROFILED 8         /* functions whose calls PROFILE can time at once */
 
 /* PWM-related registers polled for the H-bridge build. */
 static const struct { const char *name; uint16_t lo, hi; } pwm_regs[] = {
@@ -114,6 +117,10 @@ typedef struct harness_t {
 	avr_io_t *twi;          /* simavr's TWI module: the param of its state-machine timer */
 	avr_cycle_count_t twi_msg_cycle;
 	unsigned long twi_stretched;
+	/* function profiling: cycles from entry (CALL done) to return, per call */
+	struct { char name[64]; uint32_t entry; uint32_t ret; uint16_t sp; int active;
+		avr_cycle_count_t start; } prof[MAX_PROFILED];
+	int nprof;
 	/* run control */
 	avr_io_t reset_watch;   /* our own IO module: simavr calls its reset() on every MCU reset */
 	unsigned long resets;
@@ -380,8 +387,9 @@ static void pca_advance(pca9685_t *p)
 
 /* simavr 1.6 paces each TWI byte (8 bits + ACK) at one microsecond per bit, whatever TWBR
  * says: a 100 kHz bus would run ten times too fast and the firmware's blocking Wire calls would
- * look cheap. Right after simavr schedules its "byte done" timer, stretch it to the real bus
- * time: 9 SCL periods of (16 + 2 * TWBR * 4^TWPS) CPU cycles (datasheet, 22.5.2). */
+ * look cheap (and SLA+W is answered in zero time). Right after simavr schedules its "byte
+ * done" timer, move it to the real bus time: 9 SCL periods of (16 + 2 * TWBR * 4^TWPS) CPU
+ * cycles (datasheet, 22.5.2). */
 static avr_cycle_count_t twi_stretch_timer(avr_t *avr, avr_cycle_count_t when, void *param)
 {
 	(void)when;
@@ -389,7 +397,9 @@ static avr_cycle_count_t twi_stretch_timer(avr_t *avr, avr_cycle_count_t when, v
 	const avr_cycle_count_t simavr_byte = 9ull * avr->frequency / 1000000ull;
 	uint32_t div = 16u + 2u * avr->data[0xB8] * (1u << (2 * (avr->data[0xB9] & 3)));
 	for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next) {
-		if (t->param != H.twi || t->when - H.twi_msg_cycle != simavr_byte)
+		avr_cycle_count_t delay = t->when - H.twi_msg_cycle;
+		/* simavr 1.6 answers SLA+W at once and other bytes after 9 us */
+		if (t->param != H.twi || (delay != 0 && delay != simavr_byte))
 			continue;
 		avr_cycle_timer_t fn = t->timer;
 		avr_cycle_count_t due = H.twi_msg_cycle + 9ull * div;
@@ -406,9 +416,11 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq;
 	(void)param;
-	/* simavr registers its byte timer after this hook returns: fix it up one cycle later */
+	/* simavr registers its byte timer after this hook returns, in this same instruction. A
+	 * timer registered now for "now" runs first among equals (simavr keeps them in
+	 * registration order), right after the instruction, and finds simavr's timer in place. */
 	H.twi_msg_cycle = H.avr->cycle;
-	avr_cycle_timer_register(H.avr, 1, twi_stretch_timer, NULL);
+	avr_cycle_timer_register(H.avr, 0, twi_stretch_timer, NULL);
 	pca9685_t *p = &H.pca;
 	avr_twi_msg_irq_t m;
 	m.u.v = value;
@@ -571,6 +583,66 @@ static void attach_peripherals(avr_cycle_count_t pwm_period)
 	avr_register_io(avr, &H.reset_watch);
 }
 
+/* ------------------------------------------------------------------ function profiling */
+
+/* Stack pointer and the return address on top of the stack (a 2-byte PC on the avr5 core). */
+static uint16_t avr_sp(const avr_t *avr)
+{
+	return avr->data[0x5D] | (avr->data[0x5E] << 8);
+}
+
+/* After each instruction: a profiled function was entered or returned. An interrupt taken right
+ * at the CALL or the RET shifts that edge by the ISR's length: the ISR's cost is in the call. */
+static void profile_check(avr_t *avr)
+{
+	for (int i = 0; i < H.nprof; i++) {
+		typeof(H.prof[0]) *f = &H.prof[i];
+		if (!f->active && avr->pc == f->entry) {
+			uint16_t sp = avr_sp(avr);
+			f->ret = 2u * ((uint32_t)avr->data[sp + 1] << 8 | avr->data[sp + 2]);
+			f->sp = sp;
+			f->start = avr->cycle;
+			f->active = 1;
+		} else if (f->active && avr->pc == f->ret && avr_sp(avr) == f->sp + 2) {
+			f->active = 0;
+			emit_event('F', "%" PRIu64 " %s %" PRIu64, (uint64_t)f->start, f->name,
+					(uint64_t)(avr->cycle - f->start));
+		}
+	}
+}
+
+static const avr_symbol_t *find_symbol(const char *name)
+{
+	for (uint32_t i = 0; i < H.fw.symbolcount; i++)
+		if (H.fw.symbol[i] && strcmp(H.fw.symbol[i]->symbol, name) == 0)
+			return H.fw.symbol[i];
+	return NULL;
+}
+
+/* PROFILE <function>: time every later call of a function (by ELF symbol). */
+static void cmd_profile(const char *name)
+{
+	const avr_symbol_t *sym = find_symbol(name);
+	if (!sym || sym->addr >= 0x800000) {
+		fprintf(H.out, "ERR no function %s in the ELF (inlined? mark it noinline)\n", name);
+		return;
+	}
+	for (int i = 0; i < H.nprof; i++)
+		if (H.prof[i].entry == sym->addr) {
+			fprintf(H.out, "OK %x\n", sym->addr);
+			return;
+		}
+	if (H.nprof == MAX_PROFILED) {
+		fprintf(H.out, "ERR at most %d functions can be profiled\n", MAX_PROFILED);
+		return;
+	}
+	typeof(H.prof[0]) *f = &H.prof[H.nprof++];
+	memset(f, 0, sizeof *f);
+	snprintf(f->name, sizeof f->name, "%s", name);
+	f->entry = sym->addr;
+	fprintf(H.out, "OK %x\n", sym->addr);
+}
+
 /* ------------------------------------------------------------------ commands */
 
 static const char *state_name(int state)
@@ -609,6 +681,8 @@ static void cmd_run(avr_cycle_count_t target, const char *stop_kinds)
 	while (avr->cycle < target && !H.stop_hit && !halted()) {
 		avr_cycle_count_t before = avr->cycle;
 		avr_run(avr);
+		if (H.nprof)
+			profile_check(avr);
 		if (avr->state == cpu_Sleeping)
 			H.sleep_cycles += avr->cycle - before;
 	}
@@ -675,18 +749,14 @@ static void cmd_peek(unsigned long addr, unsigned long n)
 
 static void cmd_sym(const char *name)
 {
-	for (uint32_t i = 0; i < H.fw.symbolcount; i++) {
-		avr_symbol_t *s = H.fw.symbol[i];
-		if (s && strcmp(s->symbol, name) == 0) {
-			/* avr-ld puts data space at 0x800000 in the ELF's address space */
-			if (s->addr >= 0x800000 && s->addr < 0x810000)
-				fprintf(H.out, "OK %x data\n", s->addr - 0x800000);
-			else
-				fprintf(H.out, "OK %x flash\n", s->addr);
-			return;
-		}
-	}
-	fprintf(H.out, "ERR no symbol %s in the ELF\n", name);
+	const avr_symbol_t *s = find_symbol(name);
+	if (!s)
+		fprintf(H.out, "ERR no symbol %s in the ELF\n", name);
+	else if (s->addr >= 0x800000 && s->addr < 0x810000)
+		/* avr-ld puts data space at 0x800000 in the ELF's address space */
+		fprintf(H.out, "OK %x data\n", s->addr - 0x800000);
+	else
+		fprintf(H.out, "OK %x flash\n", s->addr);
 }
 
 static void cmd_info(void)
@@ -723,6 +793,8 @@ static void command_loop(void)
 			cmd_peek(strtoul(arg1, NULL, 16), strtoul(arg2, NULL, 10));
 		} else if (strcmp(cmd, "SYM") == 0 && n >= 2) {
 			cmd_sym(arg1);
+		} else if (strcmp(cmd, "PROFILE") == 0 && n >= 2) {
+			cmd_profile(arg1);
 		} else if (strcmp(cmd, "PCA") == 0) {
 			fputs("OK ", H.out);
 			for (int i = 0; i < 256; i++)

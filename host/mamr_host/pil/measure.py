@@ -6,7 +6,25 @@ from bisect import bisect_left
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
-from .board import PinEvent, UartByte
+from .board import FunctionCall, PinEvent, UartByte
+
+
+@dataclass(frozen=True)
+class CallStats:
+    """Cycles per call of one profiled function over a run."""
+    name: str
+    count: int
+    mean: float
+    min: int
+    max: int
+
+
+def call_stats(calls: Iterable[FunctionCall], name: str) -> CallStats:
+    """Count, mean, min and max cycles of the calls of ``name`` (raises if there were none)."""
+    cycles = [c.cycles for c in calls if c.name == name]
+    if not cycles:
+        raise ValueError(f"no completed call of {name} in the history")
+    return CallStats(name, len(cycles), sum(cycles) / len(cycles), min(cycles), max(cycles))
 
 
 @dataclass(frozen=True)
