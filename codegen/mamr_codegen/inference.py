@@ -35,7 +35,9 @@ def input_degrees(var: Variable, x: np.ndarray) -> np.ndarray:
 class FloatEngine:
     """Callable float inference for one spec: ``engine(e_theta, e_y, de_theta) -> F``."""
 
-    def __init__(self, spec: Spec) -> None:
+    def __init__(self, spec: Spec, closed_form: bool = True) -> None:
+        """``closed_form=False`` forces the sampled aggregation even where a closed form exists
+        (the tests use it to check one against the other)."""
         self.spec = spec
         self.y = output_samples(spec.output, spec.defuzz.samples)
         self.out_degrees = np.stack(
@@ -47,6 +49,10 @@ class FloatEngine:
         # With max aggregation (or sum with prod implication) the rules sharing a consequent
         # collapse into one strength per output term, which keeps the work per point small.
         self.per_term = ops.aggregation == "max" or ops.implication == "prod"
+        # Scaled sets summed are linear in the strengths: the centroid is then exactly
+        # sum_t W_t * (sum_k y_k mu_t(y_k)) / sum_t W_t * (sum_k mu_t(y_k)), no per-sample work.
+        self.linear = closed_form and ops.implication == "prod" and ops.aggregation == "sum"
+        self.term_moments = self.out_degrees @ self.moments
 
     def __call__(self, e_theta, e_y, de_theta) -> np.ndarray:
         """Crisp output F (output units) for arrays of inputs in physical units."""
@@ -81,14 +87,22 @@ class FloatEngine:
     def _block(self, inputs: list[np.ndarray]) -> np.ndarray:
         spec = self.spec
         w = self.strengths(inputs)
+        if self.linear:
+            strengths = np.stack([self._term_strength(w, t) for t in range(len(spec.output.terms))], axis=1)
+            num, den = (strengths @ self.term_moments).T
+            return self._centroid(num, den)
         if self.per_term:
             sets = [(self._term_strength(w, t), self.out_degrees[t]) for t in range(len(spec.output.terms))]
         else:
             sets = [(w[r], self.out_degrees[rule.consequent]) for r, rule in enumerate(spec.rules)]
         agg = self._aggregate(sets)
         num, den = (agg @ self.moments).T
+        return self._centroid(num, den)
+
+    def _centroid(self, num: np.ndarray, den: np.ndarray) -> np.ndarray:
+        """num / den, or the no-rule-fired value where the aggregated set is empty."""
         fired = den > 0
-        crisp = np.full(den.shape, spec.defuzz.no_rule_fired)
+        crisp = np.full(den.shape, self.spec.defuzz.no_rule_fired)
         np.divide(num, den, out=crisp, where=fired)
         return crisp
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from . import breakpoints
 from .errors import UserError
+from .fitting import fit_entries
 from .inference import FloatEngine
 from .model import INPUT_NAMES, Spec
 from .units import from_raw, inputs_to_raw, round_half_away
@@ -132,12 +133,20 @@ def entry_q_for(spec: Spec, entry_bits: int) -> int:
     return q
 
 
+def is_antisymmetric(axes, node_values: np.ndarray) -> bool:
+    """True when the grid is mirror-symmetric and F(-e) = -F(e) on it (to float precision)."""
+    symmetric = all(np.array_equal(a, -a[::-1]) for a in axes)
+    mirrored = node_values[::-1, ::-1, ::-1]
+    return symmetric and bool(np.all(np.abs(node_values + mirrored) <= 1e-9))
+
+
 def compile_lut(
     spec: Spec,
     points: tuple[int, int, int] | None = None,
     entry_bits: int | None = None,
     placement=None,
     engine: FloatEngine | None = None,
+    fit: str | None = None,
 ) -> Lut:
     """Tabulate the float design on the breakpoint grid; options default to the spec's [lut]."""
     points = tuple(points or spec.lut.points)
@@ -151,8 +160,16 @@ def compile_lut(
     else:
         axes = breakpoints.explicit(spec, placement)
     grid = np.meshgrid(*(from_raw(n, a) for n, a in zip(INPUT_NAMES, axes)), indexing="ij")
+    values = engine(*grid)
+    antisymmetric = is_antisymmetric(axes, values)
+    if (fit or spec.lut.fit) == "least_squares":
+        values = fit_entries(spec, axes, values, engine)
+    if antisymmetric:
+        # Keep an antisymmetric design exactly antisymmetric in the integers (the fit samples
+        # are random and would break it by a hair).
+        values = 0.5 * (values - values[::-1, ::-1, ::-1])
     q = entry_q_for(spec, entry_bits)
     limit = (1 << (entry_bits - 1)) - 1
-    table = np.clip(round_half_away(engine(*grid) * (1 << q)), -limit, limit).astype(np.int64)
+    table = np.clip(round_half_away(values * (1 << q)), -limit, limit).astype(np.int64)
     inv = tuple(round_half_away((1 << INV_BITS) / np.diff(a)).astype(np.int64) for a in axes)
     return Lut(spec=spec, axes=tuple(axes), inv=inv, table=table, entry_bits=entry_bits, entry_q=q)

@@ -102,12 +102,15 @@ class LutOptions:
     """How the compiler tabulates the design: points per input axis, entry width, placement.
 
     ``breakpoints`` is "uniform", "adaptive" (denser where the brake decision changes) or a tuple
-    of three explicit tuples in physical units.
+    of three explicit tuples in physical units. ``fit`` is "nodes" (entries = F at the
+    breakpoints) or "least_squares" (entries chosen so the interpolated table tracks F near the
+    brake thresholds, see mamr_codegen.fitting).
     """
 
     points: tuple[int, int, int] = (17, 17, 13)
     entry_bits: int = 16
     breakpoints: str | tuple[tuple[float, ...], ...] = "adaptive"
+    fit: str = "least_squares"
 
 
 @dataclass(frozen=True)

@@ -317,7 +317,7 @@ def _brake(r: _Reader, data: dict, output: Variable) -> Brake:
 
 
 def _lut(r: _Reader, data: dict, inputs: tuple[Variable, ...]) -> LutOptions:
-    r.only_keys(data, ("points", "entry_bits", "breakpoints"), "lut.")
+    r.only_keys(data, ("points", "entry_bits", "breakpoints", "fit"), "lut.")
     defaults = LutOptions()
     points = data.get("points", list(defaults.points))
     if isinstance(points, int) and not isinstance(points, bool):
@@ -332,7 +332,8 @@ def _lut(r: _Reader, data: dict, inputs: tuple[Variable, ...]) -> LutOptions:
         placement = _explicit_breakpoints(r, placement, inputs, points)
     elif placement not in ("uniform", "adaptive"):
         raise r.fail("lut.breakpoints", '"uniform", "adaptive" or a table of arrays per input', placement)
-    return LutOptions(points=tuple(points), entry_bits=bits, breakpoints=placement)
+    fit = r.choice(data, "fit", "lut.", ("least_squares", "nodes"), defaults.fit)
+    return LutOptions(points=tuple(points), entry_bits=bits, breakpoints=placement, fit=fit)
 
 
 def _explicit_breakpoints(

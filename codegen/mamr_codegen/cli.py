@@ -1,0 +1,225 @@
+"""``mamr-codegen``: compile the fuzzy parking controller into the firmware's lookup table.
+
+Sub-commands: build, report, eval, check, import-fis, export-fis. Expected failures
+(:class:`~mamr_codegen.errors.UserError`) become one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, algorithm1, fis, report
+from .cemit import emit_header
+from .errors import UserError
+from .inference import FloatEngine
+from .lut import compile_lut
+from .model import INPUT_NAMES
+from .paths import DEFAULT_HEADER, DEFAULT_SPEC, display, in_checkout
+from .spec import load_spec
+
+EPILOG = """\
+typical use:
+  mamr-codegen build                    compile the default spec into firmware/include/mamr_lut_table.h
+  mamr-codegen build --check            fail (exit 1) if the committed header is stale
+  mamr-codegen report                   certify the table: error, brake agreement, flash, per grid size
+  mamr-codegen eval --engine lut --csv in.csv > out.csv
+  mamr-codegen import-fis parking.fis -o my.toml && mamr-codegen build my.toml -o my.h
+
+The default spec is {spec}.
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mamr-codegen",
+        description="Fuzzy controller spec (TOML) -> float reference -> certified fixed-point "
+        "lookup table -> C header for the MAMR firmware.",
+        epilog=EPILOG.format(spec=display(DEFAULT_SPEC)),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"mamr-codegen {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("build", help="compile a spec into the C lookup-table header")
+    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
+    p.add_argument("-o", "--output", type=Path, help=f"header to write (default: {display(DEFAULT_HEADER)})")
+    p.add_argument("--check", action="store_true", help="write nothing; exit 1 if the header differs")
+    p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("report", help="measure the LUT against the float design at a few grid sizes")
+    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--points", type=int, default=report.RANDOM_POINTS, help="random inputs (default 1000000)")
+    p.add_argument("--grid", type=int, default=report.GRID_PER_AXIS, help="dense grid points per axis (default 101)")
+    p.add_argument("--only-spec-size", action="store_true", help="measure the spec's grid size only")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser(
+        "eval",
+        help="evaluate the controller on inputs from a CSV",
+        description="Read a CSV with columns e_theta,e_y,de_theta (deg, m, deg/s) and print CSV "
+        "e_theta,e_y,de_theta,F,brake1,brake2 (F in output units, brakes 0/1 by Algorithm 1).",
+    )
+    p.add_argument("--engine", choices=("float", "lut"), required=True, help="float design or the integer LUT")
+    p.add_argument("--spec", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("--csv", type=Path, required=True, help="input CSV ('-' for stdin)")
+    p.add_argument(
+        "--sequence", action="store_true",
+        help="treat rows as a time series and carry the hysteresis state (default: each row from rest)",
+    )
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("check", help="validate a spec and print its summary and hash")
+    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("import-fis", help="convert a MATLAB Fuzzy Logic Designer .fis file into a spec")
+    p.add_argument("fis", type=Path)
+    p.add_argument("-o", "--output", type=Path, help="spec TOML to write (default: stdout)")
+    p.add_argument("--threshold", type=float, default=0.2, help="Algorithm-1 threshold for the new spec")
+    p.set_defaults(func=cmd_import_fis)
+
+    p = sub.add_parser("export-fis", help="write a spec as a MATLAB .fis file")
+    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("-o", "--output", type=Path, help=".fis to write (default: stdout)")
+    p.set_defaults(func=cmd_export_fis)
+    return parser
+
+
+def header_text(spec_path: Path, header_path: Path) -> str:
+    """The header for ``spec_path`` as ``build`` writes it to ``header_path``."""
+    spec = load_spec(spec_path)
+    command = f"mamr-codegen build {display(spec_path)} -o {display(header_path)}"
+    return emit_header(compile_lut(spec), display(spec_path), command)
+
+
+def cmd_build(args) -> int:
+    output = args.output
+    if output is None:
+        if not in_checkout():
+            raise UserError("build: no -o HEADER given and not running from a mamr checkout")
+        output = DEFAULT_HEADER
+    text = header_text(args.spec, output)
+    if args.check:
+        current = output.read_text(encoding="utf-8") if output.is_file() else None
+        if current != text:
+            print(f"{display(output)} is stale: run mamr-codegen build {display(args.spec)} -o {display(output)}")
+            return 1
+        print(f"{display(output)} is up to date")
+        return 0
+    output.parent.mkdir(parents=True, exist_ok=True)
+    if not output.is_file() or output.read_text(encoding="utf-8") != text:
+        output.write_text(text, encoding="utf-8")
+    print(f"wrote {display(output)} from {display(args.spec)}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    spec = load_spec(args.spec)
+    sizes = [tuple(spec.lut.points)] if args.only_spec_size else None
+    results = report.measure(spec, sizes, args.points, args.grid)
+    if args.json:
+        print(json.dumps(report.as_dict(spec, results), indent=2))
+    else:
+        print(report.as_text(spec, results))
+    return 0
+
+
+def read_inputs(path: Path) -> list[np.ndarray]:
+    """Columns e_theta, e_y, de_theta of a CSV as float arrays (clear errors for bad rows)."""
+    stream = sys.stdin if str(path) == "-" else _open(path)
+    with stream:
+        reader = csv.DictReader(stream)
+        missing = [c for c in INPUT_NAMES if c not in (reader.fieldnames or [])]
+        if missing:
+            raise UserError(f"{path}: header: expected columns {','.join(INPUT_NAMES)}, found {reader.fieldnames}")
+        columns: list[list[float]] = [[], [], []]
+        for line, row in enumerate(reader, start=2):
+            for values, name in zip(columns, INPUT_NAMES):
+                try:
+                    values.append(float(row[name]))
+                except (TypeError, ValueError):
+                    raise UserError(f"{path}: line {line}, column {name}: expected a number, found {row[name]!r}") from None
+    return [np.array(c) for c in columns]
+
+
+def _open(path: Path):
+    try:
+        return open(path, newline="", encoding="utf-8")
+    except OSError as exc:
+        raise UserError(f"{path}: expected a readable CSV file, found {exc.strerror}") from None
+
+
+def cmd_eval(args) -> int:
+    spec = load_spec(args.spec)
+    inputs = read_inputs(args.csv)
+    if args.engine == "float":
+        f = FloatEngine(spec)(*inputs)
+    else:
+        f = compile_lut(spec).eval(*inputs)
+    decide = algorithm1.decide_sequence if args.sequence else algorithm1.decide
+    brake1, brake2 = algorithm1.brake_bits(decide(spec.brake, f))
+    out = csv.writer(sys.stdout, lineterminator="\n")
+    out.writerow([*INPUT_NAMES, "F", "brake1", "brake2"])
+    for row in zip(*inputs, f, brake1, brake2):
+        out.writerow([f"{row[0]!r}", f"{row[1]!r}", f"{row[2]!r}", f"{row[3]!r}", row[4], row[5]])
+    return 0
+
+
+def cmd_check(args) -> int:
+    spec = load_spec(args.spec)
+    print(f"{display(args.spec)}: spec {spec.name!r} is valid, hash 0x{spec.hash:08X}")
+    for var in (*spec.inputs, spec.output):
+        terms = ", ".join(f"{t.name}={t.mf}{list(t.params)}" for t in var.terms)
+        print(f"  {var.name} [{var.lo:g}, {var.hi:g}] {var.unit}: {terms}")
+    ops = spec.operators
+    print(f"  {len(spec.rules)} rules; and={ops.and_} or={ops.or_} implication={ops.implication} "
+          f"aggregation={ops.aggregation}; centroid over {spec.defuzz.samples} samples")
+    print(f"  Algorithm 1: threshold {spec.brake.threshold:g}, hysteresis {spec.brake.hysteresis:g}; "
+          f"LUT {'x'.join(map(str, spec.lut.points))}, {spec.lut.entry_bits}-bit entries")
+    return 0
+
+
+def cmd_import_fis(args) -> int:
+    spec = fis.read_fis(args.fis, threshold=args.threshold)
+    text = fis.spec_to_toml(spec, note=f"imported from {args.fis.name} by mamr-codegen import-fis")
+    _emit(text, args.output)
+    return 0
+
+
+def cmd_export_fis(args) -> int:
+    _emit(fis.write_fis(load_spec(args.spec)), args.output)
+    return 0
+
+
+def _emit(text: str, output: Path | None) -> None:
+    if output is None:
+        sys.stdout.write(text)
+    else:
+        output.write_text(text, encoding="utf-8")
+        print(f"wrote {output}", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        print(f"mamr-codegen: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
