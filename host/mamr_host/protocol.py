@@ -285,3 +285,33 @@ class FrameReader:
             self.unknown_msgs += 1
             self.last_error = str(exc)
         return None
+
+
+# --- EEPROM image (parameters persisted by SAVE_PARAMS) -------------------------------------
+
+def pack_eeprom(values: list[int]) -> bytes:
+    """The firmware's EEPROM image of one value per parameter (id order)."""
+    if len(values) != len(definition.PARAMS):
+        raise ProtocolError(f"EEPROM image: expected {len(definition.PARAMS)} values, "
+                            f"found {len(values)}")
+    head = struct.pack("<HH", definition.EEPROM_MAGIC, definition.eeprom_layout_hash())
+    body = head + struct.pack(f"<{len(values)}i", *values)
+    return body + struct.pack("<H", crc16(body))
+
+
+def unpack_eeprom(image: bytes) -> list[int]:
+    """Parameter values of an EEPROM image; raises :class:`ProtocolError` naming the defect."""
+    n = definition.eeprom_image_len()
+    if len(image) < n:
+        raise ProtocolError(f"EEPROM image: {len(image)} bytes, layout needs {n}")
+    magic, layout = struct.unpack("<HH", image[:4])
+    if magic != definition.EEPROM_MAGIC:
+        raise ProtocolError(f"EEPROM image: magic 0x{magic:04X}, "
+                            f"expected 0x{definition.EEPROM_MAGIC:04X}")
+    if layout != definition.eeprom_layout_hash():
+        raise ProtocolError(f"EEPROM image: layout 0x{layout:04X}, this parameter table is "
+                            f"0x{definition.eeprom_layout_hash():04X}")
+    (want,) = struct.unpack("<H", image[n - 2:n])
+    if crc16(image[:n - 2]) != want:
+        raise CrcError("EEPROM image: CRC mismatch")
+    return list(struct.unpack(f"<{len(definition.PARAMS)}i", image[4:n - 2]))

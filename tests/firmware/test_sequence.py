@@ -1,0 +1,228 @@
+"""Controller sequence and safety rules of the core, driven through the byte interface."""
+
+from __future__ import annotations
+
+import pytest
+
+from mamr_host import protocol as proto
+
+from fw_link import Link, mode
+
+DEG = 65536 / 360
+HALT = (1, 1, 0)
+
+
+def outs(link: Link) -> tuple[int, int, int]:
+    o = link.core.outputs()
+    return o.brake1, o.brake2, o.drive_mN
+
+
+def telemetry(frames) -> dict:
+    (t,) = [f for f in frames if f.name == "TELEMETRY"]
+    return t.fields
+
+
+def converge(link: Link, x_um: int = 0, n: int = 60) -> list:
+    """Hold the robot on the goal line, aligned, for n poses (10 ms apart)."""
+    frames = []
+    for _ in range(n):
+        frames += link.pose(x_um, 0, 0)
+    return frames
+
+
+def test_outputs_are_off_from_reset(link):
+    assert outs(link) == (0, 0, 0)
+    assert link.core.mode == mode("IDLE")
+
+
+def test_nothing_moves_before_start(link):
+    for y in (-800_000, 0, 600_000):
+        t = telemetry(link.pose(0, y, int(-40 * DEG)))
+        assert (t["mode"], t["outputs"], t["drive_mN"]) == (mode("IDLE"), 0, 0)
+        assert t["e_y_um"] == -y  # the step still runs, so the setup can be checked
+    assert outs(link) == (0, 0, 0)
+
+
+def test_start_aligns_with_constant_drive_and_fuzzy_brakes(link):
+    (ack,) = link.send("START")
+    assert ack.name == "ACK"
+    assert outs(link) == (0, 0, 0)  # nothing moves until a pose has run a step
+    t = telemetry(link.pose(0, 630_000, 0))  # the paper's first experiment: y0 = 0.63 m
+    assert t["mode"] == mode("ALIGN")
+    assert t["drive_mN"] == proto.param_by_name("align_drive_mN").default
+    # e_y < 0: F is N, so brake 2 (the one nearer the x axis) pivots the robot towards it.
+    assert t["lut_f_raw"] < 0 and t["outputs"] == proto.enum_value("OUTPUT", "BRAKE2")
+
+
+def test_stop_wins_over_what_follows_it(link):
+    link.send("START")
+    link.pose(0, 300_000, 0)
+    link.now_us += 10_000
+    burst = proto.encode_frame("STOP", 50) + proto.encode_frame(
+        "POSE", 51, t_us=link.now_us, x_um=0, y_um=300_000, yaw_bam=0, valid=1)
+    link.core.rx(burst, link.now_us)
+    assert link.core.mode == mode("STOPPED") and outs(link) == HALT
+    for _ in range(5):
+        assert telemetry(link.pose(0, 300_000, 0))["mode"] == mode("STOPPED")
+    assert outs(link) == HALT
+    link.send("START")
+    link.pose(0, 300_000, 0)
+    assert link.core.mode == mode("ALIGN")
+
+
+@pytest.mark.parametrize("start_mode", ["IDLE", "ALIGN", "PARKED", "SAFE"])
+def test_stop_is_accepted_in_every_mode(link, start_mode):
+    if start_mode != "IDLE":
+        link.send("GOAL", x_um=0, y_um=0, beta_bam=0, free_x=1)
+        link.send("START")
+        link.pose(0, 0, 0)
+    if start_mode == "PARKED":
+        converge(link)
+    if start_mode == "SAFE":
+        link.core.poll(link.now_us + 10_000_000)
+    assert link.core.mode == mode(start_mode)
+    (ack,) = link.send("STOP")
+    assert ack.name == "ACK" and link.core.mode == mode("STOPPED") and outs(link) == HALT
+
+
+def test_pose_timeout_goes_safe_until_rearmed(link):
+    timeout_us = proto.param_by_name("timeout_ms").default * 1000
+    link.send("START")
+    link.pose(0, 300_000, 0)
+    link.core.poll(link.now_us + timeout_us)
+    assert link.core.mode == mode("ALIGN")  # exactly the timeout is still in time
+    link.core.poll(link.now_us + timeout_us + 1)
+    assert link.core.mode == mode("SAFE") and outs(link) == HALT
+    link.pose(0, 300_000, 0, dt_us=timeout_us + 1000)
+    assert link.core.mode == mode("SAFE") and outs(link) == HALT
+    link.send("START")
+    link.pose(0, 300_000, 0)
+    assert link.core.mode == mode("ALIGN")
+
+
+def test_timeout_holds_without_polling_and_for_invalid_poses(link):
+    link.send("START")
+    for _ in range(40):  # mocap lost the body: valid = 0 never refreshes the timeout
+        link.pose(0, 300_000, 0, dt_us=10_000, valid=0)
+    assert link.core.mode == mode("SAFE")
+    assert link.core.counters()["pose_rejects"] == 40
+    link.send("START")
+    link.pose(0, 0, 0, dt_us=10_000_000)  # no poll in between: rx checks the clock first
+    assert link.core.mode == mode("SAFE") and outs(link) == HALT
+
+
+def test_start_without_poses_times_out(link):
+    link.send("START")
+    link.core.poll(link.now_us + 1_000_000)
+    assert link.core.mode == mode("SAFE")
+
+
+def test_align_then_approach_then_parked(link):
+    p = {name: proto.param_by_name(name).default for name in (
+        "dwell_ms", "kp_x_mN_per_m", "drive_max_mN", "drive_min_mN", "tol_x_um")}
+    link.send("GOAL", x_um=2_300_000, y_um=0, beta_bam=0, free_x=0)
+    link.send("START")
+    n_dwell = p["dwell_ms"] // 10  # poses 10 ms apart
+    modes = [telemetry(link.pose(0, 0, 0))["mode"] for _ in range(n_dwell + 2)]
+    assert modes[: n_dwell] == [mode("ALIGN")] * n_dwell
+    assert modes[-1] == mode("APPROACH_X")
+    t = telemetry(link.pose(0, 0, 0))
+    assert t["drive_mN"] == p["drive_max_mN"]  # 2.3 m * kp is beyond the saturation
+    t = telemetry(link.pose(2_200_000, 0, 0))
+    assert t["drive_mN"] == max(p["drive_min_mN"], 100 * p["kp_x_mN_per_m"] // 1000)
+    t = telemetry(link.pose(2_300_000 - p["tol_x_um"] + 1, 0, 0))
+    assert (t["mode"], t["drive_mN"], t["outputs"]) == (mode("PARKED"), 0, 0)
+    assert telemetry(link.pose(2_000_000, 0, 0))["mode"] == mode("PARKED")
+
+
+def test_leaving_the_band_restarts_the_dwell(link):
+    link.send("START")
+    converge(link, n=30)
+    link.pose(0, 500_000, 0)  # kicked off the line
+    frames = converge(link, n=45)
+    assert telemetry(frames[-1:])["mode"] == mode("ALIGN")
+    assert telemetry(converge(link, n=10)[-1:])["mode"] == mode("APPROACH_X")
+
+
+def test_free_x_stops_once_y_and_theta_converge(link):
+    link.send("GOAL", x_um=0, y_um=0, beta_bam=0, free_x=1)
+    link.send("START")
+    frames = converge(link, x_um=-3_000_000)
+    last = telemetry(frames[-1:])
+    assert (last["mode"], last["drive_mN"], last["outputs"]) == (mode("PARKED"), 0, 0)
+    assert mode("APPROACH_X") not in [f.fields["mode"] for f in frames]
+
+
+def test_parked_brakes_option(link):
+    link.set_param("parked_brakes", 1)
+    link.send("GOAL", x_um=0, y_um=0, beta_bam=0, free_x=1)
+    link.send("START")
+    converge(link)
+    assert outs(link) == HALT and link.core.mode == mode("PARKED")
+
+
+def test_brakes_flip_when_the_drive_force_is_negative(link):
+    link.send("GOAL", x_um=1_000_000, y_um=0, beta_bam=0, free_x=0)
+    link.send("START")
+    converge(link)
+    assert link.core.mode == mode("APPROACH_X")
+    yaw = int(-30 * DEG)  # e_theta = +30 deg: F is P
+    ahead = telemetry(link.pose(500_000, 0, yaw))
+    behind = telemetry(link.pose(1_500_000, 0, yaw))
+    assert ahead["lut_f_raw"] > 0 and behind["lut_f_raw"] > 0
+    assert ahead["drive_mN"] > 0 and ahead["outputs"] == proto.enum_value("OUTPUT", "BRAKE1")
+    assert behind["drive_mN"] < 0 and behind["outputs"] == proto.enum_value("OUTPUT", "BRAKE2")
+
+
+def test_configuration_is_refused_while_driving(link):
+    link.send("START")
+    link.pose(0, 0, 0)
+    busy = proto.enum_value("NAK_REASON", "BUSY")
+    for name, fields in (("GOAL", dict(x_um=0, y_um=0, beta_bam=0, free_x=0)),
+                         ("SET_PARAM", dict(param_id=0, value=1000)),
+                         ("SAVE_PARAMS", {}), ("LOAD_DEFAULTS", {})):
+        (nak,) = link.send(name, **fields)
+        assert nak.name == "NAK" and nak.fields["reason"] == busy, name
+    assert not link.core.eeprom_dirty
+    link.send("STOP")
+    assert link.set_param("align_drive_mN", 1000).name == "ACK"
+
+
+def test_pose_validation(link):
+    link.pose(0, 0, 0)
+    t0 = link.now_us
+    assert link.pose(0, 0, 0, t_us=t0) == []                      # timestamp did not advance
+    assert link.pose(100_000_001, 0, 0) == []                     # beyond the pose limit
+    assert link.pose(0, -100_000_001, 0) == []
+    assert link.pose(0, 0, 0, valid=2) == []                      # only 1 means tracked
+    assert link.core.counters()["pose_rejects"] == 4
+    assert link.pose(0, 0, 0, t_us=5) == []                       # older, stream still fresh
+    assert telemetry(link.pose(0, 0, 0, dt_us=1_000_000, t_us=5))  # stale stream: restart ok
+
+
+def test_pose_seq_gaps_and_telemetry_echo(link):
+    link.core.rx(proto.encode_frame("POSE", 10, t_us=1, x_um=0, y_um=0, yaw_bam=0, valid=1), 0)
+    link.core.rx(proto.encode_frame("POSE", 14, t_us=2, x_um=0, y_um=0, yaw_bam=0, valid=1), 10)
+    frames = link.drain()
+    assert link.core.counters()["pose_gaps"] == 3
+    assert link.core.counters()["tx_overruns"] == 1  # first telemetry never left
+    (t,) = frames
+    assert (t.fields["pose_seq"], t.fields["pose_t_us"], t.fields["pose_gaps"]) == (14, 2, 3)
+
+
+def test_compute_time_from_the_hal_lands_in_telemetry(link):
+    link.core.rx(proto.encode_frame("POSE", 1, t_us=1, x_um=0, y_um=0, yaw_bam=0, valid=1), 0)
+    assert link.core.steps == 1
+    link.core.set_compute_us(321)
+    assert telemetry(link.drain())["compute_us"] == 321
+
+
+@pytest.mark.parametrize("rate_deg_s", [20.0, -45.0])
+def test_heading_rate_estimate_across_the_wrap(link, rate_deg_s):
+    yaw = 170 * DEG if rate_deg_s > 0 else -170 * DEG  # crosses +-180 deg on the way
+    t = None
+    for _ in range(80):
+        yaw += rate_deg_s * DEG * 0.01
+        t = telemetry(link.pose(0, 0, int(round(yaw))))
+    want = -rate_deg_s * DEG  # de_theta = -theta_dot
+    assert abs(t["de_theta_bam_s"] - want) <= 0.02 * abs(want)
