@@ -1,0 +1,262 @@
+"""Run logs: one file per run, the same columns for simulated and real runs.
+
+CSV layout (the default)::
+
+    # mamr-run-log: 1
+    # firmware: {"fw_version": "1.0", ...}        <- metadata, one "# key: JSON value" per line
+    # command: "mamr-host stream --port ..."
+    t,x,y,theta,mode,brake1,brake2,drive,F,seq,valid,...   <- header row
+    0.01,-0.2,0.6,0.0,ALIGN,0,1,4.0,0.31,1,1,...
+
+Units of the fixed columns: t s (from the start of the run), x y m, theta deg, mode the
+firmware's mode name, brake1 brake2 0/1, drive N, F the fuzzy output in its own units. Extra
+columns follow, named by the writer. An event (START sent, link lost, ...) is a row whose
+``event`` column holds the text and whose other columns are blank.
+
+Every line is flushed to the OS as it is written, so a crash or a kill loses at most the line
+being written; the reader ignores a truncated last line. With ``fmt="mcap"`` (needs the ``mcap``
+package, extra ``mamr[mcap]``) rows go to an MCAP file as JSON messages on topic ``/mamr/run``
+(events on ``/mamr/event``, metadata as an MCAP metadata record) for Foxglove and PlotJuggler;
+an MCAP file is complete only after :meth:`RunLogWriter.close`, which the stream guarantees on
+Ctrl-C and SIGTERM.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+
+BASE_COLUMNS = ("t", "x", "y", "theta", "mode", "brake1", "brake2", "drive", "F")
+LOG_VERSION = 1
+FORMATS = ("csv", "mcap")
+_FSYNC_EVERY = 1.0  # s between fsyncs: per-line flush guards crashes, fsync power loss
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else format(v, ".12g")
+    if isinstance(v, (np.floating, np.integer)):
+        return _cell(v.item())
+    return str(v)
+
+
+class RunLogWriter:
+    """Writes one run log; use as a context manager so it is closed on any exit."""
+
+    def __init__(self, path: str | Path, metadata: dict, extra_columns: list[str] = (),
+                 fmt: str | None = None) -> None:
+        self.path = Path(path)
+        self.fmt = fmt or ("mcap" if self.path.suffix == ".mcap" else "csv")
+        if self.fmt not in FORMATS:
+            raise UserError(f"log format: expected one of {', '.join(FORMATS)}, found {fmt!r}")
+        extra = [c for c in extra_columns if c not in BASE_COLUMNS]
+        if "event" not in extra:
+            extra.append("event")
+        self.columns = list(BASE_COLUMNS) + extra
+        self.metadata = {"mamr-run-log": LOG_VERSION, **metadata}
+        self.rows = 0
+        self._last_t = 0.0
+        self._last_sync = time.monotonic()
+        self._closed = False
+        try:
+            if self.path.parent != Path(""):
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(self.path, "w" if self.fmt == "csv" else "wb",
+                            **({"newline": "", "encoding": "utf-8"} if self.fmt == "csv" else {}))
+        except OSError as exc:
+            raise UserError(f"run log {self.path}: cannot create ({exc.strerror})") from None
+        if self.fmt == "csv":
+            self._start_csv()
+        else:
+            self._start_mcap()
+
+    # --- CSV ----------------------------------------------------------------------------------
+    def _start_csv(self) -> None:
+        for key, value in self.metadata.items():
+            if "\n" in key or ":" in key:
+                raise UserError(f"run log metadata key {key!r} must not contain ':' or newlines")
+            self._fh.write(f"# {key}: {json.dumps(value, default=str)}\n")
+        self._csv = csv.writer(self._fh, lineterminator="\n")
+        self._csv.writerow(self.columns)
+        self._fh.flush()
+
+    # --- MCAP ---------------------------------------------------------------------------------
+    def _start_mcap(self) -> None:
+        try:
+            from mcap.writer import Writer  # noqa: PLC0415 - optional extra
+        except ImportError:
+            self._fh.close()
+            raise UserError("--log-format mcap needs the mcap package: pip install 'mamr[mcap]'") \
+                from None
+        self._mcap = Writer(self._fh)
+        self._mcap.start(profile="", library="mamr")
+        props = {c: ({"type": "string"} if c in ("mode", "event") else {"type": "number"})
+                 for c in self.columns}
+        schema = self._mcap.register_schema(
+            name="mamr.RunRow", encoding="jsonschema",
+            data=json.dumps({"type": "object", "properties": props}).encode())
+        self._chan = self._mcap.register_channel("/mamr/run", "json", schema)
+        ev_schema = self._mcap.register_schema(
+            name="mamr.Event", encoding="jsonschema",
+            data=json.dumps({"type": "object", "properties": {
+                "t": {"type": "number"}, "event": {"type": "string"}}}).encode())
+        self._ev_chan = self._mcap.register_channel("/mamr/event", "json", ev_schema)
+        self._mcap.add_metadata("mamr", {k: json.dumps(v, default=str)
+                                         for k, v in self.metadata.items()})
+
+    def _mcap_write(self, channel: int, t: float, obj: dict) -> None:
+        ns = max(0, int(round(t * 1e9)))
+        self._mcap.add_message(channel, log_time=ns, publish_time=ns,
+                               data=json.dumps(obj, default=str).encode(), sequence=self.rows)
+
+    # --- rows ---------------------------------------------------------------------------------
+    def write_row(self, row: dict) -> None:
+        """One row; keys are column names (unknown keys are an error), missing ones blank."""
+        unknown = [k for k in row if k not in self.columns]
+        if unknown:
+            raise ValueError(f"run log: unknown column(s) {unknown}; columns are {self.columns}")
+        if row.get("t") is not None:
+            self._last_t = float(row["t"])
+        if self.fmt == "csv":
+            self._csv.writerow([_cell(row.get(c)) for c in self.columns])
+            self._fh.flush()
+            now = time.monotonic()
+            if now - self._last_sync > _FSYNC_EVERY:
+                os.fsync(self._fh.fileno())
+                self._last_sync = now
+        else:
+            clean = {k: (None if isinstance(v, float) and math.isnan(v) else v)
+                     for k, v in row.items()}
+            self._mcap_write(self._ev_chan if set(row) <= {"t", "event"} else self._chan,
+                             self._last_t, clean)
+        self.rows += 1
+
+    def event(self, text: str, t: float | None = None) -> None:
+        """An event row (at ``t`` s, default the last row's time)."""
+        self.write_row({"t": self._last_t if t is None else t, "event": text})
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self.fmt == "mcap":
+            self._mcap.finish()
+        self._fh.flush()
+        try:
+            os.fsync(self._fh.fileno())
+        except OSError:
+            pass
+        self._fh.close()
+
+    def __enter__(self) -> RunLogWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _columns_to_arrays(columns: list[str], records: list[list[str]]) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    for i, name in enumerate(columns):
+        cells = [r[i] if i < len(r) else "" for r in records]
+        try:
+            out[name] = np.array([float(c) if c != "" else math.nan for c in cells], dtype=float)
+        except ValueError:
+            out[name] = np.array(cells, dtype=object)
+    for name in ("mode", "event"):
+        if name in out and out[name].dtype != object:
+            out[name] = np.array(["" if math.isnan(v) else str(v) for v in out[name]],
+                                 dtype=object)
+    return out
+
+
+def read_run_log(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """(metadata, columns) of a CSV or MCAP run log; columns map names to numpy arrays.
+
+    Numeric columns are float arrays (blank cells are NaN), ``mode`` and ``event`` are object
+    arrays of strings. A truncated last line (the writer was killed mid-line) is dropped.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise UserError(f"run log {p} not found")
+    if p.suffix == ".mcap":
+        return _read_mcap(p)
+    text = p.read_text(encoding="utf-8", errors="replace")
+    meta: dict = {}
+    lines = text.split("\n")
+    complete = text.endswith("\n")
+    body_start = 0
+    for i, line in enumerate(lines):
+        if not line.startswith("#"):
+            body_start = i
+            break
+        key, sep, value = line[1:].partition(":")
+        if sep:
+            try:
+                meta[key.strip()] = json.loads(value.strip())
+            except json.JSONDecodeError:
+                meta[key.strip()] = value.strip()
+    else:
+        body_start = len(lines)
+    body = lines[body_start:]
+    if not complete and body:
+        body = body[:-1]  # the writer died inside this line
+    rows = [r for r in csv.reader(io.StringIO("\n".join(body))) if r]
+    if not rows:
+        raise UserError(f"run log {p}: no header row (expected {','.join(BASE_COLUMNS)},...)")
+    header, records = rows[0], rows[1:]
+    if tuple(header[:len(BASE_COLUMNS)]) != BASE_COLUMNS:
+        raise UserError(f"run log {p}: header starts {','.join(header[:len(BASE_COLUMNS)])}; "
+                        f"expected {','.join(BASE_COLUMNS)}")
+    return meta, _columns_to_arrays(header, records)
+
+
+def _read_mcap(p: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    try:
+        from mcap.reader import make_reader  # noqa: PLC0415 - optional extra
+    except ImportError:
+        raise UserError("reading an MCAP log needs the mcap package: pip install 'mamr[mcap]'") \
+            from None
+    meta: dict = {}
+    dicts: list[dict] = []
+    with open(p, "rb") as fh:
+        reader = make_reader(fh)
+        for record in reader.iter_metadata():
+            if record.name == "mamr":
+                meta = {k: json.loads(v) for k, v in record.metadata.items()}
+        fh.seek(0)
+        reader = make_reader(fh)
+        for _schema, _channel, message in reader.iter_messages(log_time_order=False):
+            dicts.append(json.loads(message.data))
+    columns = list(BASE_COLUMNS)
+    for d in dicts:
+        columns += [k for k in d if k not in columns]
+    records = [[_cell(d.get(c)) for c in columns] for d in dicts]
+    return meta, _columns_to_arrays(columns, records)
+
+
+def data_rows(rows: dict[str, np.ndarray]) -> np.ndarray:
+    """Boolean mask of the rows that are samples (not event rows)."""
+    if "event" not in rows:
+        return np.ones(len(rows["t"]), dtype=bool)
+    return np.array([e == "" for e in rows["event"]], dtype=bool)
+
+
+def events(rows: dict[str, np.ndarray]) -> list[tuple[float, str]]:
+    """(t, text) of every event row."""
+    if "event" not in rows:
+        return []
+    return [(float(t), e) for t, e in zip(rows["t"], rows["event"]) if e]

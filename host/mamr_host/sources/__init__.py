@@ -1,0 +1,107 @@
+"""Pose sources for ``mamr-host stream --source`` and ``mamr-host calibrate``, chosen by URL.
+
+==========================================  ==================================================
+``vicon://HOST?body=NAME`` (also optitrack,   a commercial system through ``motioncapture``
+qualisys, vrpn, nokov, fzmotion, mock, ...)   (:mod:`.mocap`; extra ``mamr[mocap]``)
+``udp://[HOST]:PORT[?format=json|binary]``    datagrams from a bridge (:mod:`.udp`)
+``replay:PATH[?speed=1]`` or ``PATH.csv``     a recorded run log or pose CSV (:mod:`.replay`)
+``sim[:PRESET][?c0=x,y,theta&...]``           the dynamics model driven by telemetry (:mod:`.sim`)
+==========================================  ==================================================
+
+Common query keys: ``up=z|y`` (axis convention), ``rate=HZ`` (nominal rate, when the system does
+not say). ``--calibration FILE`` (see :mod:`mamr_host.frames`) applies to mocap and UDP sources.
+"""
+
+from __future__ import annotations
+
+from urllib.parse import parse_qsl, urlsplit
+
+from ..errors import UserError
+from ..frames import Calibration
+from .base import Pose, PoseGuard, PoseSource
+
+__all__ = ["Pose", "PoseGuard", "PoseSource", "open_source", "SOURCE_HELP"]
+
+SOURCE_HELP = """pose sources (--source):
+  vicon://HOST?body=NAME        Vicon, through the motioncapture package (pip install 'mamr[mocap]');
+                                also optitrack://, qualisys://, vrpn://, nokov://, fzmotion://,
+                                motionanalysis://, mock:// (add &up=y for Y-up systems)
+  udp://[HOST]:PORT[?format=json|binary]
+                                datagrams from your own bridge (formats: docs in mamr_host.sources.udp)
+  replay:LOG.csv[?speed=1]      replay a run log or a t,x,y,theta CSV at its recorded timing
+  sim[:PRESET][?c0=x,y,theta&noise=M&noise_deg=D&rate=HZ]
+                                the dynamics model as a virtual robot, driven by the board's telemetry"""
+
+
+def _float(q: dict, key: str, default: float | None) -> float | None:
+    if key not in q:
+        return default
+    try:
+        return float(q.pop(key))
+    except ValueError:
+        raise UserError(f"source option {key}: expected a number, found {q.get(key)!r}") from None
+
+
+def _triple(text: str, what: str) -> tuple[float, float, float]:
+    try:
+        x, y, th = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UserError(f"{what}: expected x,y,theta (m, m, deg), found {text!r}") from None
+    return (x, y, th)
+
+
+def open_source(spec: str, cal: Calibration | None = None) -> PoseSource:
+    """A (not yet opened) source from its URL; unknown kinds name the valid ones."""
+    from .mocap import MOCAP_TYPES, MocapSource  # noqa: PLC0415 - keep imports cheap
+    cal = cal or Calibration()
+    split = urlsplit(spec)
+    scheme = split.scheme.lower()
+    if scheme in ("replay",) or (not scheme and spec.endswith((".csv", ".mcap"))):
+        from .replay import ReplaySource  # noqa: PLC0415
+        path, _, query = (spec[len("replay:"):] if scheme else spec).partition("?")
+        q = dict(parse_qsl(query))
+        src = ReplaySource(path, speed=_float(q, "speed", 1.0))
+    elif spec == "sim" or spec.startswith(("sim:", "sim?")):
+        from .sim import SimSource  # noqa: PLC0415
+        rest, _, query = spec[len("sim"):].lstrip(":").partition("?")
+        q = dict(parse_qsl(query))
+        c0 = _triple(q.pop("c0"), "sim source c0") if "c0" in q else None
+        src = SimSource(preset=rest or q.pop("preset", None), c0=c0,
+                        rate=_float(q, "rate", 100.0), noise_m=_float(q, "noise", 0.0),
+                        noise_deg=_float(q, "noise_deg", 0.0), latency=_float(q, "latency", 0.0),
+                        dropout=_float(q, "dropout", 0.0), seed=int(_float(q, "seed", 0)),
+                        scenario=q.pop("scenario", None))
+    elif scheme == "udp":
+        from .udp import UdpSource  # noqa: PLC0415
+        q = dict(parse_qsl(split.query))
+        try:
+            port = split.port
+        except ValueError:
+            port = None
+        if port is None:
+            raise UserError(f"udp source {spec!r}: give a port, e.g. udp://0.0.0.0:9870")
+        cal = _with_up(cal, q)
+        src = UdpSource(split.hostname or "0.0.0.0", port, q.pop("format", "auto"),
+                        q.pop("body", None), cal, _float(q, "rate", None))
+    elif scheme in MOCAP_TYPES:
+        q = dict(parse_qsl(split.query))
+        cal = _with_up(cal, q)
+        body = q.pop("body", "")
+        rate = _float(q, "rate", None)
+        src = MocapSource(scheme, split.netloc, body, cal, config=q, rate=rate)
+        q = {}
+    else:
+        raise UserError(f"unknown pose source {spec!r}; expected one of: vicon://HOST?body=NAME "
+                        f"(or {', '.join(t for t in MOCAP_TYPES if t != 'vicon')}), "
+                        f"udp://HOST:PORT, replay:FILE.csv, sim")
+    leftover = sorted(k for k in q if k not in ("up",))
+    if leftover:
+        raise UserError(f"source {spec!r}: unknown option(s) {leftover}")
+    return src
+
+
+def _with_up(cal: Calibration, q: dict) -> Calibration:
+    if "up" not in q:
+        return cal
+    return Calibration(up=q.pop("up"), origin=cal.origin, body_yaw=cal.body_yaw,
+                       ref_point=cal.ref_point, notes=cal.notes)

@@ -1,0 +1,101 @@
+"""``sim``: the dynamics model as a virtual robot, driven by the board's own telemetry.
+
+Hardware-in-the-loop without a robot: a real UNO (or the virtual board) on the desk receives the
+model's poses, and every TELEMETRY it sends back (brake bits and drive command) becomes the
+model's input for the next frame period. URL::
+
+    sim[:PRESET][?c0=x,y,theta][&scenario=NAME][&rate=100][&noise=0.0005][&noise_deg=0.2]
+       [&latency=0][&dropout=0][&seed=0]
+
+c0 in m, m, deg (default: the scenario's, else the paper's full-parking start -0.2,0.6,0);
+PRESET a :mod:`mamr_host.dynamics` preset (default: the scenario's, else ``paper_093``); noise in
+m and deg (default 0: noise-free); latency in s; dropout the fraction of lost frames.
+
+The model advances exactly one frame period per frame, and frames are paced by the wall clock,
+so a late host slows simulated time instead of skipping model steps.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..errors import UserError
+from .base import Pose, PoseSource
+
+DEFAULT_C0 = (-0.20, 0.60, 0.0)  # m, m, deg: the paper's full-parking start
+
+
+class SimSource(PoseSource):
+    """A simulated robot whose actuators follow the board's TELEMETRY."""
+
+    def __init__(self, preset: str | None = None, c0: tuple[float, float, float] | None = None,
+                 rate: float = 100.0, noise_m: float = 0.0, noise_deg: float = 0.0,
+                 latency: float = 0.0, dropout: float = 0.0, seed: int = 0,
+                 scenario: str | None = None) -> None:
+        if scenario:
+            from ..scenarios import get_scenario  # noqa: PLC0415 - only when asked for
+            sc = get_scenario(scenario)
+            preset = preset or sc.preset
+            c0 = c0 or sc.c0
+        self.preset = preset or "paper_093"
+        self.c0 = tuple(c0 or DEFAULT_C0)
+        if not (math.isfinite(rate) and 0 < rate <= 1000):
+            raise UserError(f"sim source rate: expected 0 < rate <= 1000 Hz, found {rate}")
+        self.nominal_rate = float(rate)
+        self.noise_m, self.noise_deg = noise_m, noise_deg
+        self.latency, self.dropout, self.seed, self.scenario = latency, dropout, seed, scenario
+        self.exact_repeats_ok = noise_m == 0 and noise_deg == 0
+        self.command = (0, 0, 0.0)  # brake1, brake2, drive N: what the board last commanded
+        self.state = None
+        self._k = 0
+
+    def open(self) -> None:
+        from ..dynamics import MocapParams, MocapSensor, Robot  # noqa: PLC0415
+        self.robot = Robot(self.preset)
+        x, y, th = self.c0
+        self.state = self.robot.at_rest(x, y, math.radians(th))
+        self.sensor = MocapSensor(
+            MocapParams(rate_hz=self.nominal_rate, latency=self.latency, sigma_xy=self.noise_m,
+                        sigma_theta=math.radians(self.noise_deg), dropout_prob=self.dropout),
+            rng=np.random.default_rng(self.seed))
+        self.sensor.update(0.0, self.state.pose)
+        self._t0_wall = time.monotonic()
+        self._k = 0
+
+    def on_telemetry(self, fields: dict, t_host: float) -> None:
+        bits = int(fields.get("outputs", 0))
+        self.command = (bits & 1, (bits >> 1) & 1, int(fields.get("drive_mN", 0)) / 1000.0)
+
+    def read(self, timeout: float) -> Pose | None:
+        period = 1.0 / self.nominal_rate
+        due = self._t0_wall + (self._k + 1) * period
+        wait = due - time.monotonic()
+        if wait > timeout:
+            time.sleep(max(0.0, timeout))
+            return None
+        if wait > 0:
+            time.sleep(wait)
+        self._k += 1
+        b1, b2, force = self.command
+        self.state = self.robot.step(self.state, b1, b2, force, period)
+        frames = self.sensor.update(self._k * period, self.state.pose)
+        if not frames:
+            return None
+        f = frames[-1]
+        if not f.valid:
+            return Pose(f.t, math.nan, math.nan, math.nan, False, "lost tracking (sim dropout)",
+                        self._k)
+        return Pose(float(f.t), float(f.x), float(f.y), float(f.theta), True, "", self._k)
+
+    def truth(self) -> tuple[float, float, float]:
+        """True pose (m, m, rad) of the model now."""
+        return self.state.pose
+
+    def describe(self) -> dict:
+        return {"kind": "sim", "preset": self.preset, "c0": list(self.c0),
+                "rate_hz": self.nominal_rate, "noise_m": self.noise_m,
+                "noise_deg": self.noise_deg, "latency_s": self.latency,
+                "dropout": self.dropout, "seed": self.seed, "scenario": self.scenario}
