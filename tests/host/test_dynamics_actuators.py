@@ -1,5 +1,7 @@
 """Drive models (ideal force, DC motor with dead zone) and the brake actuation delay."""
 
+import math
+
 import pytest
 from mamr_host.dynamics import BrakeActuator, BrakeState, DCMotorDrive, Robot, State, get_preset
 
@@ -72,3 +74,17 @@ def test_delayed_brake_lets_the_robot_roll_first():
 def test_settled_brake_state():
     assert BrakeState.settled(1, 0).engagement == (1.0, 0.0)
     assert Robot("prototype").at_rest(brake2=1).brakes.target == (0, 1)
+
+
+def test_dead_time_is_exact_even_between_sub_steps():
+    # 12.5 ms is not a multiple of the 1 ms sub-step; the friction impulse still starts then.
+    robot = Robot(get_preset("paper_093").replace(brake=BrakeActuator(delay_on=0.0125)))
+    s = robot.step(State(xdot_r=0.5), 1, 1, 0.0, 0.02)
+    decel = sum(robot.params.brake_capacity) / robot.params.m
+    assert s.xdot_r == pytest.approx(0.5 - decel * (0.02 - 0.0125), rel=1e-9)
+    lag = Robot(get_preset("paper_093").replace(brake=BrakeActuator(delay_on=0.0125,
+                                                                    tau_on=0.004)))
+    # With a first-order rise the impulse is the integral of 1 - exp(-t/tau) after the delay.
+    s = lag.step(State(xdot_r=0.5), 1, 1, 0.0, 0.02)
+    active = 0.0075 - 0.004 * (1 - math.exp(-0.0075 / 0.004))
+    assert s.xdot_r == pytest.approx(0.5 - decel * active, rel=1e-9)

@@ -32,25 +32,46 @@ def command_brakes(state: BrakeState, brake1: int, brake2: int, t: float,
                       pending=tuple(pending))
 
 
-def advance_brakes(state: BrakeState, t: float, h: float, act: BrakeActuator) -> BrakeState:
-    """Brake state at ``t + h`` (s): apply edges due by ``t``, then the first-order rise/fall."""
+def _relax(e: float, goal: float, tau: float, span: float) -> tuple[float, float]:
+    """(engagement after span s, its integral over span in s) for de/dt = (goal - e)/tau."""
+    if tau == 0.0:
+        return goal, goal * span
+    decay = math.exp(-span / tau)
+    return goal + (e - goal) * decay, goal * span + (e - goal) * tau * (1.0 - decay)
+
+
+def advance_brakes(state: BrakeState, t: float, h: float,
+                   act: BrakeActuator) -> tuple[BrakeState, tuple[float, float]]:
+    """(brake state at t + h, mean engagement of each brake over [t, t + h]).
+
+    Edges due inside the interval switch the target at their exact time; the mean engagement is
+    what scales the friction impulse of the sub-step, so dead times need not be multiples of it.
+    """
     target = list(state.target)
+    engagement = list(state.engagement)
+    area = [0.0, 0.0]
+    now = [t, t]  # how far each brake has been advanced
     pending = []
     for edge in sorted(state.pending):
-        if edge[0] <= t + _TIME_EPS:
-            target[edge[1]] = edge[2]
-        else:
+        t_eff, i, value = edge
+        if t_eff > t + h - _TIME_EPS:
             pending.append(edge)
-    engagement = []
-    for i in (0, 1):
-        e = state.engagement[i]
+            continue
+        span = max(0.0, t_eff - now[i])
         tau = act.tau_on if target[i] else act.tau_off
-        goal = float(target[i])
-        # Exact solution of de/dt = (goal - e)/tau over h for a constant goal.
-        e = goal if tau == 0.0 else goal + (e - goal) * math.exp(-h / tau)
-        engagement.append(min(1.0, max(0.0, e)))
-    return BrakeState(command=state.command, engagement=(engagement[0], engagement[1]),
-                      target=(target[0], target[1]), pending=tuple(pending))
+        engagement[i], part = _relax(engagement[i], float(target[i]), tau, span)
+        area[i] += part
+        now[i] += span
+        target[i] = value
+    for i in (0, 1):
+        span = t + h - now[i]
+        tau = act.tau_on if target[i] else act.tau_off
+        engagement[i], part = _relax(engagement[i], float(target[i]), tau, span)
+        area[i] += part
+    e = tuple(min(1.0, max(0.0, v)) for v in engagement)
+    mean = tuple(min(1.0, max(0.0, a / h)) for a in area)
+    return (BrakeState(command=state.command, engagement=e, target=(target[0], target[1]),
+                       pending=tuple(pending)), mean)
 
 
 def drive_terms(drive: Drive, f_cmd: float) -> tuple[float, float, float]:

@@ -83,8 +83,7 @@ class Robot:
         cap1, cap2 = p.brake_capacity
         x, y, th, u, r = state.x, state.y, state.theta, state.xdot_r, state.thetadot
         for k in range(n):
-            brakes = advance_brakes(brakes, t0 + k * h, h, p.brake)
-            e1, e2 = brakes.engagement
+            brakes, (e1, e2) = advance_brakes(brakes, t0 + k * h, h, p.brake)
             u, r = self._velocity_substep(u, r, h, force, damping,
                                           ((1.0, -p.y1, h * e1 * cap1),
                                            (1.0, -p.y2, h * e2 * cap2),
