@@ -19,7 +19,7 @@ class ParameterError(UserError, ValueError):
     """A dynamics parameter is out of range or inconsistent; the message names the field."""
 
 
-def _check(cls_name: str, name: str, value: float, *, low: float = -math.inf,
+def check_number(cls_name: str, name: str, value: float, *, low: float = -math.inf,
            high: float = math.inf, low_open: bool = False) -> None:
     """Raise ParameterError unless ``value`` is a finite number in [low, high] (or (low, high])."""
     if not isinstance(value, Real) or isinstance(value, bool) or not math.isfinite(value):
@@ -54,9 +54,9 @@ class DCMotorDrive:
     kind: str = field(default="dc_motor", init=False)
 
     def __post_init__(self) -> None:
-        _check("DCMotorDrive", "force_max", self.force_max, low=0.0, low_open=True)
-        _check("DCMotorDrive", "damping", self.damping, low=0.0)
-        _check("DCMotorDrive", "stiction", self.stiction, low=0.0)
+        check_number("DCMotorDrive", "force_max", self.force_max, low=0.0, low_open=True)
+        check_number("DCMotorDrive", "damping", self.damping, low=0.0)
+        check_number("DCMotorDrive", "stiction", self.stiction, low=0.0)
         if self.stiction >= self.force_max:
             raise ParameterError(
                 f"DCMotorDrive.stiction = {self.stiction} N must be below force_max = "
@@ -81,7 +81,7 @@ class BrakeActuator:
 
     def __post_init__(self) -> None:
         for name in ("delay_on", "delay_off", "tau_on", "tau_off"):
-            _check("BrakeActuator", name, getattr(self, name), low=0.0, high=10.0)
+            check_number("BrakeActuator", name, getattr(self, name), low=0.0, high=10.0)
 
 
 @dataclass(frozen=True)
@@ -106,20 +106,20 @@ class RobotParams:
     outline_margin: float = 0.05  # m, footprint margin around the wheel contacts (plots only)
 
     def __post_init__(self) -> None:
-        _check("RobotParams", "m", self.m, low=0.0, low_open=True)
-        _check("RobotParams", "I", self.I, low=0.0, low_open=True)
-        _check("RobotParams", "mu1", self.mu1, low=0.0, high=5.0)
-        _check("RobotParams", "mu2", self.mu2, low=0.0, high=5.0)
-        _check("RobotParams", "g", self.g, low=0.0, low_open=True)
-        _check("RobotParams", "alpha", self.alpha, low=0.0, low_open=True, high=10.0)
-        _check("RobotParams", "y1", self.y1, low=0.0, low_open=True, high=10.0)
-        _check("RobotParams", "y2", self.y2, low=-10.0, high=0.0)
+        check_number("RobotParams", "m", self.m, low=0.0, low_open=True)
+        check_number("RobotParams", "I", self.I, low=0.0, low_open=True)
+        check_number("RobotParams", "mu1", self.mu1, low=0.0, high=5.0)
+        check_number("RobotParams", "mu2", self.mu2, low=0.0, high=5.0)
+        check_number("RobotParams", "g", self.g, low=0.0, low_open=True)
+        check_number("RobotParams", "alpha", self.alpha, low=0.0, low_open=True, high=10.0)
+        check_number("RobotParams", "y1", self.y1, low=0.0, low_open=True, high=10.0)
+        check_number("RobotParams", "y2", self.y2, low=-10.0, high=0.0)
         if self.y2 == 0.0:
             raise ParameterError("RobotParams.y2 must be negative (brake 2 is the right wheel), "
                                  "got 0.0")
-        _check("RobotParams", "normal_fraction", self.normal_fraction, low=0.0, low_open=True,
+        check_number("RobotParams", "normal_fraction", self.normal_fraction, low=0.0, low_open=True,
                high=1.0)
-        _check("RobotParams", "outline_margin", self.outline_margin, low=0.0, high=1.0)
+        check_number("RobotParams", "outline_margin", self.outline_margin, low=0.0, high=1.0)
         if not isinstance(self.drive, (IdealDrive, DCMotorDrive)):
             raise ParameterError(f"RobotParams.drive must be IdealDrive or DCMotorDrive, "
                                  f"got {type(self.drive).__name__}")

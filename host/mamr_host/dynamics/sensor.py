@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ParameterError, _check
+from .params import ParameterError, check_number
 
 
 @dataclass(frozen=True)
@@ -28,13 +28,13 @@ class MocapParams:
     dropout_burst: float = 0.0  # frames, mean length of a dropout burst; 0 = independent frames
 
     def __post_init__(self) -> None:
-        _check("MocapParams", "rate_hz", self.rate_hz, low=0.0, low_open=True, high=10000.0)
-        _check("MocapParams", "latency", self.latency, low=0.0, high=10.0)
-        _check("MocapParams", "sigma_xy", self.sigma_xy, low=0.0, high=1.0)
-        _check("MocapParams", "sigma_theta", self.sigma_theta, low=0.0, high=math.pi)
-        _check("MocapParams", "dropout_prob", self.dropout_prob, low=0.0, high=0.99)
+        check_number("MocapParams", "rate_hz", self.rate_hz, low=0.0, low_open=True, high=10000.0)
+        check_number("MocapParams", "latency", self.latency, low=0.0, high=10.0)
+        check_number("MocapParams", "sigma_xy", self.sigma_xy, low=0.0, high=1.0)
+        check_number("MocapParams", "sigma_theta", self.sigma_theta, low=0.0, high=math.pi)
+        check_number("MocapParams", "dropout_prob", self.dropout_prob, low=0.0, high=0.99)
         if self.dropout_burst != 0.0:
-            _check("MocapParams", "dropout_burst", self.dropout_burst, low=1.0, high=1e6)
+            check_number("MocapParams", "dropout_burst", self.dropout_burst, low=1.0, high=1e6)
             # The chain must be able to enter bursts often enough to lose that many frames.
             shortest = self.dropout_prob / (1.0 - self.dropout_prob)
             if self.dropout_burst < shortest:
