@@ -3,25 +3,27 @@
 
 #include "mamr_frame.h"
 #include "mamr_lut_table.h" /* symbolic defaults: MAMR_LUT_BRAKE_ON_RAW / _OFF_RAW */
+#include "mamr_pgm.h"
 
 #define MAMR_EEPROM_VALUES_AT 4u /* after magic and layout digest */
 
+/* Range and default of every parameter, in flash: a plain const table would be copied into the
+ * AVR's 2 KB of RAM at startup, so it is read through the mamr_pgm.h seam. */
+static const int32_t MAMR_PARAM_SPECS[MAMR_PARAM_COUNT][3] MAMR_PGM = {
+#define MAMR_PARAM_ROW(pid, def, lo, hi) {(lo), (hi), (def)},
+    MAMR_PARAM_TABLE(MAMR_PARAM_ROW)
+#undef MAMR_PARAM_ROW
+};
+
 uint8_t mamr_param_spec(uint8_t id, mamr_param_spec_t *spec)
 {
-    /* A switch rather than a const table: on the AVR a plain const array would be copied into
-     * the 2 KB of RAM, while immediates stay in flash. */
-    switch (id) {
-#define MAMR_PARAM_CASE(pid, def, lo, hi) \
-    case pid:                             \
-        spec->min_value = (lo);           \
-        spec->max_value = (hi);           \
-        spec->default_value = (def);      \
-        return 1;
-        MAMR_PARAM_TABLE(MAMR_PARAM_CASE)
-#undef MAMR_PARAM_CASE
-    default:
+    if (id >= MAMR_PARAM_COUNT) {
         return 0;
     }
+    spec->min_value = (int32_t)mamr_pgm_read_u32(&MAMR_PARAM_SPECS[id][0]);
+    spec->max_value = (int32_t)mamr_pgm_read_u32(&MAMR_PARAM_SPECS[id][1]);
+    spec->default_value = (int32_t)mamr_pgm_read_u32(&MAMR_PARAM_SPECS[id][2]);
+    return 1;
 }
 
 void mamr_params_defaults(mamr_params_t *p)

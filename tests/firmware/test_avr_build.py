@@ -1,0 +1,63 @@
+"""The offline AVR build CI runs: image produced, budgets met, no soft-float on the control path."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from mamr_host import firmware_build
+from mamr_host.cli import main as cli_main
+
+pytestmark = pytest.mark.skipif(
+    not shutil.which("avr-gcc") or not (firmware_build.DEFAULT_ARDUINO_AVR / "cores").exists(),
+    reason="needs Debian's gcc-avr, avr-libc and arduino-core-avr (.ci/run installs them)")
+
+
+@pytest.fixture(scope="module", params=["uno", "uno_hbridge"])
+def build(request, tmp_path_factory):
+    return firmware_build.build_firmware(request.param,
+                                         out_dir=tmp_path_factory.mktemp(request.param))
+
+
+def test_image_is_produced(build):
+    assert build.elf.stat().st_size > 0
+    assert build.hex.read_text().startswith(":")
+
+
+def test_flash_within_budget(build):
+    assert build.flash_budget == 16384
+    assert build.flash_bytes <= build.flash_budget, build.summary()
+
+
+def test_static_ram_within_budget(build):
+    assert build.ram_budget == 1024
+    assert build.ram_bytes <= build.ram_budget, build.summary()
+
+
+def test_no_soft_float_linked(build):
+    assert build.float_symbols == []  # nothing in the whole image
+    assert build.core_float_refs == []  # and the core alone calls none
+
+
+def test_float_detector_detects_float(tmp_path):
+    # The check above is only worth something if it can fail.
+    src = tmp_path / "f.c"
+    src.write_text("float g(float a, float b) { return a * b + (float)(long)a; }\n")
+    obj = tmp_path / "f.o"
+    firmware_build._run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-c", str(src), "-o", str(obj)],
+                        "compile")
+    assert {"__mulsf3", "__addsf3"} <= set(firmware_build.float_symbols(obj, undefined_only=True))
+
+
+def test_cli_prints_elf_and_sizes(tmp_path, capsys):
+    rc = cli_main(["firmware", "build", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert str(tmp_path / "firmware.elf") in out
+    assert "flash" in out and "static RAM" in out
+    assert rc == 0
+
+
+def test_cli_names_a_missing_env(capsys):
+    assert cli_main(["firmware", "build", "--env", "mega"]) == 2
+    assert "no [env:mega]" in capsys.readouterr().err
