@@ -1,0 +1,105 @@
+"""Membership functions: MATLAB's definitions, spot values computed by hand, skfuzzy as oracle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import skfuzzy
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mamr_codegen import membership
+
+# (kind, params, x, expected) -- each expected value worked out by hand from MATLAB's formula.
+SPOT_VALUES = [
+    ("trimf", (3, 6, 8), 5.0, 2 / 3),  # (5-3)/(6-3)
+    ("trimf", (3, 6, 8), 7.0, 0.5),  # (8-7)/(8-6)
+    ("trimf", (3, 6, 8), 6.0, 1.0),
+    ("trimf", (3, 6, 8), 2.0, 0.0),
+    ("trimf", (3, 3, 8), 3.0, 1.0),  # vertical left edge: peak included
+    ("trimf", (3, 3, 8), 2.9, 0.0),
+    ("trapmf", (1, 5, 7, 8), 3.0, 0.5),  # (3-1)/(5-1)
+    ("trapmf", (1, 5, 7, 8), 6.0, 1.0),
+    ("trapmf", (1, 5, 7, 8), 7.5, 0.5),  # (8-7.5)/(8-7)
+    ("trapmf", (1, 5, 7, 8), 9.0, 0.0),
+    ("gaussmf", (2, 5), 5.0, 1.0),
+    ("gaussmf", (2, 5), 7.0, math.exp(-0.5)),  # one sigma away
+    ("gaussmf", (2, 5), 1.0, math.exp(-2.0)),  # two sigmas
+    ("sigmf", (2, 4), 4.0, 0.5),
+    ("sigmf", (2, 4), 5.0, 1 / (1 + math.exp(-2))),
+    ("sigmf", (-2, 4), 5.0, 1 / (1 + math.exp(2))),  # negative slope falls
+    ("sigmf", (0.5, 0), -2000.0, 0.0),  # no overflow far out
+    ("smf", (1, 8), 3.0, 2 * (2 / 7) ** 2),  # 0.163265...
+    ("smf", (1, 8), 6.0, 1 - 2 * (2 / 7) ** 2),
+    ("smf", (1, 8), 4.5, 0.5),
+    ("smf", (1, 8), 0.0, 0.0),
+    ("smf", (1, 8), 9.0, 1.0),
+    ("smf", (5, 5), 5.0, 1.0),  # a >= b: MATLAB's step at (a + b) / 2
+    ("smf", (5, 5), 4.9, 0.0),
+    ("zmf", (3, 7), 4.0, 1 - 2 * (1 / 4) ** 2),  # 0.875
+    ("zmf", (3, 7), 6.0, 2 * (1 / 4) ** 2),  # 0.125
+    ("zmf", (3, 7), 5.0, 0.5),
+    ("zmf", (3, 7), 2.0, 1.0),
+    ("zmf", (3, 7), 8.0, 0.0),
+]
+
+
+@pytest.mark.parametrize("kind, params, x, expected", SPOT_VALUES)
+def test_matlab_spot_values(kind, params, x, expected):
+    assert membership.evaluate(kind, params, np.array([x]))[0] == pytest.approx(expected, abs=1e-15)
+
+
+def _skfuzzy(kind, p, x):
+    """The same function from scikit-fuzzy (independent code; its own parameter order)."""
+    if kind == "trimf":
+        return skfuzzy.trimf(x, list(p))
+    if kind == "trapmf":
+        return skfuzzy.trapmf(x, list(p))
+    if kind == "gaussmf":
+        return skfuzzy.gaussmf(x, p[1], p[0])
+    if kind == "sigmf":
+        return skfuzzy.sigmf(x, p[1], p[0])
+    if kind == "smf":
+        return skfuzzy.smf(x, p[0], p[1])
+    return skfuzzy.zmf(x, p[0], p[1])
+
+
+def _params(kind):
+    """Hypothesis strategy for valid, non-degenerate parameter vectors of ``kind``."""
+    v = st.floats(-50, 50, allow_nan=False)
+    if kind in ("trimf", "trapmf"):
+        n = 3 if kind == "trimf" else 4
+        return st.lists(v, min_size=n, max_size=n, unique=True).map(sorted).map(tuple)
+    if kind in ("smf", "zmf"):
+        return st.tuples(v, v).filter(lambda t: t[1] - t[0] > 1e-3)
+    nonzero = st.floats(0.05, 10).flatmap(lambda m: st.sampled_from([m, -m]))
+    if kind == "gaussmf":
+        return st.tuples(st.floats(0.05, 20), v)
+    return st.tuples(nonzero, v)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered in exp:RuntimeWarning")  # inside skfuzzy
+@pytest.mark.parametrize("kind", sorted(membership.FUNCTIONS))
+@settings(max_examples=40, deadline=None)
+@given(data=st.data())
+def test_agrees_with_scikit_fuzzy_and_stays_in_unit_interval(kind, data):
+    params = data.draw(_params(kind))
+    x = np.linspace(-80, 80, 1601)
+    ours = membership.evaluate(kind, params, x)
+    assert np.all((ours >= 0) & (ours <= 1))
+    np.testing.assert_allclose(ours, _skfuzzy(kind, params, x), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kind, params, reason",
+    [
+        ("trimf", (3, 2, 8), "a <= b <= c"),
+        ("trapmf", (1, 2), "4 numbers"),
+        ("gaussmf", (0, 1), "sigma != 0"),
+        ("sigmf", (0, 1), "a != 0"),
+    ],
+)
+def test_bad_parameters_are_explained(kind, params, reason):
+    assert reason in membership.check_params(kind, params)
