@@ -272,7 +272,8 @@ class PilBoard:
     # ------------------------------------------------------------------ profiling
     def profile(self, function: str) -> int:
         """Time every later call of firmware function ``function`` (ELF symbol; C++ names
-        mangled); returns its flash byte address. Calls land in ``history.calls``."""
+        mangled; ``"mamr_lut_locate*"`` matches LTO's ``mamr_lut_locate.lto_priv.90``); returns
+        its flash byte address. Calls land in ``history.calls`` under the name given here."""
         return int(self._command(f"PROFILE {function}"), 16)
 
     def calls(self) -> list[FunctionCall]:

@@ -15,8 +15,10 @@
  *   RX <hex>      queue bytes for UART0 RX (sent back to back at the configured baud rate)
  *                 -> "OK <queued>"
  *   PEEK <addr> <n>  read n bytes of data space (hex addr) -> "OK <hex>"
- *   SYM <name>    address of an ELF symbol -> "OK <hex addr> <flash|data>" or "ERR ..."
- *   PROFILE <fn>  time every later call of ELF function <fn> (F events) -> "OK <hex addr>"
+ *   SYM <name>    address of an ELF symbol ("name*": first with that prefix)
+ *                 -> "OK <hex addr> <flash|data>" or "ERR ..."
+ *   PROFILE <fn>  time every later call of ELF function <fn> ("fn*": prefix) (F events)
+ *                 -> "OK <hex addr>"
  *   PCA           all 256 emulated PCA9685 registers -> "OK <512 hex digits>"
  *   INFO          -> "OK cycle=<n> state=<s> pc=<hex> sleep_cycles=<n> rx_queued=<n> rx_lost=<n>
  *                    resets=<n> uart_cycles_per_byte=<n> twi_stretched=<n> pca9685=<on|off>"
@@ -611,11 +613,17 @@ static void profile_check(avr_t *avr)
 	}
 }
 
+/* An ELF symbol by name; "name*" takes the first whose name starts with "name" (LTO renames
+ * local functions to e.g. mamr_lut_locate.lto_priv.90, with a suffix that changes per build). */
 static const avr_symbol_t *find_symbol(const char *name)
 {
-	for (uint32_t i = 0; i < H.fw.symbolcount; i++)
-		if (H.fw.symbol[i] && strcmp(H.fw.symbol[i]->symbol, name) == 0)
-			return H.fw.symbol[i];
+	size_t n = strlen(name);
+	int prefix = n > 1 && name[n - 1] == '*';
+	for (uint32_t i = 0; i < H.fw.symbolcount; i++) {
+		const avr_symbol_t *s = H.fw.symbol[i];
+		if (s && (prefix ? strncmp(s->symbol, name, n - 1) == 0 : strcmp(s->symbol, name) == 0))
+			return s;
+	}
 	return NULL;
 }
 
