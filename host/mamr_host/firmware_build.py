@@ -273,3 +273,22 @@ def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None =
     finally:
         tmp_path.unlink(missing_ok=True)
     return lib
+
+
+def build_fuzzer(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
+    """Build ``firmware/fuzz/fuzz_core.c`` with the core under ASan + UBSan (any UB aborts).
+
+    Run the result with an iteration count: ``fuzz_core 20000``. With clang and libFuzzer,
+    compile the same file with ``-fsanitize=fuzzer,address,undefined -DMAMR_LIBFUZZER``.
+    """
+    compiler = cc or os.environ.get("CC", "gcc")
+    sources, _headers = core_sources(project_dir)
+    driver = project_dir / "firmware" / "fuzz" / "fuzz_core.c"
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    exe = out_dir / "fuzz_core"
+    _run([compiler, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror",
+          "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+          f"-I{project_dir / INCLUDE_DIR_REL}", f"-I{project_dir / CORE_DIR_REL}",
+          "-o", str(exe), str(driver)] + [str(s) for s in sources], "building the core fuzzer")
+    return exe

@@ -4,7 +4,7 @@
 #include "mamr_fix.h"
 #include "mamr_lut.h"
 
-#define MAMR_US_PER_MS 1000UL
+#define MAMR_US_PER_MS ((uint32_t)1000u) /* uint32_t on every target: same results */
 
 void mamr_ctrl_init(mamr_ctrl_t *c)
 {
@@ -120,11 +120,11 @@ static int16_t raw_rate(int16_t dyaw, uint32_t dt_us)
     int32_t d = -(int32_t)dyaw;
     int32_t r;
     if (mamr_abs32(d) <= 2147) {
-        r = (int32_t)(d * 1000000L / (int32_t)dt_us); /* exact: |d| * 1e6 < 2^31 */
+        r = d * INT32_C(1000000) / (int32_t)dt_us; /* exact: |d| * 1e6 < 2^31 */
     } else {
         /* Large steps: 1e6 = 62500 * 16, so divide dt by 16 first (|d| * 62500 < 2^31). */
         int32_t dt16 = (int32_t)(dt_us >> 4);
-        r = dt16 > 0 ? (int32_t)(d * 62500L / dt16) : (d > 0 ? 32767 : -32768);
+        r = dt16 > 0 ? d * INT32_C(62500) / dt16 : (d > 0 ? 32767 : -32768);
     }
     return mamr_sat16(r);
 }
