@@ -25,11 +25,12 @@ def fixture_elf() -> Path:
     return build_bare("busy_loop.c", default_build_dir() / "fixtures")
 
 
-def free_run(elf: Path, seconds: float) -> float:
+def free_run(elf: Path, seconds: float) -> tuple[float, float]:
+    """Wall and harness-CPU seconds for one RUN of ``seconds`` simulated."""
     with PilBoard(elf) as board:
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), board.cpu_seconds() or 0.0
         board.run_until(int(seconds * F_CPU_HZ))
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, (board.cpu_seconds() or 0.0) - cpu0
 
 
 def lockstep(elf: Path, seconds: float, step_us: int = 1000) -> float:
@@ -48,11 +49,12 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=30.0, help="simulated seconds")
     args = parser.parse_args()
     elf = args.elf or fixture_elf()
-    wall = free_run(elf, args.seconds)
+    wall, cpu = free_run(elf, args.seconds)
     cycles = args.seconds * F_CPU_HZ
-    print(f"{elf.name}: free run   {args.seconds:g} s simulated in {wall:.2f} s wall: "
-          f"{cycles / wall / 1e6:.0f} M cycles/s, {wall / args.seconds * 1e3:.0f} ms wall per "
-          f"simulated s ({cycles / wall / F_CPU_HZ:.1f}x real time)")
+    print(f"{elf.name}: free run   {args.seconds:g} s simulated in {wall:.2f} s wall "
+          f"(harness CPU {cpu:.2f} s): {cycles / wall / 1e6:.0f} M cycles/s wall, "
+          f"{wall / args.seconds * 1e3:.0f} ms wall per simulated s "
+          f"({cycles / wall / F_CPU_HZ:.1f}x real time)")
     wall = lockstep(elf, args.seconds)
     print(f"{elf.name}: 1 kHz lockstep {args.seconds:g} s simulated in {wall:.2f} s wall: "
           f"{wall / args.seconds * 1e3:.0f} ms wall per simulated s")

@@ -13,7 +13,7 @@ import pytest
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.firmware_build import build_firmware
-from mamr_host.pil import Pca9685Mirror, PilBoard, frame_end_to_pin_latency, uno_pin
+from mamr_host.pil import PilBoard, PilLink, frame_end_to_pin_latency, uno_pin
 from mamr_host.scenarios import Goal
 from mamr_host.sil.engines import goal_params, pose_fields
 
@@ -29,22 +29,11 @@ def firmware_elfs(harness, pil_build_dir):
             for env in ("uno", "uno_hbridge")}
 
 
-class Link:
-    """Frames over the PIL UART, stepping simulated time in lockstep."""
-
-    def __init__(self, board: PilBoard) -> None:
-        self.board, self.reader, self.seq = board, protocol.FrameReader(), 0
-        self.mirror = Pca9685Mirror()
+class Link(PilLink):
+    """The test's host: goal, START and poses at the mocap period."""
 
     def send(self, name: str, wait_us: int = 2_000, **fields) -> list:
-        self.board.write(protocol.encode_frame(name, self.seq, **fields))
-        self.seq = (self.seq + 1) & 0xFFFF
-        return self.step(wait_us)
-
-    def step(self, us: int) -> list:
-        self.board.advance_to_us(self.board.time_us + us)
-        self.mirror.apply(self.board.i2c_events())
-        return self.reader.feed(self.board.read())
+        return super().send(name, wait_us, **fields)
 
     def start(self, goal: Goal) -> None:
         for name, value in goal_params(goal).items():

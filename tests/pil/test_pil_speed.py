@@ -13,9 +13,10 @@ SIM_SECONDS = 30
 def test_thirty_simulated_seconds_of_a_busy_loop(busy_elf, record_property, capsys):
     target = SIM_SECONDS * F_CPU_HZ                  # 480,000,000 cycles
     with PilBoard(busy_elf) as board:
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), board.cpu_seconds()
         result = board.run_until(target)
         wall = time.perf_counter() - t0
+        cpu = board.cpu_seconds() - cpu0 if cpu0 is not None else float("nan")
         toggles = [e for e in board.pin_events() if e.pin == "B1"]
     assert result.reason == "target" and 0 <= result.cycle - target <= 4
     assert board.time_us >= SIM_SECONDS * 1e6
@@ -26,7 +27,7 @@ def test_thirty_simulated_seconds_of_a_busy_loop(busy_elf, record_property, caps
     with capsys.disabled():
         print(f"\nPIL busy loop: {SIM_SECONDS} s simulated in {wall:.2f} s wall "
               f"({target / wall / 1e6:.0f} M cycles/s, {wall / SIM_SECONDS * 1e3:.0f} ms wall "
-              "per simulated s)")
+              f"per simulated s; harness CPU {cpu:.2f} s)")
 
 
 def test_lockstep_at_one_kilohertz_for_one_simulated_second(sketch_elf, capsys):

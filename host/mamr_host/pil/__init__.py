@@ -3,17 +3,19 @@
 - :mod:`.build` compiles the C harness (``harness.c``) against libsimavr, cached by content.
 - :mod:`.board` drives it: :class:`PilBoard` (UART0, GPIO, PCA9685 on I2C, PWM registers).
 - :mod:`.measure` turns the cycle-stamped history into latencies.
+- :mod:`.link` speaks protocol frames over the board's UART in lockstep.
 - :mod:`.pca9685` rebuilds the Motor Shield's drive command from the I2C register writes.
 """
 
 from .board import (F_CPU_HZ, FunctionCall, History, I2cEvent, I2cWrite, LostByte, PilBoard,
                     PilError, PinEvent, PwmEvent, RunResult, UartByte, uno_pin)
 from .build import build_harness, default_build_dir
+from .link import PilLink
 from .measure import CallStats, FrameLatency, call_stats, frame_end_to_pin_latency
 from .pca9685 import Pca9685Mirror, channel_duty, motor_command
 
 __all__ = [
-    "CallStats", "FunctionCall", "call_stats", "uno_pin",
+    "CallStats", "FunctionCall", "PilLink", "call_stats", "uno_pin",
     "F_CPU_HZ", "FrameLatency", "History", "I2cEvent", "I2cWrite", "LostByte", "PilBoard",
     "PilError", "PinEvent", "PwmEvent", "RunResult", "UartByte", "build_harness",
     "default_build_dir", "frame_end_to_pin_latency", "Pca9685Mirror", "channel_duty",

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import subprocess
 import tempfile
 from dataclasses import dataclass
@@ -300,6 +301,18 @@ class PilBoard:
     def info(self) -> dict[str, str]:
         """Harness counters: cycle, state, pc, sleep_cycles, rx_queued, rx_lost, resets, ..."""
         return dict(item.split("=", 1) for item in self._command("INFO").split())
+
+    def cpu_seconds(self) -> float | None:
+        """CPU time the harness process has used so far (Linux ``/proc``; ``None`` elsewhere):
+        a fairer speed figure than wall time on a shared machine."""
+        if self._proc is None:
+            return None
+        try:
+            stat = Path(f"/proc/{self._proc.pid}/stat").read_text()
+        except OSError:
+            return None
+        fields = stat[stat.rindex(")") + 2:].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
