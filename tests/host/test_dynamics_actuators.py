@@ -1,4 +1,4 @@
-"""Drive models (ideal force, DC motor with dead zone) and the brake actuation delay."""
+"""Drive models (ideal force, DC motor with dead zone), brake actuation delay, static friction."""
 
 import math
 
@@ -88,3 +88,24 @@ def test_dead_time_is_exact_even_between_sub_steps():
     s = lag.step(State(xdot_r=0.5), 1, 1, 0.0, 0.02)
     active = 0.0075 - 0.004 * (1 - math.exp(-0.0075 / 0.004))
     assert s.xdot_r == pytest.approx(0.5 - decel * active, rel=1e-9)
+
+
+def test_static_friction_holds_a_stuck_wheel_until_breakaway():
+    base = get_preset("paper_093")
+    hold = base.brake_capacity[0] * (base.I + base.m * (base.alpha ** 2 + base.y1 ** 2)) \
+        / base.inertia_b
+    for ratio, sticks in ((1.0, False), (1.3, True)):
+        robot = Robot(base.replace(static_ratio=ratio))
+        s0 = robot.at_rest(brake1=1)
+        s = robot.step(s0, 1, 0, 1.2 * hold, 0.3)
+        assert (robot.contact_modes(s)[0] == "stick") is sticks
+        assert s.stuck == ((1, 0) if sticks else (0, 0))
+        moved = math.dist(robot.brake_points(s)[0], robot.brake_points(s0)[0])
+        assert (moved < 1e-9) is sticks
+
+
+def test_a_sliding_wheel_uses_kinetic_friction():
+    # Sliding straight on both brakes decelerates at 2 mu_k g / 3 whatever the static ratio.
+    robot = Robot(get_preset("paper_093").replace(static_ratio=2.0))
+    s = robot.step(State(xdot_r=0.5, stuck=(1, 1)), 1, 1, 0.0, 0.05)
+    assert s.xdot_r == pytest.approx(0.5 - 0.05 * 2 * 0.46 * 9.81 / 3, rel=1e-9)

@@ -48,9 +48,10 @@ def test_point_b_never_slides_sideways(name, s0, brakes, force):
 
 
 @SETTINGS
-@given(name=presets, s0=moving_states(), brakes=st.lists(brake_pair, min_size=5, max_size=60))
-def test_kinetic_energy_never_rises_without_drive(name, s0, brakes):
-    robot = Robot(name)
+@given(name=presets, s0=moving_states(), brakes=st.lists(brake_pair, min_size=5, max_size=60),
+       ratio=st.sampled_from([1.0, 1.0, 1.3, 2.0]))
+def test_kinetic_energy_never_rises_without_drive(name, s0, brakes, ratio):
+    robot = Robot(get_preset(name).replace(static_ratio=ratio))
     states = run(robot, s0, brakes, [0.0] * len(brakes))
     energy = [robot.kinetic_energy(s) for s in states]
     for before, after in itertools.pairwise(energy):
@@ -65,10 +66,10 @@ def mirrored(params):
 @given(name=presets, s0=moving_states(), brakes=st.lists(brake_pair, min_size=5, max_size=40),
        forces=st.lists(st.floats(-8, 8), min_size=40, max_size=40),
        y1=st.floats(0.05, 0.3), y2=st.floats(-0.3, -0.05), mu1=st.floats(0.1, 1.0),
-       mu2=st.floats(0.1, 1.0))
+       mu2=st.floats(0.1, 1.0), ratio=st.sampled_from([1.0, 1.4]))
 def test_mirroring_y_and_swapping_brakes_mirrors_the_trajectory(name, s0, brakes, forces, y1, y2,
-                                                                mu1, mu2):
-    params = get_preset(name).replace(y1=y1, y2=y2, mu1=mu1, mu2=mu2)
+                                                                mu1, mu2, ratio):
+    params = get_preset(name).replace(y1=y1, y2=y2, mu1=mu1, mu2=mu2, static_ratio=ratio)
     robot, twin = Robot(params), Robot(mirrored(params))
     m0 = State(x=s0.x, y=-s0.y, theta=-s0.theta, xdot_r=s0.xdot_r, thetadot=-s0.thetadot)
     a = run(robot, s0, brakes, forces)

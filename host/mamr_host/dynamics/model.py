@@ -29,6 +29,8 @@ from .friction import implicit_coulomb_step, regularised_coulomb
 from .params import ParameterError, RobotParams, get_preset
 from .state import BrakeState, State
 
+# m/s; a slip this small after the friction step is a stuck wheel (the exact step leaves ~1e-17).
+_STUCK_SLIP = 1e-12
 DEFAULT_SUBSTEP = 1e-3  # s; halving it moves a 10 s run by < 1 mm (tests/host/test_dynamics_*)
 
 
@@ -82,18 +84,22 @@ class Robot:
         force, damping, stiction = drive_terms(p.drive, float(F_d))
         cap1, cap2 = p.brake_capacity
         x, y, th, u, r = state.x, state.y, state.theta, state.xdot_r, state.thetadot
+        stuck = state.stuck
         for k in range(n):
             brakes, (e1, e2) = advance_brakes(brakes, t0 + k * h, h, p.brake)
-            u, r = self._velocity_substep(u, r, h, force, damping,
-                                          ((1.0, -p.y1, h * e1 * cap1),
-                                           (1.0, -p.y2, h * e2 * cap2),
-                                           (1.0, 0.0, h * stiction)))
+            u, r, stuck = self._velocity_substep(u, r, h, force, damping, stiction,
+                                                 (e1 * cap1, e2 * cap2), stuck)
             dx, dy = se2_increment(th, u, -p.alpha * r, r, h)
             x, y, th = x + dx, y + dy, th + r * h
-        return State(x=x, y=y, theta=th, xdot_r=u, thetadot=r, t=t0 + float(dt), brakes=brakes)
+        return State(x=x, y=y, theta=th, xdot_r=u, thetadot=r, t=t0 + float(dt), brakes=brakes,
+                     stuck=stuck)
 
-    def _velocity_substep(self, u, r, h, force, damping, contacts):
-        """(xdot_r, thetadot) after one sub-step: gyroscopic, drive, then friction."""
+    def _velocity_substep(self, u, r, h, force, damping, stiction, caps, stuck):
+        """(xdot_r, thetadot, stuck flags) after one sub-step: gyroscopic, drive, friction.
+
+        ``caps``: kinetic friction capacity of each brake now (N); ``stuck``: which wheels ended
+        the previous sub-step stuck, so may hold up to ``static_ratio`` times more.
+        """
         p = self.params
         ib = p.inertia_b
         # 1. Cayley update of q' = (h*m*alpha*r) M^-1 S q with S = [[0, -1], [1, 0]]:
@@ -108,7 +114,29 @@ class Robot:
         mass = (p.m + h * damping, ib)
         q_star = ((p.m * u + h * force) / mass[0], r)
         # 3. Exact Coulomb step for the braked wheels and the gearbox.
-        return implicit_coulomb_step(q_star, mass, contacts)
+        boost = stuck if p.static_ratio != 1.0 else (0, 0)
+        qu, qr = implicit_coulomb_step(q_star, mass, self._contacts(h, caps, stiction, boost))
+        now = self._stuck_flags(qu, qr, caps)
+        if (boost[0] and not now[0]) or (boost[1] and not now[1]):
+            # A wheel broke loose: it slides with kinetic friction from this sub-step on.
+            boost = (boost[0] and now[0], boost[1] and now[1])
+            qu, qr = implicit_coulomb_step(q_star, mass, self._contacts(h, caps, stiction, boost))
+            now = self._stuck_flags(qu, qr, caps)
+        return qu, qr, now
+
+    def _contacts(self, h, caps, stiction, boost):
+        """(J0, J1, impulse bound N*s) of brake 1, brake 2 and the gearbox for one sub-step."""
+        p = self.params
+        k1 = p.static_ratio if boost[0] else 1.0
+        k2 = p.static_ratio if boost[1] else 1.0
+        return ((1.0, -p.y1, h * caps[0] * k1), (1.0, -p.y2, h * caps[1] * k2),
+                (1.0, 0.0, h * stiction))
+
+    def _stuck_flags(self, u, r, caps):
+        """0/1 per brake: engaged and (to rounding) not slipping."""
+        p = self.params
+        return (int(caps[0] > 0.0 and abs(u - p.y1 * r) <= _STUCK_SLIP),
+                int(caps[1] > 0.0 and abs(u - p.y2 * r) <= _STUCK_SLIP))
 
     # --- derived quantities ------------------------------------------------------------------
 
@@ -190,5 +218,6 @@ class Robot:
 
     def at_rest(self, x: float = 0.0, y: float = 0.0, theta: float = 0.0,
                 brake1: int = 0, brake2: int = 0) -> State:
-        """A state at rest at pose (x m, y m, theta rad) with settled brakes."""
-        return State(x=x, y=y, theta=theta, brakes=BrakeState.settled(brake1, brake2))
+        """A state at rest at pose (x m, y m, theta rad) with settled brakes (whose wheels stick)."""
+        brakes = BrakeState.settled(brake1, brake2)
+        return State(x=x, y=y, theta=theta, brakes=brakes, stuck=brakes.command)

@@ -96,6 +96,8 @@ class RobotParams:
     I: float = 1.0  # kg*m^2, yaw moment of inertia about G
     mu1: float = 0.46  # -, kinetic friction coefficient of brake 1 (left wheel) on the floor
     mu2: float = 0.46  # -, kinetic friction coefficient of brake 2 (right wheel)
+    # -, static/kinetic ratio: a wheel that is stuck breaks loose at ratio * mu (paper: 1)
+    static_ratio: float = 1.0
     g: float = 9.81  # m/s^2, gravitational acceleration
     alpha: float = 0.93  # m, x_r distance from G to the brake axle (paper's x_r^(i))
     y1: float = 0.155  # m, y_r of brake 1 (left, positive)
@@ -110,6 +112,7 @@ class RobotParams:
         check_number("RobotParams", "I", self.I, low=0.0, low_open=True)
         check_number("RobotParams", "mu1", self.mu1, low=0.0, high=5.0)
         check_number("RobotParams", "mu2", self.mu2, low=0.0, high=5.0)
+        check_number("RobotParams", "static_ratio", self.static_ratio, low=1.0, high=3.0)
         check_number("RobotParams", "g", self.g, low=0.0, low_open=True)
         check_number("RobotParams", "alpha", self.alpha, low=0.0, low_open=True, high=10.0)
         check_number("RobotParams", "y1", self.y1, low=0.0, low_open=True, high=10.0)

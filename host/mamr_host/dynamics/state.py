@@ -47,6 +47,8 @@ class State:
     thetadot: float = 0.0  # rad/s, yaw rate
     t: float = 0.0  # s, simulated time
     brakes: BrakeState = field(default_factory=BrakeState)  # brake actuator state
+    # 0/1 per brake: its wheel ended the last sub-step stuck (static friction applies next).
+    stuck: tuple[int, int] = (0, 0)
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "theta", "xdot_r", "thetadot", "t"):
@@ -55,6 +57,9 @@ class State:
                 raise ParameterError(f"State.{name} must be a finite number, got {value!r}")
             # Plain floats (not numpy scalars) keep states comparable and cheap to copy.
             object.__setattr__(self, name, float(value))
+        if len(self.stuck) != 2:
+            raise ParameterError(f"State.stuck must be two 0/1 flags, got {self.stuck!r}")
+        object.__setattr__(self, "stuck", (int(bool(self.stuck[0])), int(bool(self.stuck[1]))))
 
     @property
     def pose(self) -> tuple[float, float, float]:
