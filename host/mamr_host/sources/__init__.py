@@ -70,7 +70,7 @@ def open_source(spec: str, cal: Calibration | None = None) -> PoseSource:
                         rate=_float(q, "rate", 100.0), noise_m=_float(q, "noise", 0.0),
                         noise_deg=_float(q, "noise_deg", 0.0), latency=_float(q, "latency", 0.0),
                         dropout=_float(q, "dropout", 0.0), seed=int(_float(q, "seed", 0)),
-                        scenario=q.pop("scenario", None))
+                        scenario=q.pop("scenario", None), speed=_float(q, "speed", 1.0))
     elif scheme == "udp":
         from .udp import UdpSource  # noqa: PLC0415
         q = dict(parse_qsl(split.query))

@@ -5,14 +5,17 @@ model's poses, and every TELEMETRY it sends back (brake bits and drive command) 
 model's input for the next frame period. URL::
 
     sim[:PRESET][?c0=x,y,theta][&scenario=NAME][&rate=100][&noise=0.0005][&noise_deg=0.2]
-       [&latency=0][&dropout=0][&seed=0]
+       [&latency=0][&dropout=0][&seed=0][&speed=1]
 
 c0 in m, m, deg (default: the scenario's, else the paper's full-parking start -0.2,0.6,0);
-PRESET a :mod:`mamr_host.dynamics` preset (default: the scenario's, else ``paper_093``); noise in
+PRESET a :mod:`mamr_host.dynamics` preset (default: the scenario's, else ``paper_093_dc``: the
+paper's equations with a DC-motor drive, whose speed stays bounded under a constant force); noise in
 m and deg (default 0: noise-free); latency in s; dropout the fraction of lost frames.
 
 The model advances exactly one frame period per frame, and frames are paced by the wall clock,
-so a late host slows simulated time instead of skipping model steps.
+so a late host slows simulated time instead of skipping model steps. ``speed=4`` runs the model
+four times faster than real time (frame timestamps stay in simulated time, so the board's
+controller sees the nominal rate; only its wall-clock timers, dwell and timeout, do not scale).
 """
 
 from __future__ import annotations
@@ -34,17 +37,21 @@ class SimSource(PoseSource):
     def __init__(self, preset: str | None = None, c0: tuple[float, float, float] | None = None,
                  rate: float = 100.0, noise_m: float = 0.0, noise_deg: float = 0.0,
                  latency: float = 0.0, dropout: float = 0.0, seed: int = 0,
-                 scenario: str | None = None) -> None:
+                 scenario: str | None = None, speed: float = 1.0) -> None:
         if scenario:
             from ..scenarios import get_scenario  # noqa: PLC0415 - only when asked for
             sc = get_scenario(scenario)
             preset = preset or sc.preset
             c0 = c0 or sc.c0
-        self.preset = preset or "paper_093"
+        self.preset = preset or "paper_093_dc"
         self.c0 = tuple(c0 or DEFAULT_C0)
         if not (math.isfinite(rate) and 0 < rate <= 1000):
             raise UserError(f"sim source rate: expected 0 < rate <= 1000 Hz, found {rate}")
-        self.nominal_rate = float(rate)
+        if not (math.isfinite(speed) and 0 < speed <= 20):
+            raise UserError(f"sim source speed: expected 0 < speed <= 20, found {speed}")
+        self.rate, self.speed = float(rate), float(speed)
+        # Frames per wall-clock second: a faster-than-real-time sim sends proportionally more.
+        self.nominal_rate = self.rate * self.speed
         self.noise_m, self.noise_deg = noise_m, noise_deg
         self.latency, self.dropout, self.seed, self.scenario = latency, dropout, seed, scenario
         self.exact_repeats_ok = noise_m == 0 and noise_deg == 0
@@ -58,7 +65,7 @@ class SimSource(PoseSource):
         x, y, th = self.c0
         self.state = self.robot.at_rest(x, y, math.radians(th))
         self.sensor = MocapSensor(
-            MocapParams(rate_hz=self.nominal_rate, latency=self.latency, sigma_xy=self.noise_m,
+            MocapParams(rate_hz=self.rate, latency=self.latency, sigma_xy=self.noise_m,
                         sigma_theta=math.radians(self.noise_deg), dropout_prob=self.dropout),
             rng=np.random.default_rng(self.seed))
         self.sensor.update(0.0, self.state.pose)
@@ -70,8 +77,8 @@ class SimSource(PoseSource):
         self.command = (bits & 1, (bits >> 1) & 1, int(fields.get("drive_mN", 0)) / 1000.0)
 
     def read(self, timeout: float) -> Pose | None:
-        period = 1.0 / self.nominal_rate
-        due = self._t0_wall + (self._k + 1) * period
+        period = 1.0 / self.rate
+        due = self._t0_wall + (self._k + 1) * period / self.speed
         wait = due - time.monotonic()
         if wait > timeout:
             time.sleep(max(0.0, timeout))
@@ -96,6 +103,6 @@ class SimSource(PoseSource):
 
     def describe(self) -> dict:
         return {"kind": "sim", "preset": self.preset, "c0": list(self.c0),
-                "rate_hz": self.nominal_rate, "noise_m": self.noise_m,
+                "rate_hz": self.rate, "speed": self.speed, "noise_m": self.noise_m,
                 "noise_deg": self.noise_deg, "latency_s": self.latency,
                 "dropout": self.dropout, "seed": self.seed, "scenario": self.scenario}

@@ -1,0 +1,564 @@
+"""``mamr-host stream``: poses to the board, telemetry back, everything into the run log.
+
+One loop in the main thread reads the pose source, guards every frame (:class:`PoseGuard`),
+sends it as a POSE frame, and writes one log row per pose sent, in send order, joined with the
+TELEMETRY that echoes its seq (or blank telemetry when none can come: invalid poses run no
+control step; a telemetry lost on the wire is given up after ``telemetry_timeout``). A reader
+thread owns the link's receive side only to timestamp frames the moment they arrive, so the
+round-trip latency is not inflated by the loop waiting for the next mocap frame.
+
+Never a stale pose: when the source delivers no new frame for ``stale_timeout`` s, an *invalid*
+POSE goes out (the firmware skips the step and, after its own ``timeout_ms``, goes SAFE).
+
+Faults: a vanished link (cable pulled) is reopened every ``reconnect_interval`` s; after the
+handshake the goal is sent again and, unless ``rearm`` is False, START. Ctrl-C or SIGTERM end the
+loop between frames; the run then always ends the same way: STOP sent (and its ACK awaited),
+pending rows written, the log closed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import protocol as P
+from .board_client import BoardClient, BoardError, lut_out_scale
+from .errors import UserError
+from .frames import Calibration
+from .link import Link, LinkLost, open_link
+from .runlog import RunLogWriter
+from .sources import Pose, PoseGuard, PoseSource, open_source
+
+log = logging.getLogger(__name__)
+
+#: Extra run-log columns written by the stream, after the fixed ones (see runlog.BASE_COLUMNS).
+STREAM_COLUMNS = [
+    "seq", "valid", "reason", "t_capture", "t_host_send", "t_host_recv", "latency_ms",
+    "e_x", "e_y", "e_theta", "de_theta", "lut_f_raw", "compute_us", "crc_errors",
+    "framing_errors", "unknown_msgs", "pose_rejects", "pose_gaps", "tx_overruns", "event",
+]
+_COUNTERS = ("crc_errors", "framing_errors", "unknown_msgs", "pose_rejects", "pose_gaps",
+             "tx_overruns")
+BAM = 360.0 / 65536.0  # deg per binary-angle LSB
+
+
+@dataclass
+class StreamConfig:
+    """Everything one run needs; the CLI fills it from its options."""
+
+    port: str
+    source: str | PoseSource
+    log_path: str
+    goal: tuple[float, float, float] | None = None  # (m, m, deg); None = the board's stored goal
+    free_x: bool = False
+    duration: float | None = None  # s; None = until the source ends or Ctrl-C
+    rate: float | None = None  # Hz; None = send each source frame as it arrives
+    arm: bool = True  # send START after the handshake
+    rearm: bool = True  # after a reconnect, START again
+    stop_after_parked: float | None = None  # s in PARKED after which the run ends
+    calibration: Calibration | None = None
+    log_format: str | None = None
+    baud: int = P.DEFAULT_BAUD
+    spec: str | None = None  # local fuzzy spec to compare the board's hash with
+    stale_timeout: float | None = None  # s; default: 3 frame periods, at least 50 ms
+    telemetry_timeout: float = 0.25  # s to wait for a pose's telemetry before logging it bare
+    reconnect_interval: float = 0.5  # s
+    reconnect_timeout: float | None = None  # s; None = keep trying until the run ends
+    latency_warn_ms: float = 20.0
+    rate_warn_fraction: float = 0.8  # warn when the send rate drops below this x nominal
+    status_interval: float = 0.5  # s between status lines
+    command_line: str = ""
+    metadata: dict = field(default_factory=dict)  # extra metadata for the log header
+
+
+@dataclass
+class StreamResult:
+    """Summary of a finished run."""
+
+    log_path: str
+    poses_sent: int = 0
+    valid_sent: int = 0
+    telemetry: int = 0
+    telemetry_lost: int = 0
+    reconnects: int = 0
+    final_mode: str = ""
+    modes_seen: list = field(default_factory=list)
+    latency_ms: dict = field(default_factory=dict)  # p50, p99, max
+    send_jitter_ms: dict = field(default_factory=dict)
+    stop_acked: bool = False
+    ended_by: str = ""
+    warnings: list = field(default_factory=list)
+
+
+class _Reader(threading.Thread):
+    """Receives frames from the link and timestamps them on arrival (host monotonic s)."""
+
+    def __init__(self, link: Link) -> None:
+        super().__init__(name="link-reader", daemon=True)
+        self.link = link
+        self.frames: queue.Queue = queue.Queue()
+        self.reader = P.FrameReader()
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            try:
+                data = self.link.read(0.05)
+            except LinkLost as exc:
+                self.frames.put((time.monotonic(), exc))
+                return
+            if data:
+                now = time.monotonic()
+                for fr in self.reader.feed(data):
+                    self.frames.put((now, fr))
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=1.0)
+
+
+@dataclass
+class _Pending:
+    row: dict
+    valid: bool
+    t_send: float
+
+
+class Streamer:
+    """Runs one stream; ``status`` and ``warn`` receive one-line strings for the user."""
+
+    def __init__(self, cfg: StreamConfig, status=None, warn=None, link_factory=None) -> None:
+        self.cfg = cfg
+        self.status = status or (lambda line: None)
+        self.warn = warn or (lambda line: log.warning("%s", line))
+        self.link_factory = link_factory or (lambda: open_link(cfg.port, cfg.baud))
+        self.stop_requested = ""  # set (to the reason) from a signal handler to end the run
+        self.result = StreamResult(cfg.log_path)
+        self.out_scale = lut_out_scale()
+        self._seq = 0
+        self._pending: deque[_Pending] = deque()
+        self._by_seq: dict[int, _Pending] = {}
+        self._lat: list[float] = []
+        self._sends: list[float] = []
+        self._recent_lat: deque[tuple[float, float]] = deque()
+        self._recent_send: deque[float] = deque()
+        self._counters: dict = {}
+        self._mode = ""
+        self._outputs = 0
+        self._drive = 0.0
+        self._parked_since: float | None = None
+        self._last_warn: dict[str, float] = {}
+
+    # --- setup --------------------------------------------------------------------------------
+    def _connect(self) -> tuple[Link, BoardClient]:
+        link = self.link_factory()
+        client = BoardClient(link)
+        try:
+            info = client.handshake()
+            for w in client.check_identity(self.cfg.spec):
+                self._warn(w, key="identity")
+            if self.cfg.goal is not None:
+                x, y, th = self.cfg.goal
+                client.goal(x, y, th, self.cfg.free_x)
+        except BaseException:
+            link.close()
+            raise
+        how = (f"board reset on open (DTR), answered after {info.answer_after_s:.1f} s"
+               if info.reset_seen else f"answered in {info.answer_after_s * 1000:.0f} ms, no reset")
+        self.status(f"board on {link.url}: firmware {info.fw_version}, mode {info.mode}, "
+                    f"EEPROM {info.eeprom_status}; {how}")
+        return link, client
+
+    def _params(self, client: BoardClient) -> dict:
+        out = {}
+        for p in P.definition.PARAMS:
+            try:
+                out[p.name] = client.get_param(p.name)["value"]
+            except BoardError as exc:
+                out[p.name] = f"unreadable: {exc}"
+        return out
+
+    def _metadata(self, client: BoardClient, source: PoseSource) -> dict:
+        from . import __version__  # noqa: PLC0415
+        info = client.info
+        goal = self.cfg.goal
+        return {
+            "kind": "stream",
+            "command": self.cfg.command_line,
+            "start_time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "host_version": __version__,
+            "port": self.cfg.port,
+            "firmware": info.as_dict() if info else None,
+            "spec_hash": f"0x{info.lut_spec_hash:08X}" if info else None,
+            "protocol_hash": f"0x{P.PROTOCOL_HASH:08X}",
+            "parameters": self._params(client),
+            "goal": None if goal is None else {"x": goal[0], "y": goal[1], "beta_deg": goal[2],
+                                                "free_x": self.cfg.free_x},
+            "source": source.describe(),
+            "rate_hz": self.cfg.rate or source.nominal_rate,
+            "F_scale": self.out_scale,
+            "units": "t s (host, from start); x y m; theta deg; drive N; e_x e_y m; e_theta deg; "
+                     "de_theta deg/s; latency_ms ms; t_capture source clock s; t_host_* host s",
+            **self.cfg.metadata,
+        }
+
+    # --- the run ------------------------------------------------------------------------------
+    def run(self) -> StreamResult:
+        cfg = self.cfg
+        source = cfg.source if isinstance(cfg.source, PoseSource) \
+            else open_source(cfg.source, cfg.calibration)
+        link, client = self._connect()
+        writer = None
+        self._cur = (link, client, None)  # the live link, client and reader (reconnects swap it)
+        try:
+            source.open()
+            writer = RunLogWriter(cfg.log_path, self._metadata(client, source), STREAM_COLUMNS,
+                                  fmt=cfg.log_format)
+            self.writer = writer
+            self.t0 = time.monotonic()
+            if cfg.arm:
+                client.start()
+                writer.event("START (ACK)", 0.0)
+            reader = _Reader(link)
+            reader.start()
+            self._cur = (link, client, reader)
+            self._loop(source, link, client, reader, writer)
+        finally:
+            link, client, reader = self._cur
+            if reader is not None:
+                reader.stop()
+                self._drain_stopped(reader)
+            self._finish(link, client, writer, source)
+        return self.result
+
+    def _loop(self, source, link, client, reader, writer) -> None:
+        cfg = self.cfg
+        nominal = cfg.rate or source.nominal_rate
+        stale = cfg.stale_timeout or (max(3.0 / nominal, 0.05) if nominal else 0.1)
+        period = 1.0 / cfg.rate if cfg.rate else None
+        guard = PoseGuard(exact_repeats_ok=source.exact_repeats_ok)
+        self._guard = guard
+        self._anchor: tuple[float, int] | None = None  # (capture t, t_us) of the first pose
+        next_tick = time.monotonic() + (period or 0.0)
+        last_sent = time.monotonic()
+        last_status = 0.0
+        latest: Pose | None = None
+        while True:
+            now = time.monotonic()
+            if self.stop_requested:
+                self.result.ended_by = self.stop_requested
+                return
+            if cfg.duration is not None and now - self.t0 >= cfg.duration:
+                self.result.ended_by = "duration"
+                return
+            if source.finished:
+                self.result.ended_by = "source finished"
+                return
+            if cfg.stop_after_parked is not None and self._parked_since is not None \
+                    and now - self._parked_since >= cfg.stop_after_parked:
+                self.result.ended_by = "parked"
+                return
+            try:
+                self._drain(reader, source, writer)
+                if now - last_status >= cfg.status_interval:
+                    last_status = now
+                    self._status_line(nominal)
+                if period is None:
+                    pose = source.read(min(0.002, max(0.0, last_sent + stale - now)))
+                    if pose is None:
+                        if time.monotonic() - last_sent < stale:
+                            continue
+                        pose = self._stale_pose(f"stale: no frame for {stale * 1000:.0f} ms")
+                else:
+                    p = source.read(max(0.0, min(0.002, next_tick - now)))
+                    if p is not None:
+                        latest = p
+                    if time.monotonic() < next_tick:
+                        continue
+                    next_tick += period
+                    if next_tick < time.monotonic():  # fell behind: do not burst to catch up
+                        next_tick = time.monotonic() + period
+                    pose = latest or self._stale_pose("stale: no new frame since the last send")
+                    latest = None
+                self._send(client, guard, pose, writer)
+                last_sent = time.monotonic()
+                self._flush_rows(writer, force_before=last_sent - cfg.telemetry_timeout)
+            except LinkLost as exc:
+                link, client, reader = self._reconnect(exc, link, client, reader, writer)
+                if link is None:
+                    return
+                last_sent = time.monotonic()
+
+    # --- poses out ----------------------------------------------------------------------------
+    def _stale_pose(self, reason: str) -> Pose:
+        return Pose(time.monotonic(), math.nan, math.nan, math.nan, False, reason)
+
+    def _t_us(self, pose: Pose) -> int:
+        """Firmware timestamp: capture time mapped onto a us counter that only moves forward."""
+        if self._anchor is None:
+            self._anchor = (pose.t, 1000)
+        t_cap, base = self._anchor
+        t_us = base + int(round((pose.t - t_cap) * 1e6))
+        if pose.valid and t_us <= getattr(self, "_last_t_us", -1):
+            # The source clock restarted (bridge restarted): re-anchor just after the last one.
+            self._anchor = (pose.t, self._last_t_us + 1000)
+            self.writer.event("source clock went back: re-anchored timestamps")
+            t_us = self._last_t_us + 1000
+        if pose.valid:
+            self._last_t_us = t_us
+        return t_us & 0xFFFFFFFF
+
+    def _send(self, client: BoardClient, guard: PoseGuard, pose: Pose, writer) -> None:
+        if pose.valid and self._guard_time_went_back(guard, pose):
+            writer.event(f"source clock went back to {pose.t:.3f} s: guard reset")
+        pose = guard.check(pose)
+        seq = self._seq = (self._seq + 1) & 0xFFFF
+        if pose.valid:
+            yaw_bam = int(round(pose.yaw * 65536 / (2 * math.pi))) & 0xFFFF
+            fields = dict(t_us=self._t_us(pose), x_um=int(round(pose.x * 1e6)),
+                          y_um=int(round(pose.y * 1e6)), yaw_bam=yaw_bam, valid=1)
+        else:
+            fields = dict(t_us=int((time.monotonic() - self.t0) * 1e6) & 0xFFFFFFFF,
+                          x_um=0, y_um=0, yaw_bam=0, valid=0)
+        t_send = time.monotonic()
+        client.send("POSE", seq=seq, **fields)
+        self.result.poses_sent += 1
+        self.result.valid_sent += int(pose.valid)
+        self._sends.append(t_send)
+        self._recent_send.append(t_send)
+        row = {"t": t_send - self.t0, "x": pose.x, "y": pose.y,
+               "theta": math.degrees(pose.yaw) if math.isfinite(pose.yaw) else math.nan,
+               "seq": seq, "valid": int(pose.valid), "reason": pose.reason,
+               "t_capture": pose.t, "t_host_send": t_send}
+        pend = _Pending(row, pose.valid, t_send)
+        self._pending.append(pend)
+        if pose.valid:
+            self._by_seq[seq] = pend
+
+    @staticmethod
+    def _guard_time_went_back(guard: PoseGuard, pose: Pose) -> bool:
+        if guard._last_t is not None and pose.t < guard._last_t - 1.0:
+            guard._last_t = guard._last_frame = guard._last_values = None
+            return True
+        return False
+
+    # --- telemetry in -------------------------------------------------------------------------
+    def _drain(self, reader: _Reader, source: PoseSource, writer) -> None:
+        while True:
+            try:
+                t_recv, item = reader.frames.get_nowait()
+            except queue.Empty:
+                return
+            if isinstance(item, LinkLost):
+                raise item
+            if item.name != "TELEMETRY":
+                continue  # late ACKs of retried commands
+            f = item.fields
+            source.on_telemetry(f, t_recv)
+            self._on_telemetry(f, t_recv)
+            pend = self._by_seq.pop(f["pose_seq"], None)
+            if pend is None:
+                continue
+            lat = (t_recv - pend.t_send) * 1000.0
+            self._lat.append(lat)
+            self._recent_lat.append((t_recv, lat))
+            pend.row.update(self._telemetry_cells(f, t_recv, lat))
+            self.result.telemetry += 1
+        # rows are flushed by the caller in send order
+
+    def _on_telemetry(self, f: dict, t_recv: float) -> None:
+        mode = P.enum_name("MODE", f["mode"])
+        if mode != self._mode:
+            if self._mode:
+                self.writer.event(f"mode {self._mode} -> {mode}", t_recv - self.t0)
+            self._mode = mode
+            if mode not in self.result.modes_seen:
+                self.result.modes_seen.append(mode)
+        self._parked_since = (self._parked_since or t_recv) if mode == "PARKED" else None
+        self._outputs, self._drive = f["outputs"], f["drive_mN"] / 1000.0
+        for k in _COUNTERS:
+            prev = self._counters.get(k)
+            if prev is not None and f[k] != prev:
+                self._warn(f"board counter {k} rose {prev} -> {f[k]}", key=k)
+            self._counters[k] = f[k]
+
+    def _telemetry_cells(self, f: dict, t_recv: float, lat: float) -> dict:
+        bits = f["outputs"]
+        cells = {"mode": P.enum_name("MODE", f["mode"]), "brake1": bits & 1,
+                 "brake2": (bits >> 1) & 1, "drive": f["drive_mN"] / 1000.0,
+                 "F": f["lut_f_raw"] / self.out_scale, "t_host_recv": t_recv,
+                 "latency_ms": lat, "e_x": f["e_x_um"] / 1e6, "e_y": f["e_y_um"] / 1e6,
+                 "e_theta": _bam_deg(f["e_theta_bam"]), "de_theta": f["de_theta_bam_s"] * BAM,
+                 "lut_f_raw": f["lut_f_raw"], "compute_us": f["compute_us"]}
+        cells.update({k: f[k] for k in _COUNTERS})
+        return cells
+
+    def _flush_rows(self, writer, force_before: float) -> None:
+        """Write pending rows from the oldest while each is complete or timed out."""
+        while self._pending:
+            head = self._pending[0]
+            done = not head.valid or "mode" in head.row
+            if not done and head.t_send > force_before:
+                return
+            self._pending.popleft()
+            if head.valid and "mode" not in head.row:
+                self._by_seq.pop(head.row["seq"], None)
+                self.result.telemetry_lost += 1
+                head.row["reason"] = "no telemetry"
+            writer.write_row(head.row)
+
+    # --- status -------------------------------------------------------------------------------
+    def _status_line(self, nominal: float | None) -> None:
+        now = time.monotonic()
+        while self._recent_send and self._recent_send[0] < now - 1.0:
+            self._recent_send.popleft()
+        while self._recent_lat and self._recent_lat[0][0] < now - 1.0:
+            self._recent_lat.popleft()
+        rate = len(self._recent_send)
+        lats = [v for _t, v in self._recent_lat]
+        lat = f"{np.median(lats):.1f} ms" if lats else "-"
+        bits = self._outputs
+        r = self.result
+        line = (f"t {now - self.t0:6.1f} s | {rate:4d} Hz | latency {lat} | "
+                f"{self._mode or '-':10s} | brakes {bits & 1} {(bits >> 1) & 1} | "
+                f"drive {self._drive:5.2f} N | invalid {r.poses_sent - r.valid_sent} | "
+                f"no-telemetry {r.telemetry_lost} | crc {self._counters.get('crc_errors', 0)}")
+        self.status(line)
+        if nominal and now - self.t0 > 2.0 and rate < self.cfg.rate_warn_fraction * nominal:
+            self._warn(f"send rate {rate} Hz is below {self.cfg.rate_warn_fraction:.0%} of "
+                       f"{nominal:.0f} Hz: is the mocap dropping frames?", key="rate")
+        if lats and np.median(lats) > self.cfg.latency_warn_ms:
+            self._warn(f"round-trip latency {np.median(lats):.1f} ms exceeds "
+                       f"{self.cfg.latency_warn_ms:g} ms", key="latency")
+
+    def _warn(self, text: str, key: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -1e9) < 5.0:  # one warning of a kind per 5 s
+            return
+        self._last_warn[key] = now
+        self.result.warnings.append(text)
+        self.warn(text)
+        w = getattr(self, "writer", None)
+        if w is not None:
+            w.event(f"warning: {text}", now - self.t0)
+
+    # --- faults -------------------------------------------------------------------------------
+    def _reconnect(self, exc, link, client, reader, writer):
+        cfg = self.cfg
+        t_lost = time.monotonic()
+        reader.stop()
+        link.close()
+        self._cur = (None, None, None)
+        self._flush_rows(writer, force_before=float("inf"))
+        writer.event(f"link lost: {exc}", t_lost - self.t0)
+        self.warn(f"link lost ({exc}); reconnecting every {cfg.reconnect_interval:g} s "
+                  f"(Ctrl-C to end the run)")
+        while not self.stop_requested:
+            if cfg.duration is not None and time.monotonic() - self.t0 >= cfg.duration:
+                break
+            if cfg.reconnect_timeout is not None \
+                    and time.monotonic() - t_lost > cfg.reconnect_timeout:
+                writer.event("gave up reconnecting")
+                raise UserError(f"link lost and not back within {cfg.reconnect_timeout:g} s: "
+                                f"{exc}")
+            time.sleep(cfg.reconnect_interval)
+            try:
+                link, client = self._connect()
+            except (UserError, OSError) as err:
+                log.debug("reconnect failed: %s", err)
+                continue
+            self.result.reconnects += 1
+            self._mode = ""
+            back = time.monotonic()
+            writer.event(f"link back after {back - t_lost:.1f} s (board mode "
+                         f"{client.info.mode})", back - self.t0)
+            if cfg.arm and cfg.rearm:
+                client.start()
+                writer.event("START (ACK) after reconnect", back - self.t0)
+            self.status(f"link back after {back - t_lost:.1f} s")
+            reader = _Reader(link)
+            reader.start()
+            self._cur = (link, client, reader)
+            return link, client, reader
+        self.result.ended_by = self.stop_requested or "duration"
+        self._cur = (None, None, None)
+        return None, None, None
+
+    def _finish(self, link, client, writer, source) -> None:
+        if link is not None and client is not None:
+            # Collect the telemetry still in flight, then STOP: the robot never drives on.
+            end = time.monotonic() + 0.2
+            while self._by_seq and time.monotonic() < end:
+                try:
+                    for fr in client.receive(0.02):
+                        if fr.name == "TELEMETRY":
+                            self._late_telemetry(fr.fields, time.monotonic())
+                except LinkLost:
+                    break
+            try:
+                client.stop()
+                self.result.stop_acked = True
+            except (UserError, OSError) as exc:
+                self.warn(f"STOP not confirmed: {exc}")
+        if writer is not None:
+            self._flush_rows(writer, force_before=float("inf"))
+            writer.event("STOP (ACK)" if self.result.stop_acked else "STOP not acknowledged")
+            writer.event(f"end: {self.result.ended_by or 'error'}")
+            writer.close()
+        try:
+            source.close()
+        finally:
+            if link is not None:
+                link.close()
+        self.result.final_mode = self._mode
+        self.result.latency_ms = _stats(self._lat)
+        self.result.send_jitter_ms = _jitter(self._sends)
+
+    def _drain_stopped(self, reader: _Reader) -> None:
+        """Telemetry the reader queued before it stopped (the loop ended between drains)."""
+        while True:
+            try:
+                t_recv, item = reader.frames.get_nowait()
+            except queue.Empty:
+                return
+            if not isinstance(item, LinkLost) and item.name == "TELEMETRY":
+                self._late_telemetry(item.fields, t_recv)
+
+    def _late_telemetry(self, f: dict, t_recv: float) -> None:
+        pend = self._by_seq.pop(f["pose_seq"], None)
+        self._on_telemetry(f, t_recv)
+        if pend is not None:
+            lat = (t_recv - pend.t_send) * 1000.0
+            self._lat.append(lat)
+            pend.row.update(self._telemetry_cells(f, t_recv, lat))
+            self.result.telemetry += 1
+
+
+def _bam_deg(v: int) -> float:
+    return ((v + 32768) % 65536 - 32768) * BAM
+
+
+def _stats(values: list[float]) -> dict:
+    if not values:
+        return {}
+    a = np.asarray(values)
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max()), "n": int(a.size)}
+
+
+def _jitter(sends: list[float]) -> dict:
+    """Deviation (ms) of send intervals from their median: how regularly poses went out."""
+    if len(sends) < 3:
+        return {}
+    d = np.diff(np.asarray(sends))
+    dev = np.abs(d - np.median(d)) * 1000.0
+    out = _stats(list(dev))
+    out["period_ms"] = float(np.median(d) * 1000.0)
+    return out

@@ -1,0 +1,196 @@
+"""A virtual UNO: the SIL build of the firmware core behind a pseudo-terminal.
+
+``mamr-host virtual-board`` creates a pty pair, prints the path of the terminal end on its first
+line (or of a stable symlink, with ``--link``), and serves the firmware on the other end with the
+real protocol at the real frame sizes: bytes written to the pty go to ``mamr_core_rx``, every
+byte ``mamr_core_tx`` produces comes back, paced at the UART's baud rate (10 bits per byte) so
+a TELEMETRY takes as long on the wire as on the UNO. The core's clock is the host's monotonic
+clock in microseconds. ``mamr-host stream --port pty:PATH`` cannot tell it from a board.
+
+Pulling the cable is simulated by :meth:`VirtualBoard.unplug` (``SIGUSR1`` to the CLI): the pty
+closes (the host's reads fail, as with a USB unplug) and a new pair appears after a pause,
+behind the same ``--link`` symlink, the way ``/dev/serial/by-id/...`` comes back. The firmware
+keeps running through it, as a battery-powered UNO does.
+
+:class:`BoardEngine` is the core plus its clock, without a pty; ``sil:`` links use it in-process.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import select
+import threading
+import time
+import tty
+from pathlib import Path
+
+from .protocol import DEFAULT_BAUD
+
+log = logging.getLogger(__name__)
+
+
+class BoardEngine:
+    """One firmware core on the wall clock: feed bytes in, take bytes out, read outputs."""
+
+    def __init__(self, eeprom: bytes | None = None, eeprom_path: str | Path | None = None,
+                 clock=time.monotonic) -> None:
+        from .sil.core import FirmwareCore  # noqa: PLC0415 - builds the library on first use
+        self.eeprom_path = Path(eeprom_path) if eeprom_path else None
+        if eeprom is None and self.eeprom_path and self.eeprom_path.exists():
+            eeprom = self.eeprom_path.read_bytes()
+        self.core = FirmwareCore(eeprom=eeprom)
+        self.eeprom = eeprom
+        self._clock = clock
+        self._t0 = clock()
+        self.bytes_in = 0
+        self.bytes_out = 0
+
+    def now_us(self) -> int:
+        return int((self._clock() - self._t0) * 1e6) & 0xFFFFFFFF
+
+    def feed(self, data: bytes) -> bytes:
+        """Bytes from the host; returns what the core sends back right away."""
+        self.bytes_in += len(data)
+        self.core.rx(data, self.now_us())
+        return self._out()
+
+    def poll(self) -> bytes:
+        """Let time pass (pose timeout -> SAFE); returns anything the core wants to send."""
+        self.core.poll(self.now_us())
+        return self._out()
+
+    def _out(self) -> bytes:
+        image = self.core.take_eeprom()
+        if image is not None:
+            self.eeprom = image
+            if self.eeprom_path:
+                self.eeprom_path.write_bytes(image)
+        out = self.core.tx()
+        self.bytes_out += len(out)
+        return out
+
+    def outputs(self):
+        return self.core.outputs()
+
+
+class VirtualBoard:
+    """The engine served on a pty pair; :meth:`serve` runs until :meth:`stop`."""
+
+    def __init__(self, link: str | Path | None = None, baud: int = DEFAULT_BAUD,
+                 eeprom_path: str | Path | None = None, engine: BoardEngine | None = None) -> None:
+        self.engine = engine or BoardEngine(eeprom_path=eeprom_path)
+        self.link = Path(link) if link else None
+        self.byte_time = 10.0 / baud if baud else 0.0  # s per byte on the wire (8N1)
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._master = self._slave = -1
+        self.tty_path = ""
+        self.unplugs = 0
+        self._open_pty()
+
+    @property
+    def path(self) -> str:
+        """What a host opens: the symlink when there is one, else the pty itself."""
+        return str(self.link) if self.link else self.tty_path
+
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        # Raw mode before any host opens it: no echo, no CR/LF mangling, 0x00 passes through.
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        self.tty_path = os.ttyname(slave)
+        if self.link:
+            tmp = self.link.with_name(self.link.name + ".new")
+            tmp.unlink(missing_ok=True)
+            tmp.symlink_to(self.tty_path)
+            os.replace(tmp, self.link)  # atomic: a host never sees the link missing
+
+    def _close_pty(self) -> None:
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = -1
+
+    def unplug(self, down_s: float = 0.5) -> None:
+        """Simulate a pulled USB cable: pty gone for ``down_s`` s, then a new one."""
+        with self._lock:
+            self._close_pty()
+            self.unplugs += 1
+        time.sleep(down_s)
+        with self._lock:
+            self._open_pty()
+        log.info("cable back: %s -> %s", self.path, self.tty_path)
+
+    def _send(self, data: bytes) -> None:
+        # Pace at the UART rate so frame timing is the real board's, then write all of it.
+        for i in range(0, len(data), 16):
+            chunk = data[i:i + 16]
+            start = time.monotonic()
+            view = memoryview(chunk)
+            while view:
+                try:
+                    n = os.write(self._master, view)
+                    view = view[n:]
+                except BlockingIOError:
+                    time.sleep(0.0005)
+            spare = len(chunk) * self.byte_time - (time.monotonic() - start)
+            if spare > 0:
+                time.sleep(spare)
+
+    def serve(self) -> None:
+        """Serve until :meth:`stop`: host bytes to the core, core bytes back, time passing."""
+        while not self._stop.is_set():
+            with self._lock:
+                master = self._master
+            if master < 0:
+                time.sleep(0.01)
+                continue
+            try:
+                ready, _, _ = select.select([master], [], [], 0.002)
+            except (OSError, ValueError):
+                continue  # the pty was closed under us by unplug()
+            with self._lock:
+                if self._master != master:
+                    continue
+                out = b""
+                if ready:
+                    try:
+                        data = os.read(master, 4096)
+                    except BlockingIOError:
+                        data = b""
+                    except OSError:
+                        data = b""  # EIO: no host has the terminal open right now
+                        time.sleep(0.005)
+                    if data:
+                        out = self.engine.feed(data)
+                out += self.engine.poll()
+                if out:
+                    try:
+                        self._send(out)
+                    except OSError:
+                        pass  # host gone mid-frame: like a UNO talking to an unplugged cable
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self.stop()
+        with self._lock:
+            self._close_pty()
+        if self.link:
+            try:
+                if self.link.is_symlink():
+                    self.link.unlink()
+            except OSError:
+                pass
+
+    def start_thread(self) -> threading.Thread:
+        """Serve in a daemon thread (tests); returns it."""
+        th = threading.Thread(target=self.serve, name="virtual-board", daemon=True)
+        th.start()
+        return th
