@@ -92,11 +92,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def header_text(spec_path: Path, header_path: Path) -> str:
-    """The header for ``spec_path`` as ``build`` writes it to ``header_path``."""
-    spec = load_spec(spec_path)
+def header_text(spec_path: Path, header_path: Path, lut=None) -> str:
+    """The header for ``spec_path`` as ``build`` writes it to ``header_path`` (``lut``: an
+    already compiled table of that spec, to skip compiling again)."""
+    lut = lut or compile_lut(load_spec(spec_path))
     command = f"mamr-codegen build {display(spec_path)} -o {display(header_path)}"
-    return emit_header(compile_lut(spec), display(spec_path), command)
+    return emit_header(lut, display(spec_path), command)
 
 
 def cmd_build(args) -> int:

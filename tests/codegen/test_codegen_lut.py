@@ -1,0 +1,170 @@
+"""The fixed-point table: C lookup == Python twin bit for bit, properties, budgets, staleness."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import C_FLAGS, CORE, INCLUDE, build_for_lut, build_host_lookup, run_c_lookup
+from mamr_codegen import report
+from mamr_codegen.cemit import emit_header
+from mamr_codegen.cli import header_text
+from mamr_codegen.inference import FloatEngine
+from mamr_codegen.lut import compile_lut
+from mamr_codegen.model import LutOptions
+from mamr_codegen.paths import DEFAULT_HEADER
+from mamr_codegen.spec import DEFAULT_SPEC
+from mamr_codegen.units import from_raw
+
+
+@pytest.fixture(scope="module")
+def paper_lut(paper_spec):
+    return compile_lut(paper_spec)
+
+
+@pytest.fixture(scope="module")
+def committed_lookup(tmp_path_factory):
+    """The C lookup built for the host against the committed header (what the firmware uses)."""
+    return build_host_lookup(INCLUDE, tmp_path_factory.mktemp("committed"))
+
+
+def _raw_inputs(lut, n, seed):
+    """Half inside the universes (plus a margin), half anywhere in int16, plus the corners."""
+    rng = np.random.default_rng(seed)
+    inside = np.stack([rng.integers(int(a[0]) * 5 // 4 - 1, int(a[-1]) * 5 // 4 + 2, n // 2) for a in lut.axes], axis=1)
+    anywhere = rng.integers(-32768, 32768, size=(n - n // 2, 3))
+    corners = np.array([[s * 32767 for s in signs] for signs in np.ndindex(3, 3, 3)]) - 32767
+    exact = np.stack([rng.choice(a, 200) for a in lut.axes], axis=1)  # on breakpoints
+    return np.concatenate([inside, anywhere, np.clip(corners, -32768, 32767), exact])
+
+
+def test_committed_header_is_not_stale(paper_lut):
+    # The committed file was written by an earlier run, so equality also shows that generation
+    # is byte-identical from one run to the next.
+    assert DEFAULT_HEADER.read_text(encoding="utf-8") == header_text(DEFAULT_SPEC, DEFAULT_HEADER, paper_lut), (
+        "firmware/include/mamr_lut_table.h is stale: run `mamr-codegen build`"
+    )
+
+
+def test_generation_is_byte_identical_on_rerun(printed_spec):
+    small = dataclasses.replace(printed_spec, lut=LutOptions(points=(5, 6, 7), fit="nodes"))
+    first = emit_header(compile_lut(small), "spec", "command")
+    assert first == emit_header(compile_lut(small), "spec", "command")
+    assert "DO NOT EDIT" in first and f"0x{small.hash:08X}UL" in first
+
+
+def test_c_lookup_equals_python_twin_bit_for_bit(paper_lut, committed_lookup):
+    raw = _raw_inputs(paper_lut, 120_000, seed=1)
+    c = run_c_lookup(committed_lookup, raw)
+    py = paper_lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2])
+    assert len(c) == len(raw) >= 100_000
+    mismatch = np.flatnonzero(c != py)
+    assert mismatch.size == 0, f"first mismatch at {raw[mismatch[0]]}: C {c[mismatch[0]]}, Python {py[mismatch[0]]}"
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        LutOptions(points=(5, 7, 9), entry_bits=8, breakpoints="uniform", fit="nodes"),
+        LutOptions(points=(9, 4, 6), entry_bits=16, breakpoints="adaptive", fit="nodes"),
+        LutOptions(points=(2, 2, 2), entry_bits=8, breakpoints="uniform", fit="least_squares"),
+    ],
+    ids=["int8-uniform", "int16-adaptive-nodes", "int8-2x2x2"],
+)
+def test_other_layouts_are_bit_identical_too(printed_spec, options, tmp_path):
+    lut = compile_lut(dataclasses.replace(printed_spec, lut=options))
+    exe = build_for_lut(lut, tmp_path)
+    raw = _raw_inputs(lut, 20_000, seed=2)
+    np.testing.assert_array_equal(run_c_lookup(exe, raw), lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2]))
+
+
+def test_nodes_fit_reproduces_entries_at_breakpoints(paper_spec):
+    lut = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(6, 5, 7), fit="nodes")))
+    grid = np.meshgrid(*lut.axes, indexing="ij")
+    np.testing.assert_array_equal(lut.eval_raw(*grid), lut.table << lut.pre_shift)
+
+
+int16 = st.integers(-32768, 32767)
+
+
+@settings(max_examples=300, deadline=None)
+@given(int16, int16, int16)
+def test_output_stays_in_output_universe(paper_lut, a, b, c):
+    raw = int(paper_lut.eval_raw(a, b, c))
+    out = paper_lut.spec.output
+    assert out.lo * paper_lut.out_scale <= raw <= out.hi * paper_lut.out_scale
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 2), int16, int16, int16)
+def test_inputs_beyond_the_universe_give_the_value_at_the_bound(paper_lut, axis, a, b, c):
+    x = [a, b, c]
+    at = list(x)
+    bp = paper_lut.axes[axis]
+    at[axis] = int(np.clip(x[axis], bp[0], bp[-1]))
+    assert paper_lut.eval_raw(*x) == paper_lut.eval_raw(*at)
+
+
+def test_antisymmetric_spec_is_odd_within_one_lsb(paper_lut):
+    rng = np.random.default_rng(3)
+    raw = rng.integers(-32767, 32768, size=(400_000, 3))
+    raw[:200_000] //= 2  # plenty inside the universes too
+    f = paper_lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2])
+    g = paper_lut.eval_raw(-raw[:, 0], -raw[:, 1], -raw[:, 2])
+    assert np.max(np.abs(f + g)) <= 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(-32767, 32767), st.integers(-32767, 32767), st.integers(-32767, 32767))
+def test_antisymmetry_property(paper_lut, a, b, c):
+    assert abs(int(paper_lut.eval_raw(a, b, c)) + int(paper_lut.eval_raw(-a, -b, -c))) <= 1
+
+
+def test_default_spec_meets_the_certification_bar(paper_spec, paper_lut):
+    """The issue's bar: >= 99.9 % brake agreement on 1e6 random inputs, every disagreement within
+    0.02 of a threshold, table <= 8 KB of flash (entries plus axes)."""
+    engine = FloatEngine(paper_spec)
+    sets = report.input_sets(paper_spec, random_points=1_000_000, grid_per_axis=61)
+    truth = {name: engine(*inputs) for name, inputs in sets.items()}
+    result = report.measure_lut(paper_lut, sets, truth)
+    assert result.flash_bytes <= 8192
+    for acc in (result.random, result.grid):
+        assert acc.agreement_percent >= 99.9
+        assert acc.max_disagreement_distance <= 0.02
+
+
+def test_lut_tracks_float_design(paper_spec, paper_lut):
+    rng = np.random.default_rng(4)
+    x = [rng.uniform(v.lo, v.hi, 50_000) for v in paper_spec.inputs]
+    err = paper_lut.eval(*x) - FloatEngine(paper_spec)(*x)
+    assert np.sqrt(np.mean(err**2)) < 0.01
+
+
+def test_breakpoints_are_mirrored_and_span_the_universe(paper_lut, paper_spec):
+    for axis, var in zip(paper_lut.axes, paper_spec.inputs):
+        assert np.array_equal(axis, -axis[::-1])
+        assert np.all(np.diff(axis) > 0)
+        assert from_raw(var.name, axis[-1]) == pytest.approx(var.hi, abs=0.01)
+
+
+@pytest.mark.skipif(shutil.which("avr-gcc") is None, reason="avr-gcc not installed")
+def test_avr_build_is_clean_small_and_divide_free(tmp_path):
+    obj = tmp_path / "mamr_lut.o"
+    flags = [f for f in C_FLAGS if f != "-pedantic"]
+    subprocess.run(
+        ["avr-gcc", "-mmcu=atmega328p", "-Os", *flags, f"-I{INCLUDE}", f"-I{CORE}", "-c", str(CORE / "mamr_lut.c"), "-o", str(obj)],
+        check=True, capture_output=True, text=True,
+    )
+    symbols = subprocess.run(["avr-nm", "-u", str(obj)], check=True, capture_output=True, text=True).stdout
+    banned = [s for s in symbols.split() if "div" in s or s.endswith("sf3") or "float" in s or "fix" in s]
+    assert banned == [], f"division or soft-float on the lookup path: {banned}"
+    size = subprocess.run(["avr-size", "-A", str(obj)], check=True, capture_output=True, text=True).stdout
+    text_bytes = int(next(line.split()[1] for line in size.splitlines() if line.startswith(".text")))
+    progmem = int(next((line.split()[1] for line in size.splitlines() if line.startswith(".progmem")), "0"))
+    assert progmem + text_bytes <= 8192 + 1024, size  # table <= 8 KB, code well under 1 KB
