@@ -24,12 +24,13 @@ static void core_begin(void)
     mamr_core_init(&g_core, image, sizeof image);
 }
 
-// Feed every received byte to the core; time the calls that ran a control step.
+// Feed received bytes to the core; time the calls that ran a control step. At most two
+// chunks per loop, so a busy link never delays applying the outputs.
 static void pump_rx(void)
 {
     uint8_t buf[32];
     int avail;
-    while ((avail = Serial.available()) > 0) {
+    for (uint8_t chunk = 0; chunk < 2 && (avail = Serial.available()) > 0; chunk++) {
         uint16_t n = avail < (int)sizeof buf ? (uint16_t)avail : (uint16_t)sizeof buf;
         for (uint16_t i = 0; i < n; i++) {
             buf[i] = (uint8_t)Serial.read();

@@ -1,0 +1,25 @@
+"""The core's public headers compile cleanly as C99 and as C++ (the sketch includes them)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pytest
+
+from mamr_host.firmware_build import CORE_DIR_REL, INCLUDE_DIR_REL, ROOT
+
+FLAGS = ["-Wall", "-Wextra", "-Werror", "-pedantic", "-fsyntax-only",
+         f"-I{ROOT / INCLUDE_DIR_REL}", f"-I{ROOT / CORE_DIR_REL}"]
+
+
+@pytest.mark.parametrize("compiler,std,suffix", [("gcc", "-std=c99", ".c"),
+                                                  ("g++", "-std=c++11", ".cpp")])
+def test_public_headers_compile(tmp_path, compiler, std, suffix):
+    if not shutil.which(compiler):
+        pytest.skip(f"{compiler} not installed")
+    src = tmp_path / f"tu{suffix}"
+    src.write_text('#include "mamr_core.h"\n#include "mamr_protocol.h"\n'
+                   "int main(void) { return (int)mamr_core_sizeof() > 0 ? 0 : 1; }\n")
+    proc = subprocess.run([compiler, std, *FLAGS, str(src)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
