@@ -116,7 +116,8 @@ def _param_block() -> list[str]:
            f"#define MAMR_PARAM_COUNT {len(P.PARAMS)}u"]
     for p in P.PARAMS:
         out.append(f"#define MAMR_PARAM_{p.name.upper()} {p.id}u /* [{p.unit}] {p.doc} */")
-    out.append("/* X(id, default, min, max): defaults named MAMR_LUT_* come from mamr_lut_table.h */")
+    out.append("/* X(id, default, min, max): defaults named MAMR_LUT_* come from "
+               "mamr_lut_table.h */")
     out.append("#define MAMR_PARAM_TABLE(X) \\")
     for p in P.PARAMS:
         default = _c_int(p.default) if isinstance(p.default, int) else f"((int32_t){p.default})"
@@ -143,7 +144,8 @@ def emit_header() -> str:
         f"#define MAMR_PROTOCOL_ABI {HEADER_ABI} /* shape of this header (see mamr_core.c) */",
         f"#define MAMR_PROTOCOL_VERSION {P.PROTOCOL_VERSION}u",
         f"#define MAMR_PROTOCOL_HASH 0x{P.protocol_hash():08X}UL /* reported in INFO */",
-        f"#define MAMR_PROTOCOL_DEFAULT_BAUD {P.DEFAULT_BAUD}UL /* = platformio.ini monitor_speed */",
+        f"#define MAMR_PROTOCOL_DEFAULT_BAUD {P.DEFAULT_BAUD}UL "
+        "/* = platformio.ini monitor_speed */",
         "",
         "/* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */",
         f"#define MAMR_FRAME_DELIMITER 0x{P.FRAME_DELIMITER:02X}u",
@@ -165,7 +167,8 @@ def emit_header() -> str:
         "",
         "/* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */",
         f"#define MAMR_EEPROM_MAGIC 0x{P.EEPROM_MAGIC:04X}u",
-        f"#define MAMR_EEPROM_LAYOUT 0x{P.eeprom_layout_hash():04X}u /* digest of the param table */",
+        f"#define MAMR_EEPROM_LAYOUT 0x{P.eeprom_layout_hash():04X}u "
+        "/* digest of the param table */",
         f"#define MAMR_EEPROM_IMAGE_LEN {P.eeprom_image_len()}u",
         "",
         _HELPERS,

@@ -195,7 +195,9 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
                 arduino / "libraries" / "EEPROM" / "src"]
     base = [f"-mmcu={mcu}", f"-DF_CPU={f_cpu}L", "-DARDUINO=10807", f"-D{board_macro}",
             "-DARDUINO_ARCH_AVR"] + [f"-I{p}" for p in includes]
-    user_flags = [f for f in cfg.build_flags if not f.startswith("-I")]
+    # As in PlatformIO: -I paths are replaced by the include list above, -Wl,... go to the link.
+    user_flags = [f for f in cfg.build_flags if not f.startswith(("-I", "-Wl,"))]
+    link_flags = [f for f in cfg.build_flags if f.startswith("-Wl,")]
     jobs_list = []
     for src in _sources(project_dir / SRC_DIR_REL) + _sources(project_dir / CORE_DIR_REL):
         extra = user_flags + ["-Werror"]
@@ -216,7 +218,7 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
     archive.unlink(missing_ok=True)
     _run([_tool("avr-gcc-ar"), "rcs", str(archive)]
          + [str(j[2]) for j in jobs_list if str(j[2]) not in own], "archiving the Arduino core")
-    _run([_tool("avr-gcc"), f"-mmcu={mcu}"] + _LDFLAGS + ["-o", str(elf)] + own
+    _run([_tool("avr-gcc"), f"-mmcu={mcu}"] + _LDFLAGS + link_flags + ["-o", str(elf)] + own
          + [str(archive), "-lm"], "linking firmware.elf")
     _run([_tool("avr-objcopy"), "-O", "ihex", "-R", ".eeprom", str(elf), str(hexfile)],
          "avr-objcopy")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import re
 import shutil
 
 import pytest
@@ -51,11 +53,19 @@ def test_float_detector_detects_float(tmp_path):
 
 
 def test_cli_prints_elf_and_sizes(tmp_path, capsys):
-    rc = cli_main(["firmware", "build", "--out", str(tmp_path)])
+    cli_main(["firmware", "build", "--out", str(tmp_path)])
     out = capsys.readouterr().out
-    assert str(tmp_path / "firmware.elf") in out
-    assert "flash" in out and "static RAM" in out
-    assert rc == 0
+    assert out.startswith(str(tmp_path / "firmware.elf"))
+    assert re.search(r"flash \d+ / 16384 B, static RAM \d+ / 1024 B", out)
+
+
+def test_cli_exit_status_follows_the_budgets(tmp_path, capsys):
+    rc = cli_main(["firmware", "build", "--out", str(tmp_path), "--json"])
+    result = json.loads(capsys.readouterr().out)
+    over = (result["flash_bytes"] > result["flash_budget"]
+            or result["ram_bytes"] > result["ram_budget"])
+    assert rc == (1 if over else 0)
+    assert bool(result["problems"]) == over
 
 
 def test_cli_names_a_missing_env(capsys):
