@@ -68,9 +68,9 @@ _TO_7 = Goal(7.00, 0.0, 0.0)
 
 def _wide(y0: float, th0: float) -> Scenario:
     return Scenario(
-        f"wide_y{y0:g}_th{th0:+g}".replace(".", "p").replace("+", "p").replace("-", "m"),
+        f"wide_y{y0:g}_th{th0:g}",
         f"simulation over a larger region: C0 = [0, {y0:g}, {th0:g} deg] to [7, 0, 0]",
-        (0.0, y0, th0), _TO_7, duration=60.0,
+        (0.0, y0, th0), _TO_7, duration=120.0,
         paper="Fig. 'Simulation result for different initial conditions': converges in all six "
               "runs (no times given)")
 
@@ -84,19 +84,19 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              (0.0, 0.63, 0.0), Goal(0.0, 0.0, 0.0, free_x=True), duration=40.0,
              paper="Figs. 'FLC results': brake 2 first, parks along the x axis in about 20 s",
              paper_t_align=20.0),
-    Scenario("hf_y0p8_thm40", "increased friction: C0 = [0, 0.80, -40] to [2.30, 0, 0]",
+    Scenario("hf_y0.8_th-40", "increased friction: C0 = [0, 0.80, -40] to [2.30, 0, 0]",
              (0.0, 0.80, -40.0), _TO_23, preset="high_friction_093_dc",
              paper="Fig. 'positive initial y' (top): converges faster than the full parking run"),
-    Scenario("hf_y0p5_thp30", "increased friction: C0 = [0, 0.50, 30] to [2.30, 0, 0]",
+    Scenario("hf_y0.5_th30", "increased friction: C0 = [0, 0.50, 30] to [2.30, 0, 0]",
              (0.0, 0.50, 30.0), _TO_23, preset="high_friction_093_dc",
              paper="Fig. 'positive initial y' (bottom): converges faster than the full parking run"),
-    Scenario("hf_ym0p5_thm40", "increased friction: C0 = [0, -0.50, -40] to [2.30, 0, 0]",
+    Scenario("hf_y-0.5_th-40", "increased friction: C0 = [0, -0.50, -40] to [2.30, 0, 0]",
              (0.0, -0.50, -40.0), _TO_23, preset="high_friction_093_dc",
              paper="Fig. 'negative initial y': converges"),
     _wide(1.0, 0.0), _wide(1.0, -60.0), _wide(1.0, 60.0),
     _wide(1.5, 0.0), _wide(1.5, -60.0), _wide(1.5, 60.0),
-    Scenario("beta22", "parking to beta = 22 deg by the frame change: C0 = [0, 1.0, 0] to "
-             "[7, 0, 22 deg]", (0.0, 1.0, 0.0), Goal(7.0, 0.0, 22.0), duration=60.0,
+    Scenario("beta22", "parking to beta = 22 deg by the frame change: C0 = [0, 0, 0] to "
+             "[3, 0, 22 deg]", (0.0, 0.0, 0.0), Goal(3.0, 0.0, 22.0), duration=60.0,
              paper="Fig. 'parking about the x' axis': converges about x' as about x"),
 )}
 

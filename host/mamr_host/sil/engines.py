@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 from mamr_codegen import protocol as definition
 from mamr_codegen.inference import FloatEngine as FuzzyFloat
-from mamr_codegen.lut import compile_lut
+from mamr_codegen.lut import entry_q_for
 from mamr_codegen.spec import DEFAULT_SPEC, load_spec
+from mamr_codegen.units import round_half_away
 
 from .. import protocol
 from ..dynamics.sensor import PoseSample
@@ -88,21 +89,36 @@ def goal_params(goal: Goal) -> dict[str, int]:
             "goal_beta_bam": to_bam_signed(goal.beta), "free_x": int(goal.free_x)}
 
 
+@dataclass(frozen=True)
+class OutputScaling:
+    """How the firmware represents F for a spec: raw = round(F * out_scale)."""
+
+    out_scale: int
+    brake_on_raw: int  # default of the brake_on_raw parameter
+    brake_off_raw: int  # default of the brake_off_raw parameter
+
+
+_SCALINGS: dict[str, OutputScaling] = {}
+
+
+def output_scaling(spec_path=DEFAULT_SPEC) -> OutputScaling:
+    """The LUT's output Q format and Algorithm-1 defaults, without compiling the table."""
+    key = str(spec_path)
+    if key not in _SCALINGS:
+        spec = load_spec(spec_path)
+        bits = spec.lut.entry_bits
+        scale = 1 << (entry_q_for(spec, bits) + 16 - bits)
+        raw = lambda v: int(round_half_away(v * scale))  # noqa: E731
+        _SCALINGS[key] = OutputScaling(scale, raw(spec.brake.threshold), raw(spec.brake.release))
+    return _SCALINGS[key]
+
+
 def default_params(spec_path=DEFAULT_SPEC) -> dict[str, int]:
     """The firmware's compiled parameter defaults (LUT-derived ones from the spec)."""
-    lut = _lut_for(str(spec_path))
-    symbols = {"MAMR_LUT_BRAKE_ON_RAW": lut.brake_on_raw, "MAMR_LUT_BRAKE_OFF_RAW": lut.brake_off_raw}
+    sc = output_scaling(spec_path)
+    symbols = {"MAMR_LUT_BRAKE_ON_RAW": sc.brake_on_raw, "MAMR_LUT_BRAKE_OFF_RAW": sc.brake_off_raw}
     return {p.name: (symbols[p.default] if isinstance(p.default, str) else p.default)
             for p in definition.PARAMS}
-
-
-_LUTS: dict = {}
-
-
-def _lut_for(spec_path: str):
-    if spec_path not in _LUTS:
-        _LUTS[spec_path] = compile_lut(load_spec(spec_path))
-    return _LUTS[spec_path]
 
 
 # --- SIL ------------------------------------------------------------------------------------
@@ -116,7 +132,7 @@ class SilEngine:
         self.core = FirmwareCore(eeprom)
         self.reader = protocol.FrameReader()
         self.seq = 0
-        self.out_scale = _lut_for(str(DEFAULT_SPEC)).out_scale
+        self.out_scale = output_scaling().out_scale
         self.now_us = 0
 
     def _send(self, name: str, t: float, **fields) -> list[protocol.Frame]:
@@ -191,7 +207,7 @@ class FloatEngine:
 
     def __init__(self, spec_path=DEFAULT_SPEC) -> None:
         self.fuzzy = FuzzyFloat(load_spec(spec_path))
-        self.out_scale = _lut_for(str(spec_path)).out_scale
+        self.out_scale = output_scaling(spec_path).out_scale
         self.p = default_params(spec_path)
         self.mode = "IDLE"
         self.b1 = self.b2 = 0

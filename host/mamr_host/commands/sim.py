@@ -1,0 +1,143 @@
+"""``mamr-host sim``: run the parking controller closed around the dynamics model."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+import time
+
+from ..errors import UserError
+from ..scenarios import DEFAULT_SCENARIO, SCENARIOS, Goal, get_scenario, parse_config
+
+EPILOG = """\
+examples:
+  mamr-host sim                                   the paper's full parking run, SIL engine
+  mamr-host sim --list                            the paper's scenarios
+  mamr-host sim --scenario free_x --plot run.png  one scenario, with the paper-style figure
+  mamr-host sim --c0 0,0.8,-40 --goal 2.3,0,0     your own start and goal (m, m, deg)
+  mamr-host sim --goal 0,0,0 --free-x             stop once y and theta converge
+  mamr-host sim --engine float                    the float design instead of the firmware C
+  mamr-host sim --engine pil                      the real AVR image in simavr
+  mamr-host sim --json --log run.csv              one JSON line; full log as CSV
+
+engines: sil = the firmware core (the C that runs on the UNO, with the generated table) built
+for this machine; float = the Python float design it approximates; pil = the AVR image in
+simavr, cycle by cycle (needs `mamr-host firmware build`, run on demand).
+"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sim", help="simulate a parking run (SIL, float design or PIL)",
+                       description="Simulate the MAMR parking controller in closed loop with the "
+                       "robot's dynamics model, on simulated time, and print a summary.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    p.add_argument("--scenario", default=None, metavar="NAME",
+                   help=f"one of the paper's runs (default {DEFAULT_SCENARIO}; see --list)")
+    p.add_argument("--c0", metavar="X,Y,THETA", help="initial configuration (m, m, deg)")
+    p.add_argument("--goal", metavar="X,Y,BETA",
+                   help="goal (m, m, deg); the angle is the parking angle beta")
+    p.add_argument("--free-x", action="store_true", help="x uncontrolled: stop once y, theta converge")
+    p.add_argument("--preset", metavar="NAME", help="dynamics preset (docs/dynamics.md)")
+    p.add_argument("--engine", default="sil", choices=("sil", "float", "pil"),
+                   help="controller under test (default sil)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
+    p.add_argument("--seed", type=int, default=0, help="seed of the mocap noise (default 0)")
+    p.add_argument("--log", metavar="FILE.csv", help="write the run log (CSV, or .mcap)")
+    p.add_argument("--plot", metavar="FILE.png", help="write the paper-style figure")
+    p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
+    p.set_defaults(func=run_command)
+
+
+def build_scenario(args):
+    """The scenario the arguments describe (a named one, possibly with overrides)."""
+    sc = get_scenario(args.scenario or DEFAULT_SCENARIO)
+    changes: dict = {}
+    if args.c0:
+        changes["c0"] = parse_config(args.c0, "--c0")
+    if args.goal or args.free_x:
+        gx, gy, beta = parse_config(args.goal, "--goal") if args.goal else (
+            sc.goal.x, sc.goal.y, sc.goal.beta_deg)
+        changes["goal"] = Goal(gx, gy, beta, free_x=bool(args.free_x))
+    if args.preset:
+        from ..dynamics import get_preset
+
+        get_preset(args.preset)  # fails with the list of presets
+        changes["preset"] = args.preset
+    if changes and not args.scenario:
+        changes["name"] = "custom"
+        changes["description"] = "custom run from the command line"
+    return sc.with_overrides(**changes) if changes else sc
+
+
+def list_scenarios() -> None:
+    width = max(len(n) for n in SCENARIOS)
+    for name, sc in SCENARIOS.items():
+        print(f"{name:<{width}}  {sc.description}  [{sc.preset}, {sc.duration:g} s]")
+
+
+def _fmt(v, unit: str) -> str:
+    return "never" if v is None else f"{v:.2f} {unit}"
+
+
+def print_summary(s: dict, wall: float) -> None:
+    print(f"scenario {s['scenario']} on {s['engine']} ({s['preset']}), "
+          f"{s['duration']:g} s simulated in {wall:.1f} s")
+    print(f"  converged: {'yes' if s['converged'] else 'NO'}   final mode {s['final_mode']}")
+    print(f"  y and theta converged (left ALIGN) at {_fmt(s['t_align'], 's')}, "
+          f"parked at {_fmt(s['t_park'], 's')}")
+    print(f"  final pose x={s['x']:.3f} m  y={s['y']:.3f} m  theta={s['theta']:.2f} deg")
+    print(f"  goal-frame errors e_x={s['e_x'] * 100:+.1f} cm  e_y={s['e_y'] * 100:+.1f} cm  "
+          f"e_theta={s['e_theta']:+.2f} deg   brake switches {s['brake_switches']}")
+
+
+def write_log(result, path: str, argv: list[str]) -> None:
+    from ..runlog import RunLogWriter
+    from .. import protocol
+
+    extra = [c for c in result.rows if c not in ("t", "x", "y", "theta", "mode", "brake1",
+                                                  "brake2", "drive", "F")]
+    sc = result.scenario
+    meta = {"source": f"sim:{result.engine}", "scenario": sc.name, "preset": sc.preset,
+            "c0": list(sc.c0), "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg],
+            "free_x": sc.goal.free_x, "protocol_hash": f"0x{protocol.PROTOCOL_HASH:08X}",
+            "command": shlex.join(["mamr-host", *argv]), "summary": result.summary()}
+    with RunLogWriter(path, meta, extra) as log:
+        cols = list(result.rows)
+        for i in range(len(result.rows["t"])):
+            log.write_row({c: result.rows[c][i].item() if hasattr(result.rows[c][i], "item")
+                           else result.rows[c][i] for c in cols})
+
+
+def run_command(args) -> int:
+    from ..sil.closed_loop import run
+
+    if args.list:
+        list_scenarios()
+        return 0
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
+    sc = build_scenario(args)
+    t0 = time.monotonic()
+    result = run(sc, args.engine, duration=args.duration, seed=args.seed)
+    wall = time.monotonic() - t0
+    summary = result.summary()
+    if args.log:
+        write_log(result, args.log, sys.argv[1:])
+    if args.plot:
+        from ..plot import plot_run
+
+        plot_run(result.rows, args.plot, title=f"{sc.name}: {sc.description} ({args.engine})",
+                 metadata={"preset": sc.preset, "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg]})
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_summary(summary, wall)
+        if args.log:
+            print(f"  log: {args.log}")
+        if args.plot:
+            print(f"  figure: {args.plot}")
+    return 0 if summary["converged"] else 1
