@@ -126,38 +126,58 @@ class VirtualBoard:
             self._open_pty()
         log.info("cable back: %s -> %s", self.path, self.tty_path)
 
-    def _send(self, data: bytes) -> None:
-        # Pace at the UART rate so frame timing is the real board's, then write all of it.
-        for i in range(0, len(data), 16):
-            chunk = data[i:i + 16]
-            start = time.monotonic()
-            view = memoryview(chunk)
-            while view:
-                try:
-                    n = os.write(self._master, view)
-                    view = view[n:]
-                except BlockingIOError:
-                    time.sleep(0.0005)
-            spare = len(chunk) * self.byte_time - (time.monotonic() - start)
-            if spare > 0:
-                time.sleep(spare)
+    def _feed_frames(self, data: bytes) -> bytes:
+        """Hand the core one frame at a time, draining its output after each, as the UNO's
+        loop does (it reads the UART byte by byte and sends as it goes), so two POSE frames
+        read together do not overwrite each other's TELEMETRY."""
+        out = bytearray()
+        start = 0
+        while start < len(data):
+            end = data.find(b"\x00", start)
+            end = len(data) if end < 0 else end + 1
+            out += self.engine.feed(data[start:end])
+            start = end
+        return bytes(out)
+
+    def _write_paced(self, buf: bytearray, now: float) -> None:
+        """Write what the UART would have shifted out by ``now`` (10 bits per byte)."""
+        if self.byte_time:
+            budget = int((now - self._tx_clock) / self.byte_time)
+            if budget <= 0:
+                return
+        else:
+            budget = len(buf)
+        n = min(budget, len(buf))
+        try:
+            written = os.write(self._master, bytes(buf[:n]))
+        except BlockingIOError:
+            written = 0
+        except OSError:
+            written = n  # host gone mid-frame: the bytes are lost, as on an unplugged cable
+        del buf[:written]
+        # The line idles when there is nothing to send; it cannot bank time for a burst.
+        self._tx_clock = now if not buf else self._tx_clock + written * self.byte_time
 
     def serve(self) -> None:
         """Serve until :meth:`stop`: host bytes to the core, core bytes back, time passing."""
+        out = bytearray()
+        self._tx_clock = time.monotonic()
         while not self._stop.is_set():
             with self._lock:
                 master = self._master
             if master < 0:
+                out.clear()
                 time.sleep(0.01)
                 continue
             try:
-                ready, _, _ = select.select([master], [], [], 0.002)
+                ready, _, _ = select.select([master], [], [], 0.0005 if out else 0.002)
             except (OSError, ValueError):
                 continue  # the pty was closed under us by unplug()
             with self._lock:
                 if self._master != master:
+                    out.clear()
                     continue
-                out = b""
+                idle = not out
                 if ready:
                     try:
                         data = os.read(master, 4096)
@@ -167,13 +187,12 @@ class VirtualBoard:
                         data = b""  # EIO: no host has the terminal open right now
                         time.sleep(0.005)
                     if data:
-                        out = self.engine.feed(data)
+                        out += self._feed_frames(data)
                 out += self.engine.poll()
+                if out and idle:
+                    self._tx_clock = time.monotonic()  # the UART starts shifting now
                 if out:
-                    try:
-                        self._send(out)
-                    except OSError:
-                        pass  # host gone mid-frame: like a UNO talking to an unplugged cable
+                    self._write_paced(out, time.monotonic())
 
     def stop(self) -> None:
         self._stop.set()

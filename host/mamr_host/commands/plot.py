@@ -1,0 +1,37 @@
+"""``mamr-host plot``: the run figure from a run log (sim or real), optionally overlaid."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+EPILOG = """\
+what it draws (the paper's result figures):
+  y and theta vs time, drive force and brake states vs time, and the x-y path with the robot's
+  outline every 2 s; mode changes are dotted lines. --overlay draws a second run dashed on the
+  same axes: a simulation of the same scenario over a real run ("experiment vs simulation").
+
+examples:
+  mamr-host plot runs/park1.csv                         # writes runs/park1.png
+  mamr-host plot runs/park1.csv --overlay sim/full_parking.csv -o fig_park.png
+  mamr-host plot runs/park1.mcap --title "C0 = [-0.2, 0.6, 0], Cd = [2.3, 0, 0]"
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "plot", help="draw the run figure from a run log (same figure as `sim --plot`)",
+        description="Plot a run log written by `mamr-host stream` or `mamr-host sim`.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", help="run log (.csv or .mcap)")
+    p.add_argument("--overlay", metavar="LOG", help="second run drawn dashed (e.g. the sim)")
+    p.add_argument("-o", "--out", metavar="PNG", help="output image (default: LOG with .png)")
+    p.add_argument("--title", help="figure title (default: the log's name)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..plot import plot_run  # noqa: PLC0415 - matplotlib is slow to import
+    out = Path(args.out) if args.out else Path(args.log).with_suffix(".png")
+    print(plot_run(args.log, out, overlay=args.overlay, title=args.title))
+    return 0

@@ -1,0 +1,154 @@
+"""``mamr-host stream``: run an experiment: mocap poses to the board, telemetry into a run log."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import shlex
+import signal
+import sys
+import time
+from pathlib import Path
+
+from ..errors import UserError
+from ..frames import load_calibration
+from ..protocol import DEFAULT_BAUD
+from ..scenarios import parse_config
+from ..sources import SOURCE_HELP
+
+EPILOG = f"""\
+what it does:
+  Handshakes with the board (firmware version, protocol and fuzzy-spec hashes: a mismatch is
+  refused or warned about by name), sends --goal, arms it (START), then sends every pose of the
+  source as it arrives (or at --rate), and logs one row per pose with the telemetry that answered
+  it. A lost, repeated, NaN or out-of-range frame is sent as an INVALID pose: the firmware skips
+  that step and goes SAFE after its timeout; a stale value is never held. A pulled cable is
+  reconnected; Ctrl-C (or SIGTERM) sends STOP and closes the log cleanly.
+
+{SOURCE_HELP}
+
+status line (every 0.5 s, on stderr):
+  t, send rate, median round-trip latency (POSE -> its TELEMETRY), mode, brakes, drive force,
+  invalid poses sent, poses whose telemetry never came, the board's CRC error count.
+
+examples:
+  mamr-host stream --port /dev/ttyACM0 --source vicon://192.168.1.10?body=mamr \\
+      --goal 2.3,0,0 --calibration lab.json --log runs/park1.csv
+  mamr-host stream --port /dev/ttyACM0 --source sim --goal 2.3,0,0 --duration 40   # HIL, no robot
+  mamr-host stream --port pty:/tmp/mamr-board --source replay:runs/park1.csv     # virtual board
+  mamr-host stream --port sil: --source sim?c0=0,0.63,0 --goal 0,0,0 --free-x --stop-when-parked 1
+  mamr-host plot runs/park1.csv                                                  # the figure
+"""
+
+
+def _allow_negative_triples(p) -> None:
+    """Let "-0.2,0.6,0" be a value, not an option (argparse only knows plain negatives)."""
+    p._negative_number_matcher = re.compile(r"^-\d|^-\.\d")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "stream", help="stream mocap poses to the board and log the run",
+        description="Stream poses from a motion-capture source to the MAMR board, log poses and "
+        "telemetry, and show a live status line.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _allow_negative_triples(p)
+    p.add_argument("--port", required=True,
+                   help="the board: /dev/ttyACM0 (UNO), pty:PATH (virtual-board) or sil: "
+                   "(firmware in this process)")
+    p.add_argument("--source", required=True, help="pose source URL (see below)")
+    p.add_argument("--goal", metavar="X,Y,THETA",
+                   help="goal in m, m, deg, as for `mamr-host sim` (default: the board's goal)")
+    p.add_argument("--free-x", action="store_true",
+                   help="x is free: park once y and theta converge (the paper's FLC run)")
+    p.add_argument("--duration", type=float, metavar="S", help="end the run after S seconds")
+    p.add_argument("--rate", type=float, metavar="HZ",
+                   help="send at this fixed rate (the newest frame each tick) instead of at the "
+                   "source's own rate")
+    p.add_argument("--log", metavar="FILE",
+                   help="run log (default: runs/stream-YYYYmmdd-HHMMSS.csv; .mcap for MCAP)")
+    p.add_argument("--log-format", choices=("csv", "mcap"),
+                   help="csv (default) or mcap (Foxglove/PlotJuggler; needs mamr[mcap])")
+    p.add_argument("--calibration", metavar="FILE",
+                   help="frame calibration from `mamr-host calibrate` (mocap and udp sources)")
+    p.add_argument("--no-start", action="store_true",
+                   help="do not arm: stream poses with the board in IDLE (check the setup: the "
+                   "telemetry shows errors and fuzzy output, nothing moves)")
+    p.add_argument("--no-rearm", action="store_true",
+                   help="after a reconnect, leave the board SAFE instead of sending START again")
+    p.add_argument("--stop-when-parked", type=float, metavar="S",
+                   help="end the run S seconds after the board reports PARKED")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+                   help=f"serial speed (default {DEFAULT_BAUD}, the firmware's)")
+    p.add_argument("--spec", help="local fuzzy spec to compare the board's hash with "
+                   "(default: the shipped paper.toml)")
+    p.add_argument("--stale-ms", type=float, help="send an invalid pose after this long without "
+                   "a new frame (default: 3 frame periods, at least 50 ms)")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    p.set_defaults(func=run)
+
+
+def _log_path(args) -> str:
+    if args.log:
+        return args.log
+    suffix = ".mcap" if args.log_format == "mcap" else ".csv"
+    return str(Path("runs") / time.strftime(f"stream-%Y%m%d-%H%M%S{suffix}"))
+
+
+def run(args) -> int:
+    from ..stream import StreamConfig, Streamer  # noqa: PLC0415 - keep `--help` fast
+
+    goal = parse_config(args.goal, "--goal") if args.goal else None
+    if args.free_x and goal is None:
+        raise UserError("--free-x needs --goal X,Y,THETA (x is then ignored)")
+    for name in ("duration", "rate"):
+        v = getattr(args, name)
+        if v is not None and not v > 0:
+            raise UserError(f"--{name}: expected a positive number, found {v}")
+    cfg = StreamConfig(
+        port=args.port, source=args.source, log_path=_log_path(args), goal=goal,
+        free_x=args.free_x, duration=args.duration, rate=args.rate, arm=not args.no_start,
+        rearm=not args.no_rearm, stop_after_parked=args.stop_when_parked,
+        calibration=load_calibration(args.calibration) if args.calibration else None,
+        log_format=args.log_format, baud=args.baud, spec=args.spec,
+        stale_timeout=args.stale_ms / 1000.0 if args.stale_ms else None,
+        command_line=shlex.join(["mamr-host", *sys.argv[1:]]))
+    tty = sys.stderr.isatty()
+
+    def status(line: str) -> None:
+        if args.quiet:
+            return
+        if tty and line.startswith("t "):
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        else:
+            print(line, file=sys.stderr, flush=True)
+
+    def warn(line: str) -> None:
+        print(("\n" if tty else "") + f"mamr-host: warning: {line}", file=sys.stderr, flush=True)
+
+    streamer = Streamer(cfg, status=status, warn=warn)
+
+    def on_signal(signum, _frame):
+        if streamer.stop_requested:  # second Ctrl-C: the user really wants out now
+            raise KeyboardInterrupt
+        streamer.stop_requested = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        print(f"logging to {cfg.log_path}", file=sys.stderr, flush=True)
+        r = streamer.run()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    lat, jit = r.latency_ms, r.send_jitter_ms
+    print(("\n" if tty else "") +
+          f"run ended ({r.ended_by}): {r.poses_sent} poses sent ({r.poses_sent - r.valid_sent} "
+          f"invalid), {r.telemetry} telemetry, {r.telemetry_lost} without telemetry, "
+          f"{r.reconnects} reconnects, final mode {r.final_mode or '-'}, STOP "
+          f"{'acknowledged' if r.stop_acked else 'NOT acknowledged'}", file=sys.stderr)
+    if lat:
+        print(f"latency ms p50 {lat['p50']:.2f} p99 {lat['p99']:.2f} max {lat['max']:.2f}; "
+              f"send jitter ms p50 {jit.get('p50', 0):.2f} p99 {jit.get('p99', 0):.2f} "
+              f"max {jit.get('max', 0):.2f}", file=sys.stderr)
+    print(cfg.log_path)
+    return 0

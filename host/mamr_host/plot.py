@@ -1,0 +1,132 @@
+"""The run figure, shared by ``mamr-host sim --plot`` and ``mamr-host plot``.
+
+What the paper's result figures show, for one run and optionally a second one overlaid (the
+paper's "experiment vs simulation"): y and theta against time, the drive force and the brake
+states against time, and the path in the x-y plane with the robot's outline drawn at intervals.
+Mode changes are marked on the time axes. The outline is the dynamics model's
+(:meth:`mamr_host.dynamics.Robot.outline`, a rectangle around the three wheel contacts) for the
+preset recorded in the log, else for ``paper_093``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+from .runlog import data_rows, read_run_log
+
+OUTLINE_EVERY = 2.0  # s of run time between two robot outlines on the path
+
+
+def _load(run):
+    if isinstance(run, (str, Path)):
+        meta, rows = read_run_log(run)
+        label = Path(run).stem
+    else:
+        meta, rows = run
+        label = meta.get("label", "run")
+    keep = data_rows(rows)
+    rows = {k: v[keep] for k, v in rows.items()}
+    if "valid" in rows:  # poses the mocap lost carry no position
+        ok = np.nan_to_num(rows["valid"].astype(float), nan=1.0) != 0
+    else:
+        ok = np.ones(len(rows["t"]), dtype=bool)
+    kind = meta.get("kind") or (meta.get("source") or {}).get("kind", "")
+    return meta, rows, ok, meta.get("label", label), kind
+
+
+def _preset(meta: dict) -> str:
+    for d in (meta, meta.get("source") or {}, meta.get("scenario") or {}):
+        if isinstance(d, dict) and isinstance(d.get("preset"), str):
+            return d["preset"]
+    return "paper_093"
+
+
+def _outline_fn(meta: dict):
+    try:
+        from .dynamics import Robot  # noqa: PLC0415
+        robot = Robot(_preset(meta))
+    except Exception:  # noqa: BLE001 - unknown preset in an old log: fall back to the default
+        from .dynamics import Robot  # noqa: PLC0415
+        robot = Robot("paper_093")
+    return lambda x, y, th: robot.outline(robot.at_rest(x, y, th))
+
+
+def _mode_changes(rows) -> list[tuple[float, str]]:
+    out, last = [], None
+    for t, m in zip(rows["t"], rows["mode"]):
+        if m and m != last:
+            out.append((float(t), str(m)))
+            last = m
+    return out
+
+
+def plot_run(run, out_png: str | Path, overlay=None, title: str | None = None) -> Path:
+    """Draw the run figure to ``out_png``; ``run`` / ``overlay`` are log paths or
+    ``(metadata, rows)`` pairs as :func:`mamr_host.runlog.read_run_log` returns."""
+    import matplotlib  # noqa: PLC0415 - heavy, and only the plot needs it
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    runs = [_load(run)] + ([_load(overlay)] if overlay is not None else [])
+    if not len(runs[0][1]["t"]):
+        raise UserError(f"{runs[0][3]}: the log has no samples to plot")
+    fig = plt.figure(figsize=(13, 8.5), constrained_layout=True)
+    gs = fig.add_gridspec(4, 2, width_ratios=(1.15, 1))
+    ax_y, ax_th = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[1, 0])
+    ax_f, ax_b = fig.add_subplot(gs[2, 0]), fig.add_subplot(gs[3, 0])
+    ax_xy = fig.add_subplot(gs[:, 1])
+    styles = [dict(color="C0", lw=1.6), dict(color="C3", lw=1.3, ls="--")]
+    for (meta, rows, ok, label, kind), st in zip(runs, styles):
+        name = f"{label} ({kind})" if kind else label
+        t = rows["t"]
+        ax_y.plot(t[ok], rows["y"][ok], label=name, **st)
+        ax_th.plot(t[ok], rows["theta"][ok], **st)
+        ax_f.plot(t, rows["drive"], **st)
+        ax_b.step(t, rows["brake1"] + 0.04 * (st is styles[1]), where="post",
+                  label=f"brake 1 {label}", **{**st, "color": "C2" if st is styles[0] else "C8"})
+        ax_b.step(t, rows["brake2"] * -1 - 0.04 * (st is styles[1]), where="post",
+                  label=f"brake 2 {label}", **{**st, "color": "C1" if st is styles[0] else "C6"})
+        ax_xy.plot(rows["x"][ok], rows["y"][ok], label=name, **st)
+        outline = _outline_fn(meta)
+        next_t = -math.inf
+        for i in np.flatnonzero(ok):
+            if t[i] >= next_t:
+                poly = outline(rows["x"][i], rows["y"][i], math.radians(rows["theta"][i]))
+                ax_xy.plot(poly[:, 0], poly[:, 1], color=st["color"], lw=0.7, alpha=0.6)
+                next_t = t[i] + OUTLINE_EVERY
+        if st is styles[0]:
+            for tc, mode in _mode_changes(rows)[1:]:
+                for ax in (ax_y, ax_th, ax_f, ax_b):
+                    ax.axvline(tc, color="0.6", lw=0.7, ls=":")
+                ax_y.annotate(mode, (tc, 1.0), xycoords=("data", "axes fraction"),
+                              fontsize=7, color="0.4", rotation=90, va="top", ha="right")
+        goal = meta.get("goal")
+        if isinstance(goal, dict) and st is styles[0]:
+            ax_xy.plot([goal.get("x", 0.0)], [goal.get("y", 0.0)], marker="*", ms=12,
+                       color="k", ls="", label="goal" + (" (x free)" if goal.get("free_x")
+                                                         else ""))
+    ax_y.set_ylabel("y [m]")
+    ax_th.set_ylabel(r"$\theta$ [deg]")
+    ax_f.set_ylabel("drive force [N]")
+    ax_b.set_ylabel("brakes")
+    ax_b.set_yticks([-1, 0, 1], ["brake 2 on", "off", "brake 1 on"])
+    ax_b.set_xlabel("t [s]")
+    for ax in (ax_y, ax_th, ax_f, ax_b):
+        ax.grid(alpha=0.3)
+    ax_y.legend(fontsize=8, loc="best")
+    ax_xy.set_xlabel("x [m]")
+    ax_xy.set_ylabel("y [m]")
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_xy.grid(alpha=0.3)
+    ax_xy.legend(fontsize=8, loc="best")
+    ax_xy.set_title(f"path (robot outline every {OUTLINE_EVERY:g} s)", fontsize=9)
+    fig.suptitle(title or runs[0][3])
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
