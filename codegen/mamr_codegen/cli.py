@@ -168,8 +168,9 @@ def cmd_eval(args) -> int:
     brake1, brake2 = algorithm1.brake_bits(decide(spec.brake, f))
     out = csv.writer(sys.stdout, lineterminator="\n")
     out.writerow([*INPUT_NAMES, "F", "brake1", "brake2"])
-    for row in zip(*inputs, f, brake1, brake2):
-        out.writerow([f"{row[0]!r}", f"{row[1]!r}", f"{row[2]!r}", f"{row[3]!r}", row[4], row[5]])
+    for *values, b1, b2 in zip(*inputs, f, brake1, brake2):
+        # repr of a Python float is the shortest text that reads back as the same double.
+        out.writerow([*(repr(float(v)) for v in values), int(b1), int(b2)])
     return 0
 
 
