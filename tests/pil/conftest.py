@@ -58,3 +58,16 @@ def wdt_elf(harness: Path, pil_build_dir: Path) -> Path:
 @pytest.fixture(scope="session")
 def sleep_elf(harness: Path, pil_build_dir: Path) -> Path:
     return build_bare("sleep_tick.c", pil_build_dir / "fixtures")
+
+
+@pytest.fixture(scope="session")
+def firmware_elfs(harness: Path, pil_build_dir: Path) -> dict[str, Path]:
+    """The real firmware/ image, built offline for both drive variants of platformio.ini."""
+    from mamr_host.firmware_build import build_firmware
+    return {env: build_firmware(env, out_dir=pil_build_dir / "firmware" / env).elf
+            for env in ("uno", "uno_hbridge")}
+
+
+@pytest.fixture(scope="session")
+def pwm_release_elf(harness: Path, pil_build_dir: Path) -> Path:
+    return build_bare("pwm_release.c", pil_build_dir / "fixtures")

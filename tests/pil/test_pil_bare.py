@@ -233,3 +233,16 @@ def test_profiling_an_unknown_function_is_refused(bare_elf):
             board.profile("uart_get")                  # inlined away by -Os
         with pytest.raises(PilError, match="unknown stop_on"):
             board.run_cycles(10, stop_on=["bogus"])
+
+
+def test_pin_released_from_pwm_while_its_waveform_is_low_is_seen(pwm_release_elf):
+    # simavr raises the pin's IRQ with the timer's waveform, and drops a raise that repeats the
+    # last value: the harness must still see the PORT write that drives the pin low.
+    with PilBoard(pwm_release_elf) as board:
+        board.run_until(100_000)
+        d6 = [(e.cycle, e.level) for e in board.pin_events() if e.pin == "D6"]
+        pwm = [(e.register, e.value) for e in board.pwm_events()]
+    assert [lv for _, lv in d6] == [0, 1, 0]
+    assert 50_000 < d6[-1][0] < 70_000
+    assert ("TCCR0A", 0b1000_0011) in pwm and ("OCR0A", 110) in pwm   # the hold phase
+    assert board.pin_level("D6") == 0

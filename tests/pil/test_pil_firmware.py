@@ -12,7 +12,6 @@ import pytest
 
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
-from mamr_host.firmware_build import build_firmware
 from mamr_host.pil import PilBoard, PilLink, frame_end_to_pin_latency, uno_pin
 from mamr_host.scenarios import Goal
 from mamr_host.sil.engines import goal_params, pose_fields
@@ -21,12 +20,6 @@ BRAKE1, BRAKE2 = uno_pin(5), uno_pin(6)
 HB_PWM_REG, HB_DIR = "OCR2B", uno_pin(4)     # D3 is OC2B
 BOOT_US = 50_000
 PERIOD_US = 10_000                            # 100 Hz mocap
-
-
-@pytest.fixture(scope="module")
-def firmware_elfs(harness, pil_build_dir):
-    return {env: build_firmware(env, out_dir=pil_build_dir / "firmware" / env).elf
-            for env in ("uno", "uno_hbridge")}
 
 
 class Link(PilLink):

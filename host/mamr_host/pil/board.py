@@ -34,7 +34,8 @@ log = logging.getLogger(__name__)
 F_CPU_HZ = 16_000_000
 PROTOCOL_VERSION = "1"
 # Event kind names accepted by ``stop_on`` -> the harness's one-letter event kinds.
-STOP_KINDS = {"uart": "U", "rx": "R", "pin": "P", "i2c": "I", "pwm": "W", "call": "F"}
+STOP_KINDS = {"uart": "U", "rx": "R", "pin": "P", "i2c": "I", "pwm": "W", "call": "F",
+              "frame_end": "D"}  # frame_end: a TX byte 0x00, the delimiter of a COBS frame
 
 
 class PilError(UserError):
@@ -205,8 +206,9 @@ class PilBoard:
     # ------------------------------------------------------------------ running
     def run_until(self, cycle: int, *, stop_on: Iterable[str] = ()) -> RunResult:
         """Simulate until ``cycle`` (or just after the first event of a kind in ``stop_on``:
-        ``uart``, ``rx``, ``pin``, ``i2c``, ``pwm``, ``call``). No event later than the returned cycle
-        is reported, and a later run never reports one earlier than it."""
+        ``uart``, ``rx``, ``pin``, ``i2c``, ``pwm``, ``call``, ``frame_end``: a TX 0x00).
+        No event later than the returned cycle is reported, and a later run never reports one
+        earlier than it."""
         unknown = sorted(set(stop_on) - set(STOP_KINDS))
         if unknown:
             raise PilError(f"PIL: unknown stop_on kind(s) {', '.join(unknown)}; "

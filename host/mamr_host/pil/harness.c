@@ -10,7 +10,8 @@
  * own chatter is redirected to stderr so it can never corrupt the stream):
  *   startup       -> "HELLO mamr-pil 1 mcu=<name> freq=<hz> flash=<bytes>" or "ERR <msg>", exit 2
  *   RUN <cycle> [<stop-kinds>]  run until avr->cycle >= <cycle>, or right after the first event
- *                 whose kind letter is in <stop-kinds> (e.g. "UP"); events stream out first, then
+ *                 whose kind letter is in <stop-kinds> (e.g. "UP"; "D" = a TX byte 0x00, the
+ *                 end of a COBS frame); events stream out first, then
  *                 "OK <cycle> <target|event|halted> <running|sleeping|done|crashed>"
  *   RX <hex>      queue bytes for UART0 RX (sent back to back at the configured baud rate)
  *                 -> "OK <queued>"
@@ -215,6 +216,9 @@ static avr_cycle_count_t tx_done_timer(avr_t *avr, avr_cycle_count_t when, void 
 	while (H.tx_tail != H.tx_head && H.txq[H.tx_tail % TXQ_SIZE].done <= when) {
 		tx_slot_t *s = &H.txq[H.tx_tail % TXQ_SIZE];
 		emit_event('U', "%" PRIu64 " %02x", (uint64_t)s->done, s->byte);
+		/* stop kind 'D': a frame delimiter (0x00 ends every COBS frame) has been sent */
+		if (s->byte == 0x00 && H.stop_kinds && strchr(H.stop_kinds, 'D'))
+			H.stop_hit = 1;
 		H.tx_tail++;
 	}
 	return H.tx_tail != H.tx_head ? H.txq[H.tx_tail % TXQ_SIZE].done : 0;
@@ -558,10 +562,15 @@ static void attach_peripherals(avr_cycle_count_t pwm_period)
 			avr_irq_register_notify(
 					avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(port_names[i]), irq),
 					gpio_hook, (void *)(intptr_t)i);
-		avr_irq_register_notify(
-				avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(port_names[i]),
-						IOPORT_IRQ_DIRECTION_ALL),
-				gpio_hook, (void *)(intptr_t)i);
+		/* The per-pin IRQs alone miss writes: a timer's compare output raises them too, and
+		 * simavr drops a raise that repeats the IRQ's last value -- so a PORT write that clears
+		 * a pin the timer already "cleared" would go unseen. The register IRQs see every write. */
+		static const int whole_port[] = { IOPORT_IRQ_DIRECTION_ALL, IOPORT_IRQ_REG_PORT,
+				IOPORT_IRQ_PIN_ALL };
+		for (size_t k = 0; k < sizeof whole_port / sizeof whole_port[0]; k++)
+			avr_irq_register_notify(
+					avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(port_names[i]), whole_port[k]),
+					gpio_hook, (void *)(intptr_t)i);
 	}
 
 	H.twi_in = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
