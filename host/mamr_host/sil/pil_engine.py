@@ -1,0 +1,118 @@
+"""The ``pil`` engine: the real AVR image in simavr, spoken to over its UART, in lockstep.
+
+Scenario time t maps to simulated MCU time ``boot + t``: the image first runs ``boot`` seconds
+from reset (the Arduino core's init, EEPROM load, Serial.begin), then every pose frame is written
+into UART0 at its scenario time and the MCU runs until the TELEMETRY frame's last byte has left
+(or a bound passes). Brake states are read where the hardware sees them, on the pins; the drive
+command is taken from the telemetry, the PCA9685 writes being checked by the PIL tests.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .. import protocol
+from ..dynamics.sensor import PoseSample
+from ..errors import UserError
+from ..scenarios import Goal
+from .engines import (Telemetry, goal_params, mode_name, output_scaling, pose_fields,
+                      telemetry_from_fields)
+
+BOOT_S = 0.25  # s of MCU time before the scenario starts (Arduino init + Serial.begin)
+REPLY_BOUND_S = 0.02  # s the MCU may take to answer one frame before we give up waiting
+BRAKE_PINS = ("D5", "D6")  # brake 1, brake 2 (MAMR_PIN_BRAKE1/2 in firmware/src/mamr_hal.h)
+
+
+def default_elf() -> Path:
+    """The offline build's image (built on demand, cached by the build)."""
+    from ..firmware_build import build_firmware
+
+    result = build_firmware("uno")
+    return Path(result.elf)
+
+
+class PilEngine:
+    """Drives a :class:`mamr_host.pil.PilBoard` with frames, as ``mamr-host stream`` would."""
+
+    name = "pil"
+
+    def __init__(self, elf: str | Path | None = None, brake_pins=BRAKE_PINS) -> None:
+        from ..pil import PilBoard
+
+        self.board = PilBoard(elf or default_elf())
+        self.reader = protocol.FrameReader()
+        self.seq = 0
+        self.out_scale = output_scaling().out_scale
+        self.brake_pins = brake_pins
+        self.last: Telemetry | None = None
+        self.mode = "IDLE"
+        self.telemetry_frames: list[dict] = []
+        self.board.advance_to_us(BOOT_S * 1e6)
+        self.board.read()
+
+    def _at(self, t: float) -> float:
+        return (BOOT_S + t) * 1e6
+
+    def _exchange(self, name: str, t: float, want: str, **fields) -> list[protocol.Frame]:
+        """Write one frame at scenario time t, run until a frame of kind ``want`` is back."""
+        self.board.advance_to_us(self._at(t))
+        self.board.write(protocol.encode_frame(name, self.seq, **fields))
+        self.seq = (self.seq + 1) & 0xFFFF
+        deadline = self.board.cycle + self.board.us_to_cycles(REPLY_BOUND_S * 1e6)
+        frames: list[protocol.Frame] = []
+        while self.board.cycle < deadline:
+            self.board.run_until(deadline, stop_on=("frame_end",))
+            frames += self.reader.feed(self.board.read())
+            if any(f.name in want.split("|") for f in frames):
+                break
+        return frames
+
+    def _command(self, name: str, t: float, **fields) -> None:
+        frames = self._exchange(name, t, "ACK|NAK", **fields)
+        for f in frames:
+            if f.name == "NAK":
+                reason = protocol.enum_name("NAK_REASON", f.fields["reason"])
+                raise UserError(f"PIL firmware refused {name} {fields}: NAK {reason}")
+        if not any(f.name == "ACK" for f in frames):
+            raise UserError(f"PIL firmware did not answer {name} within {REPLY_BOUND_S * 1e3:g} ms "
+                            f"(state {self.board.state})")
+
+    def configure(self, goal: Goal, params: dict[str, int], t: float = 0.0) -> None:
+        for name, value in {**params, **goal_params(goal)}.items():
+            self._command("SET_PARAM", t, param_id=protocol.param_by_name(name).id, value=value)
+        self._command("START", t)
+        self.mode = "ALIGN"
+
+    def stop(self, t: float) -> None:
+        self._command("STOP", t)
+
+    def pose(self, t: float, sample: PoseSample) -> Telemetry | None:
+        frames = self._exchange("POSE", t, "TELEMETRY", **pose_fields(sample))
+        tel = [f for f in frames if f.name == "TELEMETRY"]
+        if not tel:
+            return None
+        self.telemetry_frames.append(dict(tel[-1].fields))
+        self.last = telemetry_from_fields(t, tel[-1].fields, self.out_scale)
+        self.mode = self.last.mode
+        return self.last
+
+    def poll(self, t: float) -> None:
+        self.board.advance_to_us(self._at(t))
+        self.reader.feed(self.board.read())
+
+    def brake_pin_levels(self) -> tuple[int, int]:
+        return tuple(int(self.board.pin_level(p) or 0) for p in self.brake_pins)  # type: ignore
+
+    def outputs(self) -> tuple[int, int, float]:
+        b1, b2 = self.brake_pin_levels()
+        drive = self.last.drive if self.last and self.mode in ("ALIGN", "APPROACH_X") else 0.0
+        return b1, b2, drive
+
+    def current_mode(self) -> str:
+        return self.mode
+
+    def close(self) -> None:
+        self.board.close()
+
+
+__all__ = ["PilEngine", "default_elf", "mode_name"]
