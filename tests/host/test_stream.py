@@ -1,0 +1,144 @@
+"""The stream loop in-process, against the SIL firmware on a pty (or in-process ``sil:``)."""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from mamr_host.board_client import BoardClient
+from mamr_host.link import open_link
+from mamr_host.runlog import data_rows, events, read_run_log
+from mamr_host.sources.udp import encode_json
+from mamr_host.stream import StreamConfig, Streamer
+from mamr_host.virtual_board import VirtualBoard
+
+
+@pytest.fixture
+def vb(tmp_path):
+    board = VirtualBoard(link=tmp_path / "board")
+    board.start_thread()
+    yield board
+    board.close()
+
+
+def _track(path, n=60, lost=(10, 11), nan_at=20):
+    lines = ["t,x,y,theta,valid"]
+    for i in range(n):
+        x = "nan" if i == nan_at else f"{-0.2 + 0.002 * i:.4f}"
+        lines.append(f"{i * 0.01:.2f},{x},{0.6 - 0.001 * i:.4f},{0.1 * i:.2f},"
+                     f"{0 if i in lost else 1}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _mode_of(vb) -> str:
+    with open_link(f"pty:{vb.path}") as link:
+        return BoardClient(link).handshake().mode
+
+
+def test_every_pose_sent_is_one_row_in_order_with_its_telemetry(vb, tmp_path):
+    log = tmp_path / "run.csv"
+    cfg = StreamConfig(port=f"pty:{vb.path}", source=f"replay:{_track(tmp_path / 't.csv')}",
+                       log_path=str(log), goal=(2.3, 0.0, 0.0), command_line="mamr-host test")
+    r = Streamer(cfg).run()
+    assert r.ended_by == "source finished" and r.stop_acked
+    meta, rows = read_run_log(log)
+    assert meta["command"] == "mamr-host test" and meta["firmware"]["mode"] == "IDLE"
+    assert meta["parameters"]["goal_x_um"] == 2_300_000 and meta["source"]["kind"] == "replay"
+    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    assert list(d["seq"]) == list(range(1, 61)) == list(range(1, r.poses_sent + 1))
+    assert np.all(np.diff(d["t"]) >= 0)
+    invalid = np.flatnonzero(d["valid"] == 0)
+    assert list(invalid) == [10, 11, 20]  # two lost frames and the NaN one, never held
+    assert set(d["reason"][invalid]) == {"lost tracking (recorded)", "NaN or inf in pose"}
+    assert all(m == "" for m in d["mode"][invalid])  # no control step ran for them
+    ok = d["valid"] == 1
+    assert all(m == "ALIGN" for m in d["mode"][ok]) and np.all(d["latency_ms"][ok] > 0)
+    assert np.allclose(d["e_y"][ok], -d["y"][ok], atol=2e-6)  # telemetry joined to its pose
+    texts = [e for _t, e in events(rows)]
+    assert texts[0] == "START (ACK)" and "STOP (ACK)" in texts and texts[-1].startswith("end:")
+    assert _mode_of(vb) == "STOPPED"
+
+
+def test_a_silent_source_sends_invalid_poses_not_the_last_one(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    log = tmp_path / "stale.csv"
+    cfg = StreamConfig(port="sil:", source=f"udp://127.0.0.1:{port}?rate=100",
+                       log_path=str(log), duration=0.8)
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def bridge():  # five fresh frames, then the same values with fresh stamps, then silence
+        time.sleep(0.2)
+        for i in range(5):
+            sender.sendto(encode_json(t=i * 0.01, x=0.1 * i, y=0.5, theta=1.0 * i),
+                          ("127.0.0.1", port))
+            time.sleep(0.01)
+        for i in range(5, 10):
+            sender.sendto(encode_json(t=i * 0.01, x=0.4, y=0.5, theta=4.0), ("127.0.0.1", port))
+            time.sleep(0.01)
+
+    th = threading.Thread(target=bridge)
+    th.start()
+    r = Streamer(cfg).run()
+    th.join()
+    sender.close()
+    _meta, rows = read_run_log(log)
+    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    reasons = list(d["reason"])
+    assert sum(d["valid"]) == 7  # 5 moving frames + the first 2 repeats of the frozen value
+    assert any(x.startswith("frozen values") for x in reasons)
+    assert sum(x.startswith("stale") for x in reasons) >= 5  # before and after the bridge
+    assert r.poses_sent == len(reasons)
+
+
+def test_fixed_rate_sends_each_frame_at_most_once(tmp_path):
+    log = tmp_path / "rate.csv"
+    cfg = StreamConfig(port="sil:", source=f"replay:{_track(tmp_path / 't.csv', lost=())}",
+                       log_path=str(log), rate=40.0, arm=False)
+    Streamer(cfg).run()
+    _meta, rows = read_run_log(log)
+    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    caps = d["t_capture"][d["valid"] == 1]
+    assert len(caps) == len(set(caps)) and 15 <= len(caps) <= 40
+    assert np.all(np.diff(caps) > 0)
+    assert set(d["mode"][d["valid"] == 1]) == {"IDLE"}  # --no-start: nothing armed
+
+
+def test_pulled_cable_is_survived_and_rearmed(vb, tmp_path):
+    log = tmp_path / "cable.csv"
+    cfg = StreamConfig(port=f"pty:{vb.path}", source="sim?c0=0,0.3,0", log_path=str(log),
+                       goal=(3.0, 0.0, 0.0), free_x=True, duration=2.5, reconnect_interval=0.2)
+    streamer = Streamer(cfg)
+    threading.Timer(0.8, vb.unplug, args=(0.4,)).start()
+    r = streamer.run()
+    assert r.reconnects == 1 and r.stop_acked and r.ended_by == "duration"
+    _meta, rows = read_run_log(log)
+    texts = [e for _t, e in events(rows)]
+    lost = next(i for i, e in enumerate(texts) if e.startswith("link lost"))
+    back = next(i for i, e in enumerate(texts) if e.startswith("link back"))
+    assert lost < back and texts[back + 1] == "START (ACK) after reconnect"
+    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    t_back = next(t for t, e in events(rows) if e.startswith("link back"))
+    after = d["mode"][(d["t"] > t_back + 0.1) & (d["valid"] == 1)]
+    assert len(after) > 20 and set(after) == {"ALIGN"}  # driving again after the replug
+    assert np.all(np.diff(d["seq"]) == 1)  # rows stay in send order across the outage
+
+
+def test_stop_request_ends_with_stop_and_a_closed_log(vb, tmp_path):
+    log = tmp_path / "sigint.csv"
+    cfg = StreamConfig(port=f"pty:{vb.path}", source="sim", log_path=str(log),
+                       goal=(2.3, 0.0, 0.0))
+    streamer = Streamer(cfg)
+    threading.Timer(0.6, setattr, args=(streamer, "stop_requested", "SIGINT")).start()
+    r = streamer.run()
+    assert r.ended_by == "SIGINT" and r.stop_acked
+    _meta, rows = read_run_log(log)
+    assert events(rows)[-1][1] == "end: SIGINT"
+    assert math.isfinite(rows["t"][-1]) and _mode_of(vb) == "STOPPED"
