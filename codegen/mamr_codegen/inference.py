@@ -14,9 +14,11 @@ from __future__ import annotations
 import numpy as np
 
 from . import membership
+from .clipped import ClippedSums, MaxOfClipped
 from .model import Rule, Spec, Variable
 
 CHUNK = 8192  # points per block: keeps the (points x samples) work arrays inside the cache
+MAX_EXCLUSION_TERMS = 5  # inclusion-exclusion costs 2^terms - 1 binary searches per point
 
 
 def output_samples(var: Variable, count: int) -> np.ndarray:
@@ -53,6 +55,15 @@ class FloatEngine:
         # sum_t W_t * (sum_k y_k mu_t(y_k)) / sum_t W_t * (sum_k mu_t(y_k)), no per-sample work.
         self.linear = closed_form and ops.implication == "prod" and ops.aggregation == "sum"
         self.term_moments = self.out_degrees @ self.moments
+        # Clipped sets: exact sums by binary search (mamr_codegen.clipped), per rule for sum
+        # aggregation, by inclusion-exclusion over the (few) output terms for max aggregation.
+        self.clip_sum = None
+        self.clip_max = None
+        if closed_form and ops.implication == "min":
+            if ops.aggregation == "sum":
+                self.clip_sum = [ClippedSums(m, self.y) for m in self.out_degrees]
+            elif len(spec.output.terms) <= MAX_EXCLUSION_TERMS:
+                self.clip_max = MaxOfClipped(self.out_degrees, self.y)
 
     def __call__(self, e_theta, e_y, de_theta) -> np.ndarray:
         """Crisp output F (output units) for arrays of inputs in physical units."""
@@ -87,6 +98,18 @@ class FloatEngine:
     def _block(self, inputs: list[np.ndarray]) -> np.ndarray:
         spec = self.spec
         w = self.strengths(inputs)
+        if self.clip_sum is not None:
+            num = np.zeros(w.shape[1])
+            den = np.zeros(w.shape[1])
+            for term, sums in enumerate(self.clip_sum):
+                rows = [r for r, rule in enumerate(spec.rules) if rule.consequent == term]
+                n, d = sums.moments(w[rows])
+                num += n.sum(axis=0)
+                den += d.sum(axis=0)
+            return self._centroid(num, den)
+        if self.clip_max is not None:
+            strengths = np.stack([self._term_strength(w, t) for t in range(len(spec.output.terms))], axis=1)
+            return self._centroid(*self.clip_max.moments(strengths))
         if self.linear:
             strengths = np.stack([self._term_strength(w, t) for t in range(len(spec.output.terms))], axis=1)
             num, den = (strengths @ self.term_moments).T

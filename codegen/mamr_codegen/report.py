@@ -10,6 +10,7 @@ hysteresis release level. Everything is seeded, so the figures are reproducible.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from . import algorithm1
 from .inference import FloatEngine
 from .lut import Lut, compile_lut
 from .model import Brake, Spec
+from .paths import display
 
 RANDOM_POINTS = 1_000_000
 GRID_PER_AXIS = 101
@@ -126,7 +128,7 @@ def as_dict(spec: Spec, reports: list[SizeReport]) -> dict:
     """JSON-ready report."""
     return {
         "spec": spec.name,
-        "source": spec.source,
+        "source": display(Path(spec.source)),
         "spec_hash": f"0x{spec.hash:08X}",
         "threshold": spec.brake.threshold,
         "hysteresis": spec.brake.hysteresis,
@@ -137,7 +139,7 @@ def as_dict(spec: Spec, reports: list[SizeReport]) -> dict:
 def as_text(spec: Spec, reports: list[SizeReport]) -> str:
     """Human-readable report (Markdown table, pasted as is into the README)."""
     head = [
-        f"spec {spec.name} ({spec.source}), hash 0x{spec.hash:08X}; Algorithm 1 threshold "
+        f"spec {spec.name} ({display(Path(spec.source))}), hash 0x{spec.hash:08X}; Algorithm 1 threshold "
         f"{spec.brake.threshold:g}, release {spec.brake.release:g}",
         "",
         "| grid | flash B | set | points | max err | RMS err | agree % | max dist | release agree % | release max dist |",

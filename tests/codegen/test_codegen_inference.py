@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import zlib
 import numpy as np
 import pytest
 import skfuzzy.control as ctrl
@@ -32,16 +33,18 @@ def _random_points(spec, n, seed, margin=1.2):
 @pytest.mark.parametrize("which", ["paper", "printed"])
 def test_matches_independent_evaluator(paper_spec, printed_spec, ops, which):
     spec = dataclasses.replace(paper_spec if which == "paper" else printed_spec, operators=ops)
-    points = _random_points(spec, 60, seed=hash((which, ops)) % 2**32)
+    points = _random_points(spec, 60, seed=zlib.crc32(f"{which}{ops}".encode()))
     ours = FloatEngine(spec)(*points)
     theirs = [evalfis(spec, p) for p in zip(*points)]
     np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
 
 
-def test_closed_form_equals_sampled_aggregation(paper_spec):
-    points = _random_points(paper_spec, 5000, seed=3)
-    fast = FloatEngine(paper_spec)(*points)
-    sampled = FloatEngine(paper_spec, closed_form=False)(*points)
+@pytest.mark.parametrize("ops", OPERATOR_SETS, ids=lambda o: f"{o.and_}-{o.implication}-{o.aggregation}")
+def test_closed_forms_equal_sampled_aggregation(printed_spec, ops):
+    spec = dataclasses.replace(printed_spec, operators=ops)
+    points = _random_points(spec, 20000, seed=3)
+    fast = FloatEngine(spec)(*points)
+    sampled = FloatEngine(spec, closed_form=False)(*points)
     np.testing.assert_allclose(fast, sampled, rtol=0, atol=1e-13)
 
 
