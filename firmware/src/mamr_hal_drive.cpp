@@ -1,10 +1,10 @@
 // Drive motor: force command -> duty by a linear calibration, then either the Adafruit Motor
 // Shield V2 (PCA9685 + TB6612 over I2C, default) or a PWM+DIR H-bridge (MAMR_DRIVE_HBRIDGE).
 #include <Arduino.h>
-#include <Wire.h>
 
 #include "mamr_hal.h"
 #include "mamr_pca9685.h"
+#include "mamr_twi.h"
 
 #if !defined(MAMR_DRIVE_HBRIDGE) || !MAMR_DRIVE_HBRIDGE
 // PCA9685 channels of each shield port (PWM, IN1, IN2), from the shield's schematic.
@@ -54,9 +54,7 @@ static bool drive_write(int16_t permil)
 
 bool mamr_hal_drive_begin(void)
 {
-    Wire.begin();
-    Wire.setClock(400000);
-    Wire.setWireTimeout(3000, true); // a stuck bus must not hang the control loop
+    mamr_twi_begin(400000);
     bool ok = mamr_pca9685_begin(MAMR_SHIELD_ADDR, SHIELD_PWM_HZ);
     g_sent_permil = ok ? 0 : 0x7FFF;
     return ok;

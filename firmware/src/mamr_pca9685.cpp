@@ -1,9 +1,10 @@
 // PCA9685 16-channel PWM driver (datasheet register map), written here so the firmware needs
-// no library download; Wire comes with the Arduino core.
+// no library download, over the small polled TWI master of mamr_twi.cpp.
 #include "mamr_pca9685.h"
 
 #include <Arduino.h>
-#include <Wire.h>
+
+#include "mamr_twi.h"
 
 static const uint8_t REG_MODE1 = 0x00;
 static const uint8_t REG_LED0_ON_L = 0x06;
@@ -17,10 +18,7 @@ static const uint16_t FULL = 4096;         // bit 12 of ON/OFF = full on / full 
 // Write n bytes starting at register reg.
 static bool write_regs(uint8_t addr, uint8_t reg, const uint8_t *data, uint8_t n)
 {
-    Wire.beginTransmission(addr);
-    Wire.write(reg);
-    Wire.write(data, n);
-    return Wire.endTransmission() == 0;
+    return mamr_twi_write(addr, reg, data, n);
 }
 
 static bool write_reg(uint8_t addr, uint8_t reg, uint8_t value)

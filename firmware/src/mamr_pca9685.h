@@ -1,4 +1,4 @@
-// Minimal PCA9685 driver over Wire: just what the Adafruit Motor Shield V2 needs.
+// Minimal PCA9685 driver over the polled TWI master: just what the Motor Shield V2 needs.
 #ifndef MAMR_PCA9685_H
 #define MAMR_PCA9685_H
 
