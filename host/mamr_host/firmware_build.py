@@ -4,7 +4,7 @@ The PlatformIO registry is not reachable from CI machines, so this module rebuil
 ``pio run`` would, from the same sources and the flags in ``platformio.ini``:
 
 * :func:`build_firmware` compiles ``firmware/src`` (the sketch), ``firmware/lib/mamr_core`` and
-  Debian's Arduino AVR core + Wire for the board of an ``[env:...]``, links ``firmware.elf`` and
+  Debian's Arduino AVR core for the board of an ``[env:...]``, links ``firmware.elf`` and
   ``firmware.hex``, measures flash and static RAM against the ``custom_mamr_*_budget`` options, and
   lists any soft-float routine that got linked.
 * :func:`build_core_library` compiles the portable core with the host gcc into a shared library
@@ -189,10 +189,10 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
         raise UserError(f"Arduino AVR core not found at {arduino} (expected cores/arduino/"
                         f"Arduino.h): apt-get install arduino-core-avr, or set MAMR_ARDUINO_AVR")
     out = Path(out_dir or project_dir / "build" / "firmware" / env)
-    wire = arduino / "libraries" / "Wire" / "src"
+    # The sketch uses the Arduino core and the header-only EEPROM library (no Wire: the HAL has
+    # its own polled TWI master), which is what PlatformIO's dependency finder picks too.
     includes = [project_dir / INCLUDE_DIR_REL, project_dir / CORE_DIR_REL, core_src,
-                arduino / "variants" / variant, wire, wire / "utility",
-                arduino / "libraries" / "EEPROM" / "src"]
+                arduino / "variants" / variant, arduino / "libraries" / "EEPROM" / "src"]
     base = [f"-mmcu={mcu}", f"-DF_CPU={f_cpu}L", "-DARDUINO=10807", f"-D{board_macro}",
             "-DARDUINO_ARCH_AVR"] + [f"-I{p}" for p in includes]
     # As in PlatformIO: -I paths are replaced by the include list above, -Wl,... go to the link.
@@ -203,16 +203,15 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
         extra = user_flags + ["-Werror"]
         obj = out / "obj" / "mamr" / src.relative_to(project_dir).with_suffix(src.suffix + ".o")
         jobs_list.append((_command(src, base, extra), src, obj))
-    for folder, tag in ((core_src, "arduino"), (wire, "wire")):
-        for src in _sources(folder, recursive=True):
-            obj = out / "obj" / tag / src.relative_to(folder).with_suffix(src.suffix + ".o")
-            jobs_list.append((_command(src, base, user_flags + _ARDUINO_EXTRA), src, obj))
+    for src in _sources(core_src, recursive=True):
+        obj = out / "obj" / "arduino" / src.relative_to(core_src).with_suffix(src.suffix + ".o")
+        jobs_list.append((_command(src, base, user_flags + _ARDUINO_EXTRA), src, obj))
     with ThreadPoolExecutor(max_workers=jobs or os.cpu_count() or 1) as pool:
         for fut in [pool.submit(_compile, *j) for j in jobs_list]:
             fut.result()
     elf, hexfile = out / "firmware.elf", out / "firmware.hex"
     own = [str(j[2]) for j in jobs_list if j[2].parts[len(out.parts) + 1] == "mamr"]
-    # The Arduino core and Wire go into an archive, as in the Arduino IDE and PlatformIO, so
+    # The Arduino core goes into an archive, as in the Arduino IDE and PlatformIO, so
     # only the objects something references get linked (IPAddress, Tone, ... stay out).
     archive = out / "libframework.a"
     archive.unlink(missing_ok=True)

@@ -14,7 +14,7 @@ from ..firmware_build_ini import envs
 _BUILD_EPILOG = """\
 what it does:
   Compiles firmware/src (the sketch), firmware/lib/mamr_core (the portable core) and Debian's
-  Arduino AVR core + Wire with avr-gcc -Os for the board of platformio.ini's [env:ENV], using that
+  Arduino AVR core with avr-gcc -Os for the board of platformio.ini's [env:ENV], using that
   env's build_flags, so CI proves the same image `pio run` would build. Prints the ELF path and
   flash / static-RAM use; exits 1 when either exceeds the env's custom_mamr_*_budget or when a
   soft-float routine got linked.
