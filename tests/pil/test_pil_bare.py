@@ -246,3 +246,14 @@ def test_pin_released_from_pwm_while_its_waveform_is_low_is_seen(pwm_release_elf
     assert 50_000 < d6[-1][0] < 70_000
     assert ("TCCR0A", 0b1000_0011) in pwm and ("OCR0A", 110) in pwm   # the hold phase
     assert board.pin_level("D6") == 0
+
+
+def test_polled_twi_master_sees_the_datasheet_status_codes(twi_polled_elf):
+    # ATmega328P table 22-2: START 0x08, SLA+W ACK 0x18 / NACK 0x20, data ACK 0x28.
+    # (simavr 1.6 alone reports SLA+W as 0x28 and leaves TWINT set after writing it to one.)
+    with PilBoard(twi_polled_elf) as board:
+        board.run_until(200_000)
+        report = board.read()
+        writes = [(w.addr, w.reg, w.value) for w in board.i2c_writes()]
+    assert report == b"T\x08\x18\x28\x28E" + b"T\x08\x20E"
+    assert writes == [(0x60, 0x00, 0x20)]       # register pointer 0x00, then MODE1 = 0x20

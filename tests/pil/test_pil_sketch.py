@@ -23,9 +23,9 @@ def ready_board(sketch_elf):
 def test_setup_banner_reports_pca_readback_and_nack(ready_board):
     text = ready_board.read().decode("ascii")
     assert text.endswith("READY\r\n")
-    first = text.splitlines()[0]
-    assert first.startswith("M20 N")          # MODE1 read back through the emulated device
-    assert first != "M20 N0"                   # the absent device 0x41 was not acknowledged
+    # MODE1 read back through the emulated device; Wire's status 2 for the absent 0x41:
+    # "received NACK on transmit of address", as on the hardware
+    assert text.splitlines()[0] == "M20 N2"
 
 
 def test_pca9685_register_writes_are_decoded(ready_board):

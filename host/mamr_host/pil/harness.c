@@ -39,7 +39,8 @@
  *
  * Fidelity notes: UART frames take exactly (1 + data + parity + stop) bit times from UBRR0/U2X0
  * both ways; TWI address and data bytes take 9 SCL periods from TWBR/TWPS (simavr's own
- * pacing is corrected). simavr 1.6 reports an unacknowledged address as a data NACK (0x30).
+ * pacing is corrected), SLA+W ends with the datasheet's status 0x18/0x20 (simavr 1.6 says
+ * 0x28/0x30, as for a data byte), and writing TWINT = 1 clears TWINT, so polled drivers work.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -119,6 +120,7 @@ typedef struct harness_t {
 	avr_irq_t *twi_in;
 	avr_io_t *twi;          /* simavr's TWI module: the param of its state-machine timer */
 	avr_cycle_count_t twi_msg_cycle;
+	int twi_sla_w;          /* the last master byte was SLA+W: fix simavr's status code */
 	unsigned long twi_stretched;
 	/* function profiling: cycles from entry (CALL done) to return, per call */
 	struct { char name[64]; uint32_t entry; uint32_t ret; uint16_t sp; int active;
@@ -391,6 +393,42 @@ static void pca_advance(pca9685_t *p)
 		p->ptr++;
 }
 
+/* Runs after simavr's own TWCR handler (simavr chains a second handler behind the first).
+ * The datasheet: writing a one to TWINT clears it. simavr 1.6 stores the one, so a polled
+ * driver would see "done" at once, with the previous status; interrupt-driven Wire never
+ * looks. simavr sets TWINT again from its state timer when the bus action really completes. */
+static void twcr_write_hook(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+	(void)addr;
+	(void)param;
+	avr_twi_t *twi = (avr_twi_t *)H.twi;
+	if (twi && (v & (1 << 7)) && avr_regbit_get(avr, twi->twi.raised)) {
+		avr_clear_interrupt(avr, &twi->twi);
+		avr_regbit_clear(avr, twi->twi.raised);  /* TWINT is "sticky": not cleared above */
+	}
+}
+
+/* The master sent an address byte for writing (SLA+W). */
+static int m_sla_w(uint32_t value)
+{
+	avr_twi_msg_irq_t m;
+	m.u.v = value;
+	return (m.u.twi.msg & TWI_COND_START) && m.u.twi.addr != 0 && !(m.u.twi.addr & 1);
+}
+
+/* simavr 1.6 reports SLA+W as a data byte: status 0x28/0x30 (data ACK/NACK) where the
+ * datasheet (table 22-2) has 0x18/0x20. Arduino's Wire treats both alike; a polled driver that
+ * checks for 0x18 would give up. Put the datasheet's code in TWSR before the firmware reads it. */
+static avr_cycle_count_t twi_status_fix_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)when;
+	(void)param;
+	uint8_t sr = avr->data[0xB9], status = sr & 0xF8;
+	if (status == 0x28 || status == 0x30)
+		avr->data[0xB9] = (uint8_t)((sr & 0x07) | (status == 0x28 ? 0x18 : 0x20));
+	return 0;
+}
+
 /* simavr 1.6 paces each TWI byte (8 bits + ACK) at one microsecond per bit, whatever TWBR
  * says: a 100 kHz bus would run ten times too fast and the firmware's blocking Wire calls would
  * look cheap (and SLA+W is answered in zero time). Right after simavr schedules its "byte
@@ -411,6 +449,10 @@ static avr_cycle_count_t twi_stretch_timer(avr_t *avr, avr_cycle_count_t when, v
 		avr_cycle_count_t due = H.twi_msg_cycle + 9ull * div;
 		avr_cycle_timer_cancel(avr, fn, H.twi);
 		avr_cycle_timer_register(avr, due > avr->cycle ? due - avr->cycle : 0, fn, H.twi);
+		/* registered second for the same cycle, so it runs right after simavr's */
+		if (H.twi_sla_w)
+			avr_cycle_timer_register(avr, due > avr->cycle ? due - avr->cycle : 0,
+					twi_status_fix_timer, NULL);
 		H.twi_stretched++;
 		break;
 	}
@@ -426,6 +468,7 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 	 * timer registered now for "now" runs first among equals (simavr keeps them in
 	 * registration order), right after the instruction, and finds simavr's timer in place. */
 	H.twi_msg_cycle = H.avr->cycle;
+	H.twi_sla_w = m_sla_w(value);
 	avr_cycle_timer_register(H.avr, 0, twi_stretch_timer, NULL);
 	pca9685_t *p = &H.pca;
 	avr_twi_msg_irq_t m;
@@ -581,6 +624,8 @@ static void attach_peripherals(avr_cycle_count_t pwm_period)
 	for (avr_io_t *io = avr->io_port; io; io = io->next)
 		if (io->kind && strcmp(io->kind, "twi") == 0)
 			H.twi = io;
+	if (H.twi)
+		avr_register_io_write(avr, ((avr_twi_t *)H.twi)->r_twcr, twcr_write_hook, NULL);
 	pca_reset(&H.pca);
 
 	H.pwm_period = pwm_period;

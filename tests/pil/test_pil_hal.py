@@ -1,0 +1,105 @@
+"""The drive and brakes where the hardware sees them, against what the firmware reports.
+
+The ``pil`` engine (mamr_host.sil.pil_engine) takes the drive force from TELEMETRY; here the
+same runs are held against the motor driver's inputs: the PCA9685 registers of the Motor Shield
+V2 build and the Timer-2 PWM + DIR pin of the H-bridge build, decoded by
+:class:`mamr_host.pil.hal.DriveObserver`, must be the calibrated image of the reported force at
+every control step, and the brake pins must be the telemetry's brake bits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mamr_host.dynamics.sensor import PoseSample
+from mamr_host.pil.hal import DriveObserver, HalConfig, firmware_permil
+from mamr_host.scenarios import Goal, get_scenario
+from mamr_host.sil import closed_loop
+from mamr_host.sil.engines import SilEngine
+from mamr_host.sil.pil_engine import PilEngine
+
+
+def test_hal_config_follows_platformio():
+    uno, hb = HalConfig.from_platformio("uno"), HalConfig.from_platformio("uno_hbridge")
+    assert uno.brake_pins == ("D5", "D6") and not uno.hbridge
+    assert (uno.shield_motor, uno.shield_addr) == (1, 0x60)
+    assert hb.hbridge and (hb.hb_pwm_register, hb.hb_dir_pin) == ("OCR2B", "D4")
+
+
+def test_force_from_duty_inverts_the_calibration():
+    hal = HalConfig.from_platformio("uno")
+    step = hal.full_scale_mN / (1000 - hal.deadband_permil)
+    for mN in range(-12_000, 12_001, 37):
+        permil = firmware_permil(hal, mN)
+        assert firmware_permil(hal, hal.force_mN(permil)) == permil
+        assert abs(hal.force_mN(permil) - mN) <= step + 1
+
+
+def poses(n: int):
+    """A smooth path that makes the fuzzy brakes switch sides."""
+    for k in range(n):
+        t = k / 100
+        yield PoseSample(t=t, x=0.3 * t, y=0.15 * math.cos(2 * math.pi * t / 3.0),
+                         theta=math.radians(30) * math.sin(math.pi * t), valid=True, t_arrival=t)
+
+
+@pytest.mark.parametrize("env", ["uno", "uno_hbridge"])
+def test_motor_driver_and_brake_pins_match_telemetry_step_by_step(firmware_elfs, env):
+    hal = HalConfig.from_platformio(env)
+    sil, pil = SilEngine(), PilEngine(firmware_elfs[env])
+    observer = DriveObserver(pil.board, hal)
+    switches = 0
+    try:
+        sil.configure(Goal(2.3, 0.0), {})
+        pil.configure(Goal(2.3, 0.0), {})
+        before = (0, 0)
+        for sample in poses(150):
+            a, b = sil.pose(sample.t, sample), pil.pose(sample.t, sample)
+            assert a == b, sample                               # the image decides as SIL does
+            assert observer.brakes() == (b.brake1, b.brake2), sample
+            expected = firmware_permil(hal, round(b.drive * 1000))
+            got = observer.permil()
+            if hal.hbridge:                                     # 8-bit PWM: 1000/255 per step
+                assert abs(got - expected) <= 4 and (got > 0) == (expected > 0), sample
+            else:
+                assert got == expected, sample
+            switches += observer.brakes() != before
+            before = observer.brakes()
+    finally:
+        sil.close()
+        pil.close()
+    assert switches >= 3                                        # both brakes, several times
+
+
+def test_closed_loop_on_the_decoded_drive(firmware_elfs, monkeypatch):
+    """Feed the model the force the motor driver's duty stands for (the calibration inverted)
+    instead of the reported one: a hardware-level closed loop. At every control period that
+    force is within one duty step (~13 mN) of what the same run's TELEMETRY reports. (It is not
+    compared with SIL: the quantisation may flip a marginal brake decision, as on the robot.)"""
+    hal = HalConfig.from_platformio("uno")
+    make_engine = closed_loop.make_engine
+
+    class HardwareDrive(PilEngine):
+        def __init__(self, *args, **kw):
+            super().__init__(*args, **kw)
+            self.observer = DriveObserver(self.board, hal)
+
+        def outputs(self):
+            b1, b2, _ = super().outputs()
+            return b1, b2, self.observer.force_N()
+
+    monkeypatch.setattr(closed_loop, "make_engine", lambda name, **kw: HardwareDrive(
+        firmware_elfs["uno"], **kw) if name == "pil" else make_engine(name, **kw))
+    hw = closed_loop.run(get_scenario("full_parking"), "pil", duration=3.0)
+    assert len(hw.telemetry) > 200
+    by_t = {round(t.t, 6): t for t in hw.telemetry}
+    step = hal.full_scale_mN / (1000 - hal.deadband_permil) / 1000 + 1e-3
+    checked = 0
+    for t, drive in zip(hw.rows["t"], hw.rows["drive"]):
+        tel = by_t.get(round(float(t), 6))
+        if tel is not None and tel.mode in ("ALIGN", "APPROACH_X"):
+            assert abs(drive - tel.drive) <= step, t
+            checked += 1
+    assert checked > 200
