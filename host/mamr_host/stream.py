@@ -100,11 +100,13 @@ class StreamResult:
 class _Reader(threading.Thread):
     """Receives frames from the link and timestamps them on arrival (host monotonic s)."""
 
-    def __init__(self, link: Link) -> None:
+    def __init__(self, link: Link, reader: P.FrameReader) -> None:
         super().__init__(name="link-reader", daemon=True)
         self.link = link
         self.frames: queue.Queue = queue.Queue()
-        self.reader = P.FrameReader()
+        # The client's own reassembler: a frame half-read when the thread stops is completed
+        # by the client's next read instead of being lost with the thread.
+        self.reader = reader
         self._halt = threading.Event()
 
     def run(self) -> None:
@@ -221,12 +223,13 @@ class Streamer:
             source.open()
             writer = RunLogWriter(cfg.log_path, self._metadata(client, source), STREAM_COLUMNS,
                                   fmt=cfg.log_format)
+            self.status(f"logging to {cfg.log_path}; source {source.describe().get('kind')}")
             self.writer = writer
             self.t0 = time.monotonic()
             if cfg.arm:
                 client.start()
                 writer.event("START (ACK)", 0.0)
-            reader = _Reader(link)
+            reader = _Reader(link, client.reader)
             reader.start()
             self._cur = (link, client, reader)
             self._loop(source, link, client, reader, writer)
@@ -483,7 +486,7 @@ class Streamer:
                 client.start()
                 writer.event("START (ACK) after reconnect", back - self.t0)
             self.status(f"link back after {back - t_lost:.1f} s")
-            reader = _Reader(link)
+            reader = _Reader(link, client.reader)
             reader.start()
             self._cur = (link, client, reader)
             return link, client, reader

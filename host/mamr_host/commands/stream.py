@@ -135,7 +135,6 @@ def run(args) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        print(f"logging to {cfg.log_path}", file=sys.stderr, flush=True)
         r = streamer.run()
     finally:
         for s, h in old.items():
