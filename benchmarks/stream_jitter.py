@@ -1,0 +1,89 @@
+"""Send jitter and round-trip latency of `mamr-host stream` against the virtual board.
+
+Runs the real CLI twice over: `mamr-host virtual-board` (the SIL firmware on a pty, bytes paced
+at 250000 baud) and `mamr-host stream --source sim` at 100 Hz for 60 s, then reads the run log:
+
+* completeness: every pose sent is one row, seq consecutive (none lost or reordered), and
+  every valid pose has the TELEMETRY that echoes it;
+* send jitter: |interval - median interval| between consecutive POSE sends (host clock);
+* round-trip latency: POSE written -> its TELEMETRY read (includes the UART time of both frames).
+
+Measured, never asserted: the figures depend on the machine's load. Usage::
+
+    python benchmarks/stream_jitter.py [--duration 60] [--rate 100] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from mamr_host.runlog import data_rows, read_run_log
+
+CLI = [sys.executable, "-m", "mamr_host.cli"]
+
+
+def pct(a: np.ndarray) -> dict:
+    return {"p50": round(float(np.percentile(a, 50)), 3), "p99": round(float(np.percentile(a, 99)), 3),
+            "max": round(float(a.max()), 3), "n": int(a.size)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--rate", type=float, default=100.0)
+    ap.add_argument("--json", help="also write the figures to this file")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        link = Path(tmp) / "board"
+        board = subprocess.Popen([*CLI, "virtual-board", "--link", str(link), "--status-s", "0"],
+                                 stdout=subprocess.PIPE, text=True)
+        board.stdout.readline()
+        log = Path(tmp) / "bench.csv"
+        try:
+            run = subprocess.run(
+                [*CLI, "stream", "--port", f"pty:{link}", "--source",
+                 f"sim?c0=-0.2,0.6,0&rate={args.rate:g}", "--goal", "2.3,0,0",
+                 "--duration", str(args.duration), "--log", str(log), "--quiet"],
+                capture_output=True, text=True)
+        finally:
+            board.send_signal(signal.SIGTERM)
+            board.wait(timeout=10)
+        if run.returncode:
+            print(run.stderr, file=sys.stderr)
+            return 1
+        _meta, rows = read_run_log(log)
+    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    seq = d["seq"].astype(int)
+    valid = d["valid"] == 1
+    sends = d["t_host_send"]
+    intervals = np.diff(sends) * 1000.0
+    jitter = np.abs(intervals - np.median(intervals))
+    result = {
+        "machine": f"{platform.machine()} {platform.python_implementation()} "
+                   f"{platform.python_version()}",
+        "duration_s": args.duration, "rate_hz": args.rate,
+        "poses_sent": int(seq.size), "invalid_sent": int((~valid).sum()),
+        "seq_consecutive": bool(np.all(np.diff(seq) == 1)),
+        "valid_without_telemetry": int(np.sum(valid & (d["mode"] == ""))),
+        "modes": sorted(set(d["mode"][valid])),
+        "send_interval_ms_median": round(float(np.median(intervals)), 3),
+        "send_jitter_ms": pct(jitter),
+        "latency_ms": pct(d["latency_ms"][np.isfinite(d["latency_ms"])]),
+    }
+    print(json.dumps(result, indent=2))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
