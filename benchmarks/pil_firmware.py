@@ -25,8 +25,15 @@ from statistics import mean
 
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.firmware_build import build_firmware
-from mamr_host.pil import (PilBoard, PilError, PilLink, call_stats, default_build_dir,
-                           frame_end_to_pin_latency, uno_pin)
+from mamr_host.pil import (
+    PilBoard,
+    PilError,
+    PilLink,
+    call_stats,
+    default_build_dir,
+    frame_end_to_pin_latency,
+    uno_pin,
+)
 from mamr_host.protocol import param_by_name
 from mamr_host.scenarios import Goal
 from mamr_host.sil.engines import goal_params, pose_fields

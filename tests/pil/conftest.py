@@ -7,10 +7,8 @@ import shutil
 from pathlib import Path
 
 import pytest
-
 from mamr_host.pil import build_harness, default_build_dir
 from mamr_host.pil.build import SIMAVR_INCLUDE
-
 from pil_avr_build import build_bare, build_sketch, missing_tools
 
 

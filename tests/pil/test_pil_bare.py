@@ -6,8 +6,9 @@ stamps are exact multiples of it, which is what the timing assertions check.
 
 from __future__ import annotations
 
-import pytest
+from itertools import pairwise
 
+import pytest
 from mamr_host.pil import PilBoard, PilError, frame_end_to_pin_latency
 
 FRAME = 640            # cycles per UART frame at 250 kbaud, 8N1, 16 MHz
@@ -51,7 +52,7 @@ def test_uart_echo_round_trip_at_baud_rate(bare_elf):
         # the echo starts a few instructions after RX and takes one frame on the wire
         first_echo = tx[0].cycle - rx[0].cycle
         assert FRAME < first_echo < FRAME + 64
-        assert all(b.cycle - a.cycle >= FRAME for a, b in zip(tx, tx[1:]))
+        assert all(b.cycle - a.cycle >= FRAME for a, b in pairwise(tx))
 
 
 def test_read_drains_and_stamps_are_monotonic(bare_elf):
@@ -173,6 +174,7 @@ def test_wrong_mcu_is_refused(bare_elf, harness):
 
 def test_elf_for_another_avr_core_is_refused(tmp_path, harness):
     import subprocess
+
     from pil_avr_build import FIXTURES
     elf = tmp_path / "mega.elf"
     subprocess.run(["avr-gcc", "-mmcu=atmega2560", "-Os", str(FIXTURES / "busy_loop.c"),
@@ -206,7 +208,7 @@ def test_sleeping_firmware_keeps_time_and_stops_at_the_target(sleep_elf):
         toggles = [e.cycle for e in board.pin_events() if e.pin == "B2" and e.level is not None]
         assert result.state == "sleeping"
         info = board.info()
-    periods = {b - a for a, b in zip(toggles[1:], toggles[2:])}
+    periods = {b - a for a, b in pairwise(toggles[1:])}
     assert periods == {2000}                     # the timer, not the RUN steps, sets the pace
     assert len(toggles) >= 49
     assert int(info["sleep_cycles"]) > 0.9 * result.cycle

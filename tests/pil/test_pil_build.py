@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from mamr_host.errors import UserError
 from mamr_host.pil import build_harness
 

@@ -9,7 +9,6 @@ Pin map: firmware/src/mamr_hal.h defaults (brake 1 on D5, brake 2 on D6, H-bridg
 from __future__ import annotations
 
 import pytest
-
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.pil import PilBoard, PilLink, frame_end_to_pin_latency, uno_pin

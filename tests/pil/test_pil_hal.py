@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.pil.hal import DriveObserver, HalConfig, firmware_permil
 from mamr_host.scenarios import Goal, get_scenario

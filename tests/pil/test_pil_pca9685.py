@@ -1,6 +1,6 @@
 """PCA9685 mirror and Motor Shield V2 decoding: synthetic events, then the sketch's real bus."""
 
-from mamr_host.pil import I2cEvent, PilBoard, Pca9685Mirror, channel_duty, motor_command
+from mamr_host.pil import I2cEvent, Pca9685Mirror, PilBoard, channel_duty, motor_command
 from mamr_host.pil.pca9685 import pwm_frequency_hz, reset_registers
 
 

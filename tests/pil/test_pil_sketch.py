@@ -4,8 +4,9 @@ Wire to a PCA9685 at 0x60 (decoded by the harness's emulated device), analogWrit
 
 from __future__ import annotations
 
-import pytest
+from itertools import pairwise
 
+import pytest
 from mamr_host.pil import I2cWrite, PilBoard, frame_end_to_pin_latency
 
 FRAME = 640
@@ -41,7 +42,7 @@ def test_pca9685_register_writes_are_decoded(ready_board):
     # consecutive bytes of one transaction: 9 SCL periods at 100 kHz (TWBR = 72: 160 cycles
     # each, the harness's correction of simavr's 1 us/bit) plus the Wire ISR's own work
     scl = 16 + 2 * 72
-    assert all(9 * scl <= b - a < 9 * scl + 200 for a, b in zip(cycles[1:], cycles[2:]))
+    assert all(9 * scl <= b - a < 9 * scl + 200 for a, b in pairwise(cycles[1:]))
     regs = ready_board.pca9685_registers()
     assert regs[0x00] == 0x20 and regs[0x26:0x2A] == bytes([0, 0, 0, 0x08])
     assert regs[0xFE] == 0x1E                                  # PRE_SCALE untouched: reset value

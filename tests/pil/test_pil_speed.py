@@ -4,6 +4,7 @@ asserted (shared machines); what is asserted is that the run is complete and det
 from __future__ import annotations
 
 import time
+from itertools import pairwise
 
 from mamr_host.pil import F_CPU_HZ, PilBoard
 
@@ -21,7 +22,7 @@ def test_thirty_simulated_seconds_of_a_busy_loop(busy_elf, record_property, caps
     assert result.reason == "target" and 0 <= result.cycle - target <= 4
     assert board.time_us >= SIM_SECONDS * 1e6
     # PB1 toggles every 65536 loop iterations: evenly spaced, to the cycle
-    periods = {b.cycle - a.cycle for a, b in zip(toggles[1:], toggles[2:])}
+    periods = {b.cycle - a.cycle for a, b in pairwise(toggles[1:])}
     assert len(toggles) > 100 and len(periods) == 1
     record_property("pil_wall_s_per_30_sim_s", round(wall, 3))
     with capsys.disabled():

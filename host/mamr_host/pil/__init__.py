@@ -7,17 +7,48 @@
 - :mod:`.pca9685` rebuilds the Motor Shield's drive command from the I2C register writes.
 """
 
-from .board import (F_CPU_HZ, FunctionCall, History, I2cEvent, I2cWrite, LostByte, PilBoard,
-                    PilError, PinEvent, PwmEvent, RunResult, UartByte, uno_pin)
+from .board import (
+                    F_CPU_HZ,
+                    FunctionCall,
+                    History,
+                    I2cEvent,
+                    I2cWrite,
+                    LostByte,
+                    PilBoard,
+                    PilError,
+                    PinEvent,
+                    PwmEvent,
+                    RunResult,
+                    UartByte,
+                    uno_pin,
+)
 from .build import build_harness, default_build_dir
 from .link import PilLink
 from .measure import CallStats, FrameLatency, call_stats, frame_end_to_pin_latency
 from .pca9685 import Pca9685Mirror, channel_duty, motor_command
 
 __all__ = [
-    "CallStats", "FunctionCall", "PilLink", "call_stats", "uno_pin",
-    "F_CPU_HZ", "FrameLatency", "History", "I2cEvent", "I2cWrite", "LostByte", "PilBoard",
-    "PilError", "PinEvent", "PwmEvent", "RunResult", "UartByte", "build_harness",
-    "default_build_dir", "frame_end_to_pin_latency", "Pca9685Mirror", "channel_duty",
-    "motor_command",
+                    "F_CPU_HZ",
+                    "CallStats",
+                    "FrameLatency",
+                    "FunctionCall",
+                    "History",
+                    "I2cEvent",
+                    "I2cWrite",
+                    "LostByte",
+                    "Pca9685Mirror",
+                    "PilBoard",
+                    "PilError",
+                    "PilLink",
+                    "PinEvent",
+                    "PwmEvent",
+                    "RunResult",
+                    "UartByte",
+                    "build_harness",
+                    "call_stats",
+                    "channel_duty",
+                    "default_build_dir",
+                    "frame_end_to_pin_latency",
+                    "motor_command",
+                    "uno_pin",
 ]

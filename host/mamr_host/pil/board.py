@@ -22,9 +22,10 @@ import math
 import os
 import subprocess
 import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Iterable
+from typing import IO
 
 from ..errors import UserError
 from .build import build_harness
@@ -164,7 +165,8 @@ class PilBoard:
         cmd = [str(binary), "--mcu", mcu, "--freq", str(self.freq_hz),
                "--pca9685", "off" if pca9685_addr is None else hex(pca9685_addr),
                "--pwm-poll", str(int(pwm_poll_cycles)), str(self.elf_path)]
-        self._stderr: IO[bytes] = tempfile.TemporaryFile()
+        # kept open for the harness's lifetime, closed in close()
+        self._stderr: IO[bytes] = tempfile.TemporaryFile()  # noqa: SIM115
         self._proc: subprocess.Popen[bytes] | None = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr)
         self.history = History([], [], [], [], [], [], [], [])
@@ -336,7 +338,7 @@ class PilBoard:
                 proc.stdout.close()
             self._stderr.close()
 
-    def __enter__(self) -> "PilBoard":
+    def __enter__(self) -> PilBoard:  # noqa: PYI034 (typing.Self needs Python 3.11)
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -59,7 +59,8 @@ def _cache_key(cc_path: str, include_dir: Path) -> str:
     h = hashlib.sha256()
     h.update(HARNESS_SOURCE.read_bytes())
     h.update(" ".join((cc_path, *CFLAGS, *LIBS)).encode())
-    version = subprocess.run([cc_path, "--version"], capture_output=True, text=True).stdout
+    version = subprocess.run([cc_path, "--version"], capture_output=True, text=True,
+                             check=False).stdout
     h.update(version.encode())
     for name in SIMAVR_HEADERS:
         header = include_dir / name
@@ -82,7 +83,7 @@ def build_harness(build_dir: Path | None = None, *, cc: str = "gcc",
     os.close(fd)
     cmd = [cc_path, *CFLAGS, f"-I{include_dir}", str(HARNESS_SOURCE), "-o", tmp, *LIBS]
     log.info("building PIL harness: %s", " ".join(cmd))
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         os.unlink(tmp)
         detail = proc.stderr.strip()

@@ -44,7 +44,7 @@ class HalConfig:
     sign: int
 
     @classmethod
-    def from_platformio(cls, env: str = "uno", project: Path = ROOT) -> "HalConfig":
+    def from_platformio(cls, env: str = "uno", project: Path = ROOT) -> HalConfig:
         cfg = read_env(project / "platformio.ini", env)
 
         def macro(name: str) -> str:

@@ -8,8 +8,8 @@ applied at the transaction's end (``E``) -- a half-written channel is never visi
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 from .board import I2cEvent
 
