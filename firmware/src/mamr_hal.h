@@ -7,22 +7,15 @@
 
 #include "mamr_core.h"
 
-// Build-time configuration (platformio.ini build_flags); defaults match docs/hardware.md.
-#ifndef MAMR_PIN_BRAKE1
-#define MAMR_PIN_BRAKE1 5      // TIP120 base (via 2 kOhm) for brake 1, left (+y_r)
-#endif
-#ifndef MAMR_PIN_BRAKE2
-#define MAMR_PIN_BRAKE2 6      // TIP120 base (via 2 kOhm) for brake 2, right (-y_r)
-#endif
-#ifndef MAMR_PIN_LED
+// Pin map (Arduino numbering; docs/hardware.md). Fixed: the PWM pins are tied to timers, and
+// mamr_pins.h writes these exact port bits.
+#define MAMR_PIN_BRAKE1 5      // TIP120 base (via 2 kOhm) for brake 1, left (+y_r); OC0B
+#define MAMR_PIN_BRAKE2 6      // TIP120 base (via 2 kOhm) for brake 2, right (-y_r); OC0A
 #define MAMR_PIN_LED 13        // on-board LED: mode pattern
-#endif
-#ifndef MAMR_PIN_HB_PWM
-#define MAMR_PIN_HB_PWM 3      // H-bridge build: PWM
-#endif
-#ifndef MAMR_PIN_HB_DIR
+#define MAMR_PIN_HB_PWM 3      // H-bridge build: PWM; OC2B
 #define MAMR_PIN_HB_DIR 4      // H-bridge build: direction
-#endif
+
+// Build-time configuration (platformio.ini build_flags); defaults match docs/hardware.md.
 #ifndef MAMR_BRAKE_PULLIN_MS
 #define MAMR_BRAKE_PULLIN_MS 150  // full current this long after a brake engages
 #endif

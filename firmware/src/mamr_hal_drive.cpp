@@ -4,6 +4,7 @@
 
 #include "mamr_hal.h"
 #include "mamr_pca9685.h"
+#include "mamr_pins.h"
 #include "mamr_twi.h"
 
 #if !defined(MAMR_DRIVE_HBRIDGE) || !MAMR_DRIVE_HBRIDGE
@@ -34,9 +35,7 @@ int16_t mamr_hal_drive_permil(int16_t drive_mN)
 
 bool mamr_hal_drive_begin(void)
 {
-    pinMode(MAMR_PIN_HB_DIR, OUTPUT);
-    pinMode(MAMR_PIN_HB_PWM, OUTPUT);
-    digitalWrite(MAMR_PIN_HB_PWM, LOW);
+    mamr_pins_hbridge(false, 0); // pins are outputs since mamr_hal_safe_pins
     g_sent_permil = 0;
     return true;
 }
@@ -44,9 +43,8 @@ bool mamr_hal_drive_begin(void)
 // Write one duty to the bridge: direction pin, then PWM magnitude.
 static bool drive_write(int16_t permil)
 {
-    digitalWrite(MAMR_PIN_HB_DIR, permil < 0 ? HIGH : LOW);
     int16_t mag = permil < 0 ? -permil : permil;
-    analogWrite(MAMR_PIN_HB_PWM, (int)((int32_t)mag * 255 / 1000));
+    mamr_pins_hbridge(permil < 0, (uint8_t)((int32_t)mag * 255 / 1000));
     return true;
 }
 

@@ -2,24 +2,16 @@
 #include <Arduino.h>
 
 #include "mamr_hal.h"
+#include "mamr_pins.h"
 
-static const uint8_t BRAKE_PIN[2] = {MAMR_PIN_BRAKE1, MAMR_PIN_BRAKE2};
 static uint8_t g_brake_on[2];       // last applied state
 static uint32_t g_brake_since_ms[2]; // when it engaged
 static uint8_t g_brake_held[2];      // 1 = already dropped to the hold duty
 
 void mamr_hal_safe_pins(void)
 {
-    for (uint8_t i = 0; i < 2; i++) {
-        digitalWrite(BRAKE_PIN[i], LOW);
-        pinMode(BRAKE_PIN[i], OUTPUT);
-        g_brake_on[i] = 0;
-    }
-#if defined(MAMR_DRIVE_HBRIDGE) && MAMR_DRIVE_HBRIDGE
-    digitalWrite(MAMR_PIN_HB_PWM, LOW);
-    pinMode(MAMR_PIN_HB_PWM, OUTPUT);
-#endif
-    pinMode(MAMR_PIN_LED, OUTPUT);
+    mamr_pins_init();
+    g_brake_on[0] = g_brake_on[1] = 0;
 }
 
 // One brake: full current to pull the plunger in, then a lower PWM that still holds it, so
@@ -28,7 +20,7 @@ static void brake_apply(uint8_t i, uint8_t on, uint32_t now_ms)
 {
     if (!on) {
         if (g_brake_on[i]) {
-            digitalWrite(BRAKE_PIN[i], LOW);
+            mamr_pins_brake(i, 0);
         }
         g_brake_on[i] = 0;
         return;
@@ -37,11 +29,11 @@ static void brake_apply(uint8_t i, uint8_t on, uint32_t now_ms)
         g_brake_on[i] = 1;
         g_brake_held[i] = 0;
         g_brake_since_ms[i] = now_ms;
-        digitalWrite(BRAKE_PIN[i], HIGH);
+        mamr_pins_brake(i, 255);
     } else if (!g_brake_held[i] && MAMR_BRAKE_HOLD_DUTY < 255 &&
                (uint32_t)(now_ms - g_brake_since_ms[i]) >= MAMR_BRAKE_PULLIN_MS) {
         g_brake_held[i] = 1;
-        analogWrite(BRAKE_PIN[i], MAMR_BRAKE_HOLD_DUTY);
+        mamr_pins_brake(i, MAMR_BRAKE_HOLD_DUTY);
     }
 }
 
@@ -71,5 +63,5 @@ static uint8_t led_pattern(uint8_t mode, bool fault)
 void mamr_hal_led(uint8_t mode, bool fault, uint32_t now_ms)
 {
     uint8_t slot = (uint8_t)((now_ms / 125u) & 7u);
-    digitalWrite(MAMR_PIN_LED, (led_pattern(mode, fault) >> slot) & 1u ? HIGH : LOW);
+    mamr_pins_led((led_pattern(mode, fault) >> slot) & 1u);
 }
