@@ -60,15 +60,29 @@ def sleep_elf(harness: Path, pil_build_dir: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def firmware_elfs(harness: Path, pil_build_dir: Path) -> dict[str, Path]:
-    """The real firmware/ image, built offline for both drive variants of platformio.ini."""
+    """The real firmware/ image, built offline for both drive variants of platformio.ini.
+
+    Builds are serialised with a lock (parallel test runs share the build directory) and each
+    ELF is copied to a content-named file, so a later rebuild cannot change it under a run."""
+    import fcntl
+    import hashlib
+
     from mamr_host.firmware_build import build_firmware
-    return {env: build_firmware(env, out_dir=pil_build_dir / "firmware" / env).elf
-            for env in ("uno", "uno_hbridge")}
 
-
-@pytest.fixture(scope="session")
-def pwm_release_elf(harness: Path, pil_build_dir: Path) -> Path:
-    return build_bare("pwm_release.c", pil_build_dir / "fixtures")
+    out_dir = pil_build_dir / "firmware"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    elfs = {}
+    with open(out_dir / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        for env in ("uno", "uno_hbridge"):
+            data = build_firmware(env, out_dir=out_dir / env).elf.read_bytes()
+            dest = out_dir / f"{env}-{hashlib.sha256(data).hexdigest()[:16]}.elf"
+            if not dest.is_file():
+                tmp = dest.with_suffix(".tmp")
+                tmp.write_bytes(data)
+                os.replace(tmp, dest)
+            elfs[env] = dest
+    return elfs
 
 
 @pytest.fixture(scope="session")
