@@ -68,6 +68,7 @@ class BuildResult:
     ram_budget: int
     float_symbols: list[str] = field(default_factory=list)
     core_float_refs: list[str] = field(default_factory=list)
+    lut_flash_bytes: int = 0  # the fuzzy table, its axes and its lookup code (mamr_lut_*)
 
     @property
     def over_budget(self) -> list[str]:
@@ -79,7 +80,8 @@ class BuildResult:
         return out
 
     def summary(self) -> str:
-        return (f"{self.elf}\nflash {self.flash_bytes} / {self.flash_budget} B, "
+        return (f"{self.elf}\nflash {self.flash_bytes} / {self.flash_budget} B "
+                f"(fuzzy LUT {self.lut_flash_bytes} B), "
                 f"static RAM {self.ram_bytes} / {self.ram_budget} B "
                 f"(env {self.env}; soft-float routines linked: "
                 f"{', '.join(self.float_symbols) or 'none'})")
@@ -160,6 +162,17 @@ def float_symbols(obj_or_elf: Path, undefined_only: bool = False) -> list[str]:
     return sorted({n for n in names if SOFT_FLOAT.match(n)})
 
 
+def lut_flash_bytes(elf: Path) -> int:
+    """Flash taken by the fuzzy lookup (table, axes, code): every mamr_lut_* symbol in flash."""
+    out = _run([_tool("avr-nm"), "-S", str(elf)], "avr-nm")
+    total = 0
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[3].startswith("mamr_lut_") and parts[2] in "tTrR":
+            total += int(parts[1], 16)
+    return total
+
+
 def _core_float_refs(base: list[str], out_dir: Path) -> list[str]:
     """Compile the portable core alone without LTO and list float routines it calls."""
     refs: set[str] = set()
@@ -229,7 +242,8 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
         flash_budget=cfg.budget("custom_mamr_flash_budget"),
         ram_budget=cfg.budget("custom_mamr_ram_budget"),
         float_symbols=float_symbols(elf),
-        core_float_refs=_core_float_refs(base + user_flags, out))
+        core_float_refs=_core_float_refs(base + user_flags, out),
+        lut_flash_bytes=lut_flash_bytes(elf))
 
 
 # --- host shared library of the core (SIL, tests, fuzzers) ----------------------------------

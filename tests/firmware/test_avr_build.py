@@ -27,6 +27,12 @@ def test_image_is_produced(build):
     assert build.hex.read_text().startswith(":")
 
 
+def test_lut_share_is_measured(build):
+    header = (firmware_build.ROOT / "firmware/include/mamr_lut_table.h").read_text()
+    table = int(re.search(r"#define MAMR_LUT_FLASH_BYTES (\d+)", header).group(1))
+    assert table <= build.lut_flash_bytes < table + 1024  # table + axes, plus lookup code
+
+
 def test_flash_within_budget(build):
     assert build.flash_budget == 16384
     assert build.flash_bytes <= build.flash_budget, build.summary()
@@ -56,7 +62,7 @@ def test_cli_prints_elf_and_sizes(tmp_path, capsys):
     cli_main(["firmware", "build", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert out.startswith(str(tmp_path / "firmware.elf"))
-    assert re.search(r"flash \d+ / 16384 B, static RAM \d+ / 1024 B", out)
+    assert re.search(r"flash \d+ / 16384 B \(fuzzy LUT \d+ B\), static RAM \d+ / 1024 B", out)
 
 
 def test_cli_exit_status_follows_the_budgets(tmp_path, capsys):

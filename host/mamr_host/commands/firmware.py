@@ -72,6 +72,7 @@ def _build(args) -> int:
         print(json.dumps({"env": result.env, "elf": str(result.elf), "hex": str(result.hex),
                           "flash_bytes": result.flash_bytes, "flash_budget": result.flash_budget,
                           "ram_bytes": result.ram_bytes, "ram_budget": result.ram_budget,
+                          "lut_flash_bytes": result.lut_flash_bytes,
                           "float_symbols": result.float_symbols,
                           "core_float_refs": result.core_float_refs, "problems": problems},
                          indent=2))
