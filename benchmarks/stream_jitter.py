@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import signal
 import subprocess
@@ -70,6 +71,7 @@ def main() -> int:
     result = {
         "machine": f"{platform.machine()} {platform.python_implementation()} "
                    f"{platform.python_version()}",
+        "load_average_1_5_15": [round(v, 2) for v in os.getloadavg()],  # others share the cores
         "duration_s": args.duration, "rate_hz": args.rate,
         "poses_sent": int(seq.size), "invalid_sent": int((~valid).sum()),
         "seq_consecutive": bool(np.all(np.diff(seq) == 1)),

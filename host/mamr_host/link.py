@@ -83,14 +83,19 @@ class SerialLink(Link):
         except (serial.SerialException, OSError) as exc:
             raise LinkLost(f"{self.path}: write failed, device gone? ({exc})") from None
 
+    def _set_timeout(self, timeout: float) -> None:
+        # pyserial reprograms the tty (tcsetattr) on every timeout change: only when it changes.
+        if self._ser.timeout != timeout:
+            self._ser.timeout = timeout
+
     def read(self, timeout: float) -> bytes:
         try:
-            self._ser.timeout = max(0.0, timeout)
+            self._set_timeout(max(0.0, round(timeout, 3)))
             first = self._ser.read(1)
             if not first:
                 return b""
-            self._ser.timeout = 0
-            return first + self._ser.read(self._ser.in_waiting or 0)
+            waiting = self._ser.in_waiting
+            return first + (self._ser.read(waiting) if waiting else b"")
         except (serial.SerialException, OSError, TypeError) as exc:
             # pyserial reports a hung-up pty / unplugged USB as "readiness to read but returned
             # no data"; TypeError comes from in_waiting on a closed fd in some versions.

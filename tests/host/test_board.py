@@ -35,14 +35,11 @@ def test_handshake_reports_identity_without_reset(board):
     assert client.check_identity() == []  # the core was built from this checkout's spec
 
 
-def test_spec_hash_mismatch_is_a_warning_naming_both(board, tmp_path):
+def test_spec_hash_mismatch_is_a_warning_naming_both(board):
     from mamr_codegen.spec import DEFAULT_SPEC
     _vb, client = board
     client.handshake()
-    other = tmp_path / "other.toml"
-    text = DEFAULT_SPEC.read_text()
-    assert "params = [-0.2, -15.0]" in text
-    other.write_text(text.replace("params = [-0.2, -15.0]", "params = [-0.25, -15.0]", 1))
+    other = DEFAULT_SPEC.with_name("paper_as_printed.toml")  # a different shipped design
     warnings = client.check_identity(str(other))
     assert len(warnings) == 1 and "fuzzy spec hash differs" in warnings[0]
     assert str(other) in warnings[0]
