@@ -58,7 +58,8 @@ def test_goal_params_and_range_nak(board):
     with pytest.raises(BoardNak, match=r"OUT_OF_RANGE \(expected 0\.\.20000 mN/m, found 99999"):
         client.set_param("kp_x_mN_per_m", 99999)
     client.load_defaults()
-    assert client.get_param("kp_x_mN_per_m")["value"] == 4000
+    default = P.param_by_name("kp_x_mN_per_m").default
+    assert client.get_param("kp_x_mN_per_m")["value"] == default != 3210
 
 
 def test_busy_while_driving_and_stop_always_wins(board):
