@@ -68,6 +68,7 @@ class StreamConfig:
     baud: int = P.DEFAULT_BAUD
     spec: str | None = None  # local fuzzy spec to compare the board's hash with
     stale_timeout: float | None = None  # s; default: 3 frame periods, at least 50 ms
+    allow_identical: bool = False  # accept bit-identical consecutive frames (quantising systems)
     telemetry_timeout: float = 0.25  # s to wait for a pose's telemetry before logging it bare
     reconnect_interval: float = 0.5  # s
     reconnect_timeout: float | None = None  # s; None = keep trying until the run ends
@@ -246,7 +247,7 @@ class Streamer:
         nominal = cfg.rate or source.nominal_rate
         stale = cfg.stale_timeout or (max(3.0 / nominal, 0.05) if nominal else 0.1)
         period = 1.0 / cfg.rate if cfg.rate else None
-        guard = PoseGuard(exact_repeats_ok=source.exact_repeats_ok)
+        guard = PoseGuard(exact_repeats_ok=source.exact_repeats_ok or cfg.allow_identical)
         self._guard = guard
         self._anchor: tuple[float, int] | None = None  # (capture t, t_us) of the first pose
         next_tick = time.monotonic() + (period or 0.0)
@@ -297,7 +298,21 @@ class Streamer:
                 link, client, reader = self._reconnect(exc, link, client, reader, writer)
                 if link is None:
                     return
+                skipped = self._skip_backlog(source)
+                if skipped:
+                    writer.event(f"skipped {skipped} frames that arrived while the link was down")
+                latest = None
                 last_sent = time.monotonic()
+                next_tick = last_sent + (period or 0.0)
+
+    @staticmethod
+    def _skip_backlog(source: PoseSource) -> int:
+        """Discard frames queued during an outage: the robot must get the present, not a burst
+        of the past."""
+        n = 0
+        while n < 100000 and source.read(0.0) is not None:
+            n += 1
+        return n
 
     # --- poses out ----------------------------------------------------------------------------
     def _stale_pose(self, reason: str) -> Pose:

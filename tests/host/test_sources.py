@@ -276,3 +276,14 @@ def test_sim_source_follows_the_commanded_actuators():
     assert a.x > 0.01 and abs(a.yaw) < 1e-6  # straight ahead
     assert b.yaw < -0.02  # braking the right wheel turns the robot clockwise
     assert a.t == pytest.approx(0.5)  # 50 frames at 100 Hz of simulated time
+
+
+def test_sim_source_assumes_safe_when_the_board_falls_silent():
+    src = open_source("sim?c0=0,0.5,0&speed=10")
+    src.open()
+    src.on_telemetry({"outputs": 0, "drive_mN": 4000}, 0.0)
+    src.read(1.0)
+    assert src.command == (0, 0, 4.0)
+    time.sleep(src.telemetry_timeout + 0.05)  # a pulled cable: no telemetry any more
+    src.read(1.0)
+    assert src.command == (1, 1, 0.0)  # what the firmware does after timeout_ms

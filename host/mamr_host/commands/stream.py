@@ -84,6 +84,9 @@ def register(subparsers) -> None:
                    "(default: the shipped paper.toml)")
     p.add_argument("--stale-ms", type=float, help="send an invalid pose after this long without "
                    "a new frame (default: 3 frame periods, at least 50 ms)")
+    p.add_argument("--allow-identical", action="store_true",
+                   help="accept bit-identical consecutive poses (a system that quantises or "
+                   "smooths to exact repeats); by default 3+ in a row count as a frozen bridge")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.set_defaults(func=run)
 
@@ -112,6 +115,7 @@ def run(args) -> int:
         calibration=load_calibration(args.calibration) if args.calibration else None,
         log_format=args.log_format, baud=args.baud, spec=args.spec,
         stale_timeout=args.stale_ms / 1000.0 if args.stale_ms else None,
+        allow_identical=args.allow_identical,
         command_line=shlex.join(["mamr-host", *sys.argv[1:]]))
     tty = sys.stderr.isatty()
 

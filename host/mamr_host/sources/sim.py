@@ -72,9 +72,14 @@ class SimSource(PoseSource):
         self._t0_wall = time.monotonic()
         self._k = 0
 
+    #: s without telemetry after which the model assumes the board went SAFE (brakes on, drive
+    #: off), as the firmware does after ``timeout_ms`` without poses (a pulled cable).
+    telemetry_timeout = 0.25
+
     def on_telemetry(self, fields: dict, t_host: float) -> None:
         bits = int(fields.get("outputs", 0))
         self.command = (bits & 1, (bits >> 1) & 1, int(fields.get("drive_mN", 0)) / 1000.0)
+        self._last_telemetry = time.monotonic()
 
     def read(self, timeout: float) -> Pose | None:
         period = 1.0 / self.rate
@@ -86,6 +91,9 @@ class SimSource(PoseSource):
         if wait > 0:
             time.sleep(wait)
         self._k += 1
+        last = getattr(self, "_last_telemetry", None)
+        if last is not None and time.monotonic() - last > self.telemetry_timeout:
+            self.command = (1, 1, 0.0)  # the board has gone SAFE by now
         b1, b2, force = self.command
         self.state = self.robot.step(self.state, b1, b2, force, period)
         frames = self.sensor.update(self._k * period, self.state.pose)
