@@ -73,14 +73,14 @@ class BoardInfo:
 
 def local_spec_hash(spec_path: str | None = None) -> tuple[int, str]:
     """(hash, path) of the local fuzzy spec (default: the shipped paper.toml)."""
-    from mamr_codegen.spec import DEFAULT_SPEC, load_spec  # noqa: PLC0415 - only when asked
+    from mamr_codegen.spec import DEFAULT_SPEC, load_spec
     path = str(spec_path or DEFAULT_SPEC)
     return load_spec(path).hash, path
 
 
 def lut_out_scale() -> int:
     """MAMR_LUT_OUT_SCALE of the generated header in this checkout (raw F = F * scale)."""
-    from .firmware_build import ROOT  # noqa: PLC0415
+    from .firmware_build import ROOT
     header = ROOT / "firmware" / "include" / "mamr_lut_table.h"
     try:
         m = re.search(r"#define\s+MAMR_LUT_OUT_SCALE\s+(\d+)", header.read_text())
@@ -201,7 +201,7 @@ class BoardClient:
 
     def goal(self, x: float, y: float, beta_deg: float, free_x: bool) -> None:
         """Goal in m, m, deg (the same units as ``mamr-host sim --goal``)."""
-        beta = int(round(beta_deg * 65536 / 360.0))
+        beta = round(beta_deg * 65536 / 360.0)
         beta = (beta + 32768) % 65536 - 32768
         self.request("GOAL", "GOAL", x_um=_um(x, "goal x"), y_um=_um(y, "goal y"),
                      beta_bam=beta, free_x=int(bool(free_x)))
@@ -245,7 +245,7 @@ def _param(name: str):
 
 
 def _um(v: float, what: str) -> int:
-    um = int(round(v * 1e6))
+    um = round(v * 1e6)
     if abs(um) > 100_000_000:
         raise UserError(f"{what} = {v} m: expected |value| <= 100 m")
     return um

@@ -51,7 +51,7 @@ class Link(ABC):
     def close(self) -> None:
         """Release the device; safe to call twice."""
 
-    def __enter__(self) -> Link:
+    def __enter__(self) -> Link:  # noqa: PYI034 - Self needs Python 3.11
         return self
 
     def __exit__(self, *exc) -> None:
@@ -129,7 +129,7 @@ class SilLink(Link):
     resets_on_open = False
 
     def __init__(self, eeprom: bytes | None = None) -> None:
-        from .virtual_board import BoardEngine  # noqa: PLC0415 - builds the core on first use
+        from .virtual_board import BoardEngine
         self.url = "sil:"
         self.engine = BoardEngine(eeprom=eeprom)
         self._pending = b""

@@ -47,10 +47,10 @@ def _preset(meta: dict) -> str:
 
 def _outline_fn(meta: dict):
     try:
-        from .dynamics import Robot  # noqa: PLC0415
+        from .dynamics import Robot
         robot = Robot(_preset(meta))
     except Exception:  # noqa: BLE001 - unknown preset in an old log: fall back to the default
-        from .dynamics import Robot  # noqa: PLC0415
+        from .dynamics import Robot
         robot = Robot("paper_093")
     return lambda x, y, th: robot.outline(robot.at_rest(x, y, th))
 
@@ -67,9 +67,9 @@ def _mode_changes(rows) -> list[tuple[float, str]]:
 def plot_run(run, out_png: str | Path, overlay=None, title: str | None = None) -> Path:
     """Draw the run figure to ``out_png``; ``run`` / ``overlay`` are log paths or
     ``(metadata, rows)`` pairs as :func:`mamr_host.runlog.read_run_log` returns."""
-    import matplotlib  # noqa: PLC0415 - heavy, and only the plot needs it
+    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     runs = [_load(run)] + ([_load(overlay)] if overlay is not None else [])
     if not len(runs[0][1]["t"]):
@@ -79,7 +79,7 @@ def plot_run(run, out_png: str | Path, overlay=None, title: str | None = None) -
     ax_y, ax_th = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[1, 0])
     ax_f, ax_b = fig.add_subplot(gs[2, 0]), fig.add_subplot(gs[3, 0])
     ax_xy = fig.add_subplot(gs[:, 1])
-    styles = [dict(color="C0", lw=1.6), dict(color="C3", lw=1.3, ls="--")]
+    styles = [{"color": "C0", "lw": 1.6}, {"color": "C3", "lw": 1.3, "ls": "--"}]
     for (meta, rows, ok, label, kind), st in zip(runs, styles):
         name = f"{label} ({kind})" if kind else label
         t = rows["t"]

@@ -74,7 +74,7 @@ class RunLogWriter:
         try:
             if self.path.parent != Path(""):
                 self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "w" if self.fmt == "csv" else "wb",
+            self._fh = open(self.path, "w" if self.fmt == "csv" else "wb",  # noqa: SIM115 - kept open for the run
                             **({"newline": "", "encoding": "utf-8"} if self.fmt == "csv" else {}))
         except OSError as exc:
             raise UserError(f"run log {self.path}: cannot create ({exc.strerror})") from None
@@ -96,7 +96,7 @@ class RunLogWriter:
     # --- MCAP ---------------------------------------------------------------------------------
     def _start_mcap(self) -> None:
         try:
-            from mcap.writer import Writer  # noqa: PLC0415 - optional extra
+            from mcap.writer import Writer
         except ImportError:
             self._fh.close()
             raise UserError("--log-format mcap needs the mcap package: pip install 'mamr[mcap]'") \
@@ -118,7 +118,7 @@ class RunLogWriter:
                                          for k, v in self.metadata.items()})
 
     def _mcap_write(self, channel: int, t: float, obj: dict) -> None:
-        ns = max(0, int(round(t * 1e9)))
+        ns = max(0, round(t * 1e9))
         self._mcap.add_message(channel, log_time=ns, publish_time=ns,
                                data=json.dumps(obj, default=str).encode(), sequence=self.rows)
 
@@ -161,7 +161,7 @@ class RunLogWriter:
             pass
         self._fh.close()
 
-    def __enter__(self) -> RunLogWriter:
+    def __enter__(self) -> RunLogWriter:  # noqa: PYI034 - Self needs Python 3.11
         return self
 
     def __exit__(self, *exc) -> None:
@@ -226,7 +226,7 @@ def read_run_log(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
 
 def _read_mcap(p: Path) -> tuple[dict, dict[str, np.ndarray]]:
     try:
-        from mcap.reader import make_reader  # noqa: PLC0415 - optional extra
+        from mcap.reader import make_reader
     except ImportError:
         raise UserError("reading an MCAP log needs the mcap package: pip install 'mamr[mcap]'") \
             from None

@@ -189,7 +189,7 @@ class Streamer:
         return out
 
     def _metadata(self, client: BoardClient, source: PoseSource) -> dict:
-        from . import __version__  # noqa: PLC0415
+        from . import __version__
         info = client.info
         goal = self.cfg.goal
         return {
@@ -323,7 +323,7 @@ class Streamer:
         if self._anchor is None:
             self._anchor = (pose.t, 1000)
         t_cap, base = self._anchor
-        t_us = base + int(round((pose.t - t_cap) * 1e6))
+        t_us = base + round((pose.t - t_cap) * 1e6)
         if pose.valid and t_us <= getattr(self, "_last_t_us", -1):
             # The source clock restarted (bridge restarted): re-anchor just after the last one.
             self._anchor = (pose.t, self._last_t_us + 1000)
@@ -339,12 +339,12 @@ class Streamer:
         pose = guard.check(pose)
         seq = self._seq = (self._seq + 1) & 0xFFFF
         if pose.valid:
-            yaw_bam = int(round(pose.yaw * 65536 / (2 * math.pi))) & 0xFFFF
-            fields = dict(t_us=self._t_us(pose), x_um=int(round(pose.x * 1e6)),
-                          y_um=int(round(pose.y * 1e6)), yaw_bam=yaw_bam, valid=1)
+            yaw_bam = round(pose.yaw * 65536 / (2 * math.pi)) & 0xFFFF
+            fields = {"t_us": self._t_us(pose), "x_um": round(pose.x * 1e6),
+                          "y_um": round(pose.y * 1e6), "yaw_bam": yaw_bam, "valid": 1}
         else:
-            fields = dict(t_us=int((time.monotonic() - self.t0) * 1e6) & 0xFFFFFFFF,
-                          x_um=0, y_um=0, yaw_bam=0, valid=0)
+            fields = {"t_us": int((time.monotonic() - self.t0) * 1e6) & 0xFFFFFFFF,
+                          "x_um": 0, "y_um": 0, "yaw_bam": 0, "valid": 0}
         t_send = time.monotonic()
         client.send("POSE", seq=seq, **fields)
         self.result.poses_sent += 1

@@ -35,7 +35,7 @@ class BoardEngine:
 
     def __init__(self, eeprom: bytes | None = None, eeprom_path: str | Path | None = None,
                  clock=time.monotonic) -> None:
-        from .sil.core import FirmwareCore  # noqa: PLC0415 - builds the library on first use
+        from .sil.core import FirmwareCore
         self.eeprom_path = Path(eeprom_path) if eeprom_path else None
         if eeprom is None and self.eeprom_path and self.eeprom_path.exists():
             eeprom = self.eeprom_path.read_bytes()

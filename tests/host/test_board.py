@@ -9,7 +9,6 @@ import time
 import tty
 
 import pytest
-
 from mamr_host import protocol as P
 from mamr_host.board_client import BoardClient, BoardError, BoardNak
 from mamr_host.link import open_link
@@ -98,9 +97,9 @@ def test_silent_port_is_no_answer():
     master, slave = os.openpty()
     tty.setraw(slave)
     try:
-        with open_link(f"pty:{os.ttyname(slave)}") as link:
-            with pytest.raises(BoardError, match="no answer from the board.*flashed"):
-                BoardClient(link).handshake(wait=0.5)
+        with open_link(f"pty:{os.ttyname(slave)}") as link, \
+                pytest.raises(BoardError, match="no answer from the board.*flashed"):
+            BoardClient(link).handshake(wait=0.5)
     finally:
         os.close(master)
         os.close(slave)

@@ -10,7 +10,6 @@ import time
 
 import numpy as np
 import pytest
-
 from mamr_host.runlog import data_rows, events, read_run_log
 
 CLI = [sys.executable, "-m", "mamr_host.cli"]
@@ -18,7 +17,7 @@ CLI = [sys.executable, "-m", "mamr_host.cli"]
 
 def mamr(*args, timeout=60.0, cwd=None):
     return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=cwd)
+                          cwd=cwd, check=False)
 
 
 @pytest.fixture

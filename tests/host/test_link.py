@@ -6,7 +6,6 @@ import os
 import tty
 
 import pytest
-
 from mamr_host import protocol as P
 from mamr_host.errors import UserError
 from mamr_host.link import LinkLost, SerialLink, SilLink, open_link

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from mamr_host.errors import UserError
 from mamr_host.plot import plot_run
 from mamr_host.runlog import RunLogWriter

@@ -9,7 +9,6 @@ import textwrap
 
 import numpy as np
 import pytest
-
 from mamr_host.errors import UserError
 from mamr_host.runlog import BASE_COLUMNS, RunLogWriter, data_rows, events, read_run_log
 
@@ -45,9 +44,9 @@ def test_roundtrip_header_metadata_and_columns(tmp_path):
 
 
 def test_unknown_column_is_refused(tmp_path):
-    with RunLogWriter(tmp_path / "r.csv", {}, []) as w:
-        with pytest.raises(ValueError, match="unknown column"):
-            w.write_row({"t": 0, "speed": 3})
+    with RunLogWriter(tmp_path / "r.csv", {}, []) as w, \
+            pytest.raises(ValueError, match="unknown column"):
+        w.write_row({"t": 0, "speed": 3})
 
 
 def test_every_line_is_on_disk_before_close(tmp_path):

@@ -11,10 +11,17 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from mamr_host.errors import UserError
-from mamr_host.frames import (Calibration, circular_mean, load_calibration, quat_yaw,
-                              save_calibration, solve_origin, to_z_up, wrap)
+from mamr_host.frames import (
+    Calibration,
+    circular_mean,
+    load_calibration,
+    quat_yaw,
+    save_calibration,
+    solve_origin,
+    to_z_up,
+    wrap,
+)
 from mamr_host.sources import Pose, PoseGuard, open_source
 from mamr_host.sources.replay import ReplaySource
 from mamr_host.sources.udp import encode_binary, encode_binary_3d, encode_json

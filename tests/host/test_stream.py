@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 import pytest
-
 from mamr_host.board_client import BoardClient
 from mamr_host.link import open_link
 from mamr_host.runlog import data_rows, events, read_run_log

@@ -7,7 +7,6 @@ import threading
 import time
 
 import pytest
-
 from mamr_host import protocol as P
 from mamr_host.board_client import BoardClient
 from mamr_host.link import LinkLost, open_link

@@ -89,8 +89,8 @@ def register(subparsers) -> None:
 
 
 def _client(args):
-    from ..board_client import BoardClient  # noqa: PLC0415
-    from ..link import open_link  # noqa: PLC0415
+    from ..board_client import BoardClient
+    from ..link import open_link
     if not args.port:
         raise UserError("no board port: pass --port /dev/ttyACM0 (or pty:PATH, sil:) "
                         "or set MAMR_PORT")

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import re
 import math
+import re
 import statistics
 import sys
 import time
@@ -85,7 +85,7 @@ def measure(source, seconds: float) -> tuple[list, int]:
 
 
 def run(args) -> int:
-    from ..sources import open_source  # noqa: PLC0415
+    from ..sources import open_source
     known = parse_config(args.at, "--at")
     known_rad = (known[0], known[1], math.radians(known[2]))
     ref = _pair(args.ref_point, "--ref-point")

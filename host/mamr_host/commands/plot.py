@@ -31,7 +31,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ..plot import plot_run  # noqa: PLC0415 - matplotlib is slow to import
+    from ..plot import plot_run
     out = Path(args.out) if args.out else Path(args.log).with_suffix(".png")
     print(plot_run(args.log, out, overlay=args.overlay, title=args.title))
     return 0

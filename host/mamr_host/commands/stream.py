@@ -99,7 +99,7 @@ def _log_path(args) -> str:
 
 
 def run(args) -> int:
-    from ..stream import StreamConfig, Streamer  # noqa: PLC0415 - keep `--help` fast
+    from ..stream import StreamConfig, Streamer
 
     goal = parse_config(args.goal, "--goal") if args.goal else None
     if args.free_x and goal is None:

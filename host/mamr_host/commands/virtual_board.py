@@ -48,7 +48,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ..virtual_board import VirtualBoard  # noqa: PLC0415 - builds the core library
+    from ..virtual_board import VirtualBoard
 
     vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom)
     print(vb.path, flush=True)
@@ -75,7 +75,7 @@ def run(args) -> int:
             time.sleep(0.1)
             if args.status_s and time.monotonic() - last >= args.status_s:
                 last = time.monotonic()
-                from ..protocol import enum_name  # noqa: PLC0415
+                from ..protocol import enum_name
                 o = vb.engine.outputs()
                 print(f"mode {enum_name('MODE', o.mode)} brakes {o.brake1} {o.brake2} drive "
                       f"{o.drive_mN / 1000:.2f} N steps {vb.engine.core.steps} in "

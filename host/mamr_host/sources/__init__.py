@@ -20,7 +20,7 @@ from ..errors import UserError
 from ..frames import Calibration
 from .base import Pose, PoseGuard, PoseSource
 
-__all__ = ["Pose", "PoseGuard", "PoseSource", "open_source", "SOURCE_HELP"]
+__all__ = ["SOURCE_HELP", "Pose", "PoseGuard", "PoseSource", "open_source"]
 
 SOURCE_HELP = """pose sources (--source):
   vicon://HOST?body=NAME        Vicon, through the motioncapture package (pip install 'mamr[mocap]');
@@ -52,17 +52,17 @@ def _triple(text: str, what: str) -> tuple[float, float, float]:
 
 def open_source(spec: str, cal: Calibration | None = None) -> PoseSource:
     """A (not yet opened) source from its URL; unknown kinds name the valid ones."""
-    from .mocap import MOCAP_TYPES, MocapSource  # noqa: PLC0415 - keep imports cheap
+    from .mocap import MOCAP_TYPES, MocapSource
     cal = cal or Calibration()
     split = urlsplit(spec)
     scheme = split.scheme.lower()
     if scheme in ("replay",) or (not scheme and spec.endswith((".csv", ".mcap"))):
-        from .replay import ReplaySource  # noqa: PLC0415
+        from .replay import ReplaySource
         path, _, query = (spec[len("replay:"):] if scheme else spec).partition("?")
         q = dict(parse_qsl(query))
         src = ReplaySource(path, speed=_float(q, "speed", 1.0))
     elif spec == "sim" or spec.startswith(("sim:", "sim?")):
-        from .sim import SimSource  # noqa: PLC0415
+        from .sim import SimSource
         rest, _, query = spec[len("sim"):].lstrip(":").partition("?")
         q = dict(parse_qsl(query))
         c0 = _triple(q.pop("c0"), "sim source c0") if "c0" in q else None
@@ -72,7 +72,7 @@ def open_source(spec: str, cal: Calibration | None = None) -> PoseSource:
                         dropout=_float(q, "dropout", 0.0), seed=int(_float(q, "seed", 0)),
                         scenario=q.pop("scenario", None), speed=_float(q, "speed", 1.0))
     elif scheme == "udp":
-        from .udp import UdpSource  # noqa: PLC0415
+        from .udp import UdpSource
         q = dict(parse_qsl(split.query))
         try:
             port = split.port

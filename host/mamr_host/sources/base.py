@@ -60,7 +60,7 @@ class PoseSource(ABC):
         """What the run log's metadata records about this source."""
         return {"kind": type(self).__name__}
 
-    def __enter__(self) -> PoseSource:
+    def __enter__(self) -> PoseSource:  # noqa: PYI034 - Self needs Python 3.11
         self.open()
         return self
 

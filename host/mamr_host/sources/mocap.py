@@ -38,7 +38,7 @@ MOCAP_TYPES = ("vicon", "optitrack", "optitrack_closed", "qualisys", "vrpn", "no
 
 def import_motioncapture():
     try:
-        import motioncapture  # noqa: PLC0415 - optional extra
+        import motioncapture
     except ImportError:
         raise UserError("the mocap source needs the motioncapture package: "
                         "pip install 'mamr[mocap]'") from None

@@ -39,7 +39,7 @@ class SimSource(PoseSource):
                  latency: float = 0.0, dropout: float = 0.0, seed: int = 0,
                  scenario: str | None = None, speed: float = 1.0) -> None:
         if scenario:
-            from ..scenarios import get_scenario  # noqa: PLC0415 - only when asked for
+            from ..scenarios import get_scenario
             sc = get_scenario(scenario)
             preset = preset or sc.preset
             c0 = c0 or sc.c0
@@ -60,7 +60,7 @@ class SimSource(PoseSource):
         self._k = 0
 
     def open(self) -> None:
-        from ..dynamics import MocapParams, MocapSensor, Robot  # noqa: PLC0415
+        from ..dynamics import MocapParams, MocapSensor, Robot
         self.robot = Robot(self.preset)
         x, y, th = self.c0
         self.state = self.robot.at_rest(x, y, math.radians(th))

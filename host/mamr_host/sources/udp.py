@@ -167,7 +167,7 @@ class UdpSource(PoseSource):
             self._sock.settimeout(left)
             try:
                 data = self._sock.recv(2048)
-            except (socket.timeout, BlockingIOError):
+            except (TimeoutError, BlockingIOError):
                 return None
             t_recv = time.monotonic()
             try:
