@@ -9,6 +9,7 @@
 
 #include "mamr_core.h"
 #include "mamr_hal.h"
+#include "mamr_uart.h"
 
 static mamr_core_t g_core; // the one core instance (the core itself has no globals)
 static bool g_drive_fault;
@@ -29,12 +30,8 @@ static void core_begin(void)
 static void pump_rx(void)
 {
     uint8_t buf[32];
-    int avail;
-    for (uint8_t chunk = 0; chunk < 2 && (avail = Serial.available()) > 0; chunk++) {
-        uint16_t n = avail < (int)sizeof buf ? (uint16_t)avail : (uint16_t)sizeof buf;
-        for (uint16_t i = 0; i < n; i++) {
-            buf[i] = (uint8_t)Serial.read();
-        }
+    uint8_t n;
+    for (uint8_t chunk = 0; chunk < 2 && (n = mamr_uart_read(buf, sizeof buf)) > 0; chunk++) {
         uint16_t steps = mamr_core_steps(&g_core);
         uint32_t t0 = micros();
         mamr_core_rx(&g_core, buf, n, t0);
@@ -45,17 +42,14 @@ static void pump_rx(void)
     }
 }
 
-// Hand the core's pending bytes to the UART without ever blocking on a full buffer.
+// Hand the core's pending bytes to the UART ring without ever blocking on a full one.
 static void pump_tx(void)
 {
     uint8_t buf[32];
-    int room = Serial.availableForWrite();
-    if (room <= 0) {
-        return;
-    }
-    uint16_t n = mamr_core_tx(&g_core, buf, room < (int)sizeof buf ? (uint16_t)room : sizeof buf);
+    uint8_t room = mamr_uart_tx_room();
+    uint8_t n = (uint8_t)mamr_core_tx(&g_core, buf, room < sizeof buf ? room : sizeof buf);
     if (n) {
-        Serial.write(buf, n);
+        mamr_uart_write(buf, n);
     }
 }
 
@@ -76,7 +70,7 @@ void setup()
 {
     mamr_hal_safe_pins(); // outputs off from reset, before anything that could fail
     core_begin();
-    Serial.begin(MAMR_PROTOCOL_DEFAULT_BAUD);
+    mamr_uart_begin(MAMR_PROTOCOL_DEFAULT_BAUD);
     g_drive_fault = !mamr_hal_drive_begin();
 }
 

@@ -1,0 +1,77 @@
+// UART0 driver (ATmega328P datasheet, USART0): RX and UDRE interrupts feed two rings.
+#include "mamr_uart.h"
+
+#include <avr/interrupt.h>
+#include <avr/io.h>
+
+#define RING 64u // power of two: indices wrap with a mask
+#define MASK (RING - 1u)
+
+static volatile uint8_t g_rx[RING], g_tx[RING];
+static volatile uint8_t g_rx_head, g_rx_tail, g_tx_head, g_tx_tail; // head: next write
+static volatile uint16_t g_rx_overruns;
+
+void mamr_uart_begin(uint32_t baud)
+{
+    UCSR0A = _BV(U2X0);
+    uint16_t ubrr = (uint16_t)((F_CPU / 8u + baud / 2u) / baud - 1u);
+    UBRR0H = (uint8_t)(ubrr >> 8);
+    UBRR0L = (uint8_t)ubrr;
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); // 8N1
+    UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+}
+
+ISR(USART_RX_vect)
+{
+    uint8_t byte = UDR0;
+    uint8_t next = (uint8_t)((g_rx_head + 1u) & MASK);
+    if (next == g_rx_tail) {
+        g_rx_overruns++;
+        return;
+    }
+    g_rx[g_rx_head] = byte;
+    g_rx_head = next;
+}
+
+ISR(USART_UDRE_vect)
+{
+    if (g_tx_tail == g_tx_head) {
+        UCSR0B &= (uint8_t)~_BV(UDRIE0); // ring empty: stop asking
+        return;
+    }
+    UDR0 = g_tx[g_tx_tail];
+    g_tx_tail = (uint8_t)((g_tx_tail + 1u) & MASK);
+}
+
+uint8_t mamr_uart_read(uint8_t *out, uint8_t cap)
+{
+    uint8_t n = 0;
+    while (n < cap && g_rx_tail != g_rx_head) {
+        out[n++] = g_rx[g_rx_tail];
+        g_rx_tail = (uint8_t)((g_rx_tail + 1u) & MASK);
+    }
+    return n;
+}
+
+uint8_t mamr_uart_tx_room(void)
+{
+    return (uint8_t)((g_tx_tail - g_tx_head - 1u) & MASK);
+}
+
+void mamr_uart_write(const uint8_t *data, uint8_t n)
+{
+    for (uint8_t i = 0; i < n; i++) {
+        g_tx[g_tx_head] = data[i];
+        g_tx_head = (uint8_t)((g_tx_head + 1u) & MASK);
+    }
+    UCSR0B |= _BV(UDRIE0); // the UDRE interrupt drains the ring
+}
+
+uint16_t mamr_uart_rx_overruns(void)
+{
+    uint8_t sreg = SREG; // 16-bit read of an ISR-owned counter: keep it atomic
+    cli();
+    uint16_t n = g_rx_overruns;
+    SREG = sreg;
+    return n;
+}
