@@ -115,8 +115,13 @@ def _axis_block(name: str, lo: float, hi: float, axis: np.ndarray, inv: np.ndarr
 def _table_block(lut: Lut, ctype: str) -> list[str]:
     """Entries in C order [e_theta][e_y][de_theta], one line per (e_theta, e_y) pair."""
     n0, n1, n2 = lut.points
+    how = (
+        "F of the float design at each breakpoint"
+        if lut.spec.lut.fit == "nodes"
+        else "entries least-squares fitted to F near the brake thresholds (lut.fit)"
+    )
     lines = [
-        f"/* Crisp F of the float design at every breakpoint, Q{lut.entry_q}; index (i*{n1} + j)*{n2} + k. */",
+        f"/* [lut] {how}, Q{lut.entry_q}; index (i*{n1} + j)*{n2} + k. */",
         f"static const {ctype} mamr_lut_entries[{lut.table.size}] MAMR_PGM = {{",
     ]
     for i in range(n0):

@@ -23,7 +23,7 @@ from .units import to_raw
 
 SAMPLES = 300_000
 SEED = 20160601
-NEAR_GAIN = 50.0  # weight at a threshold relative to a sample far from it
+NEAR_GAIN = 100.0  # weight at a threshold relative to a sample far from it
 NEAR_WIDTH = 0.25  # fall-off of that weight, as a fraction of the threshold
 NODE_WEIGHT = 0.3  # lam, relative to one sample (per entry)
 ITERATIONS = 300

@@ -14,6 +14,10 @@ Table layout and arithmetic (mirrored line by line in firmware/lib/mamr_core/mam
   ``a + rshift_round((b - a) * frac, 15)`` with rounding half away from zero so the lookup of
   -x mirrors the lookup of x. |b - a| <= 65535 and frac <= 32768 keep the product in int32.
 * Output raw F in Q``out_q``: F = raw / 2^out_q (MAMR_LUT_OUT_SCALE in the header).
+
+Entries are the float design at the breakpoints (``fit = "nodes"``) or fitted so that the
+interpolated surface tracks it where the brake decision is made (``"least_squares"``, see
+mamr_codegen.fitting).
 """
 
 from __future__ import annotations

@@ -168,3 +168,12 @@ def test_avr_build_is_clean_small_and_divide_free(tmp_path):
     text_bytes = int(next(line.split()[1] for line in size.splitlines() if line.startswith(".text")))
     progmem = int(next((line.split()[1] for line in size.splitlines() if line.startswith(".progmem")), "0"))
     assert progmem + text_bytes <= 8192 + 1024, size  # table <= 8 KB, code well under 1 KB
+
+
+def test_explicit_and_uniform_breakpoints(paper_spec):
+    explicit = ((-90.0, -10.0, 0.0, 10.0, 90.0), (-1.0, 0.0, 1.0), (-60.0, -5.0, 5.0, 60.0))
+    lut = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(5, 3, 4), breakpoints=explicit, fit="nodes")))
+    assert [list(a) for a in lut.axes] == [[-16384, -1820, 0, 1820, 16384], [-1000, 0, 1000], [-10923, -910, 910, 10923]]
+    uniform = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(5, 3, 4), breakpoints="uniform", fit="nodes")))
+    assert list(uniform.axes[0]) == [-16384, -8192, 0, 8192, 16384]
+    assert uniform.flash_bytes == 5 * 3 * 4 * 2 + 2 * (5 + 3 + 4) + 4 * (4 + 2 + 3)
