@@ -65,18 +65,20 @@ def test_unknown_parameter_id(link):
 
 
 def test_goal_is_all_or_nothing(link):
+    goal_x = proto.param_by_name("goal_x_um")
     (nak,) = link.send("GOAL", x_um=5, y_um=200_000_000, beta_bam=0, free_x=0)
     assert nak.name == "NAK"
-    assert link.core.param(proto.param_by_name("goal_x_um").id) == 2_300_000
+    assert link.core.param(goal_x.id) == goal_x.default
     (ack,) = link.send("GOAL", x_um=5, y_um=6, beta_bam=-7, free_x=1)
     assert ack.name == "ACK"
     assert [link.core.param(i) for i in (12, 13, 14, 15)] == [5, 6, -7, 1]
 
 
 def test_load_defaults(link):
-    link.set_param("kp_x_mN_per_m", 77)
+    kp = proto.param_by_name("kp_x_mN_per_m")
+    link.set_param(kp.name, 77)
     link.send("LOAD_DEFAULTS")
-    assert link.core.param(proto.param_by_name("kp_x_mN_per_m").id) == 4000
+    assert link.core.param(kp.id) == kp.default
 
 
 def _saved_image(link: Link) -> bytes:
@@ -108,7 +110,7 @@ def test_save_and_reload_round_trip(link, core_lib):
 def test_unusable_images_fall_back_to_defaults(core_lib, image, status):
     core = HostCore(core_lib, image)
     assert core.eeprom_status == STATUS[status]
-    assert core.param(1) == 4000
+    assert [core.param(p.id) for p in P.PARAMS] == [default(p) for p in P.PARAMS]
     (info,) = Link(core).send("INFO_REQ")
     assert info.fields["eeprom_status"] == STATUS[status]
     assert info.fields["protocol_hash"] == proto.PROTOCOL_HASH

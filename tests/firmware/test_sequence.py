@@ -10,6 +10,8 @@ from fw_link import Link, mode
 
 DEG = 65536 / 360
 HALT = (1, 1, 0)
+#: TELEMETRY.outputs in PARKED with the default parked_brakes.
+PARKED_OUTPUTS = 3 if proto.param_by_name("parked_brakes").default else 0
 
 
 def outs(link: Link) -> tuple[int, int, int]:
@@ -131,7 +133,7 @@ def test_align_then_approach_then_parked(link):
     t = telemetry(link.pose(2_200_000, 0, 0))
     assert t["drive_mN"] == max(p["drive_min_mN"], 100 * p["kp_x_mN_per_m"] // 1000)
     t = telemetry(link.pose(2_300_000 - p["tol_x_um"] + 1, 0, 0))
-    assert (t["mode"], t["drive_mN"], t["outputs"]) == (mode("PARKED"), 0, 0)
+    assert (t["mode"], t["drive_mN"], t["outputs"]) == (mode("PARKED"), 0, PARKED_OUTPUTS)
     assert telemetry(link.pose(2_000_000, 0, 0))["mode"] == mode("PARKED")
 
 
@@ -149,16 +151,17 @@ def test_free_x_stops_once_y_and_theta_converge(link):
     link.send("START")
     frames = converge(link, x_um=-3_000_000)
     last = telemetry(frames[-1:])
-    assert (last["mode"], last["drive_mN"], last["outputs"]) == (mode("PARKED"), 0, 0)
+    assert (last["mode"], last["drive_mN"], last["outputs"]) == (mode("PARKED"), 0, PARKED_OUTPUTS)
     assert mode("APPROACH_X") not in [f.fields["mode"] for f in frames]
 
 
-def test_parked_brakes_option(link):
-    link.set_param("parked_brakes", 1)
+@pytest.mark.parametrize("brakes", [0, 1])
+def test_parked_brakes_option(link, brakes):
+    link.set_param("parked_brakes", brakes)
     link.send("GOAL", x_um=0, y_um=0, beta_bam=0, free_x=1)
     link.send("START")
     converge(link)
-    assert outs(link) == HALT and link.core.mode == mode("PARKED")
+    assert outs(link) == (brakes, brakes, 0) and link.core.mode == mode("PARKED")
 
 
 def test_brakes_flip_when_the_drive_force_is_negative(link):
