@@ -21,21 +21,44 @@ from .runlog import data_rows, read_run_log
 OUTLINE_EVERY = 2.0  # s of run time between two robot outlines on the path
 
 
-def _load(run):
+def _load(run, metadata: dict | None = None):
+    """(metadata, sample rows, valid mask, label, kind) from any accepted form of a run."""
     if isinstance(run, (str, Path)):
         meta, rows = read_run_log(run)
         label = Path(run).stem
-    else:
+    elif isinstance(run, tuple):
         meta, rows = run
-        label = meta.get("label", "run")
+        label = "run"
+    else:  # a dict of column arrays, as a simulation returns it
+        meta, rows = {}, run
+        label = "run"
+    meta = {**meta, **(metadata or {})}
+    label = meta.get("label", label)
+    rows = {k: np.asarray(v) for k, v in rows.items()}
+    missing = [c for c in ("t", "x", "y", "theta", "brake1", "brake2", "drive") if c not in rows]
+    if missing:
+        raise UserError(f"{label}: run has no column(s) {missing} to plot")
+    rows.setdefault("mode", np.array([""] * len(rows["t"]), dtype=object))
     keep = data_rows(rows)
     rows = {k: v[keep] for k, v in rows.items()}
     if "valid" in rows:  # poses the mocap lost carry no position
         ok = np.nan_to_num(rows["valid"].astype(float), nan=1.0) != 0
     else:
         ok = np.ones(len(rows["t"]), dtype=bool)
-    kind = meta.get("kind") or (meta.get("source") or {}).get("kind", "")
-    return meta, rows, ok, meta.get("label", label), kind
+    source = meta.get("source")
+    kind = meta.get("kind") or (source.get("kind", "") if isinstance(source, dict)
+                                else str(source or ""))
+    return meta, rows, ok, label, kind
+
+
+def _goal(meta: dict) -> tuple[float, float, bool] | None:
+    """(x, y, free_x) of the goal, from a stream log's dict or a sim log's [x, y, beta] list."""
+    goal = meta.get("goal")
+    if isinstance(goal, dict):
+        return float(goal.get("x", 0.0)), float(goal.get("y", 0.0)), bool(goal.get("free_x"))
+    if isinstance(goal, (list, tuple)) and len(goal) >= 2:
+        return float(goal[0]), float(goal[1]), bool(meta.get("free_x"))
+    return None
 
 
 def _preset(meta: dict) -> str:
@@ -64,14 +87,19 @@ def _mode_changes(rows) -> list[tuple[float, str]]:
     return out
 
 
-def plot_run(run, out_png: str | Path, overlay=None, title: str | None = None) -> Path:
-    """Draw the run figure to ``out_png``; ``run`` / ``overlay`` are log paths or
-    ``(metadata, rows)`` pairs as :func:`mamr_host.runlog.read_run_log` returns."""
+def plot_run(run, out_png: str | Path, overlay=None, title: str | None = None,
+             metadata: dict | None = None) -> Path:
+    """Draw the run figure to ``out_png``.
+
+    ``run`` and ``overlay`` are each a log path, a ``(metadata, rows)`` pair as
+    :func:`mamr_host.runlog.read_run_log` returns, or a dict of column arrays (a simulation's
+    rows); ``metadata`` adds to / overrides the first run's (preset, goal, label).
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = [_load(run)] + ([_load(overlay)] if overlay is not None else [])
+    runs = [_load(run, metadata)] + ([_load(overlay)] if overlay is not None else [])
     if not len(runs[0][1]["t"]):
         raise UserError(f"{runs[0][3]}: the log has no samples to plot")
     fig = plt.figure(figsize=(13, 8.5), constrained_layout=True)
@@ -104,11 +132,10 @@ def plot_run(run, out_png: str | Path, overlay=None, title: str | None = None) -
                     ax.axvline(tc, color="0.6", lw=0.7, ls=":")
                 ax_y.annotate(mode, (tc, 1.0), xycoords=("data", "axes fraction"),
                               fontsize=7, color="0.4", rotation=90, va="top", ha="right")
-        goal = meta.get("goal")
-        if isinstance(goal, dict) and st is styles[0]:
-            ax_xy.plot([goal.get("x", 0.0)], [goal.get("y", 0.0)], marker="*", ms=12,
-                       color="k", ls="", label="goal" + (" (x free)" if goal.get("free_x")
-                                                         else ""))
+        goal = _goal(meta)
+        if goal is not None and st is styles[0]:
+            ax_xy.plot([goal[0]], [goal[1]], marker="*", ms=12, color="k", ls="",
+                       label="goal" + (" (x free)" if goal[2] else ""))
     ax_y.set_ylabel("y [m]")
     ax_th.set_ylabel(r"$\theta$ [deg]")
     ax_f.set_ylabel("drive force [N]")

@@ -37,3 +37,16 @@ def test_empty_log_is_a_user_error(tmp_path):
         pass
     with pytest.raises(UserError, match="no samples"):
         plot_run(tmp_path / "e.csv", tmp_path / "e.png")
+
+
+def test_sim_rows_dict_with_metadata_kwarg(tmp_path):
+    # `mamr-host sim --plot` hands its column arrays and metadata directly (goal as a list).
+    import numpy as np
+    t = np.arange(0, 5, 0.01)
+    rows = {"t": t, "x": 0.1 * t, "y": 0.5 - 0.05 * t, "theta": -t, "mode": ["ALIGN"] * len(t),
+            "brake1": (t > 2).astype(int), "brake2": 0 * t, "drive": 4 + 0 * t, "F": 0 * t}
+    out = plot_run(rows, tmp_path / "sim.png", metadata={"preset": "paper_093_dc",
+                                                        "goal": [2.3, 0.0, 0.0]})
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(UserError, match=r"no column\(s\) \['drive'\]"):
+        plot_run({k: v for k, v in rows.items() if k != "drive"}, tmp_path / "bad.png")
