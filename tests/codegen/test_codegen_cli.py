@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 import shutil
 import subprocess
 
@@ -18,8 +19,9 @@ from mamr_codegen.spec import DEFAULT_SPEC, load_spec
 from mamr_codegen.units import inputs_to_raw
 from test_codegen_fis import LAB_FIS
 
-SMALL = DEFAULT_SPEC.read_text(encoding="utf-8").replace(
-    "points = [16, 16, 15]", "points = [6, 6, 5]"
+# The default spec on a small grid with node entries: quick to compile, same design.
+SMALL = re.sub(
+    r"^points = .*$", "points = [6, 6, 5]", DEFAULT_SPEC.read_text(encoding="utf-8"), flags=re.M
 ).replace('fit = "least_squares"', 'fit = "nodes"')
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -78,29 +79,33 @@ def test_rule_list_form_equals_table_form():
 
 
 def _broken(old: str, new: str) -> str:
-    assert old in PAPER_TEXT, old
-    return PAPER_TEXT.replace(old, new, 1)
+    """PAPER_TEXT with the first line matching regex ``old`` replaced (tuning-proof)."""
+    text, count = re.subn(old, lambda _: new, PAPER_TEXT, count=1, flags=re.M)
+    assert count == 1, old
+    return text
+
+
+GAUSS_Z = r'^terms\.Z = \{ mf = "gaussmf", params = \[[^\]]*\] \}'
 
 
 @pytest.mark.parametrize(
     "old, new, key, words",
     [
-        ("[operators]\nand", "[operators]\nandd = \"min\"\nand", "operators.andd", "one of the keys"),
-        ('and = "prod"', 'and = "mean"', "operators.and", '"min" or "prod"'),
-        ('Z = "N N P   | N - P   | N P P"', 'Z = "N N P   | N - Q   | N P P"', "rules.table.Z (cell 6)", "output term"),
-        ('Z = "N N P   | N - P   | N P P"', 'Z = "N N P   | N - P P | N P"', "rules.table.Z", "3 blocks"),
-        ("terms.Z = { mf = \"gaussmf\", params = [12.0, 0.0] }", "terms.Z = { mf = \"gaussmf\", params = [0.0, 0.0] }",
-         "inputs.e_theta.terms.Z.params", "sigma != 0"),
-        ("terms.Z = { mf = \"gaussmf\", params = [12.0, 0.0] }", "terms.Z = { mf = \"gauss\", params = [12.0, 0.0] }",
-         "inputs.e_theta.terms.Z.mf", "one of trimf"),
-        ("universe = [-90.0, 90.0]", "universe = [-190.0, 190.0]", "inputs.e_theta.universe", "int16"),
-        ("universe = [-1.0, 1.0]\nterms.N", "universe = [1.0, -1.0]\nterms.N", "inputs.e_y.universe", "lo < hi"),
-        ("threshold = 0.2", "threshold = 1.5", "brake.threshold", "inside the output universe"),
-        ("hysteresis = 0.05", "hysteresis = 0.3", "brake.hysteresis", "< threshold"),
-        ("points = [16, 16, 15]", "points = [16, 16]", "lut.points", "3 integers"),
-        ("entry_bits = 16", "entry_bits = 12", "lut.entry_bits", "8 or 16"),
-        ("[inputs.de_theta]", "[inputs.d_theta]", "inputs", "exactly the inputs"),
-        ('unit = "m"', 'unit = "mm"', "inputs.e_y.unit", '"m"'),
+        (r"^\[operators\]$", "[operators]\nandd = \"min\"", "operators.andd", "one of the keys"),
+        (r'^and = ".*"', 'and = "mean"', "operators.and", '"min" or "prod"'),
+        (r"^Z = .*$", 'Z = "N N P | N - Q | N P P"', "rules.table.Z (cell 6)", "output term"),
+        (r"^Z = .*$", 'Z = "N N P | N - P P | N P"', "rules.table.Z", "3 blocks"),
+        (GAUSS_Z, 'terms.Z = { mf = "gaussmf", params = [0.0, 0.0] }', "inputs.e_theta.terms.Z.params", "sigma != 0"),
+        (GAUSS_Z, 'terms.Z = { mf = "gauss", params = [12.0, 0.0] }', "inputs.e_theta.terms.Z.mf", "one of trimf"),
+        (r"^universe = \[-90\.0, 90\.0\]", "universe = [-190.0, 190.0]", "inputs.e_theta.universe", "int16"),
+        (r"^universe = \[-1\.0, 1\.0\]\n(?=terms\.N = \{ mf = \"sigmf\", params = \[-[0-9.]+, -0)",
+         "universe = [1.0, -1.0]\n", "inputs.e_y.universe", "lo < hi"),
+        (r"^threshold = .*$", "threshold = 1.5", "brake.threshold", "inside the output universe"),
+        (r"^hysteresis = .*$", "hysteresis = 0.3", "brake.hysteresis", "< threshold"),
+        (r"^points = .*$", "points = [16, 16]", "lut.points", "3 integers"),
+        (r"^entry_bits = .*$", "entry_bits = 12", "lut.entry_bits", "8 or 16"),
+        (r"^\[inputs\.de_theta\]$", "[inputs.d_theta]", "inputs", "exactly the inputs"),
+        (r'^unit = "m"$', 'unit = "mm"', "inputs.e_y.unit", '"m"'),
     ],
 )
 def test_errors_name_key_expected_and_found(old, new, key, words):
@@ -112,20 +117,20 @@ def test_errors_name_key_expected_and_found(old, new, key, words):
 
 
 def test_unused_term_is_an_error():
-    text = _broken("terms.P = { mf = \"sigmf\", params = [10.0, 0.5] }",
+    text = _broken(r"^terms\.P = \{ mf = \"sigmf\", params = \[10\.0, 0\.5\] \}.*$",
                    "terms.P = { mf = \"sigmf\", params = [10.0, 0.5] }\nterms.Q = { mf = \"trimf\", params = [0, 0.5, 1] }")
     with pytest.raises(SpecError, match=r"output.terms.Q: expected a term used by some rule"):
         parse_spec_text(text, "my.toml")
 
 
 def test_duplicate_rule_is_an_error():
-    text = _broken("[brake]", '[[rules.list]]\nif = { e_theta = "P", e_y = "P", de_theta = "P" }\nthen = "N"\n\n[brake]')
+    text = _broken(r"^\[brake\]", '[[rules.list]]\nif = { e_theta = "P", e_y = "P", de_theta = "P" }\nthen = "N"\n\n[brake]')
     with pytest.raises(SpecError, match=r"same IF part"):
         parse_spec_text(text, "my.toml")
 
 
 def test_unknown_term_in_rule_list():
-    text = _broken("[brake]", '[[rules.list]]\nif = { e_theta = "PP" }\nthen = "N"\n\n[brake]')
+    text = _broken(r"^\[brake\]", '[[rules.list]]\nif = { e_theta = "PP" }\nthen = "N"\n\n[brake]')
     with pytest.raises(SpecError, match=r"rules.list\[0\].if.e_theta: expected a term of e_theta"):
         parse_spec_text(text, "my.toml")
 
