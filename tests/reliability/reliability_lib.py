@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 import struct
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
+from mamr_host.firmware_build import ROOT
 from mamr_host.sil.core import FirmwareCore
 
 MODE = {name: protocol.enum_value("MODE", name) for name, _v, _d in protocol.enum("MODE").values}
@@ -32,8 +35,10 @@ DRIVING = (MODE["ALIGN"], MODE["APPROACH_X"])
 class Wire:
     """A FirmwareCore behind a byte link: frames in, decoded frames out, counters from telemetry."""
 
+    library: str | None = None  # a mutant core's shared library, for tests of the tests
+
     def __init__(self, eeprom: bytes | None = None) -> None:
-        self.core = FirmwareCore(eeprom)
+        self.core = FirmwareCore(eeprom, library=self.library)
         self.reader = protocol.FrameReader()
         self.seq = 0
         self.now_us = 0
@@ -95,6 +100,19 @@ def is_halt(o) -> bool:
 
 def is_off(o) -> bool:
     return o.drive_mN == 0 and o.brake1 == 0 and o.brake2 == 0
+
+
+def mutant_project(tmp: Path, file: str, old: str, new: str) -> Path:
+    """A copy of the firmware sources with one exact substitution in the core (a mutant)."""
+    project = Path(tmp) / "project"
+    for rel in ("firmware/lib/mamr_core", "firmware/include", "firmware/fuzz"):
+        shutil.copytree(ROOT / rel, project / rel, ignore=shutil.ignore_patterns("corpus"))
+    src = project / "firmware/lib/mamr_core" / file
+    text = src.read_text()
+    if text.count(old) != 1:
+        raise AssertionError(f"mutant no longer applies to {file}: {old!r}")
+    src.write_text(text.replace(old, new))
+    return project
 
 
 # --- the fuzz harness's input layout, in Python --------------------------------------------

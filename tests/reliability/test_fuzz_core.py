@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from mamr_host import fuzzing
 from mamr_host.errors import UserError
 from mamr_host.firmware_build import ROOT, build_fuzzer
 
-from reliability_lib import EEPROM, MODE, NAK, replay_harness_input
+from reliability_lib import EEPROM, MODE, NAK, mutant_project, replay_harness_input
 
 CORPUS = ROOT / fuzzing.CORPUS_REL
 FUZZ_SECONDS = int(os.environ.get("MAMR_FUZZ_SECONDS", "30"))
@@ -95,14 +94,7 @@ MUTANTS = {
 
 @pytest.mark.parametrize("name", sorted(MUTANTS))
 def test_harness_catches_a_core_that_breaks_a_rule(name, tmp_path, gcc_harness):
-    file, old, new = MUTANTS[name]
-    project = tmp_path / "project"
-    for rel in ("firmware/lib/mamr_core", "firmware/include", "firmware/fuzz"):
-        shutil.copytree(ROOT / rel, project / rel, ignore=shutil.ignore_patterns("corpus"))
-    src = project / "firmware/lib/mamr_core" / file
-    text = src.read_text()
-    assert text.count(old) == 1, f"mutant {name} no longer applies to {file}"
-    src.write_text(text.replace(old, new))
+    project = mutant_project(tmp_path, *MUTANTS[name])
     exe = tmp_path / "fuzz_core_mutant"
     # No sanitizers and -O0: the mutants break rules, not memory, and this keeps each build ~1 s.
     subprocess.run(["gcc", "-std=c99", "-O0", "-w", f"-I{project / 'firmware/include'}",
@@ -145,12 +137,7 @@ def test_bounded_libfuzzer_run_finds_nothing(libfuzzer_exe, tmp_path, record_pro
 def test_a_planted_crash_is_reported_as_a_finding(libfuzzer_exe, tmp_path):
     """The driver must notice findings: a corpus entry that violates the rules (through a
     mutant core) shows up in ``findings``/``violations`` and makes the run unclean."""
-    project = tmp_path / "project"
-    for rel in ("firmware/lib/mamr_core", "firmware/include", "firmware/fuzz"):
-        shutil.copytree(ROOT / rel, project / rel, ignore=shutil.ignore_patterns("corpus"))
-    file, old, new = MUTANTS["timeout_never_goes_safe"]
-    src = project / "firmware/lib/mamr_core" / file
-    src.write_text(src.read_text().replace(old, new))
+    project = mutant_project(tmp_path, *MUTANTS["timeout_never_goes_safe"])
     exe = fuzzing.build_libfuzzer(tmp_path / "build", project_dir=project)
     result = fuzzing.run_fuzzer(exe, 5, tmp_path / "work")
     assert not result.clean

@@ -1,0 +1,456 @@
+"""The firmware protocol as a state machine: random interleavings against a Python model.
+
+Hypothesis drives the real core (SIL, through the byte link) with valid commands, poses of every
+kind, corrupt frames (bit flips, truncation, garbage, merged frames), frames with a good CRC but a
+wrong id or length, time jumps and power cycles. A Python model of docs/protocol.md predicts every
+answer and every output, exactly:
+
+* nothing moves before START; after START nothing moves until a pose has been accepted;
+* STOP always wins: drive off, both brakes on, STOPPED until START;
+* a driving robot with no accepted pose for more than timeout_ms is SAFE (halted) until START;
+* corrupt frames are counted (crc_errors / framing_errors) and never acted on or answered;
+* a good-CRC frame with an unknown id or wrong length is NAKed with the right reason;
+* configuration is refused with NAK BUSY while driving, range-checked otherwise;
+* a pose is accepted exactly when tracked, in range and later than the last (while fresh);
+* parameters saved with SAVE_PARAMS survive a power cycle.
+
+The controller's arithmetic (goal-frame errors, fuzzy table) is taken from the TELEMETRY it
+reports; everything that decides modes, brakes and drive from those numbers is modelled.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+
+import hypothesis.strategies as st
+import pytest
+from hypothesis import HealthCheck, Phase, event, settings
+from hypothesis.stateful import (RuleBasedStateMachine, initialize, invariant, rule,
+                                 run_state_machine_as_test)
+
+from mamr_host import protocol
+from mamr_host.firmware_build import build_core_library
+
+from reliability_lib import DRIVING, EEPROM, MODE, NAK, PARAMS, Wire, mutant_project, pose_fields
+
+COUNTERS = ("crc_errors", "framing_errors", "unknown_msgs", "pose_rejects")
+LIMIT_UM = protocol.definition.POSE_LIMIT_UM
+HOST_IDS = {m.id: m for m in protocol.definition.MESSAGES if m.id < 0x80}
+
+
+def c_div(a: int, b: int) -> int:
+    """C integer division (truncates toward zero)."""
+    q = abs(a) // abs(b)
+    return q if (a >= 0) == (b > 0) else -q
+
+
+def approach_drive(e_x_um: int, p: dict) -> int:
+    """APPROACH_X drive force [mN] for e_x, as docs/protocol.md states it."""
+    e_mm = max(-100_000, min(100_000, c_div(e_x_um, 1000)))
+    f = c_div(e_mm * p["kp_x_mN_per_m"], 1000)
+    fmax, fmin = p["drive_max_mN"], min(p["drive_min_mN"], p["drive_max_mN"])
+    if e_x_um > 0 and f < fmin:
+        f = fmin
+    elif e_x_um < 0 and f > -fmin:
+        f = -fmin
+    return max(-fmax, min(fmax, f))
+
+
+def algorithm1(prev: int, f: int, on: int, off: int) -> int:
+    """Brake side (+1 brake 1, -1 brake 2, 0 none) with the threshold band and hysteresis."""
+    off = min(off, on)
+    if f >= on:
+        return 1
+    if f <= -on:
+        return -1
+    if prev > 0 and f > off:
+        return 1
+    if prev < 0 and f < -off:
+        return -1
+    return 0
+
+
+def param_values(p) -> st.SearchStrategy[int]:
+    """Values for SET_PARAM: the bounds, just outside them, the default, anything in range."""
+    inside = st.integers(p.min, p.max)
+    edges = st.sampled_from([p.min, p.max, p.min - 1, p.max + 1])
+    return st.one_of(edges, inside, inside)
+
+
+class ProtocolMachine(RuleBasedStateMachine):
+    """The model; each rule sends something and checks the exact answer and the outputs."""
+
+    @initialize(dwell_ms=st.sampled_from([None, 0, 20]))
+    def boot(self, dwell_ms):
+        self._power_on(None)
+        self.defaults = dict(self.params)
+        self.saved: tuple[bytes, dict] | None = None
+        if dwell_ms is not None:  # most runs: a short dwell, so they reach APPROACH_X and PARKED
+            self._set_param(protocol.param_by_name("dwell_ms").id, dwell_ms)
+
+    def _power_on(self, image: bytes | None, params: dict | None = None,
+                  status: int | None = None) -> None:
+        self.w = Wire(image)
+        self.now = 0xFFFFFFFF - 5_000_000  # HAL clock, us: wraps 5 s in, as on a long-running UNO
+        self.host_t = 1_000_000  # host capture clock, us (pose timestamps)
+        self.mode = MODE["IDLE"]
+        self.started = False
+        self.have_pose = False
+        self.last_t = 0
+        self.last_rx = 0
+        self.side = 0  # Algorithm 1 memory
+        self.conv_since: int | None = None
+        self.stepped_since_start = False
+        self.counts = dict.fromkeys(COUNTERS, 0)
+        if params is None:
+            params = {p.name: self.w.param(p.name) for p in PARAMS}
+        self.params = dict(params)
+        info = self.w.info()
+        want = EEPROM["BLANK"] if status is None else status
+        assert info["eeprom_status"] == want and info["mode"] == MODE["IDLE"]
+        assert {p.name: self.w.param(p.name) for p in PARAMS} == self.params
+
+    # --- helpers ----------------------------------------------------------------------------
+
+    def _elapse(self, dt_us: int) -> None:
+        """Advance the HAL clock; the model applies the pose timeout like the core's poll."""
+        self.now = (self.now + dt_us) & 0xFFFFFFFF
+        if self.mode in DRIVING and (self.now - self.last_rx) % 2**32 > self._timeout_us():
+            self.mode = MODE["SAFE"]
+
+    def _timeout_us(self) -> int:
+        return self.params["timeout_ms"] * 1000
+
+    def _send(self, name: str, **fields) -> tuple[int, list[protocol.Frame]]:
+        seq = self.w.seq
+        return seq, self.w.send(name, self.now, **fields)
+
+    def _expect(self, frames, msg: str, req_id: int, seq: int, reason: int | None = None):
+        assert [f.name for f in frames] == [msg], (frames, msg)
+        f = frames[0]
+        if msg in ("ACK", "NAK"):
+            assert (f.fields["msg_id"], f.fields["msg_seq"]) == (req_id, seq)
+        if msg == "NAK":
+            assert protocol.enum_name("NAK_REASON", f.fields["reason"]) == \
+                protocol.enum_name("NAK_REASON", reason)
+        return f
+
+    def _answer(self, frames, name: str, seq: int, reason: int) -> None:
+        req = protocol.message_by_name(name).id
+        if reason:
+            self._expect(frames, "NAK", req, seq, reason)
+        else:
+            self._expect(frames, "ACK", req, seq)
+
+    def _check_range(self, name: str, value: int) -> int:
+        p = protocol.param_by_name(name)
+        return 0 if p.min <= value <= p.max else NAK["OUT_OF_RANGE"]
+
+    # --- commands ---------------------------------------------------------------------------
+
+    @rule()
+    def start(self):
+        seq, frames = self._send("START")
+        self._expect(frames, "ACK", protocol.message_by_name("START").id, seq)
+        self.mode, self.started = MODE["ALIGN"], True
+        self.have_pose, self.side, self.conv_since = False, 0, None
+        self.last_rx = self.now
+        self.stepped_since_start = False
+
+    @rule()
+    def stop(self):
+        seq, frames = self._send("STOP")
+        self._expect(frames, "ACK", protocol.message_by_name("STOP").id, seq)
+        self.mode = MODE["STOPPED"]
+
+    @rule(pid=st.integers(0, len(PARAMS) + 2), data=st.data())
+    def set_param(self, pid, data):
+        value = data.draw(param_values(PARAMS[pid]) if pid < len(PARAMS)
+                          else st.integers(-(2**31), 2**31 - 1))
+        self._set_param(pid, value)
+
+    @rule(value=st.sampled_from([0, 20, 50]))
+    def short_dwell(self, value):
+        """A short dwell, so random runs reach APPROACH_X and PARKED in a few poses."""
+        self._set_param(protocol.param_by_name("dwell_ms").id, value)
+
+    def _set_param(self, pid: int, value: int) -> None:
+        seq, frames = self._send("SET_PARAM", param_id=pid, value=value)
+        if self.mode in DRIVING:
+            reason = NAK["BUSY"]
+        elif pid >= len(PARAMS):
+            reason = NAK["BAD_PARAM_ID"]
+        else:
+            reason = self._check_range(PARAMS[pid].name, value)
+        self._answer(frames, "SET_PARAM", seq, reason)
+        if not reason:
+            self.params[PARAMS[pid].name] = value
+
+    @rule(x=st.sampled_from([0, 2_300_000, -3_000_000, LIMIT_UM, LIMIT_UM + 1]),
+          y=st.sampled_from([0, 500_000, -LIMIT_UM, -LIMIT_UM - 1]),
+          beta=st.sampled_from([0, 4000, -32768, 32767]), free_x=st.sampled_from([0, 1, 2]))
+    def goal(self, x, y, beta, free_x):
+        seq, frames = self._send("GOAL", x_um=x, y_um=y, beta_bam=beta, free_x=free_x)
+        fields = {"goal_x_um": x, "goal_y_um": y, "goal_beta_bam": beta, "free_x": free_x}
+        reason = NAK["BUSY"] if self.mode in DRIVING else 0
+        for name, value in fields.items():
+            reason = reason or self._check_range(name, value)
+        self._answer(frames, "GOAL", seq, reason)
+        if not reason:
+            self.params.update(fields)
+
+    @rule(pid=st.integers(0, len(PARAMS) + 1))
+    def get_param(self, pid):
+        seq, frames = self._send("GET_PARAM", param_id=pid)
+        if pid >= len(PARAMS):
+            self._expect(frames, "NAK", protocol.message_by_name("GET_PARAM").id, seq,
+                         NAK["BAD_PARAM_ID"])
+        else:
+            f = self._expect(frames, "PARAM", 0, seq)
+            assert f.fields["value"] == self.params[PARAMS[pid].name]
+
+    @rule()
+    def info(self):
+        seq, frames = self._send("INFO_REQ")
+        f = self._expect(frames, "INFO", 0, seq)
+        assert f.fields["mode"] == self.mode
+
+    @rule()
+    def save_params(self):
+        seq, frames = self._send("SAVE_PARAMS")
+        if self.mode in DRIVING:
+            self._answer(frames, "SAVE_PARAMS", seq, NAK["BUSY"])
+            assert self.w.core.take_eeprom() is None
+            return
+        self._answer(frames, "SAVE_PARAMS", seq, 0)
+        image = self.w.core.take_eeprom()
+        assert image is not None and len(image) == protocol.definition.eeprom_image_len()
+        assert protocol.unpack_eeprom(image) == [self.params[p.name] for p in PARAMS]
+        self.saved = (image, dict(self.params))
+
+    @rule()
+    def load_defaults(self):
+        seq, frames = self._send("LOAD_DEFAULTS")
+        reason = NAK["BUSY"] if self.mode in DRIVING else 0
+        self._answer(frames, "LOAD_DEFAULTS", seq, reason)
+        if not reason:
+            self.params = dict(self.defaults)
+
+    @rule(use_saved=st.booleans())
+    def power_cycle(self, use_saved):
+        """Reset: boot from the last saved image (parameters kept) or a blank EEPROM."""
+        if use_saved and self.saved:
+            image, params = self.saved
+            self._power_on(image, params, EEPROM["OK"])
+        else:
+            self._power_on(None, self.defaults, EEPROM["BLANK"])
+
+    # --- time and poses ---------------------------------------------------------------------
+
+    @rule(dt_ms=st.one_of(st.integers(0, 40), st.integers(200, 300), st.integers(0, 6000)))
+    def time_passes(self, dt_ms):
+        self._elapse(dt_ms * 1000)
+        self.w.poll(self.now)
+
+    @rule(dt_ms=st.integers(0, 40))
+    def pose_at_goal(self, dt_ms):
+        self.pose(kind="at_goal", dt_ms=dt_ms, x=0, y=0, yaw=0)
+
+    @rule(n=st.integers(1, 6), dt_ms=st.integers(5, 30))
+    def arm_and_converge(self, n, dt_ms):
+        """START, then a run of converged poses: the path to APPROACH_X and PARKED."""
+        self.start()
+        for _ in range(n):
+            self.pose(kind="at_goal", dt_ms=dt_ms, x=0, y=0, yaw=0)
+
+    @rule(kind=st.sampled_from(["next", "next", "next", "at_goal", "repeat", "older",
+                                "untracked", "flag_2", "out_of_range", "wrapped"]),
+          dt_ms=st.integers(0, 40), x=st.integers(-3_000_000, 3_000_000),
+          y=st.integers(-1_000_000, 1_000_000), yaw=st.integers(0, 65535))
+    def pose(self, kind, dt_ms, x, y, yaw):
+        self._elapse(dt_ms * 1000)  # the core polls on every rx, before the frame
+        valid = 1
+        t = (self.host_t + 10_000) & 0xFFFFFFFF
+        if kind == "at_goal":  # converged: exercises the dwell and the ALIGN -> ... sequence
+            x, y, yaw = self.params["goal_x_um"], self.params["goal_y_um"], \
+                self.params["goal_beta_bam"] % 65536
+            if abs(x) > LIMIT_UM or abs(y) > LIMIT_UM:
+                x, y = 0, 0
+        elif kind == "repeat":
+            t = self.host_t
+        elif kind == "older":
+            t = (self.host_t - 5_000) & 0xFFFFFFFF
+        elif kind == "untracked":
+            valid = 0
+        elif kind == "flag_2":
+            valid = 2
+        elif kind == "out_of_range":
+            x = LIMIT_UM + 1 + abs(x)
+        elif kind == "wrapped":
+            t = (self.host_t + 2**31 + 1) & 0xFFFFFFFF  # "later" by more than half the circle
+        fields = {"t_us": t, "x_um": x, "y_um": y, "yaw_bam": yaw, "valid": valid}
+        seq, frames = self._send("POSE", **fields)
+        if self.have_pose and (self.now - self.last_rx) % 2**32 > self._timeout_us():
+            self.have_pose = False  # stale stream: any timestamp is welcome again
+        later = not self.have_pose or 0 < (t - self.last_t) % 2**32 < 2**31
+        accepted = valid == 1 and abs(x) <= LIMIT_UM and abs(y) <= LIMIT_UM and later
+        event(f"pose {kind}: {'accepted' if accepted else 'rejected'}")
+        if kind in ("next", "at_goal", "wrapped"):
+            self.host_t = t
+        if not accepted:
+            assert frames == [], frames
+            self.counts["pose_rejects"] += 1
+            return
+        assert [f.name for f in frames] == ["TELEMETRY"], (kind, frames)
+        tel = frames[0]
+        assert tel.fields["pose_seq"] == seq
+        assert tel.fields["pose_t_us"] == t
+        self.have_pose, self.last_t, self.last_rx = True, t, self.now
+        self.host_t = t
+        self._step(tel.fields)
+        self._check_counters(tel.fields)
+
+    def _step(self, f: dict) -> None:
+        """Mode sequence and outputs of one control step, from the errors the step reported."""
+        p = self.params
+        self.side = algorithm1(self.side, f["lut_f_raw"], p["brake_on_raw"], p["brake_off_raw"])
+        if self.mode == MODE["ALIGN"]:
+            inside = abs(f["e_y_um"]) <= p["tol_y_um"] and abs(f["e_theta_bam"]) <= \
+                p["tol_theta_bam"]
+            if not inside:
+                self.conv_since = None
+            else:
+                if self.conv_since is None:
+                    self.conv_since = self.now
+                if (self.now - self.conv_since) % 2**32 >= p["dwell_ms"] * 1000:
+                    self.mode = MODE["PARKED"] if p["free_x"] else MODE["APPROACH_X"]
+        elif self.mode == MODE["APPROACH_X"] and abs(f["e_x_um"]) <= p["tol_x_um"]:
+            self.mode = MODE["PARKED"]
+        self.stepped_since_start = True
+        assert f["mode"] == self.mode, (f["mode"], self.mode)
+        o = self.w.outputs()
+        if self.mode in DRIVING:
+            drive = p["align_drive_mN"] if self.mode == MODE["ALIGN"] else \
+                approach_drive(f["e_x_um"], p)
+            side = -self.side if drive < 0 else self.side
+            assert (o.drive_mN, o.brake1, o.brake2) == (drive, int(side > 0), int(side < 0))
+        elif self.mode == MODE["PARKED"]:
+            pb = int(p["parked_brakes"] != 0)
+            assert (o.drive_mN, o.brake1, o.brake2) == (0, pb, pb)
+        assert f["drive_mN"] == o.drive_mN
+        assert f["outputs"] == o.brake1 | (o.brake2 << 1)
+
+    def _check_counters(self, f: dict) -> None:
+        assert {k: f[k] for k in COUNTERS} == self.counts
+        assert f["tx_overruns"] == 0  # every answer was drained before the next frame
+
+    # --- damaged bytes ----------------------------------------------------------------------
+
+    @rule(name=st.sampled_from(["START", "STOP", "POSE", "SET_PARAM", "GOAL", "SAVE_PARAMS"]),
+          kind=st.sampled_from(["flip", "flip", "truncate", "garbage", "merged"]),
+          data=st.data())
+    def corrupt_frame(self, name, kind, data):
+        """A damaged frame: never acted on, never answered, counted exactly as the host counts."""
+        fields = {"POSE": pose_fields(self.host_t + 10_000, 0.0, 0.1),
+                  "SET_PARAM": {"param_id": 0, "value": 1},
+                  "GOAL": {"x_um": 0, "y_um": 0, "beta_bam": 0, "free_x": 1}}.get(name, {})
+        good = protocol.encode_frame(name, self.w.seq, **fields)
+        if kind == "flip":
+            raw = bytearray(good)
+            for _ in range(data.draw(st.integers(1, 3))):
+                bit = data.draw(st.integers(0, 8 * (len(good) - 1) - 1))
+                raw[bit // 8] ^= 1 << (bit % 8)
+            raw = bytes(raw)
+        elif kind == "truncate":
+            raw = good[:data.draw(st.integers(0, len(good) - 2))] + b"\x00"
+        elif kind == "garbage":
+            raw = data.draw(st.binary(min_size=1, max_size=80)) + b"\x00"
+        else:  # a lost delimiter glues this frame to the next one
+            raw = good[:-1] + protocol.encode_frame("STOP", self.w.seq)
+        oracle = protocol.FrameReader()
+        if oracle.feed(raw) or oracle.unknown_msgs:
+            event("corruption left a decodable frame: not sent")
+            return
+        event(f"corrupt {kind}")
+        before = self.w.outputs()
+        frames = self.w.raw(raw, self.now)
+        assert frames == [], frames
+        assert self.w.outputs() == before
+        self.counts["crc_errors"] += oracle.crc_errors
+        self.counts["framing_errors"] += oracle.framing_errors
+
+    @rule(kind=st.sampled_from(["unknown_id", "robot_id", "bad_length"]), data=st.data())
+    def good_crc_bad_message(self, kind, data):
+        """A frame the CRC accepts but the robot must refuse: NAK with the right reason."""
+        if kind == "unknown_id":
+            msg_id = data.draw(st.integers(0, 0x7F).filter(lambda i: i not in HOST_IDS))
+            body, reason = data.draw(st.binary(max_size=8)), NAK["UNKNOWN_MSG"]
+        elif kind == "robot_id":
+            msg_id = data.draw(st.integers(0x80, 0xFF))
+            body, reason = data.draw(st.binary(max_size=8)), NAK["NOT_FOR_ROBOT"]
+        else:
+            msg = HOST_IDS[data.draw(st.sampled_from(sorted(HOST_IDS)))]
+            n = data.draw(st.integers(0, protocol.definition.FRAME_MAX_BODY).filter(
+                lambda k: k != msg.body_len))
+            msg_id, body, reason = msg.id, bytes(n), NAK["BAD_LENGTH"]
+        seq = self.w.seq
+        self.w.seq += 1
+        head = struct.pack("<BH", msg_id, seq) + body
+        raw = protocol.cobs_encode(head + struct.pack("<H", protocol.crc16(head))) + b"\x00"
+        before = self.w.outputs()
+        frames = self.w.raw(raw, self.now)
+        self._expect(frames, "NAK", msg_id, seq, reason)
+        assert self.w.outputs() == before
+        self.counts["unknown_msgs"] += 1
+
+    # --- what must hold after every step ----------------------------------------------------
+
+    @invariant()
+    def outputs_follow_the_mode(self):
+        if not hasattr(self, "w"):
+            return
+        o = self.w.outputs()
+        assert o.mode == self.mode, (o.mode, self.mode)
+        event(f"mode {protocol.enum_name('MODE', self.mode)} reached")
+        halt = o.drive_mN == 0 and o.brake1 == 1 and o.brake2 == 1
+        off = o.drive_mN == 0 and o.brake1 == 0 and o.brake2 == 0
+        if self.mode == MODE["IDLE"]:
+            assert off
+        elif self.mode in (MODE["SAFE"], MODE["STOPPED"]):
+            assert halt
+        elif self.mode == MODE["PARKED"]:
+            assert o.drive_mN == 0 and o.brake1 == o.brake2
+        elif not self.stepped_since_start:
+            assert off  # armed, but nothing moves before the first accepted pose
+        if not self.started:
+            assert self.mode in (MODE["IDLE"], MODE["STOPPED"]) and o.drive_mN == 0
+
+
+# The model must be able to fail: each mutant core breaks one rule and the machine must notice.
+MUTANTS = {
+    "config_accepted_while_driving": (
+        "mamr_core.c", "    if (mamr_ctrl_driving(&self->ctrl)) {\n        nak(self, req, MAMR_NAK_REASON_BUSY);",
+        "    if (0 && mamr_ctrl_driving(&self->ctrl)) {\n        nak(self, req, MAMR_NAK_REASON_BUSY);"),
+    "crc_errors_not_counted": (
+        "mamr_core.c", "            self->counters.crc_errors++;\n", ""),
+    "stale_stream_keeps_history": (
+        "mamr_ctrl.c", "        c->have_pose = 0; /* stale stream", "        (void)0; /* stale stream"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MUTANTS))
+def test_the_model_catches_a_core_that_breaks_a_rule(name, tmp_path, monkeypatch):
+    project = mutant_project(tmp_path, *MUTANTS[name])
+    monkeypatch.setattr(Wire, "library", str(build_core_library(tmp_path / "lib", project)))
+    with pytest.raises(AssertionError):
+        run_state_machine_as_test(ProtocolMachine, settings=settings(
+            max_examples=300, stateful_step_count=50, deadline=None, phases=[Phase.generate],
+            database=None, suppress_health_check=list(HealthCheck)))
+
+
+ProtocolMachine.TestCase.settings = settings(
+    max_examples=int(os.environ.get("MAMR_STATE_MACHINE_EXAMPLES", "200")),
+    stateful_step_count=50, deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+test_protocol_state_machine = ProtocolMachine.TestCase
