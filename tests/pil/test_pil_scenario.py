@@ -1,0 +1,117 @@
+"""The issue's acceptance run: the paper's full parking scenario on ``--engine pil`` equals SIL.
+
+The same closed loop (dynamics model, mocap noise, 40 s) runs once on the firmware core built
+for the host (SIL) and once on the offline AVR image executed cycle by cycle in simavr (PIL):
+16-bit int, integer promotion, PROGMEM reads, the Arduino serial path and the HAL's pins and bus
+are in the second run only. Equal telemetry frame for frame, and brake pins and motor-driver
+duty that follow it, are the evidence that the image a user flashes is the controller SIL
+certified.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from mamr_host.pil import PilBoard, PilLink
+from mamr_host.pil.hal import DriveObserver, HalConfig, firmware_permil
+from mamr_host.scenarios import get_scenario
+from mamr_host.sil import closed_loop
+from mamr_host.sil.engines import SilEngine
+
+# ~25 s of wall time on an idle 2-core machine: the one long PIL test (deselect: -m "not slow")
+pytestmark = pytest.mark.slow
+
+
+def identity(ask) -> dict:
+    """What a build says it is: INFO hashes and every parameter's compiled default and range."""
+    info = next(f for f in ask("INFO_REQ") if f.name == "INFO").fields
+    ident = {k: info[k] for k in ("fw_version", "protocol_hash", "lut_spec_hash")}
+    for pid in range(info["param_count"]):
+        param = next(f for f in ask("GET_PARAM", param_id=pid) if f.name == "PARAM").fields
+        ident[pid] = (param["default_value"], param["min_value"], param["max_value"])
+    return ident
+
+
+def sil_identity() -> dict:
+    sil = SilEngine()
+    try:
+        return identity(lambda name, **f: sil._send(name, 0.0, **f))
+    finally:
+        sil.close()
+
+
+def pil_identity(elf) -> dict:
+    with PilBoard(elf) as board:
+        link = PilLink(board)
+        link.step(50_000)
+        return identity(lambda name, **f: link.send(name, 5_000, **f))
+
+
+@pytest.fixture(scope="module")
+def runs(firmware_elfs):
+    """SIL and PIL runs of full_parking; the PIL engine is kept to inspect its board."""
+    sil_id, pil_id = sil_identity(), pil_identity(firmware_elfs["uno"])
+    if sil_id != pil_id:
+        differ = {k: (sil_id.get(k), pil_id.get(k)) for k in sil_id.keys() | pil_id.keys()
+                  if sil_id.get(k) != pil_id.get(k)}
+        pytest.fail(f"the SIL core library and the AVR image were built from different sources "
+                    f"(a file changed between the builds?): (SIL, PIL) = {differ}")
+    make_engine = closed_loop.make_engine
+    engines = []
+
+    def keep(name, **kw):
+        if name == "pil":
+            kw.setdefault("elf", firmware_elfs["uno"])
+        engine = make_engine(name, **kw)
+        engines.append(engine)
+        return engine
+
+    scenario = get_scenario("full_parking")
+    sil = closed_loop.run(scenario, "sil")
+    closed_loop.make_engine = keep
+    try:
+        t0 = time.perf_counter()
+        pil = closed_loop.run(scenario, "pil")
+        wall = time.perf_counter() - t0
+    finally:
+        closed_loop.make_engine = make_engine
+    return sil, pil, engines[-1], wall
+
+
+def test_pil_telemetry_equals_sil_frame_for_frame(runs, capsys):
+    sil, pil, _, wall = runs
+    assert len(pil.telemetry) == len(sil.telemetry) == 4001
+    assert pil.telemetry == sil.telemetry
+    with capsys.disabled():
+        print(f"\nPIL full_parking: 40 s simulated in {wall:.1f} s wall")
+
+
+def test_pil_trajectory_equals_sil(runs):
+    sil, pil, _, _ = runs
+    for column in ("x", "y", "theta", "brake1", "brake2", "drive", "mode"):
+        np.testing.assert_array_equal(pil.rows[column], sil.rows[column], err_msg=column)
+
+
+def test_brake_pins_switch_exactly_when_the_telemetry_says(runs):
+    sil, _, engine, _ = runs
+    board = engine.board
+    assert board.history.lost == [] and board.history.resets == []
+    hal = HalConfig.from_platformio("uno")
+    changes = [e for e in board.history.pins if e.pin in hal.brake_pins and e.cycle > 16_000]
+    switches = int(np.count_nonzero(np.diff(sil.rows["brake1"]))
+                   + np.count_nonzero(np.diff(sil.rows["brake2"])))
+    first_on = int(sil.rows["brake1"][0]) + int(sil.rows["brake2"][0])
+    assert switches > 10
+    assert len(changes) == switches + first_on
+
+
+def test_motor_driver_duty_is_the_calibrated_command(runs):
+    _, pil, engine, _ = runs
+    hal = HalConfig.from_platformio("uno")
+    observer = DriveObserver(engine.board, hal)
+    # replay the bus: after the last frame the PCA9685 holds the last command
+    assert observer.permil() == firmware_permil(hal, round(pil.telemetry[-1].drive * 1000))
+    commanded = {firmware_permil(hal, round(t.drive * 1000)) for t in pil.telemetry}
+    assert len(commanded) > 1                                  # the drive did change
