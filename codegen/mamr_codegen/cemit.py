@@ -60,8 +60,10 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
         f"#define MAMR_LUT_OUT_SCALE {lut.out_scale}",
         f"#define MAMR_LUT_FLASH_BYTES {lut.flash_bytes}",
         "",
-        f"/* [brake] Algorithm 1 in raw output units: threshold {spec.brake.threshold:g}, "
-        f"hysteresis {spec.brake.hysteresis:g}. */",
+        (
+            f"/* [brake] Algorithm 1 in raw output units: threshold {spec.brake.threshold:g}, "
+            f"hysteresis {spec.brake.hysteresis:g}. */"
+        ),
         f"#define MAMR_LUT_BRAKE_ON_RAW {lut.brake_on_raw}",
         f"#define MAMR_LUT_BRAKE_OFF_RAW {lut.brake_off_raw}",
         "",

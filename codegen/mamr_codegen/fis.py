@@ -165,7 +165,7 @@ def _rules(lines: list, inputs: list[dict], output: dict, source: str) -> list[d
 def _num(value: float) -> str:
     """Shortest text that reads back as the same float (MATLAB style: 10 rather than 10.0)."""
     text = repr(float(value))
-    return text[:-2] if text.endswith(".0") else text
+    return text.removesuffix(".0")
 
 
 def write_fis(spec: Spec) -> str:
@@ -226,7 +226,7 @@ def spec_to_toml(spec: Spec, note: str = "") -> str:
         "[defuzzification]",
         f"method = {q(spec.defuzz.method)}",
         f"samples = {spec.defuzz.samples}",
-        f"no_rule_fired = {repr(spec.defuzz.no_rule_fired)}",
+        f"no_rule_fired = {spec.defuzz.no_rule_fired!r}",
         "",
     ]
     for rule in spec.rules:
@@ -238,12 +238,12 @@ def spec_to_toml(spec: Spec, note: str = "") -> str:
             "[[rules.list]]",
             f"if = {{ {condition} }}",
             f"then = {q(spec.output.terms[rule.consequent].name)}",
-            f"weight = {repr(rule.weight)}",
+            f"weight = {rule.weight!r}",
             f"connective = {q(rule.connective)}",
             "",
         ]
     lut = spec.lut
-    out += ["[brake]", f"threshold = {repr(spec.brake.threshold)}", f"hysteresis = {repr(spec.brake.hysteresis)}", ""]
+    out += ["[brake]", f"threshold = {spec.brake.threshold!r}", f"hysteresis = {spec.brake.hysteresis!r}", ""]
     out += ["[lut]", f"points = [{', '.join(map(str, lut.points))}]", f"entry_bits = {lut.entry_bits}", f"fit = {q(lut.fit)}"]
     if isinstance(lut.breakpoints, str):
         out.append(f"breakpoints = {q(lut.breakpoints)}")
@@ -258,7 +258,7 @@ def _toml_variable(table: str, var: Variable, with_name: bool) -> list[str]:
     lines = [f"[{table}]"]
     if with_name:
         lines.append(f"name = {q(var.name)}")
-    lines += [f"unit = {q(var.unit)}", f"universe = [{repr(var.lo)}, {repr(var.hi)}]"]
+    lines += [f"unit = {q(var.unit)}", f"universe = [{var.lo!r}, {var.hi!r}]"]
     for term in var.terms:
         params = ", ".join(repr(p) for p in term.params)
         lines.append(f"terms.{term.name} = {{ mf = {q(term.mf)}, params = [{params}] }}")

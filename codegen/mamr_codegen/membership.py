@@ -20,7 +20,7 @@ zmf       [a b]           Z-curve: 1 up to a, quadratic spline, 0 from b on
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -139,8 +139,10 @@ def as_dict(spec: Spec, reports: list[SizeReport]) -> dict:
 def as_text(spec: Spec, reports: list[SizeReport]) -> str:
     """Human-readable report (Markdown table, pasted as is into the README)."""
     head = [
-        f"spec {spec.name} ({display(Path(spec.source))}), hash 0x{spec.hash:08X}; Algorithm 1 threshold "
-        f"{spec.brake.threshold:g}, release {spec.brake.release:g}",
+        (
+            f"spec {spec.name} ({display(Path(spec.source))}), hash 0x{spec.hash:08X}; "
+            f"Algorithm 1 threshold {spec.brake.threshold:g}, release {spec.brake.release:g}"
+        ),
         "",
         "| grid | flash B | set | points | max err | RMS err | agree % | max dist | release agree % | release max dist |",
         "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",

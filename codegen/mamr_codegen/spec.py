@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +19,6 @@ from .errors import SpecError
 from .model import (
     INPUT_NAMES,
     INPUT_UNITS,
-    Antecedent,
     Brake,
     Defuzzification,
     LutOptions,
@@ -346,7 +346,7 @@ def _explicit_breakpoints(
         if var.name not in data:
             raise r.fail(key, "an array of breakpoints", "nothing (key missing)")
         values = r.numbers(data[var.name], key)
-        increasing = all(a < b for a, b in zip(values, values[1:]))
+        increasing = all(a < b for a, b in pairwise(values))
         if len(values) != count or not increasing or values[0] != var.lo or values[-1] != var.hi:
             raise r.fail(
                 key,

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from mamr_codegen.cemit import emit_header
 from mamr_codegen.lut import Lut
 from mamr_codegen.spec import DEFAULT_SPEC, SPEC_DIR, load_spec

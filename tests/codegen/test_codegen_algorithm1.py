@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from mamr_codegen import algorithm1
 from mamr_codegen.model import Brake
 

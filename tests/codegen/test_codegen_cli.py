@@ -11,7 +11,6 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import INCLUDE, build_host_lookup, run_c_lookup
 from mamr_codegen import algorithm1
 from mamr_codegen.cli import main
@@ -21,7 +20,7 @@ from test_codegen_fis import LAB_FIS
 
 # The default spec on a small grid with node entries: quick to compile, same design.
 SMALL = re.sub(
-    r"^points = .*$", "points = [6, 6, 5]", DEFAULT_SPEC.read_text(encoding="utf-8"), flags=re.M
+    r"^points = .*$", "points = [6, 6, 5]", DEFAULT_SPEC.read_text(encoding="utf-8"), flags=re.MULTILINE
 ).replace('fit = "least_squares"', 'fit = "nodes"')
 
 

@@ -6,7 +6,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-
 from mamr_codegen import fis
 from mamr_codegen.errors import SpecError
 from mamr_codegen.inference import FloatEngine

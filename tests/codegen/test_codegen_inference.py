@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import dataclasses
 import zlib
+
 import numpy as np
 import pytest
 import skfuzzy.control as ctrl
+from codegen_oracle import evalfis
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from mamr_codegen.inference import FloatEngine
 from mamr_codegen.model import Operators
 from mamr_codegen.spec import parse_spec_text
-
-from codegen_oracle import evalfis
 
 OPERATOR_SETS = [
     Operators("min", "max", "min", "max"),  # MATLAB's defaults

@@ -8,10 +8,16 @@ import subprocess
 
 import numpy as np
 import pytest
+from conftest import (
+    C_FLAGS,
+    CORE,
+    INCLUDE,
+    build_for_lut,
+    build_host_lookup,
+    run_c_lookup,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from conftest import C_FLAGS, CORE, INCLUDE, build_for_lut, build_host_lookup, run_c_lookup
 from mamr_codegen import report
 from mamr_codegen.cemit import emit_header
 from mamr_codegen.cli import header_text

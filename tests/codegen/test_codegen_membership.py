@@ -9,7 +9,6 @@ import pytest
 import skfuzzy
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from mamr_codegen import membership
 
 # (kind, params, x, expected) -- each expected value worked out by hand from MATLAB's formula.

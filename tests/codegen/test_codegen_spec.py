@@ -6,7 +6,6 @@ import re
 from pathlib import Path
 
 import pytest
-
 from mamr_codegen.errors import SpecError
 from mamr_codegen.spec import DEFAULT_SPEC, SPEC_DIR, load_spec, parse_spec_text
 
@@ -80,7 +79,7 @@ def test_rule_list_form_equals_table_form():
 
 def _broken(old: str, new: str) -> str:
     """PAPER_TEXT with the first line matching regex ``old`` replaced (tuning-proof)."""
-    text, count = re.subn(old, lambda _: new, PAPER_TEXT, count=1, flags=re.M)
+    text, count = re.subn(old, lambda _: new, PAPER_TEXT, count=1, flags=re.MULTILINE)
     assert count == 1, old
     return text
 
