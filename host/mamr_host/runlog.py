@@ -36,6 +36,8 @@ import numpy as np
 from .errors import UserError
 
 BASE_COLUMNS = ("t", "x", "y", "theta", "mode", "brake1", "brake2", "drive", "F")
+#: Columns read back as text even when every cell is blank (all others are numbers).
+TEXT_COLUMNS = ("mode", "event", "reason")
 LOG_VERSION = 1
 FORMATS = ("csv", "mcap")
 _FSYNC_EVERY = 1.0  # s between fsyncs: per-line flush guards crashes, fsync power loss
@@ -103,7 +105,7 @@ class RunLogWriter:
                 from None
         self._mcap = Writer(self._fh)
         self._mcap.start(profile="", library="mamr")
-        props = {c: ({"type": "string"} if c in ("mode", "event") else {"type": "number"})
+        props = {c: ({"type": "string"} if c in TEXT_COLUMNS else {"type": "number"})
                  for c in self.columns}
         schema = self._mcap.register_schema(
             name="mamr.RunRow", encoding="jsonschema",
@@ -176,7 +178,7 @@ def _columns_to_arrays(columns: list[str], records: list[list[str]]) -> dict[str
             out[name] = np.array([float(c) if c != "" else math.nan for c in cells], dtype=float)
         except ValueError:
             out[name] = np.array(cells, dtype=object)
-    for name in ("mode", "event"):
+    for name in TEXT_COLUMNS:
         if name in out and out[name].dtype != object:
             out[name] = np.array(["" if math.isnan(v) else str(v) for v in out[name]],
                                  dtype=object)

@@ -158,6 +158,8 @@ class Streamer:
         self._drive = 0.0
         self._parked_since: float | None = None
         self._last_warn: dict[str, float] = {}
+        self._arm: str | None = None  # event text of a START still to be sent and acknowledged
+        self._start_inflight: tuple[int, float, int] | None = None  # (seq, sent at, tries)
 
     # --- setup --------------------------------------------------------------------------------
     def _connect(self) -> tuple[Link, BoardClient]:
@@ -227,9 +229,10 @@ class Streamer:
             self.status(f"logging to {cfg.log_path}; source {source.describe().get('kind')}")
             self.writer = writer
             self.t0 = time.monotonic()
-            if cfg.arm:
-                client.start()
-                writer.event("START (ACK)", 0.0)
+            # START goes out right after the first valid POSE, not before: the firmware's pose
+            # timeout runs from START, and a mocap that takes longer than timeout_ms to deliver
+            # its first frame would otherwise leave the robot SAFE before it ever moved.
+            self._arm = ("START (ACK)" if cfg.arm else None)
             reader = _Reader(link, client.reader)
             reader.start()
             self._cur = (link, client, reader)
@@ -327,7 +330,6 @@ class Streamer:
         if pose.valid and t_us <= getattr(self, "_last_t_us", -1):
             # The source clock restarted (bridge restarted): re-anchor just after the last one.
             self._anchor = (pose.t, self._last_t_us + 1000)
-            self.writer.event("source clock went back: re-anchored timestamps")
             t_us = self._last_t_us + 1000
         if pose.valid:
             self._last_t_us = t_us
@@ -335,7 +337,8 @@ class Streamer:
 
     def _send(self, client: BoardClient, guard: PoseGuard, pose: Pose, writer) -> None:
         if pose.valid and self._guard_time_went_back(guard, pose):
-            writer.event(f"source clock went back to {pose.t:.3f} s: guard reset")
+            writer.event(f"source clock went back to {pose.t:.3f} s (bridge restarted?): "
+                         f"timestamps re-anchored")
         pose = guard.check(pose)
         seq = self._seq = (self._seq + 1) & 0xFFFF
         if pose.valid:
@@ -346,7 +349,14 @@ class Streamer:
             fields = {"t_us": int((time.monotonic() - self.t0) * 1e6) & 0xFFFFFFFF,
                           "x_um": 0, "y_um": 0, "yaw_bam": 0, "valid": 0}
         t_send = time.monotonic()
-        client.send("POSE", seq=seq, **fields)
+        try:
+            client.send("POSE", seq=seq, **fields)
+        except LinkLost:
+            # Its seq is spent: log the pose as unsent so the log still has every seq in order.
+            self._pending.append(_Pending({"t": t_send - self.t0, "x": pose.x, "y": pose.y,
+                                           "seq": seq, "valid": 0, "t_capture": pose.t,
+                                           "reason": "not sent: link lost"}, False, t_send))
+            raise
         self.result.poses_sent += 1
         self.result.valid_sent += int(pose.valid)
         self._sends.append(t_send)
@@ -359,6 +369,23 @@ class Streamer:
         self._pending.append(pend)
         if pose.valid:
             self._by_seq[seq] = pend
+            self._send_start(client)
+
+    def _send_start(self, client: BoardClient) -> None:
+        """(Re)send START while one is owed; its ACK is matched in :meth:`_drain`."""
+        if self._arm is None:
+            return
+        now = time.monotonic()
+        if self._start_inflight is not None:
+            _seq, sent, tries = self._start_inflight
+            if now - sent < 0.3:
+                return
+            if tries >= 5:
+                raise UserError(f"START not acknowledged after {tries} tries on "
+                                f"{client.link.url}")
+        else:
+            tries = 0
+        self._start_inflight = (client.send("START"), now, tries + 1)
 
     @staticmethod
     def _guard_time_went_back(guard: PoseGuard, pose: Pose) -> bool:
@@ -376,8 +403,11 @@ class Streamer:
                 return
             if isinstance(item, LinkLost):
                 raise item
+            if item.name in ("ACK", "NAK"):
+                self._on_answer(item, t_recv)
+                continue
             if item.name != "TELEMETRY":
-                continue  # late ACKs of retried commands
+                continue
             f = item.fields
             source.on_telemetry(f, t_recv)
             self._on_telemetry(f, t_recv)
@@ -390,6 +420,21 @@ class Streamer:
             pend.row.update(self._telemetry_cells(f, t_recv, lat))
             self.result.telemetry += 1
         # rows are flushed by the caller in send order
+
+    def _on_answer(self, fr, t_recv: float) -> None:
+        """ACK/NAK of the START sent by :meth:`_send_start` (others are late retries)."""
+        inflight = self._start_inflight
+        if inflight is None or fr.fields["msg_id"] != P.message_by_name("START").id \
+                or fr.fields["msg_seq"] != inflight[0]:
+            return
+        self._start_inflight = None
+        if fr.name == "ACK":
+            self.writer.event(self._arm, t_recv - self.t0)
+            self._arm = None
+        else:
+            reason = P.enum_name("NAK_REASON", fr.fields["reason"])
+            self._arm = None
+            self._warn(f"START refused by the board: {reason}", key="start")
 
     def _on_telemetry(self, f: dict, t_recv: float) -> None:
         mode = P.enum_name("MODE", f["mode"])
@@ -498,8 +543,7 @@ class Streamer:
             writer.event(f"link back after {back - t_lost:.1f} s (board mode "
                          f"{client.info.mode})", back - self.t0)
             if cfg.arm and cfg.rearm:
-                client.start()
-                writer.event("START (ACK) after reconnect", back - self.t0)
+                self._arm, self._start_inflight = "START (ACK) after reconnect", None
             self.status(f"link back after {back - t_lost:.1f} s")
             reader = _Reader(link, client.reader)
             reader.start()

@@ -49,15 +49,19 @@ def test_every_pose_sent_is_one_row_in_order_with_its_telemetry(vb, tmp_path):
     meta, rows = read_run_log(log)
     assert meta["command"] == "mamr-host test" and meta["firmware"]["mode"] == "IDLE"
     assert meta["parameters"]["goal_x_um"] == 2_300_000 and meta["source"]["kind"] == "replay"
-    d = {k: v[data_rows(rows)] for k, v in rows.items()}
-    assert list(d["seq"]) == list(range(1, 61)) == list(range(1, r.poses_sent + 1))
-    assert np.all(np.diff(d["t"]) >= 0)
+    everything = {k: v[data_rows(rows)] for k, v in rows.items()}
+    assert list(everything["seq"]) == list(range(1, r.poses_sent + 1))
+    # A host stalled > 50 ms on a busy machine adds "stale" invalid poses; all else is the track.
+    recorded = np.array([not str(x).startswith("stale") for x in everything["reason"]])
+    d = {k: v[recorded] for k, v in everything.items()}
+    assert len(d["seq"]) == 60 and np.all(np.diff(d["t"]) >= 0)
     invalid = np.flatnonzero(d["valid"] == 0)
     assert list(invalid) == [10, 11, 20]  # two lost frames and the NaN one, never held
     assert set(d["reason"][invalid]) == {"lost tracking (recorded)", "NaN or inf in pose"}
     assert all(m == "" for m in d["mode"][invalid])  # no control step ran for them
     ok = d["valid"] == 1
-    assert all(m == "ALIGN" for m in d["mode"][ok]) and np.all(d["latency_ms"][ok] > 0)
+    assert d["mode"][0] == "IDLE"  # START follows the first valid pose
+    assert all(m == "ALIGN" for m in d["mode"][ok][1:]) and np.all(d["latency_ms"][ok] > 0)
     assert np.allclose(d["e_y"][ok], -d["y"][ok], atol=2e-6)  # telemetry joined to its pose
     texts = [e for _t, e in events(rows)]
     assert texts[0] == "START (ACK)" and "STOP (ACK)" in texts and texts[-1].startswith("end:")
@@ -122,7 +126,7 @@ def test_pulled_cable_is_survived_and_rearmed(vb, tmp_path):
     texts = [e for _t, e in events(rows)]
     lost = next(i for i, e in enumerate(texts) if e.startswith("link lost"))
     back = next(i for i, e in enumerate(texts) if e.startswith("link back"))
-    assert lost < back and texts[back + 1] == "START (ACK) after reconnect"
+    assert lost < back < texts.index("START (ACK) after reconnect")
     d = {k: v[data_rows(rows)] for k, v in rows.items()}
     t_back = next(t for t, e in events(rows) if e.startswith("link back"))
     after = d["mode"][(d["t"] > t_back + 0.1) & (d["valid"] == 1)]
@@ -141,3 +145,33 @@ def test_stop_request_ends_with_stop_and_a_closed_log(vb, tmp_path):
     _meta, rows = read_run_log(log)
     assert events(rows)[-1][1] == "end: SIGINT"
     assert math.isfinite(rows["t"][-1]) and _mode_of(vb) == "STOPPED"
+
+
+def test_a_restarted_bridge_clock_is_reanchored_not_rejected(vb, tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    log = tmp_path / "restart.csv"
+    cfg = StreamConfig(port=f"pty:{vb.path}", source=f"udp://127.0.0.1:{port}?rate=100",
+                       log_path=str(log), duration=0.9, stale_timeout=0.5)
+    # The bridge starts 0.3 s late, longer than the firmware's 250 ms pose timeout: START
+    # must follow the first pose, or the board would be SAFE before the first frame.
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def bridge():  # 10 frames, then the bridge restarts and its clock begins again at 0
+        time.sleep(0.3)
+        for i, t in enumerate([50 + k * 0.01 for k in range(10)] + [k * 0.01 for k in range(10)]):
+            sender.sendto(encode_json(t=t, x=0.01 * i, y=0.3, theta=0.5 * i), ("127.0.0.1", port))
+            time.sleep(0.01)
+
+    th = threading.Thread(target=bridge)
+    th.start()
+    Streamer(cfg).run()
+    th.join()
+    sender.close()
+    _meta, rows = read_run_log(log)
+    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    fresh = d["reason"] == ""
+    modes = list(d["mode"][fresh])
+    assert fresh.sum() == 20 and modes[0] == "IDLE" and set(modes[1:]) == {"ALIGN"}
+    assert any("clock went back" in e for _t, e in events(rows))
