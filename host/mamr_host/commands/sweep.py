@@ -1,0 +1,133 @@
+"""``mamr-host sweep``: the region-of-attraction map over a grid of initial configurations."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+from ..errors import UserError
+from ..scenarios import Goal, parse_config
+
+EPILOG = """\
+examples:
+  mamr-host sweep                                     y0 x theta0 grid to the goal 7,0,0
+  mamr-host sweep --y0 -1.5:1.5:13 --theta0 -90:90:13 --x0 0 --goal 7,0,0 --csv roa.csv --png roa.png
+  mamr-host sweep --goal 2.3,0,0 --preset high_friction_093_dc --duration 60 --jobs 2
+  mamr-host sweep --goal 0,0,0 --free-x --y0 0.2:1.0:5 --theta0 0
+
+axes: A:B:N is N values from A to B, ends included; A,B,C lists values; A is one value.
+A run counts as parked when it ends in PARKED inside 5 cm / 5 deg (and 5 cm in x unless
+--free-x), the acceptance bands of the paper reproduction.
+"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sweep", help="region-of-attraction map over a grid of starts",
+                       description="Run the closed loop from every initial configuration of a "
+                       "grid to one goal, on all cores, and write the results as CSV and a "
+                       "heatmap of success and time to park.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--x0", default="0", metavar="A:B:N", help="initial x values, m (default 0)")
+    p.add_argument("--y0", default="-1.5:1.5:13", metavar="A:B:N",
+                   help="initial y values, m (default -1.5:1.5:13)")
+    p.add_argument("--theta0", default="-90:90:13", metavar="A:B:N",
+                   help="initial heading values, deg (default -90:90:13)")
+    p.add_argument("--goal", default="7,0,0", metavar="X,Y,BETA",
+                   help="goal (m, m, deg; default 7,0,0)")
+    p.add_argument("--free-x", action="store_true", help="x uncontrolled: park once y, theta converge")
+    p.add_argument("--preset", default="paper_093_dc", metavar="NAME",
+                   help="dynamics preset (default paper_093_dc; docs/dynamics.md)")
+    p.add_argument("--engine", default="sil", choices=("sil", "float"),
+                   help="controller under test (default sil)")
+    p.add_argument("--duration", type=float, default=120.0, metavar="S",
+                   help="simulated seconds per run (default 120)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="firmware parameter override (repeatable)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="worker processes (default: all cores)")
+    p.add_argument("--csv", default="sweep.csv", metavar="FILE", help="CSV out (default sweep.csv)")
+    p.add_argument("--png", default="sweep.png", metavar="FILE",
+                   help="heatmap out (default sweep.png; '' for none)")
+    p.add_argument("--json", action="store_true", help="print the statistics as one JSON line")
+    p.set_defaults(func=run_command)
+
+
+def _params(items: list[str]) -> dict[str, int]:
+    from .. import protocol
+
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise UserError(f"--param: expected NAME=VALUE, got {item!r}")
+        try:
+            protocol.param_by_name(name.strip())
+        except Exception:  # noqa: BLE001 - the protocol module's own error type varies
+            raise UserError(f"--param: unknown firmware parameter {name.strip()!r}") from None
+        try:
+            out[name.strip()] = int(value)
+        except ValueError:
+            raise UserError(f"--param {name}: value must be an integer, got {value!r}") from None
+    return out
+
+
+class ProgressBar:
+    """A one-line bar on stderr: done/total, rate and time left."""
+
+    def __init__(self, stream=None, width: int = 30) -> None:
+        self._stream, self.width, self.t0 = stream, width, time.monotonic()
+
+    @property
+    def stream(self):
+        return self._stream or sys.stderr  # looked up late, so a redirected stderr is honoured
+
+    def __call__(self, done: int, total: int) -> None:
+        el = time.monotonic() - self.t0
+        frac = done / total if total else 1.0
+        bar = "#" * int(round(frac * self.width))
+        eta = el / done * (total - done) if done else 0.0
+        self.stream.write(f"\r[{bar:<{self.width}}] {done}/{total} runs  {el:5.0f} s  "
+                          f"eta {eta:4.0f} s")
+        if done == total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def run_command(args) -> int:
+    from .. import sweep
+    from ..dynamics import get_preset
+
+    gx, gy, beta = parse_config(args.goal, "--goal")
+    if not (math.isfinite(args.duration) and 0 < args.duration <= 3600):
+        raise UserError(f"--duration must be in (0, 3600] s, got {args.duration}")
+    if args.jobs is not None and args.jobs < 1:
+        raise UserError(f"--jobs must be >= 1, got {args.jobs}")
+    get_preset(args.preset)  # an unknown preset fails here, listing the valid ones
+    axes = [sweep.parse_axis(v, name) for v, name in
+            ((args.x0, "--x0"), (args.y0, "--y0"), (args.theta0, "--theta0"))]
+    for vals in axes[:2]:
+        if any(abs(v) > 100 for v in vals):
+            raise UserError("--x0/--y0: |value| must be <= 100 m (the firmware's pose range)")
+    points = sweep.grid(*axes)
+    if len(points) > 100000:
+        raise UserError(f"the grid has {len(points)} points; at most 100000")
+    spec = sweep.SweepSpec(Goal(gx, gy, beta, free_x=bool(args.free_x)), preset=args.preset,
+                           engine=args.engine, duration=args.duration,
+                           params=_params(args.param))
+    rows = sweep.run_sweep(spec, points, jobs=args.jobs, progress=ProgressBar())
+    sweep.write_csv(rows, args.csv)
+    if args.png:
+        sweep.plot_heatmap(rows, args.png, title=f"goal {gx:g},{gy:g},{beta:g} deg "
+                           f"({args.preset}, {args.engine})")
+    st = sweep.stats(rows)
+    if args.json:
+        print(json.dumps(st))
+    else:
+        med = "n/a" if st["t_park_median"] is None else f"{st['t_park_median']:.1f} s"
+        print(f"{st['converged']}/{st['runs']} starts parked ({st['success_rate']:.0%}); "
+              f"median time to park {med}")
+        print(f"  csv: {args.csv}" + (f"\n  heatmap: {args.png}" if args.png else ""))
+    return 0

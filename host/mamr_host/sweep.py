@@ -1,0 +1,226 @@
+"""Region-of-attraction sweep: one closed-loop run per initial configuration of a grid.
+
+The paper could only try a handful of starts inside its capture volume; in simulation a grid of
+(x0, y0, theta0) costs minutes. Every grid point is an independent :func:`closed_loop.run`, so
+the runs are spread over worker processes; the result is one row per start (CSV) and a map of
+success and time-to-park over the two axes that vary (PNG).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+from .scenarios import Goal, Scenario
+
+#: CSV columns, one row per run.
+CSV_COLUMNS = ("x0", "y0", "theta0", "converged", "t_align", "t_park", "e_x", "e_y", "e_theta",
+               "final_mode")
+
+
+def parse_axis(text: str, what: str) -> list[float]:
+    """``A:B:N`` (N equally spaced values from A to B, ends included), ``A,B,...`` or ``A``."""
+    text = text.strip()
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            if len(parts) != 3:
+                raise ValueError
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if n < 1 or n > 1000:
+                raise UserError(f"{what}: the count in A:B:N must be in 1..1000, got {n}")
+            values = [lo] if n == 1 else list(np.linspace(lo, hi, n))
+        else:
+            values = [float(p) for p in text.split(",")]
+    except ValueError:
+        raise UserError(f"{what}: expected A:B:N, a comma list or one number; got {text!r}") \
+            from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise UserError(f"{what}: values must be finite numbers; got {text!r}")
+    return [round(float(v), 9) for v in values]
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What every run of the sweep shares."""
+
+    goal: Goal
+    preset: str = "paper_093_dc"
+    engine: str = "sil"
+    duration: float = 120.0  # s
+    params: dict = field(default_factory=dict)  # firmware parameter overrides
+
+    def scenario(self, c0: tuple[float, float, float]) -> Scenario:
+        x0, y0, th0 = c0
+        return Scenario(f"sweep_x{x0:g}_y{y0:g}_th{th0:g}", "region-of-attraction sweep point",
+                        c0, self.goal, preset=self.preset, duration=self.duration,
+                        params=dict(self.params))
+
+
+def grid(x0s: Sequence[float], y0s: Sequence[float], th0s: Sequence[float]) -> list[tuple]:
+    """Every (x0, y0, theta0), theta0 fastest."""
+    return [(x, y, th) for x in x0s for y in y0s for th in th0s]
+
+
+def _row(c0, summary: dict) -> dict:
+    x0, y0, th0 = c0
+    return {"x0": x0, "y0": y0, "theta0": th0, "converged": bool(summary["converged"]),
+            "t_align": summary["t_align"], "t_park": summary["t_park"],
+            "e_x": summary["e_x"], "e_y": summary["e_y"], "e_theta": summary["e_theta"],
+            "final_mode": summary["final_mode"]}
+
+
+def run_point(job: tuple[SweepSpec, tuple]) -> dict:
+    """One grid point (module level so that worker processes can run it)."""
+    from .sil.closed_loop import run
+
+    spec, c0 = job
+    return _row(c0, run(spec.scenario(c0), spec.engine).summary())
+
+
+def run_sweep(spec: SweepSpec, points: Iterable[tuple], jobs: int | None = None,
+              progress: Callable[[int, int], None] | None = None) -> list[dict]:
+    """Run every point; rows come back in the order of ``points``.
+
+    ``jobs`` worker processes (default: all cores; 1 runs in this process, which is what the
+    tests and a debugger want). ``progress(done, total)`` is called after each run.
+    """
+    points = list(points)
+    jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    if jobs < 1:
+        raise UserError(f"--jobs must be >= 1, got {jobs}")
+    if spec.engine == "sil":
+        # Build (or find) the firmware library once here, so that the workers do not race to
+        # compile it into the same cache directory.
+        from .sil.engines import SilEngine
+
+        SilEngine().close()
+    work = [(spec, c0) for c0 in points]
+    rows: list[dict | None] = [None] * len(work)
+    if jobs == 1 or len(work) <= 1:
+        for i, job in enumerate(work):
+            rows[i] = run_point(job)
+            if progress:
+                progress(i + 1, len(work))
+        return rows  # type: ignore[return-value]
+    ctx = multiprocessing.get_context("spawn" if os.name == "nt" else "fork")
+    with ctx.Pool(min(jobs, len(work))) as pool:
+        indexed = pool.imap_unordered(_indexed, list(enumerate(work)))
+        for done, (i, row) in enumerate(indexed, 1):
+            rows[i] = row
+            if progress:
+                progress(done, len(work))
+    return rows  # type: ignore[return-value]
+
+
+def _indexed(item):
+    i, job = item
+    return i, run_point(job)
+
+
+def write_csv(rows: Sequence[dict], path: str | Path) -> Path:
+    path = Path(path)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in CSV_COLUMNS})
+    return path
+
+
+def read_csv(path: str | Path) -> list[dict]:
+    """Rows as :func:`write_csv` wrote them (numbers parsed, empty = None)."""
+    out = []
+    with Path(path).open(newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict = {}
+            for k, v in r.items():
+                if k == "final_mode":
+                    row[k] = v
+                elif k == "converged":
+                    row[k] = v == "True"
+                else:
+                    row[k] = None if v == "" else float(v)
+            out.append(row)
+    return out
+
+
+def stats(rows: Sequence[dict]) -> dict:
+    """Success rate and time-to-park statistics of a sweep."""
+    ok = [r for r in rows if r["converged"]]
+    times = [r["t_park"] for r in ok if r["t_park"] is not None]
+    return {"runs": len(rows), "converged": len(ok),
+            "success_rate": len(ok) / len(rows) if rows else 0.0,
+            "t_park_median": float(np.median(times)) if times else None,
+            "t_park_max": float(max(times)) if times else None}
+
+
+def _axes(rows: Sequence[dict]) -> tuple[str, str]:
+    """The two start coordinates to map: the ones with most distinct values (y0, theta0 first)."""
+    counts = {k: len({r[k] for r in rows}) for k in ("y0", "theta0", "x0")}
+    ranked = sorted(counts, key=lambda k: -counts[k])  # stable: ties keep y0, theta0, x0
+    return ranked[1], ranked[0]  # (vertical, horizontal)
+
+
+def plot_heatmap(rows: Sequence[dict], path: str | Path, title: str = "") -> Path:
+    """Two panels over the two varying start coordinates: success rate, and median time to park
+    of the runs that parked (cells aggregate any third coordinate)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not rows:
+        raise UserError("no sweep rows to plot")
+    vk, hk = _axes(rows)
+    vs, hs = sorted({r[vk] for r in rows}), sorted({r[hk] for r in rows})
+    succ = np.zeros((len(vs), len(hs)))
+    cnt = np.zeros_like(succ)
+    tpark: list[list[list[float]]] = [[[] for _ in hs] for _ in vs]
+    for r in rows:
+        i, j = vs.index(r[vk]), hs.index(r[hk])
+        cnt[i, j] += 1
+        if r["converged"]:
+            succ[i, j] += 1
+            if r["t_park"] is not None:
+                tpark[i][j].append(r["t_park"])
+    rate = np.where(cnt > 0, succ / np.maximum(cnt, 1), np.nan)
+    tmed = np.array([[np.median(c) if c else np.nan for c in row] for row in tpark])
+    labels = {"x0": "x0 (m)", "y0": "y0 (m)", "theta0": "theta0 (deg)"}
+
+    def edges(v):
+        v = np.asarray(v, dtype=float)
+        if v.size == 1:
+            return np.array([v[0] - 0.5, v[0] + 0.5])
+        mid = (v[1:] + v[:-1]) / 2
+        return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), constrained_layout=True)
+    st = stats(rows)
+    panels = ((rate, "success (fraction parked)", "RdYlGn", 0.0, 1.0),
+              (tmed, "time to park (s, parked runs)", "viridis", None, None))
+    for ax, (data, name, cmap, lo, hi) in zip(axes, panels):
+        m = ax.pcolormesh(edges(hs), edges(vs), np.ma.masked_invalid(data), cmap=cmap,
+                          vmin=lo, vmax=hi, shading="flat")
+        fig.colorbar(m, ax=ax, label=name)
+        ax.set_xlabel(labels[hk])
+        ax.set_ylabel(labels[vk])
+        ax.set_title(name)
+        failed = [(r[hk], r[vk]) for r in rows if not r["converged"]]
+        if failed and data is tmed:
+            fx, fy = zip(*failed)
+            ax.plot(fx, fy, "x", color="red", ms=5, label="did not park")
+            ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"{title}  ({st['converged']}/{st['runs']} parked)".strip())
+    path = Path(path)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
