@@ -88,3 +88,8 @@ def firmware_elfs(harness: Path, pil_build_dir: Path) -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def twi_polled_elf(harness: Path, pil_build_dir: Path) -> Path:
     return build_bare("twi_polled.c", pil_build_dir / "fixtures")
+
+
+@pytest.fixture(scope="session")
+def pwm_release_elf(harness: Path, pil_build_dir: Path) -> Path:
+    return build_bare("pwm_release.c", pil_build_dir / "fixtures")

@@ -259,3 +259,14 @@ def test_polled_twi_master_sees_the_datasheet_status_codes(twi_polled_elf):
         writes = [(w.addr, w.reg, w.value) for w in board.i2c_writes()]
     assert report == b"T\x08\x18\x28\x28E" + b"T\x08\x20E"
     assert writes == [(0x60, 0x00, 0x20)]       # register pointer 0x00, then MODE1 = 0x20
+
+
+def test_strict_level_interrupt_polling_changes_nothing_observable(bare_elf):
+    events = []
+    for strict in (False, True):
+        with PilBoard(bare_elf, strict_level_int=strict) as board:
+            board.run_until(BOOT)
+            board.write(b"ab\x00")
+            board.run_cycles(6 * FRAME)
+            events.append((board.history.uart_tx, board.history.pins, board.cycle))
+    assert events[0] == events[1]

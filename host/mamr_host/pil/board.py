@@ -149,11 +149,19 @@ class History:
 
 
 class PilBoard:
-    """The firmware ELF running in simavr as an ATmega328P at ``freq_hz`` (UNO: 16 MHz)."""
+    """The firmware ELF running in simavr as an ATmega328P at ``freq_hz`` (UNO: 16 MHz).
+
+    ``pca9685_addr``: 7-bit address of the emulated PCA9685 (``None``: no device on the bus).
+    ``pwm_poll_cycles``: how often PWM registers are compared (0: never; events are stamped at
+    the poll). ``strict_level_int``: keep simavr's cycle-by-cycle polling of a low INT0/INT1
+    pin (3x slower whenever PD2/PD3 is low; only for firmware using level-triggered INTx).
+    ``harness``/``build_dir``: a prebuilt harness binary, or where to build and cache it.
+    """
 
     def __init__(self, elf_path: str | Path, *, freq_hz: int = F_CPU_HZ,
                  mcu: str = "atmega328p", pca9685_addr: int | None = 0x60,
-                 pwm_poll_cycles: int = 256, harness: str | Path | None = None,
+                 pwm_poll_cycles: int = 256, strict_level_int: bool = False,
+                 harness: str | Path | None = None,
                  build_dir: str | Path | None = None) -> None:
         self.elf_path = Path(elf_path)
         if not self.elf_path.is_file():
@@ -164,7 +172,8 @@ class PilBoard:
             Path(build_dir) if build_dir else None)
         cmd = [str(binary), "--mcu", mcu, "--freq", str(self.freq_hz),
                "--pca9685", "off" if pca9685_addr is None else hex(pca9685_addr),
-               "--pwm-poll", str(int(pwm_poll_cycles)), str(self.elf_path)]
+               "--pwm-poll", str(int(pwm_poll_cycles)),
+               *(["--strict-level-int"] if strict_level_int else []), str(self.elf_path)]
         # kept open for the harness's lifetime, closed in close()
         self._stderr: IO[bytes] = tempfile.TemporaryFile()  # noqa: SIM115
         self._proc: subprocess.Popen[bytes] | None = subprocess.Popen(

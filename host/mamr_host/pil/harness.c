@@ -4,7 +4,8 @@
  *
  * Built at run time by mamr_host.pil.build against Debian's libsimavr-dev (simavr 1.6).
  *
- * Usage: mamr-pil-harness [--mcu NAME] [--freq HZ] [--pca9685 ADDR7|off] [--pwm-poll CYCLES] ELF
+ * Usage: mamr-pil-harness [--mcu NAME] [--freq HZ] [--pca9685 ADDR7|off] [--pwm-poll CYCLES]
+ *                         [--strict-level-int] ELF
  *
  * Protocol (ASCII lines; commands on stdin, replies and events on the original stdout; simavr's
  * own chatter is redirected to stderr so it can never corrupt the stream):
@@ -57,6 +58,7 @@
 #include "sim_irq.h"
 #include "sim_io.h"
 #include "sim_cycle_timers.h"
+#include "avr_extint.h"
 #include "avr_ioport.h"
 #include "avr_twi.h"
 #include "avr_uart.h"
@@ -126,6 +128,7 @@ typedef struct harness_t {
 	struct { char name[64]; uint32_t entry; uint32_t ret; uint16_t sp; int active;
 		avr_cycle_count_t start; } prof[MAX_PROFILED];
 	int nprof;
+	int strict_level_int;   /* keep simavr's per-cycle polling of low-level INT0/INT1 */
 	/* run control */
 	avr_io_t reset_watch;   /* our own IO module: simavr calls its reset() on every MCU reset */
 	unsigned long resets;
@@ -515,6 +518,30 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 	}
 }
 
+/* ------------------------------------------------------------------ INT0/INT1 */
+
+/* simavr polls a low INT0/INT1 pin every single cycle while its sense control is "low level"
+ * (ISC = 00, the reset value), even with the interrupt disabled in EIMSK: a firmware that just
+ * drives PD2 or PD3 low as an output runs three times slower. Unless --strict-level-int asks
+ * for it, INT0/INT1 low level fires once per falling edge instead (firmware that holds a
+ * level-triggered INTx low and expects it to fire again and again needs the flag). */
+static void extint_relax(avr_t *avr)
+{
+	if (H.strict_level_int)
+		return;
+	for (uint8_t i = 0; i < 2; i++)
+		avr_extint_set_strict_lvl_trig(avr, i, 0);
+}
+
+/* Timer: after a reset, once simavr's extint reset has switched strict polling back on. */
+static avr_cycle_count_t extint_relax_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)when;
+	(void)param;
+	extint_relax(avr);
+	return 0;
+}
+
 /* ------------------------------------------------------------------ MCU reset */
 
 static avr_cycle_count_t target_timer(avr_t *avr, avr_cycle_count_t when, void *param);
@@ -539,6 +566,7 @@ static void reset_hook(avr_io_t *io)
 	}
 	if (H.pwm_period)
 		avr_cycle_timer_register(avr, H.pwm_period, pwm_poll_timer, NULL);
+	avr_cycle_timer_register(avr, 0, extint_relax_timer, NULL);
 	if (H.run_target > avr->cycle)
 		avr_cycle_timer_register(avr, H.run_target - avr->cycle, target_timer, NULL);
 }
@@ -633,6 +661,8 @@ static void attach_peripherals(avr_cycle_count_t pwm_period)
 		H.pwm_last[i] = pwm_read((int)i);
 	if (pwm_period)
 		avr_cycle_timer_register(avr, pwm_period, pwm_poll_timer, NULL);
+
+	extint_relax(avr);
 
 	/* registered after avr_init()'s own reset, so it only sees resets during the run */
 	H.reset_watch = (avr_io_t){ .kind = "mamr-pil-reset-watch", .reset = reset_hook };
@@ -879,7 +909,7 @@ static void command_loop(void)
 static void usage(void)
 {
 	die("usage: mamr-pil-harness [--mcu NAME] [--freq HZ] [--pca9685 ADDR7|off] "
-			"[--pwm-poll CYCLES] FIRMWARE.elf");
+			"[--pwm-poll CYCLES] [--strict-level-int] FIRMWARE.elf");
 }
 
 int main(int argc, char **argv)
@@ -909,6 +939,8 @@ int main(int argc, char **argv)
 			H.pca.enabled = strcmp(a, "off") != 0;
 			if (H.pca.enabled)
 				H.pca.addr7 = (uint8_t)strtoul(a, NULL, 0);
+		} else if (strcmp(argv[i], "--strict-level-int") == 0) {
+			H.strict_level_int = 1;
 		} else if (strcmp(argv[i], "--pwm-poll") == 0 && i + 1 < argc) {
 			pwm_period = strtoul(argv[++i], NULL, 10);
 		} else if (argv[i][0] == '-' || elf) {
