@@ -19,32 +19,24 @@ void mamr_twi_begin(uint32_t bus_hz)
     TWCR = _BV(TWEN);
 }
 
-// Wait for the current bus action to end with status `want` (or `alt`). `prev` is the status
-// before it: a TWINT still reading set with that old status means the action has not ended yet
-// (real parts clear TWINT on the write; simavr 1.6's TWI model leaves it set, and is the
-// processor-in-the-loop target). Any other status is a NACK or bus error: fail at once.
-static bool twi_wait(uint8_t want, uint8_t alt, uint8_t prev)
+// Wait for the current bus action (TWINT) and check it ended with status `want` or `alt`.
+static bool twi_wait(uint8_t want, uint8_t alt)
 {
     for (uint16_t i = 0; i < TWI_POLLS; i++) {
         if (TWCR & _BV(TWINT)) {
             uint8_t status = TWSR & 0xF8;
-            if (status == want || status == alt) {
-                return true;
-            }
-            if (status != prev) {
-                return false;
-            }
+            return status == want || status == alt;
         }
     }
     return false;
 }
 
-// Clock one byte out after a `prev` status and check it was acknowledged.
-static bool twi_send(uint8_t byte, uint8_t ack_status, uint8_t prev)
+// Clock one byte out and check it was acknowledged.
+static bool twi_send(uint8_t byte, uint8_t ack_status)
 {
     TWDR = byte;
-    TWCR = _BV(TWINT) | _BV(TWEN);
-    return twi_wait(ack_status, ack_status, prev);
+    TWCR = _BV(TWINT) | _BV(TWEN); // writing TWINT = 1 clears it and starts the transfer
+    return twi_wait(ack_status, ack_status);
 }
 
 // Release the bus; after an error also reset the peripheral.
@@ -61,13 +53,12 @@ static void twi_stop(bool ok)
 
 bool mamr_twi_write(uint8_t addr, uint8_t reg, const uint8_t *data, uint8_t n)
 {
-    uint8_t idle = TWSR & 0xF8;
     TWCR = _BV(TWINT) | _BV(TWSTA) | _BV(TWEN);
-    bool ok = twi_wait(TW_START_SENT, TW_REP_START_SENT, idle);
-    ok = ok && twi_send((uint8_t)(addr << 1), TW_SLA_W_ACK, TW_START_SENT);
-    ok = ok && twi_send(reg, TW_DATA_ACK, TW_SLA_W_ACK);
+    bool ok = twi_wait(TW_START_SENT, TW_REP_START_SENT);
+    ok = ok && twi_send((uint8_t)(addr << 1), TW_SLA_W_ACK);
+    ok = ok && twi_send(reg, TW_DATA_ACK);
     for (uint8_t i = 0; ok && i < n; i++) {
-        ok = twi_send(data[i], TW_DATA_ACK, TW_DATA_ACK);
+        ok = twi_send(data[i], TW_DATA_ACK);
     }
     twi_stop(ok);
     return ok;
