@@ -1,0 +1,242 @@
+"""Fault injection in SIL (and PIL): each test is one fault with its named expectation.
+
+The scenarios are ``full_parking`` (and an aligned start for the dead-zone case), cut short:
+they are about what the robot does when something breaks, not about converging, so they assert
+safety properties (SAFE within timeout_ms + one control period, nothing moves afterwards, nothing
+acted on that should not be, counters and telemetry saying what happened). The measurements live
+in fault_scenarios.py, shared with scripts/safety_figures.py (the table in docs/safety.md).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import pytest
+
+import fault_scenarios as F
+from mamr_host import protocol
+from mamr_host.commands.sim import write_log
+from mamr_host.runlog import read_run_log
+
+from reliability_lib import MODE, Wire, is_halt, is_off, pose_fields
+
+TIMEOUT = F.timeout_s()
+PERIOD = F.PERIOD
+
+
+def assert_safe_in_time(facts: dict) -> None:
+    """SAFE came after timeout_ms without a good pose, at the first poll after it, and held."""
+    assert facts["safe"], "never went SAFE"
+    assert TIMEOUT < facts["safe_after_s"] <= TIMEOUT + PERIOD + 1e-6, facts["safe_after_s"]
+    assert facts["stayed_safe"], "left SAFE without a START"
+    assert facts["halted"], "drive on or a brake off while SAFE"
+    assert facts["moved_after_m"] < 1e-3, "the robot kept moving after SAFE"
+
+
+# --- mocap dropouts ---------------------------------------------------------------------------
+
+def test_dropout_50ms_rides_through_without_safe():
+    f = F.measure_dropout(0.050)
+    assert not f["safe"]
+    assert "SAFE" not in f["modes"] and "STOPPED" not in f["modes"]
+    # The lost frames went out as invalid and each was counted, not acted on.
+    assert f["invalid_sent"] == f["pose_rejects"] == 5
+
+
+def test_dropout_500ms_goes_safe_within_timeout_and_stays_halted_until_start(tmp_path):
+    f = F.measure_dropout(0.500)
+    assert_safe_in_time(f)
+    # Poses came back after the dropout: the robot reports SAFE in every step, not ALIGN.
+    assert f["telemetry_modes_after"] == [MODE["SAFE"]]
+    assert f["pose_rejects"] == f["invalid_sent"] == 50
+    # The run log says so: every row from the timeout on is SAFE with the brakes on.
+    log = tmp_path / "run.csv"
+    write_log(f["result"], str(log), ["sim", "--scenario", "full_parking"])
+    _meta, rows = read_run_log(log)
+    safe_rows = rows["mode"] == "SAFE"
+    assert safe_rows.any() and rows["t"][safe_rows][0] == pytest.approx(f["t_safe"])
+    assert all(rows["mode"][rows["t"] >= f["t_safe"]] == "SAFE")
+
+
+def test_dropout_forever_goes_safe_and_runs_no_step():
+    f = F.measure_dropout(math.inf)
+    assert_safe_in_time(f)
+    assert f["telemetry_modes_after"] == []  # invalid poses never run a control step
+
+
+def test_pose_stream_silent_forever_goes_safe():
+    """Nothing arrives at all (network down, the cable pulled): the firmware's own timeout."""
+    f = F.measure_silence()
+    assert_safe_in_time(f)
+    assert f["telemetry_after"] == 0
+
+
+def test_after_safe_only_start_rearms():
+    w = Wire()
+    w.send("START", 0)
+    for k in range(1, 6):
+        w.send("POSE", k * 10_000, **pose_fields(k * 10_000, 0.0, 0.3, 10.0))
+    assert w.outputs().drive_mN != 0
+    w.poll(50_000 + w.param("timeout_ms") * 1000 + 1)
+    assert w.outputs().mode == MODE["SAFE"] and is_halt(w.outputs())
+    # Good poses again: steps run and report SAFE, the robot stays halted.
+    t0 = w.now_us
+    for k in range(1, 6):
+        frames = w.send("POSE", t0 + k * 10_000, **pose_fields(10**6 + k * 10_000, 0.0, 0.3))
+        assert [f.fields["mode"] for f in frames if f.name == "TELEMETRY"] == [MODE["SAFE"]]
+        assert is_halt(w.outputs())
+    # START re-arms; nothing moves until the next pose has run a step.
+    w.send("START", t0 + 60_000)
+    assert w.outputs().mode == MODE["ALIGN"] and is_off(w.outputs())
+    w.send("POSE", t0 + 70_000, **pose_fields(2 * 10**6, 0.0, 0.3, 10.0))
+    assert w.outputs().drive_mN != 0
+
+
+# --- latency, duplicates, reordering ----------------------------------------------------------
+
+def test_latency_spike_shorter_than_timeout_rides_through():
+    f = F.measure_latency_spike(0.150)
+    assert not f["safe"] and "SAFE" not in f["modes"]
+    # The held frames arrive in a burst, in order, and every one of them runs a step.
+    assert f["delivered"] == f["poses"] == f["steps"] and f["pose_rejects"] == 0
+
+
+def test_latency_spike_longer_than_timeout_goes_safe():
+    f = F.measure_latency_spike(0.400)
+    assert_safe_in_time(f)  # the late burst does not re-arm the robot
+
+
+def test_duplicated_poses_are_rejected_and_change_nothing():
+    f = F.measure_duplicates()
+    assert f["identical_to_clean_run"]
+    assert f["steps"] == f["poses"]
+    # Every copy failed the monotonic timestamp rule; the last copy is rejected after the last
+    # TELEMETRY, so its count is not reported.
+    assert f["pose_rejects"] == f["sent"] - f["steps"] - 1
+
+
+def test_reordered_poses_older_one_rejected_robot_keeps_driving():
+    f = F.measure_reordered()
+    assert "SAFE" not in f["modes"] and "STOPPED" not in f["modes"]
+    assert f["steps"] == f["sent"] // 2
+    assert f["pose_rejects"] == f["sent"] - f["steps"] - 1
+
+
+# --- the link ---------------------------------------------------------------------------------
+
+def test_bit_flips_both_directions_never_acted_on_and_counted_exactly():
+    f = F.measure_bit_flips(rate=1e-3, n_poses=3000)
+    assert f["frames_hit"] > 300  # the rate really damages frames (~17 % of POSE frames)
+    # To the robot: every damaged frame is counted exactly as the host's decoder counts it,
+    # no damaged pose runs a step, and every intact one does.
+    assert f["firmware_crc_errors"] == f["oracle_crc_errors"]
+    assert f["firmware_framing_errors"] == f["oracle_framing_errors"]
+    assert f["firmware_rejected"] > 0
+    assert f["acted_on_damaged"] == 0 and f["intact_not_acted_on"] == 0
+    assert f["telemetry_wrong_time"] == 0
+    # Back to the host: damaged telemetry is dropped and counted, never misread.
+    assert f["host_accepted_damaged"] == 0 and f["host_rejected"] > 0
+    assert f["telemetry_received"] < f["telemetry_sent"]
+    assert f["modes"] == ["ALIGN"]  # losses are scattered: no timeout
+
+
+# --- bad values from the source ---------------------------------------------------------------
+
+@pytest.mark.parametrize("field,value", [("x", math.nan), ("y", math.inf), ("theta", -math.inf),
+                                         ("theta", math.nan), ("x", 150.0), ("y", -100.001)])
+def test_nan_inf_out_of_range_poses_sent_invalid_never_acted_on(field, value):
+    f = F.measure_bad_values(field, value, every=7)
+    assert f["corrupted"] == f["sent_invalid"] == f["pose_rejects"] == 100
+    assert f["acted_on"] == 0
+    assert "SAFE" not in f["modes"]  # one bad frame in seven is not a dropout
+
+
+def test_a_burst_of_nan_poses_is_a_dropout():
+    assert_safe_in_time(F.measure_bad_value_burst(0.500))
+
+
+# --- actuators --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("which,stuck_on", [(1, True), (1, False), (2, True), (2, False)])
+def test_stuck_brake_is_not_detected_but_never_parks_falsely_and_stop_halts(which, stuck_on):
+    """The firmware has no brake feedback, so a stuck brake goes unnoticed: the robot keeps
+    trying (no SAFE: poses keep coming), it never claims PARKED away from the goal, and the
+    operator's STOP halts it. Detecting it needs a no-progress watchdog (docs/safety.md)."""
+    f = F.measure_stuck_brake(which, stuck_on)
+    assert "SAFE" not in f["modes_before_stop"]
+    assert f["false_park_rows"] == 0
+    assert f["final_mode"] == "STOPPED" and f["halted_after_stop"]
+    assert f["moved_2s_after_stop_m"] < 1e-3
+
+
+def test_motor_within_configured_dead_zone_parks():
+    """The control case: drive_min_mN above the motor's dead zone parks at the goal."""
+    f = F.measure_dead_zone(stiction_n=2.0, drive_min_mn=3000)
+    assert f["parked"] and f["final_mode"] == "PARKED", f["summary"]
+    assert abs(f["e_x_final_m"]) <= protocol.param_by_name("tol_x_um").default / 1e6
+
+
+def test_motor_dead_zone_larger_than_configured_stalls_in_approach():
+    """A dead zone above drive_min_mN: the robot stalls where kp * e_x falls to the dead zone,
+    in APPROACH_X, short of the goal. Not SAFE (poses keep coming), never a false PARKED; the
+    log shows e_x frozen. Remedy: calibrate drive_min_mN above the dead zone."""
+    f = F.measure_dead_zone(stiction_n=3.5, drive_min_mn=3000)
+    assert f["reached_approach"] and f["final_mode"] == "APPROACH_X"
+    assert not f["parked"] and not f["safe"]
+    assert f["e_x_final_m"] == pytest.approx(3.5 / 10.0, abs=0.02)  # stiction / kp_x
+    assert f["moved_last_5s_m"] < 0.01
+
+
+# --- EEPROM corrupted between runs ------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", F.CORRUPTION_KINDS)
+def test_corrupt_eeprom_boots_defaults_and_info_says_why(kind):
+    f = F.measure_eeprom(kind)
+    assert f["status"] == f["expected"]
+    assert f["defaults_loaded"] and f["mode"] == "IDLE" and f["outputs_off"]
+
+
+def test_run_from_a_corrupt_eeprom_is_a_run_from_defaults():
+    assert F.measure_eeprom_run()["identical_to_blank_eeprom_run"]
+
+
+# --- PIL: the real AVR image in simavr --------------------------------------------------------
+
+def _pil_or_skip():
+    from mamr_host.pil.build import SIMAVR_INCLUDE
+
+    if not shutil.which("avr-gcc") or not (SIMAVR_INCLUDE / "sim_avr.h").is_file():
+        pytest.skip("PIL needs avr-gcc and simavr (gcc-avr, avr-libc, libsimavr-dev)")
+
+
+def test_pil_silent_500ms_goes_safe_within_timeout():
+    """On the AVR image: no frame for 500 ms -> both brake pins high at the first poll after
+    timeout_ms, and the telemetry after the gap says SAFE."""
+    _pil_or_skip()
+    from reliability_lib import silent_between
+
+    import numpy as np
+    from mamr_host.sil import closed_loop
+
+    d = F.Delivered(silent_between(1.0, 1.5))
+    result = closed_loop.run(F.SCENARIO, "pil", duration=2.0, pose_filter=d)
+    rows = result.rows
+    both = (rows["brake1"] == 1) & (rows["brake2"] == 1) & (rows["t"] >= 1.0)
+    i = int(np.flatnonzero(both)[0])
+    assert TIMEOUT < rows["t"][i] - d.last_valid_before(rows["t"][i]) <= TIMEOUT + PERIOD + 1e-6
+    assert np.all(rows["brake1"][i:] == 1) and np.all(rows["brake2"][i:] == 1)
+    assert {t.mode for t in result.telemetry if t.t > 1.5} == {"SAFE"}
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "PilEngine.pose waits REPLY_BOUND_S (20 ms of MCU time) for a TELEMETRY after every POSE, "
+    "but an invalid POSE is never answered (docs/protocol.md), so during a dropout the MCU clock "
+    "runs 10 ms ahead of scenario time per frame and the AVR goes SAFE ~0.13 s after the last "
+    "valid pose in scenario time (0.26 s in MCU time). host/mamr_host/sil/pil_engine.py"))
+def test_pil_dropout_500ms_invalid_frames_goes_safe_within_timeout():
+    _pil_or_skip()
+    f = F.measure_pil_dropout(0.5, t_fault=1.0, duration=2.0)
+    assert f["safe"] and f["brakes_held"]
+    assert f["telemetry_modes_after"] == ["SAFE"]
+    assert TIMEOUT < f["safe_after_s"] <= TIMEOUT + PERIOD + 1e-6, f["safe_after_s"]
