@@ -270,3 +270,20 @@ def test_strict_level_interrupt_polling_changes_nothing_observable(bare_elf):
             board.run_cycles(6 * FRAME)
             events.append((board.history.uart_tx, board.history.pins, board.cycle))
     assert events[0] == events[1]
+
+
+def test_a_dead_harness_is_a_clear_error_not_a_hang(bare_elf):
+    board = booted(bare_elf)
+    board._proc.kill()                                  # simulate a crash of the harness
+    with pytest.raises(PilError, match="harness exited"):
+        board.run_cycles(FRAME)
+    with pytest.raises(PilError, match="closed"):
+        board.run_cycles(FRAME)
+    board.close()                                       # idempotent after the failure
+
+
+def test_unknown_command_is_refused_by_the_harness(bare_elf):
+    with booted(bare_elf) as board:
+        with pytest.raises(PilError, match="unknown or malformed command"):
+            board._command("FLY 1")
+        assert board.run_cycles(10).reason == "target"  # the session goes on
