@@ -1,0 +1,53 @@
+"""Decisions must not depend on when a frame arrives, only on what it says.
+
+Known divergence, kept as a strict xfail so it is noticed when fixed: the firmware core times
+the ALIGN dwell (y and theta inside their bands for dwell_ms) with ``now_us``, the clock of
+frame *arrival*. SIL passes the frame time itself (exact 10 ms steps), the AVR passes micros()
+at processing, which moves with the main loop's phase. The same pose stream, with one frame
+arriving 0.2 ms early or late, then switches ALIGN -> APPROACH_X one frame apart: transport
+timing changes a decision, and PIL and SIL can differ by a frame at the end of every dwell.
+Timing the dwell with the poses' capture timestamps (``pose->t_us``) would make it exact.
+"""
+
+from __future__ import annotations
+
+import pytest
+from mamr_host import protocol
+from mamr_host.dynamics.sensor import PoseSample
+from mamr_host.pil import PilBoard, PilLink
+from mamr_host.scenarios import Goal
+from mamr_host.sil.engines import goal_params, pose_fields
+
+PERIOD_US = 10_000
+DWELL_FRAMES = 50          # dwell_ms = 500 (the default) at 100 Hz
+
+
+def first_approach_frame(elf, shift_us: int) -> int | None:
+    """Poses on the goal line from the first frame; frame DWELL_FRAMES is sent shift_us late."""
+    with PilBoard(elf) as board:
+        link = PilLink(board)
+        link.step(50_000)
+        for name, value in {**goal_params(Goal(2.3, 0.0)), "dwell_ms": 500}.items():
+            link.send("SET_PARAM", 2_000, param_id=protocol.param_by_name(name).id, value=value)
+        link.send("START", 2_000)
+        t0 = board.time_us
+        for k in range(DWELL_FRAMES + 5):
+            shift = shift_us if k == DWELL_FRAMES else 0
+            board.advance_to_us(t0 + k * PERIOD_US + shift)
+            t = k * PERIOD_US / 1e6                   # the pose's own timestamp: unchanged
+            sample = PoseSample(t=t, x=0.0, y=0.0, theta=0.0, valid=True, t_arrival=t)
+            frames = link.send("POSE", PERIOD_US // 2, **pose_fields(sample))
+            modes = [protocol.enum_name("MODE", f.fields["mode"]) for f in frames
+                     if f.name == "TELEMETRY"]
+            if "APPROACH_X" in modes:
+                return k
+    return None
+
+
+@pytest.mark.xfail(strict=True, reason="the core times the dwell with the arrival clock "
+                   "(now_us), not with the poses' timestamps")
+def test_dwell_ends_on_the_same_frame_whatever_the_arrival_jitter(firmware_elfs):
+    late = first_approach_frame(firmware_elfs["uno"], +200)
+    early = first_approach_frame(firmware_elfs["uno"], -200)
+    assert late is not None and early is not None
+    assert late == early
