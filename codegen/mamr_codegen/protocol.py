@@ -239,12 +239,12 @@ ENUMS: tuple[Enum, ...] = (
 P = Param
 PARAMS: tuple[Param, ...] = (
     P(0, "align_drive_mN", "mN", 4000, -20000, 20000, "constant drive force in ALIGN"),
-    P(1, "kp_x_mN_per_m", "mN/m", 4000, 0, 20000, "APPROACH_X gain: F = kp * e_x"),
-    P(2, "drive_max_mN", "mN", 6000, 0, 20000, "APPROACH_X saturation |F| <= max"),
-    P(3, "drive_min_mN", "mN", 1500, 0, 20000,
+    P(1, "kp_x_mN_per_m", "mN/m", 10000, 0, 20000, "APPROACH_X gain: F = kp * e_x"),
+    P(2, "drive_max_mN", "mN", 8000, 0, 20000, "APPROACH_X saturation |F| <= max"),
+    P(3, "drive_min_mN", "mN", 3000, 0, 20000,
       "APPROACH_X minimum |F| (keeps the motor out of its dead zone)"),
-    P(4, "tol_y_um", "um", 20000, 0, 1000000, "convergence band on |e_y|"),
-    P(5, "tol_theta_bam", "BAM", 364, 0, 16384, "convergence band on |e_theta| (364 = 2 deg)"),
+    P(4, "tol_y_um", "um", 30000, 0, 1000000, "convergence band on |e_y|"),
+    P(5, "tol_theta_bam", "BAM", 546, 0, 16384, "convergence band on |e_theta| (546 = 3 deg)"),
     P(6, "tol_x_um", "um", 20000, 0, 1000000, "APPROACH_X -> PARKED when |e_x| <= tol_x"),
     P(7, "dwell_ms", "ms", 500, 0, 60000, "y and theta must stay converged this long"),
     P(8, "brake_on_raw", "raw", "MAMR_LUT_BRAKE_ON_RAW", 0, 32767,
@@ -259,7 +259,7 @@ PARAMS: tuple[Param, ...] = (
     P(13, "goal_y_um", "um", 0, -100000000, 100000000, "goal y (world frame)"),
     P(14, "goal_beta_bam", "BAM", 0, -32768, 32767, "goal heading beta"),
     P(15, "free_x", "bool", 0, 0, 1, "1 = PARKED once y and theta converge (x free)"),
-    P(16, "parked_brakes", "bool", 0, 0, 1, "brakes in PARKED: 0 off (the paper), 1 on"),
+    P(16, "parked_brakes", "bool", 1, 0, 1, "brakes in PARKED: 0 off (the paper), 1 on"),
 )
 
 #: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).

@@ -7,7 +7,7 @@
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
 #define MAMR_PROTOCOL_VERSION 1u
-#define MAMR_PROTOCOL_HASH 0x828CD712UL /* reported in INFO */
+#define MAMR_PROTOCOL_HASH 0x39AD3469UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,7 +29,7 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0xD134u /* digest of the param table */
+#define MAMR_EEPROM_LAYOUT 0x9E0Fu /* digest of the param table */
 #define MAMR_EEPROM_IMAGE_LEN 74u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
@@ -95,7 +95,7 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_PARAM_DRIVE_MAX_MN 2u /* [mN] APPROACH_X saturation |F| <= max */
 #define MAMR_PARAM_DRIVE_MIN_MN 3u /* [mN] APPROACH_X minimum |F| (keeps the motor out of its dead zone) */
 #define MAMR_PARAM_TOL_Y_UM 4u /* [um] convergence band on |e_y| */
-#define MAMR_PARAM_TOL_THETA_BAM 5u /* [BAM] convergence band on |e_theta| (364 = 2 deg) */
+#define MAMR_PARAM_TOL_THETA_BAM 5u /* [BAM] convergence band on |e_theta| (546 = 3 deg) */
 #define MAMR_PARAM_TOL_X_UM 6u /* [um] APPROACH_X -> PARKED when |e_x| <= tol_x */
 #define MAMR_PARAM_DWELL_MS 7u /* [ms] y and theta must stay converged this long */
 #define MAMR_PARAM_BRAKE_ON_RAW 8u /* [raw] Algorithm 1: |F| >= on engages a brake */
@@ -110,11 +110,11 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 /* X(id, default, min, max): defaults named MAMR_LUT_* come from mamr_lut_table.h */
 #define MAMR_PARAM_TABLE(X) \
     X(MAMR_PARAM_ALIGN_DRIVE_MN, 4000L, (-20000L), 20000L) \
-    X(MAMR_PARAM_KP_X_MN_PER_M, 4000L, 0L, 20000L) \
-    X(MAMR_PARAM_DRIVE_MAX_MN, 6000L, 0L, 20000L) \
-    X(MAMR_PARAM_DRIVE_MIN_MN, 1500L, 0L, 20000L) \
-    X(MAMR_PARAM_TOL_Y_UM, 20000L, 0L, 1000000L) \
-    X(MAMR_PARAM_TOL_THETA_BAM, 364L, 0L, 16384L) \
+    X(MAMR_PARAM_KP_X_MN_PER_M, 10000L, 0L, 20000L) \
+    X(MAMR_PARAM_DRIVE_MAX_MN, 8000L, 0L, 20000L) \
+    X(MAMR_PARAM_DRIVE_MIN_MN, 3000L, 0L, 20000L) \
+    X(MAMR_PARAM_TOL_Y_UM, 30000L, 0L, 1000000L) \
+    X(MAMR_PARAM_TOL_THETA_BAM, 546L, 0L, 16384L) \
     X(MAMR_PARAM_TOL_X_UM, 20000L, 0L, 1000000L) \
     X(MAMR_PARAM_DWELL_MS, 500L, 0L, 60000L) \
     X(MAMR_PARAM_BRAKE_ON_RAW, ((int32_t)MAMR_LUT_BRAKE_ON_RAW), 0L, 32767L) \
@@ -125,7 +125,7 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
     X(MAMR_PARAM_GOAL_Y_UM, 0L, (-100000000L), 100000000L) \
     X(MAMR_PARAM_GOAL_BETA_BAM, 0L, (-32768L), 32767L) \
     X(MAMR_PARAM_FREE_X, 0L, 0L, 1L) \
-    X(MAMR_PARAM_PARKED_BRAKES, 0L, 0L, 1L) \
+    X(MAMR_PARAM_PARKED_BRAKES, 1L, 0L, 1L) \
     /* end of table */
 
 /* POSE (host->robot): One mocap sample; a valid one runs one control step and is answered by TELEMETRY. */

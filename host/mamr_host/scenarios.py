@@ -4,12 +4,15 @@ Each scenario fixes everything a closed-loop run needs: the initial configuratio
 (x_d, y_d, beta), whether x is free, the dynamics preset, the mocap model and the duration, plus
 what the paper reports for it, so the reproduction report can put the two side by side.
 
-Presets (see docs/dynamics.md): every scenario runs on ``paper_093``, the paper's table with the
-brake axle at 0.093 m instead of the printed 0.93 m. The printed value makes a 6.8 kg robot with a
-2.8 m wheelbase, which the prototype photo and the capture volume rule out; with it the yaw
-inertia about the brake axle is 6.9 kg m^2 and the robot turns an order of magnitude slower than
-the paper's figures show. The "increased friction" runs use ``high_friction_093`` (ballast plus
-skid-resistant paint, as the paper describes; it gives no numbers, the preset documents ours).
+Presets (see docs/dynamics.md and docs/paper-reproduction.md): every scenario runs on
+``paper_093_dc``, the paper's table with the brake axle at 0.093 m instead of the printed 0.93 m
+and a DC-motor drive. The printed value makes a 6.8 kg robot with a 2.8 m wheelbase, which the
+prototype photo and the capture volume rule out; with it the yaw inertia about the brake axle is
+6.9 kg m^2 and the robot turns an order of magnitude slower than the paper's figures show. The DC
+drive (back-EMF damping, gearbox stiction) gives the steady ~0.1 m/s of the paper's runs, where
+the paper's ideal force accelerates without bound. The "increased friction" runs use
+``high_friction_093_dc`` (ballast plus skid-resistant paint, as the paper describes; it gives no
+numbers, the preset documents ours).
 """
 
 from __future__ import annotations
@@ -64,6 +67,12 @@ class Scenario:
 
 _TO_23 = Goal(2.30, 0.0, 0.0)
 _TO_7 = Goal(7.00, 0.0, 0.0)
+# The paper gives neither C0 nor the goal of its beta = 22 deg run, only that beta = 0 and 22 deg
+# start from "the same initial configuration". We take the start of its larger-region runs,
+# [0, 1.0, 0], and the goal 7 m along an x' axis through the origin, so that the beta = 0 twin
+# is exactly wide_y1_th0 ([0, 1.0, 0] to [7, 0, 0]).
+_BETA22 = Goal(round(7.0 * math.cos(math.radians(22.0)), 4),
+               round(7.0 * math.sin(math.radians(22.0)), 4), 22.0)
 
 
 def _wide(y0: float, th0: float) -> Scenario:
@@ -85,19 +94,22 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              paper="Figs. 'FLC results': brake 2 first, parks along the x axis in about 20 s",
              paper_t_align=20.0),
     Scenario("hf_y0.8_th-40", "increased friction: C0 = [0, 0.80, -40] to [2.30, 0, 0]",
-             (0.0, 0.80, -40.0), _TO_23, preset="high_friction_093_dc",
+             (0.0, 0.80, -40.0), _TO_23, preset="high_friction_093_dc", duration=50.0,
              paper="Fig. 'positive initial y' (top): converges faster than the full parking run"),
     Scenario("hf_y0.5_th30", "increased friction: C0 = [0, 0.50, 30] to [2.30, 0, 0]",
-             (0.0, 0.50, 30.0), _TO_23, preset="high_friction_093_dc",
+             (0.0, 0.50, 30.0), _TO_23, preset="high_friction_093_dc", duration=50.0,
              paper="Fig. 'positive initial y' (bottom): converges faster than the full parking run"),
     Scenario("hf_y-0.5_th-40", "increased friction: C0 = [0, -0.50, -40] to [2.30, 0, 0]",
-             (0.0, -0.50, -40.0), _TO_23, preset="high_friction_093_dc",
+             (0.0, -0.50, -40.0), _TO_23, preset="high_friction_093_dc", duration=50.0,
              paper="Fig. 'negative initial y': converges"),
     _wide(1.0, 0.0), _wide(1.0, -60.0), _wide(1.0, 60.0),
     _wide(1.5, 0.0), _wide(1.5, -60.0), _wide(1.5, 60.0),
-    Scenario("beta22", "parking to beta = 22 deg by the frame change: C0 = [0, 0, 0] to "
-             "[3, 0, 22 deg]", (0.0, 0.0, 0.0), Goal(3.0, 0.0, 22.0), duration=60.0,
-             paper="Fig. 'parking about the x' axis': converges about x' as about x"),
+    Scenario("beta22", "parking to beta = 22 deg by the frame change: C0 = [0, 1.0, 0] to the "
+             "point 7 m along the x' axis (x' through the origin at 22 deg)",
+             (0.0, 1.0, 0.0), _BETA22, duration=120.0,
+             paper="Fig. 'parking about the x' axis': beta = 0 (black) and 22 deg (red) from the "
+                   "same initial configuration converge alike (no numbers given); our beta = 0 "
+                   "twin is wide_y1_th0"),
 )}
 
 DEFAULT_SCENARIO = "full_parking"
