@@ -36,11 +36,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import fis_header  # noqa: E402  (sibling module; benchmarks/ is not a package on purpose)
-from mamr_codegen.inference import FloatEngine  # noqa: E402
-from mamr_codegen.spec import load_spec  # noqa: E402
-from mamr_codegen.units import RAW_PER_UNIT, to_raw  # noqa: E402
-from mamr_host.pil import PilBoard  # noqa: E402
+import fis_header
+from mamr_codegen.inference import FloatEngine
+from mamr_codegen.spec import load_spec
+from mamr_codegen.units import RAW_PER_UNIT, to_raw
+from mamr_host.pil import PilBoard
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = ROOT / "firmware" / "baseline"
@@ -138,8 +138,10 @@ def stats(values: list[int]) -> dict:
 
 
 def measure(points: int = 200, out_dir: Path = DEFAULT_OUT,
-            spec_path: Path = fis_header.DEFAULT_SPEC, sizes: bool = True) -> dict:
-    """Everything this benchmark reports, as a JSON-ready dict."""
+            spec_path: Path = fis_header.DEFAULT_SPEC, sizes: bool = True,
+            twin: bool = True) -> dict:
+    """Everything this benchmark reports, as a JSON-ready dict (``twin=False`` skips compiling
+    the table in Python to check the AVR's answers, which takes seconds)."""
     if not shutil.which("avr-gcc"):
         raise RuntimeError("avr-gcc not found (Debian packages gcc-avr, avr-libc)")
     spec = load_spec(spec_path)
@@ -156,7 +158,7 @@ def measure(points: int = 200, out_dir: Path = DEFAULT_OUT,
         "float_vs_reference_max_abs": {
             k: float(np.max(np.abs(got_fis[:, i] - truth))) for i, k in enumerate(FLOATS)},
     }
-    table = _python_table(spec)
+    table = _python_table(spec) if twin else None
     if table is not None:
         twin = table.eval_raw(*raw.T)
         result["lut_bit_identical_to_python_twin"] = bool(np.array_equal(twin, got_lut))

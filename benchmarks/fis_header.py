@@ -77,8 +77,8 @@ def emit(spec: Spec) -> str:
     lines += ["};", "", f"/* Output {out.name}: {' '.join(t.name for t in out.terms)} */",
               f"static const fis_mf_t mamr_fis_out_terms[{len(out.terms)}] = {{"]
     lines += [f"    {_mf(t)}," for t in out.terms]
-    lines += ["};", "", "/* Rules: term per input (-1: not used), NOT mask, OR, consequent, "
-              "weight */", f"static const fis_rule_t mamr_fis_rules[{len(spec.rules)}] = {{"]
+    lines += ["};", "", ("/* Rules: term per input (-1: not used), NOT mask, OR, consequent, "
+              "weight */"), f"static const fis_rule_t mamr_fis_rules[{len(spec.rules)}] = {{"]
     for rule in spec.rules:
         terms = [-1, -1, -1]
         negated = 0

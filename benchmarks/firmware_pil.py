@@ -1,0 +1,237 @@
+"""The real UNO image in simavr: size, control-step time, latency, PIL speed, link capacity.
+
+    python3 benchmarks/firmware_pil.py [--scenario full_parking] [--duration S] [--json out.json]
+
+* Flash and static RAM of ``[env:uno]`` from the offline build (``mamr-host firmware build``),
+  and the fuzzy LUT's share (every ``mamr_lut_*`` symbol in flash: table, axes, lookup code).
+* The whole scenario closed loop on ``--engine pil`` (``mamr_host.sil.closed_loop``, the image
+  in lockstep with the dynamics model), and from the board's cycle-stamped history:
+  - control step: each TELEMETRY's ``compute_us`` (the HAL's micros() around mamr_core_rx, the
+    call that decodes the POSE frame, runs the step and encodes the reply; 4 us ticks);
+  - cycles per call of the lookup's out-of-line helpers in this LTO image (profiled);
+  - pose frame end byte -> brake pin change, for the poses whose step changed a brake bit, and
+    pose frame end byte -> first byte of its TELEMETRY on the wire;
+  - PIL speed: wall and harness-CPU time per simulated second.
+* Link capacity at the default baud: the frame sizes computed from the protocol definition
+  (COBS + delimiter), the pose rate each direction allows, and the highest rate of a ladder at
+  which the PIL board answers every POSE with its TELEMETRY, loses no byte and keeps up.
+Cycle counts are deterministic; wall-clock figures depend on the machine's load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import bisect
+import fcntl
+import hashlib
+import json
+import math
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from mamr_host import protocol
+from mamr_host.dynamics.sensor import PoseSample
+from mamr_host.firmware_build import build_firmware
+from mamr_host.pil import F_CPU_HZ, PilError, call_stats
+from mamr_host.scenarios import Goal, get_scenario
+from mamr_host.sil import closed_loop
+from mamr_host.sil.engines import pose_fields
+from mamr_host.sil.pil_engine import BOOT_S, BRAKE_PINS, PilEngine
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = ROOT / "build" / "bench" / "firmware"
+# Out-of-line routines of the lookup (LTO inlines mamr_lut_eval itself into the step).
+PROFILED = ("mamr_lut_locate*", "mamr_lut_lerp*", "mamr_lut_edge*")
+RATE_LADDER = (100, 200, 300, 400, 450, 500, 525, 550, 575, 600, 700, 800, 1000)
+
+
+def stats(values) -> dict:
+    a = np.asarray(values, dtype=float)
+    return {"n": int(a.size), "mean": round(float(a.mean()), 1), "min": int(a.min()),
+            "max": int(a.max())}
+
+
+def image(env: str = "uno", out_dir: Path = DEFAULT_OUT) -> dict:
+    """Build the image (serialised by a lock: a smoke test may run beside a full run) and pin
+    the run to a content-named copy of the ELF, so a later rebuild cannot change it mid-run."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        r = build_firmware(env, out_dir=out_dir / env)
+        data = r.elf.read_bytes()
+        elf = out_dir / f"{env}-{hashlib.sha256(data).hexdigest()[:16]}.elf"
+        if not elf.is_file():
+            tmp = elf.with_suffix(".tmp")
+            tmp.write_bytes(data)
+            os.replace(tmp, elf)
+    return {"env": env, "elf": str(elf), "flash": r.flash_bytes, "ram": r.ram_bytes,
+            "flash_budget": r.flash_budget, "ram_budget": r.ram_budget,
+            "lut_flash": r.lut_flash_bytes, "float_symbols": r.float_symbols}
+
+
+class _Capture:
+    """Stands in for closed_loop.make_engine so that the PIL board can be profiled before the
+    run and its history read after (closed_loop.run owns the engine and closes it)."""
+
+    def __init__(self, elf: str):
+        self.elf, self.engine, self.profiled = elf, None, []
+
+    def __call__(self, name: str, **kwargs):
+        self.engine = PilEngine(elf=self.elf)
+        for fn in PROFILED:
+            try:
+                self.engine.board.profile(fn)
+            except PilError:  # LTO inlined that helper in this build: nothing to time
+                continue
+            self.profiled.append(fn)
+        return self.engine
+
+
+def scenario_run(elf: str, scenario: str = "full_parking", duration: float | None = None) -> dict:
+    sc = get_scenario(scenario)
+    cap = _Capture(elf)
+    original = closed_loop.make_engine
+    closed_loop.make_engine = cap
+    try:
+        cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        res = closed_loop.run(sc, "pil", duration=duration)
+        wall = time.perf_counter() - t0
+        cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the harness, once it has exited
+    finally:
+        closed_loop.make_engine = original
+    eng = cap.engine
+    board = eng.board
+    sim_s = res.rows["t"][-1]
+    tel = eng.telemetry_frames
+    h = board.history
+    ends = [b.cycle for b in h.uart_rx if b.value == 0]  # the k-th frame sent has seq k
+    tx = [b.cycle for b in h.uart_tx]
+    compute_us = [f["compute_us"] for f in tel]
+    brake_lat, reply_lat = [], []
+    prev_out = 0
+    pins = [p for p in h.pins if p.pin in BRAKE_PINS]
+    pin_cycles = [p.cycle for p in pins]
+    for f in tel:
+        end = ends[f["pose_seq"]]
+        i = bisect.bisect_left(tx, end)
+        if i < len(tx):
+            reply_lat.append(tx[i] - end)
+        if (f["outputs"] & 3) != prev_out:
+            j = bisect.bisect_left(pin_cycles, end)
+            if j < len(pins):
+                brake_lat.append(pins[j].cycle - end)
+        prev_out = f["outputs"] & 3
+    helpers = {}
+    for fn in cap.profiled:
+        try:
+            st = call_stats(h.calls, fn)
+        except ValueError:
+            continue
+        helpers[fn] = {"calls_per_step": round(st.count / max(1, len(tel)), 2),
+                       "mean": round(st.mean, 1), "max": st.max}
+    cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
+    summary = res.summary()
+    return {
+        "scenario": sc.name, "simulated_s": float(sim_s), "steps": len(tel),
+        "converged": summary["converged"], "t_park": summary["t_park"],
+        "compute_us": stats(compute_us),
+        "compute_cycles": stats([u * F_CPU_HZ // 1_000_000 for u in compute_us]),
+        "lut_helpers": helpers,
+        "pose_end_to_brake_pin_cycles": stats(brake_lat) if brake_lat else None,
+        "pose_end_to_reply_first_byte_cycles": stats(reply_lat),
+        "lost_rx_bytes": len(h.lost),
+        "wall_s": round(wall, 2), "harness_cpu_s": round(cpu, 2),
+        "sim_s_per_wall_s": round(sim_s / wall, 2),
+    }
+
+
+def frame_bytes(name: str) -> int:
+    """Wire bytes of one frame from the protocol definition: COBS adds one byte per started
+    254-byte block of the payload (id, seq, body, CRC), then the 0x00 delimiter."""
+    msg = protocol.message_by_name(name)
+    payload = 3 + msg.body_len + 2
+    return payload + 1 + payload // 254 + 1
+
+
+def _rate_ok(elf: str, rate: float, n: int) -> dict:
+    """Send n POSE frames at ``rate`` Hz to a STARTed board; did everything come through?"""
+    eng = PilEngine(elf=elf)
+    try:
+        eng.configure(Goal(x=2.3, y=0.0), {}, t=0.0)
+        board = eng.board
+        seq0 = eng.seq
+        period = 1e6 / rate
+        t_start = board.time_us - BOOT_S * 1e6 + 1000.0
+        got: list = []
+        for k in range(n):
+            t_us = t_start + k * period
+            board.advance_to_us(BOOT_S * 1e6 + t_us)
+            got += eng.reader.feed(board.read())
+            t = t_us / 1e6
+            sample = PoseSample(t=t, x=0.2, y=0.3 + 1e-4 * k, theta=0.1, valid=True, t_arrival=t)
+            board.write(protocol.encode_frame("POSE", eng.seq, **pose_fields(sample)))
+            eng.seq += 1
+        write_end = board.time_us
+        board.advance_to_us(write_end + 20_000)
+        got += eng.reader.feed(board.read())
+        tel = [f for f in got if f.name == "TELEMETRY"]
+        ends = [b.cycle for b in board.history.uart_rx if b.value == 0]
+        # keeping up: the last POSE reached the MCU within two periods of being written
+        behind_us = (ends[-1] / F_CPU_HZ * 1e6) - write_end if ends else math.inf
+        answered = sorted({f.fields["pose_seq"] for f in tel})
+        ok = (len(answered) == n and answered[0] == seq0 and not board.history.lost
+              and behind_us < 2 * period)
+        return {"rate_hz": rate, "poses": n, "telemetry": len(tel), "lost_rx_bytes":
+                len(board.history.lost), "last_pose_behind_us": round(behind_us, 1), "ok": ok}
+    finally:
+        eng.close()
+
+
+def link_capacity(elf: str, n: int = 200, ladder=RATE_LADDER) -> dict:
+    baud = protocol.DEFAULT_BAUD
+    bytes_per_s = baud / 10  # 8N1: 10 bit times per byte
+    pose, tel = frame_bytes("POSE"), frame_bytes("TELEMETRY")
+    out = {"baud": baud, "pose_frame_bytes": pose, "telemetry_frame_bytes": tel,
+           "max_rate_host_to_board_hz": round(bytes_per_s / pose, 1),
+           "max_rate_board_to_host_hz": round(bytes_per_s / tel, 1),
+           "ladder": []}
+    out["theoretical_max_rate_hz"] = min(out["max_rate_host_to_board_hz"],
+                                         out["max_rate_board_to_host_hz"])
+    best = None
+    for rate in ladder:
+        r = _rate_ok(elf, rate, n)
+        out["ladder"].append(r)
+        if not r["ok"]:
+            break
+        best = rate
+    out["measured_max_rate_hz"] = best
+    return out
+
+
+def measure(scenario: str = "full_parking", duration: float | None = None,
+            capacity_poses: int = 200, ladder=RATE_LADDER, out_dir: Path = DEFAULT_OUT) -> dict:
+    img = image(out_dir=out_dir)
+    return {"image": img, "scenario": scenario_run(img["elf"], scenario, duration),
+            "link": link_capacity(img["elf"], capacity_poses, ladder)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="full_parking")
+    ap.add_argument("--duration", type=float)
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    text = json.dumps(measure(args.scenario, args.duration), indent=2)
+    print(text)
+    if args.json:
+        args.json.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,422 @@
+"""Run every benchmark and write benchmarks/RESULTS.md (and the raw figures as JSON).
+
+    python3 benchmarks/run_all.py            # full run, about 5-8 minutes on 2 cores
+    python3 benchmarks/run_all.py --quick --out /tmp/r.md   # tiny configuration (smoke test)
+
+Every figure in RESULTS.md is written by this script from what it measured in this run;
+nothing is typed by hand. The modules it calls can also be run alone (see each section).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import avr_micro
+import firmware_pil
+import host_speed
+import lut_accuracy
+
+ROOT = Path(__file__).resolve().parents[1]
+F_CPU = 16_000_000
+
+FULL = {"micro_points": 200, "scenario_duration": None, "capacity_poses": 200,
+        "ladder": firmware_pil.RATE_LADDER, "acc_sizes": lut_accuracy.SIZES,
+        "acc_random": 100_000, "acc_grid": 41, "repeats": 3, "stream_s": 10.0,
+        "float_points": 200_000, "sil_duration": None, "sweep_points": (3, 2),
+        "sweep_duration": 40.0, "rates": (100, 500, 1000), "twin": True, "acc_fit": None, "acc_widths": lut_accuracy.WIDTHS}
+# Tiny and fast: no Python twin of the table, the "nodes" fit, one width (seconds, not minutes).
+QUICK = {"micro_points": 8, "rates": (100,), "twin": False, "acc_fit": "nodes", "acc_widths": (16,),
+         "scenario_duration": 1.0, "capacity_poses": 20,
+         "ladder": (100, 1000), "acc_sizes": ((5, 5, 5),), "acc_random": 2000, "acc_grid": 9,
+         "repeats": 1, "stream_s": 1.0, "float_points": 2000, "sil_duration": 1.0,
+         "sweep_points": (2, 1), "sweep_duration": 1.0}
+
+
+def _first_line(cmd: list[str]) -> str:
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        return (out.stdout or out.stderr).strip().splitlines()[0]
+    except (OSError, IndexError):
+        return "not found"
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    simavr = _first_line(["dpkg-query", "-W", "-f", "${Version}", "simavr"])
+    return {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(),
+            "python": platform.python_version(), "gcc": _first_line(["gcc", "--version"]),
+            "avr_gcc": _first_line(["avr-gcc", "--version"]), "simavr": simavr,
+            "commit": os.environ.get("MAMR_BENCH_EXPORT") or _first_line(
+                ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"]),
+            "tree": ("clean export of the commit (git archive)"
+                     if os.environ.get("MAMR_BENCH_EXPORT") else "working tree as it was"),
+            "date_utc": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+            "load_average_1_5_15": [round(v, 2) for v in os.getloadavg()]}
+
+
+def run(cfg: dict, log=print, avr_dir: Path | None = None) -> dict:
+    """Every benchmark with configuration ``cfg`` (FULL or QUICK); ``avr_dir`` moves the
+    micro-benchmark's build (the smoke test uses a temporary one)."""
+    results = {"machine": machine(), "config": {k: v for k, v in cfg.items()}}
+    steps = [
+        ("avr_micro", lambda: avr_micro.measure(cfg["micro_points"],
+                                                out_dir=avr_dir or avr_micro.DEFAULT_OUT,
+                                                twin=cfg["twin"])),
+        ("firmware", lambda: firmware_pil.measure(duration=cfg["scenario_duration"],
+                                                  capacity_poses=cfg["capacity_poses"],
+                                                  ladder=cfg["ladder"])),
+        ("lut_accuracy", lambda: lut_accuracy.measure(cfg["acc_sizes"], cfg["acc_widths"],
+                                                      cfg["acc_random"], cfg["acc_grid"],
+                                                      fit=cfg["acc_fit"])),
+        ("host", lambda: host_speed.measure(cfg["repeats"], cfg["stream_s"], rates=cfg["rates"],
+                                            float_points=cfg["float_points"],
+                                            sil_duration=cfg["sil_duration"],
+                                            sweep_points=cfg["sweep_points"],
+                                            sweep_duration=cfg["sweep_duration"])),
+    ]
+    for name, fn in steps:
+        t0 = time.perf_counter()
+        log(f"[benchmarks] {name} ...")
+        results[name] = fn()
+        log(f"[benchmarks] {name} done in {time.perf_counter() - t0:.0f} s")
+    return results
+
+
+# --- Markdown ---------------------------------------------------------------------------------
+
+def _c(n: float) -> str:
+    return f"{n:,.0f}"
+
+
+def _us(cycles: float) -> str:
+    return f"{cycles / F_CPU * 1e6:,.1f}"
+
+
+NAMES = {"lut": "`mamr_lut_eval` (mamr's table, int16, trilinear)",
+         "fis": "`mamr_fis_eval` (float Mamdani, output sets evaluated per sample, as evalfis)",
+         "fis_tabled": "`mamr_fis_eval_tabled` (float, output-set samples precomputed in flash)",
+         "fis_per_term": "`mamr_fis_eval_per_term` (float, samples precomputed, rules combined "
+                         "per output term)"}
+
+
+def headline(r: dict) -> list[tuple[str, str]]:
+    """(figure, value) rows quoted at the top of RESULTS.md and in the README."""
+    m, fw, host = r["avr_micro"], r["firmware"], r["host"]
+    sc, img = fw["scenario"], fw["image"]
+    cyc = m["cycles"]
+    rows = [
+        ("LUT lookup `mamr_lut_eval`, ATmega328P", (f"{_c(cyc['lut']['mean'])} cycles mean "
+         f"(max {_c(cyc['lut']['max'])}) = {_us(cyc['lut']['mean'])} us at 16 MHz")),
+        ("float Mamdani + 101-point centroid, evalfis-style", (f"{_c(cyc['fis']['mean'])} cycles "
+         f"mean = {_us(cyc['fis']['mean'])} us: **{m['ratio_vs_lut']['fis']:g}x the LUT**")),
+        ("same, fastest float form (precomputed samples, rules per term)",
+         (f"{_c(cyc['fis_per_term']['mean'])} cycles mean = {_us(cyc['fis_per_term']['mean'])} "
+         f"us: **{m['ratio_vs_lut']['fis_per_term']:g}x the LUT**")),
+        (("whole control step (POSE in -> TELEMETRY encoded), "
+         f"{sc['scenario']} on PIL"), (f"{sc['compute_us']['mean']:,.0f} us mean, max "
+         f"{sc['compute_us']['max']:,} us ({_c(sc['compute_cycles']['mean'])} cycles; "
+         f"{sc['compute_us']['max'] / 100:.1f} % of a 10 ms mocap period)")),
+    ]
+    lat = sc.get("pose_end_to_brake_pin_cycles")
+    if lat:
+        rows.append(("pose frame end byte -> brake pin",
+                     (f"{_c(lat['mean'])} cycles mean = {_us(lat['mean'])} us "
+                     f"(max {_us(lat['max'])} us, n={lat['n']})")))
+    rows += [
+        ("firmware image `[env:uno]`", (f"flash {img['flash']:,} B of 32,768 "
+         f"(LUT {img['lut_flash']:,} B = {100 * img['lut_flash'] / img['flash']:.0f} %), "
+         f"static RAM {img['ram']:,} B of 2,048")),
+        ("SIL speed, full parking scenario", (f"{host['sil']['sim_s_per_wall_s']['median']:g} "
+         "simulated s per wall s (sil engine)")),
+        ("PIL speed, same scenario", f"{sc['sim_s_per_wall_s']:g} simulated s per wall s"),
+        (("highest pose rate without loss at "
+         f"{fw['link']['baud']:,} baud"), (f"{fw['link']['measured_max_rate_hz']} Hz measured "
+         f"(frames: {fw['link']['theoretical_max_rate_hz']:g} Hz)")),
+    ]
+    return rows
+
+
+def markdown(r: dict, command: str) -> str:
+    m, fw, acc, host, mach = (r["avr_micro"], r["firmware"], r["lut_accuracy"], r["host"],
+                              r["machine"])
+    sc, img, link = fw["scenario"], fw["image"], fw["link"]
+    out = ["# Benchmarks", "",
+           (f"Generated by `{command}` on {mach['date_utc']} at commit {mach['commit']}; do not "
+           "edit by hand. AVR figures are simulated ATmega328P cycles (simavr): deterministic, "
+           "exact for this build. Host figures are wall-clock on a shared machine: median of "
+           "repeated runs with their min..max spread."), "",
+           "## Headline", "", "| figure | value |", "| --- | --- |"]
+    out += [f"| {a} | {b} |" for a, b in headline(r)]
+
+    out += ["", "## On the ATmega328P: one controller evaluation, table against float", "",
+            f"Reproduce: `python3 benchmarks/avr_micro.py --points {m['points']}`", "",
+            ("Method: `firmware/baseline/bench_main.c`, a bare avr-libc program built with the "
+            "firmware's flags (avr-gcc -Os, LTO), calls each implementation through a volatile "
+            f"function pointer on the same {m['points']} inputs (the 8 corners of the universe "
+            "box, then seeded uniform random points) and sends each answer over the UART; the "
+            "PIL board (`mamr_host.pil.PilBoard.profile`) counts the cycles of every call, CALL "
+            "to RET, no interrupts enabled. The float baseline (`firmware/baseline/"
+            "mamr_fis_float.c`) is generic Mamdani inference over the spec's "
+            f"{m['rules']} rules (the 3x9 table less its empty cell), its data emitted from "
+            "`codegen/mamr_codegen/specs/paper.toml` by `benchmarks/fis_header.py`, centroid "
+            f"over {m['samples']} samples as MATLAB does. Flash/RAM: each implementation built "
+            "alone, minus the same program with none (for the table: the lookup code, its axes "
+            "and its entries)."), "",
+            ("| implementation | cycles mean | min | max | us @16 MHz | x LUT | flash B | RAM B |"
+            " max abs error vs float64 design |"), ("| --- | ---: | ---: | ---: | ---: | ---: |"
+            " ---: | ---: | ---: |")]
+    for k, label in NAMES.items():
+        c, s = m["cycles"][k], m.get("size", {}).get(k, {"flash": "-", "ram": "-"})
+        ratio = "1" if k == "lut" else f"{m['ratio_vs_lut'][k]:g}"
+        err = (m.get("lut_vs_reference_max_abs") if k == "lut"
+               else m["float_vs_reference_max_abs"][k])
+        err_s = "-" if err is None else f"{err:.2g}"
+        out.append(f"| {label} | {_c(c['mean'])} | {_c(c['min'])} | {_c(c['max'])} | "
+                   f"{_us(c['mean'])} | {ratio} | {s['flash']} | {s['ram']} | {err_s} |")
+    twin = {True: "yes", False: "**no**", None: "not checked in this run"}[
+        m.get("lut_bit_identical_to_python_twin")]
+    out += ["", (f"The AVR table's answers bit-identical to its Python twin "
+            f"(`mamr_codegen.lut`): {twin}. The float rows agree with the float64 reference "
+            "(`mamr_codegen.inference.FloatEngine`) to float32 rounding, so all four compute "
+            "the same controller; the table's error is its interpolation error. The issue's "
+            "figures for scale (other projects, not measured here): eFLL float inference "
+            "~61,000 cycles, qFIS ~2,950,000, a bare 17x17x17 int8 trilinear lookup ~300."), ""]
+
+    out += ["## The firmware image in the loop (PIL)", "",
+            f"Reproduce: `python3 benchmarks/firmware_pil.py --scenario {sc['scenario']}`", "",
+            ("Method: the offline build of `[env:uno]` (`mamr-host firmware build`), then the "
+            f"`{sc['scenario']}` scenario closed loop with `--engine pil` "
+            f"({sc['simulated_s']:g} s simulated, {sc['steps']} control steps, converged: "
+            f"{sc['converged']}, parked at {sc['t_park']} s). Control step = each TELEMETRY's "
+            "`compute_us`, the HAL's `micros()` around `mamr_core_rx` on the call that completes "
+            "a POSE frame (frame decode, CRC, step incl. the LUT, TELEMETRY encode; 4 us ticks, "
+            "timer interrupt included). Latencies from the board's cycle-stamped history: the "
+            "POSE frame's 0x00 end byte reaching the MCU to the brake pin's change (only the "
+            "steps whose brake bits changed) and to the first byte of its TELEMETRY leaving."), "",
+            "| figure | mean | min | max | n |", "| --- | ---: | ---: | ---: | ---: |"]
+
+    def row(label, s, unit_us=False):
+        if not s:
+            return f"| {label} | - | - | - | 0 |"
+        if unit_us:
+            return f"| {label} | {s['mean']:,.1f} us | {s['min']:,} us | {s['max']:,} us | {s['n']} |"
+        return (f"| {label} | {_c(s['mean'])} cycles ({_us(s['mean'])} us) | {_c(s['min'])} | "
+                f"{_c(s['max'])} | {s['n']} |")
+    out += [row("control step (compute_us)", sc["compute_us"], True),
+            row("control step in cycles (compute_us x 16)", sc["compute_cycles"]),
+            row("POSE end byte -> brake pin", sc["pose_end_to_brake_pin_cycles"]),
+            row("POSE end byte -> first TELEMETRY byte out", sc["pose_end_to_reply_first_byte_cycles"])]
+    for fn, h in sc["lut_helpers"].items():
+        out.append(f"| LUT helper `{fn}` (not inlined by LTO), {h['calls_per_step']:g} calls "
+                   f"per step | {h['mean']:,.0f} cycles | - | {h['max']:,} | - |")
+    out += ["", (f"Image: flash {img['flash']:,} B (budget {img['flash_budget']:,} B), of which "
+            f"the fuzzy LUT (table, axes, lookup code: `mamr_lut_*` symbols) {img['lut_flash']:,}"
+            f" B; static RAM {img['ram']:,} B (budget {img['ram_budget']:,} B); soft-float "
+            f"routines linked: {', '.join(img['float_symbols']) or 'none'}. PIL speed: "
+            f"{sc['simulated_s']:g} s simulated in {sc['wall_s']:g} s wall "
+            f"({sc['sim_s_per_wall_s']:g} simulated s per wall s; simavr harness CPU "
+            f"{sc['harness_cpu_s']:g} s); UART RX bytes lost: {sc['lost_rx_bytes']}."), ""]
+
+    out += ["## Link capacity at the default baud", "",
+            "Reproduce: `python3 benchmarks/firmware_pil.py` (same run)", "",
+            (f"Frame sizes from the protocol definition (header 3 B + body + CRC 2 B, COBS +1, "
+            f"delimiter +1): POSE {link['pose_frame_bytes']} B, TELEMETRY "
+            f"{link['telemetry_frame_bytes']} B. At {link['baud']:,} baud 8N1 "
+            f"({link['baud'] // 10:,} B/s each way) that allows "
+            f"{link['max_rate_host_to_board_hz']:g} POSE/s host->board and "
+            f"{link['max_rate_board_to_host_hz']:g} TELEMETRY/s board->host: one reply per pose "
+            f"caps the rate at {link['theoretical_max_rate_hz']:g} Hz. Measured on the PIL "
+            "board: POSE frames written at a fixed rate after START; a rate passes when every "
+            "POSE got its TELEMETRY, no RX byte was lost and the last POSE reached the MCU "
+            "within two periods of being written (the link kept up)."), "",
+            "| rate Hz | poses | TELEMETRY back | RX bytes lost | last POSE delay us | passes |",
+            "| ---: | ---: | ---: | ---: | ---: | --- |"]
+    for x in link["ladder"]:
+        out.append(f"| {x['rate_hz']} | {x['poses']} | {x['telemetry']} | {x['lost_rx_bytes']} "
+                   f"| {x['last_pose_behind_us']:g} | {'yes' if x['ok'] else 'no'} |")
+    out += ["", f"Highest passing rate: **{link['measured_max_rate_hz']} Hz**.", ""]
+
+    out += ["## LUT accuracy against memory", "",
+            (f"Reproduce: `python3 benchmarks/lut_accuracy.py --random {acc['random_points']} "
+            f"--grid {acc['grid_per_axis']}` (the full certificate: `mamr-codegen report`)"), "",
+            ("Method: `mamr_codegen.report` figures for each grid size x entry width, compiled "
+            f"with the spec's placement and the {acc['fit']} fit: {acc['random_points']:,} seeded uniform random "
+            f"inputs and a {acc['grid_per_axis']}^3 lattice, table against the float design. "
+            f"Agreement = same Algorithm-1 brake decision (threshold {acc['threshold']:g})."), "",
+            ("| grid | entry bits | flash B | max abs error (random) | RMS (random) | brake "
+            "agreement % (random) | max abs error (lattice) | brake agreement % (lattice) |"),
+            "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for x in acc["rows"]:
+        mark = " (shipped)" if x["is_spec_config"] else ""
+        g = "x".join(map(str, x["points"]))
+        out.append(f"| {g}{mark} | {x['entry_bits']} | {x['flash_bytes']:,} | "
+                   f"{x['random']['max_error']:.4f} | {x['random']['rms_error']:.5f} | "
+                   f"{x['random']['agreement_percent']:.3f} | {x['grid']['max_error']:.4f} | "
+                   f"{x['grid']['agreement_percent']:.3f} |")
+    out.append("")
+
+    fl, sil, silf, sw = host["float_reference"], host["sil"], host["sil_float"], host["sweep"]
+
+    def sp(s):
+        return f"{s['median']:,.3g} ({s['min']:,.3g}..{s['max']:,.3g}, n={s['n']})"
+    out += ["## Host tooling (wall clock)", "",
+            "Reproduce: `python3 benchmarks/host_speed.py`", "",
+            ("Method: median of repeated runs (min..max, n) on the machine below while other "
+            f"jobs shared its cores (load average at start "
+            f"{', '.join(map(str, host['load_average_1_5_15_at_start']))})."), "",
+            "| figure | value |", "| --- | --- |",
+            (f"| float reference `FloatEngine`, {fl['points']:,} random points per call | "
+            f"{sp(fl['points_per_s'])} points/s |"),
+            (f"| SIL speed, {sil['scenario']} ({sil['simulated_s']:g} s), `sil` engine (core in C)"
+            f" | {sp(sil['sim_s_per_wall_s'])} simulated s per wall s |"),
+            (f"| SIL speed, same, `float` engine (design in numpy) | {sp(silf['sim_s_per_wall_s'])}"
+            " simulated s per wall s |"),
+            (f"| PIL speed, same scenario (one run, above) | {sc['sim_s_per_wall_s']:g} "
+            "simulated s per wall s |"),
+            f"| SIL/PIL speed ratio | {sil['sim_s_per_wall_s']['median'] / sc['sim_s_per_wall_s']:.1f}x |",
+            (f"| sweep, {sw['runs']} runs of {sw['simulated_s_per_run']:g} s on {sw['jobs']} worker"
+            f" processes | {sw['runs_per_minute']:g} runs per minute ({sw['wall_s']:g} s wall, one"
+            " run) |"), "",
+            ("Stream send jitter: `python3 benchmarks/stream_jitter.py --rate R --duration "
+            f"{host['stream'][0].get('duration_s', '?')}` (`mamr-host stream --source sim` "
+            "against `mamr-host virtual-board`, the SIL core behind a pty paced at the UART's "
+            "baud). Jitter = |send interval - median interval| on the host clock; one run per "
+            "rate. Above the link's capacity (see above) poses outrun their replies, which the "
+            "TELEMETRY-missing column shows."), "",
+            ("| rate Hz | poses sent | median interval ms | jitter p50 ms | p99 ms | max ms | "
+            "seq consecutive | valid poses without TELEMETRY | round trip p50 ms |"),
+            "| ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: |"]
+    for s in host["stream"]:
+        if "error" in s:
+            out.append(f"| {s['rate_hz']:g} | failed: {s['error'][:120]} | | | | | | | |")
+            continue
+        j, lat = s["send_jitter_ms"], s["latency_ms"]
+        out.append(f"| {s['rate_hz']:g} | {s['poses_sent']} | {s['send_interval_ms_median']:g} | "
+                   f"{j['p50']:g} | {j['p99']:g} | {j['max']:g} | {s['seq_consecutive']} | "
+                   f"{s['valid_without_telemetry']} | {lat['p50']:g} |")
+    out += ["", "## Machine", "", "| | |", "| --- | --- |"]
+    for k in ("cpu", "cores", "os", "python", "gcc", "avr_gcc", "simavr", "commit", "tree",
+              "date_utc",
+              "load_average_1_5_15"):
+        v = mach[k]
+        out.append(f"| {k} | {', '.join(map(str, v)) if isinstance(v, list) else v} |")
+    out.append("")
+    return "\n".join(out)
+
+
+def _run_in_export(args) -> int:
+    """Export HEAD (git archive) under build/bench/export/<commit>/ and run this script there,
+    with PYTHONPATH pointing the imports at the export (the editable install points at the
+    checkout). Results and README still land in this checkout."""
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True,
+                            text=True, check=True).stdout.strip()
+    export = ROOT / "build" / "bench" / "export" / commit[:12]
+    if not (export / "benchmarks" / "run_all.py").is_file():
+        tmp = export.with_name(export.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit],
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
+        os.replace(tmp, export)
+    dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain",
+                            "--untracked-files=no"], capture_output=True, text=True,
+                           check=False).stdout.split("\n")
+    print(f"[benchmarks] measuring commit {commit[:12]} (clean export in {export}); "
+          f"{sum(1 for d in dirty if d.strip())} modified tracked files in the working tree "
+          "are not included (use --worktree to measure them)", file=sys.stderr)
+    env = dict(os.environ, MAMR_BENCH_EXPORT=commit[:12],
+               PYTHONPATH=os.pathsep.join([str(export / "host"), str(export / "codegen")]))
+    cmd = [sys.executable, str(export / "benchmarks" / "run_all.py"), *sys.argv[1:],
+           "--worktree", "--out", str(args.out.resolve())]
+    if args.json:
+        cmd += ["--json", str(args.json.resolve())]
+    default_out = args.out.resolve() == (ROOT / "benchmarks" / "RESULTS.md").resolve()
+    if default_out:
+        cmd += ["--readme", str(ROOT / "README.md")]
+    return subprocess.call(cmd, env=env)
+
+
+README_BEGIN = "<!-- benchmarks:begin (written by benchmarks/run_all.py) -->"
+README_END = "<!-- benchmarks:end -->"
+
+
+def readme_section(r: dict) -> str:
+    """The README's Benchmarks section body: the headline rows of this run, nothing typed."""
+    mach = r["machine"]
+    lines = [README_BEGIN,
+             ("What the controller costs on the UNO and how fast the tooling is, measured by "
+             "`python3 benchmarks/run_all.py` (about 5-8 minutes; it rewrites "
+             "[benchmarks/RESULTS.md](benchmarks/RESULTS.md), with the method and the "
+             "reproducing command of every figure, and this table). AVR figures are simulated "
+             "ATmega328P cycles in simavr, exact; host figures are wall clock on "
+             f"{mach['cpu']} ({mach['cores']} shared cores), commit {mach['commit']}."), "",
+             "| figure | value |", "| --- | --- |"]
+    lines += [f"| {a} | {b} |" for a, b in headline(r)]
+    lines += ["", ("`python3 -m pytest -q` runs only a smoke test of these benchmarks "
+              "(tests/benchmarks/test_smoke.py, tiny configuration)."), README_END]
+    return "\n".join(lines)
+
+
+def update_readme(r: dict, readme: Path = ROOT / "README.md") -> bool:
+    """Replace the marked Benchmarks section of the README; False when the markers are absent
+    (the section is then left as it is)."""
+    text = readme.read_text()
+    start, end = text.find(README_BEGIN), text.find(README_END)
+    if start < 0 or end < start:
+        return False
+    readme.write_text(text[:start] + readme_section(r) + text[end + len(README_END):])
+    return True
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="tiny configuration (smoke test)")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
+    ap.add_argument("--json", type=Path, help="raw figures (default: next to --out as .json)")
+    ap.add_argument("--no-readme", action="store_true",
+                    help="leave README.md alone (implied by --quick and by a non-default --out)")
+    ap.add_argument("--worktree", action="store_true",
+                    help="measure the working tree as it is; by default a clean export of HEAD "
+                         "is measured, so uncommitted edits (yours or a colleague's, half done) "
+                         "cannot mix into the figures")
+    ap.add_argument("--readme", type=Path, help=argparse.SUPPRESS)  # set for the export run
+    args = ap.parse_args()
+    if not args.worktree:
+        return _run_in_export(args)
+    cfg = QUICK if args.quick else FULL
+    t0 = time.perf_counter()
+    results = run(cfg, log=lambda s: print(s, file=sys.stderr, flush=True))
+    results["total_wall_s"] = round(time.perf_counter() - t0, 1)
+    command = "python3 benchmarks/run_all.py" + (" --quick" if args.quick else "")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(markdown(results, command))
+    json_path = args.json or args.out.with_suffix(".json")
+    json_path.write_text(json.dumps(results, indent=2, default=str) + "\n")
+    print(f"wrote {args.out} and {json_path} in {results['total_wall_s']:g} s")
+    default_out = args.out.resolve() == (ROOT / "benchmarks" / "RESULTS.md").resolve()
+    readme = args.readme or (ROOT / "README.md" if default_out else None)
+    if not (args.quick or args.no_readme) and readme and update_readme(results, readme):
+        print(f"updated the Benchmarks section of {readme}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
