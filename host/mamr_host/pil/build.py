@@ -1,4 +1,5 @@
-"""Build the PIL harness (``harness.c``) with the host gcc against libsimavr, cached by content.
+"""Build the PIL harness (``harness.c`` and friends) with the host gcc against libsimavr, cached
+by content.
 
 The harness is compiled at run time rather than shipped: it must match the installed simavr
 (it reads simavr's UART struct, whose layout is in the installed headers). The cache key hashes
@@ -20,7 +21,11 @@ from ..errors import UserError
 
 log = logging.getLogger(__name__)
 
-HARNESS_SOURCE = Path(__file__).with_name("harness.c")
+HERE = Path(__file__).parent
+HARNESS_SOURCE = HERE / "harness.c"
+# The harness's C files (harness.c: entry point and protocol) and their shared header.
+SOURCES = tuple(HERE / name for name in ("harness.c", "pil_uart.c", "pil_twi.c", "pil_io.c"))
+HEADERS = (HERE / "pil.h",)
 SIMAVR_INCLUDE = Path("/usr/include/simavr")
 # The headers whose structs and macros the harness compiles against.
 SIMAVR_HEADERS = ("sim_avr.h", "sim_elf.h", "sim_irq.h", "sim_io.h", "sim_cycle_timers.h",
@@ -54,10 +59,19 @@ def _check_toolchain(cc: str, include_dir: Path) -> str:
     return cc_path
 
 
+def _check_sources() -> None:
+    """The C files ship inside the package; a build without them is an installation error."""
+    missing = [p.name for p in (*SOURCES, *HEADERS) if not p.is_file()]
+    if missing:
+        raise UserError(f"PIL harness sources missing from {HERE}: {', '.join(missing)} "
+                        "(the package must ship mamr_host/pil/*.c and *.h as package data)")
+
+
 def _cache_key(cc_path: str, include_dir: Path) -> str:
     """Hash of everything that changes the binary: source, flags, compiler, simavr headers."""
     h = hashlib.sha256()
-    h.update(HARNESS_SOURCE.read_bytes())
+    for path in (*SOURCES, *HEADERS):
+        h.update(path.name.encode() + path.read_bytes())
     h.update(" ".join((cc_path, *CFLAGS, *LIBS)).encode())
     version = subprocess.run([cc_path, "--version"], capture_output=True, text=True,
                              check=False).stdout
@@ -73,6 +87,7 @@ def build_harness(build_dir: Path | None = None, *, cc: str = "gcc",
                   include_dir: Path = SIMAVR_INCLUDE) -> Path:
     """Return the path of the harness binary, compiling it first if the cache has no match."""
     cc_path = _check_toolchain(cc, include_dir)
+    _check_sources()
     out_dir = Path(build_dir) if build_dir else default_build_dir()
     binary = out_dir / f"{BINARY_PREFIX}{_cache_key(cc_path, include_dir)}"
     if binary.is_file() and os.access(binary, os.X_OK):
@@ -81,7 +96,7 @@ def build_harness(build_dir: Path | None = None, *, cc: str = "gcc",
     # Compile to a temporary name and rename: concurrent test workers never see half a file.
     fd, tmp = tempfile.mkstemp(prefix=".harness-", dir=out_dir)
     os.close(fd)
-    cmd = [cc_path, *CFLAGS, f"-I{include_dir}", str(HARNESS_SOURCE), "-o", tmp, *LIBS]
+    cmd = [cc_path, *CFLAGS, f"-I{include_dir}", *map(str, SOURCES), "-o", tmp, *LIBS]
     log.info("building PIL harness: %s", " ".join(cmd))
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
@@ -90,7 +105,7 @@ def build_harness(build_dir: Path | None = None, *, cc: str = "gcc",
         if "cannot find -lsimavr" in detail:
             raise UserError("PIL harness: libsimavr.so not found; install the Debian package "
                             "libsimavr-dev")
-        raise UserError(f"PIL harness: compiling {HARNESS_SOURCE.name} failed:\n{detail}")
+        raise UserError(f"PIL harness: compiling {HERE} failed:\n{detail}")
     os.chmod(tmp, 0o755)
     os.replace(tmp, binary)
     return binary
