@@ -13,8 +13,9 @@
     pose frame end byte -> first byte of its TELEMETRY on the wire;
   - PIL speed: wall and harness-CPU time per simulated second.
 * Link capacity at the default baud: the frame sizes computed from the protocol definition
-  (COBS + delimiter), the pose rate each direction allows, and the highest rate of a ladder at
-  which the PIL board answers every POSE with its TELEMETRY, loses no byte and keeps up.
+  (COBS + delimiter), the pose rate each direction allows, and on the PIL board the highest
+  rate of a ladder at which every POSE reaches the controller (no byte lost, no seq gap, the
+  link keeps up) and at which every POSE is also answered with its TELEMETRY.
 Cycle counts are deterministic; wall-clock figures depend on the machine's load.
 """
 
@@ -46,7 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "build" / "bench" / "firmware"
 # Out-of-line routines of the lookup (LTO inlines mamr_lut_eval itself into the step).
 PROFILED = ("mamr_lut_locate*", "mamr_lut_lerp*", "mamr_lut_edge*")
-RATE_LADDER = (100, 200, 300, 400, 450, 500, 525, 550, 575, 600, 700, 800, 1000)
+RATE_LADDER = (100, 200, 300, 400, 450, 500, 525, 550, 575, 600, 700, 800, 1000, 1100, 1200)
 
 
 def stats(values) -> dict:
@@ -184,10 +185,17 @@ def _rate_ok(elf: str, rate: float, n: int) -> dict:
         # keeping up: the last POSE reached the MCU within two periods of being written
         behind_us = (ends[-1] / F_CPU_HZ * 1e6) - write_end if ends else math.inf
         answered = sorted({f.fields["pose_seq"] for f in tel})
-        ok = (len(answered) == n and answered[0] == seq0 and not board.history.lost
-              and behind_us < 2 * period)
+        last = max(tel, key=lambda f: f.fields["pose_seq"]).fields if tel else None
+        # every POSE reached the controller: no byte lost, the firmware saw no seq gap and no
+        # framing/CRC error, its last reply is for the last POSE, and the link kept up
+        poses_ok = (last is not None and not board.history.lost and last["pose_gaps"] == 0
+                    and last["crc_errors"] == 0 and last["framing_errors"] == 0
+                    and last["pose_seq"] == eng.seq - 1 and behind_us < 2 * period)
+        # ... and every one of them was answered with its TELEMETRY
+        ok = poses_ok and len(answered) == n and answered[0] == seq0
         return {"rate_hz": rate, "poses": n, "telemetry": len(tel), "lost_rx_bytes":
-                len(board.history.lost), "last_pose_behind_us": round(behind_us, 1), "ok": ok}
+                len(board.history.lost), "pose_gaps": last["pose_gaps"] if last else None,
+                "last_pose_behind_us": round(behind_us, 1), "poses_ok": poses_ok, "ok": ok}
     finally:
         eng.close()
 
@@ -202,14 +210,17 @@ def link_capacity(elf: str, n: int = 200, ladder=RATE_LADDER) -> dict:
            "ladder": []}
     out["theoretical_max_rate_hz"] = min(out["max_rate_host_to_board_hz"],
                                          out["max_rate_board_to_host_hz"])
-    best = None
+    best = best_poses = None
     for rate in ladder:
         r = _rate_ok(elf, rate, n)
         out["ladder"].append(r)
-        if not r["ok"]:
+        if r["ok"] and best == best_poses:
+            best = rate
+        if not r["poses_ok"]:
             break
-        best = rate
-    out["measured_max_rate_hz"] = best
+        best_poses = rate
+    out["measured_max_rate_hz"] = best  # every POSE in, every TELEMETRY back
+    out["measured_max_pose_rate_hz"] = best_poses  # every POSE in (some replies may be dropped)
     return out
 
 
