@@ -384,8 +384,11 @@ class PilBoard:
         """Send a command, dispatch the events streamed before its reply, return the reply."""
         if self._proc is None or self._proc.stdin is None:
             raise PilError("PIL: the board is closed")
-        self._proc.stdin.write(line.encode("ascii") + b"\n")
-        self._proc.stdin.flush()
+        try:
+            self._proc.stdin.write(line.encode("ascii") + b"\n")
+            self._proc.stdin.flush()
+        except OSError:
+            pass  # the harness is gone: reading its end of the pipe reports why
         while True:
             reply = self._readline()
             if reply.startswith("OK"):
