@@ -93,7 +93,7 @@ def test_lockstep_steps_never_see_future_and_match_one_long_run(bare_elf):
 def test_stop_on_pin_returns_at_the_event(bare_elf):
     with booted(bare_elf) as board:
         board.write(b"k\x00")
-        result = board.run_until(board.cycle + 100 * FRAME, stop_on=["pin"])
+        result = board.run_until(board.cycle + 100 * FRAME, stop_on="pin")
         assert result.reason == "event"
         ev = board.pin_events()[-1]
         assert (ev.pin, ev.level) == ("B0", 1)

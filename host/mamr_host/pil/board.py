@@ -219,7 +219,10 @@ class PilBoard:
         """Simulate until ``cycle`` (or just after the first event of a kind in ``stop_on``:
         ``uart``, ``rx``, ``pin``, ``i2c``, ``pwm``, ``call``, ``frame_end``: a TX 0x00).
         No event later than the returned cycle is reported, and a later run never reports one
-        earlier than it."""
+        earlier than it (except ``call``: stamped at the call's entry, reported at its return).
+        """
+        if isinstance(stop_on, str):
+            stop_on = [stop_on]
         unknown = sorted(set(stop_on) - set(STOP_KINDS))
         if unknown:
             raise PilError(f"PIL: unknown stop_on kind(s) {', '.join(unknown)}; "

@@ -35,6 +35,7 @@
  *   I <cycle> <aa> N          address <aa> (7-bit) not acknowledged: no such device on the bus
  *   W <cycle> <register> <value>  PWM register change (OCR0A..OCR2B, TCCR0A/1A/2A), polled
  *   F <cycle> <fn> <cycles>   a profiled function, called at <cycle>, returned <cycles> later
+ *                             (sent at the return, so it may follow events stamped later)
  *   S <cycle> <done|crashed> <pc hex>  the firmware halted (sleep with interrupts off / crash)
  *   S <cycle> reset <pc hex>  the MCU was reset (watchdog); the run goes on from the vector
  *
