@@ -81,7 +81,7 @@ def build_libfuzzer(out_dir: Path, project_dir: Path = ROOT, cc: str | None = No
     cmd = [compiler, *FUZZ_CFLAGS, f"-I{project_dir / INCLUDE_DIR_REL}",
            f"-I{project_dir / CORE_DIR_REL}", "-o", str(tmp), str(harness),
            *(str(s) for s in sources)]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise UserError(f"building the libFuzzer target with {compiler} failed: "
                         f"{(proc.stderr or proc.stdout).strip().splitlines()[-1:]}")
@@ -119,7 +119,7 @@ class FuzzResult:
         return d
 
 
-_STAT = re.compile(r"^stat::(\w+):\s+(\d+)", re.M)
+_STAT = re.compile(r"^stat::(\w+):\s+(\d+)", re.MULTILINE)
 _DONE = re.compile(r"#\d+\s+(?:DONE|INITED|NEW|REDUCE|pulse)\s+cov: (\d+) ft: (\d+)")
 _TOTALS = re.compile(r"fuzz_core totals: inputs (\d+), frames (\d+) valid (\d+) corrupt, "
                      r"(\d+) control steps, (\d+) timeouts, (\d+) frames model-checked")
@@ -138,7 +138,7 @@ def parse_output(text: str) -> dict:
         "features": int(cov[-1][1]) if cov else 0,
         "totals": dict(zip(_TOTAL_KEYS, map(int, totals[-1]))) if totals else {},
         "violations": re.findall(r"^(?:fuzz_core: violation: .*|==\d+==ERROR: .*|"
-                                 r".*runtime error: .*)$", text, re.M),
+                                 r".*runtime error: .*)$", text, re.MULTILINE),
     }
 
 
@@ -155,7 +155,7 @@ def run_fuzzer(exe: Path, seconds: int, work_dir: Path, seeds: Path | None = Non
            f"-max_len={MAX_LEN}", "-timeout=10", "-rss_limit_mb=1024",
            f"-artifact_prefix={artifacts}/", str(corpus), str(seeds), *(extra_args or [])]
     log.info("fuzzing: %s", " ".join(cmd))
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 120)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 120, check=False)
     text = proc.stderr + proc.stdout
     parsed = parse_output(text)
     stats = parsed["stats"]
@@ -172,7 +172,7 @@ def run_fuzzer(exe: Path, seconds: int, work_dir: Path, seeds: Path | None = Non
 
 def replay(exe: Path, files: list[Path]) -> subprocess.CompletedProcess:
     """Run the target once on each file (libFuzzer's replay mode); a violation exits non-zero."""
-    return subprocess.run([str(exe), *map(str, files)], capture_output=True, text=True,
+    return subprocess.run([str(exe), *map(str, files)], capture_output=True, text=True, check=False,
                           timeout=120)
 
 
@@ -202,22 +202,22 @@ class _Seed:
         self.seq = 0
         self.t_us = 1_000_000
 
-    def frame(self, name: str, dt_ms: int = 0, **fields) -> "_Seed":
+    def frame(self, name: str, dt_ms: int = 0, **fields) -> _Seed:
         self.data += _chunk(protocol.encode_frame(name, self.seq, **fields), _ms(dt_ms))
         self.seq = (self.seq + 1) & 0xFFFF
         return self
 
-    def payload(self, raw: bytes, dt_ms: int = 0) -> "_Seed":
+    def payload(self, raw: bytes, dt_ms: int = 0) -> _Seed:
         """A payload the harness encodes with a valid CRC (id, seq, body)."""
         self.data += _chunk(raw, _ms(dt_ms), payload=True)
         return self
 
-    def raw(self, raw: bytes, dt_ms: int = 0) -> "_Seed":
+    def raw(self, raw: bytes, dt_ms: int = 0) -> _Seed:
         self.data += _chunk(raw, _ms(dt_ms))
         return self
 
     def poses(self, n: int, x: float, y: float, yaw_deg: float = 0.0, dt_ms: int = 10,
-              step_us: int = 10_000) -> "_Seed":
+              step_us: int = 10_000) -> _Seed:
         for _ in range(n):
             self.t_us = (self.t_us + step_us) & 0xFFFFFFFF
             self.frame("POSE", dt_ms, **pose(self.t_us, x, y, yaw_deg))
@@ -229,8 +229,8 @@ class _Seed:
 
 def pose(t_us: int, x: float, y: float, yaw_deg: float = 0.0, valid: int = 1) -> dict:
     """POSE fields for a pose in m, m, deg."""
-    return {"t_us": t_us & 0xFFFFFFFF, "x_um": int(round(x * 1e6)), "y_um": int(round(y * 1e6)),
-            "yaw_bam": int(round(yaw_deg / 360.0 * 65536)) % 65536, "valid": valid}
+    return {"t_us": t_us & 0xFFFFFFFF, "x_um": round(x * 1e6), "y_um": round(y * 1e6),
+            "yaw_bam": round(yaw_deg / 360.0 * 65536) % 65536, "valid": valid}
 
 
 def _param_id(name: str) -> int:

@@ -12,17 +12,25 @@ import dataclasses
 import math
 
 import numpy as np
-
 from mamr_host import protocol
 from mamr_host.dynamics import DCMotorDrive
 from mamr_host.dynamics.params import PRESETS
 from mamr_host.scenarios import Goal, get_scenario
 from mamr_host.sil import closed_loop
 from mamr_host.sil.engines import SilEngine, default_params
-
-from reliability_lib import (EEPROM, MODE, PARAMS, Wire, duplicated, held_between,
-                             invalid_between, moved_after, pose_fields, silent_between,
-                             swapped_pairs)
+from reliability_lib import (
+    EEPROM,
+    MODE,
+    PARAMS,
+    Wire,
+    duplicated,
+    held_between,
+    invalid_between,
+    moved_after,
+    pose_fields,
+    silent_between,
+    swapped_pairs,
+)
 
 SCENARIO = get_scenario("full_parking")
 PERIOD = 1.0 / SCENARIO.mocap_rate  # s, one control period
@@ -186,7 +194,7 @@ def measure_bad_value_burst(length_s: float) -> dict:
     def corrupt(s):
         return [dataclasses.replace(s, x=math.nan)] if T_FAULT <= s.t < T_FAULT + length_s \
             else [s]
-    result, tel, d = _run(corrupt)
+    result, _tel, d = _run(corrupt)
     facts = _safe_facts(result, d, T_FAULT)
     facts.update(invalid_sent=d.invalid_count())
     return facts
@@ -293,7 +301,7 @@ def measure_stuck_brake(which: int, stuck_on: bool, t_stop: float = 12.0,
     real_make = closed_loop.make_engine
     closed_loop.make_engine = lambda name, **kw: Engine(**kw)
     try:
-        result, tel, d = _run(duration=duration)
+        result, _tel, _d = _run(duration=duration)
     finally:
         closed_loop.Robot = real_robot
         closed_loop.make_engine = real_make
@@ -302,7 +310,7 @@ def measure_stuck_brake(which: int, stuck_on: bool, t_stop: float = 12.0,
     false_park = 0
     if parked.any():
         for i in np.flatnonzero(parked):
-            ex, ey, eth = closed_loop.goal_errors(SCENARIO, rows["x"][i], rows["y"][i],
+            _ex, ey, eth = closed_loop.goal_errors(SCENARIO, rows["x"][i], rows["y"][i],
                                                   rows["theta"][i])
             false_park += not (abs(ey) <= closed_loop.TOL_Y
                                and abs(eth) <= closed_loop.TOL_THETA_DEG)
@@ -326,11 +334,11 @@ def measure_dead_zone(stiction_n: float, drive_min_mn: int, duration: float = 20
             goal=Goal(1.5, 0.0, 0.0), preset=name, duration=duration,
             params={"kp_x_mN_per_m": 10000, "drive_max_mN": 8000, "drive_min_mN": drive_min_mn,
                     "dwell_ms": 200})
-        result, tel, d = _run(scenario=sc, duration=duration)
+        result, _tel, _d = _run(scenario=sc, duration=duration)
     finally:
         del PRESETS[name]
     rows = result.rows
-    ex, ey, eth = closed_loop.goal_errors(sc, rows["x"][-1], rows["y"][-1], rows["theta"][-1])
+    ex, _ey, _eth = closed_loop.goal_errors(sc, rows["x"][-1], rows["y"][-1], rows["theta"][-1])
     approach = rows["mode"] == "APPROACH_X"
     return {"stiction_N": stiction_n, "drive_min_mN": drive_min_mn,
             "final_mode": str(rows["mode"][-1]), "e_x_final_m": round(ex, 4),

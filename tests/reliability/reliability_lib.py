@@ -17,7 +17,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.firmware_build import ROOT
@@ -89,8 +88,8 @@ class Wire:
 def pose_fields(t_us: int, x: float = 0.0, y: float = 0.0, yaw_deg: float = 0.0,
                 valid: int = 1) -> dict:
     """POSE body for a pose in m, m, deg at host time ``t_us``."""
-    return {"t_us": t_us & 0xFFFFFFFF, "x_um": int(round(x * 1e6)), "y_um": int(round(y * 1e6)),
-            "yaw_bam": int(round(yaw_deg / 360.0 * 65536)) % 65536, "valid": valid}
+    return {"t_us": t_us & 0xFFFFFFFF, "x_um": round(x * 1e6), "y_um": round(y * 1e6),
+            "yaw_bam": round(yaw_deg / 360.0 * 65536) % 65536, "valid": valid}
 
 
 def is_halt(o) -> bool:

@@ -12,13 +12,11 @@ from __future__ import annotations
 import math
 import shutil
 
-import pytest
-
 import fault_scenarios as F
+import pytest
 from mamr_host import protocol
 from mamr_host.commands.sim import write_log
 from mamr_host.runlog import read_run_log
-
 from reliability_lib import MODE, Wire, is_halt, is_off, pose_fields
 
 TIMEOUT = F.timeout_s()
@@ -214,10 +212,9 @@ def test_pil_silent_500ms_goes_safe_within_timeout():
     """On the AVR image: no frame for 500 ms -> both brake pins high at the first poll after
     timeout_ms, and the telemetry after the gap says SAFE."""
     _pil_or_skip()
-    from reliability_lib import silent_between
-
     import numpy as np
     from mamr_host.sil import closed_loop
+    from reliability_lib import silent_between
 
     d = F.Delivered(silent_between(1.0, 1.5))
     result = closed_loop.run(F.SCENARIO, "pil", duration=2.0, pose_filter=d)

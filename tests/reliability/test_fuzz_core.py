@@ -12,14 +12,11 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-from pathlib import Path
 
 import pytest
-
 from mamr_host import fuzzing
 from mamr_host.errors import UserError
 from mamr_host.firmware_build import ROOT, build_fuzzer
-
 from reliability_lib import EEPROM, MODE, NAK, mutant_project, replay_harness_input
 
 CORPUS = ROOT / fuzzing.CORPUS_REL
@@ -60,10 +57,10 @@ def gcc_harness(tmp_path_factory):
 
 def test_corpus_and_generated_inputs_pass_the_model_under_gcc_sanitizers(gcc_harness):
     files = sorted(str(p) for p in CORPUS.iterdir())
-    replay = subprocess.run([str(gcc_harness), *files], capture_output=True, text=True,
+    replay = subprocess.run([str(gcc_harness), *files], capture_output=True, text=True, check=False,
                             timeout=120)
     assert replay.returncode == 0, replay.stderr[-3000:]
-    generated = subprocess.run([str(gcc_harness), "20000"], capture_output=True, text=True,
+    generated = subprocess.run([str(gcc_harness), "20000"], capture_output=True, text=True, check=False,
                                timeout=120)
     assert generated.returncode == 0, generated.stderr[-3000:]
     totals = fuzzing.parse_output(generated.stderr)["totals"]
@@ -103,7 +100,7 @@ def test_harness_catches_a_core_that_breaks_a_rule(name, tmp_path, gcc_harness):
                     *map(str, sorted((project / "firmware/lib/mamr_core").glob("*.c")))],
                    check=True)
     proc = subprocess.run([str(exe), *sorted(str(p) for p in CORPUS.iterdir())],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode != 0, f"the harness let mutant {name} through"
     assert "fuzz_core: violation:" in proc.stderr
 

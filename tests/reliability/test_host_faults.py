@@ -9,25 +9,17 @@ every fault during a run: the robot is stopped (STOP acknowledged) and no logged
 
 from __future__ import annotations
 
-import contextlib
-import json
-import re
-import signal
-import socket
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
+import host_scenarios as H
 import numpy as np
 import pytest
-
 from mamr_host.link import SilLink
-from mamr_host.runlog import data_rows, events, read_run_log
 from mamr_host.sources import Pose, PoseSource
 from mamr_host.stream import StreamConfig, Streamer
-
 from reliability_lib import MODE
 
 CLI = [sys.executable, "-m", "mamr_host.cli"]
@@ -57,120 +49,40 @@ def assert_one_clear_line(proc, *culprits: str, prog: str = "mamr-host") -> str:
 
 @pytest.fixture
 def board(tmp_path):
-    """`mamr-host virtual-board` on a pty in its own process; yields its port URL."""
-    link = tmp_path / "board"
-    proc = subprocess.Popen([*CLI, "virtual-board", "--link", str(link), "--status-s", "0"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    first = proc.stdout.readline().strip()  # the pty path is its first line
-    if first != str(link):
-        proc.kill()
-        pytest.fail(f"virtual-board did not start: {first!r} {proc.stderr.read()}")
-    yield f"pty:{link}"
-    proc.send_signal(signal.SIGTERM)
-    proc.wait(timeout=10)
-
-
-def board_mode(port: str) -> str:
-    out = run_cli("info", "--port", port, "--json")
-    assert out.returncode == 0, out.stderr
-    return json.loads(out.stdout)["mode"]
-
-
-def wait_for(cond, timeout: float, what: str) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.05)
-    pytest.fail(f"timed out waiting for {what}")
-
-
-def data_row_count(log: Path) -> int:
-    try:
-        _meta, rows = read_run_log(log)
-    except Exception:  # noqa: BLE001 - the header may not be written yet
-        return 0
-    return int(np.count_nonzero(data_rows(rows)))
-
-
-def summary_poses_sent(stderr: str) -> int:
-    m = re.search(r"run ended \([^)]*\): (\d+) poses sent", stderr)
-    assert m, stderr[-2000:]
-    return int(m.group(1))
+    with H.virtual_board(tmp_path) as port:
+        yield port
 
 
 def logged(log: Path):
-    meta, rows = read_run_log(log)
-    sel = data_rows(rows)
-    return meta, {k: v[sel] for k, v in rows.items()}, [e for _t, e in events(rows)]
+    return H.logged(log)
+
+
+def board_mode(port: str) -> str:
+    return H.board_mode(port)
 
 
 # --- signals and crashes ----------------------------------------------------------------------
 
-def test_sigterm_stops_the_robot_and_loses_no_log_line(board, tmp_path):
-    log = tmp_path / "run.csv"
-    proc = subprocess.Popen([*CLI, "stream", "--port", board, "--source", "sim?c0=0,0.5,0",
-                             "--goal", "2.3,0,0", "--log", str(log)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    wait_for(lambda: data_row_count(log) > 80, 30, "80 logged poses")
-    proc.send_signal(signal.SIGTERM)
-    _out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0 and "Traceback" not in err, err[-2000:]
-    _meta, rows, evs = logged(log)
-    assert "STOP (ACK)" in evs and "end: SIGTERM" in evs
-    assert np.all(np.diff(rows["seq"]) == 1)  # in order, none missing
-    assert len(rows["seq"]) == summary_poses_sent(err)  # every pose sent has its line
-    assert board_mode(board) == "STOPPED"
+def test_sigterm_stops_the_robot_and_loses_no_log_line(tmp_path):
+    f = H.measure_sigterm(tmp_path)
+    assert f["returncode"] == 0 and not f["traceback"], f["stderr"]
+    assert "STOP (ACK)" in f["events"] and "end: SIGTERM" in f["events"], f
+    assert f["seq_contiguous"], f  # in order, none missing
+    assert f["lines_lost"] == 0, f  # every pose sent has its line
+    assert f["board_mode_after"] == "STOPPED", f
 
 
-_BRIDGE = textwrap.dedent("""
-    import json, socket, sys, time
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    port, k = int(sys.argv[1]), 0
-    while True:
-        t = k * 0.01
-        s.sendto(json.dumps({"t": t, "x": 0.01 * t, "y": 0.5, "theta": 0.0, "frame": k}).encode(),
-                 ("127.0.0.1", port))
-        print(k, flush=True)
-        k += 1
-        time.sleep(0.01)
-""")
-
-
-def _free_udp_port() -> int:
-    with contextlib.closing(socket.socket(socket.AF_INET, socket.SOCK_DGRAM)) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def test_mocap_bridge_killed_mid_run_robot_told_and_log_complete(board, tmp_path):
+def test_mocap_bridge_killed_mid_run_robot_told_and_log_complete(tmp_path):
     """The process bridging mocap to UDP dies: the stream keeps sending, as INVALID poses (so
     the firmware goes SAFE after timeout_ms), and every pose the bridge delivered is logged."""
-    log = tmp_path / "run.csv"
-    port = _free_udp_port()
-    stream = subprocess.Popen([*CLI, "stream", "--port", board, "--source",
-                               f"udp://127.0.0.1:{port}", "--goal", "2.3,0,0", "--log", str(log),
-                               "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True)
-    wait_for(lambda: log.exists() and log.stat().st_size > 0, 30, "the stream to bind and log")
-    bridge = subprocess.Popen([sys.executable, "-c", _BRIDGE, str(port)], stdout=subprocess.PIPE,
-                              text=True)
-    wait_for(lambda: data_row_count(log) > 100, 30, "100 poses from the bridge")
-    bridge.kill()  # SIGKILL: no goodbye, exactly like a crash
-    frames_sent = [int(x) for x in bridge.communicate(timeout=10)[0].split()]
-    wait_for(lambda: data_row_count(log) > len(frames_sent) + 10, 30, "stale poses after it")
-    stream.send_signal(signal.SIGTERM)
-    _out, err = stream.communicate(timeout=30)
-    assert stream.returncode == 0 and "Traceback" not in err, err[-2000:]
-    _meta, rows, evs = logged(log)
-    valid = rows["valid"] == 1
+    f = H.measure_bridge_crash(tmp_path)
+    assert f["returncode"] == 0 and not f["traceback"], f["stderr"]
     # Every datagram the bridge sent is in the log (the last one may still have been in flight).
-    assert len(frames_sent) - 1 <= int(valid.sum()) <= len(frames_sent)
-    after = rows["t"] > rows["t"][valid][-1]
-    assert after.sum() >= 10 and not np.any(valid[after])
-    assert all(str(r).startswith("stale") for r in rows["reason"][after])
-    assert "STOP (ACK)" in evs
-    assert board_mode(board) == "STOPPED"
+    assert f["poses_lost"] in (0, 1), f
+    assert f["invalid_after_crash"] >= 10 and f["valid_after_crash"] == 0
+    assert f["reasons_after_crash"] == ["stale"]
+    assert "STOP (ACK)" in f["events"]
+    assert f["board_mode_after"] == "STOPPED"
 
 
 class CrashingSource(PoseSource):
@@ -223,7 +135,7 @@ def tiny_fs(tmp_path):
     mnt = tmp_path / "tiny"
     mnt.mkdir()
     mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)],
-                             capture_output=True, text=True)
+                             capture_output=True, text=True, check=False)
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here: {mounted.stderr.strip()}")
     try:
@@ -236,7 +148,7 @@ def tiny_fs(tmp_path):
 def test_disk_full_mid_run_stops_the_robot_first(tiny_fs):
     log = tiny_fs / "run.csv"
     streamer, links = _sil_streamer(tiny_fs, "sim?c0=0,0.5,0", log, duration=20.0)
-    with pytest.raises(Exception) as exc_info:  # noqa: PT011 - which one is the next test's business
+    with pytest.raises(Exception) as exc_info:
         streamer.run()
     assert "No space left" in str(exc_info.value) or "full" in str(exc_info.value)
     assert streamer.result.stop_acked and links[-1].engine.core.mode == MODE["STOPPED"]

@@ -26,13 +26,25 @@ import struct
 import hypothesis.strategies as st
 import pytest
 from hypothesis import HealthCheck, Phase, event, settings
-from hypothesis.stateful import (RuleBasedStateMachine, initialize, invariant, rule,
-                                 run_state_machine_as_test)
-
+from hypothesis.stateful import (
+    RuleBasedStateMachine,
+    initialize,
+    invariant,
+    rule,
+    run_state_machine_as_test,
+)
 from mamr_host import protocol
 from mamr_host.firmware_build import build_core_library
-
-from reliability_lib import DRIVING, EEPROM, MODE, NAK, PARAMS, Wire, mutant_project, pose_fields
+from reliability_lib import (
+    DRIVING,
+    EEPROM,
+    MODE,
+    NAK,
+    PARAMS,
+    Wire,
+    mutant_project,
+    pose_fields,
+)
 
 COUNTERS = ("crc_errors", "framing_errors", "unknown_msgs", "pose_rejects")
 LIMIT_UM = protocol.definition.POSE_LIMIT_UM
