@@ -158,6 +158,8 @@ class Streamer:
         self._drive = 0.0
         self._parked_since: float | None = None
         self._last_warn: dict[str, float] = {}
+        self._last_valid: float | None = None  # host time of the last valid pose sent
+        self._last_reason = ""  # why the last invalid pose was invalid
         self._arm: str | None = None  # event text of a START still to be sent and acknowledged
         self._start_inflight: tuple[int, float, int] | None = None  # (seq, sent at, tries)
 
@@ -223,6 +225,8 @@ class Streamer:
         writer = None
         self._cur = (link, client, None)  # the live link, client and reader (reconnects swap it)
         try:
+            self.status(f"opening source {cfg.source if isinstance(cfg.source, str) else ''}"
+                        f" ({source.describe().get('kind')})")
             source.open()
             writer = RunLogWriter(cfg.log_path, self._metadata(client, source), STREAM_COLUMNS,
                                   fmt=cfg.log_format)
@@ -340,6 +344,10 @@ class Streamer:
             writer.event(f"source clock went back to {pose.t:.3f} s (bridge restarted?): "
                          f"timestamps re-anchored")
         pose = guard.check(pose)
+        if pose.valid:
+            self._last_valid = time.monotonic()
+        else:
+            self._last_reason = pose.reason
         seq = self._seq = (self._seq + 1) & 0xFFFF
         if pose.valid:
             yaw_bam = round(pose.yaw * 65536 / (2 * math.pi)) & 0xFFFF
@@ -494,7 +502,12 @@ class Streamer:
                 f"drive {self._drive:5.2f} N | invalid {r.poses_sent - r.valid_sent} | "
                 f"no-telemetry {r.telemetry_lost} | crc {self._counters.get('crc_errors', 0)}")
         self.status(line)
-        if nominal and now - self.t0 > 2.0 and rate < self.cfg.rate_warn_fraction * nominal:
+        silent = now - (self._last_valid or self.t0)
+        if silent > 2.0:
+            self._warn(f"no valid pose from the source for {silent:.0f} s (last: "
+                       f"{self._last_reason or 'nothing received'}): body tracked? "
+                       f"host and port right?", key="silent")
+        elif nominal and now - self.t0 > 2.0 and rate < self.cfg.rate_warn_fraction * nominal:
             self._warn(f"send rate {rate} Hz is below {self.cfg.rate_warn_fraction:.0%} of "
                        f"{nominal:.0f} Hz: is the mocap dropping frames?", key="rate")
         if lats and np.median(lats) > self.cfg.latency_warn_ms:

@@ -75,13 +75,28 @@ class MocapSource(PoseSource):
         self._stop = threading.Event()
         self._frame = 0
 
+    connect_timeout = 10.0  # s: SDKs block in connect() for ever on an unreachable host
+
     def open(self) -> None:
         mc = import_motioncapture()
-        try:
-            self._mc = mc.connect(self.kind, {k: str(v) for k, v in self.config.items()})
-        except RuntimeError as exc:
-            raise UserError(f"{self.kind} at {self.host or '(default)'}: cannot connect ({exc})") \
-                from None
+        done: dict = {}
+
+        def connect():
+            try:
+                done["mc"] = mc.connect(self.kind, {k: str(v) for k, v in self.config.items()})
+            except RuntimeError as exc:
+                done["error"] = str(exc)
+
+        th = threading.Thread(target=connect, name="mocap-connect", daemon=True)
+        th.start()
+        th.join(self.connect_timeout)
+        where = f"{self.kind} at {self.host or '(default host)'}"
+        if th.is_alive():
+            raise UserError(f"{where}: no answer within {self.connect_timeout:g} s (wrong host, "
+                            f"firewall, or the mocap software is not streaming)")
+        if "error" in done:
+            raise UserError(f"{where}: cannot connect ({done['error']})")
+        self._mc = done["mc"]
         self._thread = threading.Thread(target=self._run, name="mocap-reader", daemon=True)
         self._thread.start()
 
