@@ -294,3 +294,22 @@ def test_sim_source_assumes_safe_when_the_board_falls_silent():
     time.sleep(src.telemetry_timeout + 0.05)  # a pulled cable: no telemetry any more
     src.read(1.0)
     assert src.command == (1, 1, 0.0)  # what the firmware does after timeout_ms
+
+
+def test_calibrate_command_with_the_mock_mocap(tmp_path, capsys):
+    pytest.importorskip("motioncapture")
+    from mamr_host.cli import main
+    q = quat_axis((0, 1, 0), math.radians(40))  # a Y-up system: heading is about +Y
+    body = f"mamr(2.0,0.15,-1.0,{q[0]},{q[1]},{q[2]},{q[3]})"
+    out = tmp_path / "lab.json"
+    rc = main(["calibrate", "--source", f"mock://?body=mamr&rigid_bodies={body}", "--up", "y",
+               "--at", "-0.2,0.6,0", "--seconds", "0.5", "--ref-point", "0.05,0",
+               "--out", str(out)])
+    assert rc == 0 and capsys.readouterr().out.strip() == str(out)
+    cal = load_calibration(out)
+    x, y, yaw = cal.from_mocap((2.0, 0.15, -1.0), q)
+    assert (x, y) == pytest.approx((-0.2, 0.6)) and abs(yaw) < 1e-6  # mock stores float32
+    assert cal.notes["frames"] >= 10 and cal.up == "y"
+    assert main(["calibrate", "--source", f"mock://?body=other&rigid_bodies={body}",
+                 "--seconds", "0.3", "--out", str(tmp_path / "x.json")]) == 2
+    assert "only 0 valid frames" in capsys.readouterr().err
