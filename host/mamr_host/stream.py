@@ -260,6 +260,7 @@ class Streamer:
         next_tick = time.monotonic() + (period or 0.0)
         last_sent = time.monotonic()
         last_status = 0.0
+        last_fresh = time.monotonic()  # when the source last delivered a frame (fixed rate)
         latest: Pose | None = None
         while True:
             now = time.monotonic()
@@ -290,13 +291,16 @@ class Streamer:
                 else:
                     p = source.read(max(0.0, min(0.002, next_tick - now)))
                     if p is not None:
-                        latest = p
+                        latest, last_fresh = p, time.monotonic()
                     if time.monotonic() < next_tick:
                         continue
                     next_tick += period
                     if next_tick < time.monotonic():  # fell behind: do not burst to catch up
                         next_tick = time.monotonic() + period
-                    pose = latest or self._stale_pose("stale: no new frame since the last send")
+                    if latest is None and time.monotonic() - last_fresh < stale:
+                        continue  # a tick between two frames: send nothing rather than repeat
+                    pose = latest or self._stale_pose(
+                        f"stale: no frame for {stale * 1000:.0f} ms")
                     latest = None
                 self._send(client, guard, pose, writer)
                 last_sent = time.monotonic()
@@ -309,7 +313,7 @@ class Streamer:
                 if skipped:
                     writer.event(f"skipped {skipped} frames that arrived while the link was down")
                 latest = None
-                last_sent = time.monotonic()
+                last_sent = last_fresh = time.monotonic()
                 next_tick = last_sent + (period or 0.0)
 
     @staticmethod

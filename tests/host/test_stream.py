@@ -175,3 +175,15 @@ def test_a_restarted_bridge_clock_is_reanchored_not_rejected(vb, tmp_path):
     modes = list(d["mode"][fresh])
     assert fresh.sum() == 20 and modes[0] == "IDLE" and set(modes[1:]) == {"ALIGN"}
     assert any("clock went back" in e for _t, e in events(rows))
+
+
+def test_fixed_rate_above_the_source_rate_skips_ticks_instead_of_repeating(tmp_path):
+    log = tmp_path / "fast.csv"
+    cfg = StreamConfig(port="sil:", source=f"replay:{_track(tmp_path / 't.csv', lost=())}",
+                       log_path=str(log), rate=250.0, arm=False)
+    Streamer(cfg).run()
+    _meta, rows = read_run_log(log)
+    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    caps = d["t_capture"][d["valid"] == 1]
+    assert len(caps) == len(set(caps))  # no frame sent twice
+    assert sum(str(r).startswith("stale") for r in d["reason"]) <= 2  # ticks skipped, not stale
