@@ -122,3 +122,7 @@ def test_errors_are_one_line_and_help_teaches(tmp_path):
     assert out.stderr.strip().count("\n") == 0 and "no such port /dev/ttyNOPE" in out.stderr
     helptext = mamr("stream", "--help").stdout
     assert "examples:" in helptext and "udp://" in helptext and "replay:" in helptext
+    for cmd in (["virtual-board"], ["calibrate"], ["plot"], ["params"], ["goal"], ["info"]):
+        assert "example" in mamr(*cmd, "--help").stdout, cmd
+    out = mamr("params", "set", "kp_x_mN_per_m", "fast", "--port", "sil:")
+    assert out.returncode == 2 and "VALUE must be an integer" in out.stderr
