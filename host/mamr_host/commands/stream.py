@@ -21,10 +21,10 @@ what it does:
   Handshakes with the board (firmware version, protocol and fuzzy-spec hashes: a mismatch is
   refused or warned about by name), sends --goal, then sends every pose of the source as it
   arrives (or at --rate), arms the board (START) right after the first valid one, and logs one
-  row per pose with the telemetry that answered it. A lost, repeated, NaN or out-of-range frame is sent as an INVALID pose: the firmware skips
-  that step and goes SAFE after its timeout; a stale value is never held. A pulled cable is
-  reconnected; Ctrl-C (or SIGTERM) sends STOP and closes the log cleanly. Reference:
-  docs/streaming.md.
+  row per pose with the telemetry that answered it. A lost, repeated, NaN or out-of-range
+  frame is sent as an INVALID pose: the firmware skips that step and goes SAFE after its
+  timeout; a stale value is never held. A pulled cable is reconnected; Ctrl-C (or SIGTERM)
+  sends STOP and closes the log cleanly. Reference: docs/streaming.md.
 
 {SOURCE_HELP}
 
