@@ -37,7 +37,7 @@ import numpy as np
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.firmware_build import build_firmware
-from mamr_host.pil import F_CPU_HZ, PilError, call_stats
+from mamr_host.pil import F_CPU_HZ, PilError, call_stats, frame_end_to_pin_latency
 from mamr_host.scenarios import Goal, get_scenario
 from mamr_host.sil import closed_loop
 from mamr_host.sil.engines import pose_fields
@@ -113,19 +113,18 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
     ends = [b.cycle for b in h.uart_rx if b.value == 0]  # the k-th frame sent has seq k
     tx = [b.cycle for b in h.uart_tx]
     compute_us = [f["compute_us"] for f in tel]
+    # one FrameLatency per frame end byte received, in order: the k-th is the frame of seq k
+    pin_lat = frame_end_to_pin_latency(h.uart_rx, h.pins, watch=BRAKE_PINS)
     brake_lat, reply_lat = [], []
     prev_out = 0
-    pins = [p for p in h.pins if p.pin in BRAKE_PINS]
-    pin_cycles = [p.cycle for p in pins]
     for f in tel:
         end = ends[f["pose_seq"]]
         i = bisect.bisect_left(tx, end)
         if i < len(tx):
             reply_lat.append(tx[i] - end)
-        if (f["outputs"] & 3) != prev_out:
-            j = bisect.bisect_left(pin_cycles, end)
-            if j < len(pins):
-                brake_lat.append(pins[j].cycle - end)
+        # only the steps that changed a brake bit move a brake pin
+        if (f["outputs"] & 3) != prev_out and pin_lat[f["pose_seq"]].cycles is not None:
+            brake_lat.append(pin_lat[f["pose_seq"]].cycles)
         prev_out = f["outputs"] & 3
     helpers = {}
     for fn in cap.profiled:

@@ -146,9 +146,10 @@ def headline(r: dict) -> list[tuple[str, str]]:
         ("SIL speed, full parking scenario", (f"{host['sil']['sim_s_per_wall_s']['median']:g} "
          "simulated s per wall s (sil engine)")),
         ("PIL speed, same scenario", f"{sc['sim_s_per_wall_s']:g} simulated s per wall s"),
-        (("highest pose rate without loss at "
-         f"{fw['link']['baud']:,} baud"), (f"{fw['link']['measured_max_rate_hz']} Hz measured "
-         f"(frames: {fw['link']['theoretical_max_rate_hz']:g} Hz)")),
+        (f"highest pose rate without loss at {fw['link']['baud']:,} baud",
+         (f"{fw['link']['measured_max_rate_hz']} Hz with every TELEMETRY back "
+         f"({fw['link']['theoretical_max_rate_hz']:g} Hz from the frame sizes); poses alone: "
+         f"{fw['link']['measured_max_pose_rate_hz']} Hz")),
     ]
     return rows
 
@@ -243,15 +244,20 @@ def markdown(r: dict, command: str) -> str:
             f"{link['max_rate_host_to_board_hz']:g} POSE/s host->board and "
             f"{link['max_rate_board_to_host_hz']:g} TELEMETRY/s board->host: one reply per pose "
             f"caps the rate at {link['theoretical_max_rate_hz']:g} Hz. Measured on the PIL "
-            "board: POSE frames written at a fixed rate after START; a rate passes when every "
-            "POSE got its TELEMETRY, no RX byte was lost and the last POSE reached the MCU "
-            "within two periods of being written (the link kept up)."), "",
-            "| rate Hz | poses | TELEMETRY back | RX bytes lost | last POSE delay us | passes |",
-            "| ---: | ---: | ---: | ---: | ---: | --- |"]
+            "board: POSE frames written at a fixed rate after START. Poses carried: no RX "
+            "byte lost, the firmware counted no seq gap nor CRC/framing error, its last "
+            "TELEMETRY is for the last POSE, and that POSE reached the MCU within two periods "
+            "of being written (the link kept up). All answered: in addition every POSE got its "
+            "TELEMETRY (the firmware drops a reply rather than block when its UART is busy)."),
+            "", ("| rate Hz | poses | TELEMETRY back | RX bytes lost | seq gaps | last POSE "
+                 "delay us | poses carried | all answered |"),
+            "| ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
     for x in link["ladder"]:
         out.append(f"| {x['rate_hz']} | {x['poses']} | {x['telemetry']} | {x['lost_rx_bytes']} "
-                   f"| {x['last_pose_behind_us']:g} | {'yes' if x['ok'] else 'no'} |")
-    out += ["", f"Highest passing rate: **{link['measured_max_rate_hz']} Hz**.", ""]
+                   f"| {x['pose_gaps']} | {x['last_pose_behind_us']:g} | "
+                   f"{'yes' if x['poses_ok'] else 'no'} | {'yes' if x['ok'] else 'no'} |")
+    out += ["", (f"Highest rate with every POSE answered: **{link['measured_max_rate_hz']} Hz**; "
+            f"with every POSE carried: **{link['measured_max_pose_rate_hz']} Hz**."), ""]
 
     out += ["## LUT accuracy against memory", "",
             (f"Reproduce: `python3 benchmarks/lut_accuracy.py --random {acc['random_points']} "
