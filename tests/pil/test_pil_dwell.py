@@ -1,12 +1,10 @@
 """Decisions must not depend on when a frame arrives, only on what it says.
 
-Known divergence, kept as a strict xfail so it is noticed when fixed: the firmware core times
-the ALIGN dwell (y and theta inside their bands for dwell_ms) with ``now_us``, the clock of
-frame *arrival*. SIL passes the frame time itself (exact 10 ms steps), the AVR passes micros()
-at processing, which moves with the main loop's phase. The same pose stream, with one frame
-arriving 0.2 ms early or late, then switches ALIGN -> APPROACH_X one frame apart: transport
-timing changes a decision, and PIL and SIL can differ by a frame at the end of every dwell.
-Timing the dwell with the poses' capture timestamps (``pose->t_us``) would make it exact.
+The ALIGN dwell (y and theta inside their bands for dwell_ms) is timed with the poses' capture
+timestamps (``pose->t_us``), not with the clock of frame *arrival*: SIL passes exact 10 ms steps,
+the AVR passes micros() at processing, which moves with the main loop's phase. Timed on arrival,
+the same pose stream with one frame 0.2 ms early or late switched ALIGN -> APPROACH_X one frame
+apart (transport timing changing a decision, and PIL differing from SIL); this test holds it.
 """
 
 from __future__ import annotations
@@ -44,8 +42,6 @@ def first_approach_frame(elf, shift_us: int) -> int | None:
     return None
 
 
-@pytest.mark.xfail(strict=True, reason="the core times the dwell with the arrival clock "
-                   "(now_us), not with the poses' timestamps")
 def test_dwell_ends_on_the_same_frame_whatever_the_arrival_jitter(firmware_elfs):
     late = first_approach_frame(firmware_elfs["uno"], +200)
     early = first_approach_frame(firmware_elfs["uno"], -200)

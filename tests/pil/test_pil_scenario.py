@@ -84,11 +84,8 @@ def runs(firmware_elfs):
 # Known: the core times the ALIGN dwell with the arrival clock (test_pil_dwell.py shows it
 # deterministically), so once the run converges the AVR may leave ALIGN one frame after SIL --
 # or not, depending on the image's loop timing. Not strict: either outcome is expected today.
-DWELL_CLOCK = pytest.mark.xfail(strict=False, reason="ALIGN dwell timed with the arrival clock "
-                                "(now_us): PIL may switch to APPROACH_X one frame after SIL")
 
 
-@DWELL_CLOCK
 def test_pil_telemetry_equals_sil_frame_for_frame(runs, capsys):
     sil, pil, _, wall = runs
     assert len(pil.telemetry) == len(sil.telemetry) == 4001
@@ -97,7 +94,6 @@ def test_pil_telemetry_equals_sil_frame_for_frame(runs, capsys):
         print(f"\nPIL full_parking: 40 s simulated in {wall:.1f} s wall")
 
 
-@DWELL_CLOCK
 def test_pil_trajectory_equals_sil(runs):
     sil, pil, _, _ = runs
     for column in ("x", "y", "theta", "brake1", "brake2", "drive", "mode"):

@@ -155,8 +155,10 @@ static uint8_t pose_acceptable(const mamr_ctrl_t *c, const mamr_msg_pose_t *pose
     return !c->have_pose || (int32_t)(pose->t_us - c->last_t_us) > 0;
 }
 
-/* Track how long y and theta have stayed inside their bands; true once for dwell_ms. */
-static uint8_t converged_for_dwell(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
+/* Track how long y and theta have stayed inside their bands; true once for dwell_ms. Timed on
+ * the poses' capture clock, not HAL time: the decision then depends only on the pose stream,
+ * so the AVR (micros() jitters by the loop) and the host build decide on the same frame. */
+static uint8_t converged_for_dwell(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t pose_t_us)
 {
     uint8_t inside = mamr_abs32(c->err.e_y_um) <= p->v[MAMR_PARAM_TOL_Y_UM] &&
                      mamr_abs32(c->err.e_theta_bam) <= p->v[MAMR_PARAM_TOL_THETA_BAM];
@@ -166,16 +168,16 @@ static uint8_t converged_for_dwell(mamr_ctrl_t *c, const mamr_params_t *p, uint3
     }
     if (!c->converged) {
         c->converged = 1;
-        c->converged_since_us = now_us;
+        c->converged_since_us = pose_t_us;
     }
     uint32_t dwell_us = (uint32_t)p->v[MAMR_PARAM_DWELL_MS] * MAMR_US_PER_MS;
-    return (uint32_t)(now_us - c->converged_since_us) >= dwell_us;
+    return (uint32_t)(pose_t_us - c->converged_since_us) >= dwell_us;
 }
 
 /* Mode transitions of the driving sequence. */
-static void advance_sequence(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
+static void advance_sequence(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t pose_t_us)
 {
-    if (c->mode == MAMR_MODE_ALIGN && converged_for_dwell(c, p, now_us)) {
+    if (c->mode == MAMR_MODE_ALIGN && converged_for_dwell(c, p, pose_t_us)) {
         c->mode = p->v[MAMR_PARAM_FREE_X] ? MAMR_MODE_PARKED : MAMR_MODE_APPROACH_X;
     } else if (c->mode == MAMR_MODE_APPROACH_X &&
                mamr_abs32(c->err.e_x_um) <= p->v[MAMR_PARAM_TOL_X_UM]) {
@@ -232,7 +234,7 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     c->brake_state = mamr_ctrl_algorithm1(c->brake_state, c->err.lut_f_raw,
                                           p->v[MAMR_PARAM_BRAKE_ON_RAW],
                                           p->v[MAMR_PARAM_BRAKE_OFF_RAW]);
-    advance_sequence(c, p, now_us);
+    advance_sequence(c, p, pose->t_us);
     set_outputs(c, p);
     c->have_pose = 1;
     c->last_rx_us = now_us;

@@ -28,7 +28,7 @@ typedef struct {
     int8_t brake_state;     /* Algorithm 1 memory: +1 F is P, -1 F is N, 0 neither */
     uint8_t have_pose;      /* 1 = last_* below describe an accepted pose */
     uint8_t converged;      /* 1 = y and theta inside their bands since converged_since_us */
-    uint32_t converged_since_us; /* HAL time convergence began [us] */
+    uint32_t converged_since_us; /* capture time of the pose convergence began [us, host clock] */
     uint32_t last_rx_us;    /* HAL time of the last accepted pose, or of START [us] */
     uint32_t last_t_us;     /* capture time of the last accepted pose [us, host clock] */
     uint16_t last_yaw_bam;  /* yaw of the last accepted pose [BAM] */

@@ -291,14 +291,14 @@ class FloatEngine:
             self.rate = 0.0
         F = float(self.fuzzy(math.degrees(e_th), e_y, math.degrees(self.rate)))
         self.side = self._algorithm1(F)
-        self._advance(t, e_x, e_y, e_th)
+        self._advance(s.t, e_x, e_y, e_th)  # dwell on the capture clock, as the firmware
         self._set_outputs(e_x)
         self.have_pose, self.last_rx, self.last_t, self.last_yaw = True, t, s.t, s.theta
         return Telemetry(t=t, pose_seq=0, mode=self.mode, brake1=self.b1, brake2=self.b2,
                          drive=self.drive, F=F, e_x=e_x, e_y=e_y, e_theta=math.degrees(e_th),
                          de_theta=math.degrees(self.rate))
 
-    def _advance(self, t: float, e_x: float, e_y: float, e_th: float) -> None:
+    def _advance(self, t_pose: float, e_x: float, e_y: float, e_th: float) -> None:
         p = self.p
         if self.mode == "ALIGN":
             inside = (abs(e_y) * 1e6 <= p["tol_y_um"]
@@ -307,8 +307,8 @@ class FloatEngine:
                 self.converged_since = None
             else:
                 if self.converged_since is None:
-                    self.converged_since = t
-                if t - self.converged_since >= p["dwell_ms"] / 1000.0 - 1e-9:
+                    self.converged_since = t_pose
+                if t_pose - self.converged_since >= p["dwell_ms"] / 1000.0 - 1e-9:
                     self.mode = "PARKED" if p["free_x"] else "APPROACH_X"
         elif self.mode == "APPROACH_X" and abs(e_x) * 1e6 <= p["tol_x_um"]:
             self.mode = "PARKED"
