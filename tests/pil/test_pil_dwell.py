@@ -9,7 +9,6 @@ apart (transport timing changing a decision, and PIL differing from SIL); this t
 
 from __future__ import annotations
 
-import pytest
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.pil import PilBoard, PilLink
