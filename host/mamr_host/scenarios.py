@@ -79,7 +79,7 @@ def _wide(y0: float, th0: float) -> Scenario:
     return Scenario(
         f"wide_y{y0:g}_th{th0:g}",
         f"simulation over a larger region: C0 = [0, {y0:g}, {th0:g} deg] to [7, 0, 0]",
-        (0.0, y0, th0), _TO_7, duration=120.0,
+        (0.0, y0, th0), _TO_7, duration=90.0,  # they park by about 70 s
         paper="Fig. 'Simulation result for different initial conditions': converges in all six "
               "runs (no times given)")
 
@@ -106,7 +106,7 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     _wide(1.5, 0.0), _wide(1.5, -60.0), _wide(1.5, 60.0),
     Scenario("beta22", "parking to beta = 22 deg by the frame change: C0 = [0, 1.0, 0] to the "
              "point 7 m along the x' axis (x' through the origin at 22 deg)",
-             (0.0, 1.0, 0.0), _BETA22, duration=120.0,
+             (0.0, 1.0, 0.0), _BETA22, duration=70.0,  # parks at about 48 s
              paper="Fig. 'parking about the x' axis': beta = 0 (black) and 22 deg (red) from the "
                    "same initial configuration converge alike (no numbers given); our beta = 0 "
                    "twin is wide_y1_th0"),
