@@ -146,6 +146,11 @@ def load_calibration(path: str | Path) -> Calibration:
             from None
     except json.JSONDecodeError as exc:
         raise UserError(f"calibration file {p}: not JSON ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"calibration file {p}: not a text (UTF-8) JSON file (byte "
+                        f"0x{exc.object[exc.start]:02X} at offset {exc.start})") from None
+    except OSError as exc:
+        raise UserError(f"calibration file {p}: cannot read ({exc.strerror})") from None
     if not isinstance(data, dict):
         raise UserError(f"calibration file {p}: expected a JSON object")
     return Calibration.from_dict(data, what=f"calibration file {p}")

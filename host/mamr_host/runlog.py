@@ -24,6 +24,7 @@ Ctrl-C and SIGTERM.
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
@@ -80,10 +81,28 @@ class RunLogWriter:
                             **({"newline": "", "encoding": "utf-8"} if self.fmt == "csv" else {}))
         except OSError as exc:
             raise UserError(f"run log {self.path}: cannot create ({exc.strerror})") from None
-        if self.fmt == "csv":
-            self._start_csv()
-        else:
-            self._start_mcap()
+        self._failed: UserError | None = None
+        try:
+            if self.fmt == "csv":
+                self._start_csv()
+            else:
+                self._start_mcap()
+        except OSError as exc:
+            self._fail(exc)
+            self._closed = True
+            try:
+                self._fh.close()
+            except OSError:
+                pass  # the unwritable header is still buffered; nothing more to save
+            raise self._failed from None
+
+    def _fail(self, exc: OSError) -> UserError:
+        """Remember the first write failure (disk full, ...) as the one error to report."""
+        if self._failed is None:
+            why = "disk full" if exc.errno == errno.ENOSPC else "cannot write"
+            self._failed = UserError(f"run log {self.path}: {why} ({exc.strerror or exc}); the "
+                                     f"rows written before are intact")
+        return self._failed
 
     # --- CSV ----------------------------------------------------------------------------------
     def _start_csv(self) -> None:
@@ -130,8 +149,17 @@ class RunLogWriter:
         unknown = [k for k in row if k not in self.columns]
         if unknown:
             raise ValueError(f"run log: unknown column(s) {unknown}; columns are {self.columns}")
+        if self._failed is not None:  # a failed disk gets no half lines after the first
+            raise self._failed
         if row.get("t") is not None:
             self._last_t = float(row["t"])
+        try:
+            self._write(row)
+        except OSError as exc:
+            raise self._fail(exc) from None
+        self.rows += 1
+
+    def _write(self, row: dict) -> None:
         if self.fmt == "csv":
             self._csv.writerow([_cell(row.get(c)) for c in self.columns])
             self._fh.flush()
@@ -144,7 +172,6 @@ class RunLogWriter:
                      for k, v in row.items()}
             self._mcap_write(self._ev_chan if set(row) <= {"t", "event"} else self._chan,
                              self._last_t, clean)
-        self.rows += 1
 
     def event(self, text: str, t: float | None = None) -> None:
         """An event row (at ``t`` s, default the last row's time)."""
@@ -154,14 +181,18 @@ class RunLogWriter:
         if self._closed:
             return
         self._closed = True
-        if self.fmt == "mcap":
-            self._mcap.finish()
-        self._fh.flush()
         try:
+            if self.fmt == "mcap" and self._failed is None:
+                self._mcap.finish()
+            self._fh.flush()
             os.fsync(self._fh.fileno())
-        except OSError:
-            pass
-        self._fh.close()
+        except OSError as exc:
+            self._fail(exc)
+        finally:
+            try:
+                self._fh.close()
+            except OSError:
+                pass  # the buffered tail could not be written: _failed already says so
 
     def __enter__(self) -> RunLogWriter:  # noqa: PYI034 - Self needs Python 3.11
         return self
@@ -196,7 +227,10 @@ def read_run_log(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
         raise UserError(f"run log {p} not found")
     if p.suffix == ".mcap":
         return _read_mcap(p)
-    text = p.read_text(encoding="utf-8", errors="replace")
+    try:
+        text = p.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise UserError(f"run log {p}: cannot read ({exc.strerror})") from None
     meta: dict = {}
     lines = text.split("\n")
     complete = text.endswith("\n")

@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import queue
+import sys
 import threading
 import time
 from collections import deque
@@ -586,11 +587,16 @@ class Streamer:
                 self.result.stop_acked = True
             except (UserError, OSError) as exc:
                 self.warn(f"STOP not confirmed: {exc}")
+        log_error = None
         if writer is not None:
-            self._flush_rows(writer, force_before=float("inf"))
-            writer.event("STOP (ACK)" if self.result.stop_acked else "STOP not acknowledged")
-            writer.event(f"end: {self.result.ended_by or 'error'}")
-            writer.close()
+            try:
+                self._flush_rows(writer, force_before=float("inf"))
+                writer.event("STOP (ACK)" if self.result.stop_acked else "STOP not acknowledged")
+                writer.event(f"end: {self.result.ended_by or 'error'}")
+            except UserError as exc:  # the log's disk failed: the robot is stopped regardless
+                log_error = exc
+            finally:
+                writer.close()
         try:
             source.close()
         finally:
@@ -599,6 +605,9 @@ class Streamer:
         self.result.final_mode = self._mode
         self.result.latency_ms = _stats(self._lat)
         self.result.send_jitter_ms = _jitter(self._sends)
+        failed = getattr(writer, "_failed", None)
+        if (log_error or failed) is not None and sys.exc_info()[1] is None:
+            raise log_error or failed
 
     def _drain_stopped(self, reader: _Reader) -> None:
         """Telemetry the reader queued before it stopped (the loop ended between drains)."""

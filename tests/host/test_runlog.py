@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import textwrap
@@ -104,3 +105,25 @@ def test_mcap_roundtrip(tmp_path):
     assert list(rows["seq"][mask]) == [0, 1, 2, 3]
     assert np.allclose(rows["x"][mask], [-0.2, -0.199, -0.198, -0.197])
     assert events(rows)[0][1] == "mode ALIGN -> PARKED"
+
+
+def test_a_full_disk_is_one_user_error_and_keeps_what_was_written(tmp_path):
+    if not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full on this system")
+    with pytest.raises(UserError, match=r"run log /dev/full: disk full \(No space left"):
+        RunLogWriter("/dev/full", META, [])
+    # Mid-run: the first failing flush becomes the error; later writes repeat it, close is quiet.
+    path = tmp_path / "r.csv"
+    w = RunLogWriter(path, META, ["seq", "latency_ms"])
+    w.write_row(_row(0))
+    real = w._fh
+    w._fh = open("/dev/full", "w", encoding="utf-8")  # noqa: SIM115 - the disk fills up here
+    w._csv = __import__("csv").writer(w._fh, lineterminator="\n")
+    with pytest.raises(UserError, match="disk full"):
+        w.write_row(_row(1))
+    with pytest.raises(UserError, match="disk full"):
+        w.event("STOP (ACK)")
+    w.close()
+    real.close()
+    _meta, rows = read_run_log(path)
+    assert list(rows["seq"]) == [0]

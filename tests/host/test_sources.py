@@ -111,6 +111,9 @@ def test_calibration_file_roundtrip_and_errors(tmp_path):
         load_calibration(tmp_path / "bad.json")
     with pytest.raises(UserError, match="not found"):
         load_calibration(tmp_path / "none.json")
+    (tmp_path / "bin.json").write_bytes(b"\xd9\x8f\x00\xff")
+    with pytest.raises(UserError, match="not a text"):
+        load_calibration(tmp_path / "bin.json")
 
 
 def test_circular_mean_across_pi():
@@ -267,6 +270,9 @@ def test_replay_file_errors(tmp_path):
         ReplaySource(tmp_path / "b.csv").open()
     with pytest.raises(UserError, match="not found"):
         ReplaySource(tmp_path / "none.csv").open()
+    (tmp_path / "bin.csv").write_bytes(b"\xd9\x8f\x00\xff binary")
+    with pytest.raises(UserError, match=r"bin.csv: not a text \(UTF-8\) CSV"):
+        ReplaySource(tmp_path / "bin.csv").open()
 
 
 # --- sim ------------------------------------------------------------------------------------------

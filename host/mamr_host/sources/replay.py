@@ -26,6 +26,16 @@ def load_track(path: str | Path) -> dict[str, np.ndarray]:
     p = Path(path)
     if not p.exists():
         raise UserError(f"replay file {p} not found")
+    try:
+        return _load_track(p)
+    except UnicodeDecodeError as exc:
+        raise UserError(f"replay file {p}: not a text (UTF-8) CSV (byte "
+                        f"0x{exc.object[exc.start]:02X} at offset {exc.start})") from None
+    except (IsADirectoryError, PermissionError) as exc:
+        raise UserError(f"replay file {p}: cannot read ({exc.strerror})") from None
+
+
+def _load_track(p: Path) -> dict[str, np.ndarray]:
     with open(p, newline="", encoding="utf-8") as fh:
         first = next((line for line in fh if not line.startswith("#")), "")
     header = next(csv.reader([first]), [])
