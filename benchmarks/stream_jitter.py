@@ -9,10 +9,12 @@ at 250000 baud) and `mamr-host stream --source sim` at 100 Hz for 60 s, then rea
 * round-trip latency: POSE written -> its TELEMETRY read (includes the UART time of both frames).
 
 Measured, never asserted: the figures depend on the machine's load. Measured 2026-12-12 on the
-2-core CI machine while other jobs ran (load average 4.7): 6007 poses in 60 s, seq consecutive (none lost or reordered), every valid pose with its telemetry, 3 invalid
-"stale" poses sent during host stalls > 50 ms; send jitter p50 0.02 ms, p99 9.8 ms, max 185 ms;
-round-trip latency p50 2.5 ms (the 250 kbaud UART time of POSE + TELEMETRY is ~1.9 ms), p99
-39 ms, max 220 ms. The tail is CPU starvation of the 2 shared cores, not the link.
+2-core CI machine while other jobs ran (load average 3.8-4.7), two 60 s runs: 6007 / 6013 poses,
+seq consecutive (none lost or reordered), every valid pose with its telemetry, 3 / 10 invalid
+"stale" poses sent during host stalls > 50 ms; send jitter p50 0.02 / 0.04 ms, p99 9.8 / 16.4 ms,
+max 185 / 133 ms; round-trip latency p50 2.5 / 2.6 ms (the 250 kbaud UART time of POSE +
+TELEMETRY alone is ~1.9 ms), p99 39 / 72 ms. The tail is CPU starvation of the 2 shared cores
+(the loop, the sim model and the virtual board compete with other jobs), not the link.
 
 Usage::
 
