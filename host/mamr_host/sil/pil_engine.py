@@ -19,7 +19,11 @@ from .engines import (Telemetry, goal_params, mode_name, output_scaling, pose_fi
                       telemetry_from_fields)
 
 BOOT_S = 0.25  # s of MCU time before the scenario starts (Arduino init + Serial.begin)
-REPLY_BOUND_S = 0.02  # s the MCU may take to answer one frame before we give up waiting
+# s the MCU may take to answer a command; a POSE's TELEMETRY must come sooner: a pose the
+# firmware rejects is never answered, and waiting longer than the pose period would run the MCU
+# clock ahead of scenario time frame after frame (a 60-byte reply takes 2.4 ms at 250 kbaud).
+REPLY_BOUND_S = 0.02
+POSE_REPLY_BOUND_S = 0.006
 BRAKE_PINS = ("D5", "D6")  # brake 1, brake 2 (MAMR_PIN_BRAKE1/2 in firmware/src/mamr_hal.h)
 
 
@@ -53,12 +57,14 @@ class PilEngine:
     def _at(self, t: float) -> float:
         return (BOOT_S + t) * 1e6
 
-    def _exchange(self, name: str, t: float, want: str, **fields) -> list[protocol.Frame]:
-        """Write one frame at scenario time t, run until a frame of kind ``want`` is back."""
+    def _exchange(self, name: str, t: float, want: str, bound_s: float = REPLY_BOUND_S,
+                  **fields) -> list[protocol.Frame]:
+        """Write one frame at scenario time t, run until a frame of kind ``want`` is back (or
+        ``bound_s`` of MCU time has passed)."""
         self.board.advance_to_us(self._at(t))
         self.board.write(protocol.encode_frame(name, self.seq, **fields))
         self.seq = (self.seq + 1) & 0xFFFF
-        deadline = self.board.cycle + self.board.us_to_cycles(REPLY_BOUND_S * 1e6)
+        deadline = self.board.cycle + self.board.us_to_cycles(bound_s * 1e6)
         frames: list[protocol.Frame] = []
         while self.board.cycle < deadline:
             self.board.run_until(deadline, stop_on=("frame_end",))
@@ -87,7 +93,10 @@ class PilEngine:
         self._command("STOP", t)
 
     def pose(self, t: float, sample: PoseSample) -> Telemetry | None:
-        frames = self._exchange("POSE", t, "TELEMETRY", **pose_fields(sample))
+        fields = pose_fields(sample)
+        # An invalid pose is never answered: send it and let the next step's clock run on.
+        bound = POSE_REPLY_BOUND_S if fields["valid"] else 0.0
+        frames = self._exchange("POSE", t, "TELEMETRY", bound, **fields)
         tel = [f for f in frames if f.name == "TELEMETRY"]
         if not tel:
             return None
