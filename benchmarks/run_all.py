@@ -20,8 +20,10 @@ import sys
 import time
 from pathlib import Path
 
+# benchmarks/ is a folder of scripts, not a package: its siblings import by name
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import avr_micro
+import avr_step
 import firmware_pil
 import host_speed
 import lut_accuracy
@@ -29,17 +31,27 @@ import lut_accuracy
 ROOT = Path(__file__).resolve().parents[1]
 F_CPU = 16_000_000
 
-FULL = {"micro_points": 200, "scenario_duration": None, "capacity_poses": 200,
-        "ladder": firmware_pil.RATE_LADDER, "acc_sizes": lut_accuracy.SIZES,
-        "acc_random": 100_000, "acc_grid": 41, "repeats": 3, "stream_s": 10.0,
-        "float_points": 200_000, "sil_duration": None, "sweep_points": (3, 2),
-        "sweep_duration": 40.0, "rates": (100, 500, 1000), "twin": True, "acc_fit": None, "acc_widths": lut_accuracy.WIDTHS}
-# Tiny and fast: no Python twin of the table, the "nodes" fit, one width (seconds, not minutes).
-QUICK = {"micro_points": 8, "rates": (100,), "twin": False, "acc_fit": "nodes", "acc_widths": (16,),
-         "scenario_duration": 1.0, "capacity_poses": 20,
-         "ladder": (100, 1000), "acc_sizes": ((5, 5, 5),), "acc_random": 2000, "acc_grid": 9,
-         "repeats": 1, "stream_s": 1.0, "float_points": 2000, "sil_duration": 1.0,
-         "sweep_points": (2, 1), "sweep_duration": 1.0}
+FULL = {
+    "micro_points": 200, "twin": True,                       # avr_micro
+    "step_duration": None,                                   # avr_step: the whole scenario
+    "scenario_duration": None, "capacity_poses": 200,        # firmware_pil
+    "ladder": firmware_pil.RATE_LADDER,
+    "acc_sizes": lut_accuracy.SIZES, "acc_widths": lut_accuracy.WIDTHS,  # lut_accuracy
+    "acc_random": 100_000, "acc_grid": 41, "acc_fit": None,
+    "repeats": 3, "float_points": 200_000, "sil_duration": None,        # host_speed
+    "sweep_points": (3, 2), "sweep_duration": 40.0, "stream_s": 10.0, "rates": (100, 500, 1000),
+}
+# Tiny and fast for the smoke test: no Python twin of the table, the "nodes" fit, one width,
+# seconds of simulated time (seconds of wall time, not minutes).
+QUICK = {
+    "micro_points": 8, "twin": False,
+    "step_duration": 0.5,
+    "scenario_duration": 1.0, "capacity_poses": 20, "ladder": (100, 1000),
+    "acc_sizes": ((5, 5, 5),), "acc_widths": (16,), "acc_random": 2000, "acc_grid": 9,
+    "acc_fit": "nodes",
+    "repeats": 1, "float_points": 2000, "sil_duration": 1.0,
+    "sweep_points": (2, 1), "sweep_duration": 1.0, "stream_s": 1.0, "rates": (100,),
+}
 
 
 def _first_line(cmd: list[str]) -> str:
@@ -79,6 +91,8 @@ def run(cfg: dict, log=print, avr_dir: Path | None = None) -> dict:
         ("avr_micro", lambda: avr_micro.measure(cfg["micro_points"],
                                                 out_dir=avr_dir or avr_micro.DEFAULT_OUT,
                                                 twin=cfg["twin"])),
+        ("avr_step", lambda: avr_step.measure(duration=cfg["step_duration"],
+                                              out_dir=avr_dir or avr_step.DEFAULT_OUT)),
         ("firmware", lambda: firmware_pil.measure(duration=cfg["scenario_duration"],
                                                   capacity_poses=cfg["capacity_poses"],
                                                   ladder=cfg["ladder"])),
@@ -118,7 +132,7 @@ NAMES = {"lut": "`mamr_lut_eval` (mamr's table, int16, trilinear)",
 
 def headline(r: dict) -> list[tuple[str, str]]:
     """(figure, value) rows quoted at the top of RESULTS.md and in the README."""
-    m, fw, host = r["avr_micro"], r["firmware"], r["host"]
+    m, fw, host, st = r["avr_micro"], r["firmware"], r["host"], r["avr_step"]
     sc, img = fw["scenario"], fw["image"]
     cyc = m["cycles"]
     rows = [
@@ -129,10 +143,14 @@ def headline(r: dict) -> list[tuple[str, str]]:
         ("same, fastest float form (precomputed samples, rules per term)",
          (f"{_c(cyc['fis_per_term']['mean'])} cycles mean = {_us(cyc['fis_per_term']['mean'])} "
          f"us: **{m['ratio_vs_lut']['fis_per_term']:g}x the LUT**")),
-        (("whole control step (POSE in -> TELEMETRY encoded), "
-         f"{sc['scenario']} on PIL"), (f"{sc['compute_us']['mean']:,.0f} us mean, max "
-         f"{sc['compute_us']['max']:,} us ({_c(sc['compute_cycles']['mean'])} cycles; "
-         f"{sc['compute_us']['max'] / 100:.1f} % of a 10 ms mocap period)")),
+        ((f"whole control step, {st['scenario']} poses: POSE frame in (decode, CRC, step, "
+         "LUT) + its TELEMETRY encoded"),
+         (f"{_c(st['step_cycles']['mean'])} cycles mean, max {_c(st['step_cycles']['max'])} = "
+         f"{_us(st['step_cycles']['max'])} us ({100 * st['step_cycles']['max'] / (F_CPU * 0.010):.1f} "
+         "% of a 10 ms mocap period)")),
+        ((f"same on the UNO image in the loop (HAL `compute_us`, {sc['scenario']}, "
+         "the call that completes the frame, no encoding)"),
+         f"{sc['compute_us']['mean']:,.0f} us mean, max {sc['compute_us']['max']:,} us"),
     ]
     lat = sc.get("pose_end_to_brake_pin_cycles")
     if lat:
@@ -199,6 +217,28 @@ def markdown(r: dict, command: str) -> str:
             "the same controller; the table's error is its interpolation error. The issue's "
             "figures for scale (other projects, not measured here): eFLL float inference "
             "~61,000 cycles, qFIS ~2,950,000, a bare 17x17x17 int8 trilinear lookup ~300."), ""]
+
+    st = r["avr_step"]
+    out += ["## On the ATmega328P: the whole control step over a scenario", "",
+            f"Reproduce: `python3 benchmarks/avr_step.py --scenario {st['scenario']}`", "",
+            ("Method: the scenario closed loop in SIL (the core compiled for the host; tests/pil "
+             "show the AVR image equal to it frame for frame) records its mocap samples; "
+             "`firmware/baseline/bench_step.c`, the firmware core in a bare AVR program with no "
+             "interrupts, gets the same SET_PARAM/START frames and every POSE frame at its "
+             "arrival time in simavr. The PIL profiler counts each `mamr_core_rx` call on a "
+             "whole POSE frame (COBS decode, CRC, validation, the control step with the LUT "
+             "lookup) and the `mamr_core_tx` call that encodes its TELEMETRY (fields, CRC, "
+             f"COBS). {st['simulated_s']:g} s simulated, {st['poses']} poses; TELEMETRY frames "
+             f"back from the AVR: {st['telemetry_avr']} (SIL run: {st['telemetry_sil']})."), "",
+            "| part | cycles mean | min | max | us @16 MHz (mean / max) |",
+            "| --- | ---: | ---: | ---: | ---: |"]
+    for key, label in (("rx_pose_cycles", "`mamr_core_rx`: POSE frame -> step done"),
+                       ("tx_encode_cycles", "`mamr_core_tx`: TELEMETRY encoded"),
+                       ("step_cycles", "whole step (sum)")):
+        c = st[key]
+        out.append(f"| {label} | {_c(c['mean'])} | {_c(c['min'])} | {_c(c['max'])} | "
+                   f"{_us(c['mean'])} / {_us(c['max'])} |")
+    out.append("")
 
     out += ["## The firmware image in the loop (PIL)", "",
             f"Reproduce: `python3 benchmarks/firmware_pil.py --scenario {sc['scenario']}`", "",
