@@ -580,7 +580,8 @@ static void feed_chunk(model_t *m, const uint8_t *bytes, size_t n)
     uint16_t steps = mamr_core_steps(&m->core);
     mamr_core_rx(&m->core, bytes, (uint16_t)n, m->now);
     totals.steps += (uint16_t)(mamr_core_steps(&m->core) - steps);
-    mamr_core_poll(&m->core, m->now + 500u);
+    m->now += 500u; /* the HAL polls after each read; its clock never runs backwards */
+    mamr_core_poll(&m->core, m->now);
     drain_tx(m);
     if (mamr_core_eeprom_dirty(&m->core)) check_saved_image(m);
     check_outputs(m);

@@ -226,12 +226,9 @@ def test_pil_silent_500ms_goes_safe_within_timeout():
     assert {t.mode for t in result.telemetry if t.t > 1.5} == {"SAFE"}
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "PilEngine.pose waits REPLY_BOUND_S (20 ms of MCU time) for a TELEMETRY after every POSE, "
-    "but an invalid POSE is never answered (docs/protocol.md), so during a dropout the MCU clock "
-    "runs 10 ms ahead of scenario time per frame and the AVR goes SAFE ~0.13 s after the last "
-    "valid pose in scenario time (0.26 s in MCU time). host/mamr_host/sil/pil_engine.py"))
 def test_pil_dropout_500ms_invalid_frames_goes_safe_within_timeout():
+    """The same rule with the mocap still sending, as invalid frames (a lost body); this also
+    keeps the PIL engine's clock honest when a POSE gets no answer."""
     _pil_or_skip()
     f = F.measure_pil_dropout(0.5, t_fault=1.0, duration=2.0)
     assert f["safe"] and f["brakes_held"]

@@ -157,11 +157,6 @@ def test_disk_full_mid_run_stops_the_robot_first(tiny_fs):
     assert len(rows["seq"]) > 10 and np.all(np.diff(rows["seq"]) == 1)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "RunLogWriter.write_row/_start_csv let OSError(ENOSPC) escape (runlog.py has no handler "
-    "around flush), and Streamer._finish calls _flush_rows again before writer.event/close, so "
-    "the CLI prints an OSError traceback (and skips closing the source and the link) instead of "
-    "one 'run log ...: disk full' line. host/mamr_host/runlog.py, host/mamr_host/stream.py"))
 def test_disk_full_mid_run_is_one_clear_line(board, tiny_fs):
     proc = run_cli("stream", "--port", board, "--source", "sim?c0=0,0.5,0", "--goal", "2.3,0,0",
                    "--duration", "20", "--log", str(tiny_fs / "run.csv"), "--quiet")
@@ -169,10 +164,6 @@ def test_disk_full_mid_run_is_one_clear_line(board, tiny_fs):
     assert_one_clear_line(proc, "run.csv")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "RunLogWriter._start_csv flushes the header without catching OSError: a log on a full disk "
-    "(/dev/full) ends `mamr-host sim --log` and `stream --log` with an OSError traceback. "
-    "host/mamr_host/runlog.py"))
 @pytest.mark.parametrize("argv", [
     ["sim", "--duration", "0.2", "--log", "/dev/full"],
     ["stream", "--port", "sil:", "--source", "sim", "--duration", "0.3", "--log", "/dev/full",
@@ -225,13 +216,7 @@ def test_bad_spec_for_the_stream_is_a_warning_and_the_run_goes_on(tmp_path):
 
 @pytest.mark.parametrize("option,kind", [
     ("--source", "missing"), ("--calibration", "missing"),
-    pytest.param("--source", "binary", marks=pytest.mark.xfail(strict=True, reason=(
-        "sources/replay.py load_track decodes the file as UTF-8 without catching "
-        "UnicodeDecodeError: a binary replay file gives a traceback"))),
-    pytest.param("--calibration", "binary", marks=pytest.mark.xfail(strict=True, reason=(
-        "frames.load_calibration decodes the file as UTF-8 without catching "
-        "UnicodeDecodeError: a binary calibration file gives a traceback. "
-        "host/mamr_host/frames.py"))),
+    ("--source", "binary"), ("--calibration", "binary"),
 ])
 def test_bad_replay_or_calibration_file_is_one_clear_line(tmp_path, option, kind):
     path = _bad_file(tmp_path, kind).with_suffix(".csv" if option == "--source" else ".json")

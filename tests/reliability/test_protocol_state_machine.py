@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import struct
+from collections import Counter
 
 import hypothesis.strategies as st
 import pytest
@@ -93,6 +94,9 @@ def param_values(p) -> st.SearchStrategy[int]:
 class ProtocolMachine(RuleBasedStateMachine):
     """The model; each rule sends something and checks the exact answer and the outputs."""
 
+    #: What all runs in this process sent (scripts/safety_figures.py reports it).
+    stats: Counter = Counter()
+
     @initialize(dwell_ms=st.sampled_from([None, 0, 20]))
     def boot(self, dwell_ms):
         self._power_on(None)
@@ -135,6 +139,7 @@ class ProtocolMachine(RuleBasedStateMachine):
         return self.params["timeout_ms"] * 1000
 
     def _send(self, name: str, **fields) -> tuple[int, list[protocol.Frame]]:
+        self.stats["valid_frames"] += 1
         seq = self.w.seq
         return seq, self.w.send(name, self.now, **fields)
 
@@ -262,6 +267,7 @@ class ProtocolMachine(RuleBasedStateMachine):
 
     @rule(dt_ms=st.one_of(st.integers(0, 40), st.integers(200, 300), st.integers(0, 6000)))
     def time_passes(self, dt_ms):
+        self.stats["time_jumps"] += 1
         self._elapse(dt_ms * 1000)
         self.w.poll(self.now)
 
@@ -320,11 +326,12 @@ class ProtocolMachine(RuleBasedStateMachine):
         assert tel.fields["pose_t_us"] == t
         self.have_pose, self.last_t, self.last_rx = True, t, self.now
         self.host_t = t
-        self._step(tel.fields)
+        self._step(tel.fields, t)
         self._check_counters(tel.fields)
 
-    def _step(self, f: dict) -> None:
-        """Mode sequence and outputs of one control step, from the errors the step reported."""
+    def _step(self, f: dict, t_us: int) -> None:
+        """Mode sequence and outputs of one control step, from the errors the step reported.
+        The dwell is timed on the poses' capture clock (``t_us``), not on HAL time."""
         p = self.params
         self.side = algorithm1(self.side, f["lut_f_raw"], p["brake_on_raw"], p["brake_off_raw"])
         if self.mode == MODE["ALIGN"]:
@@ -334,8 +341,8 @@ class ProtocolMachine(RuleBasedStateMachine):
                 self.conv_since = None
             else:
                 if self.conv_since is None:
-                    self.conv_since = self.now
-                if (self.now - self.conv_since) % 2**32 >= p["dwell_ms"] * 1000:
+                    self.conv_since = t_us
+                if (t_us - self.conv_since) % 2**32 >= p["dwell_ms"] * 1000:
                     self.mode = MODE["PARKED"] if p["free_x"] else MODE["APPROACH_X"]
         elif self.mode == MODE["APPROACH_X"] and abs(f["e_x_um"]) <= p["tol_x_um"]:
             self.mode = MODE["PARKED"]
@@ -389,6 +396,8 @@ class ProtocolMachine(RuleBasedStateMachine):
         frames = self.w.raw(raw, self.now)
         assert frames == [], frames
         assert self.w.outputs() == before
+        self.stats["corrupt_frames"] += oracle.crc_errors + oracle.framing_errors
+        self.stats["corrupt_sends"] += 1
         self.counts["crc_errors"] += oracle.crc_errors
         self.counts["framing_errors"] += oracle.framing_errors
 
@@ -415,6 +424,7 @@ class ProtocolMachine(RuleBasedStateMachine):
         self._expect(frames, "NAK", msg_id, seq, reason)
         assert self.w.outputs() == before
         self.counts["unknown_msgs"] += 1
+        self.stats["refused_frames"] += 1
 
     # --- what must hold after every step ----------------------------------------------------
 
