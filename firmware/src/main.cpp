@@ -25,6 +25,26 @@ static void core_begin(void)
     mamr_core_init(&g_core, image, sizeof image);
 }
 
+// The core's entry points and the step report, kept out of line: LTO would inline them into
+// loop(), and PIL times a control step as the calls of these symbols (benchmarks/
+// control_step_cycles.py). A call and return cost ~10 cycles each.
+extern "C" __attribute__((noinline)) void mamr_fw_rx(const uint8_t *bytes, uint8_t n,
+                                                     uint32_t now_us)
+{
+    mamr_core_rx(&g_core, bytes, n, now_us);
+}
+
+extern "C" __attribute__((noinline)) uint8_t mamr_fw_tx(uint8_t *out, uint8_t cap)
+{
+    return (uint8_t)mamr_core_tx(&g_core, out, cap);
+}
+
+// Called once right after each mamr_fw_rx call that ran a control step, with its duration.
+extern "C" __attribute__((noinline)) void mamr_fw_step_done(uint32_t dt_us)
+{
+    mamr_core_set_compute_us(&g_core, dt_us > 0xFFFFu ? 0xFFFFu : (uint16_t)dt_us);
+}
+
 // Feed received bytes to the core; time the calls that ran a control step. At most two
 // chunks per loop, so a busy link never delays applying the outputs.
 static void pump_rx(void)
@@ -34,10 +54,10 @@ static void pump_rx(void)
     for (uint8_t chunk = 0; chunk < 2 && (n = mamr_uart_read(buf, sizeof buf)) > 0; chunk++) {
         uint16_t steps = mamr_core_steps(&g_core);
         uint32_t t0 = micros();
-        mamr_core_rx(&g_core, buf, n, t0);
+        mamr_fw_rx(buf, n, t0);
         uint32_t dt = micros() - t0;
         if (mamr_core_steps(&g_core) != steps) {
-            mamr_core_set_compute_us(&g_core, dt > 0xFFFFu ? 0xFFFFu : (uint16_t)dt);
+            mamr_fw_step_done(dt);
         }
     }
 }
@@ -47,7 +67,7 @@ static void pump_tx(void)
 {
     uint8_t buf[32];
     uint8_t room = mamr_uart_tx_room();
-    uint8_t n = (uint8_t)mamr_core_tx(&g_core, buf, room < sizeof buf ? room : sizeof buf);
+    uint8_t n = mamr_fw_tx(buf, room < sizeof buf ? room : sizeof buf);
     if (n) {
         mamr_uart_write(buf, n);
     }

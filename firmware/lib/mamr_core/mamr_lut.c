@@ -23,6 +23,13 @@ typedef struct {
     uint16_t frac; /* 0..32768 */
 } mamr_lut_pos;
 
+/* p >> 15 for p < 2^31, written so that avr-gcc shifts once left and takes the high word
+ * instead of looping fifteen times over four bytes. */
+static uint16_t mamr_lut_q15(uint32_t p)
+{
+    return (uint16_t)((p << 1) >> 16);
+}
+
 /* Saturate x to the axis, find its cell by binary search, and the fraction by reciprocal. */
 static mamr_lut_pos mamr_lut_locate(const int16_t *bp, const uint32_t *inv, uint8_t n, int16_t x)
 {
@@ -31,8 +38,6 @@ static mamr_lut_pos mamr_lut_locate(const int16_t *bp, const uint32_t *inv, uint
     uint8_t hi = (uint8_t)(n - 1);
     int16_t first = mamr_pgm_read_i16(&bp[0]);
     int16_t last = mamr_pgm_read_i16(&bp[n - 1]);
-    uint32_t d;
-    uint32_t f;
 
     if (x < first) {
         x = first;
@@ -48,44 +53,66 @@ static mamr_lut_pos mamr_lut_locate(const int16_t *bp, const uint32_t *inv, uint
             hi = mid;
         }
     }
-    d = (uint32_t)((int32_t)x - (int32_t)mamr_pgm_read_i16(&bp[lo]));
-    f = (d * mamr_pgm_read_u32(&inv[lo]) + ((uint32_t)1 << (MAMR_LUT_FRAC_BITS - 1))) >> MAMR_LUT_FRAC_BITS;
+    /* d = x - bp[lo] lies in [0, w] for the cell's width w < 2^16: exact in uint16_t. With
+     * r = round(2^30 / w) the product d * r <= 2^30 + w / 2 < 2^31, so it splits exactly into
+     * two 16x16 products (AVR: hardware multiplies, no 32x32 routine), the high one below 2^16
+     * (d * (r >> 16) <= 2^14 + 1/2). */
+    uint16_t d = (uint16_t)((uint16_t)x - (uint16_t)mamr_pgm_read_i16(&bp[lo]));
+    uint32_t r = mamr_pgm_read_u32(&inv[lo]);
+    uint32_t p = ((uint32_t)(uint16_t)(d * (uint16_t)(r >> 16)) << 16) + (uint32_t)d * (uint16_t)r +
+                 ((uint32_t)1 << (MAMR_LUT_FRAC_BITS - 1));
+    uint16_t f = mamr_lut_q15(p);
     pos.cell = lo;
-    pos.frac = (uint16_t)(f > MAMR_LUT_FRAC_ONE ? MAMR_LUT_FRAC_ONE : f);
+    pos.frac = f > MAMR_LUT_FRAC_ONE ? MAMR_LUT_FRAC_ONE : f;
     return pos;
 }
 
-/* a + (b - a) * frac / 2^15, rounded half away from zero so that lookups mirror exactly. */
+/* a + (b - a) * frac / 2^15, rounded half away from zero so that lookups mirror exactly.
+ * |b - a| < 2^16 and frac <= 2^15, so the magnitude's product (+ 1/2) is below 2^31 and one
+ * unsigned 16x16 multiply; the step never leaves [a, b], so the sum fits int16_t. */
 static int16_t mamr_lut_lerp(int16_t a, int16_t b, uint16_t frac)
 {
-    int32_t p = ((int32_t)b - (int32_t)a) * (int32_t)frac;
-    int32_t half = (int32_t)1 << (MAMR_LUT_FRAC_BITS - 1);
-    int32_t step = p >= 0 ? (p + half) >> MAMR_LUT_FRAC_BITS : -((-p + half) >> MAMR_LUT_FRAC_BITS);
-    return (int16_t)(a + step);
+    uint32_t half = (uint32_t)1 << (MAMR_LUT_FRAC_BITS - 1);
+    if (b >= a) {
+        uint16_t m = (uint16_t)((uint16_t)b - (uint16_t)a);
+        return (int16_t)((uint16_t)a + mamr_lut_q15((uint32_t)m * frac + half));
+    }
+    uint16_t m = (uint16_t)((uint16_t)a - (uint16_t)b);
+    return (int16_t)((uint16_t)a - mamr_lut_q15((uint32_t)m * frac + half));
 }
 
-/* Table entry (i, j, k) at int16 precision. */
-static int16_t mamr_lut_entry(uint8_t i, uint8_t j, uint8_t k)
+/* Table entry at p, scaled to int16 precision. */
+static int16_t mamr_lut_entry(const mamr_lut_entry_t *p)
 {
-    uint16_t index = (uint16_t)(((uint16_t)i * MAMR_LUT_N_E_Y + j) * MAMR_LUT_N_DE_THETA + k);
-    return (int16_t)(MAMR_LUT_READ_ENTRY(&mamr_lut_entries[index]) * (1 << MAMR_LUT_PRE_SHIFT));
+    return (int16_t)(MAMR_LUT_READ_ENTRY(p) * (1 << MAMR_LUT_PRE_SHIFT));
 }
 
-/* Interpolate along de_theta between entries (i, j, k) and (i, j, k + 1). */
-static int16_t mamr_lut_edge(uint8_t i, uint8_t j, mamr_lut_pos k)
+/* Interpolate along de_theta between the entries at p and p + 1 (cells k and k + 1). */
+static int16_t mamr_lut_edge(const mamr_lut_entry_t *p, uint16_t frac)
 {
-    return mamr_lut_lerp(mamr_lut_entry(i, j, k.cell), mamr_lut_entry(i, j, (uint8_t)(k.cell + 1)), k.frac);
+    return mamr_lut_lerp(mamr_lut_entry(p), mamr_lut_entry(p + 1), frac);
 }
 
+/* The bilinear value over (e_y, de_theta) of plane i, whose corner (i, j, k) is at p. */
+static int16_t mamr_lut_face(const mamr_lut_entry_t *p, uint16_t fj, uint16_t fk)
+{
+    return mamr_lut_lerp(mamr_lut_edge(p, fk), mamr_lut_edge(p + MAMR_LUT_N_DE_THETA, fk), fj);
+}
+
+/* Out of line even under LTO, so PIL times the whole lookup as one call (~10 cycles of call
+ * and return; benchmarks/control_step_cycles.py). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
 int16_t mamr_lut_eval(int16_t e_theta_bam, int16_t e_y_mm, int16_t de_theta_bam_s)
 {
     mamr_lut_pos pi = mamr_lut_locate(mamr_lut_bp_e_theta, mamr_lut_inv_e_theta, MAMR_LUT_N_E_THETA, e_theta_bam);
     mamr_lut_pos pj = mamr_lut_locate(mamr_lut_bp_e_y, mamr_lut_inv_e_y, MAMR_LUT_N_E_Y, e_y_mm);
     mamr_lut_pos pk = mamr_lut_locate(mamr_lut_bp_de_theta, mamr_lut_inv_de_theta, MAMR_LUT_N_DE_THETA, de_theta_bam_s);
-    uint8_t i = pi.cell;
-    uint8_t j = pj.cell;
-    int16_t c0 = mamr_lut_lerp(mamr_lut_edge(i, j, pk), mamr_lut_edge(i, (uint8_t)(j + 1), pk), pj.frac);
-    int16_t c1 = mamr_lut_lerp(mamr_lut_edge((uint8_t)(i + 1), j, pk), mamr_lut_edge((uint8_t)(i + 1), (uint8_t)(j + 1), pk), pj.frac);
+    const mamr_lut_entry_t *p =
+        &mamr_lut_entries[((uint16_t)pi.cell * MAMR_LUT_N_E_Y + pj.cell) * MAMR_LUT_N_DE_THETA + pk.cell];
+    int16_t c0 = mamr_lut_face(p, pj.frac, pk.frac);
+    int16_t c1 = mamr_lut_face(p + MAMR_LUT_N_E_Y * MAMR_LUT_N_DE_THETA, pj.frac, pk.frac);
     return mamr_lut_lerp(c0, c1, pi.frac);
 }
 

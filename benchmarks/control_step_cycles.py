@@ -1,0 +1,177 @@
+"""Cycles of one control step on the UNO, measured exactly in simavr over a whole scenario.
+
+    python3 benchmarks/control_step_cycles.py                    # full_parking, 40 s
+    python3 benchmarks/control_step_cycles.py --duration 8 --json
+
+The closed loop of ``mamr-host sim --engine pil`` runs the offline AVR image; the harness times
+every call of a few ELF symbols that the firmware keeps out of line for this purpose
+(firmware/src/main.cpp, firmware/lib/mamr_core/mamr_lut.c):
+
+* ``mamr_lut_eval``: the fuzzy lookup alone;
+* control step: the ``mamr_fw_rx`` call that ran the step (the chunk holding the POSE frame's
+  last byte: COBS, CRC check, dispatch, errors, rate, lookup, Algorithm 1, sequence, telemetry
+  snapshot; identified by the ``mamr_fw_step_done`` call that follows it) plus the next
+  ``mamr_fw_tx`` call (TELEMETRY encoded: pack, CRC, COBS, first bytes to the UART ring);
+* ``rx per byte``: the other ``mamr_fw_rx`` calls of the frame (one byte each at 250 kBd);
+* pose-frame end byte -> brake pin change (cycles; frames that changed a brake).
+
+Interrupts that land inside a call are counted in it (the UART ISRs, timer0's millis tick):
+that is what the step costs the firmware. Figures are printed (or emitted as JSON with --json,
+the dict :func:`measure` returns, for benchmarks/run_all.py); nothing is asserted here, the
+budget lives in tests/pil/test_pil_cycle_budget.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import bisect
+import contextlib
+import json
+import sys
+from pathlib import Path
+from statistics import mean
+
+F_CPU = 16_000_000
+BRAKE_PINS = ("D5", "D6")  # firmware/src/mamr_hal.h
+RX, TX, DONE, LUT = "mamr_fw_rx", "mamr_fw_tx", "mamr_fw_step_done", "mamr_lut_eval"
+
+
+def _stats(values: list[int]) -> dict:
+    if not values:
+        return {"n": 0, "mean": None, "min": None, "max": None}
+    return {"n": len(values), "mean": round(mean(values), 1), "min": min(values),
+            "max": max(values)}
+
+
+def step_cycles(calls) -> dict[str, list[int]]:
+    """Per control step: cycles of the rx call that ran it, of the tx call that encoded its
+    TELEMETRY, and their sum; plus the lookup's calls and the byte-by-byte rx calls."""
+    rx = [c for c in calls if c.name == RX]
+    tx = [c for c in calls if c.name == TX]
+    rx_starts, tx_starts = [c.cycle for c in rx], [c.cycle for c in tx]
+    step_rx, step_tx, step_total, step_rx_ids = [], [], [], set()
+    for done in (c for c in calls if c.name == DONE):
+        i = bisect.bisect_left(rx_starts, done.cycle) - 1   # last rx call begun before it
+        j = bisect.bisect_left(tx_starts, done.cycle)       # first tx call after it
+        if i < 0 or j >= len(tx):
+            continue
+        step_rx_ids.add(i)
+        step_rx.append(rx[i].cycles)
+        step_tx.append(tx[j].cycles)
+        step_total.append(rx[i].cycles + tx[j].cycles)
+    other_rx = [c.cycles for k, c in enumerate(rx) if k not in step_rx_ids]
+    return {"step": step_total, "step_rx": step_rx, "step_tx": step_tx,
+            "rx_other": other_rx, "lut": [c.cycles for c in calls if c.name == LUT]}
+
+
+@contextlib.contextmanager
+def _profiled_pil_engine(elf, kept: list):
+    """Make closed_loop build its pil engine on ``elf`` with our symbols profiled."""
+    from mamr_host.sil import closed_loop
+
+    make_engine = closed_loop.make_engine
+
+    def make(name, **kw):
+        if name != "pil":
+            return make_engine(name, **kw)
+        engine = make_engine(name, **{**kw, "elf": elf})
+        for symbol in (RX, TX, DONE, LUT):
+            engine.board.profile(symbol)
+        kept.append(engine)
+        close = engine.close
+
+        def close_keeping_history():
+            kept.append((engine.board.history, engine.board.calls(), engine.telemetry_frames))
+            close()
+
+        engine.close = close_keeping_history
+        return engine
+
+    closed_loop.make_engine = make
+    try:
+        yield
+    finally:
+        closed_loop.make_engine = make_engine
+
+
+def run_profiled(elf, scenario: str = "full_parking", duration: float | None = None):
+    """Run ``scenario`` on the pil engine; -> (history, profiled calls, telemetry dicts)."""
+    from mamr_host.scenarios import get_scenario
+    from mamr_host.sil import closed_loop
+
+    kept: list = []
+    with _profiled_pil_engine(elf, kept):
+        closed_loop.run(get_scenario(scenario), "pil", duration=duration)
+    return kept[-1]
+
+
+def measure(elf=None, scenario: str = "full_parking", duration: float | None = None) -> dict:
+    """Every figure of this benchmark as a JSON-able dict (cycles at 16 MHz)."""
+    from mamr_host.firmware_build import build_firmware
+    from mamr_host.pil import default_build_dir, frame_end_to_pin_latency
+
+    build = None
+    if elf is None:
+        build = build_firmware("uno", out_dir=default_build_dir() / "firmware" / "uno")
+        elf = build.elf
+    history, calls, telemetry = run_profiled(elf, scenario, duration)
+    per = step_cycles(calls)
+    latency = [x.cycles for x in frame_end_to_pin_latency(history.uart_rx, history.pins,
+                                                          watch=BRAKE_PINS)
+               if x.cycles is not None]
+    out = {
+        "elf": str(elf), "scenario": scenario, "duration_s": duration,
+        "control_steps": len(telemetry),
+        "lut_eval_cycles": _stats(per["lut"]),
+        "control_step_cycles": _stats(per["step"]),
+        "step_rx_cycles": _stats(per["step_rx"]),
+        "step_tx_cycles": _stats(per["step_tx"]),
+        "rx_byte_cycles": _stats(per["rx_other"]),
+        "compute_us_cycles": _stats([f["compute_us"] * F_CPU // 1_000_000 for f in telemetry]),
+        "pose_to_brake_cycles": _stats(latency),
+    }
+    if build is not None:
+        out["flash_bytes"], out["ram_bytes"] = build.flash_bytes, build.ram_bytes
+    return out
+
+
+def _line(label: str, s: dict) -> str:
+    if not s["n"]:
+        return f"{label:34s} (none)"
+    us = s["mean"] / (F_CPU / 1e6)
+    return (f"{label:34s} mean {s['mean']:8.0f}  max {s['max']:6d} cycles "
+            f"(mean {us:6.1f} us, n={s['n']})")
+
+
+def report(r: dict) -> str:
+    lines = [f"{r['elf']}: scenario {r['scenario']}"
+             + (f" ({r['duration_s']:g} s)" if r["duration_s"] else "")
+             + f", {r['control_steps']} control steps"]
+    if "flash_bytes" in r:
+        lines.append(f"image: flash {r['flash_bytes']} B, static RAM {r['ram_bytes']} B")
+    lines += [
+        _line("lookup (mamr_lut_eval)", r["lut_eval_cycles"]),
+        _line("control step (rx step + tx encode)", r["control_step_cycles"]),
+        _line("  rx call that ran the step", r["step_rx_cycles"]),
+        _line("  tx call that encoded TELEMETRY", r["step_tx_cycles"]),
+        _line("other rx calls (per byte)", r["rx_byte_cycles"]),
+        _line("firmware compute_us x 16", r["compute_us_cycles"]),
+        _line("pose end byte -> brake pin", r["pose_to_brake_cycles"]),
+    ]
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="full_parking")
+    parser.add_argument("--duration", type=float, help="s of the scenario (default: all)")
+    parser.add_argument("--elf", type=Path, help="firmware ELF (default: the offline build)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args()
+    r = measure(args.elf, args.scenario, args.duration)
+    print(json.dumps(r, indent=2) if args.json else report(r))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
