@@ -247,8 +247,9 @@ def markdown(r: dict, command: str) -> str:
             f"({sc['simulated_s']:g} s simulated, {sc['steps']} control steps, converged: "
             f"{sc['converged']}, parked at {sc['t_park']} s). Control step = each TELEMETRY's "
             "`compute_us`, the HAL's `micros()` around `mamr_core_rx` on the call that completes "
-            "a POSE frame (frame decode, CRC, step incl. the LUT, TELEMETRY encode; 4 us ticks, "
-            "timer interrupt included). Latencies from the board's cycle-stamped history: the "
+            "a POSE frame (the UART read hands the core up to 32 bytes at a time, so this is the "
+            "rest of the frame's decode, the CRC and the step incl. the LUT; the TELEMETRY is "
+            "encoded later, in `mamr_core_tx`; 4 us ticks, interrupts included). Latencies from the board's cycle-stamped history: the "
             "POSE frame's 0x00 end byte reaching the MCU to the brake pin's change (only the "
             "steps whose brake bits changed) and to the first byte of its TELEMETRY leaving."), "",
             "| figure | mean | min | max | n |", "| --- | ---: | ---: | ---: | ---: |"]
