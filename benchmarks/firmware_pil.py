@@ -6,9 +6,10 @@
   and the fuzzy LUT's share (every ``mamr_lut_*`` symbol in flash: table, axes, lookup code).
 * The whole scenario closed loop on ``--engine pil`` (``mamr_host.sil.closed_loop``, the image
   in lockstep with the dynamics model), and from the board's cycle-stamped history:
-  - control step: each TELEMETRY's ``compute_us`` (the HAL's micros() around mamr_core_rx, the
-    call that decodes the POSE frame, runs the step and encodes the reply; 4 us ticks);
-  - cycles per call of the lookup's out-of-line helpers in this LTO image (profiled);
+  - control step, exact: the symbols the firmware keeps out of line for timing, analysed by
+    benchmarks/control_step_cycles.py (the ``mamr_fw_rx`` call that ran the step + the
+    ``mamr_fw_tx`` call that encoded its TELEMETRY; interrupts inside them included), the
+    lookup ``mamr_lut_eval`` in place, and each TELEMETRY's ``compute_us`` (4 us ticks);
   - pose frame end byte -> brake pin change, for the poses whose step changed a brake bit, and
     pose frame end byte -> first byte of its TELEMETRY on the wire;
   - PIL speed: wall and harness-CPU time per simulated second.
@@ -43,14 +44,23 @@ from mamr_host.sil import closed_loop
 from mamr_host.sil.engines import pose_fields
 from mamr_host.sil.pil_engine import BOOT_S, BRAKE_PINS, PilEngine
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+# The step analysis of the firmware's own benchmark (benchmarks/control_step_cycles.py): the
+# same symbols, timed in this one PIL run instead of a second one.
+import control_step_cycles as csc
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "build" / "bench" / "firmware"
-# Out-of-line routines of the lookup (LTO inlines mamr_lut_eval itself into the step).
-PROFILED = ("mamr_lut_locate*", "mamr_lut_lerp*", "mamr_lut_edge*")
+# The symbols firmware/src/main.cpp keeps out of line for timing, and the lookup's helpers
+# where LTO left them out of line (each one is skipped if this image has no such symbol).
+STEP_SYMBOLS = (csc.RX, csc.TX, csc.DONE, csc.LUT)
+PROFILED = (*STEP_SYMBOLS, "mamr_lut_locate*", "mamr_lut_lerp*", "mamr_lut_edge*")
 RATE_LADDER = (100, 200, 300, 400, 450, 500, 525, 550, 575, 600, 700, 800, 1000, 1100, 1200)
 
 
-def stats(values) -> dict:
+def stats(values) -> dict | None:
+    if len(values) == 0:
+        return None
     a = np.asarray(values, dtype=float)
     return {"n": int(a.size), "mean": round(float(a.mean()), 1), "min": int(a.min()),
             "max": int(a.max())}
@@ -126,8 +136,9 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
         if (f["outputs"] & 3) != prev_out and pin_lat[f["pose_seq"]].cycles is not None:
             brake_lat.append(pin_lat[f["pose_seq"]].cycles)
         prev_out = f["outputs"] & 3
+    per = csc.step_cycles(h.calls)
     helpers = {}
-    for fn in cap.profiled:
+    for fn in (f for f in cap.profiled if f not in STEP_SYMBOLS):
         try:
             st = call_stats(h.calls, fn)
         except ValueError:
@@ -139,6 +150,9 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
     return {
         "scenario": sc.name, "simulated_s": float(sim_s), "steps": len(tel),
         "converged": summary["converged"], "t_park": summary["t_park"],
+        "control_step_cycles": stats(per["step"]),
+        "step_rx_cycles": stats(per["step_rx"]), "step_tx_cycles": stats(per["step_tx"]),
+        "rx_byte_cycles": stats(per["rx_other"]), "lut_eval_cycles": stats(per["lut"]),
         "compute_us": stats(compute_us),
         "compute_cycles": stats([u * F_CPU_HZ // 1_000_000 for u in compute_us]),
         "lut_helpers": helpers,

@@ -23,7 +23,6 @@ from pathlib import Path
 # benchmarks/ is a folder of scripts, not a package: its siblings import by name
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import avr_micro
-import avr_step
 import firmware_pil
 import host_speed
 import lut_accuracy
@@ -33,7 +32,6 @@ F_CPU = 16_000_000
 
 FULL = {
     "micro_points": 200, "twin": True,                       # avr_micro
-    "step_duration": None,                                   # avr_step: the whole scenario
     "scenario_duration": None, "capacity_poses": 200,        # firmware_pil
     "ladder": firmware_pil.RATE_LADDER,
     "acc_sizes": lut_accuracy.SIZES, "acc_widths": lut_accuracy.WIDTHS,  # lut_accuracy
@@ -45,7 +43,6 @@ FULL = {
 # seconds of simulated time (seconds of wall time, not minutes).
 QUICK = {
     "micro_points": 8, "twin": False,
-    "step_duration": 0.5,
     "scenario_duration": 1.0, "capacity_poses": 20, "ladder": (100, 1000),
     "acc_sizes": ((5, 5, 5),), "acc_widths": (16,), "acc_random": 2000, "acc_grid": 9,
     "acc_fit": "nodes",
@@ -91,8 +88,6 @@ def run(cfg: dict, log=print, avr_dir: Path | None = None) -> dict:
         ("avr_micro", lambda: avr_micro.measure(cfg["micro_points"],
                                                 out_dir=avr_dir or avr_micro.DEFAULT_OUT,
                                                 twin=cfg["twin"])),
-        ("avr_step", lambda: avr_step.measure(duration=cfg["step_duration"],
-                                              out_dir=avr_dir or avr_step.DEFAULT_OUT)),
         ("firmware", lambda: firmware_pil.measure(duration=cfg["scenario_duration"],
                                                   capacity_poses=cfg["capacity_poses"],
                                                   ladder=cfg["ladder"])),
@@ -132,8 +127,9 @@ NAMES = {"lut": "`mamr_lut_eval` (mamr's table, int16, trilinear)",
 
 def headline(r: dict) -> list[tuple[str, str]]:
     """(figure, value) rows quoted at the top of RESULTS.md and in the README."""
-    m, fw, host, st = r["avr_micro"], r["firmware"], r["host"], r["avr_step"]
+    m, fw, host = r["avr_micro"], r["firmware"], r["host"]
     sc, img = fw["scenario"], fw["image"]
+    step = sc.get("control_step_cycles")
     cyc = m["cycles"]
     rows = [
         ("LUT lookup `mamr_lut_eval`, ATmega328P", (f"{_c(cyc['lut']['mean'])} cycles mean "
@@ -143,14 +139,11 @@ def headline(r: dict) -> list[tuple[str, str]]:
         ("same, fastest float form (precomputed samples, rules per term)",
          (f"{_c(cyc['fis_per_term']['mean'])} cycles mean = {_us(cyc['fis_per_term']['mean'])} "
          f"us: **{m['ratio_vs_lut']['fis_per_term']:g}x the LUT**")),
-        ((f"whole control step, {st['scenario']} poses: POSE frame in (decode, CRC, step, "
-         "LUT) + its TELEMETRY encoded"),
-         (f"{_c(st['step_cycles']['mean'])} cycles mean, max {_c(st['step_cycles']['max'])} = "
-         f"{_us(st['step_cycles']['max'])} us ({100 * st['step_cycles']['max'] / (F_CPU * 0.010):.1f} "
-         "% of a 10 ms mocap period)")),
-        ((f"same on the UNO image in the loop (HAL `compute_us`, {sc['scenario']}, "
-         "the call that completes the frame, no encoding)"),
-         f"{sc['compute_us']['mean']:,.0f} us mean, max {sc['compute_us']['max']:,} us"),
+        ((f"whole control step on the UNO image ({sc['scenario']} in the loop): last byte of "
+         "the POSE frame in (decode, CRC, step, LUT) + its TELEMETRY encoded"),
+         (f"{_c(step['mean'])} cycles mean, max {_c(step['max'])} = {_us(step['max'])} us "
+          f"({100 * step['max'] / (F_CPU * 0.010):.1f} % of a 10 ms mocap period)")
+         if step else "not measurable in this image (no mamr_fw_rx symbol)"),
     ]
     lat = sc.get("pose_end_to_brake_pin_cycles")
     if lat:
@@ -218,38 +211,20 @@ def markdown(r: dict, command: str) -> str:
             "figures for scale (other projects, not measured here): eFLL float inference "
             "~61,000 cycles, qFIS ~2,950,000, a bare 17x17x17 int8 trilinear lookup ~300."), ""]
 
-    st = r["avr_step"]
-    out += ["## On the ATmega328P: the whole control step over a scenario", "",
-            f"Reproduce: `python3 benchmarks/avr_step.py --scenario {st['scenario']}`", "",
-            ("Method: the scenario closed loop in SIL (the core compiled for the host; tests/pil "
-             "show the AVR image equal to it frame for frame) records its mocap samples; "
-             "`firmware/baseline/bench_step.c`, the firmware core in a bare AVR program with no "
-             "interrupts, gets the same SET_PARAM/START frames and every POSE frame at its "
-             "arrival time in simavr. The PIL profiler counts each `mamr_core_rx` call on a "
-             "whole POSE frame (COBS decode, CRC, validation, the control step with the LUT "
-             "lookup) and the `mamr_core_tx` call that encodes its TELEMETRY (fields, CRC, "
-             f"COBS). {st['simulated_s']:g} s simulated, {st['poses']} poses; TELEMETRY frames "
-             f"back from the AVR: {st['telemetry_avr']} (SIL run: {st['telemetry_sil']})."), "",
-            "| part | cycles mean | min | max | us @16 MHz (mean / max) |",
-            "| --- | ---: | ---: | ---: | ---: |"]
-    for key, label in (("rx_pose_cycles", "`mamr_core_rx`: POSE frame -> step done"),
-                       ("tx_encode_cycles", "`mamr_core_tx`: TELEMETRY encoded"),
-                       ("step_cycles", "whole step (sum)")):
-        c = st[key]
-        out.append(f"| {label} | {_c(c['mean'])} | {_c(c['min'])} | {_c(c['max'])} | "
-                   f"{_us(c['mean'])} / {_us(c['max'])} |")
-    out.append("")
-
     out += ["## The firmware image in the loop (PIL)", "",
             f"Reproduce: `python3 benchmarks/firmware_pil.py --scenario {sc['scenario']}`", "",
             ("Method: the offline build of `[env:uno]` (`mamr-host firmware build`), then the "
             f"`{sc['scenario']}` scenario closed loop with `--engine pil` "
             f"({sc['simulated_s']:g} s simulated, {sc['steps']} control steps, converged: "
-            f"{sc['converged']}, parked at {sc['t_park']} s). Control step = each TELEMETRY's "
-            "`compute_us`, the HAL's `micros()` around `mamr_core_rx` on the call that completes "
-            "a POSE frame (the UART read hands the core up to 32 bytes at a time, so this is the "
-            "rest of the frame's decode, the CRC and the step incl. the LUT; the TELEMETRY is "
-            "encoded later, in `mamr_core_tx`; 4 us ticks, interrupts included). Latencies from the board's cycle-stamped history: the "
+            f"{sc['converged']}, parked at {sc['t_park']} s). Control step, exact: the PIL profiler "
+            "times the calls the firmware keeps out of line for this (firmware/src/main.cpp), "
+            "analysed as `benchmarks/control_step_cycles.py` does: the `mamr_fw_rx` call that "
+            "ran the step (the UART hands the core the frame's last byte: COBS, CRC, "
+            "validation, rate, the lookup, Algorithm 1, TELEMETRY snapshot) plus the next "
+            "`mamr_fw_tx` call (TELEMETRY packed, CRC, COBS, into the UART ring); interrupts "
+            "landing inside them are counted, as the firmware pays for them. Cross-check: each "
+            "TELEMETRY's `compute_us` (the HAL's `micros()` around the step's rx call, 4 us "
+            "ticks). Latencies from the board's cycle-stamped history: the "
             "POSE frame's 0x00 end byte reaching the MCU to the brake pin's change (only the "
             "steps whose brake bits changed) and to the first byte of its TELEMETRY leaving."), "",
             "| figure | mean | min | max | n |", "| --- | ---: | ---: | ---: | ---: |"]
@@ -261,7 +236,13 @@ def markdown(r: dict, command: str) -> str:
             return f"| {label} | {s['mean']:,.1f} us | {s['min']:,} us | {s['max']:,} us | {s['n']} |"
         return (f"| {label} | {_c(s['mean'])} cycles ({_us(s['mean'])} us) | {_c(s['min'])} | "
                 f"{_c(s['max'])} | {s['n']} |")
-    out += [row("control step (compute_us)", sc["compute_us"], True),
+    out += [row("control step, exact (rx call of the step + TELEMETRY encode)",
+                sc.get("control_step_cycles")),
+            row("of which: the `mamr_fw_rx` call that ran the step", sc.get("step_rx_cycles")),
+            row("of which: the `mamr_fw_tx` call that encoded its TELEMETRY", sc.get("step_tx_cycles")),
+            row("other `mamr_fw_rx` calls (a byte each)", sc.get("rx_byte_cycles")),
+            row("`mamr_lut_eval` in the image", sc.get("lut_eval_cycles")),
+            row("control step (compute_us)", sc["compute_us"], True),
             row("control step in cycles (compute_us x 16)", sc["compute_cycles"]),
             row("POSE end byte -> brake pin", sc["pose_end_to_brake_pin_cycles"]),
             row("POSE end byte -> first TELEMETRY byte out", sc["pose_end_to_reply_first_byte_cycles"])]

@@ -56,19 +56,14 @@ def test_avr_micro_counts_cycles_and_checks_answers(results):
     assert all(s["flash"] > 0 for s in m["size"].values())
 
 
-def test_avr_step_counts_every_pose(results):
-    st = results["avr_step"]
-    assert st["poses"] > 0 and st["acks"] == st["config_frames"]
-    # the AVR ran the same steps as the SIL run it replays
-    assert st["telemetry_avr"] == st["telemetry_sil"] == st["rx_pose_cycles"]["n"]
-    assert st["rx_pose_cycles"]["min"] > 0 and st["tx_encode_cycles"]["min"] > 0
-
-
 def test_firmware_pil_figures(results):
     fw = results["firmware"]
     assert fw["image"]["flash"] > fw["image"]["lut_flash"] > 0
     sc = fw["scenario"]
     assert sc["steps"] > 0 and sc["compute_cycles"]["min"] > 0
+    if sc["control_step_cycles"] is not None:  # images that keep the step symbols out of line
+        assert sc["control_step_cycles"]["n"] == sc["steps"]
+        assert sc["control_step_cycles"]["min"] > sc["lut_eval_cycles"]["min"] > 0
     assert sc["pose_end_to_reply_first_byte_cycles"]["min"] > 0
     assert sc["sim_s_per_wall_s"] > 0
     link = fw["link"]
