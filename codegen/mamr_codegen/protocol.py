@@ -253,7 +253,7 @@ PARAMS: tuple[Param, ...] = (
       "Algorithm 1 hysteresis: an engaged brake releases when |F| < off "
       "(off >= on means no hysteresis)"),
     P(10, "timeout_ms", "ms", 250, 20, 5000, "no valid pose this long while driving -> SAFE"),
-    P(11, "rate_alpha_q8", "1/256", 96, 1, 256,
+    P(11, "rate_alpha_q8", "1/256", 16, 1, 256,
       "heading-rate low-pass: y += alpha/256 * (x - y); 256 = no filter"),
     P(12, "goal_x_um", "um", 2300000, -100000000, 100000000, "goal x (world frame)"),
     P(13, "goal_y_um", "um", 0, -100000000, 100000000, "goal y (world frame)"),

@@ -7,7 +7,7 @@
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
 #define MAMR_PROTOCOL_VERSION 1u
-#define MAMR_PROTOCOL_HASH 0x39AD3469UL /* reported in INFO */
+#define MAMR_PROTOCOL_HASH 0xBA6E1C93UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,7 +29,7 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0x9E0Fu /* digest of the param table */
+#define MAMR_EEPROM_LAYOUT 0x0D3Cu /* digest of the param table */
 #define MAMR_EEPROM_IMAGE_LEN 74u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
@@ -120,7 +120,7 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
     X(MAMR_PARAM_BRAKE_ON_RAW, ((int32_t)MAMR_LUT_BRAKE_ON_RAW), 0L, 32767L) \
     X(MAMR_PARAM_BRAKE_OFF_RAW, ((int32_t)MAMR_LUT_BRAKE_OFF_RAW), 0L, 32767L) \
     X(MAMR_PARAM_TIMEOUT_MS, 250L, 20L, 5000L) \
-    X(MAMR_PARAM_RATE_ALPHA_Q8, 96L, 1L, 256L) \
+    X(MAMR_PARAM_RATE_ALPHA_Q8, 16L, 1L, 256L) \
     X(MAMR_PARAM_GOAL_X_UM, 2300000L, (-100000000L), 100000000L) \
     X(MAMR_PARAM_GOAL_Y_UM, 0L, (-100000000L), 100000000L) \
     X(MAMR_PARAM_GOAL_BETA_BAM, 0L, (-32768L), 32767L) \
