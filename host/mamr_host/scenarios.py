@@ -61,7 +61,7 @@ class Scenario:
     def c0_rad(self) -> tuple[float, float, float]:
         return (self.c0[0], self.c0[1], math.radians(self.c0[2]))
 
-    def with_overrides(self, **changes) -> "Scenario":
+    def with_overrides(self, **changes) -> Scenario:
         return replace(self, **changes)
 
 

@@ -27,7 +27,6 @@ import functools
 
 import numpy as np
 import pytest
-
 from mamr_codegen.inference import FloatEngine as FuzzyFloat
 from mamr_codegen.spec import DEFAULT_SPEC, load_spec
 from mamr_host.dynamics import MocapParams, Robot, get_preset
@@ -40,7 +39,7 @@ STAY = 3.0  # s: every scenario must hold its parked pose at least this long bef
 AGREE_M, AGREE_DEG = 0.02, 2.0
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def result(name: str, engine: str = "sil", substep: float = 1e-3):
     return run(SCENARIOS[name], engine, substep=substep)
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from mamr_host import sweep
 from mamr_host.cli import main
 from mamr_host.errors import UserError

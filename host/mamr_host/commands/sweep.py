@@ -87,7 +87,7 @@ class ProgressBar:
     def __call__(self, done: int, total: int) -> None:
         el = time.monotonic() - self.t0
         frac = done / total if total else 1.0
-        bar = "#" * int(round(frac * self.width))
+        bar = "#" * round(frac * self.width)
         eta = el / done * (total - done) if done else 0.0
         self.stream.write(f"\r[{bar:<{self.width}}] {done}/{total} runs  {el:5.0f} s  "
                           f"eta {eta:4.0f} s")
