@@ -1,22 +1,33 @@
 /* COBS + CRC-16 frame codec (see mamr_frame.h). */
 #include "mamr_frame.h"
 
+/* The in-place COBS encoder below relies on no block reaching 254 data bytes. */
+typedef char mamr_frame_payload_below_254[MAMR_FRAME_MAX_PAYLOAD < 254u ? 1 : -1];
+
+/* One byte of CRC-16/CCITT-FALSE (poly 0x1021), all eight shifts folded into one step: with
+ * x the byte XOR the register's high byte, and x ^= x >> 4, the eight bitwise steps reduce to
+ * crc' = (crc << 8) ^ (x << 12) ^ (x << 5) ^ x, computed here a byte at a time (8-bit shifts
+ * are single AVR instructions, 16-bit ones by 5 a loop). No table, ~20 cycles a byte on the
+ * AVR instead of ~75, the same code and results on every target. */
+static inline uint16_t crc16_step(uint16_t crc, uint8_t byte)
+{
+    uint8_t x = (uint8_t)((uint8_t)(crc >> 8) ^ byte);
+    x ^= (uint8_t)(x >> 4);
+    uint8_t hi = (uint8_t)((uint8_t)crc ^ (uint8_t)(x << 4) ^ (uint8_t)(x >> 3));
+    uint8_t lo = (uint8_t)((uint8_t)(x << 5) ^ x);
+    return (uint16_t)(((uint16_t)hi << 8) | lo);
+}
+
 uint16_t mamr_crc16_update(uint16_t crc, uint8_t byte)
 {
-    /* Bitwise form: 8 shifts per byte costs ~100 cycles on the AVR and no table in RAM/flash;
-     * frames are at most 53 bytes. */
-    crc ^= (uint16_t)((uint16_t)byte << 8);
-    for (uint8_t i = 0; i < 8; i++) {
-        crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ MAMR_CRC16_POLY) : (uint16_t)(crc << 1);
-    }
-    return crc;
+    return crc16_step(crc, byte);
 }
 
 uint16_t mamr_crc16(const uint8_t *data, uint16_t n)
 {
     uint16_t crc = MAMR_CRC16_INIT;
     for (uint16_t i = 0; i < n; i++) {
-        crc = mamr_crc16_update(crc, data[i]);
+        crc = crc16_step(crc, data[i]);
     }
     return (uint16_t)(crc ^ MAMR_CRC16_XOROUT);
 }
@@ -91,84 +102,33 @@ uint8_t mamr_frame_rx_byte(mamr_frame_rx_t *rx, uint8_t byte)
     return MAMR_FRAME_NONE;
 }
 
-/* Streaming COBS encoder writing into a caller buffer. */
-typedef struct {
-    uint8_t *out;
-    uint16_t cap;
-    uint16_t len;      /* bytes written so far (including the pending code slot) */
-    uint16_t code_at;  /* where the current block's code byte goes */
-    uint8_t code;      /* 1 + data bytes in the current block */
-    uint8_t full;      /* 1 = ran out of room */
-    uint16_t crc;
-} cobs_enc_t;
-
-/* Open a new block: reserve its code byte. */
-static void enc_open(cobs_enc_t *e)
-{
-    e->code_at = e->len;
-    e->code = 1;
-    if (e->len < e->cap) {
-        e->len++;
-    } else {
-        e->full = 1;
-    }
-}
-
-/* Close the current block by writing its code byte. */
-static void enc_close(cobs_enc_t *e)
-{
-    if (!e->full) {
-        e->out[e->code_at] = e->code;
-    }
-}
-
-/* Encode one payload byte (and fold it into the CRC unless it is the CRC itself). */
-static void enc_put(cobs_enc_t *e, uint8_t byte)
-{
-    if (byte == 0) {
-        enc_close(e);
-        enc_open(e);
-        return;
-    }
-    if (e->len < e->cap) {
-        e->out[e->len++] = byte;
-    } else {
-        e->full = 1;
-    }
-    if (++e->code == 0xFFu) {
-        enc_close(e);
-        enc_open(e);
-    }
-}
-
-/* Payload byte covered by the CRC. */
-static void enc_put_crc(cobs_enc_t *e, uint8_t byte)
-{
-    e->crc = mamr_crc16_update(e->crc, byte);
-    enc_put(e, byte);
-}
-
 uint16_t mamr_frame_encode(uint8_t *out, uint16_t cap, uint8_t id, uint16_t seq,
                            const uint8_t *body, uint8_t body_len)
 {
-    if (body_len > MAMR_FRAME_MAX_BODY) {
+    /* Payload (id, seq, body, CRC) is n bytes; the frame adds one COBS code byte in front and
+     * the delimiter behind. */
+    uint8_t n = (uint8_t)(MAMR_FRAME_HEADER_LEN + body_len + MAMR_FRAME_CRC_LEN);
+    if (body_len > MAMR_FRAME_MAX_BODY || cap < (uint16_t)(n + 2u)) {
         return 0;
     }
-    cobs_enc_t e = {out, cap, 0, 0, 1, 0, MAMR_CRC16_INIT};
-    enc_open(&e);
-    enc_put_crc(&e, id);
-    enc_put_crc(&e, (uint8_t)seq);
-    enc_put_crc(&e, (uint8_t)(seq >> 8));
+    uint8_t *payload = out + 1;
+    payload[0] = id;
+    mamr_put_u16le(payload + 1, seq);
     for (uint8_t i = 0; i < body_len; i++) {
-        enc_put_crc(&e, body[i]);
+        payload[MAMR_FRAME_HEADER_LEN + i] = body[i];
     }
-    uint16_t crc = (uint16_t)(e.crc ^ MAMR_CRC16_XOROUT);
-    enc_put(&e, (uint8_t)crc);
-    enc_put(&e, (uint8_t)(crc >> 8));
-    enc_close(&e);
-    if (e.full || e.len >= cap) {
-        return 0;
+    uint8_t covered = (uint8_t)(n - MAMR_FRAME_CRC_LEN);
+    mamr_put_u16le(payload + covered, mamr_crc16(payload, covered));
+    /* COBS in place, one pass: every zero (and out[0]) becomes the distance to the next zero
+     * or to the end. Blocks stay below 254 bytes, so no 0xFF split is ever needed. */
+    uint8_t code_at = 0;
+    for (uint8_t i = 1; i <= n; i++) {
+        if (out[i] == 0) {
+            out[code_at] = (uint8_t)(i - code_at);
+            code_at = i;
+        }
     }
-    out[e.len++] = MAMR_FRAME_DELIMITER;
-    return e.len;
+    out[code_at] = (uint8_t)(n + 1u - code_at);
+    out[n + 1u] = MAMR_FRAME_DELIMITER;
+    return (uint16_t)(n + 2u);
 }

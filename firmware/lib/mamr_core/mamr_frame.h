@@ -1,8 +1,8 @@
 /* Frame codec: COBS framing with 0x00 delimiters and a CRC-16 over id, seq and body.
  *
  * The receiver decodes COBS on the fly into one bounded payload buffer, so a frame costs no
- * more RAM than its decoded size; the encoder writes COBS straight into the caller's buffer,
- * computing the CRC as it goes. Layout and constants: mamr_protocol.h (generated). */
+ * more RAM than its decoded size; the encoder lays the payload and its CRC into the caller's
+ * buffer and COBS-encodes it there in place. Layout and constants: mamr_protocol.h (generated). */
 #ifndef MAMR_FRAME_H
 #define MAMR_FRAME_H
 
