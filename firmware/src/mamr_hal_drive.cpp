@@ -72,9 +72,16 @@ static bool drive_write(int16_t permil)
 
 #endif
 
+static int16_t g_drive_mN;     // last command seen and its duty: the calibration divides,
+static int16_t g_drive_permil; // so it runs only when the command changes, not every loop
+
 void mamr_hal_drive(int16_t drive_mN)
 {
-    int16_t permil = mamr_hal_drive_permil(drive_mN);
+    if (drive_mN != g_drive_mN) {
+        g_drive_mN = drive_mN;
+        g_drive_permil = mamr_hal_drive_permil(drive_mN);
+    }
+    int16_t permil = g_drive_permil;
     if (permil != g_sent_permil && drive_write(permil)) {
         g_sent_permil = permil; // on an I2C error the write is retried next loop
     }

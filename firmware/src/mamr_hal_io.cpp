@@ -60,8 +60,16 @@ static uint8_t led_pattern(uint8_t mode, bool fault)
     }
 }
 
+// The pattern's slot, (now_ms / 125) % 8, kept by counting slots instead: the loop calls this
+// every pass, and a 32-bit division costs ~600 cycles there (it delays every received byte).
+static uint32_t g_led_slot_ms; // start of the current 125 ms slot
+static uint8_t g_led_slot;     // its index, 0..7
+
 void mamr_hal_led(uint8_t mode, bool fault, uint32_t now_ms)
 {
-    uint8_t slot = (uint8_t)((now_ms / 125u) & 7u);
-    mamr_pins_led((led_pattern(mode, fault) >> slot) & 1u);
+    while ((uint32_t)(now_ms - g_led_slot_ms) >= 125u) {
+        g_led_slot_ms += 125u;
+        g_led_slot = (uint8_t)((g_led_slot + 1u) & 7u);
+    }
+    mamr_pins_led((led_pattern(mode, fault) >> g_led_slot) & 1u);
 }
