@@ -291,7 +291,17 @@ uint16_t mamr_core_tx(mamr_core_t *self, uint8_t *out, uint16_t cap)
                 break;
             }
         }
-        out[n++] = self->tx_buf[self->tx_pos++];
+        /* Copy what fits in one tight loop instead of re-checking the frame state per byte. */
+        uint16_t run = (uint16_t)(self->tx_len - self->tx_pos);
+        if (run > (uint16_t)(cap - n)) {
+            run = (uint16_t)(cap - n);
+        }
+        const uint8_t *from = self->tx_buf + self->tx_pos;
+        for (uint16_t i = 0; i < run; i++) {
+            out[n + i] = from[i];
+        }
+        n = (uint16_t)(n + run);
+        self->tx_pos = (uint8_t)(self->tx_pos + run);
     }
     return n;
 }
