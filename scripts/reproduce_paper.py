@@ -1,0 +1,517 @@
+#!/usr/bin/env python3
+"""Regenerate docs/paper-reproduction.md and its figures from fresh SIL runs.
+
+    python3 scripts/reproduce_paper.py            # everything (a few minutes on two cores)
+    python3 scripts/reproduce_paper.py --quick    # skip the region-of-attraction sweep
+
+Every number in the report comes from a run made by this script: the paper's scenarios on the
+SIL (the firmware C core and the generated lookup table) and on the float design, the printed
+rule table against the antisymmetric one, the presets, and a region-of-attraction sweep. Nothing
+is typed in by hand except what the paper itself says (kept in mamr_host.scenarios) and the
+history of the tuning (TUNING below).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import math
+import multiprocessing
+import os
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "paper-reproduction.md"
+FIGS = ROOT / "docs" / "figures"
+SPEC = ROOT / "codegen" / "mamr_codegen" / "specs" / "paper.toml"
+MAX_FIG_BYTES = 150_000
+
+# The rule table's e_theta = N row: ours (antisymmetric) and as printed in the paper.
+ROW_N_OURS = 'N = "N N P   | N N P   | N N P"'
+ROW_N_PRINTED = 'N = "P N N   | P N N   | P N N"'
+
+# How the design got here (old -> new, and why); the evidence is in the tables this script
+# writes. Values that are still in force are read from the spec and PARAMS, not from here.
+TUNING = [
+    ("e_theta N/P sigmoids", "centre +-15 deg, slope 0.2/deg", "centre +-15 deg, slope 0.15/deg",
+     ("a gentler slope keeps N/P at 0.095 at the origin, which narrows the brake-free band "
+      "about theta = 0 near the goal")),
+    ("e_theta Z Gaussian", "sigma 12 deg", "sigma 30 deg",
+     ("sets the approach angle (where P meets Z): 14 deg before, 22.5 deg now; full_parking "
+      "aligned at 28-35 s before, about 21 s now (the paper: 18 s)")),
+    ("e_y N/P sigmoids", "centre +-0.17 m, slope 18/m", "centre +-0.12 m, slope 30/m",
+     ("keeps the full approach angle down to 0.15 m, then turns out over the last 0.1 m; before, "
+      "the robot crept along the last 10 cm at 5-7 deg")),
+    ("e_y Z Gaussian", "sigma 0.14 m", "sigma 0.08 m", "same reason"),
+    ("drive_min_mN", "1500", "3000",
+     "1.5 N is exactly the DC model's gearbox stiction: APPROACH_X stalled at its minimum force"),
+    ("kp_x_mN_per_m / drive_max_mN", "4000 / 6000", "10000 / 8000",
+     "the x approach took 12-21 s; the paper reports about 7 s"),
+    ("parked_brakes", "0 (the paper)", "1",
+     ("with both brakes released and no drive the model keeps any residual yaw rate (nothing "
+      "damps yaw), so a parked robot slowly turned away; on its brakes it stays put")),
+    ("tol_theta_bam / tol_y_um", "364 (2 deg) / 20000 (2 cm)", "546 (3 deg) / 30000 (3 cm)",
+     ("the controller's brake-free band at the goal is about +-3.75 deg; with a 2 deg gate the "
+      "moment ALIGN ends depended on luck, and the SIL and the float design left ALIGN seconds "
+      "apart (28 cm apart on full_parking); 3 deg / 3 cm is still inside the 5 cm / 5 deg bands")),
+    ("rate_alpha_q8", "96 (time constant 26 ms)", "16 (160 ms)",
+     ("the heading rate is a difference of mocap headings: with 0.2 deg of heading noise at "
+      "100 Hz the old filter passed about 14 deg/s of noise into de_theta and the brakes "
+      "chattered (2492 switches, full_parking never parked); 16 parks it, at about 3 s more "
+      "alignment time without noise")),
+    ("hf_* durations", "40 s", "50 s", "they park at 28-35 s; the tests want 3 s parked after"),
+    ("beta22 scenario", "[0, 0, 0] to [3, 0, 22 deg]", "[0, 1.0, 0] to 7 m along x' at 22 deg",
+     ("the paper says beta = 0 and 22 deg start from the same configuration; our beta = 0 twin "
+      "is then exactly wide_y1_th0. From [0, 0, 0] the goal was 1.1 m off x' with only 2.8 m "
+      "to go, so the robot aligned past the goal")),
+]
+
+
+# --- runs (module level: worker processes run them) -------------------------------------------
+
+def _job(job: dict) -> dict:
+    from mamr_host.scenarios import SCENARIOS
+    from mamr_host.sil.closed_loop import run
+
+    sc = job.get("scenario_obj") or SCENARIOS[job["scenario"]]
+    if job.get("changes"):
+        sc = sc.with_overrides(**job["changes"])
+    kw = {"engine_kwargs": {"spec_path": job["spec"]}} if job.get("spec") else {}
+    if job.get("mocap") is not None:
+        kw["mocap"] = job["mocap"]
+    res = run(sc, job["engine"], **kw)
+    out = {"key": job["key"], "summary": res.summary()}
+    if job.get("keep_rows"):
+        out["rows"] = res.rows
+    return out
+
+
+def run_all(jobs: list[dict], workers: int) -> dict:
+    from mamr_host.commands.sweep import ProgressBar
+
+    bar = ProgressBar()
+    out = {}
+    if workers <= 1:
+        for i, j in enumerate(jobs, 1):
+            r = _job(j)
+            out[r["key"]] = r
+            bar(i, len(jobs))
+        return out
+    with multiprocessing.get_context("fork").Pool(workers) as pool:
+        for i, r in enumerate(pool.imap_unordered(_job, jobs), 1):
+            out[r["key"]] = r
+            bar(i, len(jobs))
+    return out
+
+
+def printed_table_spec() -> Path:
+    """Our spec with only the e_theta = N row replaced by the paper's printed row."""
+    text = SPEC.read_text()
+    if text.count(ROW_N_OURS) != 1:
+        raise SystemExit(f"cannot find the rule row {ROW_N_OURS!r} in {SPEC}")
+    tmp = Path(tempfile.mkdtemp()) / "paper_printed_rows.toml"
+    tmp.write_text(text.replace(ROW_N_OURS, ROW_N_PRINTED))
+    return tmp
+
+
+# --- figures ----------------------------------------------------------------------------------
+
+def shrink_png(path: Path, width: int = 1000) -> None:
+    """Downscale and palette-quantise a figure so the repository stays small."""
+    from PIL import Image
+
+    img = Image.open(path).convert("RGB")
+    if img.width > width:
+        img = img.resize((width, round(img.height * width / img.width)), Image.LANCZOS)
+    colours = 96
+    while True:
+        buf = io.BytesIO()
+        img.quantize(colours, method=Image.Quantize.MEDIANCUT).save(buf, "PNG", optimize=True)
+        if buf.tell() <= MAX_FIG_BYTES or colours <= 16:
+            break
+        colours //= 2
+    path.write_bytes(buf.getvalue())
+
+
+def goal_frame_rows(rows: dict, sc) -> dict:
+    """Rows of a run seen in its goal frame (x' along beta through the goal, theta - beta)."""
+    b = sc.goal.beta
+    dx, dy = rows["x"] - sc.goal.x, rows["y"] - sc.goal.y
+    out = dict(rows)
+    out["x"] = dx * math.cos(b) + dy * math.sin(b)
+    out["y"] = dy * math.cos(b) - dx * math.sin(b)
+    out["theta"] = rows["theta"] - sc.goal.beta_deg
+    return out
+
+
+def figure(name: str, sc, rows: dict, overlay: dict | None, overlay_label: str,
+           label: str = "SIL") -> str:
+    from mamr_host.plot import plot_run
+
+    path = FIGS / f"repro_{name}.png"
+    meta = {"preset": sc.preset, "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg],
+            "free_x": sc.goal.free_x, "label": label}
+    ov = ({"label": overlay_label, "preset": sc.preset}, overlay) if overlay is not None else None
+    plot_run(rows, path, overlay=ov, title=f"{name}: {sc.description}", metadata=meta)
+    shrink_png(path)
+    return path.relative_to(DOC.parent).as_posix()
+
+
+# --- report -----------------------------------------------------------------------------------
+
+def _t(v) -> str:
+    return "never" if v is None else f"{v:.1f}"
+
+
+def _ok(s: dict) -> str:
+    return "yes" if s["converged"] else "**no**"
+
+
+def deviation(a: dict, b: dict) -> tuple[float, float]:
+    n = min(len(a["t"]), len(b["t"]))
+    dp = np.hypot(a["x"][:n] - b["x"][:n], a["y"][:n] - b["y"][:n]).max()
+    dth = np.abs(a["theta"][:n] - b["theta"][:n]).max()
+    return float(dp), float(dth)
+
+
+NOTES = {
+    "full_parking": "The sequence is the paper's: constant drive with fuzzy brakes until y and "
+    "theta converge, then the saturated P drive in x with a minimum force (the 'offset' of the "
+    "paper's drive plot). Brake 2 acts first, as the paper says for a positive y0.",
+    "free_x": "As in the paper, brake 2 first, then the robot parks along the x axis. The paper "
+    "stops the robot by hand; our firmware goes to PARKED and holds both brakes.",
+    "hf_y0.8_th-40": "The paper says the increased friction made these runs converge faster "
+    "than the full parking run. In our model it does not, and cannot much: a stuck braked wheel "
+    "turns the robot at a rate set by the drive force and the inertia, not by mu, and the "
+    "heavier robot (ballast) turns more slowly (docs/dynamics.md). Friction only helps where a "
+    "wheel would slide, which a 4 N drive against 23.5 N of brake capacity never makes it do. "
+    "The paper's model assumes always-sliding brakes, where mu does scale the yaw torque.",
+    "hf_y0.5_th30": "Starts heading away from the axis, so it first turns through about 50 deg "
+    "on brake 2. Same remark on friction as above.",
+    "hf_y-0.5_th-40": "The mirror case: brake 1 first. It aligns later than its mirror image "
+    "would (it starts heading away at 40 deg) and parks after reversing briefly in x, because "
+    "it aligns close to the goal.",
+    "beta22": "Parking at beta = 22 deg by the paper's frame change (the firmware rotates the "
+    "errors by -beta about the goal). The figure overlays the run in the x' frame on its "
+    "beta = 0 twin (wide_y1_th0): the two converge alike, which is the paper's point.",
+}
+WIDE_NOTE = ("The paper shows these six simulations converging without times. Far from the axis "
+             "the e_y input is saturated, so the robot approaches at the design's approach "
+             "angle (22.5 deg); starting at +-60 deg costs a turn first.")
+
+
+def lut_description() -> str:
+    """What the generated header the SIL ran says about itself."""
+    text = (ROOT / "firmware" / "include" / "mamr_lut_table.h").read_text()
+
+    def get(name):
+        m = re.search(rf"#define {name} (\S+)", text)
+        return m.group(1) if m else "?"
+
+    return (f"spec hash {get('MAMR_LUT_SPEC_HASH')}, {get('MAMR_LUT_N_E_THETA')}x"
+            f"{get('MAMR_LUT_N_E_Y')}x{get('MAMR_LUT_N_DE_THETA')} points, "
+            f"{get('MAMR_LUT_ENTRY_BITS')}-bit entries")
+
+
+def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> None:
+    from mamr_codegen import protocol as definition
+    from mamr_codegen.spec import load_spec
+    from mamr_host.scenarios import SCENARIOS
+    from mamr_host.sil.closed_loop import TOL_THETA_DEG, TOL_X, TOL_Y
+
+    spec = load_spec(SPEC)
+    lines: list[str] = []
+    w = lines.append
+    w("# Reproducing the paper in SIL")
+    w("")
+    w("Generated by `python3 scripts/reproduce_paper.py` (do not edit by hand); "
+      f"{len(res)} closed-loop runs, {t_wall:.0f} s on {os.cpu_count()} cores.")
+    w("")
+    w("Each of the paper's experiments (mamr_host/scenarios.py) runs on the SIL: the firmware's C "
+      "core with the generated lookup table (firmware/include/mamr_lut_table.h, from "
+      "codegen/mamr_codegen/specs/paper.toml), fed POSE frames through the same parser as on the "
+      "UNO, closed around the dynamics model on simulated time. The same scenario also runs on "
+      "the float design (the Python float inference of the same spec), so the table's cost "
+      "shows. A run counts as parked when it ends in PARKED with "
+      f"|e_y| <= {TOL_Y * 100:.0f} cm, |e_theta| <= {TOL_THETA_DEG:.0f} deg and, where x is "
+      f"controlled, |e_x| <= {TOL_X * 100:.0f} cm. Mocap: exact poses at 100 Hz (the robustness "
+      "section adds latency and noise).")
+    w("")
+    w(f"Table used: {lut_description()}.")
+    w("")
+    w("## Results")
+    w("")
+    w("| scenario | C0 -> goal | preset | paper | t_align (s) | t_park (s) | final e_x / e_y "
+      "(cm), e_theta (deg) | parked | SIL vs float, max (cm / deg) |")
+    w("| --- | --- | --- | --- | ---: | ---: | --- | --- | --- |")
+    for name, sc in SCENARIOS.items():
+        s = res[f"sil:{name}"]["summary"]
+        dp, dth = deviation(res[f"sil:{name}"]["rows"], res[f"float:{name}"]["rows"])
+        paper = []
+        if sc.paper_t_align is not None:
+            paper.append(f"align ~{sc.paper_t_align:g} s")
+        if sc.paper_t_park is not None:
+            paper.append(f"park ~{sc.paper_t_park:g} s")
+        goal = ("[-, 0, 0]" if sc.goal.free_x
+                else f"[{sc.goal.x:g}, {sc.goal.y:g}, {sc.goal.beta_deg:g}]")
+        ex = "-" if sc.goal.free_x else f"{s['e_x'] * 100:+.1f}"
+        w(f"| {name} | [{sc.c0[0]:g}, {sc.c0[1]:g}, {sc.c0[2]:g}] -> {goal} | {sc.preset} | "
+          f"{', '.join(paper) or 'converges'} | {_t(s['t_align'])} | {_t(s['t_park'])} | "
+          f"{ex} / {s['e_y'] * 100:+.1f}, "
+          f"{s['e_theta']:+.1f} | {_ok(s)} | {dp * 100:.2f} / {dth:.2f} |")
+    w("")
+    w("t_align: the run leaves ALIGN (y and theta inside the firmware's tol_y / tol_theta for "
+      "dwell_ms); t_park: PARKED. The last column is the largest distance between the SIL and "
+      "float trajectories at the same instant. The SIL and the float design make the same "
+      "decisions except where the table's F differs from the float F near a brake threshold "
+      "(certified to within 0.02, `mamr-codegen report`); one brake switching a control period "
+      "earlier changes the yaw rate the robot coasts with inside the brake-free band, and the "
+      "paths drift apart until a later brake event pulls them together again (see Known gaps). "
+      "Long runs (the 90 s ones) show it most.")
+    w("")
+    w("## Scenario by scenario")
+    for name, sc in SCENARIOS.items():
+        s = res[f"sil:{name}"]["summary"]
+        w("")
+        w(f"### {name}")
+        w("")
+        w(f"{sc.description}. Preset `{sc.preset}`, {sc.duration:g} s.")
+        w("")
+        w(f"- Paper: {sc.paper}.")
+        w(f"- Ours (SIL): left ALIGN at {_t(s['t_align'])} s, parked at {_t(s['t_park'])} s, "
+          f"final x = {s['x']:.3f} m, y = {s['y']:.3f} m, theta = {s['theta']:.2f} deg, "
+          f"{s['brake_switches']} brake switches.")
+        if sc.paper_t_align is not None and s["t_align"] is not None:
+            w(f"- Times against the paper: align {s['t_align']:.1f} s vs about "
+              f"{sc.paper_t_align:g} s" + (
+                  f"; park {s['t_park']:.1f} s vs about {sc.paper_t_park:g} s "
+                  f"(x phase {s['t_park'] - s['t_align']:.1f} s vs about "
+                  f"{sc.paper_t_park - sc.paper_t_align:g} s)"
+                  if sc.paper_t_park is not None and s["t_park"] is not None else "") + ".")
+        w(f"- Differences and why: {NOTES.get(name, WIDE_NOTE)}")
+        w("")
+        w(f"![{name}]({res[f'fig:{name}']})")
+    w("")
+    w("## Rule table: printed or antisymmetric")
+    w("")
+    w("The paper's table prints the e_theta = N row as `P N N` in every e_y block. The paper also "
+      "says the rule bases are symmetric; the mirror image of its row P (`N P P`) is `N N P`, "
+      "which is what paper.toml uses. Everything else equal (our tuned membership functions, "
+      "the float design, the same scenarios):")
+    w("")
+    w("| scenario | antisymmetric: parked, t_park (s) | printed: parked, t_park (s), final "
+      "e_y (cm) / e_theta (deg) |")
+    w("| --- | --- | --- |")
+    n_ours = n_printed = 0
+    for name in SCENARIOS:
+        a, p = res[f"float:{name}"]["summary"], res[f"printed:{name}"]["summary"]
+        n_ours += a["converged"]
+        n_printed += p["converged"]
+        w(f"| {name} | {_ok(a)}, {_t(a['t_park'])} | {_ok(p)}, {_t(p['t_park'])}, "
+          f"{p['e_y'] * 100:+.1f} / {p['e_theta']:+.1f} |")
+    w("")
+    w(f"Antisymmetric: {n_ours}/{len(SCENARIOS)} park; printed: {n_printed}/{len(SCENARIOS)}. "
+      "Decision: the antisymmetric table. Why the printed row fails: with e_theta = N (the robot "
+      "heading too far left) and de_theta = N (turning further left), it answers P (brake 1, "
+      "turn left), which drives the error further, and to de_theta = P (already turning back) "
+      "it answers N (brake 2), which speeds the return up instead of damping it, so it "
+      "overshoots; the mirror of the printed row P answers both the other way round. We read the printed row as a column-order "
+      "typo. The exact printed table, with its own membership functions, is kept as "
+      "codegen/mamr_codegen/specs/paper_as_printed.toml.")
+    w("")
+    w("## Presets")
+    w("")
+    w("The scenarios run on `paper_093_dc` and, for the increased-friction runs, "
+      "`high_friction_093_dc` (docs/dynamics.md). Both change the paper's Table in two places "
+      "only: the brake axle at 0.093 m instead of the printed 0.93 m (a 6.8 kg robot 2.8 m long "
+      "fits neither the photo nor the capture volume), and a DC-motor drive (back-EMF damping, "
+      "gearbox stiction) instead of an ideal force, because under a constant ideal force the "
+      "robot accelerates without bound while the paper's runs move at a steady ~0.1 m/s and stop "
+      "when the drive is cut. The full parking run on each preset:")
+    w("")
+    w("| preset | parked | t_align (s) | t_park (s) | final e_x / e_y (cm), e_theta (deg) | "
+      "brake switches |")
+    w("| --- | --- | ---: | ---: | --- | ---: |")
+    for preset in PRESETS:
+        s = res[f"preset:{preset}"]["summary"]
+        w(f"| {preset} | {_ok(s)} | {_t(s['t_align'])} | {_t(s['t_park'])} | "
+          f"{s['e_x'] * 100:+.1f} / {s['e_y'] * 100:+.1f}, {s['e_theta']:+.1f} | "
+          f"{s['brake_switches']} |")
+    w("")
+    w("`paper` does not align: with the axle at 0.93 m the yaw inertia about it is 6.9 kg m^2 "
+      "and every turn is about ten times slower than the paper's figures show. `paper_093` "
+      "keeps the ideal force: the constant 4 N accelerates the robot without bound (several m/s "
+      "within the run), it overshoots the goal by metres and crosses the x gate at speed, far "
+      "from the axis. The paper's own simulation used the ideal force; its experiments cannot "
+      "have (they move at a steady pace and stop when the drive is cut).")
+    w("")
+    w("And the increased-friction starts on the normal-friction preset, which is the paper's "
+      "claim that friction improved convergence, tested in the model:")
+    w("")
+    w("| scenario | high_friction_093_dc: t_align / t_park (s) | paper_093_dc: t_align / t_park "
+      "(s) |")
+    w("| --- | --- | --- |")
+    for name in HF:
+        a, b = res[f"sil:{name}"]["summary"], res[f"lowmu:{name}"]["summary"]
+        w(f"| {name} | {_t(a['t_align'])} / {_t(a['t_park'])} | {_t(b['t_align'])} / "
+          f"{_t(b['t_park'])}{'' if b['converged'] else ' (not parked)'} |")
+    w("")
+    w("## Robustness")
+    w("")
+    w("| run | parked | t_align (s) | t_park (s) | final e_x / e_y (cm), e_theta (deg) |")
+    w("| --- | --- | ---: | ---: | --- |")
+    for key, label in ROBUST:
+        s = res[key]["summary"]
+        w(f"| {label} | {_ok(s)} | {_t(s['t_align'])} | {_t(s['t_park'])} | "
+          f"{s['e_x'] * 100:+.1f} / {s['e_y'] * 100:+.1f}, {s['e_theta']:+.1f} |")
+    w("")
+    proto = res["robust:prototype"]["summary"]
+    worst = max((deviation(res[f"sil:{n}"]["rows"], res[f"float:{n}"]["rows"]), n)
+                for n in ("free_x", "full_parking"))
+    w("## Known gaps")
+    w("")
+    w(f"- **SIL vs float, per sample.** The issue asks for 2 cm / 2 deg at every sample on the "
+      f"free-x and full-parking runs; we measure up to {worst[0][0] * 100:.1f} cm / "
+      f"{worst[0][1]:.1f} deg ({worst[1]}). Both engines park, in the same mode sequence, "
+      "and along the SIL run the table's F follows the float F within its certification "
+      "(tests/sil/test_scenarios.py checks both). The gap is the closed loop's: with both "
+      "brakes off nothing damps yaw, the robot coasts with its last turn rate until F leaves "
+      "the brake-free band, and a brake edge one control period (10 ms) earlier changes that "
+      "rate by about 0.3 deg/s. Halving the model's sub-step moves the closed loop by as "
+      "much, although the integrator alone (same commands) moves it by millimetres. Closing "
+      "the gap needs a controller that brakes the coasting rate away (stronger small-rate "
+      "damping in the rules) or yaw damping in the robot; the membership shapes we tried "
+      "that damp harder stopped converging within the 3 deg / 3 cm gate. The strict test is "
+      "kept as an expected failure that prints the figure.")
+    w(f"- **The `prototype` preset does not park** (the robustness table: "
+      f"{proto['brake_switches']} brake switches). Its inertia is a sixth of the paper's, so "
+      "a brake pulse turns it six times faster, and its 15/25 ms brake delays add one to "
+      "three control periods of lag: the heading loop overshoots and limit-cycles. Tune "
+      "against the real robot's identified parameters before trusting it there.")
+    w("")
+    if sweep_info:
+        st = sweep_info["stats"]
+        w("## Region of attraction")
+        w("")
+        w(f"`{sweep_info['command']}`: {st['converged']} of {st['runs']} starts parked "
+          f"({st['success_rate']:.0%}), median time to park "
+          f"{_t(st['t_park_median'])} s. The paper could not measure this in its capture "
+          "volume; it conjectured the robot 'would perform similarly over a larger operating "
+          "region'.")
+        w("")
+        w(f"![region of attraction]({sweep_info['figure']})")
+        w("")
+    w("## Tuning: what changed and why")
+    w("")
+    w("| what | before | now | why |")
+    w("| --- | --- | --- | --- |")
+    for what, old, new, why in TUNING:
+        w(f"| {what} | {old} | {new} | {why} |")
+    w("")
+    defaults = {p.name: p.default for p in definition.PARAMS}
+    terms = {v.name: {t.name: t.params for t in v.terms} for v in spec.inputs}
+    w("In force now (read from the spec and the firmware's parameter table): "
+      + "; ".join(f"{name}: " + ", ".join(f"{t} {list(p)}" for t, p in ts.items())
+                  for name, ts in terms.items())
+      + f"; Algorithm 1 threshold {spec.brake.threshold:g}, release {spec.brake.release:g}; "
+      + ", ".join(f"{k} = {defaults[k]}" for k in
+                  ("align_drive_mN", "kp_x_mN_per_m", "drive_max_mN", "drive_min_mN", "tol_y_um",
+                   "tol_theta_bam", "tol_x_um", "dwell_ms", "rate_alpha_q8", "parked_brakes"))
+      + ". The assumptions behind each spec value are A1-A5 in paper.toml.")
+    w("")
+    DOC.write_text("\n".join(lines) + "\n")
+
+
+PRESETS = ("paper", "paper_093", "paper_093_dc", "high_friction_093_dc", "prototype")
+HF = ("hf_y0.8_th-40", "hf_y0.5_th30", "hf_y-0.5_th-40")
+ROBUST = (("robust:mocap", "full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise"),
+          ("robust:prototype", "full_parking on `prototype` (I = 0.16, brake delays 15/25 ms)"),
+          ("robust:dropouts", "full_parking, mocap noise plus 5 % dropouts in bursts of 3"))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="skip the region-of-attraction sweep")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                    help="worker processes (default 2: the machine is shared)")
+    args = ap.parse_args()
+    sys.path.insert(0, str(ROOT / "host"))
+    sys.path.insert(0, str(ROOT / "codegen"))
+    from mamr_host.dynamics import MocapParams
+    from mamr_host.scenarios import SCENARIOS
+    from mamr_host.sil.engines import SilEngine
+
+    SilEngine().close()  # build the firmware library once, before the workers start
+    t0 = time.monotonic()
+    FIGS.mkdir(parents=True, exist_ok=True)
+    printed = str(printed_table_spec())
+    jobs = []
+    for name in SCENARIOS:
+        jobs.append({"key": f"sil:{name}", "scenario": name, "engine": "sil", "keep_rows": True})
+        jobs.append({"key": f"float:{name}", "scenario": name, "engine": "float",
+                     "keep_rows": True})
+        jobs.append({"key": f"printed:{name}", "scenario": name, "engine": "float",
+                     "spec": printed})
+    for preset in PRESETS:
+        jobs.append({"key": f"preset:{preset}", "scenario": "full_parking", "engine": "sil",
+                     "changes": {"preset": preset}})
+    for name in HF:
+        jobs.append({"key": f"lowmu:{name}", "scenario": name, "engine": "sil",
+                     "changes": {"preset": "paper_093_dc"}})
+    noisy = MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
+                        sigma_theta=math.radians(0.2))
+    jobs.append({"key": "robust:mocap", "scenario": "full_parking", "engine": "sil",
+                 "mocap": noisy})
+    jobs.append({"key": "robust:prototype", "scenario": "full_parking", "engine": "sil",
+                 "changes": {"preset": "prototype"}})
+    jobs.append({"key": "robust:dropouts", "scenario": "full_parking", "engine": "sil",
+                 "mocap": MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
+                                      sigma_theta=math.radians(0.2), dropout_prob=0.05,
+                                      dropout_burst=3)})
+    print(f"{len(jobs)} runs on {args.jobs} workers", file=sys.stderr)
+    res = run_all(jobs, args.jobs)
+    for name, sc in SCENARIOS.items():
+        sil, flt = res[f"sil:{name}"]["rows"], res[f"float:{name}"]["rows"]
+        if name == "beta22":
+            twin = SCENARIOS["wide_y1_th0"]
+            res[f"fig:{name}"] = figure(name, sc, goal_frame_rows(sil, sc),
+                                        res["sil:wide_y1_th0"]["rows"],
+                                        "beta = 0 (wide_y1_th0)", label="beta = 22, x' frame")
+            del twin
+        else:
+            res[f"fig:{name}"] = figure(name, sc, sil, flt, "float design")
+    sweep_info = None if args.quick else roa_sweep(args.jobs)
+    write_report({k: v for k, v in res.items()}, args, time.monotonic() - t0, sweep_info)
+    # The results dict also holds figure paths; count runs only in the header.
+    print(f"wrote {DOC.relative_to(ROOT)} and {len(list(FIGS.glob('repro_*.png')))} figures",
+          file=sys.stderr)
+    return 0
+
+
+def roa_sweep(workers: int) -> dict:
+    from mamr_host import sweep
+    from mamr_host.commands.sweep import ProgressBar
+    from mamr_host.scenarios import Goal
+
+    y0s, th0s = sweep.parse_axis("-1.5:1.5:7", "y0"), sweep.parse_axis("-90:90:7", "theta0")
+    spec = sweep.SweepSpec(Goal(7.0, 0.0, 0.0), engine="sil", duration=120.0)
+    print("region-of-attraction sweep", file=sys.stderr)
+    rows = sweep.run_sweep(spec, sweep.grid([0.0], y0s, th0s), jobs=workers,
+                           progress=ProgressBar())
+    png = FIGS / "repro_roa.png"
+    sweep.plot_heatmap(rows, png, title="region of attraction, goal [7, 0, 0], paper_093_dc, SIL")
+    shrink_png(png)
+    sweep.write_csv(rows, FIGS / "repro_roa.csv")
+    return {"stats": sweep.stats(rows), "figure": png.relative_to(DOC.parent).as_posix(),
+            "command": "mamr-host sweep --x0 0 --y0 -1.5:1.5:7 --theta0 -90:90:7 --goal 7,0,0 "
+                       "--duration 120"}
+
+
+if __name__ == "__main__":
+    sys.exit(main())
