@@ -6,6 +6,20 @@
 
 #define MAMR_US_PER_MS ((uint32_t)1000u) /* uint32_t on every target: same results */
 
+/* A parameter in ms as us, wrapping like the plain uint32_t product. Parameters up to 65535 ms
+ * take the AVR's 16x16 multiply instead of the 32x32 routine (this runs for every received
+ * byte). Out of line: three inlined copies cost ~130 bytes of flash. */
+static MAMR_NOINLINE uint32_t ms_to_us(int32_t ms)
+{
+    uint32_t m = (uint32_t)ms;
+    if (m <= 0xFFFFu) {
+        uint16_t m16 = (uint16_t)m;
+        MAMR_OPAQUE16(m16);
+        return (uint32_t)m16 * (uint16_t)1000u;
+    }
+    return m * MAMR_US_PER_MS;
+}
+
 void mamr_ctrl_init(mamr_ctrl_t *c)
 {
     *c = (mamr_ctrl_t){0};
@@ -54,7 +68,7 @@ uint8_t mamr_ctrl_driving(const mamr_ctrl_t *c)
 
 void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
 {
-    uint32_t timeout_us = (uint32_t)p->v[MAMR_PARAM_TIMEOUT_MS] * MAMR_US_PER_MS;
+    uint32_t timeout_us = ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
     if (mamr_ctrl_driving(c) && (uint32_t)(now_us - c->last_rx_us) > timeout_us) {
         c->mode = MAMR_MODE_SAFE;
         outputs_halt(c);
@@ -82,8 +96,8 @@ int8_t mamr_ctrl_algorithm1(int8_t prev, int16_t f_raw, int32_t on_raw, int32_t 
 int16_t mamr_ctrl_approach_drive(int32_t e_x_um, const mamr_params_t *p)
 {
     /* mm keeps kp * e within int32: |e| <= 1e5 mm, kp <= 2e4 mN/m -> 2e9 < 2^31. */
-    int32_t e_mm = mamr_clamp32(e_x_um / 1000, -100000, 100000);
-    int32_t f = e_mm * p->v[MAMR_PARAM_KP_X_MN_PER_M] / 1000;
+    int32_t e_mm = mamr_clamp32(mamr_div1000(e_x_um), -100000, 100000);
+    int32_t f = mamr_div1000(e_mm * p->v[MAMR_PARAM_KP_X_MN_PER_M]);
     int32_t fmax = p->v[MAMR_PARAM_DRIVE_MAX_MN];
     int32_t fmin = p->v[MAMR_PARAM_DRIVE_MIN_MN];
     if (fmin > fmax) {
@@ -97,14 +111,12 @@ int16_t mamr_ctrl_approach_drive(int32_t e_x_um, const mamr_params_t *p)
     return mamr_sat16(mamr_clamp32(f, -fmax, fmax));
 }
 
-void mamr_ctrl_goal_errors(const mamr_params_t *p, int32_t x_um, int32_t y_um, uint16_t yaw_bam,
-                           mamr_ctrl_errors_t *err)
+/* The paper's frame change: rotate the world by -beta about the goal so that parking at
+ * heading beta becomes parking along the x' axis with theta_d' = 0. */
+static void goal_errors_rotated(const mamr_params_t *p, int16_t cb, int16_t sb, int32_t x_um,
+                                int32_t y_um, uint16_t yaw_bam, mamr_ctrl_errors_t *err)
 {
-    /* The paper's frame change: rotate the world by -beta about the goal so that parking at
-     * heading beta becomes parking along the x' axis with theta_d' = 0. */
     uint16_t beta = (uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM];
-    int16_t cb = mamr_cos_q14(beta);
-    int16_t sb = mamr_sin_q14(beta);
     int32_t dx = x_um - p->v[MAMR_PARAM_GOAL_X_UM]; /* |d| <= 2e8 < 2^30 */
     int32_t dy = y_um - p->v[MAMR_PARAM_GOAL_Y_UM];
     int32_t xg = mamr_mul_q14(dx, cb) + mamr_mul_q14(dy, sb);
@@ -114,19 +126,35 @@ void mamr_ctrl_goal_errors(const mamr_params_t *p, int32_t x_um, int32_t y_um, u
     err->e_theta_bam = mamr_bam_diff(beta, yaw_bam);
 }
 
+void mamr_ctrl_goal_errors(const mamr_params_t *p, int32_t x_um, int32_t y_um, uint16_t yaw_bam,
+                           mamr_ctrl_errors_t *err)
+{
+    uint16_t beta = (uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM];
+    goal_errors_rotated(p, mamr_cos_q14(beta), mamr_sin_q14(beta), x_um, y_um, yaw_bam, err);
+}
+
+/* cos and sin of the goal heading, from the cache unless beta changed since. */
+static void update_goal_trig(mamr_ctrl_t *c, const mamr_params_t *p)
+{
+    uint16_t beta = (uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM];
+    if (!c->trig_valid || c->trig_beta_bam != beta) {
+        c->cos_beta_q14 = mamr_cos_q14(beta);
+        c->sin_beta_q14 = mamr_sin_q14(beta);
+        c->trig_beta_bam = beta;
+        c->trig_valid = 1;
+    }
+}
+
 /* Raw heading-error rate -d(yaw)/dt from two poses dt_us apart, saturated to int16 BAM/s. */
 static int16_t raw_rate(int16_t dyaw, uint32_t dt_us)
 {
     int32_t d = -(int32_t)dyaw;
-    int32_t r;
     if (mamr_abs32(d) <= 2147) {
-        r = d * INT32_C(1000000) / (int32_t)dt_us; /* exact: |d| * 1e6 < 2^31 */
-    } else {
-        /* Large steps: 1e6 = 62500 * 16, so divide dt by 16 first (|d| * 62500 < 2^31). */
-        int32_t dt16 = (int32_t)(dt_us >> 4);
-        r = dt16 > 0 ? d * INT32_C(62500) / dt16 : (d > 0 ? 32767 : -32768);
+        return mamr_div_sat16(d * INT32_C(1000000), dt_us); /* exact: |d| * 1e6 < 2^31 */
     }
-    return mamr_sat16(r);
+    /* Large steps: 1e6 = 62500 * 16, so divide dt by 16 first (|d| * 62500 < 2^31). */
+    uint32_t dt16 = dt_us >> 4;
+    return dt16 > 0 ? mamr_div_sat16(d * INT32_C(62500), dt16) : (d > 0 ? 32767 : -32768);
 }
 
 /* Update the filtered rate; a pose after a gap (no history) restarts the filter at zero. */
@@ -170,7 +198,7 @@ static uint8_t converged_for_dwell(mamr_ctrl_t *c, const mamr_params_t *p, uint3
         c->converged = 1;
         c->converged_since_us = pose_t_us;
     }
-    uint32_t dwell_us = (uint32_t)p->v[MAMR_PARAM_DWELL_MS] * MAMR_US_PER_MS;
+    uint32_t dwell_us = ms_to_us(p->v[MAMR_PARAM_DWELL_MS]);
     return (uint32_t)(pose_t_us - c->converged_since_us) >= dwell_us;
 }
 
@@ -219,17 +247,19 @@ static void set_outputs(mamr_ctrl_t *c, const mamr_params_t *p)
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us)
 {
-    uint32_t timeout_us = (uint32_t)p->v[MAMR_PARAM_TIMEOUT_MS] * MAMR_US_PER_MS;
+    uint32_t timeout_us = ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
     if (c->have_pose && (uint32_t)(now_us - c->last_rx_us) > timeout_us) {
         c->have_pose = 0; /* stale stream: a restarted host may send any timestamp */
     }
     if (!pose_acceptable(c, pose)) {
         return 0;
     }
-    mamr_ctrl_goal_errors(p, pose->x_um, pose->y_um, pose->yaw_bam, &c->err);
+    update_goal_trig(c, p);
+    goal_errors_rotated(p, c->cos_beta_q14, c->sin_beta_q14, pose->x_um, pose->y_um,
+                        pose->yaw_bam, &c->err);
     update_rate(c, p, pose);
     c->err.de_theta_bam_s = mamr_sat16(c->rate_q4 / 16);
-    int16_t e_y_mm = mamr_sat16(c->err.e_y_um / 1000);
+    int16_t e_y_mm = mamr_sat16(mamr_div1000(c->err.e_y_um));
     c->err.lut_f_raw = mamr_lut_eval(c->err.e_theta_bam, e_y_mm, c->err.de_theta_bam_s);
     c->brake_state = mamr_ctrl_algorithm1(c->brake_state, c->err.lut_f_raw,
                                           p->v[MAMR_PARAM_BRAKE_ON_RAW],

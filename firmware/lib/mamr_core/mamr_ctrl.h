@@ -34,6 +34,11 @@ typedef struct {
     uint16_t last_yaw_bam;  /* yaw of the last accepted pose [BAM] */
     int32_t rate_q4;        /* filtered de_theta [BAM/s, Q4: 16 per BAM/s] */
     mamr_ctrl_errors_t err; /* what the last step computed */
+    /* cos and sin of the goal heading, recomputed only when it changes (~1,600 cycles). */
+    uint8_t trig_valid;     /* 1 = the two values below belong to trig_beta_bam */
+    uint16_t trig_beta_bam; /* goal heading beta they were computed for [BAM] */
+    int16_t cos_beta_q14;   /* cos(beta) [Q14] */
+    int16_t sin_beta_q14;   /* sin(beta) [Q14] */
 } mamr_ctrl_t;
 
 /* Reset state: IDLE, outputs off. */

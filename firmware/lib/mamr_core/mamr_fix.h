@@ -33,11 +33,87 @@ static inline int16_t mamr_bam_diff(uint16_t a, uint16_t b)
     return (int16_t)(uint16_t)(a - b);
 }
 
-/* a * c / 2^14 for |a| < 2^30 and |c| <= 2^14, without a 64-bit product: split a into a high
- * part (a >> 14, exact multiple) and a low remainder (a & 0x3FFF, always >= 0). */
+/* Make gcc forget what it knows about a 16-bit value (an empty asm that "changes" it; no code).
+ * avr-gcc otherwise folds (int16_t)(a >> 16) or (uint16_t)a back into 32-bit arithmetic and
+ * multiplies with the 32x32 routine (~70 cycles) instead of 16x16 (~35). */
+#if defined(__GNUC__)
+#define MAMR_OPAQUE16(x) __asm__("" : "+r"(x))
+#else
+#define MAMR_OPAQUE16(x) ((void)0)
+#endif
+
+/* Keep a function out of line (flash is the UNO's scarcest resource; or a PIL timing point). */
+#if defined(__GNUC__)
+#define MAMR_NOINLINE __attribute__((noinline))
+#else
+#define MAMR_NOINLINE
+#endif
+
+/* floor(v / 2^14) for any v, from whole bytes: (v >> 16) * 4 plus bits 14-15. avr-gcc loops
+ * fourteen times over four bytes for v >> 14 (~85 cycles); this takes ~10. */
+static inline int32_t mamr_asr14(int32_t v)
+{
+    return (v >> 16) * 4 + (uint8_t)((uint8_t)((uint32_t)v >> 8) >> 6);
+}
+
+/* a * c / 2^14 rounded down, for |a| < 2^30 and |c| <= 2^14, without a 64-bit product: with
+ * a = ah * 2^16 + al (ah = a >> 16 signed, al the unsigned low half), a * c / 2^14 is exactly
+ * 4 * ah * c + (al * c) / 2^14. Both products are 16x16 (the AVR's hardware multiply, not the
+ * 32x32 routine) and no sum overflows: |4 ah c| <= 2^30, |al c| < 2^30. */
 static inline int32_t mamr_mul_q14(int32_t a, int16_t c)
 {
-    return (a >> 14) * (int32_t)c + (((a & 0x3FFF) * (int32_t)c) >> 14);
+    int16_t ah = (int16_t)(a >> 16);
+    uint16_t al = (uint16_t)a;
+    MAMR_OPAQUE16(ah);
+    MAMR_OPAQUE16(al);
+    return (int32_t)ah * c * 4 + mamr_asr14((int32_t)al * c);
+}
+
+/* v / 1000 as C truncates it, for any v > INT32_MIN. Magnitudes below 2^24 (16 m in um) skip
+ * the AVR's ~600-cycle software division: one 16x16 multiply estimates the quotient from
+ * below by less than 2 (2^16 * 256 / 1000 = 16777.216), and the remainder, exact in 16 bits
+ * because it is below 2000, corrects it (tests/pil/test_pil_cycle_budget.py checks every
+ * magnitude); larger ones divide. */
+static inline int32_t mamr_div1000(int32_t v)
+{
+    uint32_t a = (uint32_t)mamr_abs32(v);
+    if (a >= ((uint32_t)1 << 24)) {
+        return v / 1000;
+    }
+    uint16_t q = (uint16_t)(((uint32_t)(uint16_t)(a >> 8) * 16777u) >> 16);
+    uint16_t r = (uint16_t)((uint16_t)a - (uint16_t)(q * 1000u));
+    while (r >= 1000u) {
+        q++;
+        r = (uint16_t)(r - 1000u);
+    }
+    return v < 0 ? -(int32_t)q : (int32_t)q;
+}
+
+/* n / d truncated toward zero, saturated to int16_t, for n > INT32_MIN and 0 < d < 2^31. A
+ * quotient that fits int16_t has at most 16 bits, so a 16-step long division suffices where
+ * the AVR's 32-bit routine takes 32 steps (~600 cycles); larger quotients saturate early. */
+static inline int16_t mamr_div_sat16(int32_t n, uint32_t d)
+{
+    uint32_t a = (uint32_t)mamr_abs32(n);
+    uint32_t rem = a >> 16; /* < d, else the quotient is >= 2^16 */
+    if (rem >= d) {
+        return n < 0 ? INT16_MIN : INT16_MAX;
+    }
+    uint16_t low = (uint16_t)a;
+    uint16_t q = 0;
+    for (uint8_t i = 0; i < 16; i++) {
+        rem = (rem << 1) | (uint16_t)(low >> 15); /* rem < 2 d < 2^32 */
+        low = (uint16_t)(low << 1);
+        q = (uint16_t)(q << 1);
+        if (rem >= d) {
+            rem -= d;
+            q |= 1u;
+        }
+    }
+    if (n < 0) {
+        return q >= 32768u ? INT16_MIN : (int16_t)-(int16_t)q;
+    }
+    return q > 32767u ? INT16_MAX : (int16_t)q;
 }
 
 /* sin of a binary angle (65536 per turn) in Q14, |error| < 2.5e-4. */
