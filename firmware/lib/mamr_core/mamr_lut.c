@@ -7,6 +7,7 @@
 #define MAMR_LUT_DEFINE_TABLE
 #include "mamr_lut.h"
 
+#include "mamr_fix.h" /* MAMR_OPAQUE16, MAMR_NOINLINE */
 #include "mamr_lut_table.h"
 #include "mamr_pgm.h"
 
@@ -30,12 +31,19 @@ static uint16_t mamr_lut_q15(uint32_t p)
     return (uint16_t)((p << 1) >> 16);
 }
 
-/* Saturate x to the axis, find its cell by binary search, and the fraction by reciprocal. */
-static mamr_lut_pos mamr_lut_locate(const int16_t *bp, const uint32_t *inv, uint8_t n, int16_t x)
+/* Largest power of two <= m, for m < 256 (0 for m = 0): the first step of the search. */
+#define MAMR_LUT_POW2_FLOOR(m)                                                                  \
+    ((m) >= 128 ? 128 : (m) >= 64 ? 64 : (m) >= 32 ? 32 : (m) >= 16 ? 16 : (m) >= 8 ? 8       \
+     : (m) >= 4 ? 4 : (m) >= 2 ? 2 : (m) >= 1 ? 1 : 0)
+
+/* Saturate x to the axis, find its cell, and the fraction by reciprocal. The cell is the last
+ * breakpoint <= x among the first n - 1, found by binary lifting from step = the largest power
+ * of two <= n - 2: a fixed number of short iterations (4 for 16 points). */
+static mamr_lut_pos mamr_lut_locate(const int16_t *bp, const uint32_t *inv, uint8_t n,
+                                    uint8_t step, int16_t x)
 {
     mamr_lut_pos pos;
     uint8_t lo = 0;
-    uint8_t hi = (uint8_t)(n - 1);
     int16_t first = mamr_pgm_read_i16(&bp[0]);
     int16_t last = mamr_pgm_read_i16(&bp[n - 1]);
 
@@ -45,12 +53,10 @@ static mamr_lut_pos mamr_lut_locate(const int16_t *bp, const uint32_t *inv, uint
     if (x > last) {
         x = last;
     }
-    while ((uint8_t)(hi - lo) > 1) {
-        uint8_t mid = (uint8_t)((lo + hi) >> 1);
-        if (x >= mamr_pgm_read_i16(&bp[mid])) {
-            lo = mid;
-        } else {
-            hi = mid;
+    for (; step != 0; step >>= 1) {
+        uint8_t next = (uint8_t)(lo + step);
+        if (next <= (uint8_t)(n - 2) && x >= mamr_pgm_read_i16(&bp[next])) {
+            lo = next;
         }
     }
     /* d = x - bp[lo] lies in [0, w] for the cell's width w < 2^16: exact in uint16_t. With
@@ -59,7 +65,9 @@ static mamr_lut_pos mamr_lut_locate(const int16_t *bp, const uint32_t *inv, uint
      * (d * (r >> 16) <= 2^14 + 1/2). */
     uint16_t d = (uint16_t)((uint16_t)x - (uint16_t)mamr_pgm_read_i16(&bp[lo]));
     uint32_t r = mamr_pgm_read_u32(&inv[lo]);
-    uint32_t p = ((uint32_t)(uint16_t)(d * (uint16_t)(r >> 16)) << 16) + (uint32_t)d * (uint16_t)r +
+    uint16_t r_lo = (uint16_t)r;
+    MAMR_OPAQUE16(r_lo);
+    uint32_t p = ((uint32_t)(uint16_t)(d * (uint16_t)(r >> 16)) << 16) + (uint32_t)d * r_lo +
                  ((uint32_t)1 << (MAMR_LUT_FRAC_BITS - 1));
     uint16_t f = mamr_lut_q15(p);
     pos.cell = lo;
@@ -101,14 +109,15 @@ static int16_t mamr_lut_face(const mamr_lut_entry_t *p, uint16_t fj, uint16_t fk
 
 /* Out of line even under LTO, so PIL times the whole lookup as one call (~10 cycles of call
  * and return; benchmarks/control_step_cycles.py). */
-#if defined(__GNUC__)
-__attribute__((noinline))
-#endif
-int16_t mamr_lut_eval(int16_t e_theta_bam, int16_t e_y_mm, int16_t de_theta_bam_s)
+MAMR_NOINLINE int16_t mamr_lut_eval(int16_t e_theta_bam, int16_t e_y_mm, int16_t de_theta_bam_s)
 {
-    mamr_lut_pos pi = mamr_lut_locate(mamr_lut_bp_e_theta, mamr_lut_inv_e_theta, MAMR_LUT_N_E_THETA, e_theta_bam);
-    mamr_lut_pos pj = mamr_lut_locate(mamr_lut_bp_e_y, mamr_lut_inv_e_y, MAMR_LUT_N_E_Y, e_y_mm);
-    mamr_lut_pos pk = mamr_lut_locate(mamr_lut_bp_de_theta, mamr_lut_inv_de_theta, MAMR_LUT_N_DE_THETA, de_theta_bam_s);
+    mamr_lut_pos pi = mamr_lut_locate(mamr_lut_bp_e_theta, mamr_lut_inv_e_theta, MAMR_LUT_N_E_THETA,
+                                      MAMR_LUT_POW2_FLOOR(MAMR_LUT_N_E_THETA - 2), e_theta_bam);
+    mamr_lut_pos pj = mamr_lut_locate(mamr_lut_bp_e_y, mamr_lut_inv_e_y, MAMR_LUT_N_E_Y,
+                                      MAMR_LUT_POW2_FLOOR(MAMR_LUT_N_E_Y - 2), e_y_mm);
+    mamr_lut_pos pk = mamr_lut_locate(mamr_lut_bp_de_theta, mamr_lut_inv_de_theta,
+                                      MAMR_LUT_N_DE_THETA,
+                                      MAMR_LUT_POW2_FLOOR(MAMR_LUT_N_DE_THETA - 2), de_theta_bam_s);
     const mamr_lut_entry_t *p =
         &mamr_lut_entries[((uint16_t)pi.cell * MAMR_LUT_N_E_Y + pj.cell) * MAMR_LUT_N_DE_THETA + pk.cell];
     int16_t c0 = mamr_lut_face(p, pj.frac, pk.frac);
