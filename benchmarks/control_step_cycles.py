@@ -94,15 +94,28 @@ def _profiled_pil_engine(elf, kept: list):
         closed_loop.make_engine = make_engine
 
 
-def run_profiled(elf, scenario: str = "full_parking", duration: float | None = None):
-    """Run ``scenario`` on the pil engine; -> (history, profiled calls, telemetry dicts)."""
+def run_profiled(elf, scenario="full_parking", duration: float | None = None):
+    """Run ``scenario`` (a name or a Scenario) on the pil engine; -> (history, profiled calls,
+    telemetry dicts)."""
     from mamr_host.scenarios import get_scenario
     from mamr_host.sil import closed_loop
 
+    if isinstance(scenario, str):
+        scenario = get_scenario(scenario)
     kept: list = []
     with _profiled_pil_engine(elf, kept):
-        closed_loop.run(get_scenario(scenario), "pil", duration=duration)
+        closed_loop.run(scenario, "pil", duration=duration)
     return kept[-1]
+
+
+def by_mode(telemetry, cycles: list[int]) -> dict[str, dict]:
+    """Statistics of per-step cycles grouped by the mode each step reported."""
+    from mamr_host.sil.engines import mode_name
+
+    groups: dict[str, list[int]] = {}
+    for frame, c in zip(telemetry, cycles):
+        groups.setdefault(mode_name(frame["mode"]), []).append(c)
+    return {mode: _stats(v) for mode, v in groups.items()}
 
 
 def measure(elf=None, scenario: str = "full_parking", duration: float | None = None) -> dict:
@@ -125,6 +138,7 @@ def measure(elf=None, scenario: str = "full_parking", duration: float | None = N
         "lut_eval_cycles": _stats(per["lut"]),
         "control_step_cycles": _stats(per["step"]),
         "step_rx_cycles": _stats(per["step_rx"]),
+        "step_rx_cycles_by_mode": by_mode(telemetry, per["step_rx"]),
         "step_tx_cycles": _stats(per["step_tx"]),
         "rx_byte_cycles": _stats(per["rx_other"]),
         "compute_us_cycles": _stats([f["compute_us"] * F_CPU // 1_000_000 for f in telemetry]),
@@ -153,6 +167,7 @@ def report(r: dict) -> str:
         _line("lookup (mamr_lut_eval)", r["lut_eval_cycles"]),
         _line("control step (rx step + tx encode)", r["control_step_cycles"]),
         _line("  rx call that ran the step", r["step_rx_cycles"]),
+        *[_line(f"    in {mode}", st) for mode, st in r["step_rx_cycles_by_mode"].items()],
         _line("  tx call that encoded TELEMETRY", r["step_tx_cycles"]),
         _line("other rx calls (per byte)", r["rx_byte_cycles"]),
         _line("firmware compute_us x 16", r["compute_us_cycles"]),

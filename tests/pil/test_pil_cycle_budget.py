@@ -1,0 +1,170 @@
+"""What one control step may cost on the UNO, asserted in simavr cycles, and the exactness of the
+integer shortcuts that make it cheap.
+
+simavr counts cycles deterministically: the same ELF fed the same poses takes the same cycles
+on every run and machine, so these budgets are plain assertions, not timing. They were chosen
+from benchmarks/control_step_cycles.py with a small margin (a few percent: room for a compiler
+placing code differently after an unrelated edit, not for a regression). A change that makes
+the step slower must either be worth it and raise the budget here, in the same commit, or be
+fixed. The figures include the interrupts that land inside a call (timer0's millis tick every
+1,024 cycles), as the firmware's own time budget does.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+CORE = ROOT / "firmware/lib/mamr_core"
+INCLUDE = ROOT / "firmware/include"
+
+# Two short closed-loop runs, between them every mode that runs the lookup: 8 s of full_parking
+# (ALIGN with brake decisions both ways; its first step also computes cos/sin of the goal
+# heading, ~1,600 cycles once per goal) and 5 s from just behind the goal (ALIGN, APPROACH_X,
+# PARKED). Budgets: the max measured by `python3 benchmarks/control_step_cycles.py` on these
+# runs when they were set, plus ~3 %.
+RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 5.0)}
+LUT_BUDGET = 1_550          # mamr_lut_eval, one call
+STEP_RX_BUDGET = 6_600      # the mamr_fw_rx call that decodes the POSE and runs the step
+STEP_BUDGET = 9_600         # that call + the mamr_fw_tx call that encodes the TELEMETRY
+STEADY_STEP_RX_BUDGET = 6_300  # the rx call of every step after the first of a run
+POSE_TO_BRAKE_BUDGET = 7_300   # POSE frame end byte -> brake pin change
+
+
+def _bench():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import control_step_cycles
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    return control_step_cycles
+
+
+@pytest.fixture(scope="module", params=sorted(RUNS))
+def run(request, firmware_elfs):
+    """(step cycles as benchmarks/control_step_cycles.step_cycles gives them, history,
+    telemetry) of one run."""
+    from mamr_host.scenarios import get_scenario
+
+    bench = _bench()
+    what, duration = RUNS[request.param]
+    scenario = (get_scenario(what) if isinstance(what, str) else
+                get_scenario("full_parking").with_overrides(name=request.param, c0=what))
+    history, calls, telemetry = bench.run_profiled(firmware_elfs["uno"], scenario, duration)
+    return bench.step_cycles(calls), history, telemetry
+
+
+def test_every_step_was_timed(run):
+    per, _history, telemetry = run
+    assert len(per["step"]) == len(per["lut"]) == len(telemetry) > 400
+
+
+def test_lookup_within_budget(run):
+    lut = run[0]["lut"]
+    assert max(lut) <= LUT_BUDGET, f"mamr_lut_eval: max {max(lut)} cycles > {LUT_BUDGET}"
+
+
+def test_control_step_within_budget(run):
+    per = run[0]
+    assert max(per["step_rx"]) <= STEP_RX_BUDGET, f"rx call: max {max(per['step_rx'])}"
+    assert max(per["step"]) <= STEP_BUDGET, f"rx + tx calls: max {max(per['step'])}"
+    steady = max(per["step_rx"][1:])
+    assert steady <= STEADY_STEP_RX_BUDGET, f"rx call: max {steady} after the first step"
+
+
+def test_pose_to_brake_latency_within_budget(run):
+    from mamr_host.pil import frame_end_to_pin_latency
+
+    _per, history, _telemetry = run
+    lat = [x.cycles for x in frame_end_to_pin_latency(history.uart_rx, history.pins,
+                                                      watch=("D5", "D6"))
+           if x.cycles is not None]
+    assert max(lat, default=0) <= POSE_TO_BRAKE_BUDGET, lat
+
+
+# ---------------------------------------------------------------- exactness of the shortcuts
+# The step's integer shortcuts (mamr_fix.h, mamr_frame.c) replace divisions, 32x32 products and
+# the bitwise CRC by cheaper forms; each must give the plain form's result for every input it
+# can see. Checked on the host build of the same sources, exhaustively where the range allows.
+CHECKER = textwrap.dedent(r"""
+    #include <stdio.h>
+    #include "mamr_fix.h"
+    #include "mamr_frame.h"
+
+    static unsigned long bad;
+    #define CHECK(cond) do { if (!(cond)) { if (bad++ < 5) printf("mismatch line %d\n", __LINE__); } } while (0)
+
+    static uint16_t crc_bitwise(uint16_t crc, uint8_t byte)
+    {
+        crc ^= (uint16_t)(byte << 8);
+        for (int i = 0; i < 8; i++)
+            crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
+        return crc;
+    }
+
+    static int32_t mul_q14_plain(int32_t a, int16_t c)
+    {
+        return (a >> 14) * (int32_t)c + (((a & 0x3FFF) * (int32_t)c) >> 14);
+    }
+
+    static int16_t sat16(int64_t v) { return (int16_t)(v > 32767 ? 32767 : v < -32768 ? -32768 : v); }
+
+    static uint32_t rng = 12345u;
+    static uint32_t next(void) { rng ^= rng << 13; rng ^= rng >> 17; rng ^= rng << 5; return rng; }
+
+    int main(void)
+    {
+        for (uint32_t c = 0; c < 65536u; c++)          /* CRC: every register and byte */
+            for (uint32_t b = 0; b < 256u; b++)
+                CHECK(mamr_crc16_update((uint16_t)c, (uint8_t)b) == crc_bitwise((uint16_t)c, (uint8_t)b));
+        for (int32_t v = 0; v <= (1 << 25); v++) {    /* div1000: fast range and beyond */
+            CHECK(mamr_div1000(v) == v / 1000);
+            CHECK(mamr_div1000(-v) == -v / 1000);
+        }
+        CHECK(mamr_div1000(2147483647) == 2147483647 / 1000);
+        CHECK(mamr_div1000(-2147483647) == -2147483647 / 1000);
+        for (int64_t v = INT32_MIN; v <= INT32_MAX; v += 4099)  /* asr14: the whole int32 range */
+            CHECK(mamr_asr14((int32_t)v) == ((int32_t)v >> 14));
+        for (int i = 0; i < 20000000; i++) {          /* mul_q14 over its contract |a| < 2^30 */
+            int32_t a = (int32_t)(next() % ((1u << 31) - 1u)) - ((1 << 30) - 1);
+            int16_t c = (int16_t)((int32_t)(next() % 32769u) - 16384);
+            CHECK(mamr_mul_q14(a, c) == mul_q14_plain(a, c));
+        }
+        static const int32_t edge_a[] = {0, 1, -1, 16383, -16384, 65535, -65536,
+                                         (1 << 30) - 1, -(1 << 30) + 1};
+        static const int16_t edge_c[] = {0, 1, -1, 16384, -16384, 12345};
+        for (unsigned i = 0; i < sizeof edge_a / sizeof edge_a[0]; i++)
+            for (unsigned j = 0; j < sizeof edge_c / sizeof edge_c[0]; j++)
+                CHECK(mamr_mul_q14(edge_a[i], edge_c[j]) == mul_q14_plain(edge_a[i], edge_c[j]));
+        for (int i = 0; i < 20000000; i++) {          /* div_sat16: raw_rate's n and dt ranges */
+            uint32_t u = next();
+            int32_t n = u == 0x80000000u ? 0 : (int32_t)u;
+            uint32_t d = 1u + next() % ((i & 1) ? 40000u : 2147483647u);
+            CHECK(mamr_div_sat16(n, d) == sat16((int64_t)n / (int64_t)d));
+        }
+        for (int32_t k = -3; k <= 3; k++)              /* quotients at the saturation edges */
+            for (uint32_t d = 1; d < 3000u; d += 7) {
+                int64_t n1 = 32768LL * d + k, n2 = -32769LL * d + k;
+                if (n1 <= INT32_MAX) CHECK(mamr_div_sat16((int32_t)n1, d) == sat16(n1 / (int64_t)d));
+                if (n2 >= -INT32_MAX) CHECK(mamr_div_sat16((int32_t)n2, d) == sat16(n2 / (int64_t)d));
+            }
+        printf("%lu mismatches\n", bad);
+        return bad != 0;
+    }
+""")
+
+
+def test_integer_shortcuts_equal_the_plain_arithmetic(tmp_path):
+    src = tmp_path / "check.c"
+    src.write_text(CHECKER)
+    exe = tmp_path / "check"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{CORE}",
+                    f"-I{INCLUDE}", str(src), str(CORE / "mamr_frame.c"), "-o", str(exe)],
+                   check=True, capture_output=True, text=True)
+    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout
