@@ -151,6 +151,9 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
         "scenario": sc.name, "simulated_s": float(sim_s), "steps": len(tel),
         "converged": summary["converged"], "t_park": summary["t_park"],
         "control_step_cycles": stats(per["step"]),
+        # per mode the step does different work (ALIGN runs the lookup, APPROACH_X does not)
+        "control_step_cycles_by_mode": {
+            mode: stats(v) for mode, v in _by_mode(tel, per["step"]).items()},
         "step_rx_cycles": stats(per["step_rx"]), "step_tx_cycles": stats(per["step_tx"]),
         "rx_byte_cycles": stats(per["rx_other"]), "lut_eval_cycles": stats(per["lut"]),
         "compute_us": stats(compute_us),
@@ -162,6 +165,17 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
         "wall_s": round(wall, 2), "harness_cpu_s": round(cpu, 2),
         "sim_s_per_wall_s": round(sim_s / wall, 2),
     }
+
+
+def _by_mode(telemetry: list[dict], cycles: list[int]) -> dict[str, list[int]]:
+    """Per-step cycles grouped by the mode each step reported (as control_step_cycles.by_mode,
+    keeping the raw lists so that the statistics here have one format)."""
+    from mamr_host.sil.engines import mode_name
+
+    groups: dict[str, list[int]] = {}
+    for frame, c in zip(telemetry, cycles):
+        groups.setdefault(mode_name(frame["mode"]), []).append(c)
+    return groups
 
 
 def frame_bytes(name: str) -> int:

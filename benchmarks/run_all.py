@@ -243,6 +243,8 @@ def markdown(r: dict, command: str) -> str:
                 f"{_c(s['max'])} | {s['n']} |")
     out += [row("control step, exact (rx call of the step + TELEMETRY encode)",
                 sc.get("control_step_cycles")),
+            *[row(f"control step, exact, steps that reported {mode}", st)
+              for mode, st in sc.get("control_step_cycles_by_mode", {}).items()],
             row("of which: the `mamr_fw_rx` call that ran the step", sc.get("step_rx_cycles")),
             row("of which: the `mamr_fw_tx` call that encoded its TELEMETRY", sc.get("step_tx_cycles")),
             row("other `mamr_fw_rx` calls (a byte each)", sc.get("rx_byte_cycles")),
