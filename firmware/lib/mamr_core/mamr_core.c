@@ -1,6 +1,7 @@
 /* mamr firmware core: message dispatch, reply queue and transmit path (see mamr_core.h). */
 #include "mamr_core.h"
 
+#include "mamr_fix.h" /* MAMR_NOINLINE */
 #include "mamr_lut.h" /* mamr_lut_spec_hash() for INFO */
 
 #if MAMR_PROTOCOL_ABI != 1
@@ -18,6 +19,7 @@ void mamr_core_init(mamr_core_t *self, const uint8_t *eeprom_image, uint16_t len
     mamr_ctrl_init(&self->ctrl);
     mamr_frame_rx_reset(&self->rx);
     self->eeprom_status = mamr_params_load(&self->params, eeprom_image, len);
+    mamr_ctrl_refresh_goal(&self->ctrl, &self->params);
 }
 
 /* Queue an answer; when the queue is full the answer is lost and counted. */
@@ -129,6 +131,7 @@ static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const u
     } else {
         mamr_params_defaults(&self->params);
     }
+    mamr_ctrl_refresh_goal(&self->ctrl, &self->params);
     answer(self, req, r);
 }
 
@@ -149,8 +152,11 @@ static int16_t expected_len(uint8_t id)
     }
 }
 
-/* One CRC-valid payload: id, seq, body. */
-static void dispatch(mamr_core_t *self, const uint8_t *req, uint8_t body_len, uint32_t now_us)
+/* One CRC-valid payload: id, seq, body. Out of line, so that the per-byte path of
+ * mamr_core_rx stays small (LTO would inline the whole controller into it and make every byte
+ * save and restore its registers). */
+static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_t body_len,
+                                   uint32_t now_us)
 {
     uint8_t id = req[0];
     const uint8_t *body = req + MAMR_FRAME_HEADER_LEN;
@@ -252,7 +258,9 @@ static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_
 /* Encode the next frame to send into tx_buf: answers first, then telemetry. */
 static void load_next_frame(mamr_core_t *self)
 {
-    uint8_t body[MAMR_FRAME_MAX_BODY];
+    /* Packed straight into the frame buffer where the encoder wants the body, so it is not
+     * copied there (mamr_frame_encode leaves a body already in place alone). */
+    uint8_t *body = self->tx_buf + MAMR_FRAME_BODY_AT;
     uint8_t len = 0;
     uint8_t id;
     if (self->reply_count) {

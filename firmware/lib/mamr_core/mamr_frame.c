@@ -114,8 +114,10 @@ uint16_t mamr_frame_encode(uint8_t *out, uint16_t cap, uint8_t id, uint16_t seq,
     uint8_t *payload = out + 1;
     payload[0] = id;
     mamr_put_u16le(payload + 1, seq);
-    for (uint8_t i = 0; i < body_len; i++) {
-        payload[MAMR_FRAME_HEADER_LEN + i] = body[i];
+    if (body != out + MAMR_FRAME_BODY_AT) {
+        for (uint8_t i = 0; i < body_len; i++) {
+            payload[MAMR_FRAME_HEADER_LEN + i] = body[i];
+        }
     }
     uint8_t covered = (uint8_t)(n - MAMR_FRAME_CRC_LEN);
     mamr_put_u16le(payload + covered, mamr_crc16(payload, covered));

@@ -42,8 +42,12 @@ void mamr_frame_rx_reset(mamr_frame_rx_t *rx);
  * stays valid until the next byte is fed. */
 uint8_t mamr_frame_rx_byte(mamr_frame_rx_t *rx, uint8_t byte);
 
+/* Where mamr_frame_encode puts the body in out: a body already there is not copied. */
+#define MAMR_FRAME_BODY_AT (1u + MAMR_FRAME_HEADER_LEN)
+
 /* Encode one frame (COBS + trailing delimiter) into out. Returns the bytes written, or 0 if cap
- * is too small or the body exceeds MAMR_FRAME_MAX_BODY. */
+ * is too small or the body exceeds MAMR_FRAME_MAX_BODY. body may be out + MAMR_FRAME_BODY_AT;
+ * otherwise it must not overlap out. */
 uint16_t mamr_frame_encode(uint8_t *out, uint16_t cap, uint8_t id, uint16_t seq,
                            const uint8_t *body, uint8_t body_len);
 
