@@ -133,8 +133,7 @@ void mamr_ctrl_goal_errors(const mamr_params_t *p, int32_t x_um, int32_t y_um, u
     goal_errors_rotated(p, mamr_cos_q14(beta), mamr_sin_q14(beta), x_um, y_um, yaw_bam, err);
 }
 
-/* cos and sin of the goal heading, from the cache unless beta changed since. */
-static void update_goal_trig(mamr_ctrl_t *c, const mamr_params_t *p)
+void mamr_ctrl_refresh_goal(mamr_ctrl_t *c, const mamr_params_t *p)
 {
     uint16_t beta = (uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM];
     if (!c->trig_valid || c->trig_beta_bam != beta) {
@@ -254,7 +253,7 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     if (!pose_acceptable(c, pose)) {
         return 0;
     }
-    update_goal_trig(c, p);
+    mamr_ctrl_refresh_goal(c, p); /* a no-op unless beta changed without a refresh */
     goal_errors_rotated(p, c->cos_beta_q14, c->sin_beta_q14, pose->x_um, pose->y_um,
                         pose->yaw_bam, &c->err);
     update_rate(c, p, pose);

@@ -67,6 +67,10 @@ int8_t mamr_ctrl_algorithm1(int8_t prev, int16_t f_raw, int32_t on_raw, int32_t 
 /* APPROACH_X drive: kp * e_x saturated to +-max, at least +-min (dead zone) when e_x != 0. */
 int16_t mamr_ctrl_approach_drive(int32_t e_x_um, const mamr_params_t *p);
 
+/* The parameters may have changed: recompute what the controller caches from them (cos and
+ * sin of the goal heading, ~1,600 cycles on the AVR), so the next control step does not. */
+void mamr_ctrl_refresh_goal(mamr_ctrl_t *c, const mamr_params_t *p);
+
 /* Goal-frame errors of a pose (rotation by -beta about the goal). */
 void mamr_ctrl_goal_errors(const mamr_params_t *p, int32_t x_um, int32_t y_um, uint16_t yaw_bam,
                            mamr_ctrl_errors_t *err);

@@ -89,27 +89,32 @@ static inline int32_t mamr_div1000(int32_t v)
     return v < 0 ? -(int32_t)q : (int32_t)q;
 }
 
-/* n / d truncated toward zero, saturated to int16_t, for n > INT32_MIN and 0 < d < 2^31. A
- * quotient that fits int16_t has at most 16 bits, so a 16-step long division suffices where
- * the AVR's 32-bit routine takes 32 steps (~600 cycles); larger quotients saturate early. */
+/* n / d truncated toward zero, saturated to int16_t, for n > INT32_MIN and 0 < d < 2^31. For
+ * d < 2^16 (the heading rate's pose interval, ~10,000 us) a quotient that fits int16_t has at
+ * most 16 bits, and the remainder stays below d: a 16-step long division in 16-bit registers
+ * replaces the AVR's 32-step, 32-bit routine (~600 cycles). Other d divide plainly. */
 static inline int16_t mamr_div_sat16(int32_t n, uint32_t d)
 {
-    uint32_t a = (uint32_t)mamr_abs32(n);
-    uint32_t rem = a >> 16; /* < d, else the quotient is >= 2^16 */
-    if (rem >= d) {
-        return n < 0 ? INT16_MIN : INT16_MAX;
+    if (d > 0xFFFFu) {
+        return mamr_sat16(n / (int32_t)d);
     }
-    uint16_t low = (uint16_t)a;
-    uint16_t q = 0;
+    uint32_t a = (uint32_t)mamr_abs32(n);
+    uint16_t dd = (uint16_t)d;
+    if ((uint16_t)(a >> 16) >= dd) {
+        return n < 0 ? INT16_MIN : INT16_MAX; /* quotient >= 2^16 */
+    }
+    /* Classic shift-subtract with remainder and dividend in one register: the high half is
+     * the remainder, the dividend's bits leave the low half as the quotient's bits enter. */
+    uint32_t x = a;
     for (uint8_t i = 0; i < 16; i++) {
-        rem = (rem << 1) | (uint16_t)(low >> 15); /* rem < 2 d < 2^32 */
-        low = (uint16_t)(low << 1);
-        q = (uint16_t)(q << 1);
-        if (rem >= d) {
-            rem -= d;
-            q |= 1u;
+        uint8_t carry = (uint8_t)(x >> 31); /* remainder * 2 < 2 dd < 2^17 */
+        x <<= 1;
+        if (carry || (uint16_t)(x >> 16) >= dd) {
+            x -= (uint32_t)dd << 16;
+            x |= 1u;
         }
     }
+    uint16_t q = (uint16_t)x;
     if (n < 0) {
         return q >= 32768u ? INT16_MIN : (int16_t)-(int16_t)q;
     }
