@@ -24,16 +24,15 @@ CORE = ROOT / "firmware/lib/mamr_core"
 INCLUDE = ROOT / "firmware/include"
 
 # Two short closed-loop runs, between them every mode that runs the lookup: 8 s of full_parking
-# (ALIGN with brake decisions both ways; its first step also computes cos/sin of the goal
-# heading, ~1,600 cycles once per goal) and 5 s from just behind the goal (ALIGN, APPROACH_X,
-# PARKED). Budgets: the max measured by `python3 benchmarks/control_step_cycles.py` on these
-# runs when they were set, plus ~3 %.
+# (ALIGN with brake decisions both ways) and 5 s from just behind the goal (ALIGN, APPROACH_X,
+# PARKED). Budgets: the max that `python3 benchmarks/control_step_cycles.py` measured over the
+# whole 40 s full_parking run when they were set (lookup 1,488; rx call 6,030, in APPROACH_X;
+# rx + tx 8,684; pose -> brake 7,018), plus ~3 %.
 RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 5.0)}
-LUT_BUDGET = 1_550          # mamr_lut_eval, one call
-STEP_RX_BUDGET = 6_600      # the mamr_fw_rx call that decodes the POSE and runs the step
-STEP_BUDGET = 9_600         # that call + the mamr_fw_tx call that encodes the TELEMETRY
-STEADY_STEP_RX_BUDGET = 6_300  # the rx call of every step after the first of a run
-POSE_TO_BRAKE_BUDGET = 7_300   # POSE frame end byte -> brake pin change
+LUT_BUDGET = 1_530          # mamr_lut_eval, one call
+STEP_RX_BUDGET = 6_200      # the mamr_fw_rx call that decodes the POSE and runs the step
+STEP_BUDGET = 8_950         # that call + the mamr_fw_tx call that encodes the TELEMETRY
+POSE_TO_BRAKE_BUDGET = 7_250   # POSE frame end byte -> brake pin change
 
 
 def _bench():
@@ -73,8 +72,6 @@ def test_control_step_within_budget(run):
     per = run[0]
     assert max(per["step_rx"]) <= STEP_RX_BUDGET, f"rx call: max {max(per['step_rx'])}"
     assert max(per["step"]) <= STEP_BUDGET, f"rx + tx calls: max {max(per['step'])}"
-    steady = max(per["step_rx"][1:])
-    assert steady <= STEADY_STEP_RX_BUDGET, f"rx call: max {steady} after the first step"
 
 
 def test_pose_to_brake_latency_within_budget(run):
