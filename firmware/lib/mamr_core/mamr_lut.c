@@ -101,12 +101,6 @@ static int16_t mamr_lut_edge(const mamr_lut_entry_t *p, uint16_t frac)
     return mamr_lut_lerp(mamr_lut_entry(p), mamr_lut_entry(p + 1), frac);
 }
 
-/* The bilinear value over (e_y, de_theta) of plane i, whose corner (i, j, k) is at p. */
-static int16_t mamr_lut_face(const mamr_lut_entry_t *p, uint16_t fj, uint16_t fk)
-{
-    return mamr_lut_lerp(mamr_lut_edge(p, fk), mamr_lut_edge(p + MAMR_LUT_N_DE_THETA, fk), fj);
-}
-
 /* Out of line even under LTO, so PIL times the whole lookup as one call (~10 cycles of call
  * and return; benchmarks/control_step_cycles.py). */
 MAMR_NOINLINE int16_t mamr_lut_eval(int16_t e_theta_bam, int16_t e_y_mm, int16_t de_theta_bam_s)
@@ -120,8 +114,11 @@ MAMR_NOINLINE int16_t mamr_lut_eval(int16_t e_theta_bam, int16_t e_y_mm, int16_t
                                       MAMR_LUT_POW2_FLOOR(MAMR_LUT_N_DE_THETA - 2), de_theta_bam_s);
     const mamr_lut_entry_t *p =
         &mamr_lut_entries[((uint16_t)pi.cell * MAMR_LUT_N_E_Y + pj.cell) * MAMR_LUT_N_DE_THETA + pk.cell];
-    int16_t c0 = mamr_lut_face(p, pj.frac, pk.frac);
-    int16_t c1 = mamr_lut_face(p + MAMR_LUT_N_E_Y * MAMR_LUT_N_DE_THETA, pj.frac, pk.frac);
+    const mamr_lut_entry_t *q = p + MAMR_LUT_N_E_Y * MAMR_LUT_N_DE_THETA; /* plane i + 1 */
+    int16_t c0 = mamr_lut_lerp(mamr_lut_edge(p, pk.frac),
+                               mamr_lut_edge(p + MAMR_LUT_N_DE_THETA, pk.frac), pj.frac);
+    int16_t c1 = mamr_lut_lerp(mamr_lut_edge(q, pk.frac),
+                               mamr_lut_edge(q + MAMR_LUT_N_DE_THETA, pk.frac), pj.frac);
     return mamr_lut_lerp(c0, c1, pi.frac);
 }
 
