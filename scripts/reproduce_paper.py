@@ -194,9 +194,9 @@ NOTES = {
     "The paper's model assumes always-sliding brakes, where mu does scale the yaw torque.",
     "hf_y0.5_th30": "Starts heading away from the axis, so it first turns through about 50 deg "
     "on brake 2. Same remark on friction as above.",
-    "hf_y-0.5_th-40": "The mirror case: brake 1 first. It aligns later than its mirror image "
-    "would (it starts heading away at 40 deg) and parks after reversing briefly in x, because "
-    "it aligns close to the goal.",
+    "hf_y-0.5_th-40": "The mirror case (negative y0): brake 1 first. It starts heading away "
+    "from the axis at 40 deg, so it aligns last of the three and only about 0.2 m before the "
+    "goal, which makes its x phase the shortest.",
     "beta22": "Parking at beta = 22 deg by the paper's frame change (the firmware rotates the "
     "errors by -beta about the goal). The figure overlays the run in the x' frame on its "
     "beta = 0 twin (wide_y1_th0): the two converge alike, which is the paper's point.",
