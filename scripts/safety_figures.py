@@ -29,6 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "safety.md"
 FIGURES = ROOT / "docs" / "safety-figures.json"
+DOC_TEST = ROOT / "tests" / "reliability" / "test_safety_doc.py"  # checks this page: not a figure
 BEGIN, END = "<!-- BEGIN FIGURES (scripts/safety_figures.py) -->", "<!-- END FIGURES -->"
 sys.path.insert(0, str(ROOT / "tests" / "reliability"))
 
@@ -38,7 +39,8 @@ def run_tests(fuzz_seconds: int, work: Path) -> dict:
     xml = work / "junit.xml"
     env = {**os.environ, "MAMR_FUZZ_SECONDS": str(fuzz_seconds)}
     subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                    "tests/reliability", f"--junitxml={xml}", "-o", "junit_family=xunit1"],
+                    "tests/reliability", f"--junitxml={xml}", "-o", "junit_family=xunit1",
+                    f"--ignore={DOC_TEST.relative_to(ROOT)}"],
                    cwd=ROOT, env=env, check=False, capture_output=True, text=True)
     outcomes, fuzz = {}, None
     for case in ET.parse(xml).getroot().iter("testcase"):
@@ -163,34 +165,42 @@ def _result(fig: dict, *tests: str) -> str:
     return ", ".join(f"{n} {k}" for k, n in counts.items())
 
 
+def _doc_tests() -> set[str]:
+    """Tests of this page itself (run before the figures exist): never counted as figures."""
+    import re
+
+    return set(re.findall(r"^def (test_\w+)", DOC_TEST.read_text(), re.MULTILINE))
+
+
 def render(fig: dict) -> str:
+    fig = {**fig, "tests": {k: v for k, v in fig["tests"].items() if k not in _doc_tests()}}
     f, sm, fz = fig["faults"], fig["state_machine"], fig["fuzz"] or {}
     t = fz.get("totals", {})
     to = fig["timeout_ms"]
-    lines = [f"Measured on {fig['machine']}; pose timeout {to} ms, control period "
-             f"{fig['period_ms']} ms.", "", "### Summary", "",
+    lines = [(f"Measured on {fig['machine']}; pose timeout {to} ms, control period "
+             f"{fig['period_ms']} ms."), "", "### Summary", "",
              "| figure | value | from |", "| --- | --- | --- |"]
     survived = [v for k, v in fig["tests"].items() if k.startswith("test_")]
     summary = [
-        ("inputs fuzzed (libFuzzer, ASan + UBSan, "
-         f"{fig['fuzz_seconds']} s)", f"{fz.get('executions', 'n/a')}",
+        (("inputs fuzzed (libFuzzer, ASan + UBSan, "
+         f"{fig['fuzz_seconds']} s)"), f"{fz.get('executions', 'n/a')}",
          "test_bounded_libfuzzer_run_finds_nothing"),
-        ("frames fuzzed: good CRC / corrupt", f"{t.get('frames_valid', 'n/a')} / "
-         f"{t.get('frames_corrupt', 'n/a')}", "fuzz harness totals"),
+        ("frames fuzzed: good CRC / corrupt", (f"{t.get('frames_valid', 'n/a')} / "
+         f"{t.get('frames_corrupt', 'n/a')}"), "fuzz harness totals"),
         ("control steps run / pose timeouts hit while fuzzing",
          f"{t.get('control_steps', 'n/a')} / {t.get('timeouts', 'n/a')}", "fuzz harness totals"),
         ("fuzzing findings (crashes, sanitizer reports, rule violations)",
          f"{len(fz.get('findings', [])) + len(fz.get('violations', []))}" if fz else "n/a",
          "test_bounded_libfuzzer_run_finds_nothing"),
         ("state machine: frames sent / corrupt frames rejected / refused (NAK)",
-         f"{sm.get('valid_frames', 0)} / {sm.get('corrupt_frames', 0)} / "
-         f"{sm.get('refused_frames', 0)}", f"{sm['examples']} random runs of 50 steps"),
+         (f"{sm.get('valid_frames', 0)} / {sm.get('corrupt_frames', 0)} / "
+         f"{sm.get('refused_frames', 0)}"), f"{sm['examples']} random runs of 50 steps"),
         ("bit flips at 1e-3/bit: frames damaged / rejected by the firmware / acted on",
-         f"{f['bit_flips']['frames_hit']} / {f['bit_flips']['firmware_rejected']} / "
-         f"{f['bit_flips']['acted_on_damaged']}", "test_bit_flips_both_directions_..."),
-        ("fault tests passed / known bugs (xfail) / failed",
-         f"{survived.count('passed')} / {survived.count('xfailed')} / "
-         f"{survived.count('failed')}", "tests/reliability"),
+         (f"{f['bit_flips']['frames_hit']} / {f['bit_flips']['firmware_rejected']} / "
+         f"{f['bit_flips']['acted_on_damaged']}"), "test_bit_flips_both_directions_..."),
+        ("reliability tests passed / known bugs (strict xfail) / failed",
+         (f"{survived.count('passed')} / {survived.count('xfailed')} / "
+         f"{survived.count('failed')}"), "tests/reliability"),
         ("poses lost on the host (mocap bridge killed; SIGTERM)",
          f"{f['bridge_crash']['poses_lost']}; {f['sigterm']['lines_lost']}",
          "test_mocap_bridge_killed_...; test_sigterm_..."),
@@ -209,9 +219,9 @@ def render(fig: dict) -> str:
          f"no SAFE; {d50['invalid_sent']} invalid poses sent, {d50['pose_rejects']} rejected",
          "test_dropout_50ms_rides_through_without_safe"),
         ("mocap dropout 500 ms", f"SAFE within {to} ms + one period, halted until START",
-         f"SAFE {_ms(d5['safe_after_s'])} after the last good pose; stayed SAFE, moved "
-         f"{d5['moved_after_m'] * 1000:.1f} mm after", "test_dropout_500ms_goes_safe_...; "
-         "test_after_safe_only_start_rearms"),
+         (f"SAFE {_ms(d5['safe_after_s'])} after the last good pose; stayed SAFE, moved "
+         f"{d5['moved_after_m'] * 1000:.1f} mm after"), ("test_dropout_500ms_goes_safe_within_timeout_and_stays_halted_until_start; "
+         "test_after_safe_only_start_rearms")),
         ("mocap dropout forever", "SAFE within the timeout; no step runs",
          f"SAFE after {_ms(dinf['safe_after_s'])}", "test_dropout_forever_goes_safe_and_runs_no_step"),
         ("no frames at all (network down, cable pulled)", "SAFE within the timeout",
@@ -226,30 +236,30 @@ def render(fig: dict) -> str:
          f"SAFE after {_ms(l40['safe_after_s'])}, stayed SAFE",
          "test_latency_spike_longer_than_timeout_goes_safe"),
         ("every pose duplicated", "copies rejected (timestamp), behaviour unchanged",
-         f"{dup['pose_rejects']} copies rejected; run identical to the clean one: "
-         f"{'yes' if dup['identical_to_clean_run'] else 'NO'}",
+         (f"{dup['pose_rejects']} copies rejected; run identical to the clean one: "
+         f"{'yes' if dup['identical_to_clean_run'] else 'NO'}"),
          "test_duplicated_poses_are_rejected_and_change_nothing"),
         ("poses reordered in pairs", "the older of each pair rejected, robot keeps driving",
          f"{reo['pose_rejects']} rejected, {reo['steps']} steps, no SAFE",
          "test_reordered_poses_older_one_rejected_robot_keeps_driving"),
         ("bit flips 1e-3/bit, both directions", "damaged frames counted, never acted on",
-         f"{bf['frames_hit']} of {bf['poses_sent']} POSE frames hit; firmware counted "
+         (f"{bf['frames_hit']} of {bf['poses_sent']} POSE frames hit; firmware counted "
          f"{bf['firmware_rejected']} (host decoder: {bf['oracle_rejected']}); acted on "
          f"{bf['acted_on_damaged']}; host dropped {bf['host_rejected']} damaged TELEMETRY, "
-         f"misread {bf['host_accepted_damaged']}",
+         f"misread {bf['host_accepted_damaged']}"),
          "test_bit_flips_both_directions_never_acted_on_and_counted_exactly"),
         ("NaN / inf / out-of-range pose values", "sent as invalid, never acted on",
-         f"{f['nan_x']['sent_invalid'] + f['inf_theta']['sent_invalid'] + f['out_of_range_x']['sent_invalid']}"
+         (f"{f['nan_x']['sent_invalid'] + f['inf_theta']['sent_invalid'] + f['out_of_range_x']['sent_invalid']}"
          f" bad poses sent invalid, {f['nan_x']['acted_on'] + f['inf_theta']['acted_on'] + f['out_of_range_x']['acted_on']}"
-         " acted on", "test_nan_inf_out_of_range_poses_sent_invalid_never_acted_on"),
+         " acted on"), "test_nan_inf_out_of_range_poses_sent_invalid_never_acted_on"),
         ("500 ms of NaN poses", "a dropout: SAFE within the timeout",
          f"SAFE after {_ms(f['nan_burst_500ms']['safe_after_s'])}",
          "test_a_burst_of_nan_poses_is_a_dropout"),
-        ("stuck brake (on or off)", "not detected (no feedback); never a false PARKED; STOP "
-         "halts", f"false PARKED rows: {f['stuck_brake1_on']['false_park_rows']}, "
+        ("stuck brake (on or off)", ("not detected (no feedback); never a false PARKED; STOP "
+         "halts"), (f"false PARKED rows: {f['stuck_brake1_on']['false_park_rows']}, "
          f"{f['stuck_brake2_off']['false_park_rows']}; STOP halted in "
          f"{f['stuck_brake1_on']['stop_distance_m'] * 1000:.0f} / "
-         f"{f['stuck_brake2_off']['stop_distance_m'] * 1000:.0f} mm",
+         f"{f['stuck_brake2_off']['stop_distance_m'] * 1000:.0f} mm"),
          "test_stuck_brake_is_not_detected_but_never_parks_falsely_and_stop_halts"),
         ("motor dead zone below drive_min_mN", "parks",
          f"{dz_ok['final_mode']}, e_x {dz_ok['e_x_final_m'] * 100:.1f} cm",
@@ -261,13 +271,13 @@ def render(fig: dict) -> str:
          ", ".join(f"{k} -> {v['status']}" for k, v in ee.items()),
          "test_corrupt_eeprom_boots_defaults_and_info_says_why"),
         ("SIGTERM during a stream", "STOP acknowledged, log complete",
-         f"{f['sigterm']['lines_logged']} lines for {f['sigterm']['poses_sent']} poses sent; "
-         f"board {f['sigterm']['board_mode_after']}",
+         (f"{f['sigterm']['lines_logged']} lines for {f['sigterm']['poses_sent']} poses sent; "
+         f"board {f['sigterm']['board_mode_after']}"),
          "test_sigterm_stops_the_robot_and_loses_no_log_line"),
         ("mocap bridge killed mid-run", "invalid poses sent (robot goes SAFE), log complete",
-         f"{f['bridge_crash']['valid_logged']} of {f['bridge_crash']['bridge_frames']} frames "
+         (f"{f['bridge_crash']['valid_logged']} of {f['bridge_crash']['bridge_frames']} frames "
          f"logged, then {f['bridge_crash']['invalid_after_crash']} stale invalid poses; board "
-         f"{f['bridge_crash']['board_mode_after']}",
+         f"{f['bridge_crash']['board_mode_after']}"),
          "test_mocap_bridge_killed_mid_run_robot_told_and_log_complete"),
     ]
     lines += ["", "### Faults", "", "| fault | promise | measured | test | result |",
@@ -294,7 +304,12 @@ def main(argv=None) -> int:
     ap.add_argument("--state-machine-examples", type=int, default=300)
     ap.add_argument("--check", action="store_true",
                     help="only check that docs/safety.md matches docs/safety-figures.json")
+    ap.add_argument("--render-only", action="store_true",
+                    help="re-render the tables from docs/safety-figures.json, measure nothing")
     args = ap.parse_args(argv)
+    if args.render_only:
+        DOC.write_text(splice(DOC.read_text(), render(json.loads(FIGURES.read_text()))))
+        return 0
     if args.check:
         fig = json.loads(FIGURES.read_text())
         ok = splice(DOC.read_text(), render(fig)) == DOC.read_text()

@@ -23,6 +23,7 @@ from __future__ import annotations
 import os
 import struct
 from collections import Counter
+from typing import ClassVar
 
 import hypothesis.strategies as st
 import pytest
@@ -95,7 +96,7 @@ class ProtocolMachine(RuleBasedStateMachine):
     """The model; each rule sends something and checks the exact answer and the outputs."""
 
     #: What all runs in this process sent (scripts/safety_figures.py reports it).
-    stats: Counter = Counter()
+    stats: ClassVar[Counter] = Counter()
 
     @initialize(dwell_ms=st.sampled_from([None, 0, 20]))
     def boot(self, dwell_ms):
