@@ -257,7 +257,9 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     goal_errors_rotated(p, c->cos_beta_q14, c->sin_beta_q14, pose->x_um, pose->y_um,
                         pose->yaw_bam, &c->err);
     update_rate(c, p, pose);
-    c->err.de_theta_bam_s = mamr_sat16(c->rate_q4 / 16);
+    /* rate_q4 / 16 as C truncates it; -Os would call the 32-bit division routine for it. */
+    int32_t r = c->rate_q4;
+    c->err.de_theta_bam_s = mamr_sat16(r < 0 ? -(-r >> 4) : r >> 4);
     int16_t e_y_mm = mamr_sat16(mamr_div1000(c->err.e_y_um));
     c->err.lut_f_raw = mamr_lut_eval(c->err.e_theta_bam, e_y_mm, c->err.de_theta_bam_s);
     c->brake_state = mamr_ctrl_algorithm1(c->brake_state, c->err.lut_f_raw,
