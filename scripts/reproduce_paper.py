@@ -243,7 +243,7 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
       f"controlled, |e_x| <= {TOL_X * 100:.0f} cm. Mocap: exact poses at 100 Hz (the robustness "
       "section adds latency and noise).")
     w("")
-    w(f"Table used: {lut_description()}.")
+    w(f"Table used: {args.lut}.")
     w("")
     w("## Results")
     w("")
@@ -447,6 +447,7 @@ def main() -> int:
     from mamr_host.scenarios import SCENARIOS
     from mamr_host.sil.engines import SilEngine
 
+    args.lut = lut_description()  # read with the build: the header may change during the run
     SilEngine().close()  # build the firmware library once, before the workers start
     t0 = time.monotonic()
     FIGS.mkdir(parents=True, exist_ok=True)
