@@ -26,8 +26,8 @@ INCLUDE = ROOT / "firmware/include"
 # Two short closed-loop runs, between them every mode that runs the lookup: 8 s of full_parking
 # (ALIGN with brake decisions both ways) and 5 s from just behind the goal (ALIGN, APPROACH_X,
 # PARKED). Budgets: the max that `python3 benchmarks/control_step_cycles.py` measured over the
-# whole 40 s full_parking run when they were set (lookup 1,416; rx call 5,344, in APPROACH_X;
-# rx + tx 7,981; pose -> brake 6,328), plus ~3 %.
+# whole 40 s full_parking run when they were last set (lookup 1,415; rx call 5,294, in
+# APPROACH_X; rx + tx 7,924; pose -> brake 6,328), plus 3-4 %.
 RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 5.0)}
 LUT_BUDGET = 1_460          # mamr_lut_eval, one call
 STEP_RX_BUDGET = 5_500      # the mamr_fw_rx call that decodes the POSE and runs the step

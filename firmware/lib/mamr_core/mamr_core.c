@@ -294,6 +294,9 @@ uint16_t mamr_core_tx(mamr_core_t *self, uint8_t *out, uint16_t cap)
     while (n < cap) {
         if (self->tx_pos >= self->tx_len) {
             self->tx_len = 0;
+            if (!self->reply_count && !self->telemetry_pending) {
+                break; /* the common case, every HAL loop: skip the encoder's call */
+            }
             load_next_frame(self);
             if (self->tx_len == 0) {
                 break;

@@ -80,7 +80,9 @@ static inline int32_t mamr_div1000(int32_t v)
     if (a >= ((uint32_t)1 << 24)) {
         return v / 1000;
     }
-    uint16_t q = (uint16_t)(((uint32_t)(uint16_t)(a >> 8) * 16777u) >> 16);
+    uint16_t a8 = (uint16_t)(a >> 8);
+    MAMR_OPAQUE16(a8);
+    uint16_t q = (uint16_t)(((uint32_t)a8 * 16777u) >> 16);
     uint16_t r = (uint16_t)((uint16_t)a - (uint16_t)(q * 1000u));
     while (r >= 1000u) {
         q++;
