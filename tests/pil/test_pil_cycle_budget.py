@@ -6,8 +6,10 @@ on every run and machine, so these budgets are plain assertions, not timing. The
 from benchmarks/control_step_cycles.py with a small margin (a few percent: room for a compiler
 placing code differently after an unrelated edit, not for a regression). A change that makes
 the step slower must either be worth it and raise the budget here, in the same commit, or be
-fixed. The figures include the interrupts that land inside a call (timer0's millis tick every
-1,024 cycles), as the firmware's own time budget does.
+fixed. The figures include the interrupts that land inside a call (timer0's millis tick, ~80
+cycles every 1,024), as the firmware's own time budget does: where the ticks fall depends on
+the run, and these runs are fixed, so their maxima are exact; other pose streams can see one
+tick more inside a lookup or a step.
 """
 
 from __future__ import annotations
