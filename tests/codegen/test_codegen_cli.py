@@ -132,7 +132,7 @@ def test_report_json(small_spec, capsys):
     for s in sizes:
         assert s["random"]["points"] == 20000 and s["grid"]["points"] == 11**3
         assert 0 <= s["random"]["agreement_percent"] <= 100
-        assert s["flash_bytes"] > s["table_bytes"] == np.prod(s["points"]) * 2
+        assert s["flash_bytes"] > s["table_bytes"] == np.prod(s["points"]) * s["entry_bits"] // 8
     bigger = sorted(sizes, key=lambda s: s["flash_bytes"])
     assert bigger[-1]["random"]["rms_error"] < bigger[0]["random"]["rms_error"]
 

@@ -117,19 +117,26 @@ def test_inputs_beyond_the_universe_give_the_value_at_the_bound(paper_lut, axis,
     assert paper_lut.eval_raw(*x) == paper_lut.eval_raw(*at)
 
 
-def test_antisymmetric_spec_is_odd_within_one_lsb(paper_lut):
+# The table of an antisymmetric spec is exactly odd (checked at compile time), but the cell
+# fraction is truncated, so frac(-x) may miss 1 - frac(x) by one fraction LSB (2^-15); times a
+# cell's span (< 2^15 raw) that is under one raw output unit per interpolation stage. Three
+# stages: within 3 raw units (3 / MAMR_LUT_OUT_SCALE, about 2e-4 of the output universe).
+ODD_LSB = 3
+
+
+def test_antisymmetric_spec_is_odd_within_one_lsb_per_stage(paper_lut):
     rng = np.random.default_rng(3)
     raw = rng.integers(-32767, 32768, size=(400_000, 3))
     raw[:200_000] //= 2  # plenty inside the universes too
     f = paper_lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2])
     g = paper_lut.eval_raw(-raw[:, 0], -raw[:, 1], -raw[:, 2])
-    assert np.max(np.abs(f + g)) <= 1
+    assert np.max(np.abs(f + g)) <= ODD_LSB
 
 
 @settings(max_examples=200, deadline=None)
 @given(st.integers(-32767, 32767), st.integers(-32767, 32767), st.integers(-32767, 32767))
 def test_antisymmetry_property(paper_lut, a, b, c):
-    assert abs(int(paper_lut.eval_raw(a, b, c)) + int(paper_lut.eval_raw(-a, -b, -c))) <= 1
+    assert abs(int(paper_lut.eval_raw(a, b, c)) + int(paper_lut.eval_raw(-a, -b, -c))) <= ODD_LSB
 
 
 def test_default_spec_meets_the_certification_bar(paper_spec, paper_lut):
