@@ -119,6 +119,9 @@ def load_spec(path: str | Path) -> Spec:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SpecError(str(path), "(file)", "a readable TOML file", exc.strerror) from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(str(path), "(file)", "a UTF-8 TOML text file",
+                        f"byte 0x{exc.object[exc.start]:02X} at offset {exc.start}") from None
     return parse_spec_text(text, str(path))
 
 

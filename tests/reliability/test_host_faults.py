@@ -194,9 +194,7 @@ def _bad_file(tmp_path: Path, kind: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("kind", [*BAD_FILES, pytest.param("binary", marks=pytest.mark.xfail(
-    strict=True, reason="mamr_codegen.spec reads the file as UTF-8 without catching "
-    "UnicodeDecodeError: a non-UTF-8 spec gives a traceback. codegen/mamr_codegen/spec.py"))])
+@pytest.mark.parametrize("kind", [*BAD_FILES, "binary"])
 def test_bad_spec_file_is_one_clear_line(tmp_path, kind):
     path = _bad_file(tmp_path, kind)
     assert_one_clear_line(run_cli("check", str(path), cmd=CODEGEN), path.name,
