@@ -14,6 +14,7 @@ tick more inside a lookup or a step.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import textwrap
@@ -27,14 +28,38 @@ INCLUDE = ROOT / "firmware/include"
 
 # Two short closed-loop runs, between them every mode that runs the lookup: 8 s of full_parking
 # (ALIGN with brake decisions both ways) and 5 s from just behind the goal (ALIGN, APPROACH_X,
-# PARKED). Budgets: the max that `python3 benchmarks/control_step_cycles.py` measured over the
-# whole 40 s full_parking run when they were last set (lookup 1,415; rx call 5,294, in
-# APPROACH_X; rx + tx 7,924; pose -> brake 6,328), plus 3-4 %.
+# PARKED).
 RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 5.0)}
-LUT_BUDGET = 1_460          # mamr_lut_eval, one call
-STEP_RX_BUDGET = 5_500      # the mamr_fw_rx call that decodes the POSE and runs the step
-STEP_BUDGET = 8_220         # that call + the mamr_fw_tx call that encodes the TELEMETRY
-POSE_TO_BRAKE_BUDGET = 6_520   # POSE frame end byte -> brake pin change
+
+# Budgets per table layout (points per axis, entry bits), which sets the lookup's search steps
+# and index products: the max that `python3 benchmarks/control_step_cycles.py` measured over
+# the whole 40 s full_parking run when they were set, plus ~3 %. Measured maxima:
+#   16x16x16 int8: lookup 1,415; rx call 5,294 (in APPROACH_X); rx + tx 7,924; pose->brake 6,328
+#   18x17x17 int8: lookup 1,498; rx call 5,379 (in APPROACH_X); rx + tx 7,988; pose->brake 6,429
+#   lut:     mamr_lut_eval, one call
+#   step_rx: the mamr_fw_rx call that decodes the POSE and runs the step
+#   step:    that call + the mamr_fw_tx call that encodes the TELEMETRY
+#   brake:   POSE frame end byte -> brake pin change
+BUDGETS = {
+    (16, 16, 16, 8): {"lut": 1_460, "step_rx": 5_500, "step": 8_220, "brake": 6_520},
+    (18, 17, 17, 8): {"lut": 1_545, "step_rx": 5_550, "step": 8_230, "brake": 6_630},
+}
+
+
+def _table_layout() -> tuple[int, ...]:
+    text = (INCLUDE / "mamr_lut_table.h").read_text()
+    names = ("N_E_THETA", "N_E_Y", "N_DE_THETA", "ENTRY_BITS")
+    return tuple(int(re.search(rf"#define MAMR_LUT_{n} (\d+)", text).group(1)) for n in names)
+
+
+@pytest.fixture(scope="module")
+def budget() -> dict[str, int]:
+    layout = _table_layout()
+    if layout not in BUDGETS:
+        pytest.fail(f"no cycle budget for a {'x'.join(map(str, layout[:3]))} table of "
+                    f"{layout[3]}-bit entries: measure it with `python3 "
+                    "benchmarks/control_step_cycles.py` and add its budgets to BUDGETS here")
+    return BUDGETS[layout]
 
 
 def _bench():
@@ -65,25 +90,25 @@ def test_every_step_was_timed(run):
     assert len(per["step"]) == len(per["lut"]) == len(telemetry) > 400
 
 
-def test_lookup_within_budget(run):
-    lut = run[0]["lut"]
-    assert max(lut) <= LUT_BUDGET, f"mamr_lut_eval: max {max(lut)} cycles > {LUT_BUDGET}"
+def test_lookup_within_budget(run, budget):
+    lut = max(run[0]["lut"])
+    assert lut <= budget["lut"], f"mamr_lut_eval: max {lut} cycles > {budget['lut']}"
 
 
-def test_control_step_within_budget(run):
+def test_control_step_within_budget(run, budget):
     per = run[0]
-    assert max(per["step_rx"]) <= STEP_RX_BUDGET, f"rx call: max {max(per['step_rx'])}"
-    assert max(per["step"]) <= STEP_BUDGET, f"rx + tx calls: max {max(per['step'])}"
+    assert max(per["step_rx"]) <= budget["step_rx"], f"rx call: max {max(per['step_rx'])}"
+    assert max(per["step"]) <= budget["step"], f"rx + tx calls: max {max(per['step'])}"
 
 
-def test_pose_to_brake_latency_within_budget(run):
+def test_pose_to_brake_latency_within_budget(run, budget):
     from mamr_host.pil import frame_end_to_pin_latency
 
     _per, history, _telemetry = run
     lat = [x.cycles for x in frame_end_to_pin_latency(history.uart_rx, history.pins,
                                                       watch=("D5", "D6"))
            if x.cycles is not None]
-    assert max(lat, default=0) <= POSE_TO_BRAKE_BUDGET, lat
+    assert max(lat, default=0) <= budget["brake"], lat
 
 
 # ---------------------------------------------------------------- exactness of the shortcuts
