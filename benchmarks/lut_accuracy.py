@@ -5,7 +5,7 @@
 The same measurement as ``mamr-codegen report`` (mamr_codegen.report: seeded uniform random
 inputs and a dense lattice, each compiled table against the float design), here over a matrix
 of grid sizes x entry widths that the report's own size list does not cover (it keeps the
-spec's entry width). Fewer inputs than the report's default 1e6, so the run stays short;
+spec's entry width); the spec's own grid and width are always included. Fewer inputs than the report's default 1e6, so the run stays short;
 deterministic (seeded), no timing.
 """
 
@@ -33,6 +33,10 @@ def measure(sizes=SIZES, widths=WIDTHS, random_points: int = 100_000, grid: int 
     """The report's figures per (size, width); ``fit`` overrides the spec's (the smoke test
     uses the fast "nodes")."""
     spec = load_spec(spec_path)
+    # the shipped grid is always in the matrix, whatever the fixed sizes are
+    sizes = sorted({tuple(p) for p in sizes} | {tuple(spec.lut.points)},
+                   key=lambda p: p[0] * p[1] * p[2])
+    widths = sorted(set(widths) | {spec.lut.entry_bits})
     engine = FloatEngine(spec)
     sets = report.input_sets(spec, random_points, grid)
     truth = {name: engine(*inputs) for name, inputs in sets.items()}
