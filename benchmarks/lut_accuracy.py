@@ -33,22 +33,19 @@ def measure(sizes=SIZES, widths=WIDTHS, random_points: int = 100_000, grid: int 
     """The report's figures per (size, width); ``fit`` overrides the spec's (the smoke test
     uses the fast "nodes")."""
     spec = load_spec(spec_path)
-    # the shipped grid is always in the matrix, whatever the fixed sizes are
-    sizes = sorted({tuple(p) for p in sizes} | {tuple(spec.lut.points)},
-                   key=lambda p: p[0] * p[1] * p[2])
-    widths = sorted(set(widths) | {spec.lut.entry_bits})
+    # the shipped configuration is always measured, whatever the fixed matrix is
+    configs = {(tuple(p), w) for p in sizes for w in widths}
+    configs.add((tuple(spec.lut.points), spec.lut.entry_bits))
     engine = FloatEngine(spec)
     sets = report.input_sets(spec, random_points, grid)
     truth = {name: engine(*inputs) for name, inputs in sets.items()}
     rows = []
-    for points in sizes:
-        for bits in widths:
-            lut = compile_lut(spec, points=tuple(points), entry_bits=bits, engine=engine,
-                              fit=fit)
-            r = asdict(report.measure_lut(lut, sets, truth))
-            r["is_spec_config"] = (tuple(points) == tuple(spec.lut.points)
-                                   and bits == spec.lut.entry_bits)
-            rows.append(r)
+    for points, bits in sorted(configs, key=lambda c: (c[0][0] * c[0][1] * c[0][2], c[1])):
+        lut = compile_lut(spec, points=points, entry_bits=bits, engine=engine, fit=fit)
+        r = asdict(report.measure_lut(lut, sets, truth))
+        r["is_spec_config"] = (points == tuple(spec.lut.points)
+                               and bits == spec.lut.entry_bits)
+        rows.append(r)
     return {"spec": spec.name, "spec_hash": f"0x{spec.hash:08X}",
             "threshold": spec.brake.threshold, "random_points": random_points,
             "grid_per_axis": grid, "fit": fit or spec.lut.fit, "rows": rows}
