@@ -40,7 +40,11 @@ def test_every_known_bug_on_the_page_is_a_strict_xfail():
     doc = DOC.read_text().split("## Known bugs found by these tests (open)")[1].split("\n## ")[0]
     sources = "".join(p.read_text() for p in (ROOT / "tests" / "reliability").glob("test_*.py"))
     names = re.findall(r"`(?:\w+\.py::)?(test_\w+)\b(?!\.py)", doc)
-    assert names and sources.count("strict=True") >= len(names)
+    # Either the page lists open bugs, each a strict xfail, or it says there are none and no
+    # reliability test is a strict xfail any more.
+    strict = len(re.findall(r"xfail\(\s*strict=True", sources))
+    assert names or (doc.strip().startswith("None.") and strict == 0), doc
+    assert strict >= len(names)
     for name in names:
         body = sources.split(f"def {name}")[0].rsplit("\n\n\n", 1)[-1]
         assert "xfail" in body, f"{name} is listed as a known bug but not marked xfail"
