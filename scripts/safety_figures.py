@@ -268,7 +268,7 @@ def render(fig: dict) -> str:
          f"{dz_bad['final_mode']}, stalled at e_x {dz_bad['e_x_final_m'] * 100:.1f} cm",
          "test_motor_dead_zone_larger_than_configured_stalls_in_approach"),
         ("EEPROM corrupted between runs", "defaults loaded, INFO eeprom_status says why",
-         ", ".join(f"{k} -> {v['status']}" for k, v in ee.items()),
+         ", ".join(f"{k} -> {v['status']}" for k, v in sorted(ee.items())),  # JSON order
          "test_corrupt_eeprom_boots_defaults_and_info_says_why"),
         ("SIGTERM during a stream", "STOP acknowledged, log complete",
          (f"{f['sigterm']['lines_logged']} lines for {f['sigterm']['poses_sent']} poses sent; "
