@@ -154,6 +154,7 @@ def measure(points: int = 200, out_dir: Path = DEFAULT_OUT,
     result = {
         "spec": spec.name, "spec_hash": f"0x{spec.hash:08X}", "points": len(raw),
         "rules": len(spec.rules), "samples": spec.defuzz.samples,
+        "lut_points": list(spec.lut.points), "lut_entry_bits": spec.lut.entry_bits,
         "cycles": {k: stats(v) for k, v in cycles.items()},
         "float_vs_reference_max_abs": {
             k: float(np.max(np.abs(got_fis[:, i] - truth))) for i, k in enumerate(FLOATS)},

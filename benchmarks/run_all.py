@@ -123,7 +123,7 @@ def _us(cycles: float) -> str:
     return f"{cycles / F_CPU * 1e6:,.1f}"
 
 
-NAMES = {"lut": "`mamr_lut_eval` (mamr's table, int16, trilinear)",
+NAMES = {"lut": "`mamr_lut_eval` (mamr's table, trilinear)",
          "fis": "`mamr_fis_eval` (float Mamdani, output sets evaluated per sample, as evalfis)",
          "fis_tabled": "`mamr_fis_eval_tabled` (float, output-set samples precomputed in flash)",
          "fis_per_term": "`mamr_fis_eval_per_term` (float, samples precomputed, rules combined "
@@ -200,6 +200,9 @@ def markdown(r: dict, command: str) -> str:
             " max abs error vs float64 design |"), ("| --- | ---: | ---: | ---: | ---: | ---: |"
             " ---: | ---: | ---: |")]
     for k, label in NAMES.items():
+        if k == "lut" and "lut_points" in m:
+            grid = "x".join(map(str, m["lut_points"]))
+            label = f"`mamr_lut_eval` (mamr's table, {grid}, int{m['lut_entry_bits']}, trilinear)"
         c, s = m["cycles"][k], m.get("size", {}).get(k, {"flash": "-", "ram": "-"})
         ratio = "1" if k == "lut" else f"{m['ratio_vs_lut'][k]:g}"
         err = (m.get("lut_vs_reference_max_abs") if k == "lut"
