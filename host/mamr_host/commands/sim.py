@@ -95,8 +95,8 @@ def print_summary(s: dict, wall: float) -> None:
 
 
 def write_log(result, path: str, argv: list[str]) -> None:
-    from ..runlog import RunLogWriter
     from .. import protocol
+    from ..runlog import RunLogWriter
 
     extra = [c for c in result.rows if c not in ("t", "x", "y", "theta", "mode", "brake1",
                                                   "brake2", "drive", "F")]

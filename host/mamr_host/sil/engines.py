@@ -108,7 +108,7 @@ def output_scaling(spec_path=DEFAULT_SPEC) -> OutputScaling:
         spec = load_spec(spec_path)
         bits = spec.lut.entry_bits
         scale = 1 << (entry_q_for(spec, bits) + 16 - bits)
-        raw = lambda v: int(round_half_away(v * scale))  # noqa: E731
+        raw = lambda v: int(round_half_away(v * scale))
         _SCALINGS[key] = OutputScaling(scale, raw(spec.brake.threshold), raw(spec.brake.release))
     return _SCALINGS[key]
 

@@ -15,8 +15,14 @@ from .. import protocol
 from ..dynamics.sensor import PoseSample
 from ..errors import UserError
 from ..scenarios import Goal
-from .engines import (Telemetry, goal_params, mode_name, output_scaling, pose_fields,
-                      telemetry_from_fields)
+from .engines import (
+    Telemetry,
+    goal_params,
+    mode_name,
+    output_scaling,
+    pose_fields,
+    telemetry_from_fields,
+)
 
 BOOT_S = 0.25  # s of MCU time before the scenario starts (Arduino init + Serial.begin)
 # s the MCU may take to answer a command; a POSE's TELEMETRY must come sooner: a pose the
