@@ -25,7 +25,13 @@ examples:
 
 engines: sil = the firmware core (the C that runs on the UNO, with the generated table) built
 for this machine; float = the Python float design it approximates; pil = the AVR image in
-simavr, cycle by cycle (needs `mamr-host firmware build`, run on demand).
+simavr, cycle by cycle (the offline AVR build runs on demand).
+
+presets: each scenario names its dynamics preset (`--list` shows it; docs/dynamics.md explains
+them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as printed.
+
+exit status: 0 when the run parks within the paper-reproduction bands (|e_y| <= 5 cm,
+|e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not, 2 on bad input.
 """
 
 
