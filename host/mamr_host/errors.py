@@ -1,5 +1,10 @@
-"""Errors a user can act on: the CLI prints them as one line, never as a traceback."""
+"""Errors a user can act on: the CLIs print them as one line, never as a traceback.
 
+One class for the whole distribution: the host tools call into the code generator (specs,
+tables), so a :class:`mamr_codegen.errors.SpecError` raised under ``mamr-host`` must be caught
+by the same handler as the host's own errors.
+"""
 
-class UserError(Exception):
-    """Bad input or environment (file, key, port, value): message names the culprit."""
+from mamr_codegen.errors import UserError
+
+__all__ = ["UserError"]
