@@ -33,6 +33,12 @@ def test_custom_start_and_goal_are_used(capsys):
     assert abs(s["e_theta"] - (10 - s["theta"])) < 1e-6
 
 
+def test_negative_values_are_values_not_options(capsys):
+    """The paper's own start, C0 = [-0.20, 0.60, 0], begins with a minus sign."""
+    _, s = sim_json(capsys, "--c0", "-0.2,0.6,0", "--goal", "-1,0.5,-10", "--duration", "0.2")
+    assert abs(s["x"] + 0.2) < 0.01 and abs(s["e_theta"] - (-10 - s["theta"])) < 1e-6
+
+
 def test_free_x_parks_and_exits_zero(capsys):
     code, s = sim_json(capsys, "--scenario", "free_x")
     assert code == 0 and s["converged"] and s["final_mode"] == "PARKED"

@@ -5,20 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import sys
 
 from .. import protocol as P
+from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..protocol import DEFAULT_BAUD
 from ..scenarios import parse_config
 
 _PORT_HELP = ("the board: /dev/ttyACM0, pty:PATH (virtual-board) or sil: (default: $MAMR_PORT)")
 
-
-def _allow_negative_triples(p) -> None:
-    """Let "-0.2,0.6,0" be a value, not an option (argparse only knows plain negatives)."""
-    p._negative_number_matcher = re.compile(r"^-\d|^-\.\d")
 
 
 def _common(p) -> None:
@@ -48,7 +44,7 @@ def register(subparsers) -> None:
                 "The goal lives in RAM (not saved); refused with BUSY while the robot drives.",
                 _goal)
     g.add_argument("goal", metavar="X,Y,THETA", help="goal: m, m, deg")
-    _allow_negative_triples(g)
+    allow_negative_triples(g)
     g.add_argument("--free-x", action="store_true", help="stop once y and theta converge")
     _parser(subparsers, "start", "arm the controller (IDLE/SAFE/STOPPED/PARKED -> ALIGN)",
             "example:\n  mamr-host start --port /dev/ttyACM0\n\nThe robot moves only while "

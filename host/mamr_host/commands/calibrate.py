@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import statistics
 import sys
 import time
 
+from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..frames import Calibration, circular_mean, save_calibration, solve_origin
 from ..scenarios import parse_config
@@ -34,10 +34,6 @@ examples:
 """
 
 
-def _allow_negative_triples(p) -> None:
-    """Let "-0.2,0.6,0" be a value, not an option (argparse only knows plain negatives)."""
-    p._negative_number_matcher = re.compile(r"^-\d|^-\.\d")
-
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -45,7 +41,7 @@ def register(subparsers) -> None:
         description="Average the robot's mocap pose while it sits at a known world pose and "
         "write the frame calibration that `stream --calibration` applies.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _allow_negative_triples(p)
+    allow_negative_triples(p)
     p.add_argument("--source", required=True, help="mocap or udp source URL (as for stream)")
     p.add_argument("--out", required=True, metavar="FILE", help="calibration JSON to write")
     p.add_argument("--at", default="0,0,0", metavar="X,Y,THETA",

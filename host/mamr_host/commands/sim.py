@@ -9,6 +9,7 @@ import shlex
 import sys
 import time
 
+from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..scenarios import DEFAULT_SCENARIO, SCENARIOS, Goal, get_scenario, parse_config
 
@@ -40,6 +41,7 @@ def register(sub) -> None:
                        description="Simulate the MAMR parking controller in closed loop with the "
                        "robot's dynamics model, on simulated time, and print a summary.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    allow_negative_triples(p)
     p.add_argument("--list", action="store_true", help="list the scenarios and exit")
     p.add_argument("--scenario", default=None, metavar="NAME",
                    help=f"one of the paper's runs (default {DEFAULT_SCENARIO}; see --list)")

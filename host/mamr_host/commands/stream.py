@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import re
 import shlex
 import signal
 import sys
 import time
 from pathlib import Path
 
+from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..frames import load_calibration
 from ..protocol import DEFAULT_BAUD
@@ -42,10 +42,6 @@ examples:
 """
 
 
-def _allow_negative_triples(p) -> None:
-    """Let "-0.2,0.6,0" be a value, not an option (argparse only knows plain negatives)."""
-    p._negative_number_matcher = re.compile(r"^-\d|^-\.\d")
-
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -53,7 +49,7 @@ def register(subparsers) -> None:
         description="Stream poses from a motion-capture source to the MAMR board, log poses and "
         "telemetry, and show a live status line.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _allow_negative_triples(p)
+    allow_negative_triples(p)
     p.add_argument("--port", required=True,
                    help="the board: /dev/ttyACM0 (UNO), pty:PATH (virtual-board) or sil: "
                    "(firmware in this process)")

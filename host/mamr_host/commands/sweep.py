@@ -8,6 +8,7 @@ import math
 import sys
 import time
 
+from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..scenarios import Goal, parse_config
 
@@ -30,6 +31,7 @@ def register(sub) -> None:
                        "grid to one goal, on all cores, and write the results as CSV and a "
                        "heatmap of success and time to park.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    allow_negative_triples(p)
     p.add_argument("--x0", default="0", metavar="A:B:N", help="initial x values, m (default 0)")
     p.add_argument("--y0", default="-1.5:1.5:13", metavar="A:B:N",
                    help="initial y values, m (default -1.5:1.5:13)")
