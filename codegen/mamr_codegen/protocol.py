@@ -238,7 +238,7 @@ ENUMS: tuple[Enum, ...] = (
 
 P = Param
 PARAMS: tuple[Param, ...] = (
-    P(0, "align_drive_mN", "mN", 4000, -20000, 20000, "constant drive force in ALIGN"),
+    P(0, "align_drive_mN", "mN", 4500, -20000, 20000, "constant drive force in ALIGN"),
     P(1, "kp_x_mN_per_m", "mN/m", 10000, 0, 20000, "APPROACH_X gain: F = kp * e_x"),
     P(2, "drive_max_mN", "mN", 8000, 0, 20000, "APPROACH_X saturation |F| <= max"),
     P(3, "drive_min_mN", "mN", 3000, 0, 20000,

@@ -7,7 +7,7 @@
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
 #define MAMR_PROTOCOL_VERSION 1u
-#define MAMR_PROTOCOL_HASH 0xBA6E1C93UL /* reported in INFO */
+#define MAMR_PROTOCOL_HASH 0x84515BBAUL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,7 +29,7 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0x0D3Cu /* digest of the param table */
+#define MAMR_EEPROM_LAYOUT 0x15B2u /* digest of the param table */
 #define MAMR_EEPROM_IMAGE_LEN 74u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
@@ -109,7 +109,7 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_PARAM_PARKED_BRAKES 16u /* [bool] brakes in PARKED: 0 off (the paper), 1 on */
 /* X(id, default, min, max): defaults named MAMR_LUT_* come from mamr_lut_table.h */
 #define MAMR_PARAM_TABLE(X) \
-    X(MAMR_PARAM_ALIGN_DRIVE_MN, 4000L, (-20000L), 20000L) \
+    X(MAMR_PARAM_ALIGN_DRIVE_MN, 4500L, (-20000L), 20000L) \
     X(MAMR_PARAM_KP_X_MN_PER_M, 10000L, 0L, 20000L) \
     X(MAMR_PARAM_DRIVE_MAX_MN, 8000L, 0L, 20000L) \
     X(MAMR_PARAM_DRIVE_MIN_MN, 3000L, 0L, 20000L) \

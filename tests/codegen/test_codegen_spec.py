@@ -54,7 +54,9 @@ def test_specs_differ_only_in_row_n(paper_spec, printed_spec):
 def test_hash_ignores_comments_and_layout_but_not_content():
     base = parse_spec_text(PAPER_TEXT)
     reformatted = parse_spec_text("# another comment\n" + PAPER_TEXT.replace(" = ", "="))
-    changed = parse_spec_text(PAPER_TEXT.replace("threshold = 0.2", "threshold = 0.25"))
+    line = f"threshold = {base.brake.threshold:g}\n"
+    assert line in PAPER_TEXT
+    changed = parse_spec_text(PAPER_TEXT.replace(line, "threshold = 0.25\n"))
     assert base.hash == reformatted.hash
     assert base.hash != changed.hash
     assert 0 <= base.hash < 2**32

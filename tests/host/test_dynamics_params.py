@@ -41,11 +41,21 @@ def test_high_friction_is_heavier_and_grippier():
     assert get_preset("high_friction_093").alpha == 0.093
 
 
-def test_dc_presets_change_only_the_drive():
+def test_dc_presets_change_only_the_drive_and_the_rollers():
     for name, base in (("paper_093_dc", "paper_093"), ("high_friction_093_dc", "high_friction_093")):
         p = get_preset(name)
-        assert isinstance(p.drive, DCMotorDrive)
-        assert p.replace(drive=IdealDrive()) == get_preset(base)
+        assert isinstance(p.drive, DCMotorDrive) and p.roller_resistance > 0.0
+        assert get_preset(base).roller_resistance == 0.0  # the paper's frictionless omni wheel
+        assert p.replace(drive=IdealDrive(), roller_resistance=0.0) == get_preset(base)
+
+
+def test_roller_capacity_is_the_drive_wheels_share_of_the_load():
+    p = get_preset("paper_093_dc")
+    assert p.roller_capacity == pytest.approx(p.roller_resistance * p.m * p.g / 3)
+    with pytest.raises(ParameterError, match="roller_resistance"):
+        p.replace(roller_resistance=-0.1)
+    with pytest.raises(ParameterError, match="normal_fraction"):
+        p.replace(normal_fraction=0.5)
 
 
 def test_every_preset_builds_a_robot():

@@ -148,3 +148,36 @@ def test_no_nan_for_any_state_and_input(name, s0, steps):
         state = robot.step(state, b1, b2, force, dt)  # State() itself rejects NaN/inf
         assert all(0.0 <= e <= 1.0 for e in state.brakes.engagement)
     assert math.isfinite(robot.kinetic_energy(state))
+
+
+def _coast(name: str, **changes):
+    """thetadot along 3 s of driving at 4 N with both brakes off, from 0.1 m/s turning 10 deg/s."""
+    p = get_preset(name)
+    robot = Robot(p.replace(**changes) if changes else p)
+    s = State(x=0.0, y=0.0, theta=0.0, xdot_r=0.1, thetadot=math.radians(10.0))
+    rates = []
+    for _ in range(300):
+        s = robot.step(s, 0, 0, 4.0, 0.01)
+        rates.append(s.thetadot)
+    return robot.params, np.array(rates)
+
+
+def test_omni_rollers_stop_a_coasting_turn():
+    """The rollers' Coulomb force (docs/dynamics.md, "Omni rollers") decelerates the turn at
+    3 alpha * capacity / I_b, then holds it at exactly zero: the robot goes straight."""
+    p, rates = _coast("paper_093_dc")
+    lever = p.alpha - p.x_drive
+    decel = lever * p.roller_capacity / p.inertia_b  # rad/s^2, ignoring the small gyroscopic term
+    stop = math.radians(10.0) / decel
+    assert 0.5 < stop < 3.0  # the preset's value stops a 10 deg/s turn within the run
+    k = int(stop / 0.01)  # the gyroscopic term, ~10 % of the rollers' moment, delays the stop
+    assert rates[int(0.9 * k)] > 0.0 and np.all(rates[int(1.3 * k):] == 0.0)
+    assert np.all(np.diff(rates[: int(0.9 * k)]) < 0.0)
+
+
+def test_without_rollers_a_coasting_turn_grows():
+    """The paper's frictionless omni wheel: pushed from behind with its lateral constraint in
+    front, the robot's turn rate grows (at about m alpha xdot_r / I_b) instead of dying out."""
+    _, rates = _coast("paper_093_dc", roller_resistance=0.0)
+    assert rates[-1] > rates[0] > 0.0
+    assert np.all(np.diff(rates) > 0.0)

@@ -7,6 +7,7 @@ import pytest
 from mamr_host.cli import main
 from mamr_host.runlog import BASE_COLUMNS, data_rows, read_run_log
 from mamr_host.scenarios import SCENARIOS
+from mamr_host.sil.engines import default_params
 
 
 def sim_json(capsys, *args):
@@ -55,7 +56,8 @@ def test_log_has_the_contract_columns_and_plot_is_a_png(tmp_path, capsys):
     assert list(rows)[: len(BASE_COLUMNS)] == list(BASE_COLUMNS)
     d = {k: v[data_rows(rows)] for k, v in rows.items()}
     assert len(d["t"]) == 201 and d["t"][0] == 0 and abs(d["t"][-1] - 2.0) < 1e-9
-    assert set(d["mode"]) <= {"IDLE", "ALIGN"} and (d["drive"] == 4.0).any()
+    align_drive = default_params()["align_drive_mN"] / 1000.0
+    assert set(d["mode"]) <= {"IDLE", "ALIGN"} and (d["drive"] == align_drive).any()
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
 

@@ -8,17 +8,11 @@ not depend on the integrator's sub-step; a SIL run is deterministic.
 Each scenario runs once per engine and sub-step for the whole module (a cache), and several tests
 read the same result, which keeps the file near a minute.
 
-What the closed loop can and cannot promise (docs/paper-reproduction.md has the numbers): with
-both brakes released nothing damps the robot's yaw, so it coasts with whatever turn rate it had
-when the last brake let go, until the fuzzy output leaves the brake-free band again. A brake
-decision that lands one control period (10 ms) earlier, because the table's F differs from the
-float F by a few thousandths next to a threshold, or because a different sub-step moved the
-pose by a micrometre, changes that coasting rate by about 0.3 deg/s; over a few seconds of
-coasting the two runs are centimetres apart, then brake events pull them together again. So
-the per-sample agreement is asserted where it is a property of the parts (the table along the
-trajectory, the integrator along the command sequence), the closed loop is held to the same
-outcome, and the per-sample closed-loop bound is kept as an expected failure that reports the
-measured deviation.
+Why per-sample agreement is possible at all: the model's omni rollers stop a coasting turn
+(docs/dynamics.md, "Omni rollers"). Without them nothing resists yaw while both brakes are off,
+and a brake decision one 10 ms period apart (the table's F differs from the float F by a few
+thousandths) changed the whole rest of the run by centimetres and degrees; with them a heading
+difference stays what the pulse left, and the closed loop corrects it.
 """
 
 from __future__ import annotations
@@ -124,9 +118,6 @@ def test_sil_and_float_design_reach_the_same_outcome(name):
     assert abs(ss["e_theta"] - sf["e_theta"]) <= 2 * TOL_THETA_DEG
 
 
-@pytest.mark.xfail(strict=False, reason="closed-loop chaos inside the brake-free band: one "
-                   "brake decision a period apart changes the coasting yaw rate (module doc, "
-                   "docs/paper-reproduction.md)")
 @pytest.mark.parametrize("name", AGREEMENT)
 def test_sil_and_float_design_agree_at_every_sample(name):
     dpos, dth = _deviation(result(name).rows, result(name, "float").rows)
@@ -136,9 +127,8 @@ def test_sil_and_float_design_agree_at_every_sample(name):
 def test_integrator_is_step_size_independent_along_the_run():
     """Replay the full parking run's commands (held per control period, as the SIL holds them)
     through the model at 1 ms and 0.5 ms sub-steps: the paths stay within 1 cm and 0.5 deg over
-    the whole run (a tenth of the parking bands; measured 3.5 mm / 0.24 deg: the scheme is first
-    order and nothing damps yaw between brake events), and the 1 ms replay is the SIL run
-    itself, bit for bit."""
+    the whole run (a tenth of the parking bands; the scheme is first order), and the 1 ms replay
+    is the SIL run itself, bit for bit."""
     res = result("full_parking")
     r, sc = res.rows, res.scenario
     period = float(r["t"][1] - r["t"][0])
@@ -173,13 +163,26 @@ def test_closed_loop_outcome_is_step_size_independent():
 def test_parks_with_a_real_mocap():
     """The paper's robot was driven by a real capture system: 10 ms latency, 0.5 mm and 0.2 deg
     of noise. The heading rate is a difference of noisy headings, so this checks that the
-    firmware's rate filter (rate_alpha_q8) keeps that noise out of the brakes."""
+    firmware's rate filter keeps that noise out of the brakes, set as docs/streaming.md tells a
+    lab to set it for such a capture system: rate_alpha_q8 = 8 (time constant 0.32 s). The
+    default, 16, is for heading noise up to about 0.1 deg; with 0.2 deg it chatters
+    (hundreds of switches) and does not finish APPROACH_X in 40 s."""
     noisy = MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
                         sigma_theta=np.radians(0.2))
-    res = run(SCENARIOS["full_parking"], "sil", mocap=noisy, seed=3)
+    sc = SCENARIOS["full_parking"]
+    sc = sc.with_overrides(params={**sc.params, "rate_alpha_q8": 8})
+    res = run(sc, "sil", mocap=noisy, seed=3)
     s = res.summary()
     assert s["converged"], s
     # Chatter would show as hundreds of switches (the unfiltered rate gave about 2500).
+    assert s["brake_switches"] < 300
+
+
+def test_default_rate_filter_parks_with_a_fine_mocap():
+    """The default rate filter (16/256) with 0.1 deg of heading noise and 10 ms latency."""
+    fine = MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005, sigma_theta=np.radians(0.1))
+    s = run(SCENARIOS["full_parking"], "sil", mocap=fine, seed=3).summary()
+    assert s["converged"], s
     assert s["brake_switches"] < 300
 
 

@@ -7,6 +7,8 @@ With M = diag(m, I + m*alpha^2) the paper's equations read (docs/dynamics.md der
     (I + m*alpha^2) * thetaddot = -sum_i y_i * f_i + m*alpha*xdot_r*thetadot
 
 with f_i the friction of brake i along x_r, opposing its slip v_i = xdot_r - y_i*thetadot.
+Beyond the paper (zero in its preset): the omni wheel's rollers resist the wheel's sideways
+slide ``(x_drive - alpha) * thetadot`` with a Coulomb force (``RobotParams.roller_capacity``).
 Each sub-step is split so that every physical guarantee holds exactly in discrete time:
 
 1. gyroscopic terms by an implicit-midpoint (Cayley) update, which conserves kinetic energy;
@@ -83,21 +85,23 @@ class Robot:
         brakes = command_brakes(state.brakes, brake1, brake2, t0, p.brake)
         force, damping, stiction = drive_terms(p.drive, float(F_d))
         cap1, cap2 = p.brake_capacity
+        roller = p.roller_capacity
         x, y, th, u, r = state.x, state.y, state.theta, state.xdot_r, state.thetadot
         stuck = state.stuck
         for k in range(n):
             brakes, (e1, e2) = advance_brakes(brakes, t0 + k * h, h, p.brake)
             u, r, stuck = self._velocity_substep(u, r, h, force, damping, stiction,
-                                                 (e1 * cap1, e2 * cap2), stuck)
+                                                 (e1 * cap1, e2 * cap2), roller, stuck)
             dx, dy = se2_increment(th, u, -p.alpha * r, r, h)
             x, y, th = x + dx, y + dy, th + r * h
         return State(x=x, y=y, theta=th, xdot_r=u, thetadot=r, t=t0 + float(dt), brakes=brakes,
                      stuck=stuck)
 
-    def _velocity_substep(self, u, r, h, force, damping, stiction, caps, stuck):
+    def _velocity_substep(self, u, r, h, force, damping, stiction, caps, roller, stuck):
         """(xdot_r, thetadot, stuck flags) after one sub-step: gyroscopic, drive, friction.
 
-        ``caps``: kinetic friction capacity of each brake now (N); ``stuck``: which wheels ended
+        ``caps``: kinetic friction capacity of each brake now (N); ``roller``: the omni rollers'
+        sideways capacity (N); ``stuck``: which wheels ended
         the previous sub-step stuck, so may hold up to ``static_ratio`` times more.
         """
         p = self.params
@@ -115,22 +119,25 @@ class Robot:
         q_star = ((p.m * u + h * force) / mass[0], r)
         # 3. Exact Coulomb step for the braked wheels and the gearbox.
         boost = stuck if p.static_ratio != 1.0 else (0, 0)
-        qu, qr = implicit_coulomb_step(q_star, mass, self._contacts(h, caps, stiction, boost))
+        qu, qr = implicit_coulomb_step(q_star, mass,
+                                       self._contacts(h, caps, stiction, roller, boost))
         now = self._stuck_flags(qu, qr, caps)
         if (boost[0] and not now[0]) or (boost[1] and not now[1]):
             # A wheel broke loose: it slides with kinetic friction from this sub-step on.
             boost = (boost[0] and now[0], boost[1] and now[1])
-            qu, qr = implicit_coulomb_step(q_star, mass, self._contacts(h, caps, stiction, boost))
+            qu, qr = implicit_coulomb_step(q_star, mass,
+                                           self._contacts(h, caps, stiction, roller, boost))
             now = self._stuck_flags(qu, qr, caps)
         return qu, qr, now
 
-    def _contacts(self, h, caps, stiction, boost):
-        """(J0, J1, impulse bound N*s) of brake 1, brake 2 and the gearbox for one sub-step."""
+    def _contacts(self, h, caps, stiction, roller, boost):
+        """(J0, J1, impulse bound N*s) of brake 1, brake 2, the gearbox and the omni rollers
+        for one sub-step (a contact with a zero bound drops out of the step)."""
         p = self.params
         k1 = p.static_ratio if boost[0] else 1.0
         k2 = p.static_ratio if boost[1] else 1.0
         return ((1.0, -p.y1, h * caps[0] * k1), (1.0, -p.y2, h * caps[1] * k2),
-                (1.0, 0.0, h * stiction))
+                (1.0, 0.0, h * stiction), (0.0, p.x_drive - p.alpha, h * roller))
 
     def _stuck_flags(self, u, r, caps):
         """0/1 per brake: engaged and (to rounding) not slipping."""
@@ -211,8 +218,11 @@ class Robot:
         f1 = regularised_coulomb(u - p.y1 * r, brake1 * cap1, v_eps)
         f2 = regularised_coulomb(u - p.y2 * r, brake2 * cap2, v_eps)
         fd = force - damping * u + regularised_coulomb(u, stiction, v_eps)
+        lever = p.x_drive - p.alpha  # the rollers' sideways slide per rad/s of yaw
+        f_roll = regularised_coulomb(lever * r, p.roller_capacity, v_eps)
         xddot_r = (fd + f1 + f2) / p.m + w * r
-        thetaddot = (-(p.y1 * f1 + p.y2 * f2) + p.m * p.alpha * u * r) / p.inertia_b
+        thetaddot = (-(p.y1 * f1 + p.y2 * f2) + lever * f_roll
+                     + p.m * p.alpha * u * r) / p.inertia_b
         xdot, ydot, _ = self.global_velocity(state)
         return (xdot, ydot, r, xddot_r, thetaddot)
 

@@ -103,6 +103,9 @@ class RobotParams:
     y1: float = 0.155  # m, y_r of brake 1 (left, positive)
     y2: float = -0.155  # m, y_r of brake 2 (right, negative)
     normal_fraction: float = 1.0 / 3.0  # -, share of m*g on each braked wheel (paper: 1/3)
+    # -, rolling-resistance coefficient of the omni wheel's rollers against sliding sideways
+    # (paper: 0, i.e. a frictionless Swedish wheel). See roller_capacity.
+    roller_resistance: float = 0.0
     drive: Drive = field(default_factory=IdealDrive)  # drive actuator model
     brake: BrakeActuator = field(default_factory=BrakeActuator)  # brake timing model
     outline_margin: float = 0.05  # m, footprint margin around the wheel contacts (plots only)
@@ -122,6 +125,12 @@ class RobotParams:
                                  "got 0.0")
         check_number("RobotParams", "normal_fraction", self.normal_fraction, low=0.0, low_open=True,
                high=1.0)
+        check_number("RobotParams", "roller_resistance", self.roller_resistance, low=0.0,
+                     high=0.5)
+        if 2.0 * self.normal_fraction >= 1.0 and self.roller_resistance > 0.0:
+            raise ParameterError(
+                f"RobotParams.roller_resistance = {self.roller_resistance} needs load on the drive "
+                f"wheel, but normal_fraction = {self.normal_fraction} puts all of m*g on the brakes")
         check_number("RobotParams", "outline_margin", self.outline_margin, low=0.0, high=1.0)
         if not isinstance(self.drive, (IdealDrive, DCMotorDrive)):
             raise ParameterError(f"RobotParams.drive must be IdealDrive or DCMotorDrive, "
@@ -140,6 +149,18 @@ class RobotParams:
         """N, friction force each fully engaged brake can give: mu_i * m * g * normal_fraction."""
         w = self.m * self.g * self.normal_fraction
         return (self.mu1 * w, self.mu2 * w)
+
+    @property
+    def roller_capacity(self) -> float:
+        """N, the most sideways force the omni wheel's rollers resist with while they spin.
+
+        The Swedish wheel rolls sideways on its rollers, and a roller turning on its axle under
+        load has rolling resistance like any wheel: ``roller_resistance`` times the drive wheel's
+        load, ``m*g*(1 - 2*normal_fraction)``. It acts against the sideways slide of the drive
+        wheel, ``-(alpha - x_drive) * thetadot`` = ``-3*alpha*thetadot``, so it is the one thing in
+        the model that resists yaw while both brakes are released (docs/dynamics.md).
+        """
+        return self.roller_resistance * self.m * self.g * max(0.0, 1.0 - 2.0 * self.normal_fraction)
 
     @property
     def x_drive(self) -> float:
@@ -162,6 +183,13 @@ _PAPER = RobotParams()
 # coating value (vs 0.46 for rubber on the lab floor). Ballast at G leaves I unchanged.
 _HIGH_FRICTION = {"m": 9.0, "mu1": 0.80, "mu2": 0.80}
 
+# Rolling resistance of the omni wheel's rollers (polyurethane on plain bearings): 0.02 of the
+# load, 0.44 N on the 6.8 kg robot. Chosen, not measured; the order of magnitude of hard rollers
+# on a floor (0.005-0.03). It decelerates a coasting turn by about 4 deg/s^2, where the paper's
+# frictionless rollers let a turn go on (and grow: the yaw mode is unstable when pushed from
+# behind). docs/dynamics.md, "Omni rollers".
+_ROLLER_RESISTANCE = 0.02
+
 PRESETS: dict[str, RobotParams] = {
     # The paper's Table exactly: alpha = 0.93 m, ideal force drive, instantaneous brakes.
     "paper": _PAPER,
@@ -172,14 +200,19 @@ PRESETS: dict[str, RobotParams] = {
     # The increased-friction runs on the plausible geometry.
     "high_friction_093": _PAPER.replace(alpha=0.093, **_HIGH_FRICTION),
     # The paper's equations with the plausible geometry and the drive the paper describes (a DC
-    # motor with a dead zone): bounded speed under a constant F_d, stops when F_d = 0.
-    "paper_093_dc": _PAPER.replace(alpha=0.093, drive=DCMotorDrive()),
-    "high_friction_093_dc": _PAPER.replace(alpha=0.093, drive=DCMotorDrive(), **_HIGH_FRICTION),
+    # motor with a dead zone, and omni rollers that resist sliding sideways like any roller):
+    # bounded speed under a constant F_d, stops when F_d = 0, and stops turning when the brakes
+    # let go.
+    "paper_093_dc": _PAPER.replace(alpha=0.093, drive=DCMotorDrive(),
+                                   roller_resistance=_ROLLER_RESISTANCE),
+    "high_friction_093_dc": _PAPER.replace(alpha=0.093, drive=DCMotorDrive(),
+                                           roller_resistance=_ROLLER_RESISTANCE,
+                                           **_HIGH_FRICTION),
     # Our best guess at the real prototype: small wheelbase, inertia of a 0.40 m x 0.35 m plate
     # of 6.8 kg (m*(a^2+b^2)/12 = 0.16 kg*m^2), DC-motor drive, ~20 ms solenoid pull-in and
     # ~30 ms drop-out (typical for a 12 V push solenoid of this size).
     "prototype": _PAPER.replace(
-        alpha=0.093, I=0.16, drive=DCMotorDrive(),
+        alpha=0.093, I=0.16, drive=DCMotorDrive(), roller_resistance=_ROLLER_RESISTANCE,
         brake=BrakeActuator(delay_on=0.015, delay_off=0.025, tau_on=0.005, tau_off=0.005)),
 }
 
