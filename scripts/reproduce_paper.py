@@ -54,17 +54,31 @@ TUNING = [
     ("kp_x_mN_per_m / drive_max_mN", "4000 / 6000", "10000 / 8000",
      "the x approach took 12-21 s; the paper reports about 7 s"),
     ("parked_brakes", "0 (the paper)", "1",
-     ("with both brakes released and no drive the model keeps any residual yaw rate (nothing "
-      "damps yaw), so a parked robot slowly turned away; on its brakes it stays put")),
+     ("with both brakes released and no drive the model (then without roller resistance) kept "
+      "any residual yaw rate, so a parked robot slowly turned away; on its brakes it stays put")),
     ("tol_theta_bam / tol_y_um", "364 (2 deg) / 20000 (2 cm)", "546 (3 deg) / 30000 (3 cm)",
-     ("the controller's brake-free band at the goal is about +-3.75 deg; with a 2 deg gate the "
-      "moment ALIGN ends depended on luck, and the SIL and the float design left ALIGN seconds "
-      "apart (28 cm apart on full_parking); 3 deg / 3 cm is still inside the 5 cm / 5 deg bands")),
+     ("with a 2 deg gate the moment ALIGN ends depended on luck, and the SIL and the float "
+      "design left ALIGN seconds apart (28 cm apart on full_parking); 3 deg / 3 cm is still "
+      "inside the 5 cm / 5 deg bands")),
+    ("model: omni rollers", "frictionless (the paper)", "0.02 of the load (_dc presets)",
+     ("without them nothing resisted yaw with the brakes off and the yaw mode is unstable, so "
+      "a brake edge one control period apart changed the rest of the run: the float design "
+      "itself moved 3.7 cm / 7.7 deg when 0.001 was added to F, and the SIL and float runs "
+      "were up to 3.8 cm / 9.7 deg apart (docs/dynamics.md, 'Omni rollers')")),
+    ("Algorithm 1 threshold / release", "0.2 / 0.15", "0.13 / 0.09",
+     ("once a coasting turn dies out the robot holds the heading the last pulse left, so the "
+      "band must be narrower than the 3 deg gate: at the goal 0.2 let it coast at 3.75 deg "
+      "without ever converging; 0.13 is +-2.5 deg. Searched with the rollers on, 0.12-0.15 x "
+      "4-4.5 N; this pair moved least when F was perturbed by up to +-0.008")),
+    ("align_drive_mN", "4000", "4500",
+     ("the rollers slow the turn-out pulses; 4.5 N (0.12 m/s) brings the alignment back to "
+      "about 20 s, the paper's figure")),
     ("rate_alpha_q8", "96 (time constant 26 ms)", "16 (160 ms)",
      ("the heading rate is a difference of mocap headings: with 0.2 deg of heading noise at "
       "100 Hz the old filter passed about 14 deg/s of noise into de_theta and the brakes "
-      "chattered (2492 switches, full_parking never parked); 16 parks it, at about 3 s more "
-      "alignment time without noise")),
+      "chattered (2492 switches, full_parking never parked); 16 parked it with the 0.2 band, "
+      "at about 3 s more alignment time without noise. With today's 0.13 band, 16 is for up "
+      "to about 0.1 deg of noise and 0.2 deg needs 8 (docs/streaming.md)")),
     ("hf_* durations", "40 s", "50 s", "they park at 28-35 s; the tests want 3 s parked after"),
     ("beta22 scenario", "[0, 0, 0] to [3, 0, 22 deg]", "[0, 1.0, 0] to 7 m along x' at 22 deg",
      ("the paper says beta = 0 and 22 deg start from the same configuration; our beta = 0 twin "
@@ -190,7 +204,7 @@ NOTES = {
     "than the full parking run. In our model it does not, and cannot much: a stuck braked wheel "
     "turns the robot at a rate set by the drive force and the inertia, not by mu, and the "
     "heavier robot (ballast) turns more slowly (docs/dynamics.md). Friction only helps where a "
-    "wheel would slide, which a 4 N drive against 23.5 N of brake capacity never makes it do. "
+    "wheel would slide, which a 4.5 N drive against 23.5 N of brake capacity never makes it do. "
     "The paper's model assumes always-sliding brakes, where mu does scale the yaw torque.",
     "hf_y0.5_th30": "Starts heading away from the axis, so it first turns through about 50 deg "
     "on brake 2. Same remark on friction as above.",
@@ -268,12 +282,14 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
     w("")
     w("t_align: the run leaves ALIGN (y and theta inside the firmware's tol_y / tol_theta for "
       "dwell_ms); t_park: PARKED. The last column is the largest distance between the SIL and "
-      "float trajectories at the same instant. The SIL and the float design make the same "
-      "decisions except where the table's F differs from the float F near a brake threshold "
-      "(certified to within 0.02, `mamr-codegen report`); one brake switching a control period "
-      "earlier changes the yaw rate the robot coasts with inside the brake-free band, and the "
-      "paths drift apart until a later brake event pulls them together again (see Known gaps). "
-      "Long runs (the 90 s ones) show it most.")
+      "float trajectories at the same instant; the issue asks for 2 cm / 2 deg on free_x and "
+      "full_parking, and tests/sil/test_scenarios.py asserts it. The SIL and the float design "
+      "make the same decisions except where the table's F differs from the float F near a brake "
+      "threshold (certified to within 0.02, `mamr-codegen report`). Where the robot coasts "
+      "with F just inside the band for seconds (far from the axis e_y is saturated, so F barely "
+      "changes), the two cross the threshold at different times, one of them fires one more "
+      "pulse, and the runs part by centimetres; the long 90 s runs and the increased-friction "
+      "runs show it (see Known gaps).")
     w("")
     w("## Scenario by scenario")
     for name, sc in SCENARIOS.items():
@@ -328,12 +344,15 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
     w("## Presets")
     w("")
     w("The scenarios run on `paper_093_dc` and, for the increased-friction runs, "
-      "`high_friction_093_dc` (docs/dynamics.md). Both change the paper's Table in two places "
+      "`high_friction_093_dc` (docs/dynamics.md). Both change the paper's Table in three places "
       "only: the brake axle at 0.093 m instead of the printed 0.93 m (a 6.8 kg robot 2.8 m long "
-      "fits neither the photo nor the capture volume), and a DC-motor drive (back-EMF damping, "
+      "fits neither the photo nor the capture volume); a DC-motor drive (back-EMF damping, "
       "gearbox stiction) instead of an ideal force, because under a constant ideal force the "
       "robot accelerates without bound while the paper's runs move at a steady ~0.1 m/s and stop "
-      "when the drive is cut. The full parking run on each preset:")
+      "when the drive is cut; and omni rollers with rolling resistance (0.02 of the load) "
+      "instead of frictionless ones, because without them a coasting turn never ends (it "
+      "grows), which no three-wheeled robot with two fixed wheels does. The full parking run on "
+      "each preset:")
     w("")
     w("| preset | parked | t_align (s) | t_park (s) | final e_x / e_y (cm), e_theta (deg) | "
       "brake switches |")
@@ -372,28 +391,40 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
           f"{s['e_x'] * 100:+.1f} / {s['e_y'] * 100:+.1f}, {s['e_theta']:+.1f} |")
     w("")
     proto = res["robust:prototype"]["summary"]
-    worst = max((deviation(res[f"sil:{n}"]["rows"], res[f"float:{n}"]["rows"]), n)
-                for n in ("free_x", "full_parking"))
+    asked = {n: deviation(res[f"sil:{n}"]["rows"], res[f"float:{n}"]["rows"])
+             for n in ("free_x", "full_parking")}
+    rest = max((deviation(res[f"sil:{n}"]["rows"], res[f"float:{n}"]["rows"]), n)
+               for n in SCENARIOS if n not in asked)
     w("## Known gaps")
     w("")
-    w(f"- **SIL vs float, per sample.** The issue asks for 2 cm / 2 deg at every sample on the "
-      f"free-x and full-parking runs; we measure up to {worst[0][0] * 100:.1f} cm / "
-      f"{worst[0][1]:.1f} deg ({worst[1]}). Both engines park, in the same mode sequence, "
-      "and along the SIL run the table's F follows the float F within its certification "
-      "(tests/sil/test_scenarios.py checks both). The gap is the closed loop's: with both "
-      "brakes off nothing damps yaw, the robot coasts with its last turn rate until F leaves "
-      "the brake-free band, and a brake edge one control period (10 ms) earlier changes that "
-      "rate by about 0.3 deg/s. Halving the model's sub-step moves the closed loop by as "
-      "much, although the integrator alone (same commands) moves it by millimetres. Closing "
-      "the gap needs a controller that brakes the coasting rate away (stronger small-rate "
-      "damping in the rules) or yaw damping in the robot; the membership shapes we tried "
-      "that damp harder stopped converging within the 3 deg / 3 cm gate. The strict test is "
-      "kept as an expected failure that prints the figure.")
-    w(f"- **The `prototype` preset does not park** (the robustness table: "
-      f"{proto['brake_switches']} brake switches). Its inertia is a sixth of the paper's, so "
-      "a brake pulse turns it six times faster, and its 15/25 ms brake delays add one to "
-      "three control periods of lag: the heading loop overshoots and limit-cycles. Tune "
-      "against the real robot's identified parameters before trusting it there.")
+    w("- **SIL vs float, per sample, beyond the two runs the issue names.** free_x: "
+      + f"{asked['free_x'][0] * 100:.2f} cm / {asked['free_x'][1]:.2f} deg, full_parking: "
+      + f"{asked['full_parking'][0] * 100:.2f} cm / {asked['full_parking'][1]:.2f} deg "
+      "(bound 2 cm / 2 deg, asserted). On the other scenarios the largest is "
+      + f"{rest[0][0] * 100:.1f} cm / {rest[0][1]:.1f} deg ({rest[1]}): they start further "
+      "out or turned, coast longer with F just inside the band, and a single extra pulse in "
+      "one engine shifts the rest of the run; both engines park in every case. Closing it "
+      "would take a band edge F crosses steeply (F depends little on e_y where e_y saturates) "
+      "or a table accurate to about 0.002 there.")
+    w("- **Rate filter against mocap noise.** The default filter (rate_alpha_q8 = 16, 0.16 s) "
+      "parks with up to about 0.1 deg of heading noise; at 0.2 deg the noise crosses the "
+      "0.13 band and the brakes chatter, so the robustness runs above use 8 (0.32 s), as "
+      "docs/streaming.md tells a lab to. A slower filter costs agreement and time on the "
+      "noise-free runs, which is why it is not the default. A two-state (alpha-beta) "
+      "heading/rate tracker measured far better on noise (38 switches at 0.2 deg with the "
+      "0.13 band) but moved more under perturbed F; it is the next thing to try in the firmware.")
+    if proto["converged"]:
+        w(f"- **The `prototype` preset parks, but roughly** ({proto['brake_switches']} brake "
+          "switches, against about 20 on paper_093_dc). Its inertia is a sixth of the paper's, "
+          "so a brake pulse turns it six times faster, and its 15/25 ms brake delays add one to "
+          "three control periods of lag: the heading loop overshoots before it settles. Tune "
+          "against the real robot's identified parameters before trusting it there.")
+    else:
+        w(f"- **The `prototype` preset does not park** (the robustness table: "
+          f"{proto['brake_switches']} brake switches). Its inertia is a sixth of the paper's, "
+          "so a brake pulse turns it six times faster, and its 15/25 ms brake delays add one to "
+          "three control periods of lag: the heading loop overshoots and limit-cycles. Tune "
+          "against the real robot's identified parameters before trusting it there.")
     w("")
     if sweep_info:
         st = sweep_info["stats"]
@@ -430,9 +461,13 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
 
 PRESETS = ("paper", "paper_093", "paper_093_dc", "high_friction_093_dc", "prototype")
 HF = ("hf_y0.8_th-40", "hf_y0.5_th30", "hf_y-0.5_th-40")
-ROBUST = (("robust:mocap", "full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise"),
+ROBUST = (("robust:mocap", "full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise, "
+                           "rate_alpha_q8 = 8"),
+          ("robust:mocap_fine", "full_parking, mocap 10 ms latency, 0.5 mm / 0.1 deg noise, "
+                                "default rate filter"),
           ("robust:prototype", "full_parking on `prototype` (I = 0.16, brake delays 15/25 ms)"),
-          ("robust:dropouts", "full_parking, mocap noise plus 5 % dropouts in bursts of 3"))
+          ("robust:dropouts", "full_parking, mocap noise (0.2 deg, rate_alpha_q8 = 8) plus 5 % "
+                              "dropouts in bursts of 3"))
 
 
 def main() -> int:
@@ -467,12 +502,16 @@ def main() -> int:
                      "changes": {"preset": "paper_093_dc"}})
     noisy = MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
                         sigma_theta=math.radians(0.2))
+    slow_rate = {"params": {"rate_alpha_q8": 8}}  # docs/streaming.md: for 0.2 deg of noise
     jobs.append({"key": "robust:mocap", "scenario": "full_parking", "engine": "sil",
-                 "mocap": noisy})
+                 "mocap": noisy, "changes": slow_rate})
+    jobs.append({"key": "robust:mocap_fine", "scenario": "full_parking", "engine": "sil",
+                 "mocap": MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
+                                      sigma_theta=math.radians(0.1))})
     jobs.append({"key": "robust:prototype", "scenario": "full_parking", "engine": "sil",
                  "changes": {"preset": "prototype"}})
     jobs.append({"key": "robust:dropouts", "scenario": "full_parking", "engine": "sil",
-                 "mocap": MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
+                 "changes": slow_rate, "mocap": MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
                                       sigma_theta=math.radians(0.2), dropout_prob=0.05,
                                       dropout_burst=3)})
     print(f"{len(jobs)} runs on {args.jobs} workers", file=sys.stderr)

@@ -185,7 +185,7 @@ _HIGH_FRICTION = {"m": 9.0, "mu1": 0.80, "mu2": 0.80}
 
 # Rolling resistance of the omni wheel's rollers (polyurethane on plain bearings): 0.02 of the
 # load, 0.44 N on the 6.8 kg robot. Chosen, not measured; the order of magnitude of hard rollers
-# on a floor (0.005-0.03). It decelerates a coasting turn by about 4 deg/s^2, where the paper's
+# on a floor (0.005-0.03). It decelerates a coasting turn by about 7 deg/s^2, where the paper's
 # frictionless rollers let a turn go on (and grow: the yaw mode is unstable when pushed from
 # behind). docs/dynamics.md, "Omni rollers".
 _ROLLER_RESISTANCE = 0.02
