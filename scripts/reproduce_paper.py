@@ -332,12 +332,28 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
         w(f"| {name} | {_ok(a)}, {_t(a['t_park'])} | {_ok(p)}, {_t(p['t_park'])}, "
           f"{p['e_y'] * 100:+.1f} / {p['e_theta']:+.1f} |")
     w("")
+    asym = {k: float(np.abs(res[f"{src}:full_parking"]["rows"]["y"]
+                            + res[f"mirror:{k}"]["rows"]["y"]).max())
+            for k, src in (("ours", "float"), ("printed", "printed"))}
+    mir = {k: res[f"mirror:{k}"]["summary"] for k in asym}
     w(f"Antisymmetric: {n_ours}/{len(SCENARIOS)} park; printed: {n_printed}/{len(SCENARIOS)}. "
-      "Decision: the antisymmetric table. Why the printed row fails: with e_theta = N (the robot "
-      "heading too far left) and de_theta = N (turning further left), it answers P (brake 1, "
-      "turn left), which drives the error further, and to de_theta = P (already turning back) "
-      "it answers N (brake 2), which speeds the return up instead of damping it, so it "
-      "overshoots; the mirror of the printed row P answers both the other way round. We read the printed row as a column-order "
+      "The symmetry test: the full parking run from the mirrored start [-0.2, -0.6, 0] against "
+      "the mirror image of the run from [-0.2, +0.6, 0]. Antisymmetric table: the two paths "
+      f"differ by at most {asym['ours'] * 100:.2f} cm in y (parks at "
+      f"{_t(mir['ours']['t_park'])} s either way); printed table: by "
+      f"{asym['printed'] * 100:.1f} cm, parking at {_t(mir['printed']['t_park'])} s on one side "
+      f"and {_t(res['printed:full_parking']['summary']['t_park'])} s on the other. "
+      "Decision: the antisymmetric table. The paper says its rule bases are symmetric, and only "
+      "the antisymmetric row makes the controller treat a start on the left as the mirror of "
+      "one on the right. What the printed row does: with e_theta = N (the robot heading too far "
+      "left) and de_theta = N (turning further left), it answers P (brake 1, turn left), which "
+      "drives the error further, and to de_theta = P (already turning back) it answers N "
+      "(brake 2), which speeds the return up instead of damping it. "
+      + ("On the model without roller resistance that overshoot cost it a scenario (11/12); "
+         "with the rollers stopping each coasting turn, the tuned membership functions absorb it "
+         "and it parks as often, so the decision now rests on symmetry, not on convergence. "
+         if n_printed == n_ours else "That is why it overshoots where ours parks. ")
+      + "We read the printed row as a column-order "
       "typo. The exact printed table, with its own membership functions, is kept as "
       "codegen/mamr_codegen/specs/paper_as_printed.toml.")
     w("")
@@ -493,7 +509,14 @@ def main() -> int:
         jobs.append({"key": f"float:{name}", "scenario": name, "engine": "float",
                      "keep_rows": True})
         jobs.append({"key": f"printed:{name}", "scenario": name, "engine": "float",
-                     "spec": printed})
+                     "spec": printed, "keep_rows": name == "full_parking"})
+    # The mirror image of the full parking start, for the symmetry the paper claims.
+    mirrored = {"c0": (SCENARIOS["full_parking"].c0[0], -SCENARIOS["full_parking"].c0[1],
+                       -SCENARIOS["full_parking"].c0[2])}
+    jobs.append({"key": "mirror:ours", "scenario": "full_parking", "engine": "float",
+                 "changes": mirrored, "keep_rows": True})
+    jobs.append({"key": "mirror:printed", "scenario": "full_parking", "engine": "float",
+                 "changes": mirrored, "spec": printed, "keep_rows": True})
     for preset in PRESETS:
         jobs.append({"key": f"preset:{preset}", "scenario": "full_parking", "engine": "sil",
                      "changes": {"preset": preset}})
