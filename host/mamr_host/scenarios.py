@@ -10,7 +10,9 @@ and a DC-motor drive. The printed value makes a 6.8 kg robot with a 2.8 m wheelb
 prototype photo and the capture volume rule out; with it the yaw inertia about the brake axle is
 6.9 kg m^2 and the robot turns an order of magnitude slower than the paper's figures show. The DC
 drive (back-EMF damping, gearbox stiction) gives the steady ~0.1 m/s of the paper's runs, where
-the paper's ideal force accelerates without bound. The "increased friction" runs use
+the paper's ideal force accelerates without bound. Its omni rollers resist sliding sideways,
+so a coasting turn stops, where the paper's frictionless ones let it go on and grow (the SIL
+and the float design could not then agree sample by sample). The "increased friction" runs use
 ``high_friction_093_dc`` (ballast plus skid-resistant paint, as the paper describes; it gives no
 numbers, the preset documents ours).
 """
