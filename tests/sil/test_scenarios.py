@@ -106,8 +106,11 @@ def test_table_follows_float_design_along_the_run(name):
     assert np.all(np.abs(f_sil[clear_off]) < off)
 
 
-@pytest.mark.parametrize("name", AGREEMENT)
+@pytest.mark.parametrize("name", list(SCENARIOS))
 def test_sil_and_float_design_reach_the_same_outcome(name):
+    """Every scenario, not only the two held to the per-sample bound: the other runs coast
+    longer with F just inside the band, where one engine can fire one pulse more than the
+    other (docs/paper-reproduction.md, Known gaps), but both must park the same way."""
     sil, flt = result(name), result(name, "float")
     ss, sf = sil.summary(), flt.summary()
     assert ss["converged"] and sf["converged"]
