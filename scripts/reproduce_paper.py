@@ -477,13 +477,13 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
 
 PRESETS = ("paper", "paper_093", "paper_093_dc", "high_friction_093_dc", "prototype")
 HF = ("hf_y0.8_th-40", "hf_y0.5_th30", "hf_y-0.5_th-40")
-ROBUST = (("robust:mocap", "full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise, "
-                           "rate_alpha_q8 = 8"),
-          ("robust:mocap_fine", "full_parking, mocap 10 ms latency, 0.5 mm / 0.1 deg noise, "
-                                "default rate filter"),
+ROBUST = (("robust:mocap", ("full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise, "
+                            "rate_alpha_q8 = 8")),
+          ("robust:mocap_fine", ("full_parking, mocap 10 ms latency, 0.5 mm / 0.1 deg noise, "
+                                 "default rate filter")),
           ("robust:prototype", "full_parking on `prototype` (I = 0.16, brake delays 15/25 ms)"),
-          ("robust:dropouts", "full_parking, mocap noise (0.2 deg, rate_alpha_q8 = 8) plus 5 % "
-                              "dropouts in bursts of 3"))
+          ("robust:dropouts", ("full_parking, mocap noise (0.2 deg, rate_alpha_q8 = 8) plus 5 % "
+                               "dropouts in bursts of 3")))
 
 
 def main() -> int:

@@ -62,9 +62,10 @@ def implicit_coulomb_step(q_star: tuple[float, float], a: tuple[float, float],
     ``1/2 |q - q*|_A^2 + sum w |J q|``, which is the implicit Euler step of Coulomb's law.
 
     Contacts must be pairwise non-parallel (true for the two brakes, the drive's gearbox friction
-    and the omni rollers' sideways friction whenever y1 > 0 > y2). Then at the optimum either q = 0, or at most one contact sticks; every
-    such pattern gives a candidate in closed form, and the candidate with the lowest objective is
-    the exact minimiser (the true pattern is among them and the function is strictly convex).
+    and the omni rollers' sideways friction whenever y1 > 0 > y2). Then at the optimum either
+    q = 0, or at most one contact sticks; every such pattern gives a candidate in closed form,
+    and the candidate with the lowest objective is the exact minimiser (the true pattern is among
+    them and the function is strictly convex).
     """
     live = [c for c in contacts if c[2] > 0.0]
     if not live:

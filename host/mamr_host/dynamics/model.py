@@ -13,8 +13,8 @@ Each sub-step is split so that every physical guarantee holds exactly in discret
 
 1. gyroscopic terms by an implicit-midpoint (Cayley) update, which conserves kinetic energy;
 2. drive force explicitly, back-EMF damping implicitly;
-3. Coulomb friction of both brakes and of the drive gearbox by the exact implicit step
-   (:func:`implicit_coulomb_step`): stick or slide, never a NaN, never chatter;
+3. Coulomb friction of both brakes, the drive gearbox and the omni rollers by the exact implicit
+   step (:func:`implicit_coulomb_step`): stick or slide, never a NaN, never chatter;
 4. the pose by the exact SE(2) exponential of the constant body twist, so a stuck brake point
    does not move and point b only moves along the heading.
 """
@@ -101,8 +101,8 @@ class Robot:
         """(xdot_r, thetadot, stuck flags) after one sub-step: gyroscopic, drive, friction.
 
         ``caps``: kinetic friction capacity of each brake now (N); ``roller``: the omni rollers'
-        sideways capacity (N); ``stuck``: which wheels ended
-        the previous sub-step stuck, so may hold up to ``static_ratio`` times more.
+        sideways capacity (N); ``stuck``: which wheels ended the previous sub-step stuck, so may
+        hold up to ``static_ratio`` times more.
         """
         p = self.params
         ib = p.inertia_b
@@ -117,7 +117,7 @@ class Robot:
         #    dead zone: at rest a command below the gearbox friction gives exactly no motion).
         mass = (p.m + h * damping, ib)
         q_star = ((p.m * u + h * force) / mass[0], r)
-        # 3. Exact Coulomb step for the braked wheels and the gearbox.
+        # 3. Exact Coulomb step for the braked wheels, the gearbox and the rollers.
         boost = stuck if p.static_ratio != 1.0 else (0, 0)
         qu, qr = implicit_coulomb_step(q_star, mass,
                                        self._contacts(h, caps, stiction, roller, boost))

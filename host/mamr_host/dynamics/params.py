@@ -160,7 +160,8 @@ class RobotParams:
         wheel, ``-(alpha - x_drive) * thetadot`` = ``-3*alpha*thetadot``, so it is the one thing in
         the model that resists yaw while both brakes are released (docs/dynamics.md).
         """
-        return self.roller_resistance * self.m * self.g * max(0.0, 1.0 - 2.0 * self.normal_fraction)
+        load_share = max(0.0, 1.0 - 2.0 * self.normal_fraction)
+        return self.roller_resistance * self.m * self.g * load_share
 
     @property
     def x_drive(self) -> float:
