@@ -1,9 +1,10 @@
 """The exact implicit Coulomb step against brute-force minimisation and closed-form cases."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mamr_host.dynamics import implicit_coulomb_step, regularised_coulomb
+from mamr_host.dynamics import friction, implicit_coulomb_step, regularised_coulomb
 from scipy.optimize import minimize
 
 
@@ -67,3 +68,40 @@ def test_regularised_coulomb_saturates_and_is_odd():
     assert regularised_coulomb(1.0, 10.0, 1e-4) == -10.0 * 1.0 / np.sqrt(1.0 + 1e-8)
     assert regularised_coulomb(0.0, 10.0, 1e-4) == 0.0
     assert regularised_coulomb(-0.3, 2.0, 1e-3) == -regularised_coulomb(0.3, 2.0, 1e-3)
+
+
+velocity = st.floats(-2.0, 2.0, allow_nan=False)
+impulse = st.floats(0.0, 0.05, allow_nan=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(u=velocity, r=velocity, wg=impulse, wr=impulse, lever=st.floats(-0.5, -0.05),
+       m=st.floats(1.0, 10.0), ib=st.floats(0.1, 3.0))
+def test_separable_shortcut_equals_the_enumeration(u, r, wg, wr, lever, m, ib):
+    """Both brakes released: the gearbox acts on xdot_r, the rollers on thetadot, so the step
+    splits into two soft thresholds; it must be the minimiser the general search finds."""
+    contacts = [(1.0, 0.0, wg), (0.0, lever, wr)]
+    live = [c for c in contacts if c[2] > 0.0]
+    fast = implicit_coulomb_step((u, r), (m, ib), contacts)
+    slow = friction._enumerate((u, r), (m, ib), live) if live else (u, r)
+    # The objective compares candidates in floating point, so with a tiny impulse the search can
+    # pick a neighbour 1e-10 away; the closed form is exact. It is never worse, and close.
+    assert objective(fast, (u, r), (m, ib), contacts) <= \
+        objective(slow, (u, r), (m, ib), contacts) + 1e-15
+    assert fast == pytest.approx(slow, abs=1e-8)
+    # and it is the soft threshold, stopping at exactly zero
+    assert fast[0] == 0.0 or abs(fast[0]) == pytest.approx(abs(u) - wg / m)
+    assert fast[1] == 0.0 or abs(fast[1]) == pytest.approx(abs(r) - wr * abs(lever) / ib)
+
+
+def test_shortcut_is_not_taken_when_a_brake_couples_the_coordinates():
+    contacts = [(1.0, -0.155, 0.01), (1.0, 0.0, 0.0015), (0.0, -0.28, 0.0004)]
+    assert friction._separable_step((0.1, 0.2), (6.8, 1.06), contacts) is None
+    assert implicit_coulomb_step((0.1, 0.2), (6.8, 1.06), contacts) == \
+        friction._enumerate((0.1, 0.2), (6.8, 1.06), contacts)
+
+
+def test_at_rest_with_nothing_pushing_stays_exactly_at_rest():
+    contacts = [(1.0, -0.155, 0.01), (1.0, 0.155, 0.01), (1.0, 0.0, 0.0015), (0.0, -0.28, 0.0004)]
+    assert implicit_coulomb_step((0.0, 0.0), (6.8, 1.06), contacts) == (0.0, 0.0)
+    assert friction._enumerate((0.0, 0.0), (6.8, 1.06), contacts) == (0.0, 0.0)
