@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import itertools
-import json
 import shutil
 import struct
 import subprocess
@@ -37,6 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fis_header
+from figures_out import add_json_option, emit
 from mamr_codegen.inference import FloatEngine
 from mamr_codegen.spec import load_spec
 from mamr_codegen.units import RAW_PER_UNIT, to_raw
@@ -190,14 +190,9 @@ def _python_table(spec):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=200)
-    ap.add_argument("--json", type=Path)
+    add_json_option(ap)
     args = ap.parse_args()
-    result = measure(args.points)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
-    return 0
+    return emit(measure(args.points), args.json)
 
 
 if __name__ == "__main__":

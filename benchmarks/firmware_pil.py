@@ -26,7 +26,6 @@ import argparse
 import bisect
 import fcntl
 import hashlib
-import json
 import math
 import os
 import resource
@@ -48,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # The step analysis of the firmware's own benchmark (benchmarks/control_step_cycles.py): the
 # same symbols, timed in this one PIL run instead of a second one.
 import control_step_cycles as csc
+from figures_out import add_json_option, emit
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "build" / "bench" / "firmware"
@@ -262,13 +262,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="full_parking")
     ap.add_argument("--duration", type=float)
-    ap.add_argument("--json", type=Path)
+    add_json_option(ap)
     args = ap.parse_args()
-    text = json.dumps(measure(args.scenario, args.duration), indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
-    return 0
+    return emit(measure(args.scenario, args.duration), args.json)
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from figures_out import add_json_option, emit  # a sibling script (benchmarks/)
 from mamr_codegen.inference import FloatEngine
 from mamr_codegen.spec import load_spec
 from mamr_host.scenarios import Goal, get_scenario
@@ -114,13 +115,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--stream-s", type=float, default=10.0)
-    ap.add_argument("--json", type=Path)
+    add_json_option(ap)
     args = ap.parse_args()
-    text = json.dumps(measure(args.repeats, args.stream_s), indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
-    return 0
+    return emit(measure(args.repeats, args.stream_s), args.json)
 
 
 if __name__ == "__main__":

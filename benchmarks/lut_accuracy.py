@@ -12,11 +12,11 @@ deterministic (seeded), no timing.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from figures_out import add_json_option, emit  # a sibling script (benchmarks/)
 from mamr_codegen import report
 from mamr_codegen.inference import FloatEngine
 from mamr_codegen.lut import compile_lut
@@ -55,13 +55,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--random", type=int, default=100_000)
     ap.add_argument("--grid", type=int, default=41)
-    ap.add_argument("--json", type=Path)
+    add_json_option(ap)
     args = ap.parse_args()
-    text = json.dumps(measure(random_points=args.random, grid=args.grid), indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
-    return 0
+    return emit(measure(random_points=args.random, grid=args.grid), args.json)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import signal
@@ -34,6 +33,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from figures_out import add_json_option, emit  # a sibling script (benchmarks/)
 from mamr_host.runlog import data_rows, read_run_log
 
 CLI = [sys.executable, "-m", "mamr_host.cli"]
@@ -48,7 +48,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=100.0)
-    ap.add_argument("--json", help="also write the figures to this file")
+    add_json_option(ap)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         link = Path(tmp) / "board"
@@ -88,10 +88,7 @@ def main() -> int:
         "send_jitter_ms": pct(jitter),
         "latency_ms": pct(d["latency_ms"][np.isfinite(d["latency_ms"])]),
     }
-    print(json.dumps(result, indent=2))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
-    return 0
+    return emit(result, args.json)
 
 
 if __name__ == "__main__":
