@@ -16,7 +16,7 @@ import numpy as np
 
 from . import __version__, algorithm1, fis, report
 from .cemit import emit_header
-from .errors import UserError
+from .errors import UserError, run_cli
 from .inference import FloatEngine
 from .lut import compile_lut
 from .model import INPUT_NAMES
@@ -209,18 +209,7 @@ def _emit(text: str, output: Path | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
-    try:
-        return int(args.func(args) or 0)
-    except UserError as exc:
-        print(f"mamr-codegen: error: {exc}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:
-        return 0
+    return run_cli(build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -11,8 +11,9 @@ import importlib
 import pkgutil
 import sys
 
+from mamr_codegen.errors import run_cli
+
 from . import __version__, commands
-from .errors import UserError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,19 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
-    try:
-        return int(args.func(args) or 0)
-    except UserError as exc:
-        print(f"mamr-host: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("mamr-host: interrupted", file=sys.stderr)
-        return 130
+    return run_cli(build_parser(), argv)
 
 
 if __name__ == "__main__":

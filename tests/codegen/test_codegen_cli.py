@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import json
 import re
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
 from conftest import INCLUDE, build_host_lookup, run_c_lookup
 from mamr_codegen import algorithm1
 from mamr_codegen.cli import main
+from mamr_codegen.errors import run_cli
 from mamr_codegen.spec import DEFAULT_SPEC, load_spec
 from mamr_codegen.units import inputs_to_raw
 from test_codegen_fis import LAB_FIS
@@ -174,3 +177,29 @@ def test_help_teaches(capsys):
 def test_installed_entry_point():
     result = subprocess.run(["mamr-codegen", "--version"], capture_output=True, text=True, check=True)
     assert result.stdout.startswith("mamr-codegen ")
+
+
+def test_a_reader_closing_the_pipe_early_ends_quietly(tmp_path):
+    """`mamr-codegen eval ... | head -1`: the closed pipe ends the run with status 0 and no
+    traceback (run_cli, shared by both CLIs)."""
+    rows = "\n".join(f"{t % 90},{(t % 200) / 200 - 0.5},{t % 60}" for t in range(20000))
+    csv_in = tmp_path / "in.csv"
+    csv_in.write_text("e_theta,e_y,de_theta\n" + rows + "\n")
+    proc = subprocess.Popen([sys.executable, "-m", "mamr_codegen.cli", "eval", "--engine", "float",
+                             "--csv", str(csv_in)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    assert proc.stdout.readline()
+    proc.stdout.close()  # what `head -1` does after its line
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err
+
+
+def test_ctrl_c_is_one_line_with_status_130(capsys):
+    def interrupted(_args):
+        raise KeyboardInterrupt
+
+    parser = argparse.ArgumentParser(prog="mamr-x")
+    parser.add_subparsers().add_parser("go").set_defaults(func=interrupted)
+    assert run_cli(parser, ["go"]) == 130
+    assert capsys.readouterr().err == "mamr-x: interrupted\n"
