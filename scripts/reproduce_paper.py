@@ -62,9 +62,9 @@ TUNING = [
       "inside the 5 cm / 5 deg bands")),
     ("model: omni rollers", "frictionless (the paper)", "0.02 of the load (_dc presets)",
      ("without them nothing resisted yaw with the brakes off and the yaw mode is unstable, so "
-      "a brake edge one control period apart changed the rest of the run: the float design "
-      "itself moved 3.7 cm / 7.7 deg when 0.001 was added to F, and the SIL and float runs "
-      "were up to 3.8 cm / 9.7 deg apart (docs/dynamics.md, 'Omni rollers')")),
+      "a brake edge one control period apart changed the rest of the run (the section on the "
+      "omni rollers above measures it); the SIL and float runs were up to 3.8 cm / 9.7 deg "
+      "apart on full_parking and free_x")),
     ("Algorithm 1 threshold / release", "0.2 / 0.15", "0.13 / 0.09",
      ("once a coasting turn dies out the robot holds the heading the last pulse left, so the "
       "band must be narrower than the 3 deg gate: at the goal 0.2 let it coast at 3.75 deg "
@@ -96,9 +96,15 @@ def _job(job: dict) -> dict:
     sc = job.get("scenario_obj") or SCENARIOS[job["scenario"]]
     if job.get("changes"):
         sc = sc.with_overrides(**job["changes"])
-    kw = {"engine_kwargs": {"spec_path": job["spec"]}} if job.get("spec") else {}
+    engine_kwargs = dict(job.get("engine_kwargs", {}))
+    if job.get("spec"):
+        engine_kwargs["spec_path"] = job["spec"]
+    kw = {"engine_kwargs": engine_kwargs}
     if job.get("mocap") is not None:
         kw["mocap"] = job["mocap"]
+    if job.get("robot_changes"):
+        from mamr_host.dynamics import get_preset
+        kw["robot_params"] = get_preset(sc.preset).replace(**job["robot_changes"])
     res = run(sc, job["engine"], **kw)
     out = {"key": job["key"], "summary": res.summary()}
     if job.get("keep_rows"):
@@ -399,12 +405,36 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
     w("")
     w("## Robustness")
     w("")
-    w("| run | parked | t_align (s) | t_park (s) | final e_x / e_y (cm), e_theta (deg) |")
-    w("| --- | --- | ---: | ---: | --- |")
+    w("| run | parked | t_align (s) | t_park (s) | final e_x / e_y (cm), e_theta (deg) | "
+      "brake switches |")
+    w("| --- | --- | ---: | ---: | --- | ---: |")
     for key, label in ROBUST:
         s = res[key]["summary"]
         w(f"| {label} | {_ok(s)} | {_t(s['t_align'])} | {_t(s['t_park'])} | "
-          f"{s['e_x'] * 100:+.1f} / {s['e_y'] * 100:+.1f}, {s['e_theta']:+.1f} |")
+          f"{s['e_x'] * 100:+.1f} / {s['e_y'] * 100:+.1f}, {s['e_theta']:+.1f} | "
+          f"{s['brake_switches']} |")
+    w("")
+    w("The rate filter (rate_alpha_q8) against heading noise: docs/streaming.md tells a lab "
+      "which to use from these runs.")
+    w("")
+    w("## Why the model's omni rollers resist sliding")
+    w("")
+    w("How far the float design's full parking run moves when its fuzzy output is off by "
+      f"{F_OFFSET:g} (largest distance to the unperturbed run at the same instant), with the "
+      "paper's frictionless omni rollers and with ours (docs/dynamics.md, 'Omni rollers'):")
+    w("")
+    w("| omni rollers | F + offset (cm / deg) | F - offset (cm / deg) |")
+    w("| --- | --- | --- |")
+    for label, key in (("frictionless (the paper)", "free"), ("roller_resistance 0.02", "ours")):
+        base = res["float:full_parking" if key == "ours" else f"sens:{key}:0"]["rows"]
+        cells = [deviation(res[f"sens:{key}:{sign}"]["rows"], base) for sign in ("+", "-")]
+        w(f"| {label} | " + " | ".join(f"{d * 100:.2f} / {t:.2f}" for d, t in cells) + " |")
+    w("")
+    w("Without resistance a turn that a brake pulse starts goes on (and grows) until the next "
+      "pulse, so whether a pulse lands one control period earlier or later decides how far the "
+      "runs part, and the two signs of the same error give very different answers. With it the "
+      "deviation is bounded and about the same either way, which is what lets the SIL be held "
+      "to 2 cm / 2 deg of the float design.")
     w("")
     proto = res["robust:prototype"]["summary"]
     asked = {n: deviation(res[f"sil:{n}"]["rows"], res[f"float:{n}"]["rows"])
@@ -477,10 +507,13 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
 
 PRESETS = ("paper", "paper_093", "paper_093_dc", "high_friction_093_dc", "prototype")
 HF = ("hf_y0.8_th-40", "hf_y0.5_th30", "hf_y-0.5_th-40")
+F_OFFSET = 0.001  # output units: the sensitivity runs perturb the float design's F by this
 ROBUST = (("robust:mocap", ("full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise, "
                             "rate_alpha_q8 = 8")),
           ("robust:mocap_fine", ("full_parking, mocap 10 ms latency, 0.5 mm / 0.1 deg noise, "
                                  "default rate filter")),
+          ("robust:mocap_default", ("full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise, "
+                                    "default rate filter")),
           ("robust:prototype", "full_parking on `prototype` (I = 0.16, brake delays 15/25 ms)"),
           ("robust:dropouts", ("full_parking, mocap noise (0.2 deg, rate_alpha_q8 = 8) plus 5 % "
                                "dropouts in bursts of 3")))
@@ -528,6 +561,15 @@ def main() -> int:
     slow_rate = {"params": {"rate_alpha_q8": 8}}  # docs/streaming.md: for 0.2 deg of noise
     jobs.append({"key": "robust:mocap", "scenario": "full_parking", "engine": "sil",
                  "mocap": noisy, "changes": slow_rate})
+    jobs.append({"key": "robust:mocap_default", "scenario": "full_parking", "engine": "sil",
+                 "mocap": noisy})
+    for key, changes in (("free", {"roller_resistance": 0.0}), ("ours", {})):
+        for sign, offset in (("0", 0.0), ("+", F_OFFSET), ("-", -F_OFFSET)):
+            if key == "ours" and sign == "0":
+                continue  # that is the float:full_parking run
+            jobs.append({"key": f"sens:{key}:{sign}", "scenario": "full_parking",
+                         "engine": "float", "robot_changes": changes, "keep_rows": True,
+                         "engine_kwargs": {"f_offset": offset}})
     jobs.append({"key": "robust:mocap_fine", "scenario": "full_parking", "engine": "sil",
                  "mocap": MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
                                       sigma_theta=math.radians(0.1))})

@@ -195,3 +195,26 @@ def test_sil_run_is_deterministic():
     assert set(again) == set(first)
     for col in first:
         assert np.array_equal(again[col], first[col]), col
+
+
+def test_float_design_offset_moves_f_by_exactly_the_offset():
+    """The sensitivity knob of docs/paper-reproduction.md: F + offset, nothing else, as long
+    as the two runs have made the same brake decisions."""
+    base = result("free_x", "float").rows
+    off = run(SCENARIOS["free_x"], "float", duration=2.0, engine_kwargs={"f_offset": 0.01}).rows
+    n = len(off["t"])
+    same = np.flatnonzero((off["brake1"] != base["brake1"][:n])
+                          | (off["brake2"] != base["brake2"][:n]))
+    k = int(same[0]) if same.size else n
+    assert k > 10
+    assert np.allclose(off["F"][:k] - base["F"][:k], 0.01, atol=1e-12)
+
+
+def test_robot_params_replace_the_scenarios_preset():
+    sc = SCENARIOS["free_x"]
+    same = run(sc, "sil", duration=5.0, robot_params=get_preset(sc.preset)).rows
+    free = run(sc, "sil", duration=5.0,
+               robot_params=get_preset(sc.preset).replace(roller_resistance=0.0)).rows
+    first = result("free_x").rows
+    assert np.array_equal(same["theta"], first["theta"][: len(same["theta"])])
+    assert not np.array_equal(free["theta"], same["theta"])

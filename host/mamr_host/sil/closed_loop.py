@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..dynamics import MocapParams, MocapSensor, Robot, get_preset
+from ..dynamics import MocapParams, MocapSensor, Robot, RobotParams, get_preset
 from ..dynamics.model import DEFAULT_SUBSTEP
 from ..errors import UserError
 from ..scenarios import Scenario
@@ -85,16 +85,18 @@ def mocap_for(sc: Scenario) -> MocapParams:
 def run(scenario: Scenario, engine: str = "sil", *, duration: float | None = None,
         seed: int = 0, substep: float = DEFAULT_SUBSTEP, mocap: MocapParams | None = None,
         engine_kwargs: dict | None = None, progress: Callable[[float], None] | None = None,
-        pose_filter: Callable | None = None) -> RunResult:
+        pose_filter: Callable | None = None,
+        robot_params: RobotParams | None = None) -> RunResult:
     """Run ``scenario`` on ``engine`` for ``duration`` s (default: the scenario's).
 
     ``pose_filter(sample) -> list[sample]`` may drop, repeat or alter frames on their way to
-    the engine (fault injection); ``progress(t)`` is called about once per simulated second.
+    the engine (fault injection); ``progress(t)`` is called about once per simulated second;
+    ``robot_params`` replace the scenario's dynamics preset (what-if studies of the model).
     """
     duration = scenario.duration if duration is None else duration
     if not (math.isfinite(duration) and 0 < duration <= 3600):
         raise UserError(f"--duration must be in (0, 3600] s, got {duration}")
-    robot = Robot(get_preset(scenario.preset), substep=substep)
+    robot = Robot(robot_params or get_preset(scenario.preset), substep=substep)
     x0, y0, th0 = scenario.c0_rad
     state = robot.at_rest(x=x0, y=y0, theta=th0)
     sensor = MocapSensor(mocap or mocap_for(scenario), rng=np.random.default_rng(seed))

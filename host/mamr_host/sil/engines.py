@@ -205,8 +205,11 @@ class FloatEngine:
 
     name = "float"
 
-    def __init__(self, spec_path=DEFAULT_SPEC) -> None:
+    def __init__(self, spec_path=DEFAULT_SPEC, f_offset: float = 0.0) -> None:
+        """``f_offset`` (output units) is added to every F: how much does the closed loop move
+        when the fuzzy output is off by that much (scripts/reproduce_paper.py measures it)."""
         self.fuzzy = FuzzyFloat(load_spec(spec_path))
+        self.f_offset = float(f_offset)
         self.out_scale = output_scaling(spec_path).out_scale
         self.p = default_params(spec_path)
         self.mode = "IDLE"
@@ -289,7 +292,7 @@ class FloatEngine:
             self.rate += p["rate_alpha_q8"] / 256.0 * (raw - self.rate)
         else:
             self.rate = 0.0
-        F = float(self.fuzzy(math.degrees(e_th), e_y, math.degrees(self.rate)))
+        F = float(self.fuzzy(math.degrees(e_th), e_y, math.degrees(self.rate))) + self.f_offset
         self.side = self._algorithm1(F)
         self._advance(s.t, e_x, e_y, e_th)  # dwell on the capture clock, as the firmware
         self._set_outputs(e_x)
