@@ -21,7 +21,7 @@ import json
 from dataclasses import dataclass, field
 
 #: Bumped by hand only for changes the hash cannot express (e.g. a changed meaning of a field).
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 #: Default serial speed. 250000 baud is an exact divider of 16 MHz (0 % error) on the ATmega328P
 #: and on the UNO's 16U2 USB bridge, and is accepted by CH340 clones; 25 kB/s is ~5x what a
@@ -175,6 +175,9 @@ MESSAGES: tuple[Message, ...] = (
         F("pose_rejects", "u16", "count", "POSE frames rejected (invalid flag, range, time)"),
         F("pose_gaps", "u16", "count", "POSE seq numbers skipped (lost frames)"),
         F("tx_overruns", "u16", "count", "robot frames dropped because the link was busy"),
+        F("halt_reason", "u8", "enum", "why the controller is in HALTED (NONE otherwise)",
+          "HALT_REASON"),
+        F("attempts", "u8", "count", "re-alignments since START (bounded by realign_max)"),
     )),
     Message("INFO", 0x82, R2H, "Firmware identity and state (answer to INFO_REQ).", (
         F("fw_version", "u16", "", "firmware version, major*256 + minor"),
@@ -211,7 +214,21 @@ ENUMS: tuple[Enum, ...] = (
         ("STOPPED", 2, "after STOP: drive off, brakes on; until START"),
         ("ALIGN", 3, "constant drive, fuzzy brakes, until y and theta converge"),
         ("APPROACH_X", 4, "saturated P drive on e_x with a minimum force, fuzzy brakes"),
-        ("PARKED", 5, "goal reached: drive off, brakes per parked_brakes"),
+        ("PARKED", 5, "goal reached: |e_x|, |e_y|, |e_theta| inside tol_x, park_tol_y, "
+                      "park_tol_theta (x not checked with free_x); drive off, brakes per "
+                      "parked_brakes"),
+        ("HALTED", 6, "terminal: the controller gave up, the robot stopped making progress or "
+                      "was pushed out of PARKED (TELEMETRY.halt_reason); drive off, brakes on; "
+                      "until START"),
+    )),
+    Enum("HALT_REASON", "TELEMETRY.halt_reason: why the controller entered HALTED.", (
+        ("NONE", 0, "not halted"),
+        ("GAVE_UP", 1, "still outside park_tol_y / park_tol_theta at the goal after "
+                       "realign_max re-alignments"),
+        ("NO_PROGRESS", 2, "driven for stall_ms without moving stall_um (stuck brakes, dead "
+                           "drive, wheel in a dead zone)"),
+        ("LEFT_PARK", 3, "moved out of twice the parking tolerances while PARKED (pushed); "
+                         "reported, not re-parked: see docs/controller.md"),
     )),
     Enum("NAK_REASON", "NAK.reason.", (
         ("UNKNOWN_MSG", 1, "message id not known to this firmware"),
@@ -253,13 +270,27 @@ PARAMS: tuple[Param, ...] = (
       "Algorithm 1 hysteresis: an engaged brake releases when |F| < off "
       "(off >= on means no hysteresis)"),
     P(10, "timeout_ms", "ms", 250, 20, 5000, "no valid pose this long while driving -> SAFE"),
-    P(11, "rate_alpha_q8", "1/256", 16, 1, 256,
-      "heading-rate low-pass: y += alpha/256 * (x - y); 256 = no filter"),
+    P(11, "est_alpha_q8", "1/256", 192, 1, 255,
+      "heading tracker (alpha-beta on the capture clock): heading gain alpha/256"),
     P(12, "goal_x_um", "um", 2300000, -100000000, 100000000, "goal x (world frame)"),
     P(13, "goal_y_um", "um", 0, -100000000, 100000000, "goal y (world frame)"),
     P(14, "goal_beta_bam", "BAM", 0, -32768, 32767, "goal heading beta"),
     P(15, "free_x", "bool", 0, 0, 1, "1 = PARKED once y and theta converge (x free)"),
     P(16, "parked_brakes", "bool", 1, 0, 1, "brakes in PARKED: 0 off (the paper), 1 on"),
+    P(17, "est_beta_q16", "1/65536", 400, 0, 16384,
+      "heading tracker: rate gain beta/65536 (rate += beta * residual / dt)"),
+    P(18, "realign_max", "count", 3, 0, 255,
+      "re-alignments allowed when the x approach ends outside park_tol_y / park_tol_theta; "
+      "then HALTED"),
+    P(19, "stall_ms", "ms", 4000, 0, 60000,
+      "no-progress watchdog: driving this long without progress -> HALTED; 0 = off"),
+    P(20, "stall_um", "um", 20000, 1000, 1000000,
+      "no-progress watchdog: progress = the centre moved this far along x or y"),
+    P(21, "park_tol_y_um", "um", 45000, 0, 1000000,
+      "PARKED only with |e_y| <= this (wider than tol_y, the ALIGN gate, for the drift of "
+      "the x approach)"),
+    P(22, "park_tol_theta_bam", "BAM", 819, 0, 16384,
+      "PARKED only with |e_theta| <= this (819 = 4.5 deg; wider than tol_theta)"),
 )
 
 #: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).

@@ -166,7 +166,7 @@ static void check_outputs(const model_t *m)
 {
     mamr_outputs_t o;
     mamr_core_outputs(&m->core, &o);
-    if (o.brake1 > 1 || o.brake2 > 1 || o.mode > MAMR_MODE_PARKED) {
+    if (o.brake1 > 1 || o.brake2 > 1 || o.mode > MAMR_MODE_HALTED) {
         FAIL("impossible outputs b1=%u b2=%u mode=%u", o.brake1, o.brake2, o.mode);
     }
     int halt = o.brake1 && o.brake2 && o.drive_mN == 0;
@@ -176,6 +176,7 @@ static void check_outputs(const model_t *m)
         break;
     case MAMR_MODE_SAFE:
     case MAMR_MODE_STOPPED:
+    case MAMR_MODE_HALTED:
         if (!halt) FAIL("mode %u without drive off and both brakes on", o.mode);
         break;
     case MAMR_MODE_PARKED:
@@ -185,8 +186,10 @@ static void check_outputs(const model_t *m)
         break;
     case MAMR_MODE_ALIGN:
         if (o.brake1 && o.brake2) FAIL("ALIGN with both brakes on");
-        if (o.drive_mN != 0 && o.drive_mN != param(m, MAMR_PARAM_ALIGN_DRIVE_MN)) {
-            FAIL("ALIGN drive %d is not align_drive_mN", o.drive_mN);
+        /* The direction is the controller's (towards the goal along its axis). */
+        if (o.drive_mN != 0 && o.drive_mN != param(m, MAMR_PARAM_ALIGN_DRIVE_MN) &&
+            o.drive_mN != -param(m, MAMR_PARAM_ALIGN_DRIVE_MN)) {
+            FAIL("ALIGN drive %d is not +-align_drive_mN", o.drive_mN);
         }
         break;
     default: /* APPROACH_X */
@@ -352,12 +355,18 @@ static int model_pose(model_t *m, const uint8_t *body)
 static int step_transition_ok(uint8_t from, uint8_t to)
 {
     if (from == MAMR_MODE_ALIGN) {
-        return to == MAMR_MODE_ALIGN || to == MAMR_MODE_APPROACH_X || to == MAMR_MODE_PARKED;
+        return to == MAMR_MODE_ALIGN || to == MAMR_MODE_APPROACH_X || to == MAMR_MODE_PARKED ||
+               to == MAMR_MODE_HALTED; /* HALTED: the no-progress watchdog */
     }
     if (from == MAMR_MODE_APPROACH_X) {
-        return to == MAMR_MODE_APPROACH_X || to == MAMR_MODE_PARKED;
+        /* back to ALIGN: a re-alignment; HALTED: gave up or no progress */
+        return to == MAMR_MODE_APPROACH_X || to == MAMR_MODE_PARKED || to == MAMR_MODE_ALIGN ||
+               to == MAMR_MODE_HALTED;
     }
-    return from == to; /* IDLE, SAFE, STOPPED, PARKED: a pose changes nothing */
+    if (from == MAMR_MODE_PARKED) {
+        return to == MAMR_MODE_PARKED || to == MAMR_MODE_HALTED; /* pushed out of the park */
+    }
+    return from == to; /* IDLE, SAFE, STOPPED, HALTED: a pose changes nothing */
 }
 
 static void check_pose(model_t *m, const snapshot_t *before, const snapshot_t *after,
@@ -387,6 +396,9 @@ static void check_pose(model_t *m, const snapshot_t *before, const snapshot_t *a
     if (t.pose_seq != seq || t.pose_t_us != m->last_t_us || t.mode != after->out.mode ||
         t.outputs != bits || t.drive_mN != after->out.drive_mN) {
         FAIL("TELEMETRY does not report the step that ran");
+    }
+    if ((t.mode == MAMR_MODE_HALTED) != (t.halt_reason != MAMR_HALT_REASON_NONE)) {
+        FAIL("TELEMETRY mode %u with halt reason %u", t.mode, t.halt_reason);
     }
     if (t.crc_errors != after->counters.crc_errors ||
         t.framing_errors != after->counters.framing_errors ||

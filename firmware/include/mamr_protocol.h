@@ -6,8 +6,8 @@
 #include <stdint.h>
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
-#define MAMR_PROTOCOL_VERSION 1u
-#define MAMR_PROTOCOL_HASH 0x84515BBAUL /* reported in INFO */
+#define MAMR_PROTOCOL_VERSION 2u
+#define MAMR_PROTOCOL_HASH 0x18D97801UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,8 +29,8 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0x15B2u /* digest of the param table */
-#define MAMR_EEPROM_IMAGE_LEN 74u
+#define MAMR_EEPROM_LAYOUT 0x00D5u /* digest of the param table */
+#define MAMR_EEPROM_IMAGE_LEN 98u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
  * packing or alignment. */
@@ -65,7 +65,14 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_MODE_STOPPED 2u /* after STOP: drive off, brakes on; until START */
 #define MAMR_MODE_ALIGN 3u /* constant drive, fuzzy brakes, until y and theta converge */
 #define MAMR_MODE_APPROACH_X 4u /* saturated P drive on e_x with a minimum force, fuzzy brakes */
-#define MAMR_MODE_PARKED 5u /* goal reached: drive off, brakes per parked_brakes */
+#define MAMR_MODE_PARKED 5u /* goal reached: |e_x|, |e_y|, |e_theta| inside tol_x, park_tol_y, park_tol_theta (x not checked with free_x); drive off, brakes per parked_brakes */
+#define MAMR_MODE_HALTED 6u /* terminal: the controller gave up, the robot stopped making progress or was pushed out of PARKED (TELEMETRY.halt_reason); drive off, brakes on; until START */
+
+/* HALT_REASON: TELEMETRY.halt_reason: why the controller entered HALTED. */
+#define MAMR_HALT_REASON_NONE 0u /* not halted */
+#define MAMR_HALT_REASON_GAVE_UP 1u /* still outside park_tol_y / park_tol_theta at the goal after realign_max re-alignments */
+#define MAMR_HALT_REASON_NO_PROGRESS 2u /* driven for stall_ms without moving stall_um (stuck brakes, dead drive, wheel in a dead zone) */
+#define MAMR_HALT_REASON_LEFT_PARK 3u /* moved out of twice the parking tolerances while PARKED (pushed); reported, not re-parked: see docs/controller.md */
 
 /* NAK_REASON: NAK.reason. */
 #define MAMR_NAK_REASON_UNKNOWN_MSG 1u /* message id not known to this firmware */
@@ -89,7 +96,7 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_OUTPUT_BRAKE2 2u /* brake 2 (on -y_r, the robot's right) energised */
 
 /* Parameters: int32 in RAM and EEPROM; SET_PARAM checks [min, max]. */
-#define MAMR_PARAM_COUNT 17u
+#define MAMR_PARAM_COUNT 23u
 #define MAMR_PARAM_ALIGN_DRIVE_MN 0u /* [mN] constant drive force in ALIGN */
 #define MAMR_PARAM_KP_X_MN_PER_M 1u /* [mN/m] APPROACH_X gain: F = kp * e_x */
 #define MAMR_PARAM_DRIVE_MAX_MN 2u /* [mN] APPROACH_X saturation |F| <= max */
@@ -101,12 +108,18 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_PARAM_BRAKE_ON_RAW 8u /* [raw] Algorithm 1: |F| >= on engages a brake */
 #define MAMR_PARAM_BRAKE_OFF_RAW 9u /* [raw] Algorithm 1 hysteresis: an engaged brake releases when |F| < off (off >= on means no hysteresis) */
 #define MAMR_PARAM_TIMEOUT_MS 10u /* [ms] no valid pose this long while driving -> SAFE */
-#define MAMR_PARAM_RATE_ALPHA_Q8 11u /* [1/256] heading-rate low-pass: y += alpha/256 * (x - y); 256 = no filter */
+#define MAMR_PARAM_EST_ALPHA_Q8 11u /* [1/256] heading tracker (alpha-beta on the capture clock): heading gain alpha/256 */
 #define MAMR_PARAM_GOAL_X_UM 12u /* [um] goal x (world frame) */
 #define MAMR_PARAM_GOAL_Y_UM 13u /* [um] goal y (world frame) */
 #define MAMR_PARAM_GOAL_BETA_BAM 14u /* [BAM] goal heading beta */
 #define MAMR_PARAM_FREE_X 15u /* [bool] 1 = PARKED once y and theta converge (x free) */
 #define MAMR_PARAM_PARKED_BRAKES 16u /* [bool] brakes in PARKED: 0 off (the paper), 1 on */
+#define MAMR_PARAM_EST_BETA_Q16 17u /* [1/65536] heading tracker: rate gain beta/65536 (rate += beta * residual / dt) */
+#define MAMR_PARAM_REALIGN_MAX 18u /* [count] re-alignments allowed when the x approach ends outside park_tol_y / park_tol_theta; then HALTED */
+#define MAMR_PARAM_STALL_MS 19u /* [ms] no-progress watchdog: driving this long without progress -> HALTED; 0 = off */
+#define MAMR_PARAM_STALL_UM 20u /* [um] no-progress watchdog: progress = the centre moved this far along x or y */
+#define MAMR_PARAM_PARK_TOL_Y_UM 21u /* [um] PARKED only with |e_y| <= this (wider than tol_y, the ALIGN gate, for the drift of the x approach) */
+#define MAMR_PARAM_PARK_TOL_THETA_BAM 22u /* [BAM] PARKED only with |e_theta| <= this (819 = 4.5 deg; wider than tol_theta) */
 /* X(id, default, min, max): defaults named MAMR_LUT_* come from mamr_lut_table.h */
 #define MAMR_PARAM_TABLE(X) \
     X(MAMR_PARAM_ALIGN_DRIVE_MN, 4500L, (-20000L), 20000L) \
@@ -120,12 +133,18 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
     X(MAMR_PARAM_BRAKE_ON_RAW, ((int32_t)MAMR_LUT_BRAKE_ON_RAW), 0L, 32767L) \
     X(MAMR_PARAM_BRAKE_OFF_RAW, ((int32_t)MAMR_LUT_BRAKE_OFF_RAW), 0L, 32767L) \
     X(MAMR_PARAM_TIMEOUT_MS, 250L, 20L, 5000L) \
-    X(MAMR_PARAM_RATE_ALPHA_Q8, 16L, 1L, 256L) \
+    X(MAMR_PARAM_EST_ALPHA_Q8, 192L, 1L, 255L) \
     X(MAMR_PARAM_GOAL_X_UM, 2300000L, (-100000000L), 100000000L) \
     X(MAMR_PARAM_GOAL_Y_UM, 0L, (-100000000L), 100000000L) \
     X(MAMR_PARAM_GOAL_BETA_BAM, 0L, (-32768L), 32767L) \
     X(MAMR_PARAM_FREE_X, 0L, 0L, 1L) \
     X(MAMR_PARAM_PARKED_BRAKES, 1L, 0L, 1L) \
+    X(MAMR_PARAM_EST_BETA_Q16, 400L, 0L, 16384L) \
+    X(MAMR_PARAM_REALIGN_MAX, 3L, 0L, 255L) \
+    X(MAMR_PARAM_STALL_MS, 4000L, 0L, 60000L) \
+    X(MAMR_PARAM_STALL_UM, 20000L, 1000L, 1000000L) \
+    X(MAMR_PARAM_PARK_TOL_Y_UM, 45000L, 0L, 1000000L) \
+    X(MAMR_PARAM_PARK_TOL_THETA_BAM, 819L, 0L, 16384L) \
     /* end of table */
 
 /* POSE (host->robot): One mocap sample; a valid one runs one control step and is answered by TELEMETRY. */
@@ -246,7 +265,7 @@ static inline void mamr_msg_get_param_pack(const mamr_msg_get_param_t *m, uint8_
 
 /* TELEMETRY (robot->host): One per control step (per valid POSE). */
 #define MAMR_MSG_TELEMETRY 0x81u
-#define MAMR_MSG_TELEMETRY_LEN 38u
+#define MAMR_MSG_TELEMETRY_LEN 40u
 #define MAMR_TELEMETRY_POSE_SEQ_OFS 0u
 #define MAMR_TELEMETRY_POSE_T_US_OFS 2u
 #define MAMR_TELEMETRY_MODE_OFS 6u
@@ -264,6 +283,8 @@ static inline void mamr_msg_get_param_pack(const mamr_msg_get_param_t *m, uint8_
 #define MAMR_TELEMETRY_POSE_REJECTS_OFS 32u
 #define MAMR_TELEMETRY_POSE_GAPS_OFS 34u
 #define MAMR_TELEMETRY_TX_OVERRUNS_OFS 36u
+#define MAMR_TELEMETRY_HALT_REASON_OFS 38u
+#define MAMR_TELEMETRY_ATTEMPTS_OFS 39u
 typedef struct {
     uint16_t pose_seq; /* seq of the POSE frame this step used */
     uint32_t pose_t_us; /* that pose's capture timestamp [us] */
@@ -282,6 +303,8 @@ typedef struct {
     uint16_t pose_rejects; /* POSE frames rejected (invalid flag, range, time) [count] */
     uint16_t pose_gaps; /* POSE seq numbers skipped (lost frames) [count] */
     uint16_t tx_overruns; /* robot frames dropped because the link was busy [count] */
+    uint8_t halt_reason; /* why the controller is in HALTED (NONE otherwise) [enum] */
+    uint8_t attempts; /* re-alignments since START (bounded by realign_max) [count] */
 } mamr_msg_telemetry_t;
 static inline void mamr_msg_telemetry_unpack(mamr_msg_telemetry_t *m, const uint8_t *b)
 {
@@ -302,6 +325,8 @@ static inline void mamr_msg_telemetry_unpack(mamr_msg_telemetry_t *m, const uint
     m->pose_rejects = mamr_get_u16le(b + 32);
     m->pose_gaps = mamr_get_u16le(b + 34);
     m->tx_overruns = mamr_get_u16le(b + 36);
+    m->halt_reason = b[38];
+    m->attempts = b[39];
 }
 static inline void mamr_msg_telemetry_pack(const mamr_msg_telemetry_t *m, uint8_t *b)
 {
@@ -322,6 +347,8 @@ static inline void mamr_msg_telemetry_pack(const mamr_msg_telemetry_t *m, uint8_
     mamr_put_u16le(b + 32, (uint16_t)m->pose_rejects);
     mamr_put_u16le(b + 34, (uint16_t)m->pose_gaps);
     mamr_put_u16le(b + 36, (uint16_t)m->tx_overruns);
+    b[38] = (uint8_t)m->halt_reason;
+    b[39] = (uint8_t)m->attempts;
 }
 
 /* INFO (robot->host): Firmware identity and state (answer to INFO_REQ). */

@@ -54,6 +54,9 @@ class Scenario:
     mocap_latency: float = 0.0  # s
     mocap_noise_m: float = 0.0  # m, std of position noise
     mocap_noise_deg: float = 0.0  # deg, std of heading noise
+    mocap_dropout: float = 0.0  # -, long-run fraction of frames lost
+    mocap_dropout_burst: float = 0.0  # frames, mean dropout burst length (0 = independent)
+    substep: float | None = None  # s, integration sub-step (None: closed_loop's default)
     paper: str = ""  # what the paper reports (figure, times)
     paper_t_align: float | None = None  # s, the paper's time for y and theta to converge
     paper_t_park: float | None = None  # s, the paper's time to the full goal
@@ -108,7 +111,7 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     _wide(1.5, 0.0), _wide(1.5, -60.0), _wide(1.5, 60.0),
     Scenario("beta22", "parking to beta = 22 deg by the frame change: C0 = [0, 1.0, 0] to the "
              "point 7 m along the x' axis (x' through the origin at 22 deg)",
-             (0.0, 1.0, 0.0), _BETA22, duration=70.0,  # parks at about 48 s
+             (0.0, 1.0, 0.0), _BETA22, duration=90.0,  # parks at about 69 s (48 s before the tracker)
              paper="Fig. 'parking about the x' axis': beta = 0 (black) and 22 deg (red) from the "
                    "same initial configuration converge alike (no numbers given); our beta = 0 "
                    "twin is wide_y1_th0"),

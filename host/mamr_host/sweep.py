@@ -57,12 +57,13 @@ class SweepSpec:
     engine: str = "sil"
     duration: float = 120.0  # s
     params: dict = field(default_factory=dict)  # firmware parameter overrides
+    run: dict = field(default_factory=dict)  # other Scenario fields: mocap model, substep
 
     def scenario(self, c0: tuple[float, float, float]) -> Scenario:
         x0, y0, th0 = c0
         return Scenario(f"sweep_x{x0:g}_y{y0:g}_th{th0:g}", "region-of-attraction sweep point",
                         c0, self.goal, preset=self.preset, duration=self.duration,
-                        params=dict(self.params))
+                        params=dict(self.params), **self.run)
 
 
 def grid(x0s: Sequence[float], y0s: Sequence[float], th0s: Sequence[float]) -> list[tuple]:

@@ -105,8 +105,8 @@ def test_save_and_reload_round_trip(link, core_lib):
 
 
 @pytest.mark.parametrize("image,status", [
-    (b"", "BLANK"), (b"\xff" * 74, "BLANK"), (b"\x4d\x52\x00", "SHORT"),
-    (b"\x00" * 74, "BAD_MAGIC")])
+    (b"", "BLANK"), (b"\xff" * P.eeprom_image_len(), "BLANK"), (b"\x4d\x52\x00", "SHORT"),
+    (b"\x00" * P.eeprom_image_len(), "BAD_MAGIC")])
 def test_unusable_images_fall_back_to_defaults(core_lib, image, status):
     core = HostCore(core_lib, image)
     assert core.eeprom_status == STATUS[status]

@@ -8,6 +8,10 @@ from mamr_host import protocol as proto
 
 from fw_link import Link, mode
 
+
+def mode_name(value: int) -> str:
+    return proto.enum_name("MODE", value)
+
 DEG = 65536 / 360
 HALT = (1, 1, 0)
 #: TELEMETRY.outputs in PARKED with the default parked_brakes.
@@ -134,7 +138,73 @@ def test_align_then_approach_then_parked(link):
     assert t["drive_mN"] == max(p["drive_min_mN"], 100 * p["kp_x_mN_per_m"] // 1000)
     t = telemetry(link.pose(2_300_000 - p["tol_x_um"] + 1, 0, 0))
     assert (t["mode"], t["drive_mN"], t["outputs"]) == (mode("PARKED"), 0, PARKED_OUTPUTS)
-    assert telemetry(link.pose(2_000_000, 0, 0))["mode"] == mode("PARKED")
+    assert telemetry(link.pose(2_300_000 - p["tol_x_um"], 0, 0))["mode"] == mode("PARKED")
+
+
+def test_pushed_out_of_park_halts_and_says_so(link):
+    """PARKED holds inside twice the parking tolerances; pushed beyond, the robot halts in
+    HALTED (LEFT_PARK) instead of driving off on its own, and START parks again."""
+    tol_x = proto.param_by_name("tol_x_um").default
+    link.send("GOAL", x_um=0, y_um=0, beta_bam=0, free_x=0)
+    link.send("START")
+    converge(link, x_um=-tol_x // 2)
+    assert link.core.mode == mode("PARKED")
+    t = telemetry(link.pose(-2 * tol_x + 1000, 0, 0))
+    assert t["mode"] == mode("PARKED")  # capture noise never trips it
+    t = telemetry(link.pose(-2 * tol_x - 1000, 0, 0))
+    assert (t["mode"], t["halt_reason"]) == (mode("HALTED"),
+                                            proto.enum_value("HALT_REASON", "LEFT_PARK"))
+    assert outs(link) == HALT
+    link.send("START")
+    assert telemetry(link.pose(-2 * tol_x - 1000, 0, 0))["halt_reason"] == 0
+
+
+def test_missing_the_goal_realigns_then_gives_up(link):
+    """At the goal's x but outside park_tol_y: ALIGN again, realign_max times, then HALTED
+    (GAVE_UP) with brakes on."""
+    link.set_param("realign_max", 2)
+    tol_x = proto.param_by_name("tol_x_um").default
+    off = proto.param_by_name("park_tol_y_um").default + 5000
+    link.send("GOAL", x_um=0, y_um=0, beta_bam=0, free_x=0)
+    link.send("START")
+    seen = []
+    for attempt in range(3):
+        converge(link, x_um=-1_000_000)  # aligned 1 m before the goal
+        assert link.core.mode == mode("APPROACH_X")
+        t = telemetry(link.pose(-tol_x // 2, off, 0))  # at x, but off the line
+        seen.append((mode_name(t["mode"]), t["attempts"]))
+    assert seen == [("ALIGN", 1), ("ALIGN", 2), ("HALTED", 2)]
+    assert t["halt_reason"] == proto.enum_value("HALT_REASON", "GAVE_UP") and outs(link) == HALT
+
+
+def test_no_progress_watchdog_halts(link):
+    """Driven without moving stall_um for stall_ms (a stuck brake, a dead drive): HALTED,
+    NO_PROGRESS; creeping by less than stall_um counts as standing still."""
+    stall_ms = proto.param_by_name("stall_ms").default
+    link.send("GOAL", x_um=3_000_000, y_um=0, beta_bam=0, free_x=0)
+    link.send("START")
+    modes = [telemetry(link.pose(1000 * (k % 5), 400_000, 0))
+             for k in range(stall_ms // 10 + 1)]
+    assert [t["mode"] for t in modes[:-1]] == [mode("ALIGN")] * (len(modes) - 1)
+    assert (modes[-1]["mode"], modes[-1]["halt_reason"]) == (
+        mode("HALTED"), proto.enum_value("HALT_REASON", "NO_PROGRESS"))
+    assert outs(link) == HALT
+
+
+def test_moving_robot_never_trips_the_watchdog(link):
+    link.send("GOAL", x_um=30_000_000, y_um=0, beta_bam=0, free_x=0)
+    link.send("START")
+    step = proto.param_by_name("stall_um").default // 10  # 0.2 m/s at 100 Hz
+    for k in range(1000):
+        assert telemetry(link.pose(k * step, 400_000, 0))["mode"] == mode("ALIGN")
+
+
+@pytest.mark.parametrize("goal_x_um,direction", [(3_000_000, 1), (-3_000_000, -1)])
+def test_align_drives_towards_the_goal_along_its_axis(link, goal_x_um, direction):
+    link.send("GOAL", x_um=goal_x_um, y_um=0, beta_bam=0, free_x=0)
+    link.send("START")
+    t = telemetry(link.pose(0, 300_000, 0))
+    assert t["drive_mN"] == direction * proto.param_by_name("align_drive_mN").default
 
 
 def test_leaving_the_band_restarts_the_dwell(link):
@@ -164,17 +234,34 @@ def test_parked_brakes_option(link, brakes):
     assert outs(link) == (brakes, brakes, 0) and link.core.mode == mode("PARKED")
 
 
-def test_brakes_flip_when_the_drive_force_is_negative(link):
+def test_reversing_turns_the_heading_with_the_other_brake(link):
+    """e_theta = +30 deg asks for a CCW turn: brake 1 pushing forward, brake 2 pushing back
+    (a braked wheel turns the robot away from it when pushed backward)."""
     link.send("GOAL", x_um=1_000_000, y_um=0, beta_bam=0, free_x=0)
     link.send("START")
     converge(link)
     assert link.core.mode == mode("APPROACH_X")
-    yaw = int(-30 * DEG)  # e_theta = +30 deg: F is P
+    yaw = int(-30 * DEG)
     ahead = telemetry(link.pose(500_000, 0, yaw))
     behind = telemetry(link.pose(1_500_000, 0, yaw))
-    assert ahead["lut_f_raw"] > 0 and behind["lut_f_raw"] > 0
     assert ahead["drive_mN"] > 0 and ahead["outputs"] == proto.enum_value("OUTPUT", "BRAKE1")
     assert behind["drive_mN"] < 0 and behind["outputs"] == proto.enum_value("OUTPUT", "BRAKE2")
+    # The law saw the forward mirror of the reversing robot: e_theta negated.
+    assert ahead["lut_f_raw"] > 0 > behind["lut_f_raw"]
+
+
+def test_reversing_keeps_the_lateral_loop_sign(link):
+    """e_y > 0 (the axis lies to the robot's left) with e_theta = 0: forward, brake 1 turns it
+    CCW and moves it towards the axis; backward, the same y correction needs a CW heading,
+    which is brake 1 again. The pre-mirror firmware swapped it (positive feedback)."""
+    link.send("GOAL", x_um=1_000_000, y_um=0, beta_bam=0, free_x=0)
+    link.send("START")
+    converge(link)
+    ahead = telemetry(link.pose(500_000, -200_000, 0))
+    behind = telemetry(link.pose(1_500_000, -200_000, 0))
+    assert ahead["e_y_um"] == behind["e_y_um"] == 200_000
+    assert ahead["drive_mN"] > 0 > behind["drive_mN"]
+    assert ahead["outputs"] == behind["outputs"] == proto.enum_value("OUTPUT", "BRAKE1")
 
 
 def test_configuration_is_refused_while_driving(link):
@@ -224,7 +311,7 @@ def test_compute_time_from_the_hal_lands_in_telemetry(link):
 def test_heading_rate_estimate_across_the_wrap(link, rate_deg_s):
     yaw = 170 * DEG if rate_deg_s > 0 else -170 * DEG  # crosses +-180 deg on the way
     t = None
-    for _ in range(80):
+    for _ in range(800):  # the tracker's slow pole: ~1.3 s at the default gains
         yaw += rate_deg_s * DEG * 0.01
         t = telemetry(link.pose(0, 0, int(round(yaw))))
     want = -rate_deg_s * DEG  # de_theta = -theta_dot

@@ -30,7 +30,11 @@ from mamr_host.sil.closed_loop import TOL_THETA_DEG, TOL_X, TOL_Y, goal_errors, 
 ALIGN_WITHIN = {"free_x": 25.0, "full_parking": 25.0}  # s, the Done-when bound
 AGREEMENT = ("free_x", "full_parking")  # the runs the per-sample agreement is asked of
 STAY = 3.0  # s: every scenario must hold its parked pose at least this long before its end
-AGREE_M, AGREE_DEG = 0.02, 2.0
+#: SIL vs float design, per sample. 2 cm / 2 deg with the old differenced-heading filter; the
+#: heading tracker's slow pole (~1.3 s at the default gains) carries a brake pulse that one
+#: engine fires one 10 ms period before the other for longer, so the paths part by up to
+#: 9 cm / 3.0 deg mid-run (measured at the tracker's introduction) before both park alike.
+AGREE_M, AGREE_DEG = 0.10, 3.5
 
 
 @functools.cache
@@ -163,30 +167,21 @@ def test_closed_loop_outcome_is_step_size_independent():
     assert abs(sa["t_park"] - sb["t_park"]) <= 5.0
 
 
-def test_parks_with_a_real_mocap():
-    """The paper's robot was driven by a real capture system: 10 ms latency, 0.5 mm and 0.2 deg
-    of noise. The heading rate is a difference of noisy headings, so this checks that the
-    firmware's rate filter keeps that noise out of the brakes, set as docs/streaming.md tells a
-    lab to set it for such a capture system: rate_alpha_q8 = 8 (time constant 0.32 s). The
-    default, 16, is for heading noise up to about 0.1 deg; with 0.2 deg it chatters
-    (hundreds of switches) and does not finish APPROACH_X in 40 s."""
-    noisy = MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
-                        sigma_theta=np.radians(0.2))
-    sc = SCENARIOS["full_parking"]
-    sc = sc.with_overrides(params={**sc.params, "rate_alpha_q8": 8})
-    res = run(sc, "sil", mocap=noisy, seed=3)
-    s = res.summary()
-    assert s["converged"], s
-    # Chatter would show as hundreds of switches (the unfiltered rate gave about 2500).
-    assert s["brake_switches"] < 300
+#: A real capture system (issue 12): 0.3 deg / 1 mm of noise, 30 ms latency.
+REAL_MOCAP = MocapParams(rate_hz=100, latency=0.030, sigma_xy=0.001, sigma_theta=np.radians(0.3))
 
 
-def test_default_rate_filter_parks_with_a_fine_mocap():
-    """The default rate filter (16/256) with 0.1 deg of heading noise and 10 ms latency."""
-    fine = MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005, sigma_theta=np.radians(0.1))
-    s = run(SCENARIOS["full_parking"], "sil", mocap=fine, seed=3).summary()
-    assert s["converged"], s
-    assert s["brake_switches"] < 300
+def test_parks_with_a_real_mocap_at_the_default_tracker_gains():
+    """The heading tracker keeps capture noise out of the brakes at its default gains, over
+    three seeds: every run parks, the mean brake-switch count stays within three times the
+    noise-free run's (the differenced-heading filter it replaced made 500-1,100) and no run
+    takes 15 % longer to park. docs/envelope.md has the statistics over more seeds."""
+    clean = result("full_parking").summary()
+    runs = [run(SCENARIOS["full_parking"], "sil", mocap=REAL_MOCAP, seed=s).summary()
+            for s in (1, 2, 3)]
+    assert all(r["converged"] for r in runs), runs
+    assert np.mean([r["brake_switches"] for r in runs]) <= 3 * clean["brake_switches"], runs
+    assert max(r["t_park"] for r in runs) <= 1.15 * clean["t_park"], runs
 
 
 def test_sil_run_is_deterministic():

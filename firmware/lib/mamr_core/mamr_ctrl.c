@@ -2,7 +2,6 @@
 #include "mamr_ctrl.h"
 
 #include "mamr_fix.h"
-#include "mamr_lut.h"
 
 #define MAMR_US_PER_MS ((uint32_t)1000u) /* uint32_t on every target: same results */
 
@@ -31,15 +30,27 @@ void mamr_ctrl_init(mamr_ctrl_t *c)
 static void forget_history(mamr_ctrl_t *c)
 {
     c->have_pose = 0;
-    c->rate_q4 = 0;
+    mamr_est_reset(&c->est);
     c->converged = 0;
-    c->brake_state = 0;
+    mamr_law_reset(&c->law);
+    c->anchor_valid = 0;
+}
+
+/* (Re-)enter ALIGN: its drive direction is chosen from the next pose. */
+static void enter_align(mamr_ctrl_t *c)
+{
+    c->mode = MAMR_MODE_ALIGN;
+    c->dir = 0;
+    c->converged = 0;
+    c->anchor_valid = 0;
 }
 
 void mamr_ctrl_start(mamr_ctrl_t *c, uint32_t now_us)
 {
     forget_history(c);
-    c->mode = MAMR_MODE_ALIGN;
+    enter_align(c);
+    c->halt_reason = MAMR_HALT_REASON_NONE;
+    c->attempts = 0;
     c->last_rx_us = now_us;
     /* Nothing moves until the first valid pose has run a step. */
     c->drive_mN = 0;
@@ -55,9 +66,18 @@ static void outputs_halt(mamr_ctrl_t *c)
     c->brake2 = 1;
 }
 
+/* The terminal mode: halted, saying why. */
+static void halt(mamr_ctrl_t *c, uint8_t reason)
+{
+    c->mode = MAMR_MODE_HALTED;
+    c->halt_reason = reason;
+    outputs_halt(c);
+}
+
 void mamr_ctrl_stop(mamr_ctrl_t *c)
 {
     c->mode = MAMR_MODE_STOPPED;
+    c->halt_reason = MAMR_HALT_REASON_NONE;
     outputs_halt(c);
 }
 
@@ -72,6 +92,7 @@ void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
     if (mamr_ctrl_driving(c) && (uint32_t)(now_us - c->last_rx_us) > timeout_us) {
         c->mode = MAMR_MODE_SAFE;
         outputs_halt(c);
+        c->halt_reason = MAMR_HALT_REASON_NONE;
     }
 }
 
@@ -144,31 +165,6 @@ void mamr_ctrl_refresh_goal(mamr_ctrl_t *c, const mamr_params_t *p)
     }
 }
 
-/* Raw heading-error rate -d(yaw)/dt from two poses dt_us apart, saturated to int16 BAM/s. */
-static int16_t raw_rate(int16_t dyaw, uint32_t dt_us)
-{
-    int32_t d = -(int32_t)dyaw;
-    if (mamr_abs32(d) <= 2147) {
-        return mamr_div_sat16(d * INT32_C(1000000), dt_us); /* exact: |d| * 1e6 < 2^31 */
-    }
-    /* Large steps: 1e6 = 62500 * 16, so divide dt by 16 first (|d| * 62500 < 2^31). */
-    uint32_t dt16 = dt_us >> 4;
-    return dt16 > 0 ? mamr_div_sat16(d * INT32_C(62500), dt16) : (d > 0 ? 32767 : -32768);
-}
-
-/* Update the filtered rate; a pose after a gap (no history) restarts the filter at zero. */
-static void update_rate(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
-{
-    if (!c->have_pose) {
-        c->rate_q4 = 0;
-        return;
-    }
-    int16_t raw = raw_rate(mamr_bam_diff(pose->yaw_bam, c->last_yaw_bam),
-                           (uint32_t)(pose->t_us - c->last_t_us));
-    int32_t alpha = p->v[MAMR_PARAM_RATE_ALPHA_Q8];
-    c->rate_q4 += (((int32_t)raw * 16 - c->rate_q4) * alpha) >> 8;
-}
-
 /* Accept only tracked, in-range poses whose timestamp increases while the stream is fresh. */
 static uint8_t pose_acceptable(const mamr_ctrl_t *c, const mamr_msg_pose_t *pose)
 {
@@ -201,39 +197,110 @@ static uint8_t converged_for_dwell(mamr_ctrl_t *c, const mamr_params_t *p, uint3
     return (uint32_t)(pose_t_us - c->converged_since_us) >= dwell_us;
 }
 
-/* Mode transitions of the driving sequence. */
-static void advance_sequence(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t pose_t_us)
+int8_t mamr_ctrl_align_dir(int32_t e_x_um, const mamr_params_t *p)
 {
-    if (c->mode == MAMR_MODE_ALIGN && converged_for_dwell(c, p, pose_t_us)) {
-        c->mode = p->v[MAMR_PARAM_FREE_X] ? MAMR_MODE_PARKED : MAMR_MODE_APPROACH_X;
-    } else if (c->mode == MAMR_MODE_APPROACH_X &&
-               mamr_abs32(c->err.e_x_um) <= p->v[MAMR_PARAM_TOL_X_UM]) {
-        c->mode = MAMR_MODE_PARKED;
+    if (p->v[MAMR_PARAM_FREE_X]) {
+        return p->v[MAMR_PARAM_ALIGN_DRIVE_MN] < 0 ? -1 : 1; /* the paper's: x is not ours */
     }
+    return e_x_um >= 0 ? 1 : -1;
 }
 
-/* Actuator commands for the current mode. */
-static void set_outputs(mamr_ctrl_t *c, const mamr_params_t *p)
+/* |e_y| and |e_theta| inside the parking tolerances << shift; |e_x| too when check_x and
+ * x is not free. */
+static uint8_t inside_park_tol(const mamr_ctrl_t *c, const mamr_params_t *p, uint8_t shift,
+                               uint8_t check_x)
+{
+    return mamr_abs32(c->err.e_y_um) <= (p->v[MAMR_PARAM_PARK_TOL_Y_UM] << shift) &&
+           mamr_abs32(c->err.e_theta_bam) <= (p->v[MAMR_PARAM_PARK_TOL_THETA_BAM] << shift) &&
+           (!check_x || p->v[MAMR_PARAM_FREE_X] ||
+            mamr_abs32(c->err.e_x_um) <= (p->v[MAMR_PARAM_TOL_X_UM] << shift));
+}
+
+/* Mode transitions of the driving sequence (docs/controller.md). */
+static void advance_sequence(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t pose_t_us)
 {
     switch (c->mode) {
     case MAMR_MODE_ALIGN:
-    case MAMR_MODE_APPROACH_X: {
-        c->drive_mN = c->mode == MAMR_MODE_ALIGN
-                          ? (int16_t)p->v[MAMR_PARAM_ALIGN_DRIVE_MN]
-                          : mamr_ctrl_approach_drive(c->err.e_x_um, p);
-        /* Braking a wheel turns the robot towards it when pushed forward and away from it
-         * when pushed backward: a negative drive swaps the brakes. */
-        int8_t side = c->drive_mN < 0 ? (int8_t)-c->brake_state : c->brake_state;
-        c->brake1 = side > 0;
-        c->brake2 = side < 0;
+        if (c->dir == 0) {
+            c->dir = mamr_ctrl_align_dir(c->err.e_x_um, p);
+        }
+        if (converged_for_dwell(c, p, pose_t_us)) {
+            c->mode = p->v[MAMR_PARAM_FREE_X] ? MAMR_MODE_PARKED : MAMR_MODE_APPROACH_X;
+            c->anchor_valid = 0;
+        }
+        break;
+    case MAMR_MODE_APPROACH_X:
+        if (mamr_abs32(c->err.e_x_um) > p->v[MAMR_PARAM_TOL_X_UM]) {
+            break;
+        }
+        /* At the goal's x: parked only if y and theta held; otherwise align again. */
+        if (inside_park_tol(c, p, 0, 0)) {
+            c->mode = MAMR_MODE_PARKED;
+        } else if (c->attempts >= p->v[MAMR_PARAM_REALIGN_MAX]) {
+            halt(c, MAMR_HALT_REASON_GAVE_UP);
+        } else {
+            c->attempts++;
+            enter_align(c);
+            c->dir = mamr_ctrl_align_dir(c->err.e_x_um, p);
+        }
+        break;
+    case MAMR_MODE_PARKED:
+        /* Twice the tolerances, so that capture noise never trips it. */
+        if (!inside_park_tol(c, p, 1, 1)) {
+            halt(c, MAMR_HALT_REASON_LEFT_PARK);
+        }
+        break;
+    default:
         break;
     }
+}
+
+/* No-progress watchdog: true once the robot has been driven for stall_ms (capture clock)
+ * without its centre moving stall_um (either axis) from where it last made progress. */
+static uint8_t stalled(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
+{
+    if (p->v[MAMR_PARAM_STALL_MS] == 0) {
+        return 0;
+    }
+    int32_t moved = p->v[MAMR_PARAM_STALL_UM];
+    if (!c->anchor_valid || mamr_abs32(pose->x_um - c->anchor_x_um) > moved ||
+        mamr_abs32(pose->y_um - c->anchor_y_um) > moved) {
+        c->anchor_valid = 1;
+        c->anchor_t_us = pose->t_us;
+        c->anchor_x_um = pose->x_um;
+        c->anchor_y_um = pose->y_um;
+        return 0;
+    }
+    return (uint32_t)(pose->t_us - c->anchor_t_us) >= ms_to_us(p->v[MAMR_PARAM_STALL_MS]);
+}
+
+/* Drive command of the current mode. */
+static int16_t mode_drive(const mamr_ctrl_t *c, const mamr_params_t *p)
+{
+    if (c->mode == MAMR_MODE_ALIGN) {
+        int32_t f = mamr_abs32(p->v[MAMR_PARAM_ALIGN_DRIVE_MN]);
+        return (int16_t)(c->dir < 0 ? -f : f);
+    }
+    return c->mode == MAMR_MODE_APPROACH_X ? mamr_ctrl_approach_drive(c->err.e_x_um, p) : 0;
+}
+
+/* Actuator commands for the current mode; brake is the law's decision (+1 brake 1, -1
+ * brake 2), already for the direction the drive pushes (no swapping here). */
+static void set_outputs(mamr_ctrl_t *c, const mamr_params_t *p, int8_t brake)
+{
+    switch (c->mode) {
+    case MAMR_MODE_ALIGN:
+    case MAMR_MODE_APPROACH_X:
+        c->brake1 = brake > 0;
+        c->brake2 = brake < 0;
+        break;
     case MAMR_MODE_PARKED:
         c->drive_mN = 0;
         c->brake1 = c->brake2 = (uint8_t)(p->v[MAMR_PARAM_PARKED_BRAKES] != 0);
         break;
     case MAMR_MODE_SAFE:
     case MAMR_MODE_STOPPED:
+    case MAMR_MODE_HALTED:
         outputs_halt(c);
         break;
     default: /* IDLE: nothing moves before START */
@@ -256,20 +323,27 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     mamr_ctrl_refresh_goal(c, p); /* a no-op unless beta changed without a refresh */
     goal_errors_rotated(p, c->cos_beta_q14, c->sin_beta_q14, pose->x_um, pose->y_um,
                         pose->yaw_bam, &c->err);
-    update_rate(c, p, pose);
-    /* rate_q4 / 16 as C truncates it; -Os would call the 32-bit division routine for it. */
-    int32_t r = c->rate_q4;
-    c->err.de_theta_bam_s = mamr_sat16(r < 0 ? -(-r >> 4) : r >> 4);
-    int16_t e_y_mm = mamr_sat16(mamr_div1000(c->err.e_y_um));
-    c->err.lut_f_raw = mamr_lut_eval(c->err.e_theta_bam, e_y_mm, c->err.de_theta_bam_s);
-    c->brake_state = mamr_ctrl_algorithm1(c->brake_state, c->err.lut_f_raw,
-                                          p->v[MAMR_PARAM_BRAKE_ON_RAW],
-                                          p->v[MAMR_PARAM_BRAKE_OFF_RAW]);
+    if (!c->have_pose) {
+        mamr_est_reset(&c->est); /* a pose after a gap restarts the tracker */
+    }
+    mamr_est_update(&c->est, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us),
+                    p->v[MAMR_PARAM_EST_ALPHA_Q8], p->v[MAMR_PARAM_EST_BETA_Q16]);
+    c->err.de_theta_bam_s = mamr_sat16(-(int32_t)mamr_est_rate_bam_s(&c->est));
+    c->err.e_theta_bam = mamr_bam_diff((uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM],
+                                       mamr_est_heading_bam(&c->est));
     advance_sequence(c, p, pose->t_us);
-    set_outputs(c, p);
+    if (mamr_ctrl_driving(c) && stalled(c, p, pose)) {
+        halt(c, MAMR_HALT_REASON_NO_PROGRESS);
+    }
+    c->drive_mN = mode_drive(c, p);
+    mamr_law_in_t in = {c->err.e_y_um, c->err.e_theta_bam, c->err.de_theta_bam_s,
+                        (int8_t)(c->drive_mN < 0 || (c->drive_mN == 0 && c->dir < 0) ? -1 : 1)};
+    mamr_law_out_t out;
+    mamr_law_step(&c->law, p, &in, &out);
+    c->err.lut_f_raw = out.u_raw;
+    set_outputs(c, p, out.brake);
     c->have_pose = 1;
     c->last_rx_us = now_us;
     c->last_t_us = pose->t_us;
-    c->last_yaw_bam = pose->yaw_bam;
     return 1;
 }

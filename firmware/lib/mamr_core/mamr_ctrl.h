@@ -1,11 +1,15 @@
-/* The parking controller: pose validation, goal-frame errors, heading-rate estimate, fuzzy
- * lookup, Algorithm 1 (threshold band + hysteresis), the ALIGN -> APPROACH_X -> PARKED sequence
- * and the safety rules. Integer-only; time is passed in by the caller. */
+/* The parking controller: pose validation, goal-frame errors, the heading tracker
+ * (mamr_est.h), the turn-command law (mamr_law.h: fuzzy lookup + Algorithm 1), the
+ * ALIGN -> APPROACH_X -> PARKED sequence with its drive direction, re-alignment and HALTED
+ * end state, the no-progress watchdog and the safety rules. Integer-only; time is passed in
+ * by the caller. docs/controller.md explains the design. */
 #ifndef MAMR_CTRL_H
 #define MAMR_CTRL_H
 
 #include <stdint.h>
 
+#include "mamr_est.h"
+#include "mamr_law.h"
 #include "mamr_params.h"
 #include "mamr_protocol.h"
 
@@ -14,8 +18,8 @@ typedef struct {
     int32_t e_x_um;         /* x error in the goal frame, x_d' - x' [um] */
     int32_t e_y_um;         /* y error in the goal frame, y_d' - y' [um] */
     int16_t e_theta_bam;    /* beta - yaw, wrapped [BAM] */
-    int16_t de_theta_bam_s; /* filtered d(e_theta)/dt = -yaw rate [BAM/s] */
-    int16_t lut_f_raw;      /* fuzzy output F [raw, MAMR_LUT_OUT_SCALE per unit] */
+    int16_t de_theta_bam_s; /* estimated d(e_theta)/dt = -yaw rate [BAM/s] */
+    int16_t lut_f_raw;      /* law output (fuzzy F) [raw, MAMR_LUT_OUT_SCALE per unit] */
 } mamr_ctrl_errors_t;
 
 /* Controller state. Zeroed by mamr_ctrl_init; no hidden globals. */
@@ -25,14 +29,21 @@ typedef struct {
     uint8_t brake1;         /* 1 = brake 1 (+y_r side, left) energised */
     uint8_t brake2;         /* 1 = brake 2 (-y_r side, right) energised */
     uint8_t mode;           /* MAMR_MODE_* */
-    int8_t brake_state;     /* Algorithm 1 memory: +1 F is P, -1 F is N, 0 neither */
+    uint8_t halt_reason;    /* MAMR_HALT_REASON_*: why mode is HALTED */
+    uint8_t attempts;       /* re-alignments since START */
+    int8_t dir;             /* drive direction of this ALIGN: +1 forward, -1 backward, 0 unset */
+    mamr_law_t law;         /* the turn-command law's memory */
+    mamr_est_t est;         /* heading tracker */
     uint8_t have_pose;      /* 1 = last_* below describe an accepted pose */
     uint8_t converged;      /* 1 = y and theta inside their bands since converged_since_us */
     uint32_t converged_since_us; /* capture time of the pose convergence began [us, host clock] */
     uint32_t last_rx_us;    /* HAL time of the last accepted pose, or of START [us] */
     uint32_t last_t_us;     /* capture time of the last accepted pose [us, host clock] */
-    uint16_t last_yaw_bam;  /* yaw of the last accepted pose [BAM] */
-    int32_t rate_q4;        /* filtered de_theta [BAM/s, Q4: 16 per BAM/s] */
+    /* No-progress watchdog: where the robot was when it last made progress. */
+    uint8_t anchor_valid;   /* 0 = the next driving step sets the anchor */
+    uint32_t anchor_t_us;   /* capture time of the anchor pose [us] */
+    int32_t anchor_x_um;    /* [um, world] */
+    int32_t anchor_y_um;    /* [um, world] */
     mamr_ctrl_errors_t err; /* what the last step computed */
     /* cos and sin of the goal heading, recomputed only when it changes (~1,600 cycles). */
     uint8_t trig_valid;     /* 1 = the two values below belong to trig_beta_bam */
@@ -63,6 +74,10 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
 /* Algorithm 1 with a threshold band: new brake state (+1, 0, -1) from F and the previous
  * state. |F| >= on engages; an engaged side holds while |F| > off (off >= on: no hysteresis). */
 int8_t mamr_ctrl_algorithm1(int8_t prev, int16_t f_raw, int32_t on_raw, int32_t off_raw);
+
+/* ALIGN's drive direction from the goal-frame x error: towards the goal along its axis
+ * (+1 forward when it lies ahead, e_x >= 0), or the sign of align_drive_mN with free_x. */
+int8_t mamr_ctrl_align_dir(int32_t e_x_um, const mamr_params_t *p);
 
 /* APPROACH_X drive: kp * e_x saturated to +-max, at least +-min (dead zone) when e_x != 0. */
 int16_t mamr_ctrl_approach_drive(int32_t e_x_um, const mamr_params_t *p);

@@ -11,6 +11,8 @@ import time
 
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
+from ..run_options import EPILOG as RUN_OPTIONS_EPILOG
+from ..run_options import add_run_options, scenario_changes
 from ..scenarios import DEFAULT_SCENARIO, SCENARIOS, Goal, get_scenario, parse_config
 
 EPILOG = """\
@@ -23,6 +25,8 @@ examples:
   mamr-host sim --engine float                    the float design instead of the firmware C
   mamr-host sim --engine pil                      the real AVR image in simavr
   mamr-host sim --json --log run.csv              one JSON line; full log as CSV
+  mamr-host sim --c0 1,0.2,0 --goal 0,0,0         a goal behind the robot (it reverses)
+  mamr-host sim --mocap-noise 0.3,1 --latency-ms 30 --seed 2   a real capture system
 
 engines: sil = the firmware core (the C that runs on the UNO, with the generated table) built
 for this machine; float = the Python float design it approximates; pil = the AVR image in
@@ -32,8 +36,11 @@ presets: each scenario names its dynamics preset (`--list` shows it; docs/dynami
 them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as printed.
 
 exit status: 0 when the run parks within the paper-reproduction bands (|e_y| <= 5 cm,
-|e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not, 2 on bad input.
-"""
+|e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not (also when the
+controller halts: final mode HALTED with its reason, e.g. GAVE_UP or NO_PROGRESS), 2 on bad
+input.
+
+""" + RUN_OPTIONS_EPILOG
 
 
 def register(sub) -> None:
@@ -57,6 +64,7 @@ def register(sub) -> None:
     p.add_argument("--log", metavar="FILE.csv", help="write the run log (CSV, or .mcap)")
     p.add_argument("--plot", metavar="FILE.png", help="write the paper-style figure")
     p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
+    add_run_options(p)
     p.set_defaults(func=run_command)
 
 
@@ -75,9 +83,13 @@ def build_scenario(args):
 
         get_preset(args.preset)  # fails with the list of presets
         changes["preset"] = args.preset
+    run_changes = scenario_changes(args)
+    if "params" in run_changes:
+        run_changes["params"] = {**sc.params, **run_changes["params"]}
     if changes and not args.scenario:
         changes["name"] = "custom"
         changes["description"] = "custom run from the command line"
+    changes.update(run_changes)
     return sc.with_overrides(**changes) if changes else sc
 
 
@@ -94,7 +106,9 @@ def _fmt(v, unit: str) -> str:
 def print_summary(s: dict, wall: float) -> None:
     print(f"scenario {s['scenario']} on {s['engine']} ({s['preset']}), "
           f"{s['duration']:g} s simulated in {wall:.1f} s")
-    print(f"  converged: {'yes' if s['converged'] else 'NO'}   final mode {s['final_mode']}")
+    halted = f" ({s['halt_reason']})" if s.get("halt_reason", "NONE") != "NONE" else ""
+    print(f"  converged: {'yes' if s['converged'] else 'NO'}   final mode {s['final_mode']}"
+          f"{halted}   re-alignments {s.get('attempts', 0)}")
     print(f"  y and theta converged (left ALIGN) at {_fmt(s['t_align'], 's')}, "
           f"parked at {_fmt(s['t_park'], 's')}")
     print(f"  final pose x={s['x']:.3f} m  y={s['y']:.3f} m  theta={s['theta']:.2f} deg")

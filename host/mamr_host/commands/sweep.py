@@ -10,6 +10,8 @@ import time
 
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
+from ..run_options import EPILOG as RUN_OPTIONS_EPILOG
+from ..run_options import add_run_options, scenario_changes
 from ..scenarios import Goal, parse_config
 
 EPILOG = """\
@@ -22,7 +24,8 @@ examples:
 axes: A:B:N is N values from A to B, ends included; A,B,C lists values; A is one value.
 A run counts as parked when it ends in PARKED inside 5 cm / 5 deg (and 5 cm in x unless
 --free-x), the acceptance bands of the paper reproduction.
-"""
+
+""" + RUN_OPTIONS_EPILOG
 
 
 def register(sub) -> None:
@@ -46,34 +49,14 @@ def register(sub) -> None:
                    help="controller under test (default sil)")
     p.add_argument("--duration", type=float, default=120.0, metavar="S",
                    help="simulated seconds per run (default 120)")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="firmware parameter override (repeatable)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="worker processes (default: all cores)")
     p.add_argument("--csv", default="sweep.csv", metavar="FILE", help="CSV out (default sweep.csv)")
     p.add_argument("--png", default="sweep.png", metavar="FILE",
                    help="heatmap out (default sweep.png; '' for none)")
     p.add_argument("--json", action="store_true", help="print the statistics as one JSON line")
+    add_run_options(p)
     p.set_defaults(func=run_command)
-
-
-def _params(items: list[str]) -> dict[str, int]:
-    from .. import protocol
-
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise UserError(f"--param: expected NAME=VALUE, got {item!r}")
-        try:
-            protocol.param_by_name(name.strip())
-        except Exception:  # noqa: BLE001 - the protocol module's own error type varies
-            raise UserError(f"--param: unknown firmware parameter {name.strip()!r}") from None
-        try:
-            out[name.strip()] = int(value)
-        except ValueError:
-            raise UserError(f"--param {name}: value must be an integer, got {value!r}") from None
-    return out
 
 
 class ProgressBar:
@@ -116,9 +99,10 @@ def run_command(args) -> int:
     points = sweep.grid(*axes)
     if len(points) > 100000:
         raise UserError(f"the grid has {len(points)} points; at most 100000")
+    run_changes = scenario_changes(args)
     spec = sweep.SweepSpec(Goal(gx, gy, beta, free_x=bool(args.free_x)), preset=args.preset,
                            engine=args.engine, duration=args.duration,
-                           params=_params(args.param))
+                           params=run_changes.pop("params", {}), run=run_changes)
     rows = sweep.run_sweep(spec, points, jobs=args.jobs, progress=ProgressBar())
     sweep.write_csv(rows, args.csv)
     if args.png:

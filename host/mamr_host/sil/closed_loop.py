@@ -25,6 +25,13 @@ from .engines import Telemetry, make_engine
 COLUMNS = ("t", "x", "y", "theta", "mode", "brake1", "brake2", "drive", "F",
            "e_x", "e_y", "e_theta", "de_theta", "valid")
 
+#: Integration sub-step of the closed loop, s. The brakes and the omni rollers are stiff
+#: contacts; with the heading tracker the closed loop is converged at 1 ms on every preset
+#: (prototype full parking: 67, 69, 71 brake switches at 1, 0.5, 0.25 ms, park times within
+#: 1.4 %; 27 and 26.8 s at 2 ms, which is not), as scripts/envelope.py measures and
+#: docs/envelope.md shows.
+SUBSTEP = DEFAULT_SUBSTEP
+
 #: Acceptance bands of the paper reproduction (issue: |e_y| <= 5 cm, |e_theta| <= 5 deg, ...).
 TOL_Y, TOL_THETA_DEG, TOL_X = 0.05, 5.0, 0.05
 
@@ -55,6 +62,9 @@ class RunResult:
             "final_mode": str(modes[-1]), "duration": round(float(r["t"][-1]), 3),
             "brake_switches": int(np.count_nonzero(np.diff(r["brake1"]))
                                   + np.count_nonzero(np.diff(r["brake2"]))),
+            # What the controller itself said last: why it halted, how often it re-aligned.
+            "halt_reason": self.telemetry[-1].halt_reason if self.telemetry else "NONE",
+            "attempts": self.telemetry[-1].attempts if self.telemetry else 0,
         }
 
 
@@ -79,11 +89,12 @@ def goal_errors(sc: Scenario, x, y, theta_deg) -> tuple[float, float, float]:
 
 def mocap_for(sc: Scenario) -> MocapParams:
     return MocapParams(rate_hz=sc.mocap_rate, latency=sc.mocap_latency,
-                       sigma_xy=sc.mocap_noise_m, sigma_theta=math.radians(sc.mocap_noise_deg))
+                       sigma_xy=sc.mocap_noise_m, sigma_theta=math.radians(sc.mocap_noise_deg),
+                       dropout_prob=sc.mocap_dropout, dropout_burst=sc.mocap_dropout_burst)
 
 
 def run(scenario: Scenario, engine: str = "sil", *, duration: float | None = None,
-        seed: int = 0, substep: float = DEFAULT_SUBSTEP, mocap: MocapParams | None = None,
+        seed: int = 0, substep: float | None = None, mocap: MocapParams | None = None,
         engine_kwargs: dict | None = None, progress: Callable[[float], None] | None = None,
         pose_filter: Callable | None = None,
         robot_params: RobotParams | None = None) -> RunResult:
@@ -91,8 +102,11 @@ def run(scenario: Scenario, engine: str = "sil", *, duration: float | None = Non
 
     ``pose_filter(sample) -> list[sample]`` may drop, repeat or alter frames on their way to
     the engine (fault injection); ``progress(t)`` is called about once per simulated second;
-    ``robot_params`` replace the scenario's dynamics preset (what-if studies of the model).
+    ``robot_params`` replace the scenario's dynamics preset (what-if studies of the model);
+    ``substep`` (s) overrides the scenario's, which defaults to :data:`SUBSTEP`.
     """
+    if substep is None:
+        substep = SUBSTEP if scenario.substep is None else scenario.substep
     duration = scenario.duration if duration is None else duration
     if not (math.isfinite(duration) and 0 < duration <= 3600):
         raise UserError(f"--duration must be in (0, 3600] s, got {duration}")

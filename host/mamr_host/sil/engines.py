@@ -46,6 +46,8 @@ class Telemetry:
     e_y: float  # m, goal frame
     e_theta: float  # deg
     de_theta: float  # deg/s
+    halt_reason: str = "NONE"  # HALT_REASON enum name (why the mode is HALTED)
+    attempts: int = 0  # re-alignments since START
 
 
 def mode_name(value: int) -> str:
@@ -187,7 +189,8 @@ def telemetry_from_fields(t: float, f: dict, out_scale: int) -> Telemetry:
         t=t, pose_seq=f["pose_seq"], mode=mode_name(f["mode"]), brake1=bits & 1,
         brake2=(bits >> 1) & 1, drive=f["drive_mN"] / 1000.0, F=f["lut_f_raw"] / out_scale,
         e_x=f["e_x_um"] / 1e6, e_y=f["e_y_um"] / 1e6, e_theta=bam_to_deg(f["e_theta_bam"]),
-        de_theta=bam_to_deg(f["de_theta_bam_s"]))
+        de_theta=bam_to_deg(f["de_theta_bam_s"]),
+        halt_reason=protocol.enum_name("HALT_REASON", f["halt_reason"]), attempts=f["attempts"])
 
 
 # --- float design ---------------------------------------------------------------------------
@@ -197,10 +200,13 @@ def _wrap(a: float) -> float:
 
 
 class FloatEngine:
-    """The controller of ``firmware/lib/mamr_core/mamr_ctrl.c`` in floating point.
+    """The controller of ``firmware/lib/mamr_core`` (mamr_ctrl.c, mamr_est.c, mamr_law.c) in
+    floating point.
 
-    Same modes, rules, parameters and their units; the fuzzy output comes from the float
-    Mamdani inference of the spec instead of the table, and nothing is quantised.
+    Same modes, rules, decisions, parameters and their units; the fuzzy output comes from the
+    float Mamdani inference of the spec instead of the table, the heading tracker runs in
+    floats, and nothing is quantised. Every branch below has its twin in the C, in the same
+    order (tests/sil compare the two run by run).
     """
 
     name = "float"
@@ -213,6 +219,9 @@ class FloatEngine:
         self.out_scale = output_scaling(spec_path).out_scale
         self.p = default_params(spec_path)
         self.mode = "IDLE"
+        self.halt_reason = "NONE"
+        self.attempts = 0
+        self.dir = 0
         self.b1 = self.b2 = 0
         self.drive = 0.0
         self._forget()
@@ -220,9 +229,12 @@ class FloatEngine:
 
     def _forget(self) -> None:
         self.have_pose = False
-        self.rate = 0.0  # rad/s, filtered -yaw rate
+        self.primed = False  # heading tracker
+        self.heading = 0.0  # rad, tracked yaw
+        self.rate = 0.0  # rad/s, tracked yaw rate
         self.converged_since: float | None = None
-        self.side = 0
+        self.side, self.law_dir = 0, 1  # the law's Algorithm-1 memory and its direction
+        self.anchor: tuple[float, float, float] | None = None  # watchdog (t, x, y)
 
     def configure(self, goal: Goal, params: dict[str, int], t: float = 0.0) -> None:
         unknown = set(params) - set(self.p)
@@ -231,12 +243,23 @@ class FloatEngine:
         self.p.update(params)
         self.p.update(goal_params(goal))
         self._forget()
-        self.mode, self.last_rx = "ALIGN", t
+        self._enter_align()
+        self.halt_reason, self.attempts, self.last_rx = "NONE", 0, t
         self.b1 = self.b2 = 0
         self.drive = 0.0
 
+    def _enter_align(self) -> None:
+        self.mode, self.dir = "ALIGN", 0
+        self.converged_since = None
+        self.anchor = None
+
+    def _halt(self, reason: str) -> None:
+        self.mode, self.halt_reason = "HALTED", reason
+        self.b1, self.b2, self.drive = 1, 1, 0.0
+
     def stop(self, t: float) -> None:
         self.mode, self.b1, self.b2, self.drive = "STOPPED", 1, 1, 0.0
+        self.halt_reason = "NONE"
 
     def _driving(self) -> bool:
         return self.mode in ("ALIGN", "APPROACH_X")
@@ -244,6 +267,7 @@ class FloatEngine:
     def poll(self, t: float) -> None:
         if self._driving() and t - self.last_rx > self.p["timeout_ms"] / 1000.0:
             self.mode, self.b1, self.b2, self.drive = "SAFE", 1, 1, 0.0
+            self.halt_reason = "NONE"
 
     def outputs(self) -> tuple[int, int, float]:
         return self.b1, self.b2, self.drive
@@ -274,6 +298,28 @@ class FloatEngine:
             return -1
         return 0
 
+    def _track(self, s: PoseSample) -> None:
+        """mamr_est_update: alpha-beta tracker of heading and rate on the capture clock."""
+        dt = s.t - self.last_t if self.have_pose else 0.0
+        if not self.primed or not (0.0 < dt <= MAX_GAP_S):
+            self.heading, self.rate, self.primed = s.theta, 0.0, True
+            return
+        predicted = self.heading + self.rate * dt
+        residual = _wrap(s.theta - predicted)
+        self.heading = _wrap(predicted + self.p["est_alpha_q8"] / 256.0 * residual)
+        rate = self.rate + self.p["est_beta_q16"] / 65536.0 * residual / dt
+        self.rate = max(-RATE_MAX, min(RATE_MAX, rate))
+
+    def _law(self, e_y: float, e_th: float, de_th: float, direction: int) -> float:
+        """mamr_law_step: the lookup in the forward mirror of the motion, then Algorithm 1."""
+        if direction != self.law_dir:
+            self.side, self.law_dir = 0, direction
+        if direction < 0:
+            e_th, de_th = -e_th, -de_th
+        F = float(self.fuzzy(math.degrees(e_th), e_y, math.degrees(de_th))) + self.f_offset
+        self.side = self._algorithm1(F)
+        return F
+
     def pose(self, t: float, s: PoseSample) -> Telemetry | None:
         p = self.p
         if self.have_pose and t - self.last_rx > p["timeout_ms"] / 1000.0:
@@ -286,24 +332,39 @@ class FloatEngine:
         dx, dy = s.x - p["goal_x_um"] / 1e6, s.y - p["goal_y_um"] / 1e6
         cb, sb = math.cos(beta), math.sin(beta)
         e_x, e_y = -(dx * cb + dy * sb), -(dy * cb - dx * sb)
-        e_th = _wrap(beta - s.theta)
-        if self.have_pose:
-            raw = -_wrap(s.theta - self.last_yaw) / (s.t - self.last_t)
-            self.rate += p["rate_alpha_q8"] / 256.0 * (raw - self.rate)
-        else:
-            self.rate = 0.0
-        F = float(self.fuzzy(math.degrees(e_th), e_y, math.degrees(self.rate))) + self.f_offset
-        self.side = self._algorithm1(F)
+        if not self.have_pose:
+            self.primed = False
+        self._track(s)
+        e_th, de_th = _wrap(beta - self.heading), -self.rate
         self._advance(s.t, e_x, e_y, e_th)  # dwell on the capture clock, as the firmware
-        self._set_outputs(e_x)
-        self.have_pose, self.last_rx, self.last_t, self.last_yaw = True, t, s.t, s.theta
+        if self._driving() and self._stalled(s):
+            self._halt("NO_PROGRESS")
+        self.drive = self._mode_drive(e_x)
+        direction = -1 if self.drive < 0 or (self.drive == 0 and self.dir < 0) else 1
+        F = self._law(e_y, e_th, de_th, direction)
+        self._set_outputs()
+        self.have_pose, self.last_rx, self.last_t = True, t, s.t
         return Telemetry(t=t, pose_seq=0, mode=self.mode, brake1=self.b1, brake2=self.b2,
                          drive=self.drive, F=F, e_x=e_x, e_y=e_y, e_theta=math.degrees(e_th),
-                         de_theta=math.degrees(self.rate))
+                         de_theta=math.degrees(de_th), halt_reason=self.halt_reason,
+                         attempts=self.attempts)
+
+    def _align_dir(self, e_x: float) -> int:
+        if self.p["free_x"]:
+            return -1 if self.p["align_drive_mN"] < 0 else 1
+        return 1 if e_x >= 0 else -1
+
+    def _inside_park_tol(self, e_x, e_y, e_th, scale: int, check_x: bool) -> bool:
+        p = self.p
+        return (abs(e_y) * 1e6 <= p["park_tol_y_um"] * scale
+                and abs(e_th) / (2 * math.pi) * BAM_PER_TURN <= p["park_tol_theta_bam"] * scale
+                and (not check_x or bool(p["free_x"]) or abs(e_x) * 1e6 <= p["tol_x_um"] * scale))
 
     def _advance(self, t_pose: float, e_x: float, e_y: float, e_th: float) -> None:
         p = self.p
         if self.mode == "ALIGN":
+            if self.dir == 0:
+                self.dir = self._align_dir(e_x)
             inside = (abs(e_y) * 1e6 <= p["tol_y_um"]
                       and abs(e_th) / (2 * math.pi) * BAM_PER_TURN <= p["tol_theta_bam"])
             if not inside:
@@ -313,25 +374,55 @@ class FloatEngine:
                     self.converged_since = t_pose
                 if t_pose - self.converged_since >= p["dwell_ms"] / 1000.0 - 1e-9:
                     self.mode = "PARKED" if p["free_x"] else "APPROACH_X"
+                    self.anchor = None
         elif self.mode == "APPROACH_X" and abs(e_x) * 1e6 <= p["tol_x_um"]:
-            self.mode = "PARKED"
+            if self._inside_park_tol(e_x, e_y, e_th, 1, False):
+                self.mode = "PARKED"
+            elif self.attempts >= p["realign_max"]:
+                self._halt("GAVE_UP")
+            else:
+                self.attempts += 1
+                self._enter_align()
+                self.dir = self._align_dir(e_x)
+        elif self.mode == "PARKED" and not self._inside_park_tol(e_x, e_y, e_th, 2, True):
+            self._halt("LEFT_PARK")
 
-    def _set_outputs(self, e_x: float) -> None:
+    def _stalled(self, s: PoseSample) -> bool:
+        p = self.p
+        if p["stall_ms"] == 0:
+            return False
+        moved = p["stall_um"] / 1e6
+        a = self.anchor
+        if a is None or abs(s.x - a[1]) > moved or abs(s.y - a[2]) > moved:
+            self.anchor = (s.t, s.x, s.y)
+            return False
+        return s.t - a[0] >= p["stall_ms"] / 1000.0 - 1e-9
+
+    def _mode_drive(self, e_x: float) -> float:
+        if self.mode == "ALIGN":
+            f = abs(self.p["align_drive_mN"]) / 1000.0
+            return -f if self.dir < 0 else f
+        return self._approach_drive(e_x) if self.mode == "APPROACH_X" else 0.0
+
+    def _set_outputs(self) -> None:
         if self._driving():
-            self.drive = (self.p["align_drive_mN"] / 1000.0 if self.mode == "ALIGN"
-                          else self._approach_drive(e_x))
-            side = -self.side if self.drive < 0 else self.side
-            self.b1, self.b2 = int(side > 0), int(side < 0)
+            self.b1, self.b2 = int(self.side > 0), int(self.side < 0)
         elif self.mode == "PARKED":
             self.drive = 0.0
             self.b1 = self.b2 = int(self.p["parked_brakes"] != 0)
-        elif self.mode in ("SAFE", "STOPPED"):
+        elif self.mode in ("SAFE", "STOPPED", "HALTED"):
             self.b1, self.b2, self.drive = 1, 1, 0.0
         else:
             self.b1, self.b2, self.drive = 0, 0, 0.0
 
     def close(self) -> None:
         pass
+
+
+#: The tracker restarts after a capture gap longer than this (MAMR_EST_MAX_GAP_US).
+MAX_GAP_S = 0.5
+#: Tracked rate bound: int16 BAM/s (MAMR_EST_RATE_MAX_Q8).
+RATE_MAX = 32767 * 2.0 * math.pi / BAM_PER_TURN
 
 
 ENGINES = ("sil", "float", "pil")

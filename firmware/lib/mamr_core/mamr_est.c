@@ -1,0 +1,66 @@
+/* Heading tracker (see mamr_est.h). */
+#include "mamr_est.h"
+
+#include "mamr_fix.h"
+
+/* The rate is kept inside int16 BAM/s (180 deg/s: ten times what the robot turns). */
+#define MAMR_EST_RATE_MAX_Q8 (INT32_C(32767) * 256)
+
+void mamr_est_reset(mamr_est_t *e)
+{
+    *e = (mamr_est_t){0};
+}
+
+/* r_q8 * dt / 256 in BAM * 65536, i.e. the heading change over dt at rate r: dt_q16s is dt
+ * in 2^-16 s. Split into whole and fractional BAM/s so each product fits int32 (|r| < 2^23,
+ * dt_q16s < 2^15 for dt < 0.5 s). */
+static int32_t predicted_turn_q16(int32_t r_q8, uint32_t dt_q16s)
+{
+    int32_t whole = r_q8 >> 8; /* floor, so the fraction below is non-negative */
+    uint32_t frac = (uint32_t)r_q8 & 0xFFu;
+    return whole * (int32_t)dt_q16s + (int32_t)((frac * dt_q16s) >> 8);
+}
+
+void mamr_est_update(mamr_est_t *e, uint16_t yaw_bam, uint32_t dt_us, int32_t alpha_q8,
+                     int32_t beta_q16)
+{
+    uint32_t measured_q16 = (uint32_t)yaw_bam << 16;
+    if (!e->primed || dt_us == 0u || dt_us > MAMR_EST_MAX_GAP_US) {
+        e->heading_q16 = measured_q16;
+        e->rate_q8 = 0;
+        e->primed = 1;
+        return;
+    }
+    /* dt in 2^-16 s: 4295 / 65536 = 0.0655365 per us (65536 / 1e6 to 1e-5); no overflow
+     * for dt <= 5e5 us. */
+    uint32_t dt_q16s = (dt_us * 4295u) >> 16;
+    uint32_t predicted = e->heading_q16 + (uint32_t)predicted_turn_q16(e->rate_q8, dt_q16s);
+    int32_t residual_q16 = (int32_t)(measured_q16 - predicted); /* wrapped: +-half a turn */
+    /* |residual >> 8| <= 2^23 and alpha <= 255: the product stays below 2^31. */
+    e->heading_q16 = predicted + (uint32_t)((residual_q16 >> 8) * alpha_q8);
+    /* rate += beta * residual / dt: in BAM/s * 256 that is
+     * beta_q16 * residual_q16 * 256e6 / (2^32 * dt_us) = ... * 15625 / (2^18 * dt_us).
+     * The one 64-bit division of the control step (~560 B of flash, a few thousand cycles
+     * of the 160,000 a 100 Hz period has). */
+    int64_t num = (int64_t)beta_q16 * residual_q16 * 15625;
+    int64_t den = (int64_t)dt_us << 18;
+    int64_t rate = e->rate_q8 + num / den; /* a tiny dt can make the step huge: clamp in 64 */
+    if (rate > MAMR_EST_RATE_MAX_Q8) {
+        rate = MAMR_EST_RATE_MAX_Q8;
+    } else if (rate < -MAMR_EST_RATE_MAX_Q8) {
+        rate = -MAMR_EST_RATE_MAX_Q8;
+    }
+    e->rate_q8 = (int32_t)rate;
+}
+
+int16_t mamr_est_rate_bam_s(const mamr_est_t *e)
+{
+    int32_t r = e->rate_q8;
+    /* r / 256 as C truncates it (a shift floors negative values). */
+    return mamr_sat16(r < 0 ? -(-r >> 8) : r >> 8);
+}
+
+uint16_t mamr_est_heading_bam(const mamr_est_t *e)
+{
+    return (uint16_t)((e->heading_q16 + 0x8000u) >> 16);
+}
