@@ -73,7 +73,14 @@ TUNING = [
     ("align_drive_mN", "4000", "4500",
      ("the rollers slow the turn-out pulses; 4.5 N (0.12 m/s) brings the alignment back to "
       "about 20 s, the paper's figure")),
-    ("rate_alpha_q8", "96 (time constant 26 ms)", "16 (160 ms)",
+    ("heading-rate estimate (issue 12)", "rate_alpha_q8 = 16: a first-order filter of "
+     "differenced headings", "an alpha-beta heading tracker on the capture clock, "
+     "est_alpha_q8 = 192, est_beta_q16 = 400",
+     ("0.3 deg of heading noise with 30 ms latency gave 500-1,100 brake switches and no park "
+      "with the filter; the tracker parks it with 26-34 (13 without noise). Its slow pole "
+      "(~1.3 s) limit-cycles the 8 N x approach of the beta22 and wide runs, which park "
+      "later: docs/envelope.md and docs/controller.md")),
+    ("rate_alpha_q8 (before the tracker)", "96 (time constant 26 ms)", "16 (160 ms)",
      ("the heading rate is a difference of mocap headings: with 0.2 deg of heading noise at "
       "100 Hz the old filter passed about 14 deg/s of noise into de_theta and the brakes "
       "chattered (2492 switches, full_parking never parked); 16 parked it with the 0.2 band, "
@@ -414,8 +421,8 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
           f"{s['e_x'] * 100:+.1f} / {s['e_y'] * 100:+.1f}, {s['e_theta']:+.1f} | "
           f"{s['brake_switches']} |")
     w("")
-    w("The rate filter (rate_alpha_q8) against heading noise: docs/streaming.md tells a lab "
-      "which to use from these runs.")
+    w("The heading tracker (est_alpha_q8, est_beta_q16) against capture noise: docs/envelope.md "
+      "has the statistics over seeds.")
     w("")
     w("## Why the model's omni rollers resist sliding")
     w("")
@@ -452,13 +459,12 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
       "one engine shifts the rest of the run; both engines park in every case. Closing it "
       "would take a band edge F crosses steeply (F depends little on e_y where e_y saturates) "
       "or a table accurate to about 0.002 there.")
-    w("- **Rate filter against mocap noise.** The default filter (rate_alpha_q8 = 16, 0.16 s) "
-      "parks with up to about 0.1 deg of heading noise; at 0.2 deg the noise crosses the "
-      "0.13 band and the brakes chatter, so the robustness runs above use 8 (0.32 s), as "
-      "docs/streaming.md tells a lab to. A slower filter costs agreement and time on the "
-      "noise-free runs, which is why it is not the default. A two-state (alpha-beta) "
-      "heading/rate tracker measured far better on noise (38 switches at 0.2 deg with the "
-      "0.13 band) but moved more under perturbed F; it is the next thing to try in the firmware.")
+    w("- **Heading tracker: noise against lag.** The alpha-beta tracker that replaced the "
+      "differenced-heading filter keeps 0.3 deg of heading noise out of the brakes, but its "
+      "slow pole lags the turn rate of the faster (8 N) x approach: beta22 and the wide runs "
+      "limit-cycle at about 1.5 deg there and park later than with the old filter (times in "
+      "the table; docs/controller.md). A tracker told the brake commands (a known input) "
+      "could have both; not done.")
     if proto["converged"]:
         w(f"- **The `prototype` preset parks, but roughly** ({proto['brake_switches']} brake "
           "switches, against about 20 on paper_093_dc). Its inertia is a sixth of the paper's, "
@@ -499,7 +505,8 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
       + f"; Algorithm 1 threshold {spec.brake.threshold:g}, release {spec.brake.release:g}; "
       + ", ".join(f"{k} = {defaults[k]}" for k in
                   ("align_drive_mN", "kp_x_mN_per_m", "drive_max_mN", "drive_min_mN", "tol_y_um",
-                   "tol_theta_bam", "tol_x_um", "dwell_ms", "rate_alpha_q8", "parked_brakes"))
+                   "tol_theta_bam", "tol_x_um", "dwell_ms", "est_alpha_q8", "est_beta_q16",
+                   "parked_brakes"))
       + ". The assumptions behind each spec value are A1-A5 in paper.toml.")
     w("")
     DOC.write_text("\n".join(lines) + "\n")
@@ -508,14 +515,14 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
 PRESETS = ("paper", "paper_093", "paper_093_dc", "high_friction_093_dc", "prototype")
 HF = ("hf_y0.8_th-40", "hf_y0.5_th30", "hf_y-0.5_th-40")
 F_OFFSET = 0.001  # output units: the sensitivity runs perturb the float design's F by this
-ROBUST = (("robust:mocap", ("full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise, "
-                            "rate_alpha_q8 = 8")),
+ROBUST = (("robust:mocap", ("full_parking, mocap 30 ms latency, 1 mm / 0.3 deg noise, "
+                            "default tracker (issue 12's capture)")),
           ("robust:mocap_fine", ("full_parking, mocap 10 ms latency, 0.5 mm / 0.1 deg noise, "
-                                 "default rate filter")),
+                                 "default tracker")),
           ("robust:mocap_default", ("full_parking, mocap 10 ms latency, 0.5 mm / 0.2 deg noise, "
-                                    "default rate filter")),
+                                    "default tracker")),
           ("robust:prototype", "full_parking on `prototype` (I = 0.16, brake delays 15/25 ms)"),
-          ("robust:dropouts", ("full_parking, mocap noise (0.2 deg, rate_alpha_q8 = 8) plus 5 % "
+          ("robust:dropouts", ("full_parking, mocap noise (0.2 deg, default tracker) plus 5 % "
                                "dropouts in bursts of 3")))
 
 
@@ -558,9 +565,10 @@ def main() -> int:
                      "changes": {"preset": "paper_093_dc"}})
     noisy = MocapParams(rate_hz=100, latency=0.010, sigma_xy=0.0005,
                         sigma_theta=math.radians(0.2))
-    slow_rate = {"params": {"rate_alpha_q8": 8}}  # docs/streaming.md: for 0.2 deg of noise
+    slow_rate: dict = {}  # the default tracker (the filter needed rate_alpha_q8 = 8 here)
+    real = MocapParams(rate_hz=100, latency=0.030, sigma_xy=0.001, sigma_theta=math.radians(0.3))
     jobs.append({"key": "robust:mocap", "scenario": "full_parking", "engine": "sil",
-                 "mocap": noisy, "changes": slow_rate})
+                 "mocap": real, "changes": slow_rate})
     jobs.append({"key": "robust:mocap_default", "scenario": "full_parking", "engine": "sil",
                  "mocap": noisy})
     for key, changes in (("free", {"roller_resistance": 0.0}), ("ours", {})):

@@ -36,13 +36,18 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 # the whole 40 s full_parking run when they were set, plus ~3 %. Measured maxima:
 #   16x16x16 int8: lookup 1,415; rx call 5,294 (in APPROACH_X); rx + tx 7,924; pose->brake 6,328
 #   18x17x17 int8: lookup 1,498; rx call 5,379 (in APPROACH_X); rx + tx 7,988; pose->brake 6,429
+#   18x17x17 int8 with the heading tracker (issue 12; re-measured, the budgets below raised in
+#   the same commit): lookup 1,499; rx call 6,924 (in APPROACH_X); rx + tx 9,584; pose->brake
+#   7,429. The tracker's rate correction is one 64-bit division (~1,100 cycles) plus the
+#   re-alignment and watchdog checks: 0.6 ms of the 10 ms pose period. The 16x16x16 row
+#   predates the tracker and was not re-measured (that table is not built today).
 #   lut:     mamr_lut_eval, one call
 #   step_rx: the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:    that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:   POSE frame end byte -> brake pin change
 BUDGETS = {
     (16, 16, 16, 8): {"lut": 1_460, "step_rx": 5_500, "step": 8_220, "brake": 6_520},
-    (18, 17, 17, 8): {"lut": 1_545, "step_rx": 5_550, "step": 8_230, "brake": 6_630},
+    (18, 17, 17, 8): {"lut": 1_545, "step_rx": 7_150, "step": 9_870, "brake": 7_650},
 }
 
 

@@ -1,0 +1,139 @@
+"""A sample of docs/envelope.md as tests: goals behind, short, facing the other way; reversing
+mirrors driving forward; SIL and float design run the same mode sequence; honest end states.
+
+The whole envelope (scripts/envelope.py) takes minutes; these few cases are the ones where
+the old controller failed (issue 12's table), so they are the ones that must keep working.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pytest
+from mamr_host.scenarios import Goal, Scenario
+from mamr_host.sil.closed_loop import TOL_THETA_DEG, TOL_X, TOL_Y, goal_errors, run
+
+#: Issue 12's failure table, plus the short goal the old ALIGN overshot by 0.95 m.
+CASES = {
+    "goal_behind": ((1.0, 0.2, 0.0), Goal(0.0, 0.0, 0.0), 40.0),
+    "facing_back_along_the_axis": ((0.0, 0.5, 0.0), Goal(7.0, 0.0, 180.0), 110.0),
+    "goal_short_of_the_alignment": ((0.0, 0.6, 0.0), Goal(3.0, 0.3, 22.0), 70.0),
+}
+
+
+def _scenario(name: str, c0, goal: Goal, duration: float) -> Scenario:
+    return Scenario(name, name, c0, goal, duration=duration)
+
+
+@functools.cache
+def result(name: str, engine: str = "sil"):
+    return run(_scenario(name, *CASES[name]), engine)
+
+
+def _modes(rows) -> list[str]:
+    m = rows["mode"]
+    return [m[i] for i in range(len(m)) if i == 0 or m[i] != m[i - 1]]
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_parks_in_band_where_the_old_controller_failed(name):
+    s = result(name).summary()
+    assert s["converged"] and s["final_mode"] == "PARKED", s
+    assert abs(s["e_x"]) <= TOL_X and abs(s["e_y"]) <= TOL_Y
+    assert abs(s["e_theta"]) <= TOL_THETA_DEG
+
+
+@pytest.mark.parametrize("name", ["goal_behind", "goal_short_of_the_alignment"])
+def test_sil_and_float_design_run_the_same_mode_sequence(name):
+    sil, flt = result(name), result(name, "float")
+    assert _modes(sil.rows) == _modes(flt.rows)
+    assert sil.summary()["converged"] and flt.summary()["converged"]
+
+
+def test_facing_back_reverses_the_whole_way():
+    """beta = 180 deg from a start at 0 deg, goal 7 m on: ALIGN reverses (the goal lies
+    behind in the goal frame) and the robot backs into the goal while it turns round."""
+    r = result("facing_back_along_the_axis").rows
+    driving = np.isin(r["mode"], ("ALIGN", "APPROACH_X"))
+    assert (r["drive"][driving] < 0).mean() > 0.95
+
+
+@functools.cache
+def mirror_pair(x_goal_frame: float, y0: float):
+    """A start x_goal_frame in front of the goal (must reverse) and its forward mirror."""
+    dur = 50.0
+    rev = run(Scenario("rev", "rev", (x_goal_frame, y0, 0.0), Goal(0.0, 0.0, 0.0),
+                       duration=dur), "sil")
+    fwd = run(Scenario("fwd", "fwd", (-x_goal_frame, y0, 0.0), Goal(0.0, 0.0, 0.0),
+                       duration=dur), "sil")
+    return rev, fwd
+
+
+@pytest.mark.parametrize("x0,y0", [(2.0, 0.4), (3.0, -0.6)])
+def test_a_reversed_run_converges_like_its_forward_mirror(x0, y0):
+    """Mirror x -> -x, theta -> -theta maps a reversing run onto a forward one (docs/
+    controller.md). The model is not exactly front-back symmetric (the brakes' axle is off
+    the centre), so the runs are not identical, but they must park alike, and y must
+    converge along the way like its mirror (not grow: the old firmware's positive feedback)."""
+    rev, fwd = mirror_pair(x0, y0)
+    sr, sf = rev.summary(), fwd.summary()
+    assert sr["converged"] and sf["converged"], (sr, sf)
+    assert (rev.rows["drive"][rev.rows["mode"] == "ALIGN"] < 0).all()
+    assert (fwd.rows["drive"][fwd.rows["mode"] == "ALIGN"] > 0).all()
+    assert abs(sr["t_align"] - sf["t_align"]) <= 0.25 * sf["t_align"]
+    assert abs(sr["t_park"] - sf["t_park"]) <= 0.25 * sf["t_park"]
+    # |y| of the reversed run follows its mirror's to ALIGN's end: the first turn-in differs
+    # (pivoting about the brake axle behind or ahead of the centre; 6.0 cm measured), then
+    # both converge. The old firmware's reverse grew |y| instead (16 cm after 1.9 m).
+    n = int(np.argmax(fwd.rows["mode"] != "ALIGN"))
+    ey_r = np.abs(rev.rows["y"][:n])
+    ey_f = np.abs(fwd.rows["y"][:n])
+    assert np.abs(ey_r - ey_f).max() <= 0.08
+    assert ey_r.max() <= abs(y0) + 0.01 and ey_r[-1] <= 0.03
+
+
+def test_gives_up_honestly_when_the_goal_cannot_hold():
+    """With a parking tolerance the law cannot reach (0.5 mm) every x approach ends off the
+    line: the controller re-aligns realign_max times, then halts with GAVE_UP; the summary
+    says so and the run does not count as parked."""
+    sc = Scenario("strict", "strict", (0.0, 0.3, 0.0), Goal(2.0, 0.0, 0.0), duration=120.0,
+                  params={"park_tol_y_um": 500, "realign_max": 1})
+    res = run(sc, "sil")
+    s = res.summary()
+    assert s["final_mode"] == "HALTED" and s["halt_reason"] == "GAVE_UP", s
+    assert s["attempts"] == 1 and not s["converged"]
+    halted = res.rows["mode"] == "HALTED"
+    assert (res.rows["brake1"][halted] == 1).all() and (res.rows["drive"][halted] == 0).all()
+
+
+def test_dead_drive_halts_with_no_progress():
+    """A drive that never moves the robot (align_drive 0.5 N, under the gearbox's stiction)
+    halts in HALTED with NO_PROGRESS after stall_ms, instead of ALIGN forever."""
+    sc = Scenario("dead", "dead", (0.0, 0.3, 0.0), Goal(2.0, 0.0, 0.0), duration=10.0,
+                  params={"align_drive_mN": 500})
+    res = run(sc, "sil")
+    s = res.summary()
+    assert (s["final_mode"], s["halt_reason"]) == ("HALTED", "NO_PROGRESS"), s
+    t_halt = float(res.rows["t"][np.argmax(res.rows["mode"] == "HALTED")])
+    assert 4.0 <= t_halt <= 4.1  # stall_ms = 4000 from the first driven pose
+
+
+def test_envelope_case_world_start_is_the_goal_frame_start():
+    """scripts/envelope.py places starts in the goal frame; its conversion must invert the
+    controller's frame change (a wrong rotation would test other cases than it says)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "scripts" / "envelope.py"
+    spec = importlib.util.spec_from_file_location("envelope_script", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for beta in mod.BETAS:
+        for _name, x, y, th in mod.GEOMETRIES:
+            wx, wy, wth = mod.world_start(beta, x, y, th)
+            sc = Scenario("c", "c", (wx, wy, wth), Goal(*mod.GOAL, beta))
+            e_x, e_y, e_th = goal_errors(sc, wx, wy, wth)
+            assert math.isclose(-e_x, x, abs_tol=1e-3) and math.isclose(-e_y, y, abs_tol=1e-3)
+            assert math.isclose(math.remainder(-e_th - th, 360.0), 0.0, abs_tol=1e-2)
