@@ -264,7 +264,8 @@ def render(fig: dict) -> str:
         ("motor dead zone below drive_min_mN", "parks",
          f"{dz_ok['final_mode']}, e_x {dz_ok['e_x_final_m'] * 100:.1f} cm",
          "test_motor_within_configured_dead_zone_parks"),
-        ("motor dead zone above drive_min_mN", "stalls in APPROACH_X; no SAFE, no false PARKED",
+        ("motor dead zone above drive_min_mN", "stalls in APPROACH_X, then HALTED (NO_PROGRESS) "
+         "after stall_ms; no false PARKED",
          f"{dz_bad['final_mode']}, stalled at e_x {dz_bad['e_x_final_m'] * 100:.1f} cm",
          "test_motor_dead_zone_larger_than_configured_stalls_in_approach"),
         ("EEPROM corrupted between runs", "defaults loaded, INFO eeprom_status says why",

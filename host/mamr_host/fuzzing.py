@@ -318,6 +318,18 @@ def seed_corpus() -> dict[str, bytes]:
     seeds["negative_align_drive"] = (
         _Seed().frame("SET_PARAM", param_id=_param_id("align_drive_mN"), value=-4000)
         .frame("START").poses(20, 0.0, 0.3, -20.0).bytes())
+    # HALTED: a robot driven without moving (the no-progress watchdog), one that misses the
+    # goal's line after its re-alignments (GAVE_UP), one pushed out of PARKED (LEFT_PARK).
+    seeds["stall_halts"] = (
+        _Seed().frame("SET_PARAM", param_id=_param_id("stall_ms"), value=100)
+        .frame("START").poses(15, 0.0, 0.3).frame("START").poses(2, 0.0, 0.3).bytes())
+    seeds["gave_up_halts"] = (
+        _Seed().frame("SET_PARAM", **dwell).frame("SET_PARAM", param_id=_param_id("realign_max"),
+                                                  value=0)
+        .frame("START").poses(4, 2.3, 0.0).poses(2, 2.3, 0.2).bytes())
+    seeds["pushed_out_of_park"] = (
+        _Seed().frame("GOAL", x_um=0, y_um=0, beta_bam=0, free_x=1).frame("SET_PARAM", **dwell)
+        .frame("START").poses(8, 0.5, 0.0).poses(3, 0.5, 0.2).bytes())
     seeds["goal_rotated"] = (
         _Seed().frame("GOAL", x_um=3_000_000, y_um=-500_000, beta_bam=4000, free_x=0)
         .frame("START").poses(20, 0.0, 0.0, 22.0).bytes())

@@ -136,7 +136,9 @@ def test_bit_flips_both_directions_never_acted_on_and_counted_exactly():
     # Back to the host: damaged telemetry is dropped and counted, never misread.
     assert f["host_accepted_damaged"] == 0 and f["host_rejected"] > 0
     assert f["telemetry_received"] < f["telemetry_sent"]
-    assert f["modes"] == ["ALIGN"]  # losses are scattered: no timeout
+    # Losses are scattered: no timeout. (The poses stand still, so after stall_ms the
+    # no-progress watchdog halts the driven robot, as it should: HALTED, not SAFE.)
+    assert f["modes"] in (["ALIGN"], ["ALIGN", "HALTED"])
 
 
 # --- bad values from the source ---------------------------------------------------------------
@@ -177,10 +179,12 @@ def test_motor_within_configured_dead_zone_parks():
 
 def test_motor_dead_zone_larger_than_configured_stalls_in_approach():
     """A dead zone above drive_min_mN: the robot stalls where kp * e_x falls to the dead zone,
-    in APPROACH_X, short of the goal. Not SAFE (poses keep coming), never a false PARKED; the
-    log shows e_x frozen. Remedy: calibrate drive_min_mN above the dead zone."""
+    in APPROACH_X, short of the goal; stall_ms later the no-progress watchdog halts it in
+    HALTED (NO_PROGRESS). Not SAFE (poses keep coming), never a false PARKED; the log shows e_x
+    frozen. Remedy: calibrate drive_min_mN above the dead zone."""
     f = F.measure_dead_zone(stiction_n=3.5, drive_min_mn=3000)
-    assert f["reached_approach"] and f["final_mode"] == "APPROACH_X"
+    assert f["reached_approach"] and f["final_mode"] == "HALTED"
+    assert f["summary"]["halt_reason"] == "NO_PROGRESS"
     assert not f["parked"] and not f["safe"]
     assert f["e_x_final_m"] == pytest.approx(3.5 / 10.0, abs=0.02)  # stiction / kp_x
     assert f["moved_last_5s_m"] < 0.01

@@ -8,6 +8,9 @@ answer and every output, exactly:
 * nothing moves before START; after START nothing moves until a pose has been accepted;
 * STOP always wins: drive off, both brakes on, STOPPED until START;
 * a driving robot with no accepted pose for more than timeout_ms is SAFE (halted) until START;
+* ALIGN drives towards the goal along its axis; PARKED only inside the parking tolerances; an
+  x approach that ends outside them re-aligns realign_max times, then HALTED (GAVE_UP); a
+  driven robot that does not move for stall_ms, or a parked one pushed out, is HALTED too;
 * corrupt frames are counted (crc_errors / framing_errors) and never acted on or answered;
 * a good-CRC frame with an unknown id or wrong length is NAKed with the right reason;
 * configuration is refused with NAK BUSY while driving, range-checked otherwise;
@@ -50,6 +53,8 @@ from reliability_lib import (
 
 COUNTERS = ("crc_errors", "framing_errors", "unknown_msgs", "pose_rejects")
 LIMIT_UM = protocol.definition.POSE_LIMIT_UM
+HALT = {name: protocol.enum_value("HALT_REASON", name)
+        for name, _v, _d in protocol.enum("HALT_REASON").values}
 HOST_IDS = {m.id: m for m in protocol.definition.MESSAGES if m.id < 0x80}
 
 
@@ -117,6 +122,11 @@ class ProtocolMachine(RuleBasedStateMachine):
         self.last_t = 0
         self.last_rx = 0
         self.side = 0  # Algorithm 1 memory
+        self.law_dir = 1  # the drive direction that memory belongs to
+        self.dir = 0  # ALIGN's drive direction (0: chosen by the next step)
+        self.attempts = 0
+        self.halt_reason = HALT["NONE"]
+        self.anchor: tuple[int, int, int] | None = None  # watchdog: (t_us, x_um, y_um)
         self.conv_since: int | None = None
         self.stepped_since_start = False
         self.counts = dict.fromkeys(COUNTERS, 0)
@@ -134,7 +144,7 @@ class ProtocolMachine(RuleBasedStateMachine):
         """Advance the HAL clock; the model applies the pose timeout like the core's poll."""
         self.now = (self.now + dt_us) & 0xFFFFFFFF
         if self.mode in DRIVING and (self.now - self.last_rx) % 2**32 > self._timeout_us():
-            self.mode = MODE["SAFE"]
+            self.mode, self.halt_reason = MODE["SAFE"], HALT["NONE"]
 
     def _timeout_us(self) -> int:
         return self.params["timeout_ms"] * 1000
@@ -173,6 +183,8 @@ class ProtocolMachine(RuleBasedStateMachine):
         self._expect(frames, "ACK", protocol.message_by_name("START").id, seq)
         self.mode, self.started = MODE["ALIGN"], True
         self.have_pose, self.side, self.conv_since = False, 0, None
+        self.law_dir, self.dir, self.attempts, self.anchor = 1, 0, 0, None
+        self.halt_reason = HALT["NONE"]
         self.last_rx = self.now
         self.stepped_since_start = False
 
@@ -180,7 +192,7 @@ class ProtocolMachine(RuleBasedStateMachine):
     def stop(self):
         seq, frames = self._send("STOP")
         self._expect(frames, "ACK", protocol.message_by_name("STOP").id, seq)
-        self.mode = MODE["STOPPED"]
+        self.mode, self.halt_reason = MODE["STOPPED"], HALT["NONE"]
 
     @rule(pid=st.integers(0, len(PARAMS) + 2), data=st.data())
     def set_param(self, pid, data):
@@ -327,15 +339,41 @@ class ProtocolMachine(RuleBasedStateMachine):
         assert tel.fields["pose_t_us"] == t
         self.have_pose, self.last_t, self.last_rx = True, t, self.now
         self.host_t = t
-        self._step(tel.fields, t)
+        self._step(tel.fields, t, x, y)
         self._check_counters(tel.fields)
 
-    def _step(self, f: dict, t_us: int) -> None:
-        """Mode sequence and outputs of one control step, from the errors the step reported.
-        The dwell is timed on the poses' capture clock (``t_us``), not on HAL time."""
+    def _align_dir(self, e_x: int) -> int:
+        if self.params["free_x"]:
+            return -1 if self.params["align_drive_mN"] < 0 else 1
+        return 1 if e_x >= 0 else -1
+
+    def _inside_park(self, f: dict, scale: int, check_x: bool) -> bool:
         p = self.params
-        self.side = algorithm1(self.side, f["lut_f_raw"], p["brake_on_raw"], p["brake_off_raw"])
+        return (abs(f["e_y_um"]) <= p["park_tol_y_um"] * scale
+                and abs(f["e_theta_bam"]) <= p["park_tol_theta_bam"] * scale
+                and (not check_x or bool(p["free_x"]) or abs(f["e_x_um"]) <= p["tol_x_um"] * scale))
+
+    def _halt(self, reason: str) -> None:
+        self.mode, self.halt_reason = MODE["HALTED"], HALT[reason]
+
+    def _stalled(self, t_us: int, x: int, y: int) -> bool:
+        p = self.params
+        if p["stall_ms"] == 0:
+            return False
+        a = self.anchor
+        if a is None or abs(x - a[1]) > p["stall_um"] or abs(y - a[2]) > p["stall_um"]:
+            self.anchor = (t_us, x, y)
+            return False
+        return (t_us - a[0]) % 2**32 >= p["stall_ms"] * 1000
+
+    def _step(self, f: dict, t_us: int, x: int, y: int) -> None:
+        """Mode sequence and outputs of one control step, from the errors the step reported
+        (docs/controller.md). The dwell and the watchdog are timed on the poses' capture clock
+        (``t_us``), not on HAL time."""
+        p = self.params
         if self.mode == MODE["ALIGN"]:
+            if self.dir == 0:
+                self.dir = self._align_dir(f["e_x_um"])
             inside = abs(f["e_y_um"]) <= p["tol_y_um"] and abs(f["e_theta_bam"]) <= \
                 p["tol_theta_bam"]
             if not inside:
@@ -345,19 +383,42 @@ class ProtocolMachine(RuleBasedStateMachine):
                     self.conv_since = t_us
                 if (t_us - self.conv_since) % 2**32 >= p["dwell_ms"] * 1000:
                     self.mode = MODE["PARKED"] if p["free_x"] else MODE["APPROACH_X"]
+                    self.anchor = None
         elif self.mode == MODE["APPROACH_X"] and abs(f["e_x_um"]) <= p["tol_x_um"]:
-            self.mode = MODE["PARKED"]
+            if self._inside_park(f, 1, False):
+                self.mode = MODE["PARKED"]
+            elif self.attempts >= p["realign_max"]:
+                self._halt("GAVE_UP")
+            else:
+                self.attempts += 1
+                self.mode, self.conv_since, self.anchor = MODE["ALIGN"], None, None
+                self.dir = self._align_dir(f["e_x_um"])
+        elif self.mode == MODE["PARKED"] and not self._inside_park(f, 2, True):
+            self._halt("LEFT_PARK")
+        if self.mode in DRIVING and self._stalled(t_us, x, y):
+            self._halt("NO_PROGRESS")
+        drive = 0
+        if self.mode == MODE["ALIGN"]:
+            drive = -abs(p["align_drive_mN"]) if self.dir < 0 else abs(p["align_drive_mN"])
+        elif self.mode == MODE["APPROACH_X"]:
+            drive = approach_drive(f["e_x_um"], p)
+        law_dir = -1 if drive < 0 or (drive == 0 and self.dir < 0) else 1
+        if law_dir != self.law_dir:
+            self.side, self.law_dir = 0, law_dir
+        self.side = algorithm1(self.side, f["lut_f_raw"], p["brake_on_raw"], p["brake_off_raw"])
         self.stepped_since_start = True
         assert f["mode"] == self.mode, (f["mode"], self.mode)
+        assert (f["halt_reason"], f["attempts"]) == (self.halt_reason, self.attempts)
         o = self.w.outputs()
         if self.mode in DRIVING:
-            drive = p["align_drive_mN"] if self.mode == MODE["ALIGN"] else \
-                approach_drive(f["e_x_um"], p)
-            side = -self.side if drive < 0 else self.side
-            assert (o.drive_mN, o.brake1, o.brake2) == (drive, int(side > 0), int(side < 0))
+            # the law already looked up the forward mirror: its brake is the brake, unswapped
+            assert (o.drive_mN, o.brake1, o.brake2) == (drive, int(self.side > 0),
+                                                         int(self.side < 0))
         elif self.mode == MODE["PARKED"]:
             pb = int(p["parked_brakes"] != 0)
             assert (o.drive_mN, o.brake1, o.brake2) == (0, pb, pb)
+        elif self.mode == MODE["HALTED"]:
+            assert (o.drive_mN, o.brake1, o.brake2) == (0, 1, 1)
         assert f["drive_mN"] == o.drive_mN
         assert f["outputs"] == o.brake1 | (o.brake2 << 1)
 
@@ -440,7 +501,7 @@ class ProtocolMachine(RuleBasedStateMachine):
         off = o.drive_mN == 0 and o.brake1 == 0 and o.brake2 == 0
         if self.mode == MODE["IDLE"]:
             assert off
-        elif self.mode in (MODE["SAFE"], MODE["STOPPED"]):
+        elif self.mode in (MODE["SAFE"], MODE["STOPPED"], MODE["HALTED"]):
             assert halt
         elif self.mode == MODE["PARKED"]:
             assert o.drive_mN == 0 and o.brake1 == o.brake2
