@@ -21,7 +21,7 @@ import json
 from dataclasses import dataclass, field
 
 #: Bumped by hand only for changes the hash cannot express (e.g. a changed meaning of a field).
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 #: Default serial speed. 250000 baud is an exact divider of 16 MHz (0 % error) on the ATmega328P
 #: and on the UNO's 16U2 USB bridge, and is accepted by CH340 clones; 25 kB/s is ~5x what a
@@ -157,6 +157,8 @@ MESSAGES: tuple[Message, ...] = (
             "while driving."),
     Message("LOAD_DEFAULTS", 0x09, H2R, "Reset RAM parameters to the compiled defaults (not "
             "saved). ACK; NAK BUSY while driving."),
+    Message("CLEAR_FAULTS", 0x0A, H2R, "Clear the latched faults (INFO.faults) whose cause is "
+            "gone, so START is accepted again. ACK; NAK FAULT while a halting one persists."),
     Message("TELEMETRY", 0x81, R2H, "One per control step (per valid POSE).", (
         F("pose_seq", "u16", "", "seq of the POSE frame this step used"),
         F("pose_t_us", "u32", "us", "that pose's capture timestamp"),
@@ -175,6 +177,10 @@ MESSAGES: tuple[Message, ...] = (
         F("pose_rejects", "u16", "count", "POSE frames rejected (invalid flag, range, time)"),
         F("pose_gaps", "u16", "count", "POSE seq numbers skipped (lost frames)"),
         F("tx_overruns", "u16", "count", "robot frames dropped because the link was busy"),
+        F("faults", "u8", "bits", "latched faults (see INFO)", "FAULT"),
+        F("uart_overruns", "u16", "count", "received bytes lost: UART overrun or RX ring full"),
+        F("uart_frame_errors", "u16", "count", "received bytes with a UART framing error "
+          "(baud mismatch, noise)"),
     )),
     Message("INFO", 0x82, R2H, "Firmware identity and state (answer to INFO_REQ).", (
         F("fw_version", "u16", "", "firmware version, major*256 + minor"),
@@ -184,6 +190,14 @@ MESSAGES: tuple[Message, ...] = (
         F("eeprom_status", "u8", "enum", "what init found in EEPROM", "EEPROM_STATUS"),
         F("mode", "u8", "enum", "current mode", "MODE"),
         F("param_count", "u8", "", "number of parameters (ids 0..count-1)"),
+        F("faults", "u8", "bits", "latched faults; a halting one refuses START", "FAULT"),
+        F("reset_flags", "u8", "bits", "cause of the last MCU reset (MCUSR at boot; 0 = "
+          "unknown: the bootloader cleared it)", "RESET_FLAG"),
+        F("protection", "u8", "enum", "what keeps the drive off while the MCU is not in "
+          "control (docs/hardware.md)", "PROTECTION"),
+        F("bus_recoveries", "u16", "count", "times the I2C bus was found stuck and clocked free"),
+        F("uart_overruns", "u16", "count", "received bytes lost: UART overrun or RX ring full"),
+        F("uart_frame_errors", "u16", "count", "received bytes with a UART framing error"),
     )),
     Message("PARAM", 0x83, R2H, "One parameter with its range (answer to GET_PARAM).", (
         F("param_id", "u8", "", "parameter id"),
@@ -220,6 +234,9 @@ ENUMS: tuple[Enum, ...] = (
         ("OUT_OF_RANGE", 4, "value outside [min, max] of the parameter or field"),
         ("BUSY", 5, "not allowed while driving (ALIGN, APPROACH_X): STOP first"),
         ("NOT_FOR_ROBOT", 6, "a robot->host message was sent to the robot"),
+        ("FAULT", 7, "a latched fault halts the robot (INFO.faults says which): fix its cause, "
+                     "then CLEAR_FAULTS"),
+        ("EEPROM", 8, "SAVE_PARAMS: the EEPROM did not read back what was written"),
     )),
     Enum("EEPROM_STATUS", "INFO.eeprom_status: what mamr_core_init found.", (
         ("OK", 0, "parameters loaded from EEPROM"),
@@ -233,6 +250,28 @@ ENUMS: tuple[Enum, ...] = (
     Enum("OUTPUT", "TELEMETRY.outputs bits.", (
         ("BRAKE1", 0x01, "brake 1 (on +y_r, the robot's left) energised"),
         ("BRAKE2", 0x02, "brake 2 (on -y_r, the robot's right) energised"),
+    )),
+    Enum("FAULT", "TELEMETRY.faults, INFO.faults bits: latched until CLEAR_FAULTS (or reset).", (
+        ("DRIVE", 0x01, "a motor-driver write failed: halted (brakes on), the HAL keeps trying to "
+                        "zero the drive; halting, START refused"),
+        ("BUS", 0x02, "the I2C bus was found stuck and clocked free (bus_recoveries)"),
+        ("RESET", 0x04, "booted after a watchdog or brown-out reset (INFO.reset_flags): halted; "
+                        "halting, START refused"),
+        ("UART", 0x08, "received bytes lost or garbled (uart_overruns, uart_frame_errors)"),
+        ("EEPROM", 0x10, "the last SAVE_PARAMS did not read back equal (NAK EEPROM)"),
+    )),
+    Enum("RESET_FLAG", "INFO.reset_flags bits: the ATmega328P's MCUSR at boot.", (
+        ("POWER_ON", 0x01, "power-on reset"),
+        ("EXTERNAL", 0x02, "reset pin: the button, or the host opening the port (DTR)"),
+        ("BROWN_OUT", 0x04, "supply dipped below the brown-out level"),
+        ("WATCHDOG", 0x08, "the watchdog fired: the main loop stopped running"),
+    )),
+    Enum("PROTECTION", "INFO.protection: what keeps the drive off while the MCU is in reset.", (
+        ("NONE", 0, "nothing: the PCA9685 keeps its last duty through an MCU reset"),
+        ("PCA_OE", 1, "the PCA9685 OE pin is wired to an UNO pin with a pull-up: outputs off "
+                      "until the firmware enables them"),
+        ("HBRIDGE", 2, "H-bridge build: the PWM pin is an UNO pin (a pull-down keeps it low in "
+                       "reset)"),
     )),
 )
 

@@ -6,8 +6,8 @@
 #include <stdint.h>
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
-#define MAMR_PROTOCOL_VERSION 1u
-#define MAMR_PROTOCOL_HASH 0x84515BBAUL /* reported in INFO */
+#define MAMR_PROTOCOL_VERSION 2u
+#define MAMR_PROTOCOL_HASH 0x12CAA290UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -74,6 +74,8 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_NAK_REASON_OUT_OF_RANGE 4u /* value outside [min, max] of the parameter or field */
 #define MAMR_NAK_REASON_BUSY 5u /* not allowed while driving (ALIGN, APPROACH_X): STOP first */
 #define MAMR_NAK_REASON_NOT_FOR_ROBOT 6u /* a robot->host message was sent to the robot */
+#define MAMR_NAK_REASON_FAULT 7u /* a latched fault halts the robot (INFO.faults says which): fix its cause, then CLEAR_FAULTS */
+#define MAMR_NAK_REASON_EEPROM 8u /* SAVE_PARAMS: the EEPROM did not read back what was written */
 
 /* EEPROM_STATUS: INFO.eeprom_status: what mamr_core_init found. */
 #define MAMR_EEPROM_STATUS_OK 0u /* parameters loaded from EEPROM */
@@ -87,6 +89,24 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 /* OUTPUT: TELEMETRY.outputs bits. */
 #define MAMR_OUTPUT_BRAKE1 1u /* brake 1 (on +y_r, the robot's left) energised */
 #define MAMR_OUTPUT_BRAKE2 2u /* brake 2 (on -y_r, the robot's right) energised */
+
+/* FAULT: TELEMETRY.faults, INFO.faults bits: latched until CLEAR_FAULTS (or reset). */
+#define MAMR_FAULT_DRIVE 1u /* a motor-driver write failed: halted (brakes on), the HAL keeps trying to zero the drive; halting, START refused */
+#define MAMR_FAULT_BUS 2u /* the I2C bus was found stuck and clocked free (bus_recoveries) */
+#define MAMR_FAULT_RESET 4u /* booted after a watchdog or brown-out reset (INFO.reset_flags): halted; halting, START refused */
+#define MAMR_FAULT_UART 8u /* received bytes lost or garbled (uart_overruns, uart_frame_errors) */
+#define MAMR_FAULT_EEPROM 16u /* the last SAVE_PARAMS did not read back equal (NAK EEPROM) */
+
+/* RESET_FLAG: INFO.reset_flags bits: the ATmega328P's MCUSR at boot. */
+#define MAMR_RESET_FLAG_POWER_ON 1u /* power-on reset */
+#define MAMR_RESET_FLAG_EXTERNAL 2u /* reset pin: the button, or the host opening the port (DTR) */
+#define MAMR_RESET_FLAG_BROWN_OUT 4u /* supply dipped below the brown-out level */
+#define MAMR_RESET_FLAG_WATCHDOG 8u /* the watchdog fired: the main loop stopped running */
+
+/* PROTECTION: INFO.protection: what keeps the drive off while the MCU is in reset. */
+#define MAMR_PROTECTION_NONE 0u /* nothing: the PCA9685 keeps its last duty through an MCU reset */
+#define MAMR_PROTECTION_PCA_OE 1u /* the PCA9685 OE pin is wired to an UNO pin with a pull-up: outputs off until the firmware enables them */
+#define MAMR_PROTECTION_HBRIDGE 2u /* H-bridge build: the PWM pin is an UNO pin (a pull-down keeps it low in reset) */
 
 /* Parameters: int32 in RAM and EEPROM; SET_PARAM checks [min, max]. */
 #define MAMR_PARAM_COUNT 17u
@@ -244,9 +264,13 @@ static inline void mamr_msg_get_param_pack(const mamr_msg_get_param_t *m, uint8_
 #define MAMR_MSG_LOAD_DEFAULTS 0x09u
 #define MAMR_MSG_LOAD_DEFAULTS_LEN 0u
 
+/* CLEAR_FAULTS (host->robot): Clear the latched faults (INFO.faults) whose cause is gone, so START is accepted again. ACK; NAK FAULT while a halting one persists. */
+#define MAMR_MSG_CLEAR_FAULTS 0x0Au
+#define MAMR_MSG_CLEAR_FAULTS_LEN 0u
+
 /* TELEMETRY (robot->host): One per control step (per valid POSE). */
 #define MAMR_MSG_TELEMETRY 0x81u
-#define MAMR_MSG_TELEMETRY_LEN 38u
+#define MAMR_MSG_TELEMETRY_LEN 43u
 #define MAMR_TELEMETRY_POSE_SEQ_OFS 0u
 #define MAMR_TELEMETRY_POSE_T_US_OFS 2u
 #define MAMR_TELEMETRY_MODE_OFS 6u
@@ -264,6 +288,9 @@ static inline void mamr_msg_get_param_pack(const mamr_msg_get_param_t *m, uint8_
 #define MAMR_TELEMETRY_POSE_REJECTS_OFS 32u
 #define MAMR_TELEMETRY_POSE_GAPS_OFS 34u
 #define MAMR_TELEMETRY_TX_OVERRUNS_OFS 36u
+#define MAMR_TELEMETRY_FAULTS_OFS 38u
+#define MAMR_TELEMETRY_UART_OVERRUNS_OFS 39u
+#define MAMR_TELEMETRY_UART_FRAME_ERRORS_OFS 41u
 typedef struct {
     uint16_t pose_seq; /* seq of the POSE frame this step used */
     uint32_t pose_t_us; /* that pose's capture timestamp [us] */
@@ -282,6 +309,9 @@ typedef struct {
     uint16_t pose_rejects; /* POSE frames rejected (invalid flag, range, time) [count] */
     uint16_t pose_gaps; /* POSE seq numbers skipped (lost frames) [count] */
     uint16_t tx_overruns; /* robot frames dropped because the link was busy [count] */
+    uint8_t faults; /* latched faults (see INFO) [bits] */
+    uint16_t uart_overruns; /* received bytes lost: UART overrun or RX ring full [count] */
+    uint16_t uart_frame_errors; /* received bytes with a UART framing error (baud mismatch, noise) [count] */
 } mamr_msg_telemetry_t;
 static inline void mamr_msg_telemetry_unpack(mamr_msg_telemetry_t *m, const uint8_t *b)
 {
@@ -302,6 +332,9 @@ static inline void mamr_msg_telemetry_unpack(mamr_msg_telemetry_t *m, const uint
     m->pose_rejects = mamr_get_u16le(b + 32);
     m->pose_gaps = mamr_get_u16le(b + 34);
     m->tx_overruns = mamr_get_u16le(b + 36);
+    m->faults = b[38];
+    m->uart_overruns = mamr_get_u16le(b + 39);
+    m->uart_frame_errors = mamr_get_u16le(b + 41);
 }
 static inline void mamr_msg_telemetry_pack(const mamr_msg_telemetry_t *m, uint8_t *b)
 {
@@ -322,11 +355,14 @@ static inline void mamr_msg_telemetry_pack(const mamr_msg_telemetry_t *m, uint8_
     mamr_put_u16le(b + 32, (uint16_t)m->pose_rejects);
     mamr_put_u16le(b + 34, (uint16_t)m->pose_gaps);
     mamr_put_u16le(b + 36, (uint16_t)m->tx_overruns);
+    b[38] = (uint8_t)m->faults;
+    mamr_put_u16le(b + 39, (uint16_t)m->uart_overruns);
+    mamr_put_u16le(b + 41, (uint16_t)m->uart_frame_errors);
 }
 
 /* INFO (robot->host): Firmware identity and state (answer to INFO_REQ). */
 #define MAMR_MSG_INFO 0x82u
-#define MAMR_MSG_INFO_LEN 14u
+#define MAMR_MSG_INFO_LEN 23u
 #define MAMR_INFO_FW_VERSION_OFS 0u
 #define MAMR_INFO_PROTOCOL_VERSION_OFS 2u
 #define MAMR_INFO_PROTOCOL_HASH_OFS 3u
@@ -334,6 +370,12 @@ static inline void mamr_msg_telemetry_pack(const mamr_msg_telemetry_t *m, uint8_
 #define MAMR_INFO_EEPROM_STATUS_OFS 11u
 #define MAMR_INFO_MODE_OFS 12u
 #define MAMR_INFO_PARAM_COUNT_OFS 13u
+#define MAMR_INFO_FAULTS_OFS 14u
+#define MAMR_INFO_RESET_FLAGS_OFS 15u
+#define MAMR_INFO_PROTECTION_OFS 16u
+#define MAMR_INFO_BUS_RECOVERIES_OFS 17u
+#define MAMR_INFO_UART_OVERRUNS_OFS 19u
+#define MAMR_INFO_UART_FRAME_ERRORS_OFS 21u
 typedef struct {
     uint16_t fw_version; /* firmware version, major*256 + minor */
     uint8_t protocol_version; /* PROTOCOL_VERSION */
@@ -342,6 +384,12 @@ typedef struct {
     uint8_t eeprom_status; /* what init found in EEPROM [enum] */
     uint8_t mode; /* current mode [enum] */
     uint8_t param_count; /* number of parameters (ids 0..count-1) */
+    uint8_t faults; /* latched faults; a halting one refuses START [bits] */
+    uint8_t reset_flags; /* cause of the last MCU reset (MCUSR at boot; 0 = unknown: the bootloader cleared it) [bits] */
+    uint8_t protection; /* what keeps the drive off while the MCU is not in control (docs/hardware.md) [enum] */
+    uint16_t bus_recoveries; /* times the I2C bus was found stuck and clocked free [count] */
+    uint16_t uart_overruns; /* received bytes lost: UART overrun or RX ring full [count] */
+    uint16_t uart_frame_errors; /* received bytes with a UART framing error [count] */
 } mamr_msg_info_t;
 static inline void mamr_msg_info_unpack(mamr_msg_info_t *m, const uint8_t *b)
 {
@@ -352,6 +400,12 @@ static inline void mamr_msg_info_unpack(mamr_msg_info_t *m, const uint8_t *b)
     m->eeprom_status = b[11];
     m->mode = b[12];
     m->param_count = b[13];
+    m->faults = b[14];
+    m->reset_flags = b[15];
+    m->protection = b[16];
+    m->bus_recoveries = mamr_get_u16le(b + 17);
+    m->uart_overruns = mamr_get_u16le(b + 19);
+    m->uart_frame_errors = mamr_get_u16le(b + 21);
 }
 static inline void mamr_msg_info_pack(const mamr_msg_info_t *m, uint8_t *b)
 {
@@ -362,6 +416,12 @@ static inline void mamr_msg_info_pack(const mamr_msg_info_t *m, uint8_t *b)
     b[11] = (uint8_t)m->eeprom_status;
     b[12] = (uint8_t)m->mode;
     b[13] = (uint8_t)m->param_count;
+    b[14] = (uint8_t)m->faults;
+    b[15] = (uint8_t)m->reset_flags;
+    b[16] = (uint8_t)m->protection;
+    mamr_put_u16le(b + 17, (uint16_t)m->bus_recoveries);
+    mamr_put_u16le(b + 19, (uint16_t)m->uart_overruns);
+    mamr_put_u16le(b + 21, (uint16_t)m->uart_frame_errors);
 }
 
 /* PARAM (robot->host): One parameter with its range (answer to GET_PARAM). */

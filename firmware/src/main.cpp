@@ -2,27 +2,64 @@
 //
 // Serial bytes go into the core with the time they arrived; the core's encoded replies go back
 // out as fast as the UART buffer takes them; the core's actuator commands drive the brakes and
-// the motor. All control logic is in firmware/lib/mamr_core; this file only moves bytes, time
-// and pin states. See docs/hardware.md for wiring and docs/protocol.md for the link.
+// the motor. All control logic is in firmware/lib/mamr_core; this file moves bytes, time and
+// pin states, and reports what only the board can see (a motor driver that stopped answering,
+// a stuck I2C bus, lost serial bytes, why the MCU was reset) for the core to latch and act on.
+// See docs/hardware.md for wiring, docs/protocol.md for the link, docs/safety.md for the faults.
 #include <Arduino.h>
-#include <EEPROM.h>
+#include <avr/eeprom.h>
+#include <avr/wdt.h>
 
 #include "mamr_core.h"
 #include "mamr_hal.h"
+#include "mamr_twi.h"
 #include "mamr_uart.h"
 
 static mamr_core_t g_core; // the one core instance (the core itself has no globals)
-static bool g_drive_fault;
-static uint32_t g_drive_retry_ms; // last attempt to bring a missing motor driver up
+static mamr_board_t g_board; // what the HAL reports to the core every loop
+static uint32_t g_drive_retry_ms; // last attempt to bring a failed motor driver back (all off)
+static const uint16_t DRIVE_RETRY_MS = 20;
+
+// ---------------------------------------------------------------- reset cause
+
+// MCUSR as found at reset. Read before the C runtime and the Arduino core start (.init3), and
+// cleared at once: after a watchdog reset WDRF keeps the watchdog running at its 16 ms minimum,
+// which would reset the board again before setup() ran. Optiboot clears MCUSR itself before it
+// starts the sketch (versions 6 and later hand it over in r2: MAMR_BOOT_MCUSR_IN_R2=1), so on a
+// stock UNO the cause may read 0, "unknown" (docs/hardware.md).
+uint8_t g_reset_flags __attribute__((section(".noinit")));
+
+extern "C" void mamr_boot_capture(void) __attribute__((naked, used, section(".init3")));
+void mamr_boot_capture(void)
+{
+    g_reset_flags = MCUSR;
+#if MAMR_BOOT_MCUSR_IN_R2
+    if (!g_reset_flags) {
+        __asm__ __volatile__("sts g_reset_flags, r2");
+    }
+#endif
+    MCUSR = 0;
+    wdt_disable();
+}
+
+// A watchdog reset means the loop stopped: whatever it was doing, the robot must not go on by
+// itself. A brown-out means the supply sagged (stalled motor, flat battery): same. A brown-out
+// flag next to the power-on flag is just the supply ramping up.
+static bool reset_halts(uint8_t flags)
+{
+    return (flags & MAMR_RESET_FLAG_WATCHDOG) ||
+           ((flags & MAMR_RESET_FLAG_BROWN_OUT) && !(flags & MAMR_RESET_FLAG_POWER_ON));
+}
+
+// ---------------------------------------------------------------- core glue
 
 // Load the parameter image from EEPROM and start the core (defaults if blank or corrupt).
 static void core_begin(void)
 {
     uint8_t image[MAMR_EEPROM_IMAGE_LEN];
-    for (uint16_t i = 0; i < sizeof image; i++) {
-        image[i] = EEPROM.read((int)i);
-    }
+    eeprom_read_block(image, (const void *)0, sizeof image);
     mamr_core_init(&g_core, image, sizeof image);
+    mamr_core_confirm_saves(&g_core); // SAVE_PARAMS is ACKed once written and read back
 }
 
 // The core's entry points and the step report, kept out of line: LTO would inline them into
@@ -73,41 +110,102 @@ static void pump_tx(void)
     }
 }
 
-// After SAVE_PARAMS, write the image (update() skips unchanged bytes to spare the cells).
+// ---------------------------------------------------------------- EEPROM, without stalling
+
+// A cell takes 3.4 ms to write: the image is written one changed byte per loop pass, each
+// started when the previous one is done, so poses keep being served (a blank EEPROM: ~250 ms).
+// The core refuses configuration and START meanwhile. Then every byte is read back and the
+// core answers the SAVE_PARAMS: ACK, or NAK EEPROM if a cell did not keep its value.
+static uint8_t g_save_image[MAMR_EEPROM_IMAGE_LEN];
+static uint8_t g_save_pos;
+static bool g_saving;
+
 static void persist_params(void)
 {
-    if (!mamr_core_eeprom_dirty(&g_core)) {
-        return;
+    if (!g_saving) {
+        if (!mamr_core_eeprom_dirty(&g_core) ||
+            !mamr_core_eeprom_image(&g_core, g_save_image, sizeof g_save_image)) {
+            return;
+        }
+        g_saving = true;
+        g_save_pos = 0;
     }
-    uint8_t image[MAMR_EEPROM_IMAGE_LEN];
-    uint16_t n = mamr_core_eeprom_image(&g_core, image, sizeof image);
-    for (uint16_t i = 0; i < n; i++) {
-        EEPROM.update((int)i, image[i]);
+    if (!eeprom_is_ready()) {
+        return; // the previous byte is still being written
     }
+    while (g_save_pos < sizeof g_save_image) {
+        uint8_t i = g_save_pos++;
+        if (eeprom_read_byte((const uint8_t *)(uintptr_t)i) != g_save_image[i]) {
+            eeprom_write_byte((uint8_t *)(uintptr_t)i, g_save_image[i]); // starts, returns
+            return;
+        }
+    }
+    uint8_t ok = 1;
+    for (uint8_t i = 0; i < sizeof g_save_image; i++) {
+        ok &= eeprom_read_byte((const uint8_t *)(uintptr_t)i) == g_save_image[i];
+    }
+    g_saving = false;
+    mamr_core_eeprom_saved(&g_core, ok);
+}
+
+// ---------------------------------------------------------------- faults
+
+// Fault conditions present now; the core latches each and halts on the halting ones.
+static uint8_t board_faults(void)
+{
+    uint8_t active = mamr_hal_drive_ok() ? 0 : MAMR_FAULT_DRIVE;
+    uint16_t overruns = mamr_uart_rx_overruns(), frame_errors = mamr_uart_rx_frame_errors();
+    if (overruns != g_board.uart_overruns || frame_errors != g_board.uart_frame_errors) {
+        active |= MAMR_FAULT_UART;
+    }
+    g_board.uart_overruns = overruns;
+    g_board.uart_frame_errors = frame_errors;
+#if !MAMR_DRIVE_HBRIDGE
+    uint16_t recoveries = mamr_twi_recoveries();
+    if (recoveries != g_board.bus_recoveries) {
+        active |= MAMR_FAULT_BUS;
+    }
+    g_board.bus_recoveries = recoveries;
+#endif
+    return active;
 }
 
 void setup()
 {
-    mamr_hal_safe_pins(); // outputs off from reset, before anything that could fail
+    mamr_hal_safe_pins(); // outputs off from reset (OE build: OE high), before anything else
     core_begin();
+    g_board.reset_flags = g_reset_flags & 0x0F;
+    g_board.protection = MAMR_HAL_PROTECTION;
+    if (reset_halts(g_board.reset_flags)) {
+        mamr_core_faults(&g_core, MAMR_FAULT_RESET); // boot halted: SAFE, brakes on
+    }
     mamr_uart_begin(MAMR_PROTOCOL_DEFAULT_BAUD);
-    g_drive_fault = !mamr_hal_drive_begin();
+    mamr_hal_drive_begin(); // a driver that does not answer is a DRIVE fault from the start
+    wdt_enable(WDTO_120MS);
 }
 
 void loop()
 {
     pump_rx();
-    mamr_core_poll(&g_core, micros());
+    uint32_t now_us = micros();
+    mamr_core_poll(&g_core, now_us);
+    mamr_core_faults(&g_core, board_faults());
+    mamr_core_set_board(&g_core, &g_board);
     mamr_outputs_t out;
     mamr_core_outputs(&g_core, &out);
     uint32_t now_ms = millis();
     mamr_hal_brakes(out.brake1, out.brake2, now_ms);
-    if (g_drive_fault && out.drive_mN == 0 && now_ms - g_drive_retry_ms >= 1000u) {
-        g_drive_retry_ms = now_ms; // shield powered late or bus recovered: try once a second
-        g_drive_fault = !mamr_hal_drive_begin();
+    if (mamr_hal_drive_ok()) {
+        mamr_hal_drive(out.drive_mN); // a failed write disables the driver (OE) at once
+    } else if (now_ms - g_drive_retry_ms >= DRIVE_RETRY_MS) {
+        g_drive_retry_ms = now_ms; // keep trying to write every channel off again
+        mamr_hal_drive_begin();
     }
-    mamr_hal_drive(out.drive_mN);
-    mamr_hal_led(out.mode, g_drive_fault, now_ms);
+    mamr_hal_led(out.mode, mamr_core_fault_flags(&g_core) & MAMR_CORE_HALTING_FAULTS, now_ms);
     pump_tx();
     persist_params();
+    // Fed only here, once per complete pass: a loop that hangs or stops coming round (a bug, a
+    // stack overflow, a peripheral wait gone wrong) resets the MCU within 120 ms, and the
+    // board then boots halted with reset_flags saying WATCHDOG.
+    wdt_reset();
 }

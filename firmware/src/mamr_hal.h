@@ -14,6 +14,7 @@
 #define MAMR_PIN_LED 13        // on-board LED: mode pattern
 #define MAMR_PIN_HB_PWM 3      // H-bridge build: PWM; OC2B
 #define MAMR_PIN_HB_DIR 4      // H-bridge build: direction
+#define MAMR_PIN_PCA_OE 7      // shield build with MAMR_PCA_OE=1: PCA9685 OE (10 kOhm to 5 V)
 
 // Build-time configuration (platformio.ini build_flags); defaults match docs/hardware.md.
 #ifndef MAMR_BRAKE_PULLIN_MS
@@ -37,15 +38,67 @@
 #ifndef MAMR_SHIELD_ADDR
 #define MAMR_SHIELD_ADDR 0x60           // shield I2C address (solder jumpers)
 #endif
+#ifndef MAMR_PCA_OE
+#define MAMR_PCA_OE 0                   // 1 = the OE wire of docs/hardware.md is fitted (D7)
+#endif
+#ifndef MAMR_DRIVE_HBRIDGE
+#define MAMR_DRIVE_HBRIDGE 0            // 1 = PWM + DIR H-bridge instead of the shield
+#endif
+#ifndef MAMR_BOOT_MCUSR_IN_R2
+#define MAMR_BOOT_MCUSR_IN_R2 0         // 1 = the bootloader hands MCUSR over in r2 (Optiboot 6+)
+#endif
+
+// A wrong flag must fail the build, not misbehave on the robot (e.g. port 5 used to mean M1).
+#if MAMR_BRAKE_PULLIN_MS < 0 || MAMR_BRAKE_PULLIN_MS > 60000
+#error "MAMR_BRAKE_PULLIN_MS must be 0..60000 ms"
+#endif
+#if MAMR_BRAKE_HOLD_DUTY < 1 || MAMR_BRAKE_HOLD_DUTY > 255
+#error "MAMR_BRAKE_HOLD_DUTY must be 1..255 (255 = no hold phase; 0 would release the brake)"
+#endif
+#if MAMR_DRIVE_FULL_SCALE_MN < 1 || MAMR_DRIVE_FULL_SCALE_MN > 32767
+#error "MAMR_DRIVE_FULL_SCALE_MN must be 1..32767 mN"
+#endif
+#if MAMR_DRIVE_DEADBAND_PERMIL < 0 || MAMR_DRIVE_DEADBAND_PERMIL > 999
+#error "MAMR_DRIVE_DEADBAND_PERMIL must be 0..999"
+#endif
+#if MAMR_DRIVE_SIGN != 1 && MAMR_DRIVE_SIGN != -1
+#error "MAMR_DRIVE_SIGN must be 1 or -1"
+#endif
+#if MAMR_SHIELD_MOTOR < 1 || MAMR_SHIELD_MOTOR > 4
+#error "MAMR_SHIELD_MOTOR must be 1..4 (the shield's M1..M4)"
+#endif
+#if MAMR_SHIELD_ADDR < 0x40 || MAMR_SHIELD_ADDR > 0x7F
+#error "MAMR_SHIELD_ADDR must be a PCA9685 address, 0x40..0x7F (the shield: 0x60..0x7F)"
+#endif
+#if MAMR_PCA_OE != 0 && MAMR_PCA_OE != 1
+#error "MAMR_PCA_OE must be 0 or 1"
+#endif
+#if MAMR_PCA_OE && MAMR_DRIVE_HBRIDGE
+#error "MAMR_PCA_OE is for the shield build; the H-bridge build has no PCA9685"
+#endif
+
+// What keeps the drive off while the MCU is in reset (INFO.protection).
+#if MAMR_DRIVE_HBRIDGE
+#define MAMR_HAL_PROTECTION MAMR_PROTECTION_HBRIDGE
+#elif MAMR_PCA_OE
+#define MAMR_HAL_PROTECTION MAMR_PROTECTION_PCA_OE
+#else
+#define MAMR_HAL_PROTECTION MAMR_PROTECTION_NONE
+#endif
 
 // Everything off: called first thing at reset, before the core even exists.
 void mamr_hal_safe_pins(void);
 
-// Bring up I2C and the motor driver (drive released). Returns false if the driver is missing.
+// Bring up I2C and the motor driver: every output off, then (OE build) the outputs enabled.
+// Returns false if any write failed; the driver then stays disabled (mamr_hal_drive_ok false).
 bool mamr_hal_drive_begin(void);
 
-// Command the drive force [mN]; writes the hardware only when the command changes.
+// Command the drive force [mN]; writes the hardware only when the command changes. A failed
+// write disables the driver (OE build: OE high at once) until mamr_hal_drive_begin succeeds.
 void mamr_hal_drive(int16_t drive_mN);
+
+// True while the driver is up and its last write succeeded.
+bool mamr_hal_drive_ok(void);
 
 // Duty in 1/1000 (signed) that the calibration gives for a force [mN].
 int16_t mamr_hal_drive_permil(int16_t drive_mN);
@@ -53,7 +106,7 @@ int16_t mamr_hal_drive_permil(int16_t drive_mN);
 // Apply both brake states with the pull-in / hold PWM.
 void mamr_hal_brakes(uint8_t brake1, uint8_t brake2, uint32_t now_ms);
 
-// Blink the LED in the pattern of a mode (docs/hardware.md); fault = driver missing.
+// Blink the LED in the pattern of a mode (docs/hardware.md); fault = a halting fault latched.
 void mamr_hal_led(uint8_t mode, bool fault, uint32_t now_ms);
 
 #endif

@@ -47,7 +47,7 @@ void mamr_hal_brakes(uint8_t brake1, uint8_t brake2, uint32_t now_ms)
 static uint8_t led_pattern(uint8_t mode, bool fault)
 {
     if (fault) {
-        return 0x15; // three short flashes: motor driver not answering
+        return 0x15; // three short flashes: a halting fault (driver not answering, reset cause)
     }
     switch (mode) {
     case MAMR_MODE_IDLE: return 0x01;       // heartbeat

@@ -28,17 +28,19 @@ static bool write_reg(uint8_t addr, uint8_t reg, uint8_t value)
 
 bool mamr_pca9685_begin(uint8_t addr, uint16_t freq_hz)
 {
-    // prescale = round(osc / (4096 * f)) - 1, integer-only.
+    // prescale = round(osc / (4096 * f)) - 1, integer-only; the chip clamps it to >= 3.
     uint32_t div = 4096UL * freq_hz;
     uint8_t prescale = (uint8_t)((OSC_HZ + div / 2) / div - 1);
-    bool ok = write_reg(addr, REG_MODE1, MODE1_SLEEP);  // prescale is writable only asleep
+    // Asleep first: the outputs stop at once, whatever duty the chip kept through an MCU reset
+    // (it is powered from the UNO's 5 V), and PRE_SCALE is writable only asleep.
+    bool ok = write_reg(addr, REG_MODE1, MODE1_SLEEP | MODE1_AI);
     ok = ok && write_reg(addr, REG_PRESCALE, prescale);
+    for (uint8_t ch = 0; ok && ch < 16; ch++) {
+        ok = mamr_pca9685_duty(addr, ch, 0); // every channel off before the chip wakes
+    }
     ok = ok && write_reg(addr, REG_MODE1, MODE1_AI);    // wake
     delay(1);                                           // oscillator needs 500 us
     ok = ok && write_reg(addr, REG_MODE1, MODE1_RESTART | MODE1_AI);
-    for (uint8_t ch = 0; ok && ch < 16; ch++) {
-        ok = mamr_pca9685_duty(addr, ch, 0);
-    }
     return ok;
 }
 

@@ -4,8 +4,8 @@
 
 #include <stdint.h>
 
-// Wake the chip at I2C address addr with PWM frequency freq_hz; all channels off.
-// Returns false if the chip did not answer.
+// Put the chip at I2C address addr to sleep (outputs off), set PWM frequency freq_hz, turn
+// every channel off, then wake it. Returns false if any write failed.
 bool mamr_pca9685_begin(uint8_t addr, uint16_t freq_hz);
 
 // Channel ch (0..15) duty in 1/4096: 0 = fully off, 4096 = fully on. False on an I2C error.

@@ -12,13 +12,31 @@
 #include "mamr_hal.h"
 
 #if MAMR_PIN_BRAKE1 != 5 || MAMR_PIN_BRAKE2 != 6 || MAMR_PIN_LED != 13 || \
-    MAMR_PIN_HB_PWM != 3 || MAMR_PIN_HB_DIR != 4
-#error "mamr_pins.h implements the pin map of docs/hardware.md only (D5, D6, D13, D3, D4)"
+    MAMR_PIN_HB_PWM != 3 || MAMR_PIN_HB_DIR != 4 || MAMR_PIN_PCA_OE != 7
+#error "mamr_pins.h implements the pin map of docs/hardware.md only (D5, D6, D13, D3, D4, D7)"
 #endif
 
-// Make the robot's pins outputs, all low.
+// PCA9685 OE on D7 (OE build): high = every PCA9685 output off. From reset until this runs the
+// pin floats and the 10 kOhm pull-up holds it high, so the drive is off while the MCU is not in
+// control; PORT is set before DDR, so making it an output never glitches it low.
+static inline void mamr_pins_pca_oe(bool enable_outputs)
+{
+#if MAMR_PCA_OE
+    if (enable_outputs) {
+        PORTD &= (uint8_t)~_BV(PD7);
+    } else {
+        PORTD |= (uint8_t)_BV(PD7);
+    }
+    DDRD |= (uint8_t)_BV(PD7);
+#else
+    (void)enable_outputs;
+#endif
+}
+
+// Make the robot's pins outputs, all low (OE: high, the shield's outputs disabled).
 static inline void mamr_pins_init(void)
 {
+    mamr_pins_pca_oe(false);
     PORTD &= (uint8_t)~(_BV(PD3) | _BV(PD4) | _BV(PD5) | _BV(PD6));
     DDRD |= (uint8_t)(_BV(PD3) | _BV(PD4) | _BV(PD5) | _BV(PD6));
     PORTB &= (uint8_t)~_BV(PB5);

@@ -9,7 +9,8 @@
 
 static volatile uint8_t g_rx[RING], g_tx[RING];
 static volatile uint8_t g_rx_head, g_rx_tail, g_tx_head, g_tx_tail; // head: next write
-static volatile uint16_t g_rx_overruns;
+static volatile uint16_t g_rx_overruns;     // bytes lost: hardware overrun or ring full
+static volatile uint16_t g_rx_frame_errors; // bytes received without a valid stop bit
 
 void mamr_uart_begin(uint32_t baud)
 {
@@ -23,7 +24,14 @@ void mamr_uart_begin(uint32_t baud)
 
 ISR(USART_RX_vect)
 {
+    uint8_t status = UCSR0A; // the error flags belong to the byte in UDR0: read them first
     uint8_t byte = UDR0;
+    if (status & _BV(DOR0)) {
+        g_rx_overruns++; // at least one byte was lost before this one
+    }
+    if (status & _BV(FE0)) {
+        g_rx_frame_errors++; // kept: the frame layer's CRC refuses what it belongs to
+    }
     uint8_t next = (uint8_t)((g_rx_head + 1u) & MASK);
     if (next == g_rx_tail) {
         g_rx_overruns++;
@@ -67,11 +75,21 @@ void mamr_uart_write(const uint8_t *data, uint8_t n)
     UCSR0B |= _BV(UDRIE0); // the UDRE interrupt drains the ring
 }
 
+// 16-bit reads of ISR-owned counters: keep them atomic.
 uint16_t mamr_uart_rx_overruns(void)
 {
-    uint8_t sreg = SREG; // 16-bit read of an ISR-owned counter: keep it atomic
+    uint8_t sreg = SREG;
     cli();
     uint16_t n = g_rx_overruns;
+    SREG = sreg;
+    return n;
+}
+
+uint16_t mamr_uart_rx_frame_errors(void)
+{
+    uint8_t sreg = SREG;
+    cli();
+    uint16_t n = g_rx_frame_errors;
     SREG = sreg;
     return n;
 }

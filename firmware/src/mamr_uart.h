@@ -20,7 +20,11 @@ uint8_t mamr_uart_tx_room(void);
 // Queue n <= mamr_uart_tx_room() bytes for sending.
 void mamr_uart_write(const uint8_t *data, uint8_t n);
 
-// Bytes lost because the receive ring was full (the loop fell behind).
+// Received bytes lost: the receive ring was full (the loop fell behind) or the UART's own
+// two-byte buffer overran (an interrupt was held off too long). Wraps.
 uint16_t mamr_uart_rx_overruns(void);
+
+// Received bytes with a framing error (no stop bit: wrong baud rate, noise). Wraps.
+uint16_t mamr_uart_rx_frame_errors(void);
 
 #endif

@@ -112,10 +112,11 @@ static uint8_t apply_goal(mamr_core_t *self, const uint8_t *body)
     return r;
 }
 
-/* Commands that change configuration; refused while driving so tuning never jolts the robot. */
+/* Commands that change configuration; refused while driving so tuning never jolts the robot,
+ * and while a save is being written so the image on its way to EEPROM stays the one asked for. */
 static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const uint8_t *body)
 {
-    if (mamr_ctrl_driving(&self->ctrl)) {
+    if (mamr_ctrl_driving(&self->ctrl) || self->saving || self->eeprom_dirty) {
         nak(self, req, MAMR_NAK_REASON_BUSY);
         return;
     }
@@ -128,6 +129,13 @@ static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const u
         r = mamr_params_set(&self->params, s.param_id, s.value);
     } else if (id == MAMR_MSG_SAVE_PARAMS) {
         self->eeprom_dirty = 1;
+        if (self->confirm_saves) {
+            self->saving = 1; /* answered by mamr_core_eeprom_saved once written and verified */
+            self->save_req[0] = req[0];
+            self->save_req[1] = req[1];
+            self->save_req[2] = req[2];
+            return;
+        }
     } else {
         mamr_params_defaults(&self->params);
     }
@@ -148,6 +156,7 @@ static int16_t expected_len(uint8_t id)
     case MAMR_MSG_INFO_REQ: return MAMR_MSG_INFO_REQ_LEN;
     case MAMR_MSG_SAVE_PARAMS: return MAMR_MSG_SAVE_PARAMS_LEN;
     case MAMR_MSG_LOAD_DEFAULTS: return MAMR_MSG_LOAD_DEFAULTS_LEN;
+    case MAMR_MSG_CLEAR_FAULTS: return MAMR_MSG_CLEAR_FAULTS_LEN;
     default: return -1;
     }
 }
@@ -173,8 +182,20 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
         on_pose(self, req, body, now_us);
         break;
     case MAMR_MSG_START:
-        mamr_ctrl_start(&self->ctrl, now_us);
-        answer(self, req, 0);
+        /* The one hook of the board's faults in the control path: a halted board stays so. */
+        if (self->faults & MAMR_CORE_HALTING_FAULTS) {
+            nak(self, req, MAMR_NAK_REASON_FAULT);
+        } else if (self->saving || self->eeprom_dirty) {
+            nak(self, req, MAMR_NAK_REASON_BUSY);
+        } else {
+            mamr_ctrl_start(&self->ctrl, now_us);
+            answer(self, req, 0);
+        }
+        break;
+    case MAMR_MSG_CLEAR_FAULTS:
+        /* Only what is gone clears: a driver that still does not answer stays latched. */
+        self->faults = self->faults_active;
+        answer(self, req, self->faults & MAMR_CORE_HALTING_FAULTS ? MAMR_NAK_REASON_FAULT : 0);
         break;
     case MAMR_MSG_STOP:
         mamr_ctrl_stop(&self->ctrl);
@@ -231,9 +252,11 @@ static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_
                           uint8_t *len)
 {
     if (r->msg == MAMR_MSG_INFO) {
+        const mamr_board_t *b = &self->board;
         mamr_msg_info_t m = {MAMR_FW_VERSION, MAMR_PROTOCOL_VERSION, MAMR_PROTOCOL_HASH,
                              mamr_lut_spec_hash(), self->eeprom_status, self->ctrl.mode,
-                             MAMR_PARAM_COUNT};
+                             MAMR_PARAM_COUNT, self->faults, b->reset_flags, b->protection,
+                             b->bus_recoveries, b->uart_overruns, b->uart_frame_errors};
         mamr_msg_info_pack(&m, body);
         *len = MAMR_MSG_INFO_LEN;
     } else if (r->msg == MAMR_MSG_PARAM) {
@@ -276,6 +299,9 @@ static void load_next_frame(mamr_core_t *self)
         t->pose_rejects = k->pose_rejects;
         t->pose_gaps = k->pose_gaps;
         t->tx_overruns = k->tx_overruns;
+        t->faults = self->faults;
+        t->uart_overruns = self->board.uart_overruns;
+        t->uart_frame_errors = self->board.uart_frame_errors;
         mamr_msg_telemetry_pack(t, body);
         len = MAMR_MSG_TELEMETRY_LEN;
         id = MAMR_MSG_TELEMETRY;
@@ -349,6 +375,47 @@ uint16_t mamr_core_eeprom_image(mamr_core_t *self, uint8_t *out, uint16_t cap)
         self->eeprom_dirty = 0;
     }
     return n;
+}
+
+void mamr_core_faults(mamr_core_t *self, uint8_t active)
+{
+    self->faults_active = active;
+    self->faults |= active;
+    mamr_ctrl_t *c = &self->ctrl;
+    if ((self->faults & MAMR_CORE_HALTING_FAULTS) && c->mode != MAMR_MODE_SAFE &&
+        c->mode != MAMR_MODE_STOPPED) {
+        mamr_ctrl_stop(c); /* drive off, both brakes on */
+        c->mode = MAMR_MODE_SAFE;
+    }
+}
+
+void mamr_core_set_board(mamr_core_t *self, const mamr_board_t *board)
+{
+    self->board = *board;
+}
+
+void mamr_core_confirm_saves(mamr_core_t *self)
+{
+    self->confirm_saves = 1;
+}
+
+void mamr_core_eeprom_saved(mamr_core_t *self, uint8_t ok)
+{
+    if (!self->saving) {
+        return;
+    }
+    self->saving = 0;
+    if (ok) {
+        self->faults &= (uint8_t)~MAMR_FAULT_EEPROM;
+    } else {
+        self->faults |= MAMR_FAULT_EEPROM;
+    }
+    answer(self, self->save_req, ok ? 0 : MAMR_NAK_REASON_EEPROM);
+}
+
+uint8_t mamr_core_fault_flags(const mamr_core_t *self)
+{
+    return self->faults;
 }
 
 uint8_t mamr_core_mode(const mamr_core_t *self)

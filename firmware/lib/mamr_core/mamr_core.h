@@ -55,6 +55,18 @@ typedef struct {
     uint16_t tx_overruns;    /* robot frames dropped because the link was busy */
 } mamr_counters_t;
 
+/* What the HAL knows about the board around the core, reported in TELEMETRY and INFO. */
+typedef struct {
+    uint16_t uart_overruns;     /* received bytes lost (UART overrun or RX ring full) */
+    uint16_t uart_frame_errors; /* received bytes with a UART framing error */
+    uint16_t bus_recoveries;    /* stuck I2C bus clocked free */
+    uint8_t reset_flags;        /* MAMR_RESET_FLAG_* found at boot (0 = unknown) */
+    uint8_t protection;         /* MAMR_PROTECTION_* of this build */
+} mamr_board_t;
+
+/* Faults that halt the robot and refuse START until CLEAR_FAULTS. */
+#define MAMR_CORE_HALTING_FAULTS (MAMR_FAULT_DRIVE | MAMR_FAULT_RESET)
+
 typedef struct mamr_core {
     mamr_params_t params;     /* RAM parameters (MAMR_PARAM_* ids) */
     mamr_ctrl_t ctrl;         /* controller state and outputs */
@@ -74,6 +86,13 @@ typedef struct mamr_core {
     uint8_t eeprom_status;    /* MAMR_EEPROM_STATUS_* found by init */
     uint8_t eeprom_dirty;     /* 1 = SAVE_PARAMS asked the HAL to persist the image */
     uint16_t steps;           /* control steps run (wraps) */
+    /* Board faults (kept here, not in the controller: the HAL reports, the core latches). */
+    mamr_board_t board;       /* last report of the HAL */
+    uint8_t faults;           /* MAMR_FAULT_* latched until CLEAR_FAULTS */
+    uint8_t faults_active;    /* MAMR_FAULT_* whose cause the HAL reports as present now */
+    uint8_t confirm_saves;    /* 1 = the HAL confirms saves: SAVE_PARAMS is ACKed after them */
+    uint8_t saving;           /* 1 = a confirmed save is in progress (config refused BUSY) */
+    uint8_t save_req[3];      /* id and seq of that SAVE_PARAMS, for its ACK or NAK */
 } mamr_core_t;
 
 /* sizeof(mamr_core_t), for callers that allocate it (ctypes). */
@@ -108,6 +127,26 @@ uint8_t mamr_core_eeprom_dirty(const mamr_core_t *self);
 /* Write the EEPROM image (MAMR_EEPROM_IMAGE_LEN bytes) into out and clear the dirty flag;
  * returns the length, or 0 if cap is too small. */
 uint16_t mamr_core_eeprom_image(mamr_core_t *self, uint8_t *out, uint16_t cap);
+
+/* Fault conditions the HAL sees now (MAMR_FAULT_* bits), called every loop: each latches until
+ * CLEAR_FAULTS; a halting one (MAMR_CORE_HALTING_FAULTS) puts the robot in SAFE, drive off and
+ * brakes on, and START is refused (NAK FAULT) while it is latched. */
+void mamr_core_faults(mamr_core_t *self, uint8_t active);
+
+/* The HAL's counters and boot facts for TELEMETRY and INFO. */
+void mamr_core_set_board(mamr_core_t *self, const mamr_board_t *board);
+
+/* The HAL writes EEPROM asynchronously and verifies it: from now on SAVE_PARAMS is answered
+ * only by mamr_core_eeprom_saved (config commands and START are NAK BUSY meanwhile). Without
+ * this call (host builds, fuzzers) SAVE_PARAMS is ACKed at once, as the image is taken. */
+void mamr_core_confirm_saves(mamr_core_t *self);
+
+/* The HAL finished writing the image taken after SAVE_PARAMS: ok = 1 if it read back equal.
+ * Queues the ACK (or NAK EEPROM, latching MAMR_FAULT_EEPROM). */
+void mamr_core_eeprom_saved(mamr_core_t *self, uint8_t ok);
+
+/* Latched faults (MAMR_FAULT_* bits). */
+uint8_t mamr_core_fault_flags(const mamr_core_t *self);
 
 /* Plain accessors for SIL and tests. */
 uint8_t mamr_core_mode(const mamr_core_t *self);

@@ -286,6 +286,38 @@ class PilBoard:
         """The emulated PCA9685's 256 registers now."""
         return bytes.fromhex(self._command("PCA"))
 
+    # ------------------------------------------------------------------ injected faults
+    def reset(self, mcusr: int = 0x02) -> None:
+        """Reset the MCU now, as the reset pin (``0x02``, EXTRF: the button, the host's DTR) or a
+        brown-out (``0x04``) would; MCUSR reads ``mcusr`` at boot. The PCA9685, the EEPROM and
+        the host side of the UART are not reset (the shield is powered from the UNO's 5 V)."""
+        self._command(f"RESET {int(mcusr):x}")
+
+    def hang(self) -> None:
+        """Make the firmware's main loop stop coming round (a stand-in for a hang bug): the CPU
+        jumps to avr-libc's ``__stop_program`` self-loop with interrupts left on."""
+        try:
+            addr = int(self._command("SYM __stop_program").split()[0], 16)
+        except PilError:
+            addr = int(self._command("SYM _exit").split()[0], 16) + 2  # after its cli
+        self._command(f"HANG {addr:x}")
+
+    def bus(self, mode: str, clocks: int = 0) -> None:
+        """Inject an I2C fault: ``"gone"`` (the PCA9685 stops acknowledging but keeps its
+        registers: the wire came off), ``"stuck"`` (a slave holds SDA low until ``clocks`` SCL
+        pulses are clocked by hand; 0 = for ever) or ``"ok"``."""
+        if mode not in ("ok", "gone", "stuck"):
+            raise PilError(f"PIL: bus mode {mode!r}: expected ok, gone or stuck")
+        self._command(f"BUS {mode} {int(clocks)}")
+
+    def eeprom(self, load: bytes | None = None) -> bytes:
+        """The MCU's EEPROM (1 KB); ``load`` first overwrites it from address 0."""
+        return bytes.fromhex(self._command(f"EEPROM {bytes(load or b'').hex()}".rstrip()))
+
+    def eeprom_fail(self, addr: int | None) -> None:
+        """Make writes to EEPROM cell ``addr`` not keep their value (a worn cell); None: heal."""
+        self._command(f"EEFAIL {-1 if addr is None else int(addr)}")
+
     # ------------------------------------------------------------------ profiling
     def profile(self, function: str) -> int:
         """Time every later call of firmware function ``function`` (ELF symbol; C++ names
@@ -437,7 +469,8 @@ class PilBoard:
             self._calls_unread.append(call)
         elif kind == "S" and rest[0] == "reset":
             self.history.resets.append(cycle)
-            log.warning("PIL: MCU reset at cycle %d (watchdog?)", cycle)
+            self._state = "running"
+            log.info("PIL: MCU reset at cycle %d", cycle)
         elif kind == "S":
             self._state, self.halt_pc = rest[0], int(rest[1], 16)
             log.warning("PIL: firmware %s at cycle %d (pc=0x%x)", rest[0], cycle, self.halt_pc)

@@ -29,7 +29,7 @@ HEADERS = (HERE / "pil.h",)
 SIMAVR_INCLUDE = Path("/usr/include/simavr")
 # The headers whose structs and macros the harness compiles against.
 SIMAVR_HEADERS = ("sim_avr.h", "sim_elf.h", "sim_irq.h", "sim_io.h", "sim_cycle_timers.h",
-                  "avr_uart.h", "avr_ioport.h", "avr_twi.h", "avr_extint.h", "fifo_declare.h")
+                  "avr_uart.h", "avr_ioport.h", "avr_twi.h", "avr_extint.h", "avr_eeprom.h", "fifo_declare.h")
 CFLAGS = ("-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror")
 LIBS = ("-lsimavr",)
 BINARY_PREFIX = "mamr-pil-harness-"

@@ -22,8 +22,16 @@
  *   PROFILE <fn>  time every later call of ELF function <fn> ("fn*": prefix) (F events)
  *                 -> "OK <hex addr>"
  *   PCA           all 256 emulated PCA9685 registers -> "OK <512 hex digits>"
+ *   RESET [<mcusr hex>]  reset pin / brown-out: restart from the vector with that MCUSR
+ *                 (default 02 = EXTRF); RAM, EEPROM and PCA9685 kept -> "OK <cycle>"
+ *   HANG <flash addr hex>  jump to a self-loop there (interrupts on): a hung main loop
+ *   BUS ok|gone|stuck <clocks>  inject a bus fault: the PCA9685 stops acknowledging, or a
+ *                 slave holds SDA low until <clocks> SCL pulses clocked by hand (0: for ever)
+ *   EEPROM [<hex>]  load the EEPROM from address 0 (if given), then dump it -> "OK <hex>"
+ *   EEFAIL <addr>   writes to that EEPROM cell do not keep their value (-1: none)
  *   INFO          -> "OK cycle=<n> state=<s> pc=<hex> sleep_cycles=<n> rx_queued=<n> rx_lost=<n>
- *                    resets=<n> uart_cycles_per_byte=<n> twi_stretched=<n> pca9685=<on|off>"
+ *                    resets=<n> uart_cycles_per_byte=<n> twi_stretched=<n> pca9685=<on|off>
+ *                    bus=<ok|gone|stuck> scl_pulses=<n> ee_writes=<n>"
  *   QUIT          -> "OK bye", exit 0
  * Events (cycle = decimal CPU cycle stamp; every stamp <= the cycle in the RUN reply that follows):
  *   U <cycle> <hh>            UART0 TX byte, stamped when its stop bit has left the pin
@@ -178,6 +186,7 @@ static void attach_peripherals(avr_cycle_count_t pwm_period)
 	pil_uart_attach(avr);
 	pil_gpio_attach(avr);
 	pil_twi_attach(avr);
+	pil_eeprom_attach(avr);
 	pil_pwm_attach(avr, pwm_period);
 	pil_extint_attach(avr);
 	/* registered after avr_init()'s own reset, so it only sees resets during the run */
@@ -301,13 +310,77 @@ static void cmd_sym(const char *name)
 		fprintf(H.out, "OK %x flash\n", s->addr);
 }
 
+/* RESET <mcusr>: the reset pin (button, DTR) or a brown-out: the MCU restarts from its vector
+ * with MCUSR = <mcusr> (hex); RAM, the EEPROM and the PCA9685's registers are kept. */
+static void cmd_reset(unsigned long mcusr)
+{
+	avr_reset(H.avr);
+	H.avr->data[0x54] = (uint8_t)mcusr;   /* MCUSR */
+	H.halted_reported = 0;
+	fprintf(H.out, "OK %" PRIu64 "\n", (uint64_t)H.avr->cycle);
+}
+
+/* HANG <flash addr>: the main loop stops coming round (a firmware bug stand-in): the CPU jumps
+ * to a self-loop, interrupts still enabled, so only the watchdog can get it out. */
+static void cmd_hang(unsigned long addr)
+{
+	if (addr >= H.avr->flashend || addr & 1) {
+		fprintf(H.out, "ERR HANG %#lx is not a flash word address\n", addr);
+		return;
+	}
+	H.avr->pc = (avr_flashaddr_t)addr;
+	fprintf(H.out, "OK %x\n", (unsigned)H.avr->pc);
+}
+
+/* BUS ok | gone | stuck <clocks> (see pil_bus_set). */
+static void cmd_bus(const char *mode, const char *arg)
+{
+	if (strcmp(mode, "ok") == 0)
+		pil_bus_set(H.avr, BUS_OK, 0);
+	else if (strcmp(mode, "gone") == 0)
+		pil_bus_set(H.avr, BUS_GONE, 0);
+	else if (strcmp(mode, "stuck") == 0)
+		pil_bus_set(H.avr, BUS_STUCK, strtoul(arg, NULL, 10));
+	else {
+		fprintf(H.out, "ERR BUS wants ok, gone or stuck <clocks>, not %.20s\n", mode);
+		return;
+	}
+	fprintf(H.out, "OK %s\n", mode);
+}
+
+/* EEPROM: dump; EEPROM <hex>: load from address 0; EEFAIL <addr>|-1: a worn cell. */
+static void cmd_eeprom(const char *hex)
+{
+	avr_eeprom_t *e = H.eeprom;
+	size_t n = strlen(hex) / 2;
+	if (n > e->size) {
+		fprintf(H.out, "ERR EEPROM holds %u bytes, not %zu\n", e->size, n);
+		return;
+	}
+	for (size_t i = 0; i < n; i++) {
+		int hi = hex_value(hex[2 * i]), lo = hex_value(hex[2 * i + 1]);
+		if (hi < 0 || lo < 0) {
+			fprintf(H.out, "ERR EEPROM: bad hex digit at %zu\n", 2 * i);
+			return;
+		}
+		e->eeprom[i] = (uint8_t)(hi << 4 | lo);
+	}
+	fputs("OK ", H.out);
+	for (unsigned i = 0; i < e->size; i++)
+		fprintf(H.out, "%02x", e->eeprom[i]);
+	fputc('\n', H.out);
+}
+
 static void cmd_info(void)
 {
 	fprintf(H.out, "OK cycle=%" PRIu64 " state=%s pc=%x sleep_cycles=%" PRIu64
-			" rx_queued=%zu rx_lost=%lu resets=%lu uart_cycles_per_byte=%" PRIu64 " twi_stretched=%lu pca9685=%s\n",
+			" rx_queued=%zu rx_lost=%lu resets=%lu uart_cycles_per_byte=%" PRIu64 " twi_stretched=%lu pca9685=%s"
+			" bus=%s scl_pulses=%lu ee_writes=%lu\n",
 			(uint64_t)H.avr->cycle, state_name(H.avr->state), (unsigned)H.avr->pc,
 			(uint64_t)H.sleep_cycles, H.rx_len - H.rx_pos + (size_t)H.rx_busy, H.rx_lost,
-			H.resets, (uint64_t)pil_uart_cycles_per_byte(H.avr), H.twi_stretched, H.pca.enabled ? "on" : "off");
+			H.resets, (uint64_t)pil_uart_cycles_per_byte(H.avr), H.twi_stretched, H.pca.enabled ? "on" : "off",
+			H.bus_mode == BUS_OK ? "ok" : H.bus_mode == BUS_GONE ? "gone" : "stuck", H.bus_scl_total,
+			H.ee_writes);
 }
 
 /* Read commands until QUIT or EOF (the parent went away). */
@@ -342,6 +415,20 @@ static void command_loop(void)
 			for (int i = 0; i < 256; i++)
 				fprintf(H.out, "%02x", H.pca.regs[i]);
 			fputc('\n', H.out);
+		} else if (strcmp(cmd, "RESET") == 0) {
+			cmd_reset(n >= 2 ? strtoul(arg1, NULL, 16) : 0x02);
+		} else if (strcmp(cmd, "HANG") == 0 && n >= 2) {
+			cmd_hang(strtoul(arg1, NULL, 16));
+		} else if (strcmp(cmd, "BUS") == 0 && n >= 2) {
+			cmd_bus(arg1, n >= 3 ? arg2 : "0");
+		} else if (strcmp(cmd, "EEPROM") == 0) {
+			rest = line + 6;
+			while (*rest == ' ')
+				rest++;
+			cmd_eeprom(rest);
+		} else if (strcmp(cmd, "EEFAIL") == 0 && n >= 2) {
+			H.ee_fail_addr = (int)strtol(arg1, NULL, 0);
+			fprintf(H.out, "OK %d\n", H.ee_fail_addr);
 		} else if (strcmp(cmd, "INFO") == 0) {
 			cmd_info();
 		} else if (strcmp(cmd, "QUIT") == 0) {

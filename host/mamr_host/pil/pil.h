@@ -27,6 +27,7 @@
 #include "avr_ioport.h"
 #include "avr_twi.h"
 #include "avr_uart.h"
+#include "avr_eeprom.h"
 
 
 /* ATmega328P data-space addresses (datasheet, register summary). */
@@ -76,6 +77,16 @@ typedef struct harness_t {
 	avr_cycle_count_t pwm_period;
 	uint16_t pwm_last[N_PWM];
 	pca9685_t pca;
+	/* injected bus faults (BUS command): the device is gone, or a slave holds SDA low */
+	int bus_mode;           /* BUS_OK, BUS_GONE, BUS_STUCK */
+	unsigned long bus_stuck_clocks; /* SCL pulses until a stuck slave lets go (0: never) */
+	unsigned long bus_scl_pulses;   /* counted while stuck */
+	unsigned long bus_scl_total;    /* every SCL pulse clocked by hand (bus recoveries) */
+	/* EEPROM: simavr writes a cell at once; the chip takes 3.4 ms, with EEPE set meanwhile */
+	avr_eeprom_t *eeprom;
+	avr_cycle_count_t eempe_cycle;  /* when EEMPE was last set (it times out after 4 cycles) */
+	int ee_fail_addr;       /* a worn cell: writes to it do not keep their value (-1: none) */
+	unsigned long ee_writes;
 	avr_irq_t *twi_in;
 	avr_io_t *twi;          /* simavr's TWI module: the param of its state-machine timer */
 	avr_cycle_count_t twi_msg_cycle;
@@ -112,6 +123,11 @@ void pil_uart_after_reset(avr_t *avr);
 
 /* pil_twi.c: TWI with datasheet timing and status codes, the emulated PCA9685 */
 void pil_twi_attach(avr_t *avr);
+
+enum { BUS_OK = 0, BUS_GONE = 1, BUS_STUCK = 2 };
+void pil_bus_set(avr_t *avr, int mode, unsigned long clocks);
+void pil_bus_scl_released(avr_t *avr);
+void pil_eeprom_attach(avr_t *avr);
 
 /* pil_io.c: GPIO, PWM registers, INT0/INT1 polling, function profiling */
 void pil_gpio_attach(avr_t *avr);

@@ -16,6 +16,9 @@ static void gpio_hook(avr_irq_t *irq, uint32_t value, void *param)
 	for (int bit = 0; bit < 8; bit++) {
 		char level = (ddr >> bit) & 1 ? (char)('0' + ((port >> bit) & 1)) : 'Z';
 		if (level != H.pin_level[i][bit]) {
+			/* SCL (PC5) let go after being pulled low by hand: one clock of a bus clear */
+			if (i == 1 && bit == 5 && H.pin_level[i][bit] == '0' && level == 'Z')
+				pil_bus_scl_released(H.avr);
 			H.pin_level[i][bit] = level;
 			pil_event('P', "%" PRIu64 " %c%d %c", (uint64_t)H.avr->cycle, ports[i].name, bit,
 					level);

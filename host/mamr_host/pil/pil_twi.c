@@ -96,6 +96,20 @@ static avr_cycle_count_t twi_stretch_timer(avr_t *avr, avr_cycle_count_t when, v
 	return 0;
 }
 
+/* Stuck bus: cancel simavr's timer for this bus action, so it never completes. */
+static avr_cycle_count_t twi_stuck_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)when;
+	(void)param;
+	for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next) {
+		if (t->param == H.twi) {
+			avr_cycle_timer_cancel(avr, t->timer, H.twi);
+			break;
+		}
+	}
+	return 0;
+}
+
 /* The master drove the bus: answer as a PCA9685 would (the ACK must be raised synchronously). */
 static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 {
@@ -106,6 +120,12 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 	 * registration order), right after the instruction, and finds simavr's timer in place. */
 	H.twi_msg_cycle = H.avr->cycle;
 	H.twi_sla_w = m_sla_w(value);
+	if (H.bus_mode == BUS_STUCK) {
+		/* SDA is held low: the TWI can neither send START nor clock a byte; TWINT never
+		 * comes (the datasheet's bus-busy case), so the firmware's wait must time out */
+		avr_cycle_timer_register(H.avr, 0, twi_stuck_timer, NULL);
+		return;
+	}
 	avr_cycle_timer_register(H.avr, 0, twi_stretch_timer, NULL);
 	pca9685_t *p = &H.pca;
 	avr_twi_msg_irq_t m;
@@ -122,7 +142,7 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 		p->selected = 0;
 		if (addr == 0)
 			return;         /* bare START condition: the address byte follows */
-		if (p->enabled && (addr >> 1) == p->addr7) {
+		if (p->enabled && H.bus_mode != BUS_GONE && (addr >> 1) == p->addr7) {
 			p->selected = 1;
 			p->have_ptr = 0;
 			avr_raise_irq(H.twi_in, avr_twi_irq_msg(TWI_COND_ACK, addr, 1));
@@ -141,7 +161,11 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 			return;
 		}
 		uint8_t reg = p->ptr;
-		p->regs[reg] = data;
+		/* as the chip: PRE_SCALE is writable only while asleep, and never below 3 */
+		if (reg != 0xFE)
+			p->regs[reg] = data;
+		else if (p->regs[0x00] & 0x10)
+			p->regs[reg] = data < 3 ? 3 : data;
 		pil_event('I', "%" PRIu64 " %02x W %02x %02x", now, p->addr7, reg, data);
 		pca_advance(p);
 	} else if (msg & TWI_COND_READ) {
@@ -150,6 +174,84 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 		pil_event('I', "%" PRIu64 " %02x R %02x %02x", now, p->addr7, reg, p->regs[reg]);
 		pca_advance(p);
 	}
+}
+
+/* ------------------------------------------------------------------ injected bus faults */
+
+/* SDA (PC4) as the slave drives it: low while stuck, released (pulled up) otherwise. */
+static void bus_sda(avr_t *avr, int level)
+{
+	avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('C'), 4), level);
+}
+
+/* BUS ok|gone|stuck: "gone" = the PCA9685 stops acknowledging (wire off, chip still powered:
+ * it keeps its registers); "stuck" = a slave holds SDA low until `clocks` SCL pulses (0: for
+ * ever), as one that lost a clock mid-byte does. */
+void pil_bus_set(avr_t *avr, int mode, unsigned long clocks)
+{
+	H.bus_mode = mode;
+	H.bus_stuck_clocks = clocks;
+	H.bus_scl_pulses = 0;
+	bus_sda(avr, mode == BUS_STUCK ? 0 : 1);
+}
+
+/* The firmware released SCL (a pulse clocked by hand, TWI off): a stuck slave moves on. */
+void pil_bus_scl_released(avr_t *avr)
+{
+	H.bus_scl_total++;
+	if (H.bus_mode != BUS_STUCK)
+		return;
+	H.bus_scl_pulses++;
+	if (H.bus_stuck_clocks && H.bus_scl_pulses >= H.bus_stuck_clocks) {
+		H.bus_mode = BUS_OK;
+		bus_sda(avr, 1);
+	}
+}
+
+/* ------------------------------------------------------------------ EEPROM timing */
+
+/* After simavr's EECR handler: simavr has written the cell at once and cleared EEPE; the chip
+ * keeps EEPE set for the whole write (ATmega328P datasheet, "EEPROM programming time": 26,368
+ * cycles of the 8 MHz calibrated RC oscillator, 3.3 ms). Put EEPE back and clear it then, so
+ * firmware that polls EEPE sees the real write time. A worn cell keeps a wrong value. */
+static avr_cycle_count_t ee_done_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)when;
+	(void)param;
+	avr_regbit_clear(avr, H.eeprom->eepe);
+	return 0;
+}
+
+static void eecr_write_hook(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+	(void)addr;
+	(void)param;
+	avr_eeprom_t *e = H.eeprom;
+	uint8_t eempe_bit = 1u << e->eempe.bit, eepe_bit = 1u << e->eepe.bit;
+	if ((v & eempe_bit) && !(v & eepe_bit)) {
+		H.eempe_cycle = avr->cycle;
+		return;
+	}
+	if (!(v & eepe_bit) || avr->cycle - H.eempe_cycle > 4)
+		return;
+	uint16_t ee_addr = (uint16_t)(avr->data[e->r_eearl] | (avr->data[e->r_eearh] << 8));
+	if (ee_addr < e->size && (int)ee_addr == H.ee_fail_addr)
+		e->eeprom[ee_addr] ^= 0x10;   /* the cell did not take the value */
+	H.ee_writes++;
+	avr_regbit_set(avr, e->eepe);
+	avr_cycle_timer_cancel(avr, ee_done_timer, NULL);
+	avr_cycle_timer_register_usec(avr, 3296, ee_done_timer, NULL);
+}
+
+void pil_eeprom_attach(avr_t *avr)
+{
+	H.ee_fail_addr = -1;
+	for (avr_io_t *io = avr->io_port; io; io = io->next)
+		if (io->kind && strcmp(io->kind, "eeprom") == 0)
+			H.eeprom = (avr_eeprom_t *)io;
+	if (!H.eeprom)
+		pil_die("simavr's %s model has no EEPROM", avr->mmcu);
+	avr_register_io_write(avr, H.eeprom->r_eecr, eecr_write_hook, NULL);
 }
 
 /* ------------------------------------------------------------------ attach */
