@@ -196,7 +196,7 @@ void loop()
     uint32_t now_ms = millis();
     mamr_hal_brakes(out.brake1, out.brake2, now_ms);
     if (mamr_hal_drive_ok()) {
-        mamr_hal_drive(out.drive_mN); // a failed write disables the driver (OE) at once
+        mamr_hal_drive(out.drive_mN, now_ms); // a failed write disables the driver (OE) at once
     } else if (now_ms - g_drive_retry_ms >= DRIVE_RETRY_MS) {
         g_drive_retry_ms = now_ms; // keep trying to write every channel off again
         mamr_hal_drive_begin();

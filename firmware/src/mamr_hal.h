@@ -93,9 +93,11 @@ void mamr_hal_safe_pins(void);
 // Returns false if any write failed; the driver then stays disabled (mamr_hal_drive_ok false).
 bool mamr_hal_drive_begin(void);
 
-// Command the drive force [mN]; writes the hardware only when the command changes. A failed
-// write disables the driver (OE build: OE high at once) until mamr_hal_drive_begin succeeds.
-void mamr_hal_drive(int16_t drive_mN);
+// Command the drive force [mN]; writes the hardware when the command changes, and every
+// MAMR_DRIVE_REFRESH_MS anyway. A failed write disables the driver (OE build: OE high at once)
+// until mamr_hal_drive_begin succeeds.
+void mamr_hal_drive(int16_t drive_mN, uint32_t now_ms);
+#define MAMR_DRIVE_REFRESH_MS 50u
 
 // True while the driver is up and its last write succeeded.
 bool mamr_hal_drive_ok(void);

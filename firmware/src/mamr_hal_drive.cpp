@@ -58,6 +58,11 @@ static bool drive_write(int16_t permil)
     return true;
 }
 
+static bool drive_check(void)
+{
+    return true; // the bridge is driven by the MCU's own pins
+}
+
 #else
 
 bool mamr_hal_drive_begin(void)
@@ -86,6 +91,11 @@ static bool drive_write(int16_t permil)
     return ok;
 }
 
+static bool drive_check(void)
+{
+    return mamr_pca9685_check(MAMR_SHIELD_ADDR);
+}
+
 #endif
 
 bool mamr_hal_drive_ok(void)
@@ -95,18 +105,32 @@ bool mamr_hal_drive_ok(void)
 
 static int16_t g_drive_mN;     // last command seen and its duty: the calibration divides,
 static int16_t g_drive_permil; // so it runs only when the command changes, not every loop
+static uint32_t g_written_ms;  // when the duty was last written
 
-void mamr_hal_drive(int16_t drive_mN)
+void mamr_hal_drive(int16_t drive_mN, uint32_t now_ms)
 {
     if (drive_mN != g_drive_mN) {
         g_drive_mN = drive_mN;
         g_drive_permil = mamr_hal_drive_permil(drive_mN);
     }
     int16_t permil = g_drive_permil;
-    if (!g_drive_ok || permil == g_sent_permil) {
+    if (!g_drive_ok) {
         return;
     }
-    if (drive_write(permil)) {
+    // While the command holds, the driver is checked every MAMR_DRIVE_REFRESH_MS by one short
+    // write: that is how a driver that stopped answering (wire off, shield unpowered) is noticed
+    // with no command change. Short, because the loop serves no serial byte meanwhile.
+    bool ok;
+    if (permil == g_sent_permil) {
+        if ((uint32_t)(now_ms - g_written_ms) < MAMR_DRIVE_REFRESH_MS) {
+            return;
+        }
+        ok = drive_check();
+    } else {
+        ok = drive_write(permil);
+    }
+    g_written_ms = now_ms;
+    if (ok) {
         g_sent_permil = permil;
         return;
     }

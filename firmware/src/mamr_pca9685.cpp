@@ -57,3 +57,8 @@ bool mamr_pca9685_duty(uint8_t addr, uint8_t ch, uint16_t duty)
     uint8_t regs[4] = {(uint8_t)on, (uint8_t)(on >> 8), (uint8_t)off, (uint8_t)(off >> 8)};
     return write_regs(addr, (uint8_t)(REG_LED0_ON_L + 4 * ch), regs, 4);
 }
+
+bool mamr_pca9685_check(uint8_t addr)
+{
+    return write_reg(addr, REG_MODE1, MODE1_AI); // the value it holds since begin: awake, AI
+}

@@ -36,13 +36,15 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 # the whole 40 s full_parking run when they were set, plus ~3 %. Measured maxima:
 #   16x16x16 int8: lookup 1,415; rx call 5,294 (in APPROACH_X); rx + tx 7,924; pose->brake 6,328
 #   18x17x17 int8: lookup 1,498; rx call 5,379 (in APPROACH_X); rx + tx 7,988; pose->brake 6,429
+#   protocol 2 (TELEMETRY 38 -> 43 bytes: faults, UART counts) put rx + tx at 8,380 (18x17x17);
+#   the 16x16x16 step budget is raised by the same amount, not re-measured
 #   lut:     mamr_lut_eval, one call
 #   step_rx: the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:    that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:   POSE frame end byte -> brake pin change
 BUDGETS = {
-    (16, 16, 16, 8): {"lut": 1_460, "step_rx": 5_500, "step": 8_220, "brake": 6_520},
-    (18, 17, 17, 8): {"lut": 1_545, "step_rx": 5_550, "step": 8_230, "brake": 6_630},
+    (16, 16, 16, 8): {"lut": 1_460, "step_rx": 5_500, "step": 8_610, "brake": 6_520},
+    (18, 17, 17, 8): {"lut": 1_545, "step_rx": 5_550, "step": 8_630, "brake": 6_630},
 }
 
 

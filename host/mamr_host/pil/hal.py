@@ -24,7 +24,9 @@ from .pca9685 import SHIELD_MOTORS, Pca9685Mirror, channel_duty
 HAL_DEFAULTS = {"MAMR_PIN_BRAKE1": "5", "MAMR_PIN_BRAKE2": "6", "MAMR_PIN_HB_PWM": "3",
                 "MAMR_PIN_HB_DIR": "4", "MAMR_DRIVE_FULL_SCALE_MN": "12000",
                 "MAMR_DRIVE_DEADBAND_PERMIL": "80", "MAMR_DRIVE_SIGN": "1",
-                "MAMR_SHIELD_MOTOR": "1", "MAMR_SHIELD_ADDR": "0x60", "MAMR_DRIVE_HBRIDGE": "0"}
+                "MAMR_SHIELD_MOTOR": "1", "MAMR_SHIELD_ADDR": "0x60", "MAMR_DRIVE_HBRIDGE": "0",
+                "MAMR_PCA_OE": "0"}
+PCA_OE_PIN = "D7"  # MAMR_PIN_PCA_OE in firmware/src/mamr_hal.h
 # The H-bridge PWM pin's compare register (analogWrite on the UNO's timer pins).
 PWM_REGISTER = {3: "OCR2B", 5: "OCR0B", 6: "OCR0A", 9: "OCR1A", 10: "OCR1B", 11: "OCR2A"}
 
@@ -42,6 +44,8 @@ class HalConfig:
     full_scale_mN: int
     deadband_permil: int
     sign: int
+    pca_oe_pin: str | None = None  # the OE wire (10 kOhm pull-up): outputs on only when low
+    hb_pwm_pin: str = "D3"
 
     @classmethod
     def from_platformio(cls, env: str = "uno", project: Path = ROOT) -> HalConfig:
@@ -62,7 +66,9 @@ class HalConfig:
             hb_dir_pin=uno_pin(int(macro("MAMR_PIN_HB_DIR"))),
             full_scale_mN=int(macro("MAMR_DRIVE_FULL_SCALE_MN")),
             deadband_permil=int(macro("MAMR_DRIVE_DEADBAND_PERMIL")),
-            sign=int(macro("MAMR_DRIVE_SIGN")))
+            sign=int(macro("MAMR_DRIVE_SIGN")),
+            pca_oe_pin=PCA_OE_PIN if macro("MAMR_PCA_OE") not in ("0", "") else None,
+            hb_pwm_pin=uno_pin(hb_pwm))
 
     def force_mN(self, permil: int) -> int:
         """Smallest force whose duty (mamr_hal_drive_permil) is ``permil`` (signed, 1/1000)."""
@@ -111,10 +117,15 @@ class DriveObserver:
             reg = self.hal.hb_pwm_register
             timer = f"TCCR{reg[3]}A"
             com = 0x20 if reg.endswith("B") else 0x80       # COMnB1 / COMnA1: pin driven
+            pwm_pin = self.hal.hb_pwm_pin
             if not self._pwm.get(timer, 0) & com:
-                return 0
+                # a plain port pin: 255 (and 0) are written as a level, not as a PWM duty
+                return 0 if self.board.pin_level(pwm_pin) != 1 else (
+                    -1000 if self.board.pin_level(self.hal.hb_dir_pin) == 1 else 1000)
             mag = math.ceil(self._pwm.get(reg, 0) * 1000 / 255)
             return -mag if self.board.pin_level(self.hal.hb_dir_pin) == 1 else mag
+        if not self.outputs_enabled():
+            return 0
         m = SHIELD_MOTORS[self.hal.shield_motor]
         regs = bytes(self.mirror.regs)
         in1, in2 = channel_duty(regs, m.in1) >= 0.5, channel_duty(regs, m.in2) >= 0.5
@@ -122,6 +133,14 @@ class DriveObserver:
             return 0
         mag = math.ceil(channel_duty(regs, m.pwm) * 1000 - 1e-9)
         return mag if in1 else -mag
+
+    def outputs_enabled(self) -> bool:
+        """The PCA9685 drives its outputs: awake, and (OE build) OE pulled low by the MCU. A
+        floating OE pin (reset, input) reads high through the pull-up: outputs off."""
+        self._update()
+        if self.mirror.asleep:
+            return False
+        return self.hal.pca_oe_pin is None or self.board.pin_level(self.hal.pca_oe_pin) == 0
 
     def force_N(self) -> float:
         """The force the duty on the wire stands for (the calibration inverted) [N]."""

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 from .board import I2cEvent
 
 MODE1, MODE2, LED0_ON_L, PRE_SCALE = 0x00, 0x01, 0x06, 0xFE
+SLEEP = 0x10        # MODE1: oscillator off, every output off
 OCH = 0x08          # MODE2: outputs change on ACK instead of STOP
+PRESCALE_MIN = 3    # the chip never takes a smaller prescale (datasheet 7.3.5)
 FULL = 0x10         # bit 4 of LEDn_ON_H / LEDn_OFF_H: full on / full off
 OSC_HZ = 25_000_000
 
@@ -59,7 +61,10 @@ def channel_duty(regs: bytes, ch: int) -> float:
 
 def motor_command(regs: bytes, motor: int = 1) -> float:
     """Signed drive of a shield motor port in [-1, 1]: + when IN1 is high and IN2 low
-    (Adafruit's FORWARD), - for BACKWARD, 0 when released or braked (both equal)."""
+    (Adafruit's FORWARD), - for BACKWARD, 0 when released or braked (both equal), and 0 while
+    the chip sleeps (its oscillator is off: no output)."""
+    if regs[MODE1] & SLEEP:
+        return 0.0
     m = SHIELD_MOTORS[motor]
     in1, in2 = channel_duty(regs, m.in1) >= 0.5, channel_duty(regs, m.in2) >= 0.5
     if in1 == in2:
@@ -97,8 +102,18 @@ class Pca9685Mirror:
                 self._staged.clear()
 
     def _write(self, ev: I2cEvent) -> None:
-        self.regs[ev.reg] = ev.value
+        if ev.reg == PRE_SCALE:
+            # as the chip (and the harness): writable only asleep, never below 3
+            if not self.regs[MODE1] & SLEEP:
+                return
+            self.regs[ev.reg] = max(PRESCALE_MIN, ev.value)
+        else:
+            self.regs[ev.reg] = ev.value
         self.last_update_cycle = ev.cycle
+
+    @property
+    def asleep(self) -> bool:
+        return bool(self.regs[MODE1] & SLEEP)
 
     def duty(self, ch: int) -> float:
         return channel_duty(bytes(self.regs), ch)

@@ -12,6 +12,9 @@ static void gpio_hook(avr_irq_t *irq, uint32_t value, void *param)
 		{ 'B', 0x25, 0x24 }, { 'C', 0x28, 0x27 }, { 'D', 0x2B, 0x2A },
 	};
 	int i = (int)(intptr_t)param;
+	/* a stuck slave holds SDA (PC4) low: simavr would let the pull-up win at every PORT write */
+	if (i == 1 && H.bus_mode == BUS_STUCK)
+		H.avr->data[0x26] &= (uint8_t)~0x10;
 	uint8_t port = H.avr->data[ports[i].port], ddr = H.avr->data[ports[i].ddr];
 	for (int bit = 0; bit < 8; bit++) {
 		char level = (ddr >> bit) & 1 ? (char)('0' + ((port >> bit) & 1)) : 'Z';

@@ -195,6 +195,18 @@ void pil_bus_set(avr_t *avr, int mode, unsigned long clocks)
 	bus_sda(avr, mode == BUS_STUCK ? 0 : 1);
 }
 
+/* Timer: the stuck slave lets SDA go (not from inside the port's IRQ hook, which simavr does
+ * not re-enter). */
+static avr_cycle_count_t bus_release_timer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)when;
+	(void)param;
+	bus_sda(avr, 1);
+	if (!(avr->data[0x27] & 0x10) && (avr->data[0x28] & 0x10))
+		avr->data[0x26] |= 0x10;    /* an input with its pull-up on reads high again */
+	return 0;
+}
+
 /* The firmware released SCL (a pulse clocked by hand, TWI off): a stuck slave moves on. */
 void pil_bus_scl_released(avr_t *avr)
 {
@@ -204,7 +216,7 @@ void pil_bus_scl_released(avr_t *avr)
 	H.bus_scl_pulses++;
 	if (H.bus_stuck_clocks && H.bus_scl_pulses >= H.bus_stuck_clocks) {
 		H.bus_mode = BUS_OK;
-		bus_sda(avr, 1);
+		avr_cycle_timer_register(avr, 1, bus_release_timer, NULL);
 	}
 }
 

@@ -3,8 +3,13 @@
 Scenario time t maps to simulated MCU time ``boot + t``: the image first runs ``boot`` seconds
 from reset (the Arduino core's init, EEPROM load, Serial.begin), then every pose frame is written
 into UART0 at its scenario time and the MCU runs until the TELEMETRY frame's last byte has left
-(or a bound passes). Brake states are read where the hardware sees them, on the pins; the drive
-command is taken from the telemetry, the PCA9685 writes being checked by the PIL tests.
+(or a bound passes). The dynamics get the actuators where the hardware sees them: the brakes
+from the brake pins, the drive from the motor driver's inputs -- the emulated PCA9685's
+registers (asleep or OE high: off) or the H-bridge build's PWM and DIR pins -- so a HAL or
+driver bug (a write lost, the wrong channel, a sign, a duty that stays on through a fault)
+changes the trajectory. The duty is turned back into a force by inverting the calibration of
+platformio.ini; of the forces that give this exact duty, the one the telemetry reports is
+taken when it is one of them (the calibration is many-to-one), so a healthy run equals SIL.
 """
 
 from __future__ import annotations
@@ -30,14 +35,13 @@ BOOT_S = 0.25  # s of MCU time before the scenario starts (Arduino init + Serial
 # clock ahead of scenario time frame after frame (a 60-byte reply takes 2.4 ms at 250 kbaud).
 REPLY_BOUND_S = 0.02
 POSE_REPLY_BOUND_S = 0.006
-BRAKE_PINS = ("D5", "D6")  # brake 1, brake 2 (MAMR_PIN_BRAKE1/2 in firmware/src/mamr_hal.h)
 
 
-def default_elf() -> Path:
+def default_elf(env: str = "uno") -> Path:
     """The offline build's image (built on demand, cached by the build)."""
     from ..firmware_build import build_firmware
 
-    result = build_firmware("uno")
+    result = build_firmware(env)
     return Path(result.elf)
 
 
@@ -46,14 +50,17 @@ class PilEngine:
 
     name = "pil"
 
-    def __init__(self, elf: str | Path | None = None, brake_pins=BRAKE_PINS) -> None:
+    def __init__(self, elf: str | Path | None = None, env: str = "uno") -> None:
         from ..pil import PilBoard
+        from ..pil.hal import DriveObserver, HalConfig
 
-        self.board = PilBoard(elf or default_elf())
+        self.board = PilBoard(elf or default_elf(env))
+        self.hal = HalConfig.from_platformio(env)
+        self.observer = DriveObserver(self.board, self.hal)
         self.reader = protocol.FrameReader()
         self.seq = 0
         self.out_scale = output_scaling().out_scale
-        self.brake_pins = brake_pins
+        self.brake_pins = self.hal.brake_pins
         self.last: Telemetry | None = None
         self.mode = "IDLE"
         self.telemetry_frames: list[dict] = []
@@ -118,10 +125,19 @@ class PilEngine:
     def brake_pin_levels(self) -> tuple[int, int]:
         return tuple(int(self.board.pin_level(p) or 0) for p in self.brake_pins)  # type: ignore
 
+    def drive_N(self) -> float:
+        """The force the motor driver's inputs stand for now [N]."""
+        from ..pil.hal import firmware_permil
+
+        permil = self.observer.permil()
+        reported_mN = round(self.last.drive * 1000) if self.last else 0
+        if permil == firmware_permil(self.hal, reported_mN):
+            return reported_mN / 1000.0
+        return self.hal.force_mN(permil) / 1000.0
+
     def outputs(self) -> tuple[int, int, float]:
         b1, b2 = self.brake_pin_levels()
-        drive = self.last.drive if self.last and self.mode in ("ALIGN", "APPROACH_X") else 0.0
-        return b1, b2, drive
+        return b1, b2, self.drive_N()
 
     def current_mode(self) -> str:
         return self.mode
