@@ -234,3 +234,255 @@ def test_pil_dropout_500ms_invalid_frames_goes_safe_within_timeout():
     assert f["safe"] and f["brakes_held"]
     assert f["telemetry_modes_after"] == ["SAFE"]
     assert TIMEOUT < f["safe_after_s"] <= TIMEOUT + PERIOD + 1e-6, f["safe_after_s"]
+
+
+# --- PIL: board faults (the shield, the bus, resets, the watchdog, EEPROM) --------------------
+# The AVR image with the fault injected at the board, each outcome read on the pins, on the
+# motor driver's inputs (PCA9685 registers and OE) and in TELEMETRY / INFO. docs/safety.md,
+# "Board faults", lists them. uno_oe is the protected build (OE wire, docs/hardware.md); uno
+# is the shield as sold, whose PCA9685 keeps its duty whenever the MCU cannot write it.
+
+@pytest.fixture(scope="module")
+def images():
+    from board_faults import build_images, skip_without_pil
+
+    skip_without_pil()
+    return build_images()
+
+
+@pytest.fixture
+def robot(images):
+    from board_faults import BoardRun
+
+    made = []
+
+    def make(env: str = "uno_oe", **kw):
+        made.append(BoardRun(images[env], env, **kw))
+        return made[-1]
+
+    yield make
+    for r in made:
+        r.close()
+
+
+@pytest.mark.parametrize("env", ["uno_oe", "uno"])
+def test_pil_reset_mid_align_drive_off_from_the_reset_on(robot, env):
+    """The reset pin (DTR, the button) mid-ALIGN: with the OE wire the motor gets nothing from
+    the reset's first cycle on; without it the PCA9685 keeps the duty until setup() puts it to
+    sleep (here at once; on a UNO after Optiboot's ~1.4 s), and INFO says NONE."""
+    from board_faults import CYCLES_PER_MS, MODE, RESET
+
+    r = robot(env)
+    r.align()
+    t_reset = r.board.cycle
+    r.board.reset(RESET["EXTERNAL"])
+    r.link.step(50_000)
+    tl = r.timeline()
+    after = [(c, p) for c, p in tl if c > t_reset]
+    if env == "uno_oe":
+        from mamr_host.pil.hal import duty_between
+
+        assert duty_between(tl, t_reset, r.board.cycle) == {0}
+    else:
+        # the duty the chip held ran on until the firmware's first bus write
+        assert after and after[0][1] == 0 and all(p == 0 for _c, p in after)
+        assert after[0][0] - t_reset < 3 * CYCLES_PER_MS
+    assert r.channels_off() and r.drive.permil() == 0
+    assert r.brakes() == (0, 0)                     # an external reset is not a fault: IDLE
+    info = r.info()
+    assert info["reset_flags"] == RESET["EXTERNAL"] and info["faults"] == 0
+    assert info["mode"] == MODE["IDLE"]
+    assert info["protection"] == protocol.enum_value("PROTECTION",
+                                                     "PCA_OE" if env == "uno_oe" else "NONE")
+    assert r.pose()["drive_mN"] == 0
+
+
+@pytest.mark.parametrize("env", ["uno_oe", "uno"])
+def test_pil_shield_vanishing_mid_run_latches_a_drive_fault(robot, env):
+    """The shield stops answering mid-ALIGN (wire off, chip still powered): the next write
+    fails, the robot halts (SAFE, both brakes on), OE cuts the outputs at once, the firmware
+    keeps trying to write every channel off, START and CLEAR_FAULTS are refused until it
+    answers again; then the drive is off on the chip and only CLEAR_FAULTS re-arms START."""
+    from board_faults import CYCLES_PER_MS, FAULT, MODE, NAK
+    from mamr_host.pil.hal import duty_between
+
+    r = robot(env)
+    held = r.align()["drive_mN"]
+    t_fault = r.board.cycle
+    r.board.bus("gone")
+    tel = [r.pose() for _ in range(12)]
+    nacks = r.nacks_since(t_fault)
+    assert nacks and nacks[0] - t_fault <= 60 * CYCLES_PER_MS   # the 50 ms check found it
+    faulted = [t for t in tel if t and t["faults"] & FAULT["DRIVE"]]
+    assert faulted and all(t["mode"] == MODE["SAFE"] and t["drive_mN"] == 0 for t in faulted)
+    assert r.brakes() == (1, 1)
+    tl = r.timeline()
+    if env == "uno_oe":
+        assert duty_between(tl, nacks[0] + CYCLES_PER_MS, r.board.cycle) == {0}
+    else:
+        assert held != 0 and r.drive.permil() != 0   # what the OE wire is for: the chip holds it
+    # retried every 20 ms while it is gone
+    span_ms = (r.board.cycle - nacks[0]) / CYCLES_PER_MS
+    assert len(r.nacks_since(t_fault)) >= span_ms // 20 - 1
+    assert r.answer("START") == ("NAK", NAK["FAULT"])
+    assert r.answer("CLEAR_FAULTS") == ("NAK", NAK["FAULT"])
+    r.board.bus("ok")
+    r.link.step(40_000)
+    assert r.channels_off() and r.drive.permil() == 0
+    if env == "uno_oe":
+        assert r.board.pin_level("D7") == 0               # outputs enabled again, all off
+    assert r.info()["faults"] == FAULT["DRIVE"]         # latched until cleared
+    assert r.answer("START") == ("NAK", NAK["FAULT"])
+    assert r.answer("CLEAR_FAULTS") == ("ACK", None)
+    assert r.answer("START") == ("ACK", None)
+
+
+def test_pil_stuck_bus_is_clocked_free_and_the_drive_zeroed(robot):
+    """A slave holds SDA low mid-ALIGN (it lost a clock mid-byte): the TWI times out, the
+    firmware clocks SCL by hand until SDA is released (5 pulses here), sends a STOP, and the
+    retry writes every channel off; BUS and DRIVE latched, bus_recoveries counted."""
+    from board_faults import FAULT, MODE
+
+    r = robot("uno")
+    r.align()
+    r.board.bus("stuck", 5)
+    tel = [r.pose() for _ in range(8)]
+    assert r.board.info()["scl_pulses"] == "5"            # exactly what the slave needed
+    assert r.board.info()["bus"] == "ok"
+    assert r.brakes() == (1, 1)
+    assert tel[-1]["mode"] == MODE["SAFE"]
+    assert tel[-1]["faults"] & (FAULT["DRIVE"] | FAULT["BUS"]) == FAULT["DRIVE"] | FAULT["BUS"]
+    assert r.channels_off() and r.drive.permil() == 0
+    info = r.info()
+    assert info["bus_recoveries"] == 1
+    assert r.answer("CLEAR_FAULTS") == ("ACK", None)
+    assert r.info()["faults"] == 0
+
+
+def test_pil_bus_stuck_for_ever_keeps_the_link_served(robot):
+    """SDA never comes free: every retry costs one bounded TWI timeout and a bus clear, poses
+    are still answered, the robot stays halted with DRIVE latched."""
+    from board_faults import FAULT, MODE
+
+    r = robot("uno_oe")
+    r.align()
+    r.board.bus("stuck", 0)
+    tel = [r.pose() for _ in range(20)]
+    assert sum(t is not None for t in tel[2:]) == len(tel) - 2
+    assert all(t["mode"] == MODE["SAFE"] and t["faults"] & FAULT["DRIVE"] for t in tel[2:])
+    assert r.brakes() == (1, 1) and r.board.pin_level("D7") == 1 and r.drive.permil() == 0
+    assert r.board.history.lost == [] and r.board.history.resets == []
+
+
+def test_pil_watchdog_reset_boots_halted_and_says_why(robot):
+    """The main loop stops coming round (a hang): the watchdog resets the MCU within its 120 ms
+    (simavr's 128 kHz watchdog clock: 128 ms), the OE wire keeps the motor off from the reset
+    on, and the robot boots halted: brakes on, SAFE, RESET latched, INFO reset_flags WATCHDOG,
+    START refused until CLEAR_FAULTS."""
+    from board_faults import CYCLES_PER_MS, FAULT, MODE, NAK, RESET
+    from mamr_host.pil.hal import duty_between
+
+    r = robot("uno_oe")
+    r.align()
+    t_hang = r.board.cycle
+    r.board.hang()
+    r.link.step(200_000)
+    resets = r.board.history.resets
+    assert len(resets) == 1
+    assert 100 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 140
+    assert duty_between(r.timeline(), resets[0], r.board.cycle) == {0}
+    assert r.brakes() == (1, 1)
+    tel = r.pose()
+    assert tel["mode"] == MODE["SAFE"] and tel["faults"] == FAULT["RESET"]
+    info = r.info()
+    assert info["reset_flags"] == RESET["WATCHDOG"]
+    assert r.answer("START") == ("NAK", NAK["FAULT"])
+    assert r.answer("CLEAR_FAULTS") == ("ACK", None)
+    assert r.answer("START") == ("ACK", None)
+
+
+@pytest.mark.parametrize(("mcusr", "halted"), [("BROWN_OUT", True), ("POWER_ON+BROWN_OUT", False)])
+def test_pil_brown_out_boots_halted(robot, mcusr, halted):
+    """A brown-out alone boots halted; next to the power-on flag it is the supply ramping up."""
+    from board_faults import FAULT, RESET
+
+    r = robot("uno")
+    flags = sum(RESET[n] for n in mcusr.split("+"))
+    r.board.reset(flags)
+    r.link.step(20_000)
+    assert r.info()["reset_flags"] == flags
+    assert r.brakes() == ((1, 1) if halted else (0, 0))
+    assert r.info()["faults"] == (FAULT["RESET"] if halted else 0)
+
+
+def _saved_values(r, tol_x_um: int) -> list[int]:
+    values = []
+    for p in protocol.definition.PARAMS:
+        frame = next(f for f in r.send("GET_PARAM", param_id=p.id) if f.name == "PARAM")
+        values.append(frame.fields["value"])
+    assert values[protocol.param_by_name("tol_x_um").id] == tol_x_um
+    return values
+
+
+@pytest.mark.parametrize("start", ["blank", "corrupt"])
+def test_pil_save_params_writes_without_stalling_and_acks_after_read_back(robot, start):
+    """SAVE_PARAMS onto a blank (every byte changes) or a corrupt EEPROM: each cell takes its
+    3.3 ms while poses keep being answered and nothing is lost; START meanwhile is NAK BUSY;
+    the ACK comes only after the last byte was written and read back; the image reloads."""
+    from board_faults import MODE, NAK, PERIOD_US
+
+    n = protocol.definition.eeprom_image_len()
+    image = b"\xff" * 1024
+    if start == "corrupt":
+        good = protocol.pack_eeprom([0] * len(protocol.definition.PARAMS))
+        image = bytes([good[0], good[1], good[2] ^ 0x40]) + good[3:] + b"\xff" * (1024 - n)
+    r = robot("uno", eeprom=image)
+    assert r.info()["eeprom_status"] == protocol.enum_value(
+        "EEPROM_STATUS", "BLANK" if start == "blank" else "BAD_LAYOUT")
+    r.set_param("tol_x_um", 12_345)
+    expected = protocol.pack_eeprom(_saved_values(r, 12_345))
+    changed = sum(a != b for a, b in zip(expected, image[:n], strict=True))
+    save_id = protocol.message_by_name("SAVE_PARAMS").id
+    t0 = r.board.cycle
+    r.send("SAVE_PARAMS", 0)
+    start_answer = r.answer("START")
+    telemetry = poses = 0
+    while not r.answers_to(save_id) and poses < 40:
+        telemetry += r.pose() is not None
+        poses += 1
+    assert [a[1:] for a in r.answers_to(save_id)] == [("ACK", None)]
+    assert start_answer == ("NAK", NAK["BUSY"])
+    assert telemetry == poses and poses * PERIOD_US / 1000 >= changed * 3.296 - PERIOD_US / 1000
+    assert r.board.history.lost == []
+    assert int(r.board.info()["ee_writes"]) == changed
+    elapsed_ms = (r.answers_to(save_id)[0][0] - t0) / 16_000
+    assert changed * 3.296 <= elapsed_ms <= changed * 3.296 + 2 * PERIOD_US / 1000
+    assert r.board.eeprom()[:n] == expected
+    r.board.reset(0x02)
+    r.link.step(20_000)
+    info = r.info()
+    assert info["eeprom_status"] == protocol.enum_value("EEPROM_STATUS", "OK")
+    assert info["mode"] == MODE["IDLE"]
+    _saved_values(r, 12_345)
+
+
+def test_pil_save_params_onto_a_worn_cell_is_refused_and_boots_defaults(robot):
+    """One cell does not keep its value: the read-back finds it, SAVE_PARAMS is NAK EEPROM and
+    EEPROM latched (not halting); after a reset the corrupt image boots the defaults."""
+    from board_faults import FAULT, NAK
+
+    r = robot("uno")
+    r.board.eeprom_fail(10)
+    r.set_param("tol_x_um", 12_345)
+    frames = r.send("SAVE_PARAMS", 400_000)
+    answers = [(f.name, f.fields.get("reason")) for f in frames if f.name in ("ACK", "NAK")]
+    assert answers == [("NAK", NAK["EEPROM"])]
+    assert r.info()["faults"] == FAULT["EEPROM"]
+    assert r.answer("START") == ("ACK", None)
+    r.board.reset(0x02)
+    r.link.step(20_000)
+    assert r.info()["eeprom_status"] == protocol.enum_value("EEPROM_STATUS", "BAD_CRC")
+    default = protocol.param_by_name("tol_x_um").default
+    frame = next(f for f in r.send("GET_PARAM", param_id=protocol.param_by_name("tol_x_um").id)
+                 if f.name == "PARAM")
+    assert frame.fields["value"] == default

@@ -150,3 +150,42 @@ class DriveObserver:
         """Brake pin levels (1 = energised; the PWM hold phase keeps the pin's PORT bit high)."""
         return tuple(1 if self.board.pin_level(p) == 1 else 0  # type: ignore[return-value]
                      for p in self.hal.brake_pins)
+
+
+def drive_timeline(board: PilBoard, hal: HalConfig) -> list[tuple[int, int]]:
+    """Every change of the duty the motor got over the board's whole history, as (cycle,
+    signed permil), replayed in cycle order from the bus and pin events: what the wheel saw
+    between two looks, e.g. during a reset or a fault."""
+    h = board.history
+    events = sorted([(e.cycle, 0, e) for e in h.i2c] + [(e.cycle, 1, e) for e in h.pins] +
+                    [(e.cycle, 2, e) for e in h.pwm], key=lambda x: (x[0], x[1]))
+
+    class _Replay:  # the subset of PilBoard a DriveObserver reads, frozen at one moment
+        def __init__(self) -> None:
+            self.history = type(h)([], [], [], [], [], [], [], [])
+            self.levels: dict[str, int | None] = {}
+
+        def pin_level(self, pin: str) -> int | None:
+            return self.levels.get(pin)
+
+    replay = _Replay()
+    observer = DriveObserver(replay, hal)  # type: ignore[arg-type]
+    out: list[tuple[int, int]] = [(0, 0)]
+    for cycle, kind, ev in events:
+        if kind == 0:
+            replay.history.i2c.append(ev)
+        elif kind == 1:
+            replay.levels[ev.pin] = ev.level
+        else:
+            replay.history.pwm.append(ev)
+        permil = observer.permil()
+        if permil != out[-1][1]:
+            out.append((cycle, permil))
+    return out
+
+
+def duty_between(timeline: list[tuple[int, int]], start: int, end: int) -> set[int]:
+    """The duties a :func:`drive_timeline` shows in the cycle window [start, end] (the one in
+    force at ``start``, after every event stamped at that cycle, and every later change)."""
+    at_start = [p for c, p in timeline if c <= start]
+    return {p for c, p in timeline if start < c <= end} | set(at_start[-1:])

@@ -161,11 +161,35 @@ void pil_gpio_attach(avr_t *avr)
 	}
 }
 
-/* After an MCU reset cleared PORT and DDR without IRQs: report what changed. */
-void pil_gpio_refresh(void)
+/* Timer: for the first 50 ms after a reset, look at the ports every 32 cycles as well. */
+static avr_cycle_count_t gpio_poll_timer(avr_t *avr, avr_cycle_count_t when, void *param)
 {
+	(void)avr;
+	avr_cycle_count_t until = (avr_cycle_count_t)(uintptr_t)param;
 	for (int i = 0; i < 3; i++)
 		gpio_hook(NULL, 0, (void *)(intptr_t)i);
+	return when < until ? when + 32 : 0;
+}
+
+/* After an MCU reset cleared PORT and DDR without IRQs: report what changed. simavr drops a
+ * raise that repeats an IRQ's last value, and its port IRQs still hold the values from before
+ * the reset, so the firmware's first DDR write after it (the same value as before) may go
+ * unseen: the IRQs are put back to the registers' reset value, 0, and the ports are also
+ * polled for the next 50 ms (a pin set up then is stamped up to 32 cycles late). */
+void pil_gpio_refresh(void)
+{
+	avr_cycle_count_t until = H.avr->cycle + H.avr->frequency / 20;
+	avr_cycle_timer_cancel(H.avr, gpio_poll_timer, (void *)(uintptr_t)0);
+	avr_cycle_timer_register(H.avr, 32, gpio_poll_timer, (void *)(uintptr_t)until);
+	static const char port_names[3] = { 'B', 'C', 'D' };
+	for (int i = 0; i < 3; i++) {
+		gpio_hook(NULL, 0, (void *)(intptr_t)i);
+		for (int irq = 0; irq <= IOPORT_IRQ_REG_PIN; irq++) {
+			avr_irq_t *q = avr_io_getirq(H.avr, AVR_IOCTL_IOPORT_GETIRQ(port_names[i]), irq);
+			if (q && irq >= IOPORT_IRQ_PIN_ALL)
+				avr_raise_irq(q, 0);
+		}
+	}
 }
 
 /* Start the PWM register poll (period 0: none). */
