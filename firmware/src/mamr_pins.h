@@ -1,7 +1,7 @@
 // The UNO pins the robot uses, written through the ATmega328P's registers.
 //
 // Why not digitalWrite/analogWrite: they look the port up in flash tables on every call and
-// cost ~600 B of a 16 KB flash budget; the pin map is fixed by the timers anyway (the brake hold
+// cost ~600 B of a 24 KB flash budget; the pin map is fixed by the timers anyway (the brake hold
 // PWM needs OC0A/OC0B, the H-bridge PWM OC2B). Timer0 (976 Hz fast PWM, also millis()) and
 // Timer2 (490 Hz phase-correct PWM) are configured by the Arduino core's init().
 #ifndef MAMR_PINS_H

@@ -1,6 +1,6 @@
 // Interrupt-driven UART0 with two 64-byte rings: the serial link to the host.
 //
-// Why not Arduino's Serial: this is ~550 B of flash smaller on a 16 KB budget (no Stream/Print
+// Why not Arduino's Serial: this is ~550 B of flash smaller on a 24 KB budget (no Stream/Print
 // class machinery), and it exposes exactly what the loop needs: drain what arrived, and how much
 // may be queued without ever blocking.
 #ifndef MAMR_UART_H

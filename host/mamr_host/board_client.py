@@ -45,7 +45,30 @@ _NAK_HINTS = {
     "BAD_PARAM_ID": "this firmware has no such parameter: is it older than this host?",
     "UNKNOWN_MSG": "this firmware does not know the message: is it older than this host?",
     "BAD_LENGTH": "the firmware's layout differs: protocol mismatch, reflash",
+    "FAULT": "a fault halts the robot: see `mamr-host info`, fix its cause, then "
+             "`mamr-host clear-faults`",
+    "EEPROM": "the EEPROM did not read back what was written: worn or disturbed; try again",
 }
+
+
+def flag_names(enum: str, bits: int) -> list[str]:
+    """Names of the bits set in a flags field (FAULT, RESET_FLAG); unknown bits as ?0xNN."""
+    names = [n for n, v, _d in P.enum(enum).values if bits & v]
+    rest = bits & ~sum(v for _n, v, _d in P.enum(enum).values)
+    return names + ([f"?0x{rest:02X}"] if rest else [])
+
+
+def fault_warnings(info: BoardInfo) -> list[str]:
+    """What a user must know before driving this board, one line each."""
+    out = []
+    if info.faults:
+        out.append(f"board faults latched: {', '.join(info.faults)} (docs/safety.md); a halting "
+                   "one refuses START until `mamr-host clear-faults`")
+    if info.protection == "NONE":
+        out.append("no drive protection fitted (INFO protection NONE): the motor shield keeps "
+                   "its last duty through an MCU reset; fit the OE wire and flash uno_oe "
+                   "(docs/hardware.md)")
+    return out
 
 
 @dataclass(frozen=True)
@@ -61,6 +84,12 @@ class BoardInfo:
     param_count: int
     answer_after_s: float  # s from the first INFO_REQ to the INFO
     reset_seen: bool  # True when the board was evidently rebooting (DTR reset)
+    faults: tuple[str, ...] = ()  # latched FAULT names
+    reset_flags: tuple[str, ...] = ()  # cause of the last reset (empty: unknown)
+    protection: str = "NONE"  # PROTECTION of the build
+    bus_recoveries: int = 0
+    uart_overruns: int = 0
+    uart_frame_errors: int = 0
 
     def as_dict(self) -> dict:
         return {"fw_version": self.fw_version, "protocol_version": self.protocol_version,
@@ -68,7 +97,11 @@ class BoardInfo:
                 "lut_spec_hash": f"0x{self.lut_spec_hash:08X}",
                 "eeprom_status": self.eeprom_status, "mode": self.mode,
                 "param_count": self.param_count, "answer_after_s": round(self.answer_after_s, 3),
-                "reset_seen": self.reset_seen}
+                "reset_seen": self.reset_seen, "faults": ",".join(self.faults) or "none",
+                "reset_cause": ",".join(self.reset_flags) or "unknown",
+                "protection": self.protection, "bus_recoveries": self.bus_recoveries,
+                "uart_overruns": self.uart_overruns,
+                "uart_frame_errors": self.uart_frame_errors}
 
 
 def local_spec_hash(spec_path: str | None = None) -> tuple[int, str]:
@@ -231,7 +264,15 @@ class BoardClient:
             raise
 
     def save_params(self) -> None:
-        self.request("SAVE_PARAMS", "SAVE_PARAMS")
+        # answered once every byte is written and read back: ~3.3 ms per changed byte
+        saved, self.timeout = self.timeout, max(self.timeout, 1.0)
+        try:
+            self.request("SAVE_PARAMS", "SAVE_PARAMS")
+        finally:
+            self.timeout = saved
+
+    def clear_faults(self) -> None:
+        self.request("CLEAR_FAULTS", "CLEAR_FAULTS")
 
     def load_defaults(self) -> None:
         self.request("LOAD_DEFAULTS", "LOAD_DEFAULTS")
@@ -258,4 +299,9 @@ def _info(fr: P.Frame, elapsed: float, reset_seen: bool) -> BoardInfo:
                      lut_spec_hash=f["lut_spec_hash"],
                      eeprom_status=P.enum_name("EEPROM_STATUS", f["eeprom_status"]),
                      mode=P.enum_name("MODE", f["mode"]), param_count=f["param_count"],
-                     answer_after_s=elapsed, reset_seen=reset_seen)
+                     answer_after_s=elapsed, reset_seen=reset_seen,
+                     faults=tuple(flag_names("FAULT", f["faults"])),
+                     reset_flags=tuple(flag_names("RESET_FLAG", f["reset_flags"])),
+                     protection=P.enum_name("PROTECTION", f["protection"]),
+                     bus_recoveries=f["bus_recoveries"], uart_overruns=f["uart_overruns"],
+                     uart_frame_errors=f["uart_frame_errors"])

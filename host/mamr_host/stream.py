@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import protocol as P
-from .board_client import BoardClient, BoardError, lut_out_scale
+from .board_client import BoardClient, BoardError, flag_names, lut_out_scale
 from .errors import UserError
 from .frames import Calibration
 from .link import Link, LinkLost, open_link
@@ -44,9 +44,10 @@ STREAM_COLUMNS = [
     "seq", "valid", "reason", "t_capture", "t_host_send", "t_host_recv", "latency_ms",
     "e_x", "e_y", "e_theta", "de_theta", "lut_f_raw", "compute_us", "crc_errors",
     "framing_errors", "unknown_msgs", "pose_rejects", "pose_gaps", "tx_overruns", "event",
+    "faults", "uart_overruns", "uart_frame_errors",
 ]
 _COUNTERS = ("crc_errors", "framing_errors", "unknown_msgs", "pose_rejects", "pose_gaps",
-             "tx_overruns")
+             "tx_overruns", "faults", "uart_overruns", "uart_frame_errors")
 BAM = 360.0 / 65536.0  # deg per binary-angle LSB
 
 
@@ -58,6 +59,7 @@ class StreamConfig:
     source: str | PoseSource
     log_path: str
     goal: tuple[float, float, float] | None = None  # (m, m, deg); None = the board's stored goal
+    params: tuple[tuple[str, int], ...] = ()  # SET_PARAM on every connection, before the goal
     free_x: bool = False
     duration: float | None = None  # s; None = until the source ends or Ctrl-C
     rate: float | None = None  # Hz; None = send each source frame as it arrives
@@ -172,6 +174,9 @@ class Streamer:
             info = client.handshake()
             for w in client.check_identity(self.cfg.spec):
                 self._warn(w, key="identity")
+            # on this connection: a UNO that reset when the port opened has lost its RAM
+            for name, value in self.cfg.params:
+                client.set_param(name, value)
             if self.cfg.goal is not None:
                 x, y, th = self.cfg.goal
                 client.goal(x, y, th, self.cfg.free_x)
@@ -506,6 +511,8 @@ class Streamer:
                 f"{self._mode or '-':10s} | brakes {bits & 1} {(bits >> 1) & 1} | "
                 f"drive {self._drive:5.2f} N | invalid {r.poses_sent - r.valid_sent} | "
                 f"no-telemetry {r.telemetry_lost} | crc {self._counters.get('crc_errors', 0)}")
+        if self._counters.get("faults"):
+            line += f" | FAULT {','.join(flag_names('FAULT', self._counters['faults']))}"
         self.status(line)
         silent = now - (self._last_valid or self.t0)
         if silent > 2.0:

@@ -1,4 +1,5 @@
-"""``mamr-host info | goal | start | stop | params``: one command to the board, one answer."""
+"""``mamr-host info | goal | start | stop | clear-faults | params``: one command to the board,
+one answer."""
 
 from __future__ import annotations
 
@@ -51,13 +52,19 @@ def register(subparsers) -> None:
             "valid poses arrive: use `mamr-host stream`, which\nsends START itself.", _start)
     _parser(subparsers, "stop", "stop now: drive off, both brakes on (always accepted)",
             "example:\n  mamr-host stop --port /dev/ttyACM0", _stop)
+    _parser(subparsers, "clear-faults", "clear the board's latched faults whose cause is gone",
+            "example:\n  mamr-host info --port /dev/ttyACM0          # faults: DRIVE, RESET, ...\n"
+            "  mamr-host clear-faults --port /dev/ttyACM0\n\nA halting fault (DRIVE: the motor "
+            "driver stopped answering; RESET: booted\nafter a watchdog or brown-out reset) "
+            "refuses START until cleared; while its\ncause persists (the driver still does not "
+            "answer) this is refused too.\nSee docs/safety.md, 'Board faults'.", _clear_faults)
 
     pp = subparsers.add_parser(
         "params", help="read, set, save or reset the board's parameters",
         description="The firmware's runtime parameters (docs/protocol.md, 'Parameters').",
         epilog="examples:\n  mamr-host params get --port /dev/ttyACM0          # all\n"
         "  mamr-host params get kp_x_mN_per_m drive_min_mN\n"
-        "  mamr-host params set align_drive_mN 3500\n"
+        "  mamr-host params set align_drive_mN 3500 --save    # RAM and EEPROM\n"
         "  mamr-host params save                            # to EEPROM\n"
         "  mamr-host params defaults                        # compiled defaults (RAM)\n",
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -75,6 +82,8 @@ def register(subparsers) -> None:
     _common(ps)
     ps.add_argument("name", metavar="NAME")
     ps.add_argument("value", metavar="VALUE")
+    ps.add_argument("--save", action="store_true",
+                    help="also persist to EEPROM (SAVE_PARAMS), so the value survives a reset")
     ps.set_defaults(func=_params_set)
     sv = psub.add_parser("save", help="persist the RAM parameters to EEPROM")
     _common(sv)
@@ -113,6 +122,9 @@ def _info(args) -> int:
     with link:
         warnings = client.check_identity(args.spec)
         info = client.info
+    from ..board_client import fault_warnings
+
+    warnings += fault_warnings(info)
     for w in warnings:
         print(f"mamr-host: warning: {w}", file=sys.stderr)
     d = info.as_dict()
@@ -136,6 +148,10 @@ def _start(args) -> int:
 
 def _stop(args) -> int:
     return _simple(args, "stop", "stopped (STOP acknowledged): drive off, brakes on")
+
+
+def _clear_faults(args) -> int:
+    return _simple(args, "clear_faults", "faults cleared (CLEAR_FAULTS acknowledged)")
 
 
 def _simple(args, method: str, text: str) -> int:
@@ -165,5 +181,12 @@ def _params_set(args) -> int:
     with link:
         client.set_param(args.name, value)
         now = client.get_param(args.name)
-    return _emit(args, now, f"{now['name']} = {now['value']} {now['unit']} (RAM; "
-                 f"`mamr-host params save` to keep it)")
+        if args.save:
+            client.save_params()
+    where = ("RAM and EEPROM: kept through resets" if args.save else
+             "RAM only: it lives until the board resets -- and a UNO resets whenever a port is "
+             "opened, so the next mamr-host command may find the old value; add --save, or set "
+             "it on the stream's own connection: mamr-host stream --param "
+             f"{now['name']}={now['value']} ...")
+    return _emit(args, {**now, "saved": bool(args.save)},
+                 f"{now['name']} = {now['value']} {now['unit']} ({where})")

@@ -30,7 +30,8 @@ what it does:
 
 status line (every 0.5 s, on stderr):
   t, send rate, median round-trip latency (POSE -> its TELEMETRY), mode, brakes, drive force,
-  invalid poses sent, poses whose telemetry never came, the board's CRC error count.
+  invalid poses sent, poses whose telemetry never came, the board's CRC error count, and
+  FAULT <names> when the board has latched a fault (mamr-host info, docs/safety.md).
 
 examples:
   mamr-host stream --port /dev/ttyACM0 --source vicon://192.168.1.10?body=mamr \\
@@ -38,6 +39,8 @@ examples:
   mamr-host stream --port /dev/ttyACM0 --source sim --goal 2.3,0,0 --duration 40   # HIL, no robot
   mamr-host stream --port pty:/tmp/mamr-board --source replay:runs/park1.csv     # virtual board
   mamr-host stream --port sil: --source sim?c0=0,0.63,0 --goal 0,0,0 --free-x --stop-when-parked 1
+  mamr-host stream --port /dev/ttyACM0 --source replay:still.csv --param brake_on_raw=32767 \
+      --param align_drive_mN=2000 --goal 5,0.1,0      # settings on this connection (UNO resets)
   mamr-host plot runs/park1.csv                                                  # the figure
 """
 
@@ -56,6 +59,10 @@ def register(subparsers) -> None:
     p.add_argument("--source", required=True, help="pose source URL (see below)")
     p.add_argument("--goal", metavar="X,Y,THETA",
                    help="goal in m, m, deg, as for `mamr-host sim` (default: the board's goal)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter on this connection before the goal and START "
+                   "(repeatable; a UNO resets when the port opens, so settings made by an "
+                   "earlier command are gone)")
     p.add_argument("--free-x", action="store_true",
                    help="x is free: park once y and theta converge (the paper's FLC run)")
     p.add_argument("--duration", type=float, metavar="S", help="end the run after S seconds")
@@ -95,6 +102,24 @@ def _log_path(args) -> str:
     return str(Path("runs") / time.strftime(f"stream-%Y%m%d-%H%M%S{suffix}"))
 
 
+def _param_setting(text: str) -> tuple[str, int]:
+    """``NAME=VALUE`` of --param: a known parameter and an integer in its unit."""
+    from .. import protocol as P
+
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise UserError(f"--param {text!r}: expected NAME=VALUE, e.g. align_drive_mN=3500")
+    try:
+        P.param_by_name(name.strip())
+    except P.ProtocolError as exc:
+        raise UserError(f"--param {text!r}: {exc}") from None
+    try:
+        return name.strip(), int(value.strip(), 0)
+    except ValueError:
+        raise UserError(f"--param {text!r}: VALUE must be an integer in the parameter's unit, "
+                        f"found {value.strip()!r}") from None
+
+
 def run(args) -> int:
     from ..stream import StreamConfig, Streamer
 
@@ -107,6 +132,7 @@ def run(args) -> int:
             raise UserError(f"--{name}: expected a positive number, found {v}")
     cfg = StreamConfig(
         port=args.port, source=args.source, log_path=_log_path(args), goal=goal,
+        params=tuple(_param_setting(text) for text in args.param),
         free_x=args.free_x, duration=args.duration, rate=args.rate, arm=not args.no_start,
         rearm=not args.no_rearm, stop_after_parked=args.stop_when_parked,
         calibration=load_calibration(args.calibration) if args.calibration else None,
