@@ -289,6 +289,7 @@ static int16_t want_len(uint8_t id)
     case MAMR_MSG_INFO_REQ: return MAMR_MSG_INFO_REQ_LEN;
     case MAMR_MSG_SAVE_PARAMS: return MAMR_MSG_SAVE_PARAMS_LEN;
     case MAMR_MSG_LOAD_DEFAULTS: return MAMR_MSG_LOAD_DEFAULTS_LEN;
+    case MAMR_MSG_CLEAR_FAULTS: return MAMR_MSG_CLEAR_FAULTS_LEN;
     default: return -1;
     }
 }
@@ -486,6 +487,13 @@ static void check_valid_frame(model_t *m, const snapshot_t *before, const snapsh
         }
         break;
     }
+    case MAMR_MSG_CLEAR_FAULTS:
+        /* no HAL here, so no fault is ever latched: always ACKed, nothing changes */
+        expect_reply(m, MAMR_MSG_ACK, id, seq);
+        if (!same_outputs(&before->out, &after->out) || !same_params(before, after)) {
+            FAIL("CLEAR_FAULTS changed state");
+        }
+        return;
     case MAMR_MSG_INFO_REQ: {
         mamr_msg_info_t info;
         mamr_msg_info_unpack(&info, expect_reply(m, MAMR_MSG_INFO, id, seq));

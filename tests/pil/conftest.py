@@ -93,3 +93,8 @@ def twi_polled_elf(harness: Path, pil_build_dir: Path) -> Path:
 @pytest.fixture(scope="session")
 def pwm_release_elf(harness: Path, pil_build_dir: Path) -> Path:
     return build_bare("pwm_release.c", pil_build_dir / "fixtures")
+
+
+@pytest.fixture(scope="session")
+def pca_rules_elf(harness: Path, pil_build_dir: Path) -> Path:
+    return build_bare("pca_rules.c", pil_build_dir / "fixtures")

@@ -51,6 +51,7 @@ def test_wrapping_on_off_and_full_flags():
 def test_shield_motor_direction_and_speed():
     mirror = Pca9685Mirror()
     full_on, full_off = (4096, 0), (0, 4096)
+    mirror.apply([I2cEvent(0, 0x60, "W", 0x00, 0x20)])  # wake: a sleeping chip drives nothing
     # M1: PWM ch 8, IN1 ch 10, IN2 ch 9 -- Adafruit run(FORWARD): IN2 low, IN1 high
     events = [*led_write(0, 9, *full_off), *led_write(4, 10, *full_on),
               *led_write(8, 8, 0, 1024), stop(12)]
@@ -71,3 +72,24 @@ def test_mirror_matches_the_emulated_chip_after_the_sketch(sketch_elf):
     assert bytes(mirror.regs) == chip
     assert mirror.duty(8) == 0.5                       # the sketch's LED8: off = 0x0800
     assert mirror.motor(1) == 0.0                      # IN1/IN2 still off: released
+
+
+def test_chip_and_mirror_honour_sleep_and_the_prescale_rules(pca_rules_elf):
+    """PRE_SCALE written while awake is ignored, below 3 is clamped, and a sleeping chip drives
+    no output, in the harness's chip and in the mirror alike (datasheet 7.3.1, 7.3.5)."""
+    with PilBoard(pca_rules_elf) as board:
+        board.run_until(1_600_000)
+        events = board.i2c_events()
+        chip = board.pca9685_registers()
+        uart = board.read_stamped()
+    assert [b.value for b in uart if b.value in b"AZ"] == list(b"AZ")
+    awake_until = next(b.cycle for b in uart if b.value == ord("A"))
+    before = Pca9685Mirror()
+    before.apply([e for e in events if e.cycle < awake_until])
+    assert before.regs[0xFE] == 0x1E                   # the write while awake did nothing
+    assert before.motor(1) == 0.5 and not before.asleep
+    mirror = Pca9685Mirror()
+    mirror.apply(events)
+    assert bytes(mirror.regs) == chip
+    assert chip[0xFE] == 3                             # 0x01 asked, 3 taken
+    assert mirror.asleep and mirror.duty(8) == 0.5 and mirror.motor(1) == 0.0

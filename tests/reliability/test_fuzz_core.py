@@ -42,7 +42,9 @@ def test_seed_corpus_reaches_every_mode_nak_reason_and_eeprom_status():
         if seen["eeprom"] is not None:
             statuses.add(seen["eeprom"])
     assert modes == set(MODE.values())
-    assert naks == set(NAK.values())
+    # FAULT and EEPROM come only from the board's HAL (mamr_core_faults, mamr_core_eeprom_saved),
+    # which the fuzzer has not: test_faults.py reaches them on the AVR image in PIL
+    assert naks == set(NAK.values()) - {NAK["FAULT"], NAK["EEPROM"]}
     assert {EEPROM[s] for s in ("OK", "BLANK", "BAD_MAGIC", "BAD_LAYOUT", "BAD_RANGE")} <= statuses
     assert steps > 100
 

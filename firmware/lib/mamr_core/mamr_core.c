@@ -116,7 +116,11 @@ static uint8_t apply_goal(mamr_core_t *self, const uint8_t *body)
  * and while a save is being written so the image on its way to EEPROM stays the one asked for. */
 static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const uint8_t *body)
 {
-    if (mamr_ctrl_driving(&self->ctrl) || self->saving || self->eeprom_dirty) {
+    if (mamr_ctrl_driving(&self->ctrl)) {
+        nak(self, req, MAMR_NAK_REASON_BUSY);
+        return;
+    }
+    if (self->saving || self->eeprom_dirty) {
         nak(self, req, MAMR_NAK_REASON_BUSY);
         return;
     }
