@@ -290,6 +290,41 @@ def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None =
     return lib
 
 
+# The batch engine's host-only C (mamr_host.batch): the unchanged core plus a driver that steps
+# N cores, mocap models and robots together. No FMA contraction: the driver's doubles must round
+# exactly as the Python dynamics model's do (tests/host/test_batch_dynamics.py).
+BATCH_SOURCE_REL = Path("host/mamr_host/batch/mamr_batch.c")
+BATCH_CFLAGS = HOST_CFLAGS + ["-ffp-contract=off"]
+
+
+def build_batch_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
+    """Compile the core with the batch driver into ``out_dir`` (cached by content hash, as
+    :func:`build_core_library`); returns the shared library."""
+    compiler = cc or os.environ.get("CC", "gcc")
+    if not shutil.which(compiler):
+        raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
+    sources, headers = core_sources(project_dir)
+    sources = sources + [project_dir / BATCH_SOURCE_REL]
+    digest = hashlib.sha256(" ".join([compiler] + BATCH_CFLAGS).encode())
+    for path in sources + headers:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lib = out_dir / f"libmamr_batch-{digest.hexdigest()[:16]}.so"
+    if lib.exists():
+        return lib
+    with tempfile.NamedTemporaryFile(dir=out_dir, suffix=".so", delete=False) as tmp:
+        tmp_path = Path(tmp.name)
+    try:
+        _run([compiler] + BATCH_CFLAGS + [f"-I{project_dir / INCLUDE_DIR_REL}",
+             f"-I{project_dir / CORE_DIR_REL}", "-o", str(tmp_path)] + [str(s) for s in sources],
+             "compiling the batch engine for the host")
+        os.replace(tmp_path, lib)
+    finally:
+        tmp_path.unlink(missing_ok=True)
+    return lib
+
+
 def build_fuzzer(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
     """Build ``firmware/fuzz/fuzz_core.c`` with the core under ASan + UBSan (any UB aborts).
 

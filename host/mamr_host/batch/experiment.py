@@ -24,13 +24,15 @@ class Experiment:
 
 
 def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUBSTEP,
-              engine: str = "sil", progress: Callable[[int, int], None] | None = None
-              ) -> list[dict]:
+              engine: str = "sil", progress: Callable[[int, int], None] | None = None,
+              jobs: int = 1, chunk: int | None = None) -> list[dict]:
     """One dict per experiment, in order: the run's summary plus ``"features"``.
 
-    ``engine``: ``"sil"`` (the firmware core), ``"float"`` (the float design, single runs) or
-    ``"reference"`` (``sil`` by single runs of :func:`closed_loop.run`, the oracle).
-    ``progress(done, total)`` is called as experiments finish.
+    ``engine``: ``"sil"`` (the firmware core, all experiments stepped together by the batch
+    engine), ``"reference"`` (the same by one :func:`closed_loop.run` after another: the oracle)
+    or ``"float"`` (the float design, single runs). ``progress(done, total)`` is called as
+    experiments finish. ``jobs`` worker processes share the batch (1: this process); ``chunk``
+    experiments are stepped together at a time (default: up to 250, so that progress moves).
     """
     experiments = list(experiments)
     for i, e in enumerate(experiments):
@@ -39,12 +41,18 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
                             f"got {type(e).__name__}")
     if engine not in ENGINES:
         raise UserError(f"run_batch: unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
+    if not isinstance(jobs, int) or jobs < 1:
+        raise UserError(f"run_batch: jobs must be an integer >= 1, got {jobs!r}")
+    total = len(experiments)
+    if engine == "sil":
+        from .parallel import run_sil
+
+        return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress)
     from .reference import run_one
 
-    single = "sil" if engine == "reference" else engine
     out = []
     for i, e in enumerate(experiments):
-        out.append(run_one(e, engine=single, substep=substep))
+        out.append(run_one(e, engine="sil" if engine == "reference" else engine, substep=substep))
         if progress:
-            progress(i + 1, len(experiments))
+            progress(i + 1, total)
     return out

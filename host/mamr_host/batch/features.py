@@ -26,13 +26,12 @@ def goal_frame(goal, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return -(dx * cb + dy * sb), -(dy * cb - dx * sb)
 
 
-def from_rows(goal, t: np.ndarray, x: np.ndarray, y: np.ndarray, modes: np.ndarray) -> dict:
-    """The features of one run's rows (t, x, y in s and m; modes as names)."""
+def from_rows(goal, x: np.ndarray, y: np.ndarray, modes: np.ndarray, period: float) -> dict:
+    """The features of one run's rows (x, y in m; modes as names; ``period`` s per row)."""
     e_x, e_y = goal_frame(goal, np.asarray(x, float), np.asarray(y, float))
     side = 1.0 if e_x[0] >= 0.0 else -1.0
     steps = np.hypot(np.diff(x), np.diff(y))
     path = float(np.cumsum(steps)[-1]) if steps.size else 0.0  # cumsum: strictly in time order
-    period = float(t[1] - t[0]) if len(t) > 1 else 0.0
     return assemble(max_abs_e_y=float(np.max(np.abs(e_y))),
                     overshoot=max(0.0, float(np.max(-side * e_x))), path_length=path,
                     mode_counts=_counts(modes[:-1]), modes=_distinct(modes), period=period)

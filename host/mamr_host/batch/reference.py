@@ -14,5 +14,6 @@ def run_one(e: Experiment, engine: str = "sil", substep: float = DEFAULT_SUBSTEP
                           robot_params=e.robot)
     r = res.rows
     out = res.summary()
-    out["features"] = features.from_rows(e.scenario.goal, r["t"], r["x"], r["y"], r["mode"])
+    period = 1.0 / (e.mocap or closed_loop.mocap_for(e.scenario)).rate_hz
+    out["features"] = features.from_rows(e.scenario.goal, r["x"], r["y"], r["mode"], period)
     return out

@@ -1,0 +1,135 @@
+"""ctypes view of ``mamr_batch.c``: the structs (mirrored field for field) and the library.
+
+:func:`robot_struct` and :func:`state_struct` turn the Python model's objects into the C ones,
+taking every derived quantity (inertia about the brake axle, capacities, x_drive) from
+:class:`~mamr_host.dynamics.RobotParams` itself, so the formulas live in one place.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from functools import lru_cache
+
+from ..dynamics import DCMotorDrive, RobotParams
+from ..dynamics.state import BrakeState, State
+from ..errors import UserError
+
+MAX_EDGES, QUEUE, MODES = 32, 512, 64  # MB_MAX_EDGES, MB_QUEUE, MB_MODES
+D, I64, P = ctypes.c_double, ctypes.c_int64, ctypes.c_void_p
+DP, IP = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64)
+
+ERRORS = {1: "more brake edges in flight than the batch engine holds (brake delays too long)",
+          2: "more mocap frames in flight than the batch engine holds (latency x rate too big)",
+          3: "the mocap ran out of pre-drawn random numbers", 4: "the state became non-finite",
+          5: "the firmware reported a mode number beyond the summary's table"}
+
+
+class RobotC(ctypes.Structure):
+    _fields_ = [(n, D) for n in (
+        "m", "ib", "alpha", "y1", "y2", "x_drive", "cap1", "cap2", "roller", "static_ratio",
+        "dc", "force_max", "damping", "stiction", "delay_on", "delay_off", "tau_on", "tau_off",
+        "substep")]
+
+
+class EdgeC(ctypes.Structure):
+    _fields_ = [("t_eff", D), ("i", I64), ("value", I64)]
+
+
+class StateC(ctypes.Structure):
+    _fields_ = [("x", D), ("y", D), ("th", D), ("u", D), ("r", D), ("t", D),
+                ("stuck", I64 * 2), ("command", I64 * 2), ("target", I64 * 2),
+                ("engagement", D * 2), ("n_pending", I64), ("pending", EdgeC * MAX_EDGES)]
+
+
+class MocapC(ctypes.Structure):
+    _fields_ = [("period", D), ("latency", D), ("sigma_xy", D), ("sigma_theta", D),
+                ("p_leave", D), ("p_enter", D), ("flips", DP), ("noise", DP), ("n_draws", I64)]
+
+
+class FrameC(ctypes.Structure):
+    _fields_ = [("t", D), ("x", D), ("y", D), ("th", D), ("arrival", D), ("valid", I64)]
+
+
+class SensorC(ctypes.Structure):
+    _fields_ = [("next_frame", I64), ("have_last", I64), ("dropping", I64), ("drawn", I64),
+                ("head", I64), ("count", I64), ("last_t", D), ("last_pose", D * 3),
+                ("queue", FrameC * QUEUE)]
+
+
+class ExpC(ctypes.Structure):
+    _fields_ = [
+        ("robot", RobotC), ("mocap", MocapC), ("core", P), ("seq", I64), ("n", I64),
+        ("period", D), ("goal_x", D), ("goal_y", D), ("cb", D), ("sb", D),
+        ("mode_align", I64), ("mode_parked", I64),
+        ("row_x", DP), ("row_y", DP), ("row_th", DP), ("row_drive", DP),
+        ("row_mode", IP), ("row_b1", IP), ("row_b2", IP),
+        ("state", StateC), ("sensor", SensorC),
+        ("prev_b1", I64), ("prev_b2", I64), ("align_seen", I64),
+        ("prev_x", D), ("prev_y", D), ("side", D),
+        ("error", I64), ("k_align", I64), ("k_park", I64), ("brake_switches", I64),
+        ("final_mode", I64), ("max_abs_e_y", D), ("overshoot", D), ("path_length", D),
+        ("mode_count", I64 * MODES), ("mode_order", I64 * MODES), ("n_modes", I64)]
+
+
+@lru_cache(maxsize=1)
+def library_path():
+    from .. import firmware_build
+    from ..sil.core import build_dir
+
+    return firmware_build.build_batch_library(build_dir())
+
+
+@lru_cache(maxsize=1)
+def library() -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(library_path()))
+    lib.mb_exp_size.restype = ctypes.c_size_t
+    lib.mb_state_size.restype = ctypes.c_size_t
+    lib.mb_step.restype = ctypes.c_int
+    lib.mb_step.argtypes = [ctypes.POINTER(RobotC), ctypes.POINTER(StateC), I64, I64, D, D]
+    lib.mb_run.restype = I64
+    lib.mb_run.argtypes = [ctypes.POINTER(ExpC), I64, I64, I64]
+    lib.mb_encode_pose.restype = ctypes.c_uint16
+    lib.mb_encode_pose.argtypes = [ctypes.c_char_p, ctypes.c_uint16, ctypes.c_uint16, D, D, D, D,
+                                   I64]
+    for name, cls in (("mb_exp_size", ExpC), ("mb_state_size", StateC)):
+        if getattr(lib, name)() != ctypes.sizeof(cls):
+            raise UserError(f"{library_path()}: {name} = {getattr(lib, name)()} bytes but the "
+                            f"ctypes mirror has {ctypes.sizeof(cls)}: update cbatch.py")
+    return lib
+
+
+def robot_struct(p: RobotParams, substep: float) -> RobotC:
+    cap1, cap2 = p.brake_capacity
+    dc = isinstance(p.drive, DCMotorDrive)
+    b = p.brake
+    return RobotC(m=p.m, ib=p.inertia_b, alpha=p.alpha, y1=p.y1, y2=p.y2, x_drive=p.x_drive,
+                  cap1=cap1, cap2=cap2, roller=p.roller_capacity, static_ratio=p.static_ratio,
+                  dc=1.0 if dc else 0.0, force_max=p.drive.force_max if dc else 0.0,
+                  damping=p.drive.damping if dc else 0.0,
+                  stiction=p.drive.stiction if dc else 0.0, delay_on=b.delay_on,
+                  delay_off=b.delay_off, tau_on=b.tau_on, tau_off=b.tau_off, substep=substep)
+
+
+def state_struct(s: State) -> StateC:
+    b = s.brakes
+    if len(b.pending) > MAX_EDGES:
+        raise UserError(ERRORS[1])
+    c = StateC(x=s.x, y=s.y, th=s.theta, u=s.xdot_r, r=s.thetadot, t=s.t)
+    c.stuck[:] = list(s.stuck)
+    c.command[:] = list(b.command)
+    c.target[:] = list(b.target)
+    c.engagement[:] = list(b.engagement)
+    c.n_pending = len(b.pending)
+    for j, (t_eff, i, value) in enumerate(b.pending):
+        c.pending[j] = EdgeC(t_eff, i, value)
+    return c
+
+
+def state_from_struct(c: StateC) -> State:
+    pending = tuple((c.pending[j].t_eff, int(c.pending[j].i), int(c.pending[j].value))
+                    for j in range(c.n_pending))
+    brakes = BrakeState(command=(int(c.command[0]), int(c.command[1])),
+                        engagement=(c.engagement[0], c.engagement[1]),
+                        target=(int(c.target[0]), int(c.target[1])), pending=pending)
+    return State(x=c.x, y=c.y, theta=c.th, xdot_r=c.u, thetadot=c.r, t=c.t, brakes=brakes,
+                 stuck=(int(c.stuck[0]), int(c.stuck[1])))
