@@ -1,9 +1,12 @@
 """Region-of-attraction sweep: one closed-loop run per initial configuration of a grid.
 
 The paper could only try a handful of starts inside its capture volume; in simulation a grid of
-(x0, y0, theta0) costs minutes. Every grid point is an independent :func:`closed_loop.run`, so
-the runs are spread over worker processes; the result is one row per start (CSV) and a map of
-success and time-to-park over the two axes that vary (PNG).
+(x0, y0, theta0) costs seconds. On the ``sil`` engine every grid point is one experiment of the
+batch engine (:func:`mamr_host.batch.run_batch`: the firmware cores of all starts stepped
+together, the same runs as :func:`closed_loop.run` to the bit), shared among worker
+processes; the ``float`` design still runs one :func:`closed_loop.run` per point. The result is
+one row per start (CSV) and a map of success and time-to-park over the two axes that vary
+(PNG).
 """
 
 from __future__ import annotations
@@ -98,11 +101,11 @@ def run_sweep(spec: SweepSpec, points: Iterable[tuple], jobs: int | None = None,
     if jobs < 1:
         raise UserError(f"--jobs must be >= 1, got {jobs}")
     if spec.engine == "sil":
-        # Build (or find) the firmware library once here, so that the workers do not race to
-        # compile it into the same cache directory.
-        from .sil.engines import SilEngine
+        from .batch import Experiment, run_batch
 
-        SilEngine().close()
+        summaries = run_batch([Experiment(spec.scenario(c0)) for c0 in points], jobs=jobs,
+                              progress=progress)
+        return [_row(c0, s) for c0, s in zip(points, summaries)]
     work = [(spec, c0) for c0 in points]
     rows: list[dict | None] = [None] * len(work)
     if jobs == 1 or len(work) <= 1:

@@ -1,0 +1,23 @@
+"""benchmarks/batch_speed.py runs in a tiny configuration and reports sane figures."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_batch_speed_tiny():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import batch_speed
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    assert len(batch_speed.starts(1000)) == 1000
+    assert len(set(batch_speed.starts(1000))) == 1000
+    r = batch_speed.measure(n_starts=4, duration=1.0, n_single=2)
+    assert r["starts"] == 4 and r["single_run"]["runs_timed"] == 2
+    assert r["sample_equal_to_single_run"] is True
+    assert all(v["wall_s"] > 0 for v in r["batch"].values())
+    assert r["single_run"]["wall_s_per_run"] > 0
