@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, algorithm1, fis, report
+from . import validate as V
 from .cemit import emit_header
 from .errors import UserError, run_cli
 from .inference import FloatEngine
@@ -35,8 +36,13 @@ The default spec is {spec}.
 """
 
 
+#: Spec and .fis files are a few KiB; anything near this is not one (and would be read whole).
+MAX_SPEC_BYTES = 1 << 20
+SPEC = V.input_file(max_bytes=MAX_SPEC_BYTES, as_path=True)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = V.OneLineParser(
         prog="mamr-codegen",
         description="Fuzzy controller spec (TOML) -> float reference -> certified fixed-point "
         "lookup table -> C header for the MAMR firmware.",
@@ -47,16 +53,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("build", help="compile a spec into the C lookup-table header")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
-    p.add_argument("-o", "--output", type=Path, help=f"header to write (default: {display(DEFAULT_HEADER)})")
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
+    p.add_argument("-o", "--output", type=V.output_file((".h",), make_parents=True, as_path=True), help=f"header to write (default: {display(DEFAULT_HEADER)})")
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if the header differs")
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("report", help="measure the LUT against the float design at a few grid sizes")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--points", type=int, default=report.RANDOM_POINTS, help="random inputs (default 1000000)")
-    p.add_argument("--grid", type=int, default=report.GRID_PER_AXIS, help="dense grid points per axis (default 101)")
+    p.add_argument("--points", type=V.integer(1, 10**8), default=report.RANDOM_POINTS, help="random inputs (default 1000000)")
+    p.add_argument("--grid", type=V.integer(2, 301), default=report.GRID_PER_AXIS, help="dense grid points per axis (default 101)")
     p.add_argument("--only-spec-size", action="store_true", help="measure the spec's grid size only")
     p.set_defaults(func=cmd_report)
 
@@ -67,8 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
         "e_theta,e_y,de_theta,F,brake1,brake2 (F in output units, brakes 0/1 by Algorithm 1).",
     )
     p.add_argument("--engine", choices=("float", "lut"), required=True, help="float design or the integer LUT")
-    p.add_argument("--spec", type=Path, default=DEFAULT_SPEC)
-    p.add_argument("--csv", type=Path, required=True, help="input CSV ('-' for stdin)")
+    p.add_argument("--spec", type=SPEC, default=DEFAULT_SPEC)
+    p.add_argument("--csv", type=V.input_file(allow_stdin=True, as_path=True), required=True, help="input CSV ('-' for stdin)")
     p.add_argument(
         "--sequence", action="store_true",
         help="treat rows as a time series and carry the hysteresis state (default: each row from rest)",
@@ -76,18 +82,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("check", help="validate a spec and print its summary and hash")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("import-fis", help="convert a MATLAB Fuzzy Logic Designer .fis file into a spec")
-    p.add_argument("fis", type=Path)
-    p.add_argument("-o", "--output", type=Path, help="spec TOML to write (default: stdout)")
-    p.add_argument("--threshold", type=float, default=0.2, help="Algorithm-1 threshold for the new spec")
+    p.add_argument("fis", type=V.input_file(max_bytes=MAX_SPEC_BYTES, as_path=True))
+    p.add_argument("-o", "--output", type=V.output_file((".toml",), make_parents=True, as_path=True), help="spec TOML to write (default: stdout)")
+    p.add_argument("--threshold", type=V.positive(), default=0.2, help="Algorithm-1 threshold for the new spec")
     p.set_defaults(func=cmd_import_fis)
 
     p = sub.add_parser("export-fis", help="write a spec as a MATLAB .fis file")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
-    p.add_argument("-o", "--output", type=Path, help=".fis to write (default: stdout)")
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
+    p.add_argument("-o", "--output", type=V.output_file((".fis",), make_parents=True, as_path=True), help=".fis to write (default: stdout)")
     p.set_defaults(func=cmd_export_fis)
     return parser
 
@@ -114,9 +120,8 @@ def cmd_build(args) -> int:
             return 1
         print(f"{display(output)} is up to date")
         return 0
-    output.parent.mkdir(parents=True, exist_ok=True)
     if not output.is_file() or output.read_text(encoding="utf-8") != text:
-        output.write_text(text, encoding="utf-8")
+        V.write_text(output, text)
     print(f"wrote {display(output)} from {display(args.spec)}")
     return 0
 
@@ -204,7 +209,7 @@ def _emit(text: str, output: Path | None) -> None:
     if output is None:
         sys.stdout.write(text)
     else:
-        output.write_text(text, encoding="utf-8")
+        V.write_text(output, text)
         print(f"wrote {output}", file=sys.stderr)
 
 

@@ -33,7 +33,12 @@ def run_cli(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> i
     is one line naming the program (status 2), Ctrl-C is one line (130), and a reader that
     closes the pipe early (``| head``) ends the output quietly (0). No sub-command prints help.
     """
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        if exc.code in (0, None):  # --help, --version: argparse's own way out
+            raise
+        return exc.code if isinstance(exc.code, int) else 2  # a usage error: a status, not a raise
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

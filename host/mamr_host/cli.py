@@ -14,10 +14,11 @@ import sys
 from mamr_codegen.errors import run_cli
 
 from . import __version__, commands
+from .validate import OneLineParser
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="mamr-host",
         description="Host tools for the MAMR brake-steered robot: simulate the parking controller "
         "(SIL/PIL), build and talk to the UNO firmware, stream mocap poses, and plot logs.",

@@ -140,4 +140,6 @@ def parse_config(text: str, what: str) -> tuple[float, float, float]:
     if abs(x) > 100 or abs(y) > 100:
         raise UserError(f"{what}: |x| and |y| must be <= 100 m (the firmware's pose range); "
                         f"got {text!r}")
+    if abs(th) > 360:  # 1e308 deg would overflow the BAM conversion of the wire format
+        raise UserError(f"{what}: |theta| must be <= 360 deg; got {text!r}")
     return (x, y, th)

@@ -149,7 +149,7 @@ def test_check_and_missing_spec(capsys, tmp_path):
     code, out, _ = _run(capsys, "check")
     assert code == 0 and "is valid, hash 0x" in out and "26 rules" in out
     code, _, err = _run(capsys, "check", tmp_path / "none.toml")
-    assert code == 2 and "none.toml: (file): expected a readable TOML file" in err
+    assert code == 2 and "none.toml" in err and "expected a readable" in err and len(err.splitlines()) == 1
 
 
 def test_import_fis_writes_a_loadable_spec(tmp_path, capsys):

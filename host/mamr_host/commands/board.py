@@ -8,6 +8,7 @@ import os
 import sys
 
 from .. import protocol as P
+from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..protocol import DEFAULT_BAUD
@@ -18,8 +19,8 @@ _PORT_HELP = ("the board: /dev/ttyACM0, pty:PATH (virtual-board) or sil: (defaul
 
 
 def _common(p) -> None:
-    p.add_argument("--port", default=os.environ.get("MAMR_PORT"), help=_PORT_HELP)
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+    p.add_argument("--port", default=os.environ.get("MAMR_PORT"), type=V.port(), help=_PORT_HELP)
+    p.add_argument("--baud", type=V.baud(), default=DEFAULT_BAUD,
                    help=f"serial speed (default {DEFAULT_BAUD})")
     p.add_argument("--json", action="store_true", help="print the answer as JSON")
 
@@ -37,13 +38,13 @@ def register(subparsers) -> None:
             "examples:\n  mamr-host info --port /dev/ttyACM0\n  MAMR_PORT=pty:/tmp/mamr-board "
             "mamr-host info --json\n\nWarns when the board's fuzzy-spec hash differs from the "
             "local spec (--spec),\nand refuses a board that speaks another protocol.",
-            _info).add_argument("--spec", help="local fuzzy spec (default: shipped paper.toml)")
+            _info).add_argument("--spec", type=V.input_file(), help="local fuzzy spec (default: shipped paper.toml)")
     g = _parser(subparsers, "goal", "set the parking goal (x, y in m, beta in deg)",
                 "examples:\n  mamr-host goal 2.3,0,0 --port /dev/ttyACM0\n"
                 "  mamr-host goal 0,0,0 --free-x        # park y and theta only (x free)\n\n"
                 "The goal lives in RAM (not saved); refused with BUSY while the robot drives.",
                 _goal)
-    g.add_argument("goal", metavar="X,Y,THETA", help="goal: m, m, deg")
+    g.add_argument("goal", metavar="X,Y,THETA", type=V.triple("goal"), help="goal: m, m, deg")
     allow_negative_triples(g)
     g.add_argument("--free-x", action="store_true", help="stop once y and theta converge")
     _parser(subparsers, "start", "arm the controller (IDLE/SAFE/STOPPED/PARKED -> ALIGN)",
@@ -67,14 +68,14 @@ def register(subparsers) -> None:
     pg = psub.add_parser("get", help="print parameters with their ranges",
                          description=f"Parameters: {names}.")
     _common(pg)
-    pg.add_argument("names", nargs="*", metavar="NAME", help="parameters (default: all)")
+    pg.add_argument("names", nargs="*", metavar="NAME", type=V.param_name(), help="parameters (default: all)")
     pg.set_defaults(func=_params_get)
     ps = psub.add_parser("set", help="set one parameter in RAM (range-checked by the board)",
                          description=f"Parameters: {names}. Values are integers in the "
                          "parameter's unit (mN, um, BAM, ms, ...).")
     _common(ps)
-    ps.add_argument("name", metavar="NAME")
-    ps.add_argument("value", metavar="VALUE")
+    ps.add_argument("name", metavar="NAME", type=V.param_name())
+    ps.add_argument("value", metavar="VALUE", type=V.integer(-2**31, 2**31 - 1))
     ps.set_defaults(func=_params_set)
     sv = psub.add_parser("save", help="persist the RAM parameters to EEPROM")
     _common(sv)
@@ -156,11 +157,7 @@ def _params_get(args) -> int:
 
 
 def _params_set(args) -> int:
-    try:
-        value = int(args.value, 0)
-    except ValueError:
-        raise UserError(f"params set {args.name}: VALUE must be an integer in the parameter's "
-                        f"unit, found {args.value!r}") from None
+    value = args.value
     link, client = _client(args)
     with link:
         client.set_param(args.name, value)

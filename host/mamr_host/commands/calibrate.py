@@ -8,6 +8,7 @@ import statistics
 import sys
 import time
 
+from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..frames import Calibration, circular_mean, save_calibration, solve_origin
@@ -42,17 +43,18 @@ def register(subparsers) -> None:
         "write the frame calibration that `stream --calibration` applies.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     allow_negative_triples(p)
-    p.add_argument("--source", required=True, help="mocap or udp source URL (as for stream)")
-    p.add_argument("--out", required=True, metavar="FILE", help="calibration JSON to write")
-    p.add_argument("--at", default="0,0,0", metavar="X,Y,THETA",
+    p.add_argument("--source", required=True, type=V.source_url(), help="mocap or udp source URL (as for stream)")
+    p.add_argument("--out", required=True, metavar="FILE", type=V.output_file(make_parents=True),
+                   help="calibration JSON to write")
+    p.add_argument("--at", default="0,0,0", metavar="X,Y,THETA", type=V.triple("--at"),
                    help="world pose (m, m, deg) where the robot stands (default 0,0,0)")
-    p.add_argument("--seconds", type=float, default=2.0, help="averaging time (default 2 s)")
+    p.add_argument("--seconds", type=V.positive("s", hi=600), default=2.0, help="averaging time (default 2 s)")
     p.add_argument("--up", choices=("z", "y"), default="z", help="the mocap's up axis")
-    p.add_argument("--body-yaw", type=float, default=0.0, metavar="DEG",
+    p.add_argument("--body-yaw", type=V.number(-360, 360, "deg"), default=0.0, metavar="DEG",
                    help="robot heading relative to the tracked body's x axis (deg)")
-    p.add_argument("--ref-point", default="0,0", metavar="DX,DY",
+    p.add_argument("--ref-point", default="0,0", metavar="DX,DY", type=V.pair("--ref-point", limit=10),
                    help="robot centre G from the body origin, robot frame (m, default 0,0)")
-    p.add_argument("--max-spread-mm", type=float, default=5.0,
+    p.add_argument("--max-spread-mm", type=V.positive("mm", hi=1000), default=5.0,
                    help="refuse when positions scatter more than this (robot moving?)")
     p.set_defaults(func=run)
 

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from .. import firmware_build
+from .. import validate as V
 from ..errors import UserError
 from ..firmware_build_ini import envs
 
@@ -41,13 +42,13 @@ def register(subparsers) -> None:
     b = sub.add_parser("build", help="compile firmware.elf/.hex and check flash/RAM budgets",
                        description="Build the UNO firmware without PlatformIO.",
                        epilog=_BUILD_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    b.add_argument("--env", default="uno", help="platformio.ini environment (default: uno)")
-    b.add_argument("--out", type=Path, default=None,
+    b.add_argument("--env", default="uno", type=V.text(80, "environment"), help="platformio.ini environment (default: uno)")
+    b.add_argument("--out", type=V.output_dir(as_path=True), default=None,
                    help="build directory (default: build/firmware/ENV in the checkout)")
-    b.add_argument("--arduino-dir", type=Path, default=None,
+    b.add_argument("--arduino-dir", type=V.input_dir(as_path=True), default=None,
                    help="Arduino AVR core (default: $MAMR_ARDUINO_AVR or "
                    f"{firmware_build.DEFAULT_ARDUINO_AVR})")
-    b.add_argument("--project", type=Path, default=firmware_build.ROOT,
+    b.add_argument("--project", type=V.input_dir(as_path=True), default=firmware_build.ROOT,
                    help="directory holding platformio.ini and firmware/ (default: this checkout)")
     b.add_argument("--json", action="store_true", help="print the result as JSON")
     b.set_defaults(func=_build)

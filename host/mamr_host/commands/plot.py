@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .. import validate as V
+
 EPILOG = """\
 what it draws (the paper's result figures):
   y and theta vs time, drive force and brake states vs time, and the x-y path with the robot's
@@ -18,15 +20,19 @@ examples:
 """
 
 
+LOGS = (".csv", ".mcap")
+FIGURES = (".png", ".pdf", ".svg")
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "plot", help="draw the run figure from a run log (same figure as `sim --plot`)",
         description="Plot a run log written by `mamr-host stream` or `mamr-host sim`.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("log", help="run log (.csv or .mcap)")
-    p.add_argument("--overlay", metavar="LOG", help="second run drawn dashed (e.g. the sim)")
-    p.add_argument("-o", "--out", metavar="PNG", help="output image (default: LOG with .png)")
-    p.add_argument("--title", help="figure title (default: the log's name)")
+    p.add_argument("log", type=V.input_file(text=False, suffixes=LOGS), help="run log (.csv or .mcap)")
+    p.add_argument("--overlay", metavar="LOG", type=V.input_file(text=False, suffixes=LOGS), help="second run drawn dashed (e.g. the sim)")
+    p.add_argument("-o", "--out", metavar="PNG", type=V.output_file(FIGURES, make_parents=True), help="output image (default: LOG with .png)")
+    p.add_argument("--title", type=V.text(), help="figure title (default: the log's name)")
     p.set_defaults(func=run)
 
 

@@ -9,6 +9,7 @@ import shlex
 import sys
 import time
 
+from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..scenarios import DEFAULT_SCENARIO, SCENARIOS, Goal, get_scenario, parse_config
@@ -43,19 +44,21 @@ def register(sub) -> None:
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     allow_negative_triples(p)
     p.add_argument("--list", action="store_true", help="list the scenarios and exit")
-    p.add_argument("--scenario", default=None, metavar="NAME",
+    p.add_argument("--scenario", default=None, metavar="NAME", type=V.scenario_name(),
                    help=f"one of the paper's runs (default {DEFAULT_SCENARIO}; see --list)")
-    p.add_argument("--c0", metavar="X,Y,THETA", help="initial configuration (m, m, deg)")
-    p.add_argument("--goal", metavar="X,Y,BETA",
+    p.add_argument("--c0", metavar="X,Y,THETA", type=V.triple("--c0"), help="initial configuration (m, m, deg)")
+    p.add_argument("--goal", metavar="X,Y,BETA", type=V.triple("--goal"),
                    help="goal (m, m, deg); the angle is the parking angle beta")
     p.add_argument("--free-x", action="store_true", help="x uncontrolled: stop once y, theta converge")
-    p.add_argument("--preset", metavar="NAME", help="dynamics preset (docs/dynamics.md)")
+    p.add_argument("--preset", metavar="NAME", type=V.preset_name(), help="dynamics preset (docs/dynamics.md)")
     p.add_argument("--engine", default="sil", choices=("sil", "float", "pil"),
                    help="controller under test (default sil)")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
-    p.add_argument("--seed", type=int, default=0, help="seed of the mocap noise (default 0)")
-    p.add_argument("--log", metavar="FILE.csv", help="write the run log (CSV, or .mcap)")
-    p.add_argument("--plot", metavar="FILE.png", help="write the paper-style figure")
+    p.add_argument("--duration", type=V.positive("s", hi=3600), metavar="S", help="simulated seconds")
+    p.add_argument("--seed", type=V.integer(0, 2**32 - 1), default=0, help="seed of the mocap noise (default 0)")
+    p.add_argument("--log", metavar="FILE.csv", type=V.output_file((".csv", ".mcap"), make_parents=True),
+                   help="write the run log (CSV, or .mcap)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   type=V.output_file((".png", ".pdf", ".svg"), make_parents=True), help="write the paper-style figure")
     p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
     p.set_defaults(func=run_command)
 

@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..frames import load_calibration
@@ -50,36 +51,36 @@ def register(subparsers) -> None:
         "telemetry, and show a live status line.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     allow_negative_triples(p)
-    p.add_argument("--port", required=True,
+    p.add_argument("--port", required=True, type=V.port(),
                    help="the board: /dev/ttyACM0 (UNO), pty:PATH (virtual-board) or sil: "
                    "(firmware in this process)")
-    p.add_argument("--source", required=True, help="pose source URL (see below)")
-    p.add_argument("--goal", metavar="X,Y,THETA",
+    p.add_argument("--source", required=True, type=V.source_url(), help="pose source URL (see below)")
+    p.add_argument("--goal", metavar="X,Y,THETA", type=V.triple("--goal"),
                    help="goal in m, m, deg, as for `mamr-host sim` (default: the board's goal)")
     p.add_argument("--free-x", action="store_true",
                    help="x is free: park once y and theta converge (the paper's FLC run)")
-    p.add_argument("--duration", type=float, metavar="S", help="end the run after S seconds")
-    p.add_argument("--rate", type=float, metavar="HZ",
+    p.add_argument("--duration", type=V.positive("s", hi=86400), metavar="S", help="end the run after S seconds")
+    p.add_argument("--rate", type=V.number(1, 1000, "Hz"), metavar="HZ",
                    help="send at this fixed rate (the newest frame each tick) instead of at the "
                    "source's own rate")
-    p.add_argument("--log", metavar="FILE",
+    p.add_argument("--log", metavar="FILE", type=V.output_file((".csv", ".mcap"), make_parents=True),
                    help="run log (default: runs/stream-YYYYmmdd-HHMMSS.csv; .mcap for MCAP)")
     p.add_argument("--log-format", choices=("csv", "mcap"),
                    help="csv (default) or mcap (Foxglove/PlotJuggler; needs mamr[mcap])")
-    p.add_argument("--calibration", metavar="FILE",
+    p.add_argument("--calibration", metavar="FILE", type=V.input_file(),
                    help="frame calibration from `mamr-host calibrate` (mocap and udp sources)")
     p.add_argument("--no-start", action="store_true",
                    help="do not arm: stream poses with the board in IDLE (check the setup: the "
                    "telemetry shows errors and fuzzy output, nothing moves)")
     p.add_argument("--no-rearm", action="store_true",
                    help="after a reconnect, leave the board SAFE instead of sending START again")
-    p.add_argument("--stop-when-parked", type=float, metavar="S",
+    p.add_argument("--stop-when-parked", type=V.number(0, 3600, "s"), metavar="S",
                    help="end the run S seconds after the board reports PARKED")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+    p.add_argument("--baud", type=V.baud(), default=DEFAULT_BAUD,
                    help=f"serial speed (default {DEFAULT_BAUD}, the firmware's)")
-    p.add_argument("--spec", help="local fuzzy spec to compare the board's hash with "
+    p.add_argument("--spec", type=V.input_file(), help="local fuzzy spec to compare the board's hash with "
                    "(default: the shipped paper.toml)")
-    p.add_argument("--stale-ms", type=float, help="send an invalid pose after this long without "
+    p.add_argument("--stale-ms", type=V.number(1, 60000, "ms"), help="send an invalid pose after this long without "
                    "a new frame (default: 3 frame periods, at least 50 ms)")
     p.add_argument("--allow-identical", action="store_true",
                    help="accept bit-identical consecutive poses (a system that quantises or "

@@ -8,6 +8,7 @@ import math
 import sys
 import time
 
+from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..scenarios import Goal, parse_config
@@ -32,29 +33,41 @@ def register(sub) -> None:
                        "heatmap of success and time to park.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     allow_negative_triples(p)
-    p.add_argument("--x0", default="0", metavar="A:B:N", help="initial x values, m (default 0)")
-    p.add_argument("--y0", default="-1.5:1.5:13", metavar="A:B:N",
+    p.add_argument("--x0", default="0", metavar="A:B:N", type=_axis("--x0"), help="initial x values, m (default 0)")
+    p.add_argument("--y0", default="-1.5:1.5:13", metavar="A:B:N", type=_axis("--y0"),
                    help="initial y values, m (default -1.5:1.5:13)")
-    p.add_argument("--theta0", default="-90:90:13", metavar="A:B:N",
+    p.add_argument("--theta0", default="-90:90:13", metavar="A:B:N", type=_axis("--theta0"),
                    help="initial heading values, deg (default -90:90:13)")
-    p.add_argument("--goal", default="7,0,0", metavar="X,Y,BETA",
+    p.add_argument("--goal", default="7,0,0", metavar="X,Y,BETA", type=V.triple("--goal"),
                    help="goal (m, m, deg; default 7,0,0)")
     p.add_argument("--free-x", action="store_true", help="x uncontrolled: park once y, theta converge")
-    p.add_argument("--preset", default="paper_093_dc", metavar="NAME",
+    p.add_argument("--preset", default="paper_093_dc", metavar="NAME", type=V.preset_name(),
                    help="dynamics preset (default paper_093_dc; docs/dynamics.md)")
     p.add_argument("--engine", default="sil", choices=("sil", "float"),
                    help="controller under test (default sil)")
-    p.add_argument("--duration", type=float, default=120.0, metavar="S",
+    p.add_argument("--duration", type=V.positive("s", hi=3600), default=120.0, metavar="S",
                    help="simulated seconds per run (default 120)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   type=V.param_assignment(keep_text=True),
                    help="firmware parameter override (repeatable)")
-    p.add_argument("--jobs", type=int, default=None, metavar="N",
+    p.add_argument("--jobs", type=V.integer(1, 1024), default=None, metavar="N",
                    help="worker processes (default: all cores)")
-    p.add_argument("--csv", default="sweep.csv", metavar="FILE", help="CSV out (default sweep.csv)")
+    p.add_argument("--csv", default="sweep.csv", metavar="FILE", type=V.output_file((".csv",), make_parents=True),
+                   help="CSV out (default sweep.csv)")
     p.add_argument("--png", default="sweep.png", metavar="FILE",
+                   type=V.output_file((".png", ".pdf", ".svg"), make_parents=True, allow_empty=True),
                    help="heatmap out (default sweep.png; '' for none)")
     p.add_argument("--json", action="store_true", help="print the statistics as one JSON line")
     p.set_defaults(func=run_command)
+
+
+def _axis(what: str):
+    def parse(text: str):
+        from ..sweep import parse_axis
+
+        return parse_axis(text, what)
+
+    return V.parsed(parse, kind="axis", keep_text=True, bad=["", "a:b:c", "0:1:0", "nan", "0:inf:3"])
 
 
 def _params(items: list[str]) -> dict[str, int]:

@@ -8,6 +8,7 @@ import sys
 import threading
 import time
 
+from .. import validate as V
 from ..protocol import DEFAULT_BAUD
 
 EPILOG = """\
@@ -33,16 +34,16 @@ def register(subparsers) -> None:
         "virtual-board", help="serve the SIL firmware on a pty (a UNO with no hardware)",
         description="A virtual MAMR board: the firmware core built for the host, on a pty.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--link", metavar="PATH",
+    p.add_argument("--link", metavar="PATH", type=V.symlink_path(),
                    help="also make PATH a symlink to the pty (stable across unplugs)")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+    p.add_argument("--baud", type=V.baud(allow_zero=True), default=DEFAULT_BAUD,
                    help=f"pace bytes as a UART at this speed (default {DEFAULT_BAUD}; 0 = no "
                    "pacing)")
-    p.add_argument("--eeprom", metavar="FILE",
+    p.add_argument("--eeprom", metavar="FILE", type=V.output_file(make_parents=True),
                    help="EEPROM image: loaded at start, written on SAVE_PARAMS")
-    p.add_argument("--unplug-s", type=float, default=0.5,
+    p.add_argument("--unplug-s", type=V.number(0, 60, "s"), default=0.5,
                    help="seconds the pty stays away on SIGUSR1 (default 0.5)")
-    p.add_argument("--status-s", type=float, default=2.0,
+    p.add_argument("--status-s", type=V.number(0, 3600, "s"), default=2.0,
                    help="seconds between status lines on stderr (0 = none)")
     p.set_defaults(func=run)
 
