@@ -70,6 +70,10 @@ class Check:
         """Strings this check must refuse; ``scratch`` is an empty directory to make files in."""
         raise NotImplementedError
 
+    def example(self) -> str | None:
+        """A string this check accepts (to fill the positionals before a tested one), if any."""
+        return None
+
     def fail(self, expected: str, text: str):
         raise argparse.ArgumentTypeError(f"expected {expected}, found {text!r}")
 
@@ -120,6 +124,13 @@ class Number(Check):
             out.append(_fmt(self.hi) if self.hi_open else repr(self.hi + max(1.0, abs(self.hi))))
         return out
 
+    def example(self) -> str:
+        if self.lo is not None and self.hi is not None:
+            return repr((self.lo + self.hi) / 2)
+        if self.lo is not None:
+            return repr(self.lo + 1.0)
+        return repr(0.0 if self.hi is None else self.hi - 1.0)
+
 
 class Integer(Check):
     """A base-10 integer, optionally bounded (closed ends), with its unit in the messages."""
@@ -156,6 +167,9 @@ class Integer(Check):
         if self.hi is not None:
             out.append(str(self.hi + 1))
         return out
+
+    def example(self) -> str:
+        return str(self.lo if self.lo is not None else (self.hi if self.hi is not None else 0))
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -383,10 +397,13 @@ class Parsed(Check):
     kind = "value"
 
     def __init__(self, parse: Callable[[str], object], bad: Iterable[str], kind: str = "value",
-                 keep_text: bool = False) -> None:
+                 keep_text: bool = False, example: str | None = None) -> None:
         self.kind = kind
         super().__init__()
-        self.parse, self.bad, self.keep_text = parse, tuple(bad), keep_text
+        self.parse, self.bad, self.keep_text, self._example = parse, tuple(bad), keep_text, example
+
+    def example(self) -> str | None:
+        return self._example
 
     def convert(self, text: str):
         value = self.parse(text)
@@ -439,8 +456,9 @@ def text(max_len: int = 200, what: str = "text") -> Text:
 
 
 def parsed(parse: Callable[[str], object], bad: Iterable[str], kind: str = "value",
-           keep_text: bool = False) -> Parsed:
-    return Parsed(parse, bad, kind, keep_text)
+           keep_text: bool = False, example: str | None = None) -> Parsed:
+    """A check around a project parser that raises UserError; ``bad``: values it must refuse."""
+    return Parsed(parse, bad, kind, keep_text, example)
 
 
 def is_checked(action: argparse.Action) -> bool:

@@ -119,7 +119,8 @@ def param_name() -> Parsed:
             raise UserError(str(exc)) from None
         return s
 
-    return parsed(parse, kind="parameter", keep_text=True, bad=["", "no_such_param"])
+    return parsed(parse, kind="parameter", keep_text=True, bad=["", "no_such_param"],
+                  example="kp_x_mN_per_m")
 
 
 def param_assignment(keep_text: bool = False) -> Parsed:
