@@ -461,6 +461,15 @@ def parsed(parse: Callable[[str], object], bad: Iterable[str], kind: str = "valu
     return Parsed(parse, bad, kind, keep_text, example)
 
 
+def check_value(check: Check, text: str, what: str):
+    """Apply ``check`` outside argparse (a derived default, a file named inside another file);
+    a refusal is a UserError starting with ``what``."""
+    try:
+        return check(text)
+    except argparse.ArgumentTypeError as exc:
+        raise UserError(f"{what}: {exc}") from None
+
+
 def is_checked(action: argparse.Action) -> bool:
     """Whether an option's values are validated by this layer (or restricted by ``choices``)."""
     return action.choices is not None or isinstance(action.type, Check)

@@ -153,7 +153,11 @@ def plot_run(run, out_png: str | Path, overlay=None, title: str | None = None,
     ax_xy.set_title(f"path (robot outline every {OUTLINE_EVERY:g} s)", fontsize=9)
     fig.suptitle(title or runs[0][3])
     out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=110)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot write the figure ({exc.strerror or exc})") from None
+    finally:
+        plt.close(fig)
     return out

@@ -16,9 +16,12 @@ columns follow, named by the writer. An event (START sent, link lost, ...) is a 
 Every line is flushed to the OS as it is written, so a crash or a kill loses at most the line
 being written; the reader ignores a truncated last line. With ``fmt="mcap"`` (needs the ``mcap``
 package, extra ``mamr[mcap]``) rows go to an MCAP file as JSON messages on topic ``/mamr/run``
-(events on ``/mamr/event``, metadata as an MCAP metadata record) for Foxglove and PlotJuggler;
-an MCAP file is complete only after :meth:`RunLogWriter.close`, which the stream guarantees on
-Ctrl-C and SIGTERM.
+(events on ``/mamr/event``, metadata as an MCAP metadata record) for Foxglove and PlotJuggler.
+MCAP is written in chunks with the index and summary at the end: the header, schemas, channels
+and metadata are flushed at once, then a chunk at least every ``MCAP_FLUSH_S`` s and at every
+event. A run killed mid-way (SIGKILL, power) leaves no summary; :func:`read_run_log` then reads
+the file front to back and recovers every flushed chunk, reporting what it did in
+``meta["recovered"]`` (rows after the last flush, at most ``MCAP_FLUSH_S`` s, are lost).
 """
 
 from __future__ import annotations
@@ -42,6 +45,8 @@ TEXT_COLUMNS = ("mode", "event", "reason")
 LOG_VERSION = 1
 FORMATS = ("csv", "mcap")
 _FSYNC_EVERY = 1.0  # s between fsyncs: per-line flush guards crashes, fsync power loss
+#: s between MCAP chunk flushes: the most a killed MCAP run can lose.
+MCAP_FLUSH_S = 0.25
 
 
 def _cell(v) -> str:
@@ -137,6 +142,8 @@ class RunLogWriter:
         self._ev_chan = self._mcap.register_channel("/mamr/event", "json", ev_schema)
         self._mcap.add_metadata("mamr", {k: json.dumps(v, default=str)
                                          for k, v in self.metadata.items()})
+        self._mcap.flush()  # header, schemas and metadata on disk before the first row
+        self._last_flush = time.monotonic()
 
     def _mcap_write(self, channel: int, t: float, obj: dict) -> None:
         ns = max(0, round(t * 1e9))
@@ -170,8 +177,12 @@ class RunLogWriter:
         else:
             clean = {k: (None if isinstance(v, float) and math.isnan(v) else v)
                      for k, v in row.items()}
-            self._mcap_write(self._ev_chan if set(row) <= {"t", "event"} else self._chan,
-                             self._last_t, clean)
+            is_event = set(row) <= {"t", "event"}
+            self._mcap_write(self._ev_chan if is_event else self._chan, self._last_t, clean)
+            now = time.monotonic()
+            if is_event or now - self._last_flush >= MCAP_FLUSH_S:
+                self._mcap.flush()  # closes the chunk: what a kill can no longer lose
+                self._last_flush = now
 
     def event(self, text: str, t: float | None = None) -> None:
         """An event row (at ``t`` s, default the last row's time)."""
@@ -201,13 +212,30 @@ class RunLogWriter:
         self.close()
 
 
-def _columns_to_arrays(columns: list[str], records: list[list[str]]) -> dict[str, np.ndarray]:
+def _number_cells(cells: list[str], name: str, where) -> np.ndarray:
+    values = []
+    for k, c in enumerate(cells):
+        try:
+            values.append(float(c) if c != "" else math.nan)
+        except (TypeError, ValueError):
+            raise UserError(f"{where(k)}, column {name}: expected a number, found {c!r}") \
+                from None
+    return np.array(values, dtype=float)
+
+
+def _columns_to_arrays(columns: list[str], records: list[list[str]],
+                       where=lambda k: f"row {k + 1}") -> dict[str, np.ndarray]:
+    """Columns as arrays; a non-number in a fixed numeric column is a UserError naming the
+    row (``where(k)``), the column and the cell. Extra columns may hold text."""
     out: dict[str, np.ndarray] = {}
     for i, name in enumerate(columns):
         cells = [r[i] if i < len(r) else "" for r in records]
+        if name in BASE_COLUMNS and name not in TEXT_COLUMNS:
+            out[name] = _number_cells(cells, name, where)
+            continue
         try:
             out[name] = np.array([float(c) if c != "" else math.nan for c in cells], dtype=float)
-        except ValueError:
+        except (TypeError, ValueError):
             out[name] = np.array(cells, dtype=object)
     for name in TEXT_COLUMNS:
         if name in out and out[name].dtype != object:
@@ -250,14 +278,17 @@ def read_run_log(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
     body = lines[body_start:]
     if not complete and body:
         body = body[:-1]  # the writer died inside this line
-    rows = [r for r in csv.reader(io.StringIO("\n".join(body))) if r]
-    if not rows:
+    numbered = [(body_start + 1 + n, r) for n, r in
+                enumerate(csv.reader(io.StringIO("\n".join(body)))) if r]
+    if not numbered:
         raise UserError(f"run log {p}: no header row (expected {','.join(BASE_COLUMNS)},...)")
-    header, records = rows[0], rows[1:]
+    header = numbered[0][1]
     if tuple(header[:len(BASE_COLUMNS)]) != BASE_COLUMNS:
         raise UserError(f"run log {p}: header starts {','.join(header[:len(BASE_COLUMNS)])}; "
                         f"expected {','.join(BASE_COLUMNS)}")
-    return meta, _columns_to_arrays(header, records)
+    lines_of = [n for n, _r in numbered[1:]]
+    return meta, _columns_to_arrays(header, [r for _n, r in numbered[1:]],
+                                    where=lambda k: f"run log {p}, line {lines_of[k]}")
 
 
 def _read_mcap(p: Path) -> tuple[dict, dict[str, np.ndarray]]:
@@ -266,22 +297,67 @@ def _read_mcap(p: Path) -> tuple[dict, dict[str, np.ndarray]]:
     except ImportError:
         raise UserError("reading an MCAP log needs the mcap package: pip install 'mamr[mcap]'") \
             from None
-    meta: dict = {}
-    dicts: list[dict] = []
-    with open(p, "rb") as fh:
-        reader = make_reader(fh)
-        for record in reader.iter_metadata():
-            if record.name == "mamr":
-                meta = {k: json.loads(v) for k, v in record.metadata.items()}
-        fh.seek(0)
-        reader = make_reader(fh)
-        for _schema, _channel, message in reader.iter_messages(log_time_order=False):
-            dicts.append(json.loads(message.data))
+    meta, dicts, complete = _scan_mcap(p)
+    if not complete:
+        if not dicts and not meta:
+            raise UserError(f"run log {p}: not an MCAP file, or cut off before its first "
+                            f"flush (no rows to recover)")
+        t_last = next((d.get("t") for d in reversed(dicts) if d.get("t") is not None), None)
+        meta["recovered"] = (f"{p} was not closed (run killed?): recovered {len(dicts)} "
+                             f"messages up to t = {t_last if t_last is not None else '-'} s; "
+                             f"at most the last {MCAP_FLUSH_S:g} s are lost")
     columns = list(BASE_COLUMNS)
     for d in dicts:
         columns += [k for k in d if k not in columns]
     records = [[_cell(d.get(c)) for c in columns] for d in dicts]
-    return meta, _columns_to_arrays(columns, records)
+    return meta, _columns_to_arrays(columns, records,
+                                    where=lambda k: f"run log {p}, message {k + 1}")
+
+
+def _scan_mcap(p: Path) -> tuple[dict, list[dict], bool]:
+    """(metadata, row dicts, complete) from a front-to-back read of an MCAP file.
+
+    A linear read needs no summary, so it works on a file whose writer was killed; it stops at
+    the first record that is cut off or corrupt. ``complete``: the footer was reached.
+    """
+    from mcap.records import Chunk, DataEnd, Footer, Message, Metadata
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    meta: dict = {}
+    messages: list = []
+    complete = False
+    try:
+        with open(p, "rb") as fh:
+            for record in StreamReader(fh, skip_magic=False).records:
+                if isinstance(record, Chunk):
+                    messages += [r for r in breakup_chunk(record) if isinstance(r, Message)]
+                elif isinstance(record, Message):
+                    messages.append(record)
+                elif isinstance(record, Metadata) and record.name == "mamr":
+                    meta = {k: _json_or_text(v) for k, v in record.metadata.items()}
+                elif isinstance(record, (DataEnd, Footer)):
+                    complete = True
+    except OSError as exc:
+        raise UserError(f"run log {p}: cannot read ({exc.strerror})") from None
+    except Exception:  # noqa: BLE001 - cut off or corrupt here (any decoder's error): keep
+        pass  # what came before
+    dicts = []
+    for m in messages:
+        try:
+            d = json.loads(m.data)
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            continue
+        if isinstance(d, dict):
+            dicts.append(d)
+    return meta, dicts, complete
+
+
+
+def _json_or_text(v: str):
+    try:
+        return json.loads(v)
+    except json.JSONDecodeError:
+        return v
 
 
 def data_rows(rows: dict[str, np.ndarray]) -> np.ndarray:

@@ -228,6 +228,7 @@ class Streamer:
         try:
             self.status(f"opening source {cfg.source if isinstance(cfg.source, str) else ''}"
                         f" ({source.describe().get('kind')})")
+            source.cancelled = lambda: bool(self.stop_requested)
             source.open()
             writer = RunLogWriter(cfg.log_path, self._metadata(client, source), STREAM_COLUMNS,
                                   fmt=cfg.log_format)
@@ -345,10 +346,11 @@ class Streamer:
         return t_us & 0xFFFFFFFF
 
     def _send(self, client: BoardClient, guard: PoseGuard, pose: Pose, writer) -> None:
-        if pose.valid and self._guard_time_went_back(guard, pose):
-            writer.event(f"source clock went back to {pose.t:.3f} s (bridge restarted?): "
-                         f"timestamps re-anchored")
+        restarts = guard.restarts
         pose = guard.check(pose)
+        if guard.restarts != restarts:
+            writer.event(f"source clock went back to {pose.t:.3f} s and kept advancing there "
+                         f"(bridge restarted?): timestamps re-anchored")
         if pose.valid:
             self._last_valid = time.monotonic()
         else:
@@ -399,13 +401,6 @@ class Streamer:
         else:
             tries = 0
         self._start_inflight = (client.send("START"), now, tries + 1)
-
-    @staticmethod
-    def _guard_time_went_back(guard: PoseGuard, pose: Pose) -> bool:
-        if guard._last_t is not None and pose.t < guard._last_t - 1.0:
-            guard._last_t = guard._last_frame = guard._last_values = None
-            return True
-        return False
 
     # --- telemetry in -------------------------------------------------------------------------
     def _drain(self, reader: _Reader, source: PoseSource, writer) -> None:
@@ -582,6 +577,7 @@ class Streamer:
                             self._late_telemetry(fr.fields, time.monotonic())
                 except LinkLost:
                     break
+            self._poll_mode(client, writer)
             try:
                 client.stop()
                 self.result.stop_acked = True
@@ -608,6 +604,23 @@ class Streamer:
         failed = getattr(writer, "_failed", None)
         if (log_error or failed) is not None and sys.exc_info()[1] is None:
             raise log_error or failed
+
+    def _poll_mode(self, client: BoardClient, writer) -> None:
+        """Ask the board its mode before STOP: invalid poses get no telemetry, so a board that
+        went SAFE during a dropout would otherwise be reported in its last telemetered mode."""
+        try:
+            mode = client.get_info().mode
+        except (UserError, OSError):
+            return  # no answer: STOP follows regardless, and says whether it was heard
+        if mode != self._mode:
+            if writer is not None and self._mode:
+                try:
+                    writer.event(f"mode {self._mode} -> {mode} (polled at the end)")
+                except UserError:
+                    pass  # the disk failed: reported by _finish
+            self._mode = mode
+            if mode not in self.result.modes_seen:
+                self.result.modes_seen.append(mode)
 
     def _drain_stopped(self, reader: _Reader) -> None:
         """Telemetry the reader queued before it stopped (the loop ended between drains)."""

@@ -14,13 +14,13 @@ option the bad values its check declares and fails, naming the option, when one 
 
 from __future__ import annotations
 
-from mamr_codegen.validate import (Check, OneLineParser, Parsed, input_dir, input_file, integer,
+from mamr_codegen.validate import (Check, OneLineParser, Parsed, check_value, input_dir, input_file, integer,
                                    is_checked, number, output_dir, output_file, parsed, positive,
                                    text, write_bytes, write_text)
 
 from .errors import UserError
 
-__all__ = ["Check", "OneLineParser", "Parsed", "baud", "input_dir", "input_file", "integer",
+__all__ = ["Check", "OneLineParser", "Parsed", "baud", "check_value", "input_dir", "input_file", "integer",
            "is_checked", "number", "output_dir", "output_file", "pair", "param_assignment",
            "param_name", "parsed", "symlink_path", "port", "positive", "preset_name", "scenario_name",
            "source_url", "text", "triple", "write_bytes", "write_text"]

@@ -173,7 +173,10 @@ def test_a_restarted_bridge_clock_is_reanchored_not_rejected(vb, tmp_path):
     d = {k: v[data_rows(rows)] for k, v in rows.items()}
     fresh = d["reason"] == ""
     modes = list(d["mode"][fresh])
-    assert fresh.sum() == 20 and modes[0] == "IDLE" and set(modes[1:]) == {"ALIGN"}
+    # The restarted clock is trusted from its 3rd advancing frame (PoseGuard.restart_frames):
+    # the two before it go out invalid, as one stray old datagram would.
+    assert fresh.sum() == 18 and modes[0] == "IDLE" and set(modes[1:]) == {"ALIGN"}
+    assert sum("did not advance" in r for r in d["reason"]) == 2
     assert any("clock went back" in e for _t, e in events(rows))
 
 

@@ -36,8 +36,21 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _load(path: str):
+    """The log as plot_run takes it; a log recovered from a killed run says so in one line."""
+    import sys
+
+    from ..runlog import read_run_log
+    meta, rows = read_run_log(path)
+    if meta.get("recovered"):
+        print(f"mamr-host: note: {meta['recovered']}", file=sys.stderr)
+    return {**meta, "label": meta.get("label", Path(path).stem)}, rows
+
+
 def run(args) -> int:
     from ..plot import plot_run
     out = Path(args.out) if args.out else Path(args.log).with_suffix(".png")
-    print(plot_run(args.log, out, overlay=args.overlay, title=args.title))
+    V.check_value(V.output_file(FIGURES), str(out), "output image")  # LOG.png, checked like -o
+    overlay = _load(args.overlay) if args.overlay else None
+    print(plot_run(_load(args.log), out, overlay=overlay, title=args.title))
     return 0

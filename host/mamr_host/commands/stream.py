@@ -40,6 +40,9 @@ examples:
   mamr-host stream --port pty:/tmp/mamr-board --source replay:runs/park1.csv     # virtual board
   mamr-host stream --port sil: --source sim?c0=0,0.63,0 --goal 0,0,0 --free-x --stop-when-parked 1
   mamr-host plot runs/park1.csv                                                  # the figure
+
+exit status: 0 when the run ended and the board acknowledged STOP, 1 when STOP was not
+acknowledged (the board may still be armed until its pose timeout), 2 on bad input.
 """
 
 
@@ -86,6 +89,7 @@ def register(subparsers) -> None:
                    help="accept bit-identical consecutive poses (a system that quantises or "
                    "smooths to exact repeats); by default 3+ in a row count as a frozen bridge")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --log file")
     p.set_defaults(func=run)
 
 
@@ -93,12 +97,21 @@ def _log_path(args) -> str:
     if args.log:
         return args.log
     suffix = ".mcap" if args.log_format == "mcap" else ".csv"
-    return str(Path("runs") / time.strftime(f"stream-%Y%m%d-%H%M%S{suffix}"))
+    base = Path("runs") / time.strftime("stream-%Y%m%d-%H%M%S")
+    path, n = base.with_suffix(suffix), 1
+    while path.exists():  # two runs in one second: number the second, never overwrite
+        n += 1
+        path = base.with_name(f"{base.name}-{n}{suffix}")
+    V.check_value(V.output_file(make_parents=True), str(path), "run log")
+    return str(path)
 
 
 def run(args) -> int:
     from ..stream import StreamConfig, Streamer
 
+    if args.log and Path(args.log).exists() and not args.force:
+        raise UserError(f"--log {args.log} exists: pass --force to overwrite it, or name a new "
+                        f"file (the default, runs/stream-DATE-TIME.csv, is always new)")
     goal = parse_config(args.goal, "--goal") if args.goal else None
     if args.free_x and goal is None:
         raise UserError("--free-x needs --goal X,Y,THETA (x is then ignored)")
@@ -131,8 +144,11 @@ def run(args) -> int:
     streamer = Streamer(cfg, status=status, warn=warn)
 
     def on_signal(signum, _frame):
-        if streamer.stop_requested:  # second Ctrl-C: the user really wants out now
-            raise KeyboardInterrupt
+        # A second Ctrl-C must not skip STOP: the run ends through _finish either way, and
+        # every wait there is bounded (STOP's retries, the telemetry drain).
+        if streamer.stop_requested:
+            print("\nmamr-host: stopping: STOP is being sent", file=sys.stderr, flush=True)
+            return
         streamer.stop_requested = signal.Signals(signum).name
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -152,4 +168,8 @@ def run(args) -> int:
               f"send jitter ms p50 {jit.get('p50', 0):.2f} p99 {jit.get('p99', 0):.2f} "
               f"max {jit.get('max', 0):.2f}", file=sys.stderr)
     print(cfg.log_path)
+    if not r.stop_acked:
+        print("mamr-host: error: the board did not acknowledge STOP: check that it is stopped "
+              "(it goes SAFE by its pose timeout)", file=sys.stderr)
+        return 1
     return 0

@@ -14,6 +14,7 @@ not say). ``--calibration FILE`` (see :mod:`mamr_host.frames`) applies to mocap 
 
 from __future__ import annotations
 
+import math
 from urllib.parse import parse_qsl, urlsplit
 
 from ..errors import UserError
@@ -25,7 +26,8 @@ __all__ = ["SOURCE_HELP", "Pose", "PoseGuard", "PoseSource", "open_source"]
 SOURCE_HELP = """pose sources (--source):
   vicon://HOST?body=NAME        Vicon, through the motioncapture package (pip install 'mamr[mocap]');
                                 also optitrack://, qualisys://, vrpn://, nokov://, fzmotion://,
-                                motionanalysis://, mock:// (add &up=y for Y-up systems)
+                                motionanalysis://, mock:// (add &up=y for Y-up systems;
+                                &timeout=S: connect timeout, default 10 s)
   udp://[HOST]:PORT[?format=json|binary]
                                 datagrams from your own bridge (formats: docs in mamr_host.sources.udp)
   replay:LOG.csv[?speed=1]      replay a run log or a t,x,y,theta CSV at its recorded timing
@@ -36,18 +38,20 @@ SOURCE_HELP = """pose sources (--source):
 def _float(q: dict, key: str, default: float | None) -> float | None:
     if key not in q:
         return default
+    text = q.pop(key)
     try:
-        return float(q.pop(key))
+        v = float(text)
     except ValueError:
-        raise UserError(f"source option {key}: expected a number, found {q.get(key)!r}") from None
+        v = math.nan
+    if not math.isfinite(v):
+        raise UserError(f"source option {key}: expected a finite number, found {text!r}")
+    return v
 
 
 def _triple(text: str, what: str) -> tuple[float, float, float]:
-    try:
-        x, y, th = (float(v) for v in text.split(","))
-    except ValueError:
-        raise UserError(f"{what}: expected x,y,theta (m, m, deg), found {text!r}") from None
-    return (x, y, th)
+    from ..scenarios import parse_config
+
+    return parse_config(text, what)
 
 
 def open_source(spec: str, cal: Calibration | None = None) -> PoseSource:
@@ -88,7 +92,12 @@ def open_source(spec: str, cal: Calibration | None = None) -> PoseSource:
         cal = _with_up(cal, q)
         body = q.pop("body", "")
         rate = _float(q, "rate", None)
+        timeout = _float(q, "timeout", MocapSource.connect_timeout)
+        if not (math.isfinite(timeout) and 0 < timeout <= 600):
+            raise UserError(f"{scheme} source timeout: expected 0 < timeout <= 600 s, found "
+                            f"{timeout:g}")
         src = MocapSource(scheme, split.netloc, body, cal, config=q, rate=rate)
+        src.connect_timeout = timeout
         q = {}
     else:
         raise UserError(f"unknown pose source {spec!r}; expected one of: vicon://HOST?body=NAME "

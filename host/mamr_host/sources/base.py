@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,13 @@ class PoseSource(ABC):
     finished: bool = False
 
     def open(self) -> None:
-        """Connect / bind / load; raise :class:`~mamr_host.errors.UserError` with the culprit."""
+        """Connect / bind / load; raise :class:`~mamr_host.errors.UserError` with the culprit.
+
+        A source whose open can wait (a mocap connect) polls :meth:`cancelled` and gives up."""
+
+    def cancelled(self) -> bool:
+        """True once the user asked to end the run (the stream replaces this per run)."""
+        return False
 
     @abstractmethod
     def read(self, timeout: float) -> Pose | None:
@@ -72,21 +78,30 @@ class PoseSource(ABC):
 class PoseGuard:
     """Marks untrustworthy frames invalid; one instance per stream, fed every frame in order.
 
-    * not finite (NaN / inf) in any of x, y, yaw;
+    * not finite (NaN / inf) in any of t, x, y, yaw, or |t| beyond ``max_t`` s;
     * outside the box |x|, |y| <= ``bound`` m (the firmware refuses > 100 m anyway);
-    * a repeated frame: the frame number or the capture time does not advance, or (unless the
-      source says exact repeats are legitimate) x, y, yaw are bit-identical to the previous
+    * a repeated or old frame: the frame number or the capture time does not advance, or (unless
+      the source says exact repeats are legitimate) x, y, yaw are bit-identical to the previous
       frame more than ``max_identical`` times in a row; real mocap noise never does that, a
       bridge re-sending its last value does.
+
+    A source whose clock restarts (a bridge restarted) is told from a stray old datagram by what
+    follows: only after ``restart_frames`` consecutive frames that all lie behind the trusted
+    clock, and advance among themselves, is the new clock trusted (:attr:`restarts` counts it).
+    Until then each of them is invalid, so one late or replayed datagram is never sent as valid.
     """
 
     bound: float = 50.0  # m
     max_identical: int = 2
     exact_repeats_ok: bool = False
+    restart_frames: int = 3
+    max_t: float = 1e11  # s; Unix time is 1.8e9, anything beyond overflows the us mapping
+    restarts: int = 0
     _last_t: float | None = None
     _last_frame: int | None = None
     _last_values: tuple | None = None
     _identical: int = 0
+    _behind: list = field(default_factory=list)  # (t, frame) of a candidate restarted clock
 
     def check(self, pose: Pose) -> Pose:
         if not pose.valid:
@@ -94,15 +109,39 @@ class PoseGuard:
         values = (pose.x, pose.y, pose.yaw)
         if not all(math.isfinite(v) for v in values):
             return pose.invalid("NaN or inf in pose")
+        if not (isinstance(pose.t, (int, float)) and math.isfinite(pose.t)
+                and abs(pose.t) <= self.max_t):
+            return pose.invalid(f"capture time not a usable number ({pose.t!r} s)")
         if abs(pose.x) > self.bound or abs(pose.y) > self.bound:
             return pose.invalid(f"out of range: |x| or |y| > {self.bound:g} m")
-        if pose.frame is not None and self._last_frame is not None \
-                and pose.frame <= self._last_frame:
-            return pose.invalid(f"repeated frame {pose.frame} (last {self._last_frame})")
-        if self._last_t is not None and pose.t <= self._last_t:
-            return pose.invalid(f"capture time did not advance ({pose.t:.6f} s)")
+        if abs(pose.yaw) > 64 * math.pi:  # a heading is a few turns at most; beyond is garbage
+            return pose.invalid(f"out of range: |yaw| = {abs(pose.yaw):.3g} rad")
+        old_frame = pose.frame is not None and self._last_frame is not None \
+            and pose.frame <= self._last_frame
+        old_t = self._last_t is not None and pose.t <= self._last_t
+        if old_frame or old_t:
+            if not self._restarted(pose):
+                return pose.invalid(f"repeated frame {pose.frame} (last {self._last_frame})"
+                                    if old_frame else
+                                    f"capture time did not advance ({pose.t:.6f} s, last "
+                                    f"{self._last_t:.6f} s)")
+        else:
+            self._behind = []
         self._identical = self._identical + 1 if values == self._last_values else 0
         self._last_t, self._last_frame, self._last_values = pose.t, pose.frame, values
         if self._identical > self.max_identical and not self.exact_repeats_ok:
             return pose.invalid(f"frozen values: {self._identical + 1} identical frames")
         return pose
+
+    def _restarted(self, pose: Pose) -> bool:
+        """Whether ``pose`` completes a run of frames showing the source clock restarted."""
+        if self._behind:
+            t, frame = self._behind[-1]
+            if not (pose.t > t and (frame is None or pose.frame is None or pose.frame > frame)):
+                self._behind = []
+        self._behind.append((pose.t, pose.frame))
+        if len(self._behind) < self.restart_frames:
+            return False
+        self._behind = []
+        self.restarts += 1
+        return True

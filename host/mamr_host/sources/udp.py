@@ -77,7 +77,36 @@ def _num(d: dict, key: str) -> float:
     v = d[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise DatagramError(f"JSON key {key!r}: expected a number, found {v!r}")
-    return float(v)
+    try:
+        v = float(v)
+    except OverflowError:  # an integer literal beyond the float range
+        raise DatagramError(f"JSON key {key!r}: expected a finite number, found a huge one") \
+            from None
+    if not math.isfinite(v):
+        raise DatagramError(f"JSON key {key!r}: expected a finite number, found {v!r}")
+    return v
+
+
+def _frame(d: dict) -> int | None:
+    if "frame" not in d:
+        return None
+    v = d["frame"]
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**63:
+        raise DatagramError(f"JSON key 'frame': expected an integer >= 0, found {v!r}")
+    return v
+
+
+def _valid(d: dict) -> bool:
+    v = d.get("valid", True)
+    if not isinstance(v, bool):  # "false" is a non-empty string: truthy, must not count as tracked
+        raise DatagramError(f"JSON key 'valid': expected true or false, found {v!r}")
+    return v
+
+
+def _numbers(v, n: int, key: str) -> tuple:
+    if not (isinstance(v, list) and len(v) == n):
+        raise DatagramError("3-D JSON needs p: [x, y, z] and q: [w, x, y, z]")
+    return tuple(_num({key: e}, key) for e in v)
 
 
 def parse_json(data: bytes, cal: Calibration, t_recv: float) -> tuple[Pose, str | None]:
@@ -86,23 +115,23 @@ def parse_json(data: bytes, cal: Calibration, t_recv: float) -> tuple[Pose, str 
         d = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DatagramError(f"not JSON ({exc})") from None
+    except RecursionError:
+        raise DatagramError("not JSON (nested too deep)") from None
     if not isinstance(d, dict):
         raise DatagramError("JSON datagram must be an object")
     try:
         t = _num(d, "t") if "t" in d else t_recv
-        frame = int(d["frame"]) if "frame" in d else None
-        valid = bool(d.get("valid", True))
+        frame = _frame(d)
+        valid = _valid(d)
         if "p" in d or "q" in d:
-            p, q = d.get("p"), d.get("q")
-            if not (isinstance(p, list) and len(p) == 3 and isinstance(q, list) and len(q) == 4):
-                raise DatagramError("3-D JSON needs p: [x, y, z] and q: [w, x, y, z]")
-            x, y, yaw = cal.from_mocap(tuple(map(float, p)), tuple(map(float, q)))
+            p, q = _numbers(d.get("p"), 3, "p"), _numbers(d.get("q"), 4, "q")
+            x, y, yaw = cal.from_mocap(p, q)
         else:
             x, y, yaw = cal.planar(_num(d, "x"), _num(d, "y"), math.radians(_num(d, "theta")))
     except KeyError as exc:
         raise DatagramError(f"JSON datagram lacks key {exc}; expected t, x, y, theta "
                             f"(s, m, m, deg) or t, p, q") from None
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, ArithmeticError) as exc:
         raise DatagramError(f"bad JSON value ({exc})") from None
     body = d.get("body")
     pose = Pose(t, x, y, yaw, valid, "" if valid else "lost tracking (sender says invalid)", frame)
@@ -121,12 +150,17 @@ def parse_binary(data: bytes, cal: Calibration) -> Pose:
         raise DatagramError(f"binary layout {layout}: expected 1 (planar) or 2 (3-D)")
     if len(data) != want:
         raise DatagramError(f"binary layout {layout} is {want} bytes, found {len(data)}")
-    if layout == 1:
-        x, y, th = _PLANAR.unpack_from(data, _HEAD.size)
-        x, y, yaw = cal.planar(x, y, th)
-    else:
-        v = _SPATIAL.unpack_from(data, _HEAD.size)
-        x, y, yaw = cal.from_mocap(v[:3], v[3:])
+    if not math.isfinite(t):
+        raise DatagramError(f"binary t: expected a finite number, found {t!r}")
+    try:
+        if layout == 1:
+            x, y, th = _PLANAR.unpack_from(data, _HEAD.size)
+            x, y, yaw = cal.planar(x, y, th)
+        else:
+            v = _SPATIAL.unpack_from(data, _HEAD.size)
+            x, y, yaw = cal.from_mocap(v[:3], v[3:])
+    except (ValueError, ArithmeticError) as exc:
+        raise DatagramError(f"bad binary value ({exc})") from None
     valid = bool(flags & 1)
     return Pose(t, x, y, yaw, valid, "" if valid else "lost tracking (sender says invalid)", frame)
 
