@@ -29,6 +29,9 @@ from .protocol import DEFAULT_BAUD
 
 log = logging.getLogger(__name__)
 
+#: The ATmega328P's EEPROM: an image file larger than this cannot have come from a board.
+EEPROM_BYTES = 1024
+
 
 class BoardEngine:
     """One firmware core on the wall clock: feed bytes in, take bytes out, read outputs."""
@@ -36,9 +39,19 @@ class BoardEngine:
     def __init__(self, eeprom: bytes | None = None, eeprom_path: str | Path | None = None,
                  clock=time.monotonic) -> None:
         from .sil.core import FirmwareCore
+        from .errors import UserError
         self.eeprom_path = Path(eeprom_path) if eeprom_path else None
+        self.eeprom_error = ""  # why the last SAVE could not be written to eeprom_path
         if eeprom is None and self.eeprom_path and self.eeprom_path.exists():
-            eeprom = self.eeprom_path.read_bytes()
+            try:
+                eeprom = self.eeprom_path.read_bytes()
+            except OSError as exc:
+                raise UserError(f"EEPROM image {self.eeprom_path}: cannot read "
+                                f"({exc.strerror})") from None
+        if eeprom is not None and len(eeprom) > EEPROM_BYTES:
+            # The core takes a uint16 length: 64 KiB + n would wrap to n and read as BLANK.
+            raise UserError(f"EEPROM image {self.eeprom_path or '(bytes)'}: {len(eeprom)} bytes, "
+                            f"expected at most {EEPROM_BYTES} (the UNO's EEPROM)")
         self.core = FirmwareCore(eeprom=eeprom)
         self.eeprom = eeprom
         self._clock = clock
@@ -49,24 +62,31 @@ class BoardEngine:
     def now_us(self) -> int:
         return int((self._clock() - self._t0) * 1e6) & 0xFFFFFFFF
 
-    def feed(self, data: bytes) -> bytes:
-        """Bytes from the host; returns what the core sends back right away."""
+    def feed(self, data: bytes, cap: int = 4096) -> bytes:
+        """Bytes from the host; returns what the core sends back right away (<= ``cap``)."""
         self.bytes_in += len(data)
         self.core.rx(data, self.now_us())
-        return self._out()
+        return self._out(cap)
 
-    def poll(self) -> bytes:
-        """Let time pass (pose timeout -> SAFE); returns anything the core wants to send."""
+    def poll(self, cap: int = 4096) -> bytes:
+        """Let time pass (pose timeout -> SAFE); returns what the core wants to send."""
         self.core.poll(self.now_us())
-        return self._out()
+        return self._out(cap)
 
-    def _out(self) -> bytes:
+    def _out(self, cap: int = 4096) -> bytes:
         image = self.core.take_eeprom()
         if image is not None:
             self.eeprom = image
             if self.eeprom_path:
-                self.eeprom_path.write_bytes(image)
-        out = self.core.tx()
+                try:
+                    self.eeprom_path.write_bytes(image)
+                    self.eeprom_error = ""
+                except OSError as exc:  # the board's EEPROM took it; the file did not
+                    self.eeprom_error = f"{self.eeprom_path}: cannot write ({exc.strerror})"
+                    log.error("EEPROM image %s", self.eeprom_error)
+        if cap <= 0:
+            return b""
+        out = self.core.tx(cap)
         self.bytes_out += len(out)
         return out
 
@@ -79,8 +99,12 @@ class VirtualBoard:
 
     def __init__(self, link: str | Path | None = None, baud: int = DEFAULT_BAUD,
                  eeprom_path: str | Path | None = None, engine: BoardEngine | None = None) -> None:
-        self.engine = engine or BoardEngine(eeprom_path=eeprom_path)
+        from .errors import UserError
         self.link = Path(link) if link else None
+        if self.link is not None and self.link.exists() and not self.link.is_symlink():
+            raise UserError(f"--link {self.link} exists and is not a symlink: refusing to "
+                            f"replace it")
+        self.engine = engine or BoardEngine(eeprom_path=eeprom_path)
         self.byte_time = 10.0 / baud if baud else 0.0  # s per byte on the wire (8N1)
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -126,18 +150,16 @@ class VirtualBoard:
             self._open_pty()
         log.info("cable back: %s -> %s", self.path, self.tty_path)
 
-    def _feed_frames(self, data: bytes) -> bytes:
+    def _feed_frames(self, data: bytes, out: bytearray) -> None:
         """Hand the core one frame at a time, draining its output after each, as the UNO's
         loop does (it reads the UART byte by byte and sends as it goes), so two POSE frames
         read together do not overwrite each other's TELEMETRY."""
-        out = bytearray()
         start = 0
         while start < len(data):
             end = data.find(b"\x00", start)
             end = len(data) if end < 0 else end + 1
             out += self.engine.feed(data[start:end])
             start = end
-        return bytes(out)
 
     def _write_paced(self, buf: bytearray, now: float) -> None:
         """Write what the UART would have shifted out by ``now`` (10 bits per byte)."""
@@ -187,7 +209,7 @@ class VirtualBoard:
                         data = b""  # EIO: no host has the terminal open right now
                         time.sleep(0.005)
                     if data:
-                        out += self._feed_frames(data)
+                        self._feed_frames(data, out)
                 out += self.engine.poll()
                 if out and idle:
                     self._tx_clock = time.monotonic()  # the UART starts shifting now

@@ -71,6 +71,7 @@ def run(args) -> int:
     signal.signal(signal.SIGUSR1, on_unplug)
     server = vb.start_thread()
     last = time.monotonic()
+    warned = False
     try:
         while server.is_alive() and not stopping.is_set():
             time.sleep(0.1)
@@ -82,7 +83,14 @@ def run(args) -> int:
                       f"{o.drive_mN / 1000:.2f} N steps {vb.engine.core.steps} in "
                       f"{vb.engine.bytes_in} B out {vb.engine.bytes_out} B unplugs {vb.unplugs}",
                       file=sys.stderr, flush=True)
+            if vb.engine.eeprom_error and not warned:
+                warned = True
+                print(f"mamr-host: error: SAVE_PARAMS acknowledged but the EEPROM image "
+                      f"{vb.engine.eeprom_error}", file=sys.stderr, flush=True)
     finally:
         vb.close()
         server.join(timeout=1.0)
-    return 0
+    if not stopping.is_set():
+        print("mamr-host: error: the virtual board stopped serving", file=sys.stderr)
+        return 1
+    return 1 if vb.engine.eeprom_error else 0

@@ -59,6 +59,10 @@ def _load_track(p: Path) -> dict[str, np.ndarray]:
                     raise UserError(f"replay file {p}, data line {n}: not a number in "
                                     f"{rec}") from None
         rows = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+        bad = np.flatnonzero(~np.isfinite(rows["t"]))
+        if len(bad):  # a pose with no time cannot be replayed at its timing
+            raise UserError(f"replay file {p}, data line {bad[0] + 2}: t must be a finite "
+                            f"number (s), found {rows['t'][bad[0]]!r}")
     valid = rows["valid"] if "valid" in rows else np.ones(len(rows["t"]))
     track = {"t": rows["t"].astype(float), "x": rows["x"].astype(float),
              "y": rows["y"].astype(float), "yaw": np.radians(rows["theta"].astype(float)),
