@@ -29,7 +29,8 @@ for this machine; float = the Python float design it approximates; pil = the AVR
 simavr, cycle by cycle (the offline AVR build runs on demand).
 
 presets: each scenario names its dynamics preset (`--list` shows it; docs/dynamics.md explains
-them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as printed.
+them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as printed, or
+`--preset lab.toml` for a preset file (`mamr-host presets`, `mamr-host identify`).
 
 exit status: 0 when the run parks within the paper-reproduction bands (|e_y| <= 5 cm,
 |e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not, 2 on bad input.
@@ -49,7 +50,9 @@ def register(sub) -> None:
     p.add_argument("--goal", metavar="X,Y,BETA",
                    help="goal (m, m, deg); the angle is the parking angle beta")
     p.add_argument("--free-x", action="store_true", help="x uncontrolled: stop once y, theta converge")
-    p.add_argument("--preset", metavar="NAME", help="dynamics preset (docs/dynamics.md)")
+    p.add_argument("--preset", metavar="NAME|FILE.toml",
+                   help="dynamics preset: a built-in name (`mamr-host presets`) or a preset file; "
+                   "a file's [mocap] table sets the mocap latency and noise")
     p.add_argument("--engine", default="sil", choices=("sil", "float", "pil"),
                    help="controller under test (default sil)")
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
@@ -72,9 +75,11 @@ def build_scenario(args):
         changes["goal"] = Goal(gx, gy, beta, free_x=bool(args.free_x))
     if args.preset:
         from ..dynamics import get_preset
+        from ..dynamics.preset_file import mocap_scenario_fields
 
-        get_preset(args.preset)  # fails with the list of presets
+        get_preset(args.preset)  # fails with the list of presets (or the file's bad key)
         changes["preset"] = args.preset
+        changes.update(mocap_scenario_fields(args.preset))
     if changes and not args.scenario:
         changes["name"] = "custom"
         changes["description"] = "custom run from the command line"

@@ -7,6 +7,7 @@ import json
 import math
 import sys
 import time
+from pathlib import Path
 
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
@@ -40,8 +41,9 @@ def register(sub) -> None:
     p.add_argument("--goal", default="7,0,0", metavar="X,Y,BETA",
                    help="goal (m, m, deg; default 7,0,0)")
     p.add_argument("--free-x", action="store_true", help="x uncontrolled: park once y, theta converge")
-    p.add_argument("--preset", default="paper_093_dc", metavar="NAME",
-                   help="dynamics preset (default paper_093_dc; docs/dynamics.md)")
+    p.add_argument("--preset", default="paper_093_dc", metavar="NAME|FILE.toml",
+                   help="dynamics preset: a built-in name or a preset file (default "
+                   "paper_093_dc; `mamr-host presets`, docs/dynamics.md)")
     p.add_argument("--engine", default="sil", choices=("sil", "float"),
                    help="controller under test (default sil)")
     p.add_argument("--duration", type=float, default=120.0, metavar="S",
@@ -101,13 +103,16 @@ class ProgressBar:
 def run_command(args) -> int:
     from .. import sweep
     from ..dynamics import get_preset
+    from ..dynamics.preset_file import is_preset_path
 
     gx, gy, beta = parse_config(args.goal, "--goal")
     if not (math.isfinite(args.duration) and 0 < args.duration <= 3600):
         raise UserError(f"--duration must be in (0, 3600] s, got {args.duration}")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs must be >= 1, got {args.jobs}")
-    get_preset(args.preset)  # an unknown preset fails here, listing the valid ones
+    get_preset(args.preset)  # an unknown preset (or a bad preset file) fails here, by name
+    if is_preset_path(args.preset):  # the worker processes load it too: give them all one path
+        args.preset = str(Path(args.preset).resolve())
     axes = [sweep.parse_axis(v, name) for v, name in
             ((args.x0, "--x0"), (args.y0, "--y0"), (args.theta0, "--theta0"))]
     for vals in axes[:2]:

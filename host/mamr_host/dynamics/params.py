@@ -219,9 +219,14 @@ PRESETS: dict[str, RobotParams] = {
 
 
 def get_preset(name: str) -> RobotParams:
-    """The preset called ``name``; an unknown name raises ParameterError listing valid names."""
+    """The preset called ``name``, or the preset file at ``name`` when it ends in ``.toml``
+    (:mod:`.preset_file`); an unknown name raises ParameterError listing valid names."""
+    if isinstance(name, str) and name.lower().endswith(".toml"):
+        from .preset_file import load_preset_file
+        return load_preset_file(name).params
     try:
         return PRESETS[name]
     except (KeyError, TypeError):
         raise ParameterError(f"unknown dynamics preset {name!r}; valid presets: "
-                             f"{', '.join(sorted(PRESETS))}") from None
+                             f"{', '.join(sorted(PRESETS))}, or a preset file FILE.toml") \
+            from None

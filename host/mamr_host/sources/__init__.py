@@ -30,7 +30,8 @@ SOURCE_HELP = """pose sources (--source):
                                 datagrams from your own bridge (formats: docs in mamr_host.sources.udp)
   replay:LOG.csv[?speed=1]      replay a run log or a t,x,y,theta CSV at its recorded timing
   sim[:PRESET][?c0=x,y,theta&noise=M&noise_deg=D&rate=HZ]
-                                the dynamics model as a virtual robot, driven by the board's telemetry"""
+                                the dynamics model as a virtual robot, driven by the board's telemetry;
+                                PRESET a built-in name or a preset file (sim:lab.toml)"""
 
 
 def _float(q: dict, key: str, default: float | None) -> float | None:
