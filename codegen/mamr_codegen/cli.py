@@ -10,6 +10,7 @@ import argparse
 import csv
 import json
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,35 @@ typical use:
 
 The default spec is {spec}.
 """
+
+
+IMPORT_EPILOG = """\
+examples:
+  mamr-codegen import-fis lab.fis -o lab.toml                  defaults printed on stderr
+  mamr-codegen import-fis lab.fis --threshold 1.3 -o lab.toml  output range [-10 10]: T in F's units
+  mamr-codegen import-fis lab.fis --like specs/paper.toml      brake and table options of the paper's
+  mamr-codegen import-fis lab.fis -o lab.toml && mamr-codegen check lab.toml
+
+accepted beyond MATLAB's own output: '#' comment lines, indices written 1.000, trimf with 4
+numbers (the 4th dropped, as MATLAB does), MF names that are not identifiers (renamed, printed).
+refused by name: duplicate MF names in one variable, an output range without F < 0 < F (Algorithm 1
+brakes on the sign of F), Sugeno systems, other than 3 inputs and 1 output.
+"""
+
+
+def _paragraph(text: str) -> str:
+    """Help text wrapped to 88 columns (the raw formatter keeps the examples' layout as written)."""
+    return textwrap.fill(text, width=88)
+
+
+def _no_rule_fired(text: str):
+    """--no-rule-fired: matlab, no_brake or a number."""
+    if text in ("matlab", "no_brake"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected matlab, no_brake or a number, found {text!r}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,14 +109,49 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("import-fis", help="convert a MATLAB Fuzzy Logic Designer .fis file into a spec")
-    p.add_argument("fis", type=Path)
+    p = sub.add_parser(
+        "import-fis",
+        help="convert a MATLAB / Octave / fuzzylite .fis file into a spec",
+        description=_paragraph(
+            "Read a Mamdani .fis with 3 inputs (taken in file order as e_theta [deg], e_y [m], "
+            "de_theta [deg/s]) and 1 output F, and write the equivalent spec TOML. What a .fis has no "
+            "key for (Algorithm-1 threshold and hysteresis, table options, output samples) comes from "
+            "the flags below, else from '% mamr:' comment lines (export-fis writes them), else from "
+            "--like SPEC, else from defaults; every default, renamed MF and dropped parameter is "
+            "printed on stderr."
+        ),
+        epilog=IMPORT_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("fis", type=Path, help="the .fis file")
     p.add_argument("-o", "--output", type=Path, help="spec TOML to write (default: stdout)")
-    p.add_argument("--threshold", type=float, default=0.2, help="Algorithm-1 threshold for the new spec")
+    p.add_argument("--threshold", type=float, metavar="T",
+                   help="Algorithm-1 threshold in F's units: |F| >= T brakes (default: 0.2 of the output "
+                   "range's smaller half-width)")
+    p.add_argument("--hysteresis", type=float, metavar="H",
+                   help="an engaged brake holds until |F| < T - H, in F's units (default 0)")
+    p.add_argument("--no-rule-fired", metavar="WHAT", type=_no_rule_fired,
+                   help="F when no rule fires: 'matlab' (middle of the output range, the default, as "
+                   "MATLAB's evalfis), 'no_brake' (F = 0) or a number")
+    p.add_argument("--like", type=Path, metavar="SPEC",
+                   help="take the options a .fis cannot hold from this spec TOML (e.g. the one exported)")
     p.set_defaults(func=cmd_import_fis)
 
-    p = sub.add_parser("export-fis", help="write a spec as a MATLAB .fis file")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p = sub.add_parser(
+        "export-fis",
+        help="write a spec as a MATLAB .fis file",
+        description=_paragraph(
+            "Write the spec as a Mamdani .fis that MATLAB's readfis, Octave and fuzzylite open. The "
+            "options a .fis has no key for are appended as '% mamr: KEY = VALUE' comment lines, which "
+            "MATLAB skips and import-fis reads back, so export -> import gives the same design."
+        ),
+        epilog="examples:\n"
+        "  mamr-codegen export-fis -o paper.fis                the default spec\n"
+        "  mamr-codegen export-fis my.toml > my.fis\n"
+        "  mamr-codegen import-fis my.fis -o again.toml        round trip: same design, same hash",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
     p.add_argument("-o", "--output", type=Path, help=".fis to write (default: stdout)")
     p.set_defaults(func=cmd_export_fis)
     return parser
@@ -182,15 +247,23 @@ def cmd_check(args) -> int:
         print(f"  {var.name} [{var.lo:g}, {var.hi:g}] {var.unit}: {terms}")
     ops = spec.operators
     print(f"  {len(spec.rules)} rules; and={ops.and_} or={ops.or_} implication={ops.implication} "
-          f"aggregation={ops.aggregation}; centroid over {spec.defuzz.samples} samples")
+          f"aggregation={ops.aggregation}; {spec.defuzz.method} over {spec.defuzz.samples} samples")
     print(f"  Algorithm 1: threshold {spec.brake.threshold:g}, hysteresis {spec.brake.hysteresis:g}; "
           f"LUT {'x'.join(map(str, spec.lut.points))}, {spec.lut.entry_bits}-bit entries")
     return 0
 
 
 def cmd_import_fis(args) -> int:
-    spec = fis.read_fis(args.fis, threshold=args.threshold)
-    text = fis.spec_to_toml(spec, note=f"imported from {args.fis.name} by mamr-codegen import-fis")
+    flags = {
+        "brake.threshold": args.threshold,
+        "brake.hysteresis": args.hysteresis,
+        "defuzzification.no_rule_fired": args.no_rule_fired,
+    }
+    like = load_spec(args.like) if args.like else None
+    imported = fis.read_fis(args.fis, {k: v for k, v in flags.items() if v is not None}, like)
+    for note in imported.notes:
+        print(f"import-fis: {args.fis.name}: {note}", file=sys.stderr)
+    text = fis.spec_to_toml(imported.spec, note=f"imported from {args.fis.name} by mamr-codegen import-fis")
     _emit(text, args.output)
     return 0
 

@@ -1,43 +1,96 @@
 """MATLAB Fuzzy Logic Designer ``.fis`` files <-> specs, and specs -> TOML text.
 
-Labs design in MATLAB; ``mamr-codegen import-fis`` turns their ``.fis`` (text, [System] /
-[InputN] / [Output1] / [Rules] sections) into a spec. The three inputs are taken in file order
-as e_theta, e_y, de_theta (their names in the .fis are kept in the description). Rule lines read
-``a b c, o (weight) : connection`` with 0 = "any", a negative index = NOT, connection 1 = AND,
-2 = OR. Only Mamdani systems with centroid defuzzification are accepted; anything else is
-refused by name rather than approximated.
+Labs design in MATLAB, Octave's fuzzy-logic-toolkit or fuzzylite; ``mamr-codegen import-fis``
+turns their ``.fis`` (text, [System] / [InputN] / [Output1] / [Rules] sections) into a spec. The
+three inputs are taken in file order as e_theta, e_y, de_theta (their names in the .fis are kept
+in the description). Rule lines read ``a b c, o (weight) : connection`` with 0 = "any", a
+negative index = NOT, connection 1 = AND, 2 = OR; indices may be written ``1.000``. Only Mamdani
+systems are accepted; anything else is refused by name rather than approximated.
+
+What the .fis format has no key for (the Algorithm-1 threshold and hysteresis, the table options,
+the number of output samples) travels in comment lines ``% mamr: KEY = TOML value`` that
+:func:`write_fis` appends and the importer reads back; MATLAB and Octave skip them as comments.
+Whatever is neither in the file nor given by the caller is defaulted, and every default, renamed
+term or dropped parameter is returned as a note for the CLI to print.
 """
 
 from __future__ import annotations
 
 import json
 import re
+import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from .errors import SpecError
-from .model import INPUT_NAMES, Spec, Variable
-from .spec import parse_spec
+from .model import INPUT_NAMES, LutOptions, Spec, Variable
+from .spec import DEFUZZ_METHODS, parse_spec
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on 3.10 only
+    import tomli as tomllib
 
 _MF_LINE = re.compile(r"^'(?P<name>[^']*)'\s*:\s*'(?P<kind>[^']*)'\s*,\s*\[(?P<params>[^\]]*)\]$")
-_RULE_LINE = re.compile(r"^(?P<terms>[-\d\s,]+)\((?P<weight>[^)]*)\)\s*:\s*(?P<conn>\d+)$")
+_RULE_LINE = re.compile(r"^(?P<terms>[-+\d\s,.]+)\((?P<weight>[^)]*)\)\s*:\s*(?P<conn>[\d.]+)$")
+_OPTION = re.compile(r"^mamr:\s*(?P<key>[\w.]+)\s*=\s*(?P<value>.+)$")
 _FIS_OPERATORS = {
     "AndMethod": ("and", ("min", "prod")),
     "OrMethod": ("or", ("max", "probor")),
     "ImpMethod": ("implication", ("min", "prod")),
     "AggMethod": ("aggregation", ("max", "sum")),
 }
+# Spec keys a .fis cannot hold, carried in "% mamr:" lines; the value is the CLI flag, if any.
+CARRIED = {
+    "brake.threshold": "--threshold",
+    "brake.hysteresis": "--hysteresis",
+    "defuzzification.samples": None,
+    "defuzzification.no_rule_fired": "--no-rule-fired",
+    "lut.points": None,
+    "lut.entry_bits": None,
+    "lut.breakpoints": None,
+    "lut.fit": None,
+    "output.unit": None,
+    "meta.description": None,
+}
+# A fifth of the output's smaller half-width: 0.2 on MATLAB's usual [-1, 1], in F's own units.
+DEFAULT_THRESHOLD_FRACTION = 0.2
 
 
-def _sections(text: str, source: str) -> dict[str, dict | list]:
-    """Split a .fis into {section: {key: value}} ([Rules] as a list of (line, text))."""
+@dataclass(frozen=True)
+class Imported:
+    """A spec read from a .fis and what the reader had to decide for it (one line per note)."""
+
+    spec: Spec
+    notes: tuple[str, ...]
+
+
+def _comment(line: str) -> str | None:
+    """The text of a comment line (MATLAB writes %, fuzzylite and Octave #), else None."""
+    if line.startswith(("%", "#")):
+        return line.lstrip("%#").strip()
+    return None
+
+
+def _sections(text: str, source: str) -> tuple[dict[str, dict | list], dict[str, tuple[int, Any]]]:
+    """Split a .fis into {section: {key: (line, value)}} ([Rules]: a list of (line, text)) and
+    the ``% mamr:`` options {key: (line, value)}."""
     sections: dict[str, dict | list] = {}
+    options: dict[str, tuple[int, Any]] = {}
     current = None
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
-        if not line or line.startswith("%"):
+        comment = _comment(line)
+        if comment is not None:
+            if comment.startswith("mamr:"):
+                key, value = _option(comment, source, number)
+                options[key] = (number, value)
+            continue
+        if not line:
             continue
         if line.startswith("[") and line.endswith("]"):
-            current = line[1:-1]
+            current = line[1:-1].strip()
             sections[current] = [] if current == "Rules" else {}
         elif current == "Rules":
             sections[current].append((number, line))  # type: ignore[union-attr]
@@ -46,7 +99,22 @@ def _sections(text: str, source: str) -> dict[str, dict | list]:
             sections[current][key.strip()] = (number, value.strip())  # type: ignore[index]
         else:
             raise SpecError(source, f"line {number}", "a [Section] header or Key=Value", line)
-    return sections
+    return sections, options
+
+
+def _option(comment: str, source: str, number: int) -> tuple[str, Any]:
+    """One ``mamr: KEY = VALUE`` comment, the value in TOML syntax."""
+    match = _OPTION.match(comment)
+    if not match:
+        raise SpecError(source, f"line {number}", "'% mamr: KEY = VALUE'", comment)
+    key = match["key"]
+    if key not in CARRIED:
+        raise SpecError(source, f"line {number}", "a mamr option key (" + ", ".join(CARRIED) + ")", key)
+    try:
+        value = tomllib.loads(f"v = {match['value']}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise SpecError(source, f"line {number} ({key})", "a TOML value", match["value"]) from None
+    return key, value
 
 
 def _value(section: dict, key: str, source: str, where: str) -> str:
@@ -62,74 +130,246 @@ def _numbers(text: str, source: str, key: str) -> list[float]:
         raise SpecError(source, key, "numbers in [ ]", text) from None
 
 
-def read_fis(path: str | Path, threshold: float = 0.2) -> Spec:
-    """Parse a .fis file into a validated spec (Algorithm-1 threshold supplied by the caller)."""
+def _whole(text: str, source: str, key: str) -> int:
+    """An integer that may be written 3 or 3.000 (Octave and fuzzylite write the latter)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value.is_integer():
+        raise SpecError(source, key, "a whole number", text)
+    return int(value)
+
+
+def read_fis(path: str | Path, options: dict[str, Any] | None = None, like: Spec | None = None) -> Imported:
+    """Import the .fis at ``path`` (see :func:`import_fis` for ``options`` and ``like``)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
         raise SpecError(str(path), "(file)", "a readable .fis file", exc.strerror) from None
-    return parse_fis(text, str(path), threshold)
+    return import_fis(text, str(path), options, like)
 
 
-def parse_fis(text: str, source: str = "<fis>", threshold: float = 0.2) -> Spec:
-    """Parse .fis text (see the module docstring for what is accepted)."""
-    sections = _sections(text, source)
+def parse_fis(text: str, source: str = "<fis>", threshold: float | None = None) -> Spec:
+    """The spec of .fis text, with an optional Algorithm-1 threshold (notes dropped)."""
+    options = {} if threshold is None else {"brake.threshold": threshold}
+    return import_fis(text, source, options).spec
+
+
+def import_fis(
+    text: str, source: str = "<fis>", options: dict[str, Any] | None = None, like: Spec | None = None
+) -> Imported:
+    """Parse .fis text into a validated spec.
+
+    The keys of :data:`CARRIED` are taken, in this order of precedence, from ``options`` (the
+    caller's flags, spec keys such as ``"brake.threshold"``), the file's ``% mamr:`` lines, the
+    spec ``like``, and defaults; every default and every key taken from ``like`` is noted.
+    """
+    sections, in_file = _sections(text, source)
+    notes: list[str] = []
     system = sections.get("System")
     if not isinstance(system, dict):
         raise SpecError(source, "[System]", "a [System] section", "nothing")
     kind = _value(system, "Type", source, "System").lower()
     if kind != "mamdani":
         raise SpecError(source, "[System] Type", "'mamdani'", kind)
-    for key, expected in (("NumInputs", "3"), ("NumOutputs", "1")):
+    for key, expected in (("NumInputs", 3), ("NumOutputs", 1)):
         found = _value(system, key, source, "System")
-        if found != expected:
+        if _whole(found, source, f"[System] {key}") != expected:
             raise SpecError(source, f"[System] {key}", f"{expected} (e_theta, e_y, de_theta -> F)", found)
     defuzz = _value(system, "DefuzzMethod", source, "System").lower()
-    if defuzz != "centroid":
-        raise SpecError(source, "[System] DefuzzMethod", "'centroid'", defuzz)
+    if defuzz not in DEFUZZ_METHODS:
+        raise SpecError(source, "[System] DefuzzMethod", " or ".join(DEFUZZ_METHODS), defuzz)
     operators = {}
     for key, (name, choices) in _FIS_OPERATORS.items():
         value = _value(system, key, source, "System").lower() if key in system else choices[0]
         if value not in choices:
             raise SpecError(source, f"[System] {key}", " or ".join(choices), value)
         operators[name] = value
-    variables = [_variable(sections, f"Input{i + 1}", source) for i in range(3)]
-    output = _variable(sections, "Output1", source)
+    variables = [_variable(sections, f"Input{i + 1}", source, notes) for i in range(3)]
+    output = _variable(sections, "Output1", source, notes)
+    carried, sources = _carried(options or {}, in_file, like, output, source, notes)
+    _check_output_range(output, carried["brake.threshold"], sources["brake.threshold"], source)
+    described = "imported from MATLAB .fis; inputs " + ", ".join(
+        f"{v['_fis_name']} -> {n}" for v, n in zip(variables, INPUT_NAMES)
+    )
     data = {
         "meta": {
             "name": _value(system, "Name", source, "System") or Path(source).stem,
-            "description": "imported from MATLAB .fis; inputs " + ", ".join(
-                f"{v['_fis_name']} -> {n}" for v, n in zip(variables, INPUT_NAMES)
-            ),
+            "description": carried.get("meta.description", described),
         },
         "inputs": {n: _strip(v) for n, v in zip(INPUT_NAMES, variables)},
         "output": {"name": output["_fis_name"], **_strip(output)},
         "operators": operators,
+        "defuzzification": {"method": defuzz},
         "rules": {"list": _rules(sections.get("Rules", []), variables, output, source)},
-        "brake": {"threshold": threshold},
+        "brake": {},
+        "lut": {},
     }
-    return parse_spec(data, source)
+    for key, value in carried.items():
+        if key != "meta.description":
+            table, name = key.split(".")
+            data[table][name] = value
+    try:
+        spec = parse_spec(data, source)
+    except SpecError as exc:
+        raise _located(exc, sources) from None
+    return Imported(spec=spec, notes=tuple(notes))
+
+
+def _carried(
+    options: dict[str, Any], in_file: dict, like: Spec | None, output: dict, source: str, notes: list[str]
+) -> tuple[dict[str, Any], dict[str, str]]:
+    """Each carried key's value and where it came from (noting defaults and --like values)."""
+    from_like = _options_of(like) if like is not None else {}
+    values: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    for key, flag in CARRIED.items():
+        if key in options:
+            values[key], sources[key] = options[key], flag or key
+        elif key in in_file:
+            values[key], sources[key] = in_file[key][1], f"{source} line {in_file[key][0]}"
+        elif key in from_like:
+            values[key], sources[key] = from_like[key], f"--like {like.source}"  # type: ignore[union-attr]
+            notes.append(f"{key} = {_toml_value(values[key])} (from --like {like.source})")  # type: ignore[union-attr]
+        else:
+            default = _default(key, output)
+            if default is None:
+                continue
+            values[key], sources[key] = default, "default"
+            how = f"; pass {flag} to choose" if flag else "; pass --like SPEC to choose"
+            why = _DEFAULT_WHY.get(key, "")
+            notes.append(f"{key} = {_toml_value(default)} (default{why}{how})")
+    return values, sources
+
+
+_DEFAULT_WHY = {
+    "brake.threshold": ": a fifth of the output range's smaller half-width, in F's units",
+    "brake.hysteresis": ": none",
+    "defuzzification.samples": ": MATLAB's 101 points",
+    "defuzzification.no_rule_fired": ": MATLAB's middle of the output range",
+}
+
+
+def _default(key: str, output: dict) -> Any:
+    """What an imported design gets when nothing says otherwise (None: the spec's own default)."""
+    lo, hi = output["universe"]
+    lut = LutOptions()
+    defaults = {
+        "brake.threshold": round(DEFAULT_THRESHOLD_FRACTION * min(-lo, hi), 12) if lo < 0 < hi else None,
+        "brake.hysteresis": 0.0,
+        "defuzzification.samples": 101,
+        # MATLAB's evalfis answers the mid-range when no rule fires, and the lab checked its
+        # design against evalfis: an imported file keeps MATLAB's meaning (see docs/spec-format.md).
+        "defuzzification.no_rule_fired": "matlab",
+        "lut.points": list(lut.points),
+        "lut.entry_bits": lut.entry_bits,
+        "lut.breakpoints": lut.breakpoints,
+        "lut.fit": lut.fit,
+    }
+    return defaults.get(key)
+
+
+def _options_of(spec: Spec) -> dict[str, Any]:
+    """The carried keys of ``spec`` as spec-file values."""
+    lut = spec.lut
+    breakpoints = (
+        lut.breakpoints if isinstance(lut.breakpoints, str)
+        else {n: list(axis) for n, axis in zip(INPUT_NAMES, lut.breakpoints)}
+    )
+    return {
+        "brake.threshold": spec.brake.threshold,
+        "brake.hysteresis": spec.brake.hysteresis,
+        "defuzzification.samples": spec.defuzz.samples,
+        "defuzzification.no_rule_fired": spec.defuzz.no_rule_fired,
+        "lut.points": list(lut.points),
+        "lut.entry_bits": lut.entry_bits,
+        "lut.breakpoints": breakpoints,
+        "lut.fit": lut.fit,
+        "output.unit": spec.output.unit,
+        "meta.description": spec.description,
+    }
+
+
+def _check_output_range(output: dict, threshold: Any, origin: str | None, source: str) -> None:
+    """Algorithm 1 brakes on the sign of F: the output range must hold [-T, T]."""
+    lo, hi = output["universe"]
+    found = f"[{lo:g} {hi:g}]"
+    if not lo < 0 < hi:
+        raise SpecError(
+            source, "[Output1] Range",
+            "a range with negative and positive F (Algorithm 1: F >= T brake 1, F <= -T brake 2, "
+            "|F| < T none); shift the output's Range and MF parameters so that 'no brake' is F = 0",
+            found,
+        )
+    if isinstance(threshold, (int, float)) and not isinstance(threshold, bool):
+        if not 0 < threshold < min(-lo, hi):
+            raise SpecError(
+                source, "[Output1] Range",
+                f"a range containing [-T, T] for the brake threshold T = {threshold:g} "
+                f"(from {origin}); pass --threshold T with 0 < T < {min(-lo, hi):g}, in F's units",
+                found,
+            )
+
+
+def _located(exc: SpecError, sources: dict[str, str]) -> SpecError:
+    """A spec error about a carried key, re-addressed to where its value came from."""
+    carried = [k for k in sources if exc.key == k or exc.key.startswith(k + ".")]
+    origin = sources[carried[0]] if carried else None
+    if origin is None or origin == exc.key:
+        return exc
+    return SpecError(exc.source, f"{exc.key} (from {origin})", exc.expected, exc.found)
 
 
 def _strip(var: dict) -> dict:
     return {k: v for k, v in var.items() if not k.startswith("_")}
 
 
-def _variable(sections: dict, name: str, source: str) -> dict:
+def term_key(name: str) -> str:
+    """A spec term name (ASCII letters, digits, _; not starting with a digit) for a .fis MF name."""
+    key = re.sub(r"[^A-Za-z0-9_]+", "_", name.strip()).strip("_") or "mf"
+    return f"t_{key}" if key[0].isdigit() else key
+
+
+def _variable(sections: dict, name: str, source: str, notes: list[str]) -> dict:
     section = sections.get(name)
     if not isinstance(section, dict):
         raise SpecError(source, f"[{name}]", f"a [{name}] section", "nothing")
     universe = _numbers(_value(section, "Range", source, name), source, f"[{name}] Range")
-    count = int(_value(section, "NumMFs", source, name))
-    terms = {}
+    if len(universe) != 2:
+        raise SpecError(source, f"[{name}] Range", "[lo hi]", section["Range"][1])
+    count = _whole(_value(section, "NumMFs", source, name), source, f"[{name}] NumMFs")
+    terms: dict[str, dict] = {}
+    first_mf: dict[str, str] = {}
     for index in range(1, count + 1):
         key = f"MF{index}"
         match = _MF_LINE.match(section.get(key, (0, ""))[1])
         if not match:
             raise SpecError(source, f"[{name}] {key}", "'name':'kind',[params]", section.get(key, (0, None))[1])
+        label, kind = match["name"], match["kind"]
+        if label in first_mf:
+            raise SpecError(
+                source, f"[{name}] {key}",
+                f"an MF name not used by another MF of this variable ({first_mf[label]} is also {label!r}; "
+                "rules address MFs by position, so rename one)",
+                label,
+            )
+        first_mf[label] = key
         params = _numbers(match["params"], source, f"[{name}] {key}")
-        terms[match["name"]] = {"mf": match["kind"], "params": params}
+        if kind == "trimf" and len(params) == 4:
+            # Old files carry a 4th number; MATLAB's trimf reads the first three and ignores it.
+            notes.append(f"[{name}] {key} {label!r}: trimf with 4 parameters, the 4th ({params[3]:g}) "
+                         "dropped as MATLAB does")
+            params = params[:3]
+        term = term_key(label)
+        if term != label:
+            notes.append(f"[{name}] {key}: MF name {label!r} becomes the term {term} "
+                         "(spec term names are letters, digits and _)")
+        if term in terms:
+            raise SpecError(source, f"[{name}] {key}",
+                            f"MF names that stay distinct as term names (two become {term})", label)
+        terms[term] = {"mf": kind, "params": params}
     return {"_fis_name": _value(section, "Name", source, name), "universe": universe, "terms": terms}
 
 
@@ -137,11 +377,12 @@ def _rules(lines: list, inputs: list[dict], output: dict, source: str) -> list[d
     rules = []
     for number, line in lines:
         match = _RULE_LINE.match(line)
+        where = f"[Rules] line {number}"
         if not match:
-            raise SpecError(source, f"[Rules] line {number}", "'a b c, o (weight) : connection'", line)
-        indices = [int(v) for v in match["terms"].replace(",", " ").split()]
+            raise SpecError(source, where, "'a b c, o (weight) : connection'", line)
+        indices = [_whole(v, source, where) for v in match["terms"].replace(",", " ").split()]
         if len(indices) != 4:
-            raise SpecError(source, f"[Rules] line {number}", "3 input indices and 1 output index", line)
+            raise SpecError(source, where, "3 input indices and 1 output index", line)
         condition = {}
         for name, var, index in zip(INPUT_NAMES, inputs, indices[:3]):
             if index:
@@ -149,15 +390,19 @@ def _rules(lines: list, inputs: list[dict], output: dict, source: str) -> list[d
                 condition[name] = f"not {term}" if index < 0 else term
         out_index = indices[3]
         if out_index <= 0 or out_index > len(output["terms"]):
-            raise SpecError(source, f"[Rules] line {number}", "an output index 1..NumMFs (no NOT)", out_index)
-        connection = match["conn"]
-        if connection not in ("1", "2"):
-            raise SpecError(source, f"[Rules] line {number}", "connection 1 (AND) or 2 (OR)", connection)
+            raise SpecError(source, where, "an output index 1..NumMFs (no NOT)", out_index)
+        connection = _whole(match["conn"], source, where)
+        if connection not in (1, 2):
+            raise SpecError(source, where, "connection 1 (AND) or 2 (OR)", connection)
+        try:
+            weight = float(match["weight"])
+        except ValueError:
+            raise SpecError(source, where, "a weight in ( )", match["weight"]) from None
         rules.append({
             "if": condition,
             "then": list(output["terms"])[out_index - 1],
-            "weight": float(match["weight"]),
-            "connective": "and" if connection == "1" else "or",
+            "weight": weight,
+            "connective": "and" if connection == 1 else "or",
         })
     return rules
 
@@ -168,8 +413,19 @@ def _num(value: float) -> str:
     return text.removesuffix(".0")
 
 
+def _toml_value(value: Any) -> str:
+    """A carried value as TOML text (what a ``% mamr:`` line holds)."""
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return json.dumps(value)
+
+
 def write_fis(spec: Spec) -> str:
-    """The spec as a MATLAB .fis (Mamdani, version 2.0 syntax)."""
+    """The spec as a MATLAB .fis (Mamdani, version 2.0 syntax) plus ``% mamr:`` option lines."""
     ops = spec.operators
     lines = [
         "[System]",
@@ -183,7 +439,7 @@ def write_fis(spec: Spec) -> str:
         f"OrMethod='{ops.or_}'",
         f"ImpMethod='{ops.implication}'",
         f"AggMethod='{ops.aggregation}'",
-        "DefuzzMethod='centroid'",
+        f"DefuzzMethod='{spec.defuzz.method}'",
         "",
     ]
     for index, var in enumerate(spec.inputs, start=1):
@@ -196,6 +452,8 @@ def write_fis(spec: Spec) -> str:
             terms[a.input] = -(a.term + 1) if a.negated else a.term + 1
         conn = 1 if rule.connective == "and" else 2
         lines.append(f"{' '.join(map(str, terms))}, {rule.consequent + 1} ({_num(rule.weight)}) : {conn}")
+    lines += ["", "% What a .fis has no key for, read back by mamr-codegen import-fis (MATLAB skips comments):"]
+    lines += [f"% mamr: {key} = {_toml_value(value)}" for key, value in _options_of(spec).items()]
     return "\n".join(lines) + "\n"
 
 

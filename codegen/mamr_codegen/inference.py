@@ -1,12 +1,17 @@
-"""Float reference: Mamdani inference with centroid defuzzification, vectorised with numpy.
+"""Float reference: Mamdani inference, vectorised with numpy.
 
 This is the design's ground truth: the LUT compiler tabulates it and the report measures the
 fixed-point table against it. It follows MATLAB's ``evalfis`` for Mamdani systems: inputs are
 saturated at their universe bounds, rule strength = AND/OR of antecedent degrees times the
 rule weight, implication clips (min) or scales (prod) the consequent set, the rule outputs are
-aggregated (max or sum) and the centroid is taken over ``samples`` equally spaced points of the
-output universe, both ends included. When the aggregated set is empty the output is the spec's
-``no_rule_fired`` value.
+aggregated (max or sum) and the aggregated set, sampled at ``samples`` equally spaced points of
+the output universe (both ends included), is defuzzified as MATLAB's ``defuzz`` does:
+
+* centroid: sum(y mu) / sum(mu);
+* bisector: the first sample at which the running sum of mu reaches half of sum(mu);
+* mom, som, lom: the mean, smallest and largest y at which mu is at its maximum.
+
+When the aggregated set is empty (sum(mu) = 0) the output is the spec's ``no_rule_fired``.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ class FloatEngine:
         """``closed_form=False`` forces the sampled aggregation even where a closed form exists
         (the tests use it to check one against the other)."""
         self.spec = spec
+        # The closed forms below are centroid identities; the other defuzzifiers need the set.
+        closed_form = closed_form and spec.defuzz.method == "centroid"
         self.y = output_samples(spec.output, spec.defuzz.samples)
         self.out_degrees = np.stack(
             [membership.evaluate(t.mf, t.params, self.y) for t in spec.output.terms]
@@ -119,8 +126,27 @@ class FloatEngine:
         else:
             sets = [(w[r], self.out_degrees[rule.consequent]) for r, rule in enumerate(spec.rules)]
         agg = self._aggregate(sets)
+        if spec.defuzz.method != "centroid":
+            return self._defuzzify(agg)
         num, den = (agg @ self.moments).T
         return self._centroid(num, den)
+
+    def _defuzzify(self, agg: np.ndarray) -> np.ndarray:
+        """Bisector, mom, som or lom of each row of the sampled aggregated set (MATLAB's defuzz)."""
+        method = self.spec.defuzz.method
+        total = agg.sum(axis=1)
+        if method == "bisector":
+            reached = np.cumsum(agg, axis=1) >= (total / 2.0)[:, None]
+            crisp = self.y[np.argmax(reached, axis=1)]
+        else:
+            at_peak = agg == agg.max(axis=1, keepdims=True)
+            if method == "mom":
+                crisp = (at_peak @ self.y) / at_peak.sum(axis=1)
+            elif method == "som":  # y ascends, so the first sample at the peak is the smallest
+                crisp = self.y[np.argmax(at_peak, axis=1)]
+            else:
+                crisp = self.y[len(self.y) - 1 - np.argmax(at_peak[:, ::-1], axis=1)]
+        return np.where(total > 0, crisp, self.spec.defuzz.no_rule_fired)
 
     def _centroid(self, num: np.ndarray, den: np.ndarray) -> np.ndarray:
         """num / den, or the no-rule-fired value where the aggregated set is empty."""

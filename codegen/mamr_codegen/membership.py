@@ -15,6 +15,12 @@ gaussmf   [sigma c]       exp(-(x - c)^2 / (2 sigma^2))
 sigmf     [a c]           1 / (1 + exp(-a (x - c))); a < 0 falls, a > 0 rises
 smf       [a b]           S-curve: 0 up to a, quadratic spline, 1 from b on
 zmf       [a b]           Z-curve: 1 up to a, quadratic spline, 0 from b on
+gbellmf   [a b c]         generalised bell 1 / (1 + |(x - c) / a|^(2 b))
+pimf      [a b c d]       smf [a b] times zmf [c d]: feet a and d, shoulders b and c
+dsigmf    [a1 c1 a2 c2]   |sigmf [a1 c1] - sigmf [a2 c2]|
+psigmf    [a1 c1 a2 c2]   sigmf [a1 c1] * sigmf [a2 c2]
+gauss2mf  [s1 c1 s2 c2]   gaussmf [s1 c1] left of c1, gaussmf [s2 c2] right of c2, 1 between
+                          (with c1 > c2 the product of the two one-sided curves, as MATLAB)
 ========  ==============  =====================================================
 """
 
@@ -92,6 +98,38 @@ def zmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
     return np.where(x >= b, 0.0, y)
 
 
+def gbellmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Generalised bell; b <= 0 gives MATLAB's 0.5 (b = 0) or 0 (b < 0) exactly at x = c."""
+    a, b, c = p
+    with np.errstate(divide="ignore"):  # 0 ** negative b is inf: the degree 0 MATLAB gives there
+        return 1.0 / (1.0 + (((x - c) / a) ** 2) ** b)
+
+
+def pimf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Pi shape: MATLAB's definition is literally smf(x, [a b]) .* zmf(x, [c d])."""
+    a, b, c, d = p
+    return smf(x, (a, b)) * zmf(x, (c, d))
+
+
+def dsigmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Absolute difference of two sigmoids (MATLAB and fuzzylite take |.|, scikit-fuzzy does not)."""
+    return np.abs(sigmf(x, p[0:2]) - sigmf(x, p[2:4]))
+
+
+def psigmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Product of two sigmoids (a bump when the slopes have opposite signs)."""
+    return sigmf(x, p[0:2]) * sigmf(x, p[2:4])
+
+
+def gauss2mf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
+    """Two-sided Gaussian: each side's curve only acts beyond its own centre."""
+    s1, c1, s2, c2 = p
+    x = np.asarray(x, dtype=float)
+    left = np.where(x <= c1, gaussmf(x, (s1, c1)), 1.0)
+    right = np.where(x >= c2, gaussmf(x, (s2, c2)), 1.0)
+    return left * right
+
+
 FUNCTIONS: dict[str, MembershipFn] = {
     "trimf": trimf,
     "trapmf": trapmf,
@@ -99,6 +137,11 @@ FUNCTIONS: dict[str, MembershipFn] = {
     "sigmf": sigmf,
     "smf": smf,
     "zmf": zmf,
+    "gbellmf": gbellmf,
+    "pimf": pimf,
+    "dsigmf": dsigmf,
+    "psigmf": psigmf,
+    "gauss2mf": gauss2mf,
 }
 
 PARAM_NAMES: dict[str, tuple[str, ...]] = {
@@ -108,6 +151,11 @@ PARAM_NAMES: dict[str, tuple[str, ...]] = {
     "sigmf": ("a", "c"),
     "smf": ("a", "b"),
     "zmf": ("a", "b"),
+    "gbellmf": ("a", "b", "c"),
+    "pimf": ("a", "b", "c", "d"),
+    "dsigmf": ("a1", "c1", "a2", "c2"),
+    "psigmf": ("a1", "c1", "a2", "c2"),
+    "gauss2mf": ("sigma1", "c1", "sigma2", "c2"),
 }
 
 
@@ -126,6 +174,12 @@ def check_params(kind: str, params: tuple[float, ...]) -> str | None:
         return "sigma != 0"
     if kind == "sigmf" and params[0] == 0:
         return "a != 0 (a zero slope is a constant 0.5)"
+    if kind in ("dsigmf", "psigmf") and 0 in (params[0], params[2]):
+        return "a1 != 0 and a2 != 0 (a zero slope is a constant 0.5)"
+    if kind == "gbellmf" and params[0] == 0:
+        return "a != 0 (the bell's half-width)"
+    if kind == "gauss2mf" and 0 in (params[0], params[2]):
+        return "sigma1 != 0 and sigma2 != 0"
     return None
 
 

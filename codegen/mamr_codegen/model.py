@@ -70,7 +70,8 @@ class Operators:
 
 @dataclass(frozen=True)
 class Defuzzification:
-    """Centroid over ``samples`` equally spaced points of the output universe, ends included.
+    """``method`` (centroid, bisector, mom, som, lom) over ``samples`` equally spaced points of
+    the output universe, ends included.
 
     ``no_rule_fired`` is the crisp output when the aggregated set is empty: 0.0 is "no brake"
     (inside the Algorithm-1 band), MATLAB itself returns the middle of the output universe.

@@ -39,6 +39,9 @@ else:  # pragma: no cover - exercised on 3.10 only
 SPEC_DIR = Path(__file__).with_name("specs")
 DEFAULT_SPEC = SPEC_DIR / "paper.toml"
 
+# MATLAB's DefuzzMethod names; how each reads the sampled output set is in mamr_codegen.inference.
+DEFUZZ_METHODS = ("centroid", "bisector", "mom", "som", "lom")
+
 OPERATOR_CHOICES = {
     "and": ("min", "prod"),
     "or": ("max", "probor"),
@@ -239,7 +242,7 @@ def _operators(r: _Reader, data: dict) -> Operators:
 def _defuzz(r: _Reader, data: dict, output: Variable) -> Defuzzification:
     path = "defuzzification."
     r.only_keys(data, ("method", "samples", "no_rule_fired"), path)
-    method = r.choice(data, "method", path, ("centroid",), "centroid")
+    method = r.choice(data, "method", path, DEFUZZ_METHODS, "centroid")
     samples = r.integer(data, "samples", path, 101)
     if samples < 2:
         raise r.fail(f"{path}samples", "an integer >= 2 (101 is MATLAB's default)", samples)
