@@ -190,7 +190,13 @@ def import_fis(
     variables = [_variable(sections, f"Input{i + 1}", source, notes) for i in range(3)]
     output = _variable(sections, "Output1", source, notes)
     carried, sources = _carried(options or {}, in_file, like, output, source, notes)
-    _check_output_range(output, carried["brake.threshold"], sources["brake.threshold"], source)
+    threshold = carried.get("brake.threshold")
+    _check_output_range(output, threshold, sources.get("brake.threshold"), source)
+    if carried["defuzzification.no_rule_fired"] == "matlab" and isinstance(threshold, (int, float)):
+        middle = sum(output["universe"]) / 2.0
+        if abs(middle) >= threshold:
+            notes.append(f"where no rule fires F = {middle:g} (the middle of the output range, as MATLAB) "
+                         "engages a brake; pass --no-rule-fired no_brake for F = 0")
     described = "imported from MATLAB .fis; inputs " + ", ".join(
         f"{v['_fis_name']} -> {n}" for v, n in zip(variables, INPUT_NAMES)
     )
@@ -222,9 +228,12 @@ def _carried(
     options: dict[str, Any], in_file: dict, like: Spec | None, output: dict, source: str, notes: list[str]
 ) -> tuple[dict[str, Any], dict[str, str]]:
     """Each carried key's value and where it came from (noting defaults and --like values)."""
+    # A --like spec lends its options, not its description (the design is the file's).
     from_like = _options_of(like) if like is not None else {}
+    from_like.pop("meta.description", None)
     values: dict[str, Any] = {}
     sources: dict[str, str] = {}
+    quiet_defaults = []
     for key, flag in CARRIED.items():
         if key in options:
             values[key], sources[key] = options[key], flag or key
@@ -238,16 +247,19 @@ def _carried(
             if default is None:
                 continue
             values[key], sources[key] = default, "default"
-            how = f"; pass {flag} to choose" if flag else "; pass --like SPEC to choose"
-            why = _DEFAULT_WHY.get(key, "")
-            notes.append(f"{key} = {_toml_value(default)} (default{why}{how})")
+            if flag:
+                notes.append(f"{key} = {_toml_value(default)} (default{_DEFAULT_WHY.get(key, '')}; "
+                             f"pass {flag} to choose)")
+            else:
+                quiet_defaults.append(f"{key} = {_toml_value(default)}")
+    if quiet_defaults:
+        notes.append("defaults (pass --like SPEC to choose): " + ", ".join(quiet_defaults))
     return values, sources
 
 
 _DEFAULT_WHY = {
     "brake.threshold": ": a fifth of the output range's smaller half-width, in F's units",
     "brake.hysteresis": ": none",
-    "defuzzification.samples": ": MATLAB's 101 points",
     "defuzzification.no_rule_fired": ": MATLAB's middle of the output range",
 }
 

@@ -9,7 +9,10 @@ the output universe (both ends included), is defuzzified as MATLAB's ``defuzz`` 
 
 * centroid: sum(y mu) / sum(mu);
 * bisector: the first sample at which the running sum of mu reaches half of sum(mu);
-* mom, som, lom: the mean, smallest and largest y at which mu is at its maximum.
+* mom: the mean of the y at which mu is at its maximum;
+* som, lom: of those y, the one smallest / largest in magnitude (the first in y order on a tie),
+  as MATLAB's evalfis engine picks them; fuzzylite and scikit-fuzzy take the signed smallest /
+  largest, which is the same wherever the maxima lie on one side of 0.
 
 When the aggregated set is empty (sum(mu) = 0) the output is the spec's ``no_rule_fired``.
 """
@@ -140,12 +143,13 @@ class FloatEngine:
             crisp = self.y[np.argmax(reached, axis=1)]
         else:
             at_peak = agg == agg.max(axis=1, keepdims=True)
+            size = np.abs(self.y)[None, :]
             if method == "mom":
                 crisp = (at_peak @ self.y) / at_peak.sum(axis=1)
-            elif method == "som":  # y ascends, so the first sample at the peak is the smallest
-                crisp = self.y[np.argmax(at_peak, axis=1)]
+            elif method == "som":  # argmin/argmax return the first of equal keys, as MATLAB
+                crisp = self.y[np.argmin(np.where(at_peak, size, np.inf), axis=1)]
             else:
-                crisp = self.y[len(self.y) - 1 - np.argmax(at_peak[:, ::-1], axis=1)]
+                crisp = self.y[np.argmax(np.where(at_peak, size, -1.0), axis=1)]
         return np.where(total > 0, crisp, self.spec.defuzz.no_rule_fired)
 
     def _centroid(self, num: np.ndarray, den: np.ndarray) -> np.ndarray:

@@ -42,6 +42,21 @@ SPOT_VALUES = [
     ("zmf", (3, 7), 5.0, 0.5),
     ("zmf", (3, 7), 2.0, 1.0),
     ("zmf", (3, 7), 8.0, 0.0),
+    ("gbellmf", (2, 3, 1), 3.0, 0.5),  # |(3-1)/2| = 1
+    ("gbellmf", (2, 3, 1), 5.0, 1 / (1 + 2**6)),
+    ("gbellmf", (2, 0, 1), 1.0, 0.5),  # b = 0 at the centre: MATLAB's 0.5
+    ("gbellmf", (2, -1, 1), 1.0, 0.0),  # b < 0 at the centre: MATLAB's 0
+    ("pimf", (1, 4, 6, 9), 5.0, 1.0),
+    ("pimf", (1, 4, 6, 9), 2.0, 2 * (1 / 3) ** 2),  # smf rising half
+    ("pimf", (1, 4, 6, 9), 8.0, 2 * (1 / 3) ** 2),  # zmf falling half
+    ("pimf", (1, 6, 4, 9), 5.0, (1 - 2 * (1 / 5) ** 2) * (1 - 2 * (1 / 5) ** 2)),  # b > c: the product
+    ("dsigmf", (2, 1, 2, 5), 3.0, 1 / (1 + math.exp(-4)) - 1 / (1 + math.exp(4))),
+    ("dsigmf", (2, 5, 2, 1), 3.0, 1 / (1 + math.exp(-4)) - 1 / (1 + math.exp(4))),  # |.|, not < 0
+    ("psigmf", (2, 1, -2, 5), 3.0, 1 / (1 + math.exp(-4)) ** 2),
+    ("gauss2mf", (1, 2, 3, 6), 4.0, 1.0),  # flat between the centres
+    ("gauss2mf", (1, 2, 3, 6), 1.0, math.exp(-0.5)),
+    ("gauss2mf", (1, 2, 3, 6), 9.0, math.exp(-0.5)),
+    ("gauss2mf", (1, 2, 3, -2), 0.0, math.exp(-2.0) * math.exp(-4 / 18)),  # c1 > c2: both sides act
 ]
 
 
@@ -62,6 +77,17 @@ def _skfuzzy(kind, p, x):
         return skfuzzy.sigmf(x, p[1], p[0])
     if kind == "smf":
         return skfuzzy.smf(x, p[0], p[1])
+    if kind == "gbellmf":
+        return skfuzzy.gbellmf(x, *p)
+    if kind == "pimf":
+        return skfuzzy.pimf(x, *p)
+    if kind == "dsigmf":  # scikit-fuzzy's is signed; MATLAB's and fuzzylite's take |.|
+        return np.abs(skfuzzy.dsigmf(x, p[1], p[0], p[3], p[2]))
+    if kind == "psigmf":
+        return skfuzzy.psigmf(x, p[1], p[0], p[3], p[2])
+    if kind == "gauss2mf":
+        return skfuzzy.gauss2mf(x, p[1], p[0], p[3], p[2])
+    assert kind == "zmf"
     return skfuzzy.zmf(x, p[0], p[1])
 
 
@@ -71,11 +97,20 @@ def _params(kind):
     if kind in ("trimf", "trapmf"):
         n = 3 if kind == "trimf" else 4
         return st.lists(v, min_size=n, max_size=n, unique=True).map(sorted).map(tuple)
+    if kind == "pimf":  # scikit-fuzzy's wants a <= b <= c <= d; spline halves not degenerate
+        ordered = st.lists(v, min_size=4, max_size=4).map(sorted).map(tuple)
+        return ordered.filter(lambda t: t[1] - t[0] > 1e-3 and t[3] - t[2] > 1e-3)
     if kind in ("smf", "zmf"):
         return st.tuples(v, v).filter(lambda t: t[1] - t[0] > 1e-3)
     nonzero = st.floats(0.05, 10).flatmap(lambda m: st.sampled_from([m, -m]))
     if kind == "gaussmf":
         return st.tuples(st.floats(0.05, 20), v)
+    if kind == "gbellmf":
+        return st.tuples(nonzero, st.floats(0.2, 5), v)
+    if kind in ("dsigmf", "psigmf"):
+        return st.tuples(nonzero, v, nonzero, v)
+    if kind == "gauss2mf":  # scikit-fuzzy's wants c1 <= c2 (the ordered case is checked by hand)
+        return st.tuples(st.floats(0.05, 20), v, st.floats(0.05, 20), v).filter(lambda t: t[1] <= t[3])
     return st.tuples(nonzero, v)
 
 
@@ -98,6 +133,10 @@ def test_agrees_with_scikit_fuzzy_and_stays_in_unit_interval(kind, data):
         ("trapmf", (1, 2), "4 numbers"),
         ("gaussmf", (0, 1), "sigma != 0"),
         ("sigmf", (0, 1), "a != 0"),
+        ("gbellmf", (0, 2, 1), "a != 0"),
+        ("dsigmf", (1, 0, 0, 1), "a2 != 0"),
+        ("psigmf", (1, 0, 2), "4 numbers [a1 c1 a2 c2]"),
+        ("gauss2mf", (1, 0, 0, 1), "sigma2 != 0"),
     ],
 )
 def test_bad_parameters_are_explained(kind, params, reason):
