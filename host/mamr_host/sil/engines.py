@@ -128,8 +128,9 @@ class SilEngine:
 
     name = "sil"
 
-    def __init__(self, eeprom: bytes | None = None) -> None:
-        self.core = FirmwareCore(eeprom)
+    def __init__(self, eeprom: bytes | None = None, library=None) -> None:
+        """``library``: a core library built from another table (default: the current one)."""
+        self.core = FirmwareCore(eeprom, library)
         self.reader = protocol.FrameReader()
         self.seq = 0
         self.out_scale = output_scaling().out_scale

@@ -1,0 +1,123 @@
+"""Where batches run: this machine's cores (the default) or an existing Dask cluster.
+
+One small interface, chosen by URL as the links and mocap sources are: ``local`` (or nothing)
+runs work items on a process pool with one worker per core (``local:N`` for N workers,
+``local:1`` in this process), ``dask://HOST:PORT`` sends them to the scheduler of a running
+``distributed`` cluster (the optional ``dask`` extra). No scheduling of our own: the process
+pool and Dask decide who runs what; results always come back in the order of the items.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from .errors import UserError
+
+log = logging.getLogger(__name__)
+
+#: ``progress(done, total)`` in the caller's units (items weighted by ``weights``).
+Progress = Callable[[int, int], None]
+
+
+class LocalExecutor:
+    """Work items on ``jobs`` worker processes of this machine (1: in this process)."""
+
+    def __init__(self, jobs: int | None = None) -> None:
+        self.jobs = jobs or os.cpu_count() or 1
+        if self.jobs < 1:
+            raise UserError(f"local executor: expected >= 1 worker, found {self.jobs}")
+
+    @property
+    def workers(self) -> int:
+        return self.jobs
+
+    def map(self, fn: Callable, items: Sequence, progress: Progress | None = None,
+            weights: Sequence[int] | None = None) -> list:
+        weights = list(weights or [1] * len(items))
+        total, done = sum(weights), 0
+        if self.jobs == 1 or len(items) <= 1:
+            out = []
+            for item, w in zip(items, weights):
+                out.append(fn(item))
+                done += w
+                if progress:
+                    progress(done, total)
+            return out
+        ctx = multiprocessing.get_context("spawn" if os.name == "nt" else "fork")
+        results: list = [None] * len(items)
+        with ProcessPoolExecutor(max_workers=min(self.jobs, len(items)), mp_context=ctx) as pool:
+            futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+            for fut in as_completed(futures):
+                i = futures[fut]
+                results[i] = fut.result()
+                done += weights[i]
+                if progress:
+                    progress(done, total)
+        return results
+
+    def close(self) -> None:
+        pass
+
+
+class DaskExecutor:
+    """Work items on an existing ``distributed`` cluster, reached through its scheduler."""
+
+    def __init__(self, address: str) -> None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise UserError("--executor dask://...: the 'distributed' package is not installed "
+                            "(pip install 'mamr[dask]')") from None
+        try:
+            self.client = Client(address, timeout=10)
+        except OSError as exc:
+            raise UserError(f"--executor: no Dask scheduler at {address}: {exc}") from None
+        log.info("dask executor: %s", self.client)
+
+    @property
+    def workers(self) -> int:
+        return max(1, sum(self.client.nthreads().values()))
+
+    def map(self, fn: Callable, items: Sequence, progress: Progress | None = None,
+            weights: Sequence[int] | None = None) -> list:
+        from distributed import as_completed as dask_completed
+
+        weights = list(weights or [1] * len(items))
+        total, done = sum(weights), 0
+        # pure=False: two equal items are two runs (a seed may repeat on purpose).
+        futures = self.client.map(fn, list(items), pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list = [None] * len(items)
+        for fut in dask_completed(futures):
+            i = index[fut.key]
+            results[i] = fut.result()
+            done += weights[i]
+            if progress:
+                progress(done, total)
+        return results
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def make_executor(url: str | None = None):
+    """``local`` / ``local:N`` / ``dask://HOST:PORT`` (None: local on all cores)."""
+    url = (url or "local").strip()
+    if url == "local":
+        return LocalExecutor()
+    if url.startswith("local:"):
+        try:
+            return LocalExecutor(int(url.split(":", 1)[1]))
+        except ValueError:
+            raise UserError(f"--executor {url!r}: expected local:N with N a number of "
+                            f"workers") from None
+    if url.startswith("dask://"):
+        hostport = url[len("dask://"):]
+        if not hostport or ":" not in hostport:
+            raise UserError(f"--executor {url!r}: expected dask://HOST:PORT")
+        return DaskExecutor(f"tcp://{hostport}")
+    raise UserError(f"--executor {url!r}: expected local, local:N or dask://HOST:PORT")
