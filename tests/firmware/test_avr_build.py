@@ -34,7 +34,9 @@ def test_lut_share_is_measured(build):
 
 
 def test_flash_within_budget(build):
-    assert build.flash_budget == 16384
+    # The UNO budget (DESIGN.md): 24 KB of the 32 KB, the rest is headroom for PlatformIO's newer
+    # toolchain and the bootloader; platformio.ini must not drift above it.
+    assert build.flash_budget == 24576
     assert build.flash_bytes <= build.flash_budget, build.summary()
 
 
