@@ -9,12 +9,15 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__, algorithm1, fis, report
+from . import validate as V
 from .cemit import emit_header
 from .errors import UserError, run_cli
 from .inference import FloatEngine
@@ -35,8 +38,49 @@ The default spec is {spec}.
 """
 
 
+#: Spec and .fis files are a few KiB; anything near this is not one (and would be read whole).
+MAX_SPEC_BYTES = 1 << 20
+SPEC = V.input_file(max_bytes=MAX_SPEC_BYTES, as_path=True)
+
+
+IMPORT_EPILOG = """\
+examples:
+  mamr-codegen import-fis lab.fis -o lab.toml                  defaults printed on stderr
+  mamr-codegen import-fis lab.fis --threshold 1.3 -o lab.toml  output range [-10 10]: T in F's units
+  mamr-codegen import-fis lab.fis --like specs/paper.toml      brake and table options of the paper's
+  mamr-codegen import-fis lab.fis -o lab.toml && mamr-codegen check lab.toml
+
+accepted beyond MATLAB's own output: '#' comment lines, indices written 1.000, trimf with 4
+numbers (the 4th dropped, as MATLAB does), MF names that are not identifiers (renamed, printed).
+refused by name: duplicate MF names in one variable, an output range without F < 0 < F (Algorithm 1
+brakes on the sign of F), Sugeno systems, other than 3 inputs and 1 output.
+"""
+
+
+def _paragraph(text: str) -> str:
+    """Help text wrapped to 88 columns (the raw formatter keeps the examples' layout as written)."""
+    return textwrap.fill(text, width=88)
+
+
+def _no_rule_fired(text: str):
+    """--no-rule-fired: matlab, no_brake or a finite number."""
+    if text in ("matlab", "no_brake"):
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise UserError(f"expected matlab, no_brake or a finite number, found {text!r}")
+    return value
+
+
+NO_RULE_FIRED = V.parsed(_no_rule_fired, bad=["", "nan", "inf", "median"], kind="no-rule-fired value",
+                         example="matlab")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = V.OneLineParser(
         prog="mamr-codegen",
         description="Fuzzy controller spec (TOML) -> float reference -> certified fixed-point "
         "lookup table -> C header for the MAMR firmware.",
@@ -47,16 +91,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("build", help="compile a spec into the C lookup-table header")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
-    p.add_argument("-o", "--output", type=Path, help=f"header to write (default: {display(DEFAULT_HEADER)})")
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
+    p.add_argument("-o", "--output", type=V.output_file((".h",), make_parents=True, as_path=True), help=f"header to write (default: {display(DEFAULT_HEADER)})")
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if the header differs")
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("report", help="measure the LUT against the float design at a few grid sizes")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--points", type=int, default=report.RANDOM_POINTS, help="random inputs (default 1000000)")
-    p.add_argument("--grid", type=int, default=report.GRID_PER_AXIS, help="dense grid points per axis (default 101)")
+    p.add_argument("--points", type=V.integer(1, 10**8), default=report.RANDOM_POINTS, help="random inputs (default 1000000)")
+    p.add_argument("--grid", type=V.integer(2, 301), default=report.GRID_PER_AXIS, help="dense grid points per axis (default 101)")
     p.add_argument("--only-spec-size", action="store_true", help="measure the spec's grid size only")
     p.set_defaults(func=cmd_report)
 
@@ -67,8 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
         "e_theta,e_y,de_theta,F,brake1,brake2 (F in output units, brakes 0/1 by Algorithm 1).",
     )
     p.add_argument("--engine", choices=("float", "lut"), required=True, help="float design or the integer LUT")
-    p.add_argument("--spec", type=Path, default=DEFAULT_SPEC)
-    p.add_argument("--csv", type=Path, required=True, help="input CSV ('-' for stdin)")
+    p.add_argument("--spec", type=SPEC, default=DEFAULT_SPEC)
+    p.add_argument("--csv", type=V.input_file(allow_stdin=True, as_path=True), required=True, help="input CSV ('-' for stdin)")
     p.add_argument(
         "--sequence", action="store_true",
         help="treat rows as a time series and carry the hysteresis state (default: each row from rest)",
@@ -76,18 +120,55 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("check", help="validate a spec and print its summary and hash")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("import-fis", help="convert a MATLAB Fuzzy Logic Designer .fis file into a spec")
-    p.add_argument("fis", type=Path)
-    p.add_argument("-o", "--output", type=Path, help="spec TOML to write (default: stdout)")
-    p.add_argument("--threshold", type=float, default=0.2, help="Algorithm-1 threshold for the new spec")
+    p = sub.add_parser(
+        "import-fis",
+        help="convert a MATLAB / Octave / fuzzylite .fis file into a spec",
+        description=_paragraph(
+            "Read a Mamdani .fis with 3 inputs (taken in file order as e_theta [deg], e_y [m], "
+            "de_theta [deg/s]) and 1 output F, and write the equivalent spec TOML. What a .fis has no "
+            "key for (Algorithm-1 threshold and hysteresis, table options, output samples) comes from "
+            "the flags below, else from '% mamr:' comment lines (export-fis writes them), else from "
+            "--like SPEC, else from defaults; every default, renamed MF and dropped parameter is "
+            "printed on stderr."
+        ),
+        epilog=IMPORT_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("fis", type=V.input_file(max_bytes=MAX_SPEC_BYTES, as_path=True), help="the .fis file")
+    p.add_argument("-o", "--output", type=V.output_file((".toml",), make_parents=True, as_path=True),
+                   help="spec TOML to write (default: stdout)")
+    p.add_argument("--threshold", type=V.positive(), metavar="T",
+                   help="Algorithm-1 threshold in F's units: |F| >= T brakes (default: 0.2 of the output "
+                   "range's smaller half-width)")
+    p.add_argument("--hysteresis", type=V.number(0.0), metavar="H",
+                   help="an engaged brake holds until |F| < T - H, in F's units (default 0)")
+    p.add_argument("--no-rule-fired", metavar="WHAT", type=NO_RULE_FIRED,
+                   help="F when no rule fires: 'matlab' (middle of the output range, the default, as "
+                   "MATLAB's evalfis), 'no_brake' (F = 0) or a number")
+    p.add_argument("--like", type=SPEC, metavar="SPEC",
+                   help="take the options a .fis cannot hold from this spec TOML (e.g. the one exported)")
     p.set_defaults(func=cmd_import_fis)
 
-    p = sub.add_parser("export-fis", help="write a spec as a MATLAB .fis file")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
-    p.add_argument("-o", "--output", type=Path, help=".fis to write (default: stdout)")
+    p = sub.add_parser(
+        "export-fis",
+        help="write a spec as a MATLAB .fis file",
+        description=_paragraph(
+            "Write the spec as a Mamdani .fis that MATLAB's readfis, Octave and fuzzylite open. The "
+            "options a .fis has no key for are appended as '% mamr: KEY = VALUE' comment lines, which "
+            "MATLAB skips and import-fis reads back, so export -> import gives the same design."
+        ),
+        epilog="examples:\n"
+        "  mamr-codegen export-fis -o paper.fis                the default spec\n"
+        "  mamr-codegen export-fis my.toml > my.fis\n"
+        "  mamr-codegen import-fis my.fis -o again.toml        round trip: same design, same hash",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
+    p.add_argument("-o", "--output", type=V.output_file((".fis",), make_parents=True, as_path=True),
+                   help=".fis to write (default: stdout)")
     p.set_defaults(func=cmd_export_fis)
     return parser
 
@@ -114,9 +195,8 @@ def cmd_build(args) -> int:
             return 1
         print(f"{display(output)} is up to date")
         return 0
-    output.parent.mkdir(parents=True, exist_ok=True)
     if not output.is_file() or output.read_text(encoding="utf-8") != text:
-        output.write_text(text, encoding="utf-8")
+        V.write_text(output, text)
     print(f"wrote {display(output)} from {display(args.spec)}")
     return 0
 
@@ -182,15 +262,23 @@ def cmd_check(args) -> int:
         print(f"  {var.name} [{var.lo:g}, {var.hi:g}] {var.unit}: {terms}")
     ops = spec.operators
     print(f"  {len(spec.rules)} rules; and={ops.and_} or={ops.or_} implication={ops.implication} "
-          f"aggregation={ops.aggregation}; centroid over {spec.defuzz.samples} samples")
+          f"aggregation={ops.aggregation}; {spec.defuzz.method} over {spec.defuzz.samples} samples")
     print(f"  Algorithm 1: threshold {spec.brake.threshold:g}, hysteresis {spec.brake.hysteresis:g}; "
           f"LUT {'x'.join(map(str, spec.lut.points))}, {spec.lut.entry_bits}-bit entries")
     return 0
 
 
 def cmd_import_fis(args) -> int:
-    spec = fis.read_fis(args.fis, threshold=args.threshold)
-    text = fis.spec_to_toml(spec, note=f"imported from {args.fis.name} by mamr-codegen import-fis")
+    flags = {
+        "brake.threshold": args.threshold,
+        "brake.hysteresis": args.hysteresis,
+        "defuzzification.no_rule_fired": args.no_rule_fired,
+    }
+    like = load_spec(args.like) if args.like else None
+    imported = fis.read_fis(args.fis, {k: v for k, v in flags.items() if v is not None}, like)
+    for note in imported.notes:
+        print(f"import-fis: {args.fis.name}: {note}", file=sys.stderr)
+    text = fis.spec_to_toml(imported.spec, note=f"imported from {args.fis.name} by mamr-codegen import-fis")
     _emit(text, args.output)
     return 0
 
@@ -204,7 +292,7 @@ def _emit(text: str, output: Path | None) -> None:
     if output is None:
         sys.stdout.write(text)
     else:
-        output.write_text(text, encoding="utf-8")
+        V.write_text(output, text)
         print(f"wrote {output}", file=sys.stderr)
 
 

@@ -34,6 +34,8 @@ def test_lut_share_is_measured(build):
 
 
 def test_flash_within_budget(build):
+    # The UNO budget (DESIGN.md): 24 KB of the 32 KB, the rest is headroom for PlatformIO's newer
+    # toolchain and the bootloader; platformio.ini must not drift above it.
     assert build.flash_budget == 24576
     assert build.flash_bytes <= build.flash_budget, build.summary()
 
@@ -62,7 +64,7 @@ def test_cli_prints_elf_and_sizes(tmp_path, capsys):
     cli_main(["firmware", "build", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert out.startswith(str(tmp_path / "firmware.elf"))
-    assert re.search(r"flash \d+ / 24576 B \(fuzzy LUT \d+ B\), static RAM \d+ / 1024 B", out)
+    assert re.search(r"flash \d+ / 16384 B \(fuzzy LUT \d+ B\), static RAM \d+ / 1024 B", out)
 
 
 def test_cli_exit_status_follows_the_budgets(tmp_path, capsys):

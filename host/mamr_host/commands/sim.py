@@ -9,6 +9,7 @@ import shlex
 import sys
 import time
 
+from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..scenarios import DEFAULT_SCENARIO, SCENARIOS, Goal, get_scenario, parse_config
@@ -29,7 +30,8 @@ for this machine; float = the Python float design it approximates; pil = the AVR
 simavr, cycle by cycle (the offline AVR build runs on demand).
 
 presets: each scenario names its dynamics preset (`--list` shows it; docs/dynamics.md explains
-them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as printed.
+them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as printed, or
+`--preset lab.toml` for a preset file (`mamr-host presets`, `mamr-host identify`).
 
 exit status: 0 when the run parks within the paper-reproduction bands (|e_y| <= 5 cm,
 |e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not, 2 on bad input.
@@ -43,19 +45,23 @@ def register(sub) -> None:
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     allow_negative_triples(p)
     p.add_argument("--list", action="store_true", help="list the scenarios and exit")
-    p.add_argument("--scenario", default=None, metavar="NAME",
+    p.add_argument("--scenario", default=None, metavar="NAME", type=V.scenario_name(),
                    help=f"one of the paper's runs (default {DEFAULT_SCENARIO}; see --list)")
-    p.add_argument("--c0", metavar="X,Y,THETA", help="initial configuration (m, m, deg)")
-    p.add_argument("--goal", metavar="X,Y,BETA",
+    p.add_argument("--c0", metavar="X,Y,THETA", type=V.triple("--c0"), help="initial configuration (m, m, deg)")
+    p.add_argument("--goal", metavar="X,Y,BETA", type=V.triple("--goal"),
                    help="goal (m, m, deg); the angle is the parking angle beta")
     p.add_argument("--free-x", action="store_true", help="x uncontrolled: stop once y, theta converge")
-    p.add_argument("--preset", metavar="NAME", help="dynamics preset (docs/dynamics.md)")
+    p.add_argument("--preset", metavar="NAME|FILE.toml", type=V.preset_name(),
+                   help="dynamics preset: a built-in name (`mamr-host presets`) or a preset file; "
+                   "a file's [mocap] table sets the mocap latency and noise")
     p.add_argument("--engine", default="sil", choices=("sil", "float", "pil"),
                    help="controller under test (default sil)")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
-    p.add_argument("--seed", type=int, default=0, help="seed of the mocap noise (default 0)")
-    p.add_argument("--log", metavar="FILE.csv", help="write the run log (CSV, or .mcap)")
-    p.add_argument("--plot", metavar="FILE.png", help="write the paper-style figure")
+    p.add_argument("--duration", type=V.positive("s", hi=3600), metavar="S", help="simulated seconds")
+    p.add_argument("--seed", type=V.integer(0, 2**32 - 1), default=0, help="seed of the mocap noise (default 0)")
+    p.add_argument("--log", metavar="FILE.csv", type=V.output_file((".csv", ".mcap"), make_parents=True),
+                   help="write the run log (CSV, or .mcap)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   type=V.output_file((".png", ".pdf", ".svg"), make_parents=True), help="write the paper-style figure")
     p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
     p.set_defaults(func=run_command)
 
@@ -72,9 +78,11 @@ def build_scenario(args):
         changes["goal"] = Goal(gx, gy, beta, free_x=bool(args.free_x))
     if args.preset:
         from ..dynamics import get_preset
+        from ..dynamics.preset_file import mocap_scenario_fields
 
-        get_preset(args.preset)  # fails with the list of presets
+        get_preset(args.preset)  # fails with the list of presets (or the file's bad key)
         changes["preset"] = args.preset
+        changes.update(mocap_scenario_fields(args.preset))
     if changes and not args.scenario:
         changes["name"] = "custom"
         changes["description"] = "custom run from the command line"
