@@ -76,6 +76,8 @@ class SerialLink(Link):
         except serial.SerialException as exc:
             raise UserError(_open_error(path, exc)) from None
         self._ser = ser
+        if not pty and dtr:
+            _keep_dtr_after_close(ser)
 
     def write(self, data: bytes) -> None:
         try:
@@ -106,6 +108,23 @@ class SerialLink(Link):
             self._ser.close()
         except (serial.SerialException, OSError):
             pass
+
+
+def _keep_dtr_after_close(ser) -> None:
+    """Clear HUPCL: closing the port then leaves DTR asserted, so the next open raises no DTR
+    edge and a UNO is not reset again (only the first open after plugging in resets it). POSIX
+    only; where the OS refuses, the board simply resets on each open (the host copes)."""
+    try:
+        import termios
+    except ImportError:  # Windows: pyserial's DTR state is all there is
+        return
+    try:
+        attrs = termios.tcgetattr(ser.fileno())
+        if attrs[2] & termios.HUPCL:
+            attrs[2] &= ~termios.HUPCL
+            termios.tcsetattr(ser.fileno(), termios.TCSANOW, attrs)
+    except (OSError, termios.error, AttributeError, ValueError):
+        pass
 
 
 def _open_error(path: str, exc: Exception) -> str:

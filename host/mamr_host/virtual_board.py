@@ -7,6 +7,11 @@ byte ``mamr_core_tx`` produces comes back, paced at the UART's baud rate (10 bit
 a TELEMETRY takes as long on the wire as on the UNO. The core's clock is the host's monotonic
 clock in microseconds. ``mamr-host stream --port pty:PATH`` cannot tell it from a board.
 
+With ``reset_on_open`` it behaves like a genuine UNO, whose DTR line resets it whenever a host
+opens the port: the core restarts from its EEPROM image (RAM settings gone, mode IDLE) at every
+open, detected as the pty's hang-up state ending (the board keeps no terminal fd of its own
+then). End-to-end tests use it to prove a workflow survives the reset.
+
 Pulling the cable is simulated by :meth:`VirtualBoard.unplug` (``SIGUSR1`` to the CLI): the pty
 closes (the host's reads fail, as with a USB unplug) and a new pair appears after a pause,
 behind the same ``--link`` symlink, the way ``/dev/serial/by-id/...`` comes back. The firmware
@@ -62,6 +67,11 @@ class BoardEngine:
     def now_us(self) -> int:
         return int((self._clock() - self._t0) * 1e6) & 0xFFFFFFFF
 
+    def reset(self) -> None:
+        """An MCU reset: RAM gone, parameters reloaded from the EEPROM image, clock from 0."""
+        self.core.init(self.eeprom)
+        self._t0 = self._clock()
+
     def feed(self, data: bytes, cap: int = 4096) -> bytes:
         """Bytes from the host; returns what the core sends back right away (<= ``cap``)."""
         self.bytes_in += len(data)
@@ -98,8 +108,12 @@ class VirtualBoard:
     """The engine served on a pty pair; :meth:`serve` runs until :meth:`stop`."""
 
     def __init__(self, link: str | Path | None = None, baud: int = DEFAULT_BAUD,
-                 eeprom_path: str | Path | None = None, engine: BoardEngine | None = None) -> None:
+                 eeprom_path: str | Path | None = None, engine: BoardEngine | None = None,
+                 reset_on_open: bool = False) -> None:
         from .errors import UserError
+        self.reset_on_open = reset_on_open
+        self.resets = 0  # resets caused by a host opening the port
+        self._host_open = False
         self.link = Path(link) if link else None
         if self.link is not None and self.link.exists() and not self.link.is_symlink():
             raise UserError(f"--link {self.link} exists and is not a symlink: refusing to "
@@ -125,6 +139,12 @@ class VirtualBoard:
         os.set_blocking(master, False)
         self._master, self._slave = master, slave
         self.tty_path = os.ttyname(slave)
+        if self.reset_on_open:
+            # no fd of our own on the terminal end: the master then reports a hang-up whenever
+            # no host has it open, so an open is seen as that state ending
+            os.close(slave)
+            self._slave = -1
+            self._host_open = False
         if self.link:
             tmp = self.link.with_name(self.link.name + ".new")
             tmp.unlink(missing_ok=True)
@@ -180,6 +200,19 @@ class VirtualBoard:
         # The line idles when there is nothing to send; it cannot bank time for a burst.
         self._tx_clock = now if not buf else self._tx_clock + written * self.byte_time
 
+    def _watch_opens(self, master: int) -> None:
+        """reset_on_open: reset the core when a host has just opened the port (DTR pulse)."""
+        poller = select.poll()
+        poller.register(master, select.POLLIN)
+        hung_up = any(ev & select.POLLHUP for _fd, ev in poller.poll(0))
+        if hung_up:
+            self._host_open = False
+        elif not self._host_open:
+            self._host_open = True
+            self.engine.reset()
+            self.resets += 1
+            log.info("host opened the port: board reset (%d)", self.resets)
+
     def serve(self) -> None:
         """Serve until :meth:`stop`: host bytes to the core, core bytes back, time passing."""
         out = bytearray()
@@ -200,6 +233,8 @@ class VirtualBoard:
                     out.clear()
                     continue
                 idle = not out
+                if self.reset_on_open:
+                    self._watch_opens(master)
                 if ready:
                     try:
                         data = os.read(master, 4096)

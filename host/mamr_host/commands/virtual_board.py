@@ -23,6 +23,7 @@ what it does:
 
 examples:
   mamr-host virtual-board --link /tmp/mamr-board &
+  mamr-host virtual-board --link /tmp/mamr-board --reset-on-open &   # like a UNO (DTR reset)
   mamr-host info --port pty:/tmp/mamr-board
   mamr-host stream --port pty:/tmp/mamr-board --source sim --goal 2.3,0,0 --duration 40
   kill -USR1 %1                                   # unplug and replug the virtual cable
@@ -41,6 +42,9 @@ def register(subparsers) -> None:
                    "pacing)")
     p.add_argument("--eeprom", metavar="FILE", type=V.output_file(make_parents=True),
                    help="EEPROM image: loaded at start, written on SAVE_PARAMS")
+    p.add_argument("--reset-on-open", action="store_true",
+                   help="reset the firmware (RAM lost, EEPROM kept) whenever a host opens the "
+                   "port, as a genuine UNO's DTR auto-reset does")
     p.add_argument("--unplug-s", type=V.number(0, 60, "s"), default=0.5,
                    help="seconds the pty stays away on SIGUSR1 (default 0.5)")
     p.add_argument("--status-s", type=V.number(0, 3600, "s"), default=2.0,
@@ -51,7 +55,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from ..virtual_board import VirtualBoard
 
-    vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom)
+    vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom,
+                      reset_on_open=args.reset_on_open)
     print(vb.path, flush=True)
     print(f"virtual board: firmware core on {vb.tty_path}"
           + (f" (link {vb.link})" if vb.link else "") + "; SIGUSR1 = unplug, Ctrl-C = quit",
