@@ -1,10 +1,11 @@
 """The drive and brakes where the hardware sees them, against what the firmware reports.
 
-The ``pil`` engine (mamr_host.sil.pil_engine) takes the drive force from TELEMETRY; here the
-same runs are held against the motor driver's inputs: the PCA9685 registers of the Motor Shield
-V2 build and the Timer-2 PWM + DIR pin of the H-bridge build, decoded by
+The ``pil`` engine (mamr_host.sil.pil_engine) gives the dynamics the force on the motor driver's
+inputs; here the same runs are held against what the firmware reports: the PCA9685 registers of
+the Motor Shield V2 build and the Timer-2 PWM + DIR pin of the H-bridge build, decoded by
 :class:`mamr_host.pil.hal.DriveObserver`, must be the calibrated image of the reported force at
-every control step, and the brake pins must be the telemetry's brake bits.
+every control step, and the brake pins must be the telemetry's brake bits. And when the two part
+(a fault: the chip keeps a duty the firmware has zeroed), the engine follows the wire.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def poses(n: int):
 @pytest.mark.parametrize("env", ["uno", "uno_hbridge"])
 def test_motor_driver_and_brake_pins_match_telemetry_step_by_step(firmware_elfs, env):
     hal = HalConfig.from_platformio(env)
-    sil, pil = SilEngine(), PilEngine(firmware_elfs[env])
+    sil, pil = SilEngine(), PilEngine(firmware_elfs[env], env=env)
     observer = DriveObserver(pil.board, hal)
     switches = 0
     try:
@@ -102,3 +103,39 @@ def test_closed_loop_on_the_decoded_drive(firmware_elfs, monkeypatch):
             assert abs(drive - tel.drive) <= step, t
             checked += 1
     assert checked > 200
+
+
+def test_hbridge_full_duty_is_read_from_the_pin(firmware_elfs):
+    """Duty 255 is not a PWM (the timer's compare output is off, the pin is set high): the
+    observer still reads 1000 permil, forward and reversed."""
+    for drive_mN, want in ((20_000, 1000), (-20_000, -1000)):
+        pil = PilEngine(firmware_elfs["uno_hbridge"], env="uno_hbridge")
+        try:
+            pil.configure(Goal(2.3, 0.0), {"align_drive_mN": drive_mN})
+            for sample in poses(5):
+                tel = pil.pose(sample.t, sample)
+            assert tel.mode == "ALIGN" and tel.drive == drive_mN / 1000
+            assert pil.observer.permil() == want
+            assert pil.outputs()[2] == pytest.approx(drive_mN / 1000)  # as SIL: the duty fits it
+        finally:
+            pil.close()
+
+
+def test_pil_engine_drives_the_model_from_the_wire_not_from_telemetry(firmware_elfs):
+    """The shield stops answering mid-ALIGN (no OE wire): the firmware reports drive 0 and SAFE,
+    but the chip still holds the duty, and that is the force the dynamics get."""
+    pil = PilEngine(firmware_elfs["uno"], env="uno")
+    try:
+        pil.configure(Goal(2.3, 0.0), {})
+        samples = list(poses(40))
+        for sample in samples[:20]:
+            tel = pil.pose(sample.t, sample)
+        held = pil.outputs()[2]
+        assert tel.mode == "ALIGN" and held == pytest.approx(tel.drive) and held > 0
+        pil.board.bus("gone")
+        for sample in samples[20:]:
+            tel = pil.pose(sample.t, sample)
+        assert tel.mode == "SAFE" and tel.drive == 0.0
+        assert pil.outputs() == (1, 1, pytest.approx(held))     # brakes on, the motor still on
+    finally:
+        pil.close()
