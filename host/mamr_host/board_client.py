@@ -58,13 +58,14 @@ def flag_names(enum: str, bits: int) -> list[str]:
     return names + ([f"?0x{rest:02X}"] if rest else [])
 
 
-def fault_warnings(info: BoardInfo) -> list[str]:
-    """What a user must know before driving this board, one line each."""
+def fault_warnings(info: BoardInfo, hardware: bool = True) -> list[str]:
+    """What a user must know before driving this board, one line each (``hardware``: a real
+    serial port; a virtual board has no drive to protect)."""
     out = []
     if info.faults:
         out.append(f"board faults latched: {', '.join(info.faults)} (docs/safety.md); a halting "
                    "one refuses START until `mamr-host clear-faults`")
-    if info.protection == "NONE":
+    if hardware and info.protection == "NONE":
         out.append("no drive protection fitted (INFO protection NONE): the motor shield keeps "
                    "its last duty through an MCU reset; fit the OE wire and flash uno_oe "
                    "(docs/hardware.md)")

@@ -125,7 +125,7 @@ def _info(args) -> int:
         info = client.info
     from ..board_client import fault_warnings
 
-    warnings += fault_warnings(info)
+    warnings += fault_warnings(info, hardware=link.resets_on_open)
     for w in warnings:
         print(f"mamr-host: warning: {w}", file=sys.stderr)
     d = info.as_dict()

@@ -35,6 +35,9 @@ BOOT_S = 0.25  # s of MCU time before the scenario starts (Arduino init + Serial
 # clock ahead of scenario time frame after frame (a 60-byte reply takes 2.4 ms at 250 kbaud).
 REPLY_BOUND_S = 0.02
 POSE_REPLY_BOUND_S = 0.006
+# brake 1, brake 2 of the default build (MAMR_PIN_BRAKE1/2); the engine reads its own from
+# platformio.ini (HalConfig) for the environment it runs
+BRAKE_PINS = ("D5", "D6")
 
 
 def default_elf(env: str = "uno") -> Path:
