@@ -43,7 +43,10 @@ def register(subparsers) -> None:
     g = _parser(subparsers, "goal", "set the parking goal (x, y in m, beta in deg)",
                 "examples:\n  mamr-host goal 2.3,0,0 --port /dev/ttyACM0\n"
                 "  mamr-host goal 0,0,0 --free-x        # park y and theta only (x free)\n\n"
-                "The goal lives in RAM (not saved); refused with BUSY while the robot drives.",
+                "The goal lives in RAM (not saved) until the board resets -- and a UNO resets\n"
+                "whenever a port is opened, so a later `mamr-host start` or `stream` finds it\n"
+                "gone: give it to the stream instead (mamr-host stream --goal X,Y,THETA).\n"
+                "Refused with BUSY while the robot drives.",
                 _goal)
     g.add_argument("goal", metavar="X,Y,THETA", type=V.triple("goal"), help="goal: m, m, deg")
     allow_negative_triples(g)
