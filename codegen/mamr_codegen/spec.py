@@ -112,6 +112,9 @@ class _Reader:
         return tuple(float(v) for v in value)
 
 
+#: Largest centroid sample count: 1e11 samples passed `check` and died in `build` (745 GiB).
+MAX_SAMPLES = 100_001
+
 def load_spec(path: str | Path) -> Spec:
     """Read, parse and validate the spec file at ``path``."""
     path = Path(path)
@@ -241,8 +244,9 @@ def _defuzz(r: _Reader, data: dict, output: Variable) -> Defuzzification:
     r.only_keys(data, ("method", "samples", "no_rule_fired"), path)
     method = r.choice(data, "method", path, ("centroid",), "centroid")
     samples = r.integer(data, "samples", path, 101)
-    if samples < 2:
-        raise r.fail(f"{path}samples", "an integer >= 2 (101 is MATLAB's default)", samples)
+    if not 2 <= samples <= MAX_SAMPLES:  # the centroid grid is held in memory, per input point
+        raise r.fail(f"{path}samples", f"an integer in 2..{MAX_SAMPLES} (101 is MATLAB's "
+                     f"default)", samples)
     fallback = data.get("no_rule_fired", "no_brake")
     if fallback == "no_brake":
         value = 0.0
