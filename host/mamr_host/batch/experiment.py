@@ -1,0 +1,58 @@
+"""The batch's unit of work and its front door, :func:`run_batch`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from ..dynamics import MocapParams, RobotParams
+from ..dynamics.model import DEFAULT_SUBSTEP
+from ..errors import UserError
+from ..scenarios import Scenario
+
+ENGINES = ("sil", "reference", "float")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One closed-loop run: the scenario, and what may differ from the scenario's defaults."""
+
+    scenario: Scenario  # c0, goal, preset, duration, firmware params (scenario.params)
+    robot: RobotParams | None = None  # None: get_preset(scenario.preset)
+    mocap: MocapParams | None = None  # None: closed_loop.mocap_for(scenario)
+    seed: int = 0  # the mocap noise/dropout seed of this experiment
+
+
+def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUBSTEP,
+              engine: str = "sil", progress: Callable[[int, int], None] | None = None,
+              jobs: int = 1, chunk: int | None = None) -> list[dict]:
+    """One dict per experiment, in order: the run's summary plus ``"features"``.
+
+    ``engine``: ``"sil"`` (the firmware core, all experiments stepped together by the batch
+    engine), ``"reference"`` (the same by one :func:`closed_loop.run` after another: the oracle)
+    or ``"float"`` (the float design, single runs). ``progress(done, total)`` is called as
+    experiments finish. ``jobs`` worker processes share the batch (1: this process); ``chunk``
+    experiments are stepped together at a time (default: up to 250, so that progress moves).
+    """
+    experiments = list(experiments)
+    for i, e in enumerate(experiments):
+        if not isinstance(e, Experiment):
+            raise UserError(f"run_batch: experiment {i} must be an Experiment, "
+                            f"got {type(e).__name__}")
+    if engine not in ENGINES:
+        raise UserError(f"run_batch: unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
+    if not isinstance(jobs, int) or jobs < 1:
+        raise UserError(f"run_batch: jobs must be an integer >= 1, got {jobs!r}")
+    total = len(experiments)
+    if engine == "sil":
+        from .parallel import run_sil
+
+        return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress)
+    from .reference import run_one
+
+    out = []
+    for i, e in enumerate(experiments):
+        out.append(run_one(e, engine="sil" if engine == "reference" else engine, substep=substep))
+        if progress:
+            progress(i + 1, total)
+    return out
