@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from .. import validate as V
+
 EPILOG = """\
 examples:
   mamr-host presets                          the built-in presets, one line each
@@ -25,7 +27,7 @@ def register(sub) -> None:
                        description="List the built-in dynamics presets, or print one (or a "
                        "preset file, validated) as TOML.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("preset", nargs="?", metavar="NAME|FILE.toml",
+    p.add_argument("preset", nargs="?", metavar="NAME|FILE.toml", type=V.text(what="preset"),
                    help="print this preset as TOML (default: list them all)")
     p.add_argument("--changed", action="store_true",
                    help="print only the fields that differ from the base preset")

@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..errors import UserError
+from .. import validate as V
 
 EPILOG = """\
 examples:
@@ -33,9 +34,9 @@ def register(sub) -> None:
                        "confidence interval, time-to-park and brake-switch distributions, why "
                        "each failure failed, and which parameters go with failure.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("set", metavar="SET.toml", help="uncertainty set file or shipped set name")
+    p.add_argument("set", metavar="SET.toml", type=V.text(what="uncertainty set"), help="uncertainty set file or shipped set name")
     add_common(p)
-    p.add_argument("--out", metavar="DIR", default=None,
+    p.add_argument("--out", metavar="DIR", default=None, type=V.output_dir(),
                    help="output folder (default robustness-<set name>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run_command)
@@ -43,22 +44,23 @@ def register(sub) -> None:
 
 def add_common(p) -> None:
     """Options shared with ``mamr-host tune``."""
-    p.add_argument("--samples", type=int, default=256, metavar="N",
+    p.add_argument("--samples", type=V.integer(1, 10**6), default=256, metavar="N",
                    help="samples of the set (default 256)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="sampling seed (default 0)")
+    p.add_argument("--seed", type=V.integer(0, 2**32 - 1), default=0, metavar="S", help="sampling seed (default 0)")
     p.add_argument("--sampler", default="lhs", choices=("lhs", "sobol", "random"),
                    help="unit-cube design (default lhs: Latin hypercube)")
-    p.add_argument("--spec", type=Path, default=None, metavar="SPEC",
+    p.add_argument("--spec", type=V.input_file(as_path=True), default=None, metavar="SPEC",
                    help="controller spec TOML to run instead of the committed table")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   type=V.param_assignment(keep_text=True),
                    help="firmware parameter override, protocol units (repeatable)")
-    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+    p.add_argument("--params", type=V.input_file(as_path=True), default=None, metavar="FILE",
                    help="firmware parameters file (as mamr-host tune writes)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration", type=V.positive("s", hi=3600), default=None, metavar="S",
                    help="simulated seconds per sample (default: the set's run.duration)")
     p.add_argument("--engine", default="sil", choices=("sil", "float"),
                    help="controller under test (default sil, the firmware core)")
-    p.add_argument("--executor", default="local", metavar="URL",
+    p.add_argument("--executor", default="local", metavar="URL", type=V.text(what="executor"),
                    help="local (all cores), local:N, or dask://HOST:PORT")
 
 
