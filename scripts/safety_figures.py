@@ -172,6 +172,111 @@ def _doc_tests() -> set[str]:
     return set(re.findall(r"^def (test_\w+)", DOC_TEST.read_text(), re.MULTILINE))
 
 
+def cli_matrix_figures() -> dict:
+    """The bad-input matrix of tests/host/test_cli_matrix.py, counted: every value-taking option
+    of both CLIs fed the bad values its check declares; how many exit 2 with one line."""
+    import contextlib
+    import io
+    import tempfile
+
+    sys.path.insert(0, str(ROOT / "tests" / "host"))
+    import test_cli_matrix as M
+
+    tried = one_line = accepted = unchecked = 0
+    commands = {(prog, path) for _w, prog, path, _a in M.OPTIONS}
+    with tempfile.TemporaryDirectory() as tmp:
+        scratch = Path(tmp)
+        for _what, prog, path, action in M.OPTIONS:
+            if not M.is_checked(action):
+                unchecked += 1
+                continue
+            sub = M._parser_at(prog, path)
+            for value in M._bad_values(action, scratch):
+                tried += 1
+                err = io.StringIO()
+                try:
+                    with contextlib.redirect_stderr(err):
+                        M.CLIS[prog].build_parser().parse_args(M._argv(path, sub, action, value))
+                    accepted += 1
+                except SystemExit as exc:
+                    lines = err.getvalue().strip().splitlines()
+                    one_line += int(exc.code == 2 and len(lines) == 1)
+    return {"commands": len(commands), "options": len(M.OPTIONS), "unchecked": unchecked,
+            "bad_values": tried, "exit2_one_line": one_line, "accepted": accepted}
+
+
+def datagram_figures(n: int = 20000, seed: int = 16) -> dict:
+    """Random and mutated UDP datagrams (JSON and binary) through the parsers and the guard."""
+    import random
+    import struct
+
+    from mamr_host.frames import Calibration
+    from mamr_host.sources import PoseGuard
+    from mamr_host.sources.udp import DatagramError, encode_binary, encode_json, parse_binary, \
+        parse_json
+
+    rng = random.Random(seed)
+    cal = Calibration()
+    specials = [float("nan"), float("inf"), -float("inf"), 1e308, -1e308, 0.0, 1e-308]
+    good_j = encode_json(t=1.0, x=0.1, y=0.2, theta=3.0, frame=1, valid=True)
+    good_b = encode_binary(1.0, 0.1, 0.2, 0.05, 1)
+    refused = guarded = tracebacks = valid_from_bad = 0
+    for i in range(n):
+        bad = True
+        if i % 4 == 0:
+            data = bytes(rng.randrange(256) for _ in range(rng.randrange(90)))
+        elif i % 4 == 1:
+            b = bytearray(good_j)
+            for _ in range(rng.randrange(1, 4)):
+                b[rng.randrange(len(b))] = rng.randrange(256)
+            data = bytes(b)
+            bad = None  # a mutation may still be a good datagram
+        elif i % 4 == 2:
+            vals = [rng.choice(specials) for _ in range(4)]
+            data = encode_json(t=vals[0], x=vals[1], y=vals[2], theta=vals[3])
+            bad = not all(abs(v) < 1e300 for v in vals)
+        else:
+            b = bytearray(good_b)
+            off = rng.choice([12, 20, 28, 36])
+            b[off:off + 8] = struct.pack("<d", rng.choice(specials))
+            data = bytes(b)
+            bad = None
+        try:
+            pose = (parse_binary(data, cal) if data[:4] == b"MAMR" else parse_json(data, cal, 0.0)[0])
+        except DatagramError:
+            refused += 1
+            continue
+        except Exception:  # noqa: BLE001 - what the figure counts
+            tracebacks += 1
+            continue
+        pose = PoseGuard().check(pose)
+        if not pose.valid:
+            guarded += 1
+        elif bad:
+            valid_from_bad += 1
+    return {"datagrams": n, "refused_by_parser": refused, "refused_by_guard": guarded,
+            "tracebacks": tracebacks, "valid_from_invalid": valid_from_bad}
+
+
+def host_figures() -> dict:
+    return {"cli": cli_matrix_figures(), "datagrams": datagram_figures()}
+
+
+def _host_lines(h: dict) -> list[str]:
+    c, d = h["cli"], h["datagrams"]
+    return ["", "### Host inputs", "",
+            "| input | tried | outcome | from |", "| --- | --- | --- | --- |",
+            (f"| bad values for every option of every sub-command ({c['commands']} commands, "
+             f"{c['options']} options) | {c['bad_values']} | exit 2 with one line: "
+             f"{c['exit2_one_line']}; accepted: {c['accepted']}; options without a check: "
+             f"{c['unchecked']} | tests/host/test_cli_matrix.py |"),
+            (f"| UDP datagrams: random bytes, mutated JSON, NaN/inf/1e308 fields, binary with "
+             f"special floats | {d['datagrams']} | refused by the parser {d['refused_by_parser']}, "
+             f"by the guard {d['refused_by_guard']}; tracebacks {d['tracebacks']}; valid poses "
+             f"from invalid data {d['valid_from_invalid']} | tests/host/test_parser_properties.py |"),
+            ]
+
+
 def render(fig: dict) -> str:
     fig = {**fig, "tests": {k: v for k, v in fig["tests"].items() if k not in _doc_tests()}}
     f, sm, fz = fig["faults"], fig["state_machine"], fig["fuzz"] or {}
@@ -286,6 +391,8 @@ def render(fig: dict) -> str:
         name = test.split(";")[0].strip().rstrip(".")
         lines.append(f"| {fault} | {promise} | {measured} | `{name}` | "
                      f"{_result(fig, *[x.strip() for x in test.split(';')])} |")
+    if fig.get("host"):
+        lines += _host_lines(fig["host"])
     xfails = sorted(k for k, v in fig["tests"].items() if v == "xfailed")
     lines += ["", "Known bugs (strict xfail, see below): " +
               (", ".join(f"`{x}`" for x in xfails) if xfails else "none") + "."]
@@ -306,7 +413,16 @@ def main(argv=None) -> int:
                     help="only check that docs/safety.md matches docs/safety-figures.json")
     ap.add_argument("--render-only", action="store_true",
                     help="re-render the tables from docs/safety-figures.json, measure nothing")
+    ap.add_argument("--host-only", action="store_true",
+                    help="measure only the host-input figures (seconds), keep the rest")
     args = ap.parse_args(argv)
+    if args.host_only:
+        fig = json.loads(FIGURES.read_text())
+        fig["host"] = host_figures()
+        FIGURES.write_text(json.dumps(fig, indent=1, sort_keys=True) + "\n")
+        DOC.write_text(splice(DOC.read_text(), render(fig)))
+        print(f"wrote the host figures to {FIGURES.relative_to(ROOT)} and {DOC.relative_to(ROOT)}")
+        return 0
     if args.render_only:
         DOC.write_text(splice(DOC.read_text(), render(json.loads(FIGURES.read_text()))))
         return 0
@@ -316,6 +432,7 @@ def main(argv=None) -> int:
         print("docs/safety.md is " + ("current" if ok else "stale: run scripts/safety_figures.py"))
         return 0 if ok else 1
     fig = collect(args.fuzz_seconds, args.state_machine_examples)
+    fig["host"] = host_figures()
     FIGURES.write_text(json.dumps(fig, indent=1, sort_keys=True) + "\n")
     DOC.write_text(splice(DOC.read_text(), render(fig)))
     print(f"wrote {FIGURES.relative_to(ROOT)} and the tables of {DOC.relative_to(ROOT)}")

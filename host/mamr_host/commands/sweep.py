@@ -65,9 +65,12 @@ def register(sub) -> None:
 
 def _axis(what: str):
     def parse(text: str):
+        import numpy as np
+
         from ..sweep import parse_axis
 
-        return parse_axis(text, what)
+        with np.errstate(all="ignore"):  # 0:inf:3 is refused by parse_axis, without a warning
+            return parse_axis(text, what)
 
     return V.parsed(parse, kind="axis", keep_text=True, bad=["", "a:b:c", "0:1:0", "nan", "0:inf:3"])
 

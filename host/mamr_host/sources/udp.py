@@ -87,6 +87,13 @@ def _num(d: dict, key: str) -> float:
     return v
 
 
+def _heading(rad: float) -> float:
+    """A heading before calibration wraps it: 1e308 deg must not come out as a valid angle."""
+    if not abs(rad) <= 64 * math.pi:
+        raise DatagramError(f"heading {rad!r} rad: expected a finite angle of a few turns")
+    return rad
+
+
 def _frame(d: dict) -> int | None:
     if "frame" not in d:
         return None
@@ -127,7 +134,7 @@ def parse_json(data: bytes, cal: Calibration, t_recv: float) -> tuple[Pose, str 
             p, q = _numbers(d.get("p"), 3, "p"), _numbers(d.get("q"), 4, "q")
             x, y, yaw = cal.from_mocap(p, q)
         else:
-            x, y, yaw = cal.planar(_num(d, "x"), _num(d, "y"), math.radians(_num(d, "theta")))
+            x, y, yaw = cal.planar(_num(d, "x"), _num(d, "y"), _heading(_num(d, "theta") / 180.0 * math.pi))
     except KeyError as exc:
         raise DatagramError(f"JSON datagram lacks key {exc}; expected t, x, y, theta "
                             f"(s, m, m, deg) or t, p, q") from None
@@ -155,7 +162,7 @@ def parse_binary(data: bytes, cal: Calibration) -> Pose:
     try:
         if layout == 1:
             x, y, th = _PLANAR.unpack_from(data, _HEAD.size)
-            x, y, yaw = cal.planar(x, y, th)
+            x, y, yaw = cal.planar(x, y, _heading(th))
         else:
             v = _SPATIAL.unpack_from(data, _HEAD.size)
             x, y, yaw = cal.from_mocap(v[:3], v[3:])
