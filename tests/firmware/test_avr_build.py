@@ -64,7 +64,7 @@ def test_cli_prints_elf_and_sizes(tmp_path, capsys):
     cli_main(["firmware", "build", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert out.startswith(str(tmp_path / "firmware.elf"))
-    assert re.search(r"flash \d+ / 16384 B \(fuzzy LUT \d+ B\), static RAM \d+ / 1024 B", out)
+    assert re.search(r"flash \d+ / 24576 B \(fuzzy LUT \d+ B\), static RAM \d+ / 1024 B", out)
 
 
 def test_cli_exit_status_follows_the_budgets(tmp_path, capsys):

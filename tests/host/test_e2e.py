@@ -125,4 +125,4 @@ def test_errors_are_one_line_and_help_teaches(tmp_path):
     for cmd in (["virtual-board"], ["calibrate"], ["plot"], ["params"], ["goal"], ["info"]):
         assert "example" in mamr(*cmd, "--help").stdout, cmd
     out = mamr("params", "set", "kp_x_mN_per_m", "fast", "--port", "sil:")
-    assert out.returncode == 2 and "VALUE must be an integer" in out.stderr
+    assert out.returncode == 2 and "argument VALUE: expected an integer" in out.stderr
