@@ -297,15 +297,33 @@ BATCH_SOURCE_REL = Path("host/mamr_host/batch/mamr_batch.c")
 BATCH_CFLAGS = HOST_CFLAGS + ["-ffp-contract=off"]
 
 
+def numpy_random_c() -> tuple[Path, Path]:
+    """(include dir, static library) of numpy's C random API (``numpy/random/bitgen.h``,
+    ``libnpyrandom.a``): the batch engine draws each experiment's mocap noise from its own
+    Generator with the very functions Generator.random() and .normal() use."""
+    import numpy
+
+    lib = Path(numpy.__file__).parent / "random" / "lib" / "libnpyrandom.a"
+    inc = Path(numpy.get_include())
+    if not (lib.is_file() and (inc / "numpy" / "random" / "bitgen.h").is_file()):
+        raise UserError(f"numpy {numpy.__version__} has no C random API here ({lib}); the "
+                        "batch engine needs it (any numpy wheel >= 1.19 ships it)")
+    return inc, lib
+
+
 def build_batch_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
     """Compile the core with the batch driver into ``out_dir`` (cached by content hash, as
     :func:`build_core_library`); returns the shared library."""
+    import numpy
+
     compiler = cc or os.environ.get("CC", "gcc")
     if not shutil.which(compiler):
         raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
+    np_inc, np_random = numpy_random_c()
     sources, headers = core_sources(project_dir)
     sources = sources + [project_dir / BATCH_SOURCE_REL]
-    digest = hashlib.sha256(" ".join([compiler] + BATCH_CFLAGS).encode())
+    digest = hashlib.sha256(" ".join([compiler, numpy.__version__, str(np_random)]
+                                     + BATCH_CFLAGS).encode())
     for path in sources + headers:
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     out_dir = Path(out_dir)
@@ -317,7 +335,8 @@ def build_batch_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None 
         tmp_path = Path(tmp.name)
     try:
         _run([compiler] + BATCH_CFLAGS + [f"-I{project_dir / INCLUDE_DIR_REL}",
-             f"-I{project_dir / CORE_DIR_REL}", "-o", str(tmp_path)] + [str(s) for s in sources],
+             f"-I{project_dir / CORE_DIR_REL}", f"-I{np_inc}", "-o", str(tmp_path)]
+             + [str(s) for s in sources] + [str(np_random), "-lm"],
              "compiling the batch engine for the host")
         os.replace(tmp_path, lib)
     finally:

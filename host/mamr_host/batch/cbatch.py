@@ -20,7 +20,7 @@ DP, IP = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64)
 
 ERRORS = {1: "more brake edges in flight than the batch engine holds (brake delays too long)",
           2: "more mocap frames in flight than the batch engine holds (latency x rate too big)",
-          3: "the mocap ran out of pre-drawn random numbers", 4: "the state became non-finite",
+          4: "the state became non-finite",
           5: "the firmware reported a mode number beyond the summary's table"}
 
 
@@ -43,7 +43,7 @@ class StateC(ctypes.Structure):
 
 class MocapC(ctypes.Structure):
     _fields_ = [("period", D), ("latency", D), ("sigma_xy", D), ("sigma_theta", D),
-                ("p_leave", D), ("p_enter", D), ("flips", DP), ("noise", DP), ("n_draws", I64)]
+                ("p_leave", D), ("p_enter", D), ("bitgen", P)]
 
 
 class FrameC(ctypes.Structure):
@@ -51,8 +51,7 @@ class FrameC(ctypes.Structure):
 
 
 class SensorC(ctypes.Structure):
-    _fields_ = [("next_frame", I64), ("have_last", I64), ("dropping", I64), ("drawn", I64),
-                ("head", I64), ("count", I64), ("last_t", D), ("last_pose", D * 3),
+    _fields_ = [("next_frame", I64), ("have_last", I64), ("dropping", I64), ("head", I64), ("count", I64), ("last_t", D), ("last_pose", D * 3),
                 ("queue", FrameC * QUEUE)]
 
 

@@ -7,11 +7,12 @@ frames, then START, NAKs refused), and its own robot parameters, mocap model and
 ``mb_run`` (``mamr_batch.c``) advances every experiment period by period: sensor, POSE frames
 into the core, poll, outputs, dynamics, and the summary's figures, with no Python in the loop.
 
-The random numbers of a noisy or lossy mocap are drawn here, from the experiment's own
-``numpy`` Generator in the very order :class:`~mamr_host.dynamics.MocapSensor` draws them
-(one uniform, then three normals, per frame), so a seed gives the same run as
-:func:`mamr_host.sil.closed_loop.run` with that seed. A noiseless, lossless mocap draws nothing:
-its draws are multiplied by zero, so they cannot change a frame.
+The random numbers of a noisy or lossy mocap come from the experiment's own ``numpy``
+Generator (seeded as the single run seeds it), drawn in C through numpy's C random API in the
+very order :class:`~mamr_host.dynamics.MocapSensor` draws them (one uniform, then three
+normals, per frame), so a seed gives the same run as :func:`mamr_host.sil.closed_loop.run`
+with that seed. A noiseless, lossless mocap draws nothing: its draws would be multiplied by
+zero, so they could not change a frame.
 """
 
 from __future__ import annotations
@@ -56,12 +57,9 @@ class _Prepared:
         m.period, m.latency = sensor._period, mocap.latency
         m.sigma_xy, m.sigma_theta = mocap.sigma_xy, mocap.sigma_theta
         m.p_leave, m.p_enter = sensor._p_leave, sensor._p_enter
-        self.draws = self._draws(sensor, mocap)
-        if self.draws is not None:
-            flips, noise = self.draws
-            m.flips = flips.ctypes.data_as(cbatch.DP)
-            m.noise = noise.ctypes.data_as(cbatch.DP)
-            m.n_draws = len(flips)
+        if mocap.sigma_xy != 0.0 or mocap.sigma_theta != 0.0 or mocap.dropout_prob != 0.0:
+            self.rng = sensor.rng  # drawn from in C; kept alive here for the run
+            m.bitgen = self.rng.bit_generator.ctypes.bit_generator.value
         self.core = HostCore(lib_path)
         c.core = ctypes.addressof(self.core._mem)
         c.seq = self._configure(sc)
@@ -81,20 +79,6 @@ class _Prepared:
             c.row_mode, c.row_b1, c.row_b2 = (
                 self.rows[k].ctypes.data_as(cbatch.IP) for k in ("mode", "brake1", "brake2"))
         self.c = c
-
-    def _draws(self, sensor: MocapSensor, mocap) -> tuple[np.ndarray, np.ndarray] | None:
-        """(uniforms, normals) of every frame, in MocapSensor._capture's order; None if unused."""
-        if mocap.sigma_xy == 0.0 and mocap.sigma_theta == 0.0 and mocap.dropout_prob == 0.0:
-            return None
-        frames = self.n + 2  # one capture per period, rows 0..n (one spare)
-        rng = sensor.rng
-        flips = np.empty(frames)
-        noise = np.empty((frames, 3))
-        random, normal = rng.random, rng.normal
-        for j in range(frames):
-            flips[j] = random()
-            noise[j] = normal(size=3)
-        return flips, noise
 
     def _configure(self, sc) -> int:
         """SET_PARAM every parameter and the goal, then START, as SilEngine.configure; returns

@@ -18,6 +18,8 @@
 #include <stdint.h>
 #include <string.h>
 
+#include "numpy/random/bitgen.h" /* numpy's C interface to its bit generators */
+
 #include "mamr_core.h"
 #include "mamr_frame.h"
 #include "mamr_protocol.h"
@@ -27,7 +29,7 @@
 #define MB_MODES 64      /* mode numbers tracked by the summary */
 #define MB_TX_CAP 4096   /* bytes drained per rx, as SilEngine (HostCore.tx's cap) */
 
-enum { MB_OK = 0, MB_ERR_EDGES = 1, MB_ERR_QUEUE = 2, MB_ERR_DRAWS = 3, MB_ERR_NONFINITE = 4,
+enum { MB_OK = 0, MB_ERR_EDGES = 1, MB_ERR_QUEUE = 2, MB_ERR_NONFINITE = 4,
        MB_ERR_MODE = 5 };
 
 #define MB_PI 3.14159265358979323846 /* math.pi: the same double */
@@ -82,7 +84,9 @@ static int command_brakes(mb_state_t *s, int64_t b1, int64_t b2, double t, const
 }
 
 static void relax(double e, double goal, double tau, double span, double *e_out, double *part) {
-    if (tau == 0.0) {
+    if (tau == 0.0 || e == goal) {
+        /* e == goal: the Python's terms in decay are multiplied by exactly 0.0, so skipping
+         * exp() gives the same doubles (a settled brake, most sub-steps of a run) */
         *e_out = goal;
         *part = goal * span;
         return;
@@ -372,11 +376,16 @@ int mb_step(const mb_robot_t *p, mb_state_t *s, int64_t brake1, int64_t brake2, 
 
 /* --- sensor.py and the SIL engine's wire conversions ------------------------------------ */
 
+/* numpy's own distributions (numpy/random/lib/libnpyrandom.a, linked in): the functions
+ * Generator.random() and Generator.normal() call, so each experiment's Generator gives the
+ * stream MocapSensor draws from it. Declared here because distributions.h needs Python.h. */
+double random_standard_uniform(bitgen_t *bitgen_state);
+double random_normal(bitgen_t *bitgen_state, double loc, double scale);
+
 typedef struct {
     double period, latency, sigma_xy, sigma_theta, p_leave, p_enter;
-    const double *flips; /* one uniform per captured frame (NULL: never drop) */
-    const double *noise; /* three standard normals per captured frame (NULL: all 0) */
-    int64_t n_draws;     /* frames the draws cover */
+    bitgen_t *bitgen; /* the experiment's Generator's bit generator; NULL: a noiseless,
+                         lossless mocap, whose draws could not change a frame */
 } mb_mocap_t;
 
 typedef struct {
@@ -385,7 +394,7 @@ typedef struct {
 } mb_frame_t;
 
 typedef struct {
-    int64_t next_frame, have_last, dropping, drawn, head, count;
+    int64_t next_frame, have_last, dropping, head, count;
     double last_t, last_pose[3];
     mb_frame_t queue[MB_QUEUE];
 } mb_sensor_t;
@@ -397,18 +406,15 @@ static double wrap_angle(double a) {
 
 static int capture(const mb_mocap_t *mp, mb_sensor_t *ss, double tc, const double pose[3]) {
     if (ss->count >= MB_QUEUE) return MB_ERR_QUEUE;
-    double flip = 0.0, n0 = 0.0, n1 = 0.0, n2 = 0.0;
-    if (mp->flips || mp->noise) {
-        if (ss->drawn >= mp->n_draws) return MB_ERR_DRAWS;
-        if (mp->flips) flip = mp->flips[ss->drawn];
-        if (mp->noise) {
-            n0 = mp->noise[3 * ss->drawn];
-            n1 = mp->noise[3 * ss->drawn + 1];
-            n2 = mp->noise[3 * ss->drawn + 2];
-        }
+    double n0 = 0.0, n1 = 0.0, n2 = 0.0;
+    if (mp->bitgen) {
+        /* MocapSensor._capture: rng.random() for the dropout chain, then rng.normal(size=3) */
+        double flip = random_standard_uniform(mp->bitgen);
+        ss->dropping = ss->dropping ? flip >= mp->p_leave : flip < mp->p_enter;
+        n0 = random_normal(mp->bitgen, 0.0, 1.0);
+        n1 = random_normal(mp->bitgen, 0.0, 1.0);
+        n2 = random_normal(mp->bitgen, 0.0, 1.0);
     }
-    ss->drawn++;
-    if (mp->flips) ss->dropping = ss->dropping ? flip >= mp->p_leave : flip < mp->p_enter;
     mb_frame_t *f = &ss->queue[(ss->head + ss->count) % MB_QUEUE];
     ss->count++;
     f->t = tc;

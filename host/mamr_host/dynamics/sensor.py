@@ -3,6 +3,9 @@
 The sensor captures the pose at exact frame instants k / rate_hz (interpolating between the
 simulation samples it is shown), and delivers each frame ``latency`` s later. Randomness comes
 only from the numpy Generator it is given, so a seed reproduces a run exactly.
+
+mamr_host/batch/mamr_batch.c repeats this in C, held to it bit for bit by
+tests/host/test_batch_dynamics.py and test_batch_equality.py: change both or neither.
 """
 
 from __future__ import annotations
