@@ -290,8 +290,9 @@ def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None =
     return lib
 
 
-# The batch engine's host-only C (mamr_host.batch): the unchanged core plus a driver that steps
-# N cores, mocap models and robots together. No FMA contraction: the driver's doubles must round
+# The batch engine's host-only C (mamr_host.batch): a driver that steps N cores (of a core
+# library from build_core_library, called through its public API), mocap models and robots
+# together. No FMA contraction: the driver's doubles must round
 # exactly as the Python dynamics model's do (tests/host/test_batch_dynamics.py).
 BATCH_SOURCE_REL = Path("host/mamr_host/batch/mamr_batch.c")
 BATCH_CFLAGS = HOST_CFLAGS + ["-ffp-contract=off"]
@@ -312,16 +313,17 @@ def numpy_random_c() -> tuple[Path, Path]:
 
 
 def build_batch_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
-    """Compile the core with the batch driver into ``out_dir`` (cached by content hash, as
-    :func:`build_core_library`); returns the shared library."""
+    """Compile the batch driver into ``out_dir`` (cached by content hash, as
+    :func:`build_core_library`; the core's headers give it the types and the POSE layout);
+    returns the shared library."""
     import numpy
 
     compiler = cc or os.environ.get("CC", "gcc")
     if not shutil.which(compiler):
         raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
     np_inc, np_random = numpy_random_c()
-    sources, headers = core_sources(project_dir)
-    sources = sources + [project_dir / BATCH_SOURCE_REL]
+    _core, headers = core_sources(project_dir)  # the core itself stays in its own library
+    sources = [project_dir / BATCH_SOURCE_REL]
     digest = hashlib.sha256(" ".join([compiler, numpy.__version__, str(np_random)]
                                      + BATCH_CFLAGS).encode())
     for path in sources + headers:

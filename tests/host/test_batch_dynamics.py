@@ -19,6 +19,8 @@ from mamr_host import protocol
 from mamr_host.batch import cbatch
 from mamr_host.dynamics import PRESETS, BrakeActuator, Robot
 from mamr_host.dynamics.sensor import PoseSample
+from mamr_host.firmware_build_hostcore import load_library
+from mamr_host.sil.core import library_path
 from mamr_host.sil.engines import pose_fields
 
 
@@ -83,6 +85,8 @@ def test_pose_frame_equals_the_protocol_encoder():
     """The frame bytes the batch feeds each core are those SilEngine sends for the sample."""
     rnd = random.Random(2)
     lib = cbatch.library()
+    core = load_library(library_path())
+    encode = ctypes.cast(core.mamr_frame_encode, ctypes.c_void_p)
     buf = ctypes.create_string_buffer(256)
     samples = [(0.0, 0.0, 0.0, -0.0, True), (1.0000005, 2.5e-7, -3.5e-7, math.pi, True),
                (12.34, -150.0, 0.0, 0.1, True), (0.01, 0.2, 0.3, float("nan"), True),
@@ -92,5 +96,5 @@ def test_pose_frame_equals_the_protocol_encoder():
     for seq, (t, x, y, th, valid) in enumerate(samples):
         s = PoseSample(t=t, x=x, y=y, theta=th, valid=valid, t_arrival=t)
         want = protocol.encode_frame("POSE", seq * 257 & 0xFFFF, **pose_fields(s))
-        n = lib.mb_encode_pose(buf, 256, seq * 257 & 0xFFFF, t, x, y, th, int(valid))
+        n = lib.mb_encode_pose(encode, buf, 256, seq * 257 & 0xFFFF, t, x, y, th, int(valid))
         assert buf.raw[:n] == want, (t, x, y, th, valid)

@@ -97,3 +97,18 @@ def test_bad_experiments_are_one_line_errors():
     with pytest.raises(UserError, match="jobs"):
         run_batch([], jobs=0)
     assert run_batch([]) == []
+
+
+def test_library_option_runs_the_given_core(tmp_path):
+    """library= is the core the batch drives (the tuner passes candidate specs' libraries)."""
+    import shutil
+
+    from mamr_host.sil.core import library_path
+
+    copy = tmp_path / "libcandidate.so"
+    shutil.copy(library_path(), copy)
+    exps = SAMPLE[:1]
+    assert run_batch(exps, library=copy) == run_batch(exps, engine="reference", library=copy)
+    (tmp_path / "empty.so").write_bytes(b"")
+    with pytest.raises(UserError, match="core library"):
+        run_batch(exps, library=tmp_path / "empty.so")

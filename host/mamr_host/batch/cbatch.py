@@ -55,9 +55,26 @@ class SensorC(ctypes.Structure):
                 ("queue", FrameC * QUEUE)]
 
 
+class CoreApiC(ctypes.Structure):
+    """``mb_core_api_t``: the core library's public entry points."""
+
+    _fields_ = [(n, P) for n in ("rx", "poll", "tx", "outputs", "mode", "frame_encode")]
+
+
+CORE_SYMBOLS = {"rx": "mamr_core_rx", "poll": "mamr_core_poll", "tx": "mamr_core_tx",
+                "outputs": "mamr_core_outputs", "mode": "mamr_core_mode",
+                "frame_encode": "mamr_frame_encode"}
+
+
+def core_api(core_library: ctypes.CDLL) -> CoreApiC:
+    """The entry points of a loaded core library (keep the library loaded while in use)."""
+    return CoreApiC(**{field: ctypes.cast(getattr(core_library, sym), P).value
+                       for field, sym in CORE_SYMBOLS.items()})
+
+
 class ExpC(ctypes.Structure):
     _fields_ = [
-        ("robot", RobotC), ("mocap", MocapC), ("core", P), ("seq", I64), ("n", I64),
+        ("robot", RobotC), ("mocap", MocapC), ("api", ctypes.POINTER(CoreApiC)), ("core", P), ("seq", I64), ("n", I64),
         ("period", D), ("goal_x", D), ("goal_y", D), ("cb", D), ("sb", D),
         ("mode_align", I64), ("mode_parked", I64),
         ("row_x", DP), ("row_y", DP), ("row_th", DP), ("row_drive", DP),
@@ -88,8 +105,8 @@ def library() -> ctypes.CDLL:
     lib.mb_run.restype = I64
     lib.mb_run.argtypes = [ctypes.POINTER(ExpC), I64, I64, I64]
     lib.mb_encode_pose.restype = ctypes.c_uint16
-    lib.mb_encode_pose.argtypes = [ctypes.c_char_p, ctypes.c_uint16, ctypes.c_uint16, D, D, D, D,
-                                   I64]
+    lib.mb_encode_pose.argtypes = [P, ctypes.c_char_p, ctypes.c_uint16, ctypes.c_uint16, D, D, D,
+                                   D, I64]
     for name, cls in (("mb_exp_size", ExpC), ("mb_state_size", StateC)):
         if getattr(lib, name)() != ctypes.sizeof(cls):
             raise UserError(f"{library_path()}: {name} = {getattr(lib, name)()} bytes but the "

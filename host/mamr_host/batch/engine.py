@@ -1,7 +1,8 @@
 """The batch SIL engine: N firmware cores, N mocap models and N robots stepped together.
 
-Each experiment gets its own instance of the firmware core (the library of
-:func:`mamr_host.firmware_build.build_batch_library`: the same C, the same generated table),
+Each experiment gets its own instance of the firmware core (the very library SilEngine loads,
+or a candidate spec's: the same C, the same generated table; the driver,
+:func:`mamr_host.firmware_build.build_batch_library`, calls it through its public API),
 configured exactly as :class:`mamr_host.sil.engines.SilEngine` configures one (SET_PARAM
 frames, then START, NAKs refused), and its own robot parameters, mocap model and seed. Then
 ``mb_run`` (``mamr_batch.c``) advances every experiment period by period: sensor, POSE frames
@@ -20,14 +21,16 @@ from __future__ import annotations
 import ctypes
 import math
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
 from .. import protocol
 from ..dynamics import MocapSensor, Robot, get_preset
 from ..errors import UserError
-from ..firmware_build_hostcore import HostCore
+from ..firmware_build_hostcore import HostCore, load_library
 from ..sil import closed_loop
+from ..sil.core import library_path as core_library_path
 from ..sil.engines import goal_params, mode_name
 from . import cbatch, features
 from .experiment import Experiment
@@ -38,7 +41,8 @@ ROW_NAMES = ("x", "y", "theta", "drive", "mode", "brake1", "brake2")
 class _Prepared:
     """One experiment made ready for the C loop (owns the buffers the struct points into)."""
 
-    def __init__(self, e: Experiment, substep: float, record: bool, lib_path: str) -> None:
+    def __init__(self, e: Experiment, substep: float, record: bool, lib_path: str,
+                 api: cbatch.CoreApiC) -> None:
         sc = e.scenario
         duration = sc.duration
         if not (math.isfinite(duration) and 0 < duration <= 3600):
@@ -62,6 +66,7 @@ class _Prepared:
             m.bitgen = self.rng.bit_generator.ctypes.bit_generator.value
         self.core = HostCore(lib_path)
         c.core = ctypes.addressof(self.core._mem)
+        c.api = ctypes.pointer(api)
         c.seq = self._configure(sc)
         c.n, c.period = self.n, self.period
         c.goal_x, c.goal_y = sc.goal.x, sc.goal.y
@@ -135,16 +140,24 @@ class _Prepared:
 
 
 def run_experiments(experiments: Sequence[Experiment], substep: float, *, chunk: int = 250,
-                    progress: Callable[[int], None] | None = None, record: bool = False
+                    progress: Callable[[int], None] | None = None, record: bool = False,
+                    library: str | Path | None = None
                     ) -> list[dict] | tuple[list[dict], list[dict]]:
     """Run the experiments in lockstep, ``chunk`` at a time; ``progress(n)`` after each chunk
-    with how many have finished. With ``record`` also returns each experiment's rows."""
+    with how many have finished. ``library``: the firmware core library to run (default: the
+    current sources', as SilEngine). With ``record`` also returns each experiment's rows."""
     lib = cbatch.library()
-    lib_path = str(cbatch.library_path())
+    lib_path = str(library or core_library_path())
+    try:
+        api = cbatch.core_api(load_library(lib_path))
+    except (OSError, AttributeError) as exc:
+        raise UserError(f"run_batch: cannot use {lib_path} as the firmware core library: "
+                        f"{exc}") from None
     out: list[dict] = []
     rows: list[dict] = []
     for lo in range(0, len(experiments), chunk):
-        prepared = [_Prepared(e, substep, record, lib_path) for e in experiments[lo:lo + chunk]]
+        prepared = [_Prepared(e, substep, record, lib_path, api)
+                    for e in experiments[lo:lo + chunk]]
         array = (cbatch.ExpC * len(prepared))(*[p.c for p in prepared])
         last = max(p.n for p in prepared)
         lib.mb_run(array, len(prepared), 0, last + 1)

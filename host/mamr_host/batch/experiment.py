@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..dynamics import MocapParams, RobotParams
 from ..dynamics.model import DEFAULT_SUBSTEP
@@ -25,7 +26,8 @@ class Experiment:
 
 def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUBSTEP,
               engine: str = "sil", progress: Callable[[int, int], None] | None = None,
-              jobs: int = 1, chunk: int | None = None) -> list[dict]:
+              jobs: int = 1, chunk: int | None = None,
+              library: str | Path | None = None) -> list[dict]:
     """One dict per experiment, in order: the run's summary plus ``"features"``.
 
     ``engine``: ``"sil"`` (the firmware core, all experiments stepped together by the batch
@@ -33,6 +35,9 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
     or ``"float"`` (the float design, single runs). ``progress(done, total)`` is called as
     experiments finish. ``jobs`` worker processes share the batch (1: this process); ``chunk``
     experiments are stepped together at a time (default: up to 250, so that progress moves).
+    ``library``: the firmware core library to run, as built by
+    :func:`mamr_host.firmware_build.build_core_library` (e.g. from a candidate spec; default:
+    the current sources'), for the ``sil`` and ``reference`` engines.
     """
     experiments = list(experiments)
     for i, e in enumerate(experiments):
@@ -47,12 +52,14 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
     if engine == "sil":
         from .parallel import run_sil
 
-        return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress)
+        return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress,
+                       library=library)
     from .reference import run_one
 
     out = []
     for i, e in enumerate(experiments):
-        out.append(run_one(e, engine="sil" if engine == "reference" else engine, substep=substep))
+        out.append(run_one(e, engine="sil" if engine == "reference" else engine, substep=substep,
+                           library=library if engine == "reference" else None))
         if progress:
             progress(i + 1, total)
     return out

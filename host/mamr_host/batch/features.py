@@ -26,8 +26,13 @@ def goal_frame(goal, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return -(dx * cb + dy * sb), -(dy * cb - dx * sb)
 
 
-def from_rows(goal, x: np.ndarray, y: np.ndarray, modes: np.ndarray, period: float) -> dict:
-    """The features of one run's rows (x, y in m; modes as names; ``period`` s per row)."""
+def from_rows(goal, t: np.ndarray, x: np.ndarray, y: np.ndarray, modes: np.ndarray,
+              period: float | None = None) -> dict:
+    """The features of one run's rows (t, x, y in s and m; modes as names). ``period``: s per
+    row, exactly (1 / mocap rate; the engines pass it); None takes t[1] - t[0] (the rows' t are
+    rounded to the microsecond, so give it for a rate whose period is not a whole us)."""
+    if period is None:
+        period = float(t[1] - t[0]) if len(t) > 1 else 0.0
     e_x, e_y = goal_frame(goal, np.asarray(x, float), np.asarray(y, float))
     side = 1.0 if e_x[0] >= 0.0 else -1.0
     steps = np.hypot(np.diff(x), np.diff(y))

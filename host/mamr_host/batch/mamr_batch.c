@@ -1,11 +1,12 @@
 /* Batch closed loops for the host: N firmware cores, N mocap models and N robots stepped
  * together on simulated time (mamr_host.batch.engine drives it through ctypes).
  *
- * Host-only. The firmware is the unchanged core (firmware/lib/mamr_core, linked into the same
- * library) driven only through its public API, exactly as mamr_host.sil.engines.SilEngine does:
- * every mocap frame becomes a POSE frame encoded by the core's own encoder, fed to
- * mamr_core_rx at its arrival time, the answer drained with mamr_core_tx, then mamr_core_poll,
- * mamr_core_outputs and mamr_core_mode.
+ * Host-only. The firmware is the unchanged core in its own host library (the one SilEngine
+ * loads, or a candidate spec's), reached only through its public API by function pointers
+ * (mb_core_api_t), exactly as mamr_host.sil.engines.SilEngine drives it: every mocap frame
+ * becomes a POSE frame encoded by the core's own encoder, fed to mamr_core_rx at its arrival
+ * time, the answer drained with mamr_core_tx, then mamr_core_poll, mamr_core_outputs and
+ * mamr_core_mode. This file is compiled without the core, so any core library works with it.
  *
  * The sensor (mamr_host/dynamics/sensor.py) and the equations of motion
  * (mamr_host/dynamics/{model,friction,actuators}.py) are the Python definitions written out
@@ -460,8 +461,11 @@ static void put_le(uint8_t *p, uint32_t v, int n) {
 }
 
 /* engines.pose_fields + protocol.encode_frame("POSE", seq, ...): the wire bytes of a frame */
-uint16_t mb_encode_pose(uint8_t *out, uint16_t cap, uint16_t seq, double t, double x, double y,
-                        double th, int64_t valid) {
+typedef uint16_t (*mb_frame_encode_fn)(uint8_t *out, uint16_t cap, uint8_t id, uint16_t seq,
+                                       const uint8_t *body, uint8_t body_len);
+
+uint16_t mb_encode_pose(mb_frame_encode_fn encode, uint8_t *out, uint16_t cap, uint16_t seq,
+                        double t, double x, double y, double th, int64_t valid) {
     int ok = valid && isfinite(x) && isfinite(y) && isfinite(th);
     int64_t x_um = 0, y_um = 0, yaw = 0;
     if (ok) {
@@ -484,15 +488,28 @@ uint16_t mb_encode_pose(uint8_t *out, uint16_t cap, uint16_t seq, double t, doub
     put_le(body + MAMR_POSE_Y_UM_OFS, (uint32_t)(int32_t)y_um, 4);
     put_le(body + MAMR_POSE_YAW_BAM_OFS, (uint32_t)yaw, 2);
     body[MAMR_POSE_VALID_OFS] = ok ? 1u : 0u;
-    return mamr_frame_encode(out, cap, MAMR_MSG_POSE, seq, body, MAMR_MSG_POSE_LEN);
+    return encode(out, cap, MAMR_MSG_POSE, seq, body, MAMR_MSG_POSE_LEN);
 }
 
 /* --- one experiment of the batch ------------------------------------------------------- */
+
+/* The core library's public entry points (mamr_core.h, mamr_frame.h), filled in by the caller
+ * from the library it loaded. */
+typedef struct {
+    void (*rx)(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t now_us);
+    void (*poll)(mamr_core_t *self, uint32_t now_us);
+    uint16_t (*tx)(mamr_core_t *self, uint8_t *out, uint16_t cap);
+    void (*outputs)(const mamr_core_t *self, mamr_outputs_t *out);
+    uint8_t (*mode)(const mamr_core_t *self);
+    uint16_t (*frame_encode)(uint8_t *out, uint16_t cap, uint8_t id, uint16_t seq,
+                             const uint8_t *body, uint8_t body_len);
+} mb_core_api_t;
 
 typedef struct {
     /* inputs */
     mb_robot_t robot;
     mb_mocap_t mocap;
+    const mb_core_api_t *api; /* the core library's entry points */
     void *core;          /* mamr_core_t, configured and STARTed by the caller */
     int64_t seq;         /* seq of the next frame to the core */
     int64_t n;           /* control periods: rows 0..n */
@@ -518,13 +535,14 @@ typedef struct {
 size_t mb_exp_size(void) { return sizeof(mb_exp_t); }
 size_t mb_state_size(void) { return sizeof(mb_state_t); }
 
-static void drain(mamr_core_t *core) {
+static void drain(const mb_core_api_t *api, mamr_core_t *core) {
     uint8_t buf[MB_TX_CAP];
-    (void)mamr_core_tx(core, buf, MB_TX_CAP);
+    (void)api->tx(core, buf, MB_TX_CAP);
 }
 
 static int tick(mb_exp_t *e, int64_t k) {
     mamr_core_t *core = (mamr_core_t *)e->core;
+    const mb_core_api_t *api = e->api;
     mb_state_t *s = &e->state;
     double t = (double)k * e->period;
     uint32_t now_us = (uint32_t)(to_um(t) & 0xFFFFFFFF);
@@ -535,18 +553,18 @@ static int tick(mb_exp_t *e, int64_t k) {
     while (ss->count > 0 && ss->queue[ss->head].arrival <= t + 1e-12) {
         mb_frame_t *f = &ss->queue[ss->head];
         uint8_t frame[MAMR_FRAME_MAX_ENCODED + 1];
-        uint16_t len = mb_encode_pose(frame, sizeof frame, (uint16_t)e->seq, f->t, f->x, f->y,
-                                      f->th, f->valid);
+        uint16_t len = mb_encode_pose(api->frame_encode, frame, sizeof frame, (uint16_t)e->seq,
+                                      f->t, f->x, f->y, f->th, f->valid);
         e->seq = (e->seq + 1) & 0xFFFF;
-        mamr_core_rx(core, frame, len, now_us);
-        drain(core);
+        api->rx(core, frame, len, now_us);
+        drain(api, core);
         ss->head = (ss->head + 1) % MB_QUEUE;
         ss->count--;
     }
-    mamr_core_poll(core, now_us);
+    api->poll(core, now_us);
     mamr_outputs_t o;
-    mamr_core_outputs(core, &o);
-    int64_t mode = mamr_core_mode(core);
+    api->outputs(core, &o);
+    int64_t mode = api->mode(core);
     if (mode < 0 || mode >= MB_MODES) return MB_ERR_MODE;
     double drive = (double)o.drive_mN / 1000.0;
     /* the row: the summary's figures and the features, accumulated in time order */
