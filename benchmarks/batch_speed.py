@@ -14,14 +14,17 @@ x0 = 0, y0 in [-1.5, 1.5] m, theta0 in [-90, 90] deg) to the goal 7,0,0 on ``pap
   (the sweep spread those runs over 2 worker processes before the batch engine);
 * the batch's summaries of those starts are checked equal to the single runs' (the full
   equality tests are tests/host/test_batch_equality.py).
-Wall clock on a shared machine: one measurement each (the batch is the median of its runs'
-throughput only in the sense that it averages over its thousand experiments).
+Wall clock on a shared machine, one measurement each, and the CPU seconds the same work took
+(this process and its worker processes): on a loaded machine the wall clock grows with the
+load, the CPU time much less, and on two idle cores the batch's wall time on 2 processes is
+about half its CPU time.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import time
 
@@ -41,24 +44,32 @@ def starts(n: int) -> list[tuple[float, float, float]]:
     return grid([0.0], [round(v, 6) for v in ys], [round(v, 6) for v in ths])[:n]
 
 
+def _cpu() -> float:
+    """CPU s of this process and its reaped children (the worker processes) so far."""
+    own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def measure(n_starts: int = 1000, duration: float = 90.0, n_single: int = 3) -> dict:
     spec = SweepSpec(Goal(7.0, 0.0, 0.0), preset="paper_093_dc", duration=duration)
     exps = [Experiment(spec.scenario(c0)) for c0 in starts(n_starts)]
     run_batch(exps[:1])  # builds/loads the batch library outside the timing
     batch = {}
     for jobs in (1, 2):
-        t0 = time.perf_counter()
+        c0, t0 = _cpu(), time.perf_counter()
         rows = run_batch(exps, jobs=jobs)
         wall = time.perf_counter() - t0
         batch[f"jobs_{jobs}"] = {
-            "wall_s": round(wall, 2), "runs_per_s": round(len(exps) / wall, 1),
+            "wall_s": round(wall, 3), "cpu_s": round(_cpu() - c0, 2),
+            "runs_per_s": round(len(exps) / wall, 1),
             "sim_s_per_wall_s": round(len(exps) * duration / wall, 1)}
     picks = np.linspace(0, len(exps) - 1, n_single).round().astype(int).tolist()
     sample = [exps[i] for i in picks]
     run_batch(sample[:1], engine="reference")  # loads the single-run core library
-    t0 = time.perf_counter()
+    c0, t0 = _cpu(), time.perf_counter()
     single = run_batch(sample, engine="reference")
     per_run = (time.perf_counter() - t0) / len(sample)
+    cpu_per_run = (_cpu() - c0) / len(sample)
     equal = single == [rows[i] for i in picks]
     one_job = per_run * len(exps)
     return {
@@ -67,6 +78,8 @@ def measure(n_starts: int = 1000, duration: float = 90.0, n_single: int = 3) -> 
         "goal": "7,0,0", "parked": sum(bool(r["converged"]) for r in rows),
         "batch": batch,
         "single_run": {"runs_timed": len(sample), "wall_s_per_run": round(per_run, 3),
+                       "cpu_s_per_run": round(cpu_per_run, 3),
+                       "projected_cpu_s": round(cpu_per_run * len(exps), 1),
                        "sim_s_per_wall_s": round(duration / per_run, 1),
                        "projected_wall_s_1_job": round(one_job, 1),
                        "projected_wall_s_2_jobs": round(one_job / 2, 1)},

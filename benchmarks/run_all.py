@@ -184,8 +184,10 @@ def headline(r: dict) -> list[tuple[str, str]]:
         rows.append((f"batch engine, {b['starts']:,} starts x {b['simulated_s_per_run']:g} s "
                      "(sweep to 7,0,0, sil)",
                      (f"{b['batch']['jobs_2']['wall_s']:g} s wall on 2 processes "
-                      f"({b['batch']['jobs_1']['wall_s']:g} s on 1); one run at a time: "
-                      f"~{b['single_run']['projected_wall_s_2_jobs']:,.0f} s on 2")))
+                      f"({b['batch']['jobs_1']['wall_s']:g} s on 1, "
+                      f"{b['batch']['jobs_1'].get('cpu_s', '?')} CPU s); one run at a time: "
+                      f"~{b['single_run']['projected_wall_s_2_jobs']:,.0f} s on 2 (load average "
+                      f"{b['load_average_1_5_15_at_start'][0]:g})")))
     rows += [
         (f"highest pose rate without loss at {fw['link']['baud']:,} baud",
          (f"{fw['link']['measured_max_rate_hz']} Hz with every TELEMETRY back "
@@ -409,15 +411,18 @@ def batch_markdown(b: dict | None) -> list[str]:
              f"summaries equal the single runs': {'yes' if b['sample_equal_to_single_run'] else '**no**'}. "
              "Load average at start: "
              f"{', '.join(map(str, b['load_average_1_5_15_at_start']))}."), "",
-            "| engine | wall s | runs per s | simulated s per wall s |",
-            "| --- | ---: | ---: | ---: |",
-            f"| batch, 1 process | {one['wall_s']:g} | {one['runs_per_s']:g} | {one['sim_s_per_wall_s']:,.0f} |",
-            f"| batch, 2 processes | {two['wall_s']:g} | {two['runs_per_s']:g} | {two['sim_s_per_wall_s']:,.0f} |",
+            "| engine | wall s | CPU s | runs per s | simulated s per wall s |",
+            "| --- | ---: | ---: | ---: | ---: |",
+            (f"| batch, 1 process | {one['wall_s']:g} | {one.get('cpu_s', '-')} | "
+             f"{one['runs_per_s']:g} | {one['sim_s_per_wall_s']:,.0f} |"),
+            (f"| batch, 2 processes | {two['wall_s']:g} | {two.get('cpu_s', '-')} | "
+             f"{two['runs_per_s']:g} | {two['sim_s_per_wall_s']:,.0f} |"),
             (f"| single runs, 1 process (projected from {single['wall_s_per_run']:g} s per run) | "
-             f"{single['projected_wall_s_1_job']:,.0f} | {1 / single['wall_s_per_run']:.2f} | "
-             f"{single['sim_s_per_wall_s']:g} |"),
+             f"{single['projected_wall_s_1_job']:,.0f} | {single.get('projected_cpu_s', '-')} | "
+             f"{1 / single['wall_s_per_run']:.2f} | {single['sim_s_per_wall_s']:g} |"),
             (f"| single runs, 2 processes (projected) | {single['projected_wall_s_2_jobs']:,.0f} | "
-             f"{2 / single['wall_s_per_run']:.2f} | {2 * single['sim_s_per_wall_s']:g} |"), "",
+             f"{single.get('projected_cpu_s', '-')} | {2 / single['wall_s_per_run']:.2f} | "
+             f"{2 * single['sim_s_per_wall_s']:g} |"), "",
             (f"Parked: {b['parked']:,} of {b['starts']:,}. Speed-up on 2 processes: "
              f"{b['speedup_2_jobs_vs_single_run_2_jobs']:g}x.")]
 
