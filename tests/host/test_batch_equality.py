@@ -112,3 +112,16 @@ def test_library_option_runs_the_given_core(tmp_path):
     (tmp_path / "empty.so").write_bytes(b"")
     with pytest.raises(UserError, match="core library"):
         run_batch(exps, library=tmp_path / "empty.so")
+
+
+def test_sweep_rows_are_the_single_runs_rows():
+    """`mamr-host sweep` now runs on the batch engine: its rows are what one closed_loop.run
+    per start gave before."""
+    from mamr_host import sweep
+
+    spec = sweep.SweepSpec(Goal(2.3, 0.0, 0.0), preset="prototype", duration=4.0,
+                           params={"dwell_ms": 300})
+    points = sweep.grid([0.0], [-0.4, 0.5], [35.0])
+    got = sweep.run_sweep(spec, points, jobs=1)
+    want = [sweep._row(c0, closed_loop.run(spec.scenario(c0)).summary()) for c0 in points]
+    assert got == want
