@@ -197,15 +197,22 @@ static int separable_step(double qs0, double qs1, const double a[2], const conta
 }
 
 /* _slide over the contacts of `idx` (count m) with the signs in the bits of `signs`, the first
- * contact's sign in the highest bit: itertools.product((-1.0, 1.0), repeat=m) order. */
-static void slide(double qs0, double qs1, const double a[2], const contact_t *c, const int *idx,
+ * contact's sign in the highest bit: itertools.product((-1.0, 1.0), repeat=m) order.
+ * d0[k], d1[k] are w*J0/a0 and w*J1/a1 of contact k: Python's s * w * J / a with s = +-1 is
+ * exactly +-(w * J / a) (IEEE products and quotients are symmetric in sign), so they are
+ * computed once per step instead of once per candidate. */
+static void slide(double qs0, double qs1, const double *d0, const double *d1, const int *idx,
                   int m, unsigned signs, double *o0, double *o1) {
     double u = qs0, r = qs1;
     for (int k = 0; k < m; k++) {
-        double s = (signs >> (m - 1 - k)) & 1u ? 1.0 : -1.0;
-        const contact_t *ck = &c[idx[k]];
-        u -= s * ck->w * ck->j0 / a[0];
-        r -= s * ck->w * ck->j1 / a[1];
+        int c = idx[k];
+        if ((signs >> (m - 1 - k)) & 1u) {
+            u -= d0[c];
+            r -= d1[c];
+        } else {
+            u -= -d0[c];
+            r -= -d1[c];
+        }
     }
     *o0 = u;
     *o1 = r;
@@ -213,12 +220,18 @@ static void slide(double qs0, double qs1, const double a[2], const contact_t *c,
 
 static void enumerate_step(double qs0, double qs1, const double a[2], const contact_t *c, int n,
                            double *o0, double *o1) {
+    double d0[4], d1[4], denom[4];
+    for (int k = 0; k < n; k++) {
+        d0[k] = c[k].w * c[k].j0 / a[0];
+        d1[k] = c[k].w * c[k].j1 / a[1];
+        denom[k] = c[k].j0 * c[k].j0 / a[0] + c[k].j1 * c[k].j1 / a[1];
+    }
     double b0 = 0.0, b1 = 0.0;
     double best = objective(b0, b1, qs0, qs1, a, c, n);
     int all[4] = {0, 1, 2, 3};
     for (unsigned signs = 0; signs < (1u << n); signs++) {
         double q0, q1;
-        slide(qs0, qs1, a, c, all, n, signs, &q0, &q1);
+        slide(qs0, qs1, d0, d1, all, n, signs, &q0, &q1);
         double v = objective(q0, q1, qs0, qs1, a, c, n);
         if (v < best) {
             b0 = q0;
@@ -232,11 +245,10 @@ static void enumerate_step(double qs0, double qs1, const double a[2], const cont
             if (j != k) others[m++] = j;
         for (unsigned signs = 0; signs < (1u << m); signs++) {
             double s0, s1;
-            slide(qs0, qs1, a, c, others, m, signs, &s0, &s1);
+            slide(qs0, qs1, d0, d1, others, m, signs, &s0, &s1);
             /* _stick: project onto the zero-slip line of contact k */
             double slip = c[k].j0 * s0 + c[k].j1 * s1;
-            double denom = c[k].j0 * c[k].j0 / a[0] + c[k].j1 * c[k].j1 / a[1];
-            double kk = slip / denom;
+            double kk = slip / denom[k];
             double q0 = s0 - kk * c[k].j0 / a[0], q1 = s1 - kk * c[k].j1 / a[1];
             double v = objective(q0, q1, qs0, qs1, a, c, n);
             if (v < best) {
