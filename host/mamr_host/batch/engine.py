@@ -3,8 +3,8 @@
 Each experiment gets its own instance of the firmware core (the very library SilEngine loads,
 or a candidate spec's: the same C, the same generated table; the driver,
 :func:`mamr_host.firmware_build.build_batch_library`, calls it through its public API),
-configured exactly as :class:`mamr_host.sil.engines.SilEngine` configures one (SET_PARAM
-frames, then START, NAKs refused), and its own robot parameters, mocap model and seed. Then
+configured by :class:`mamr_host.sil.engines.SilEngine` itself (SET_PARAM frames, then START,
+NAKs refused), and its own robot parameters, mocap model and seed. Then
 ``mb_run`` (``mamr_batch.c``) advances every experiment period by period: sensor, POSE frames
 into the core, poll, outputs, dynamics, and the summary's figures, with no Python in the loop.
 
@@ -28,10 +28,10 @@ import numpy as np
 from .. import protocol
 from ..dynamics import MocapSensor, Robot, get_preset
 from ..errors import UserError
-from ..firmware_build_hostcore import HostCore, load_library
+from ..firmware_build_hostcore import load_library
 from ..sil import closed_loop
 from ..sil.core import library_path as core_library_path
-from ..sil.engines import goal_params, mode_name
+from ..sil.engines import SilEngine, mode_name
 from . import cbatch, features
 from .experiment import Experiment
 
@@ -64,10 +64,13 @@ class _Prepared:
         if mocap.sigma_xy != 0.0 or mocap.sigma_theta != 0.0 or mocap.dropout_prob != 0.0:
             self.rng = sensor.rng  # drawn from in C; kept alive here for the run
             m.bitgen = self.rng.bit_generator.ctypes.bit_generator.value
-        self.core = HostCore(lib_path)
-        c.core = ctypes.addressof(self.core._mem)
+        # The single run's own engine object sets the parameters and the goal and STARTs
+        # (frames in, NAKs refused), then hands its core and frame counter to the C loop.
+        self.engine = SilEngine(library=lib_path)
+        self.engine.configure(sc.goal, dict(sc.params), t=0.0)
+        c.core = ctypes.addressof(self.engine.core._mem)
         c.api = ctypes.pointer(api)
-        c.seq = self._configure(sc)
+        c.seq = self.engine.seq
         c.n, c.period = self.n, self.period
         c.goal_x, c.goal_y = sc.goal.x, sc.goal.y
         c.cb, c.sb = math.cos(sc.goal.beta), math.sin(sc.goal.beta)
@@ -84,22 +87,6 @@ class _Prepared:
             c.row_mode, c.row_b1, c.row_b2 = (
                 self.rows[k].ctypes.data_as(cbatch.IP) for k in ("mode", "brake1", "brake2"))
         self.c = c
-
-    def _configure(self, sc) -> int:
-        """SET_PARAM every parameter and the goal, then START, as SilEngine.configure; returns
-        the seq of the next frame."""
-        reader = protocol.FrameReader()
-        seq = 0
-        frames = [("SET_PARAM", {"param_id": protocol.param_by_name(name).id, "value": value})
-                  for name, value in {**dict(sc.params), **goal_params(sc.goal)}.items()]
-        for name, fields in frames + [("START", {})]:
-            self.core.rx(protocol.encode_frame(name, seq, **fields), 0)
-            seq = (seq + 1) & 0xFFFF
-            for f in reader.feed(self.core.tx()):
-                if f.name == "NAK":
-                    reason = protocol.enum_name("NAK_REASON", f.fields["reason"])
-                    raise UserError(f"firmware refused {name} {fields}: NAK {reason}")
-        return seq
 
     def result(self) -> dict:
         """The summary (as RunResult.summary computes it) plus the features."""
