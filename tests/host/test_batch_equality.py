@@ -36,6 +36,9 @@ ROW_CASES = [Experiment(s.with_overrides(duration=5.0)) for s in SCENARIOS.value
     Experiment(SCENARIOS["full_parking"].with_overrides(duration=6.0), mocap=NOISY, seed=11),
     Experiment(SCENARIOS["hf_y0.5_th30"].with_overrides(duration=6.0, preset="prototype"),
                mocap=BURSTY, seed=4),
+    # long dropout bursts: the pose timeout sends the firmware SAFE from poll()
+    Experiment(SCENARIOS["full_parking"].with_overrides(duration=3.0),
+               mocap=MocapParams(dropout_prob=0.5, dropout_burst=30.0), seed=2),
 ]
 
 
@@ -44,6 +47,7 @@ def test_rows_equal_single_run_on_every_scenario():
     assert len(results) == len(rows) == len(ROW_CASES)
     for e, r in zip(ROW_CASES, rows):
         _assert_rows_equal(e, r)
+    assert "SAFE" in rows[-1]["mode"]
 
 
 def _start(y0: float, th0: float, goal: Goal, **kw) -> Scenario:
