@@ -21,8 +21,20 @@ from .. import firmware_build
 from ..sil.core import build_dir
 
 
+@lru_cache(maxsize=1)
+def _compiler_digest() -> bytes:
+    """The table compiler's own sources: a changed compiler must not reuse an old header."""
+    import mamr_codegen
+
+    h = hashlib.sha256()
+    for path in sorted(Path(mamr_codegen.__file__).parent.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.digest()
+
+
 def spec_digest(spec_text: str) -> str:
-    return hashlib.sha256(spec_text.encode()).hexdigest()[:16]
+    """Names a candidate's cache folder: the spec's text and the compiler that compiles it."""
+    return hashlib.sha256(_compiler_digest() + spec_text.encode()).hexdigest()[:16]
 
 
 def header_for(spec_text: str, label: str = "candidate") -> str:
@@ -65,8 +77,11 @@ def _write_if_changed(path: Path, text: str) -> None:
 def library_for(spec_text: str) -> Path:
     """The SIL core library of the spec ``spec_text`` (built on first use, then cached)."""
     root = _tree(build_dir() / "candidates" / spec_digest(spec_text))
-    _write_if_changed(root / firmware_build.INCLUDE_DIR_REL / "mamr_lut_table.h",
-                      header_for(spec_text, f"candidate {spec_digest(spec_text)}"))
+    header = root / firmware_build.INCLUDE_DIR_REL / "mamr_lut_table.h"
+    # The folder is named by the spec's hash, so a header already there is this spec's: other
+    # processes (pool workers, Dask workers on this machine) skip the seconds of compiling.
+    if not header.is_file():
+        _write_if_changed(header, header_for(spec_text, f"candidate {spec_digest(spec_text)}"))
     return firmware_build.build_core_library(root / "lib", project_dir=root)
 
 

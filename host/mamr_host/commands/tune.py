@@ -1,0 +1,171 @@
+"""``mamr-host tune``: CMA-ES over the controller's design, scored over an uncertainty set.
+
+Why under mamr-host and not mamr-codegen: a candidate is scored by closed loops (the SIL
+firmware core, the dynamics model, the batch engine, the executors), which live in mamr_host;
+mamr_codegen must not depend on mamr_host. What the tuner writes is a plain spec that
+``mamr-codegen build`` compiles and ``mamr-codegen report`` certifies like any other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from ..errors import UserError
+from .robustness import firmware_params, load
+
+EPILOG = """\
+examples:
+  mamr-host tune lab.toml -o tuned.toml                         all knobs, CMA-ES seed 0
+  mamr-host tune lab.toml -o tuned.toml --samples 64 --generations 12 --popsize 10
+  mamr-host tune my_robot.toml --spec paper.toml -o mine.toml --knobs brake.threshold,rate_alpha_q8
+  mamr-host tune lab.toml -o tuned.toml                         (again: resumes from tuned.ckpt)
+  mamr-host tune lab.toml -o tuned.toml --executor dask://scheduler:8786
+
+Writes TUNED.toml (the spec: membership functions, Algorithm 1), TUNED.params.toml (firmware
+parameters), TUNED.report.md + TUNED.png (before/after on held-out samples, the paper's
+scenarios, the table's certification) and TUNED.json. Then:
+  mamr-codegen build TUNED.toml -o my_table.h && mamr-codegen report TUNED.toml
+  mamr-host robustness lab.toml --spec TUNED.toml --params TUNED.params.toml
+Knobs: see docs/robustness.md ("Tuning").
+"""
+
+
+def register(sub) -> None:
+    from ..tuning.space import DEFAULT_KNOBS
+
+    p = sub.add_parser("tune", help="tune the controller for an uncertainty set (CMA-ES)",
+                       description="Search membership functions, the Algorithm 1 threshold and "
+                       "hysteresis and firmware parameters to maximise the park rate over an "
+                       "uncertainty set (then time to park and brake switches), with CMA-ES, "
+                       "common random numbers and a checkpoint per generation.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("set", metavar="SET.toml", help="uncertainty set file or shipped set name")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="TUNED.toml",
+                   help="tuned spec to write (its siblings: .params.toml, .report.md, .png)")
+    p.add_argument("--spec", type=Path, default=None, metavar="START.toml",
+                   help="start design (default: the committed spec)")
+    p.add_argument("--samples", type=int, default=48, metavar="N",
+                   help="common samples per candidate (default 48)")
+    p.add_argument("--validation-samples", type=int, default=None, metavar="N",
+                   help="held-out samples for the before/after (default: 2 x --samples)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="seed of the samples and of CMA-ES (default 0)")
+    p.add_argument("--generations", type=int, default=8, metavar="G", help="default 8")
+    p.add_argument("--popsize", type=int, default=8, metavar="P", help="default 8")
+    p.add_argument("--sigma", type=float, default=0.15, metavar="S",
+                   help="initial step, fraction of each knob's range (default 0.15)")
+    p.add_argument("--knobs", default=None, metavar="A,B,...",
+                   help=f"knobs to search (default all: {', '.join(DEFAULT_KNOBS)})")
+    p.add_argument("--checkpoint", type=Path, default=None, metavar="FILE",
+                   help="optimiser state, saved each generation and resumed (default "
+                   "TUNED.ckpt)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="start firmware parameter (repeatable)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="start firmware parameters file")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="simulated seconds per sample (default: the set's)")
+    p.add_argument("--executor", default="local", metavar="URL",
+                   help="local (all cores), local:N, or dask://HOST:PORT")
+    p.add_argument("--cert-points", type=int, default=1_000_000, metavar="N",
+                   help="random inputs of the certification (default 1000000)")
+    p.add_argument("--cert-grid", type=int, default=101, metavar="N",
+                   help="dense grid points per axis of the certification (default 101)")
+    p.add_argument("--skip-paper", action="store_true",
+                   help="do not run the paper's scenarios (quick trials: the verdict then "
+                   "cannot recommend a default)")
+    p.set_defaults(func=run_command, sampler="lhs")
+
+
+def _say(line: str) -> None:
+    if line.startswith("  runs"):
+        sys.stderr.write("\r" + line)
+    else:
+        sys.stderr.write("\r" + line + " " * 10 + "\n")
+    sys.stderr.flush()
+
+
+def run_command(args) -> int:
+    from mamr_codegen.spec import DEFAULT_SPEC, load_spec
+
+    from ..executor import make_executor
+    from ..robustness import evaluate, params as params_io
+    from ..sil.engines import default_params
+    from ..tuning import report, space
+    from ..tuning.tuner import Tuner, best_of, spec_text
+
+    for name in ("samples", "generations", "popsize"):
+        if getattr(args, name) < 1:
+            raise UserError(f"--{name}: expected >= 1, found {getattr(args, name)}")
+    if not 0 < args.sigma <= 1:
+        raise UserError(f"--sigma: expected a fraction in (0, 1], found {args.sigma}")
+    uset = load(args)
+    start_path = args.spec or DEFAULT_SPEC
+    start = load_spec(start_path)
+    knobs = space.select(args.knobs)
+    # Only the user's overrides and the searched parameters go to the firmware: sending every
+    # default would pin brake_on_raw/brake_off_raw to the start table's and hide the tuned
+    # Algorithm 1 band, which a candidate's header compiles in as the new default.
+    user = firmware_params(args)
+    defaults = {**default_params(start_path), **user}
+    fw_start = {**user, **{k.name: defaults[k.name] for k in knobs if k.kind == "param"}}
+    out = args.output
+    executor = make_executor(args.executor)
+    try:
+        tuner = Tuner(uset, start, fw_start, knobs, executor, samples=args.samples,
+                      seed=args.seed, popsize=args.popsize, generations=args.generations,
+                      sigma0=args.sigma, checkpoint=args.checkpoint or out.with_suffix(".ckpt"),
+                      progress=_say)
+        state = tuner.run()
+        best = best_of(state)
+        spec, params, text = tuner.design(best.values)
+        start_text = spec_text(start, "start design")
+        _say("held-out samples, paper scenarios and certification ...")
+        n_val = args.validation_samples or 2 * args.samples
+        val_seed = args.seed + 1000
+        ev = {k: evaluate(uset, n_val, seed=val_seed, params=p, spec_text=t, executor=executor)
+              for k, p, t in (("before", fw_start, start_text), ("after", params, text))}
+        paper = {k: ({} if args.skip_paper else report.paper_scenarios(p, t, executor))
+                 for k, p, t in (("before", fw_start, start_text), ("after", params, text))}
+    finally:
+        executor.close()
+    cert = report.certify(spec, args.cert_points, args.cert_grid)
+    b, a = ev["before"].summary, ev["after"].summary
+    lost = [n for n, ok in paper["before"].items() if ok and not paper["after"][n]]
+    better = a["parked"] > b["parked"]
+    verdict = ("better on held-out samples, no paper scenario lost, table certified: a "
+               "candidate for the default"
+               if better and not lost and cert["certified"] and not args.skip_paper else
+               "not a default: " + "; ".join(
+                   ([] if better else ["no more held-out samples parked"])
+                   + ([f"loses {', '.join(lost)}"] if lost else [])
+                   + (["paper scenarios not run"] if args.skip_paper else [])
+                   + ([] if cert["certified"] else ["table not certified"])))
+    info = {"set": uset.name, "seed": args.seed, "generations": state.generation,
+            "popsize": args.popsize, "samples": args.samples, "evaluations": len(state.history),
+            "validation_seed": val_seed, "before": b, "after": a,
+            "tuning_before": state.history[0].park_rate, "tuning_after": best.park_rate,
+            "paper_before": paper["before"], "paper_after": paper["after"],
+            "certification": cert, "verdict": verdict,
+            "command": "mamr-host tune " + " ".join(shlex.quote(x) for x in sys.argv[2:]),
+            "knobs": [(k.name, space.current(start, fw_start, k), v, k.unit)
+                      for k, v in zip(knobs, best.values)]}
+    note = (f"tuned by mamr-host tune over {uset.name} ({uset.source}) from {start_path}\n"
+            f"{verdict}")
+    out.write_text(spec_text(spec, note.replace("\n", "; ")), encoding="utf-8")
+    tuned_params = {k.name: int(v) for k, v in zip(knobs, best.values) if k.kind == "param"}
+    params_path = out.with_suffix(".params.toml")
+    params_path.write_text(params_io.to_toml(tuned_params, note))
+    fig = report.plot(info, state.history, out.with_suffix(".png"))
+    out.with_suffix(".report.md").write_text(report.markdown(info, fig.name))
+    out.with_suffix(".json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+    print(f"park rate on {n_val} held-out samples: {b['park_rate']:.1%} -> {a['park_rate']:.1%}; "
+          f"paper scenarios {sum(paper['before'].values())} -> {sum(paper['after'].values())}"
+          f"/{len(paper['after'])}; certified: {cert['certified']}")
+    print(f"verdict: {verdict}")
+    print(f"  written: {out}, {params_path}, {out.with_suffix('.report.md')}, {fig}")
+    return 0

@@ -1,0 +1,221 @@
+"""CMA-ES over the knobs of :mod:`.space`, scored by the robustness map of an uncertainty set.
+
+Every candidate runs the same samples with the same mocap seeds (common random numbers), so
+the difference between two candidates is the design, not the luck of the draw. The score to
+minimise is the failure rate, then (with small weights that cannot outvote one more parked
+sample) the mean time to park and the brake switch rate. The optimiser's state is pickled after
+every generation, so a stopped run resumes where it was.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import pickle
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mamr_codegen.fis import spec_to_toml
+from mamr_codegen.model import Spec
+
+from ..errors import UserError
+from ..robustness import runner, sampling
+from ..robustness.uncertainty import UncertaintySet
+from . import space
+
+log = logging.getLogger(__name__)
+
+#: Weights of the secondary objectives; with n samples one sample is worth 1/n, and these
+#: stay below that for n up to a few hundred (both terms are in [0, 1]).
+W_TIME, W_SWITCH = 0.002, 0.001
+#: Brake switches per second counted as "as bad as it gets" by the switch term.
+SWITCH_SCALE = 10.0
+
+
+@dataclass
+class Candidate:
+    """One evaluated design."""
+
+    generation: int
+    values: list[float]  # physical, one per knob
+    score: float
+    park_rate: float
+    t_park_median: float | None
+    switch_rate: float
+
+
+@dataclass
+class TuneState:
+    """Everything a resumed run needs: the optimiser, what was tried, and what it was for."""
+
+    fingerprint: str
+    es: object
+    history: list[Candidate] = field(default_factory=list)
+    generation: int = 0
+
+
+def score(results: list[dict], duration: float) -> tuple[float, float, float]:
+    """(score, park rate, brake switches per second) of one candidate's results."""
+    n = len(results)
+    parked = sum(bool(r["converged"]) for r in results)
+    t = np.mean([(r["t_park"] if r["converged"] and r["t_park"] is not None else duration)
+                 / duration for r in results])
+    sw = float(np.mean([r["brake_switches"] / max(r["duration"], 1e-9) for r in results]))
+    s = (1 - parked / n) + W_TIME * float(t) + W_SWITCH * min(sw / SWITCH_SCALE, 1.0)
+    return float(s), parked / n, sw
+
+
+def spec_text(spec: Spec, note: str) -> str:
+    return spec_to_toml(spec, note=note)
+
+
+def fingerprint(uset: UncertaintySet, n: int, seed: int, knobs, start_text: str,
+                start_params: dict) -> str:
+    """What must not change between a checkpoint and its resumption."""
+    blob = json.dumps([uset.source, uset.name, uset.duration, sorted(uset.uncertain),
+                       sorted(uset.fixed.items()), n, seed, [k.name for k in knobs],
+                       start_text, sorted(start_params.items())])
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def save(state: TuneState, path: Path) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_bytes(pickle.dumps(state))
+    os.replace(tmp, path)  # atomic: an interrupted save leaves the previous checkpoint
+
+
+def load(path: Path, expected: str) -> TuneState:
+    try:
+        state = pickle.loads(path.read_bytes())
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+        raise UserError(f"{path}: expected a tune checkpoint, found {exc}") from None
+    if not isinstance(state, TuneState) or state.fingerprint != expected:
+        raise UserError(f"{path}: checkpoint of another tuning run (set, samples, seed, knobs "
+                        f"or start design differ); delete it or pass another --checkpoint")
+    return state
+
+
+@dataclass
+class Tuner:
+    """The search: set, samples, start design, knobs, executor and budget."""
+
+    uset: UncertaintySet
+    start: Spec
+    start_params: dict[str, int]
+    knobs: tuple
+    executor: object
+    samples: int = 64
+    seed: int = 0
+    popsize: int = 8
+    generations: int = 10
+    sigma0: float = 0.15
+    checkpoint: Path | None = None
+    engine: str = "sil"
+    progress: Callable[[str], None] | None = None
+
+    def __post_init__(self) -> None:
+        draws = sampling.draw(self.uset, self.samples, self.seed)
+        # Common random numbers: these samples and seeds, for every candidate.
+        self._base = sampling.experiments(self.uset, draws, {})
+        self._start_text = spec_text(self.start, "start design")
+
+    def design(self, values) -> tuple[Spec, dict[str, int], str]:
+        spec, params = space.apply(self.start, self.start_params, self.knobs, values)
+        return spec, params, spec_text(spec, "candidate of mamr-host tune")
+
+    def _experiments(self, params: dict[str, int]):
+        from dataclasses import replace
+
+        return [replace(e, scenario=replace(e.scenario, params=dict(params)))
+                for e in self._base]
+
+    def evaluate_many(self, designs: list[tuple[dict, str]]) -> list[list[dict]]:
+        """Run every design (params, spec text) on the common samples, all in one map."""
+        texts = sorted({t for _p, t in designs})
+        self.executor.map(_warm, texts)  # build each candidate's library once, in parallel
+        work, owner = [], []
+        for d, (params, text) in enumerate(designs):
+            for c in runner.chunks(self._experiments(params), self.executor.workers,
+                                   self.engine, text):
+                work.append(c)
+                owner.append(d)
+        parts = self.executor.map(runner.run_chunk, work,
+                                  weights=[len(c.experiments) for c in work],
+                                  progress=self._bar)
+        out: list[list[dict]] = [[] for _ in designs]
+        for d, part in zip(owner, parts):
+            out[d].extend(part)
+        return out
+
+    def _bar(self, done: int, total: int) -> None:
+        if self.progress:
+            self.progress(f"  runs {done}/{total}")
+
+    def start_state(self) -> TuneState:
+        import cma
+
+        fp = fingerprint(self.uset, self.samples, self.seed, self.knobs, self._start_text,
+                         self.start_params)
+        if self.checkpoint and self.checkpoint.is_file():
+            state = load(self.checkpoint, fp)
+            log.info("resuming from %s at generation %d", self.checkpoint, state.generation)
+            return state
+        x0 = [k.encode(space.current(self.start, self.start_params, k)) for k in self.knobs]
+        opts = {"bounds": [0.0, 1.0], "seed": self.seed + 1, "popsize": self.popsize,
+                "verbose": -9}
+        return TuneState(fp, cma.CMAEvolutionStrategy(x0, self.sigma0, opts))
+
+    def run(self) -> TuneState:
+        """Search until ``generations`` generations are done (counting resumed ones)."""
+        state = self.start_state()
+        if state.generation == 0 and not state.history:
+            self._record(state, [[space.current(self.start, self.start_params, k)
+                                  for k in self.knobs]])
+            self._say(state, "start design")
+        while state.generation < self.generations:
+            xs = state.es.ask()
+            values = [[k.decode(u) for k, u in zip(self.knobs, x)] for x in xs]
+            state.generation += 1
+            scores = self._record(state, values)
+            state.es.tell(xs, scores)
+            self._say(state, f"generation {state.generation}/{self.generations}")
+            if self.checkpoint:
+                save(state, self.checkpoint)
+        return state
+
+    def _record(self, state: TuneState, values) -> list[float]:
+        designs = [self.design(v)[1:] for v in values]
+        results = self.evaluate_many(designs)
+        scores = []
+        for v, res in zip(values, results):
+            s, rate, sw = score(res, self.uset.duration)
+            tp = [r["t_park"] for r in res if r["converged"] and r["t_park"] is not None]
+            state.history.append(Candidate(state.generation, list(v), s, rate,
+                                           float(np.median(tp)) if tp else None, sw))
+            scores.append(s)
+        return scores
+
+    def _say(self, state: TuneState, what: str) -> None:
+        best = best_of(state)
+        if self.progress:
+            self.progress(f"{what}: best park rate {best.park_rate:.1%} (score {best.score:.4f}, "
+                          f"generation {best.generation})")
+
+    def ranked(self, state: TuneState) -> list[Candidate]:
+        return sorted(state.history, key=lambda c: (c.score, c.generation))
+
+
+def best_of(state: TuneState) -> Candidate:
+    return min(state.history, key=lambda c: (c.score, c.generation))
+
+
+def _warm(text: str) -> str:
+    from ..robustness.candidate import library_for
+
+    return str(library_for(text))
+
