@@ -135,12 +135,12 @@ class _Prepared:
 
 
 def run_experiments(experiments: Sequence[Experiment], substep: float, *, chunk: int = 250,
-                    progress: Callable[[int], None] | None = None, record: bool = False
-                    ) -> list[dict] | tuple[list[dict], list[dict]]:
+                    progress: Callable[[int], None] | None = None, record: bool = False,
+                    library: str | None = None) -> list[dict] | tuple[list[dict], list[dict]]:
     """Run the experiments in lockstep, ``chunk`` at a time; ``progress(n)`` after each chunk
     with how many have finished. With ``record`` also returns each experiment's rows."""
-    lib = cbatch.library()
-    lib_path = str(cbatch.library_path())
+    lib = cbatch.library(library)
+    lib_path = library or str(cbatch.library_path())
     out: list[dict] = []
     rows: list[dict] = []
     for lo in range(0, len(experiments), chunk):

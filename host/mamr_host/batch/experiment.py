@@ -25,7 +25,8 @@ class Experiment:
 
 def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUBSTEP,
               engine: str = "sil", progress: Callable[[int, int], None] | None = None,
-              jobs: int = 1, chunk: int | None = None) -> list[dict]:
+              jobs: int = 1, chunk: int | None = None, library: str | None = None
+              ) -> list[dict]:
     """One dict per experiment, in order: the run's summary plus ``"features"``.
 
     ``engine``: ``"sil"`` (the firmware core, all experiments stepped together by the batch
@@ -33,6 +34,8 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
     or ``"float"`` (the float design, single runs). ``progress(done, total)`` is called as
     experiments finish. ``jobs`` worker processes share the batch (1: this process); ``chunk``
     experiments are stepped together at a time (default: up to 250, so that progress moves).
+    ``library``: a batch library built from another table (``sil`` only; see
+    :mod:`mamr_host.robustness.candidate`), default the committed one.
     """
     experiments = list(experiments)
     for i, e in enumerate(experiments):
@@ -47,7 +50,10 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
     if engine == "sil":
         from .parallel import run_sil
 
-        return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress)
+        return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress,
+                       library=library)
+    if library is not None:
+        raise UserError(f"run_batch: library= needs engine 'sil', got {engine!r}")
     from .reference import run_one
 
     out = []

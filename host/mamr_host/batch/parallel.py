@@ -20,7 +20,8 @@ def _chunk(total: int, jobs: int, chunk: int | None) -> int:
 
 def run_sil(experiments: Sequence[Experiment], substep: float, *, jobs: int = 1,
             chunk: int | None = None,
-            progress: Callable[[int, int], None] | None = None) -> list[dict]:
+            progress: Callable[[int, int], None] | None = None,
+            library: str | None = None) -> list[dict]:
     from .engine import run_experiments
     from .cbatch import library_path
 
@@ -28,14 +29,14 @@ def run_sil(experiments: Sequence[Experiment], substep: float, *, jobs: int = 1,
     size = _chunk(total, jobs, chunk)
     if jobs == 1 or total <= size:
         done = (lambda n: progress(n, total)) if progress else None
-        return run_experiments(experiments, substep, chunk=size, progress=done)
+        return run_experiments(experiments, substep, chunk=size, progress=done, library=library)
     library_path()  # build once here, so that the workers do not race to compile it
     pieces = [list(experiments[i:i + size]) for i in range(0, total, size)]
     results: list[list[dict] | None] = [None] * len(pieces)
     ctx = multiprocessing.get_context("spawn" if os.name == "nt" else "fork")
     finished = 0
     with ctx.Pool(min(jobs, len(pieces))) as pool:
-        work = [(i, piece, substep) for i, piece in enumerate(pieces)]
+        work = [(i, piece, substep, library) for i, piece in enumerate(pieces)]
         for i, rows in pool.imap_unordered(_piece, work):
             results[i] = rows
             finished += len(rows)
@@ -47,5 +48,5 @@ def run_sil(experiments: Sequence[Experiment], substep: float, *, jobs: int = 1,
 def _piece(item):
     from .engine import run_experiments
 
-    i, piece, substep = item
-    return i, run_experiments(piece, substep, chunk=len(piece))
+    i, piece, substep, library = item
+    return i, run_experiments(piece, substep, chunk=len(piece), library=library)

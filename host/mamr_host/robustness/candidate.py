@@ -3,9 +3,9 @@
 The firmware core includes ``mamr_lut_table.h`` from ``firmware/include``. To run the SIL on a
 candidate table without touching the committed header, the spec is compiled by the table
 compiler (the same path as ``mamr-codegen build``) into a header inside a cache directory that
-mirrors the checkout's ``firmware/`` folders (the core's sources by symlink, the other generated
-headers copied), and :func:`mamr_host.firmware_build.build_core_library` builds the library
-there. Both steps are cached by content, so a worker process or Dask worker that sees the same
+mirrors the checkout (the core's sources and the batch driver by symlink, the other generated
+headers copied), and :func:`mamr_host.firmware_build.build_batch_library` builds the batch
+engine's library there (``run_batch(..., library=...)``). Both steps are cached by content, so a worker process or Dask worker that sees the same
 spec text again reuses the library.
 """
 
@@ -48,7 +48,7 @@ def header_for(spec_text: str, label: str = "candidate") -> str:
 
 
 def _tree(root: Path) -> Path:
-    """A checkout-shaped folder whose firmware/lib/mamr_core is the real one."""
+    """A checkout-shaped folder whose core sources and batch driver are the real ones."""
     src = firmware_build.ROOT
     core = root / firmware_build.CORE_DIR_REL
     core.parent.mkdir(parents=True, exist_ok=True)
@@ -56,6 +56,13 @@ def _tree(root: Path) -> Path:
         try:
             os.symlink(src / firmware_build.CORE_DIR_REL, core, target_is_directory=True)
         except FileExistsError:  # another worker made it first
+            pass
+    batch = root / firmware_build.BATCH_SOURCE_REL
+    batch.parent.mkdir(parents=True, exist_ok=True)
+    if not batch.exists():
+        try:
+            os.symlink(src / firmware_build.BATCH_SOURCE_REL, batch)
+        except FileExistsError:
             pass
     inc = root / firmware_build.INCLUDE_DIR_REL
     inc.mkdir(parents=True, exist_ok=True)
@@ -75,14 +82,15 @@ def _write_if_changed(path: Path, text: str) -> None:
 
 @lru_cache(maxsize=8)
 def library_for(spec_text: str) -> Path:
-    """The SIL core library of the spec ``spec_text`` (built on first use, then cached)."""
+    """The batch library (firmware core + batch driver) of the spec ``spec_text``, built on
+    first use, then cached."""
     root = _tree(build_dir() / "candidates" / spec_digest(spec_text))
     header = root / firmware_build.INCLUDE_DIR_REL / "mamr_lut_table.h"
     # The folder is named by the spec's hash, so a header already there is this spec's: other
     # processes (pool workers, Dask workers on this machine) skip the seconds of compiling.
     if not header.is_file():
         _write_if_changed(header, header_for(spec_text, f"candidate {spec_digest(spec_text)}"))
-    return firmware_build.build_core_library(root / "lib", project_dir=root)
+    return firmware_build.build_batch_library(root / "lib", project_dir=root)
 
 
 def clear_cache() -> None:

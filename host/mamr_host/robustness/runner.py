@@ -8,12 +8,12 @@ another machine builds (and caches) the library itself.
 
 from __future__ import annotations
 
-import inspect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from ..dynamics.model import DEFAULT_SUBSTEP
+from ..errors import UserError
 
 #: Chunks per worker: enough for a live progress bar and load balance, few enough to keep
 #: batches big.
@@ -35,29 +35,13 @@ def run_chunk(chunk: Chunk) -> list[dict]:
     """Run one chunk (module level, so worker processes and Dask can import it)."""
     from ..batch import run_batch
 
-    if chunk.spec_text is None:
-        return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine)
-    from .candidate import library_for
+    library = None
+    if chunk.spec_text is not None:
+        from .candidate import library_for
 
-    lib = library_for(chunk.spec_text)
-    if "library" in inspect.signature(run_batch).parameters:
-        return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine,
-                         library=lib)
-    return [_single(e, lib, chunk.substep) for e in chunk.experiments]
-
-
-def _single(e, library, substep: float) -> dict:
-    """One experiment on the single-run SIL with a candidate library (until run_batch takes
-    one): the same summary and features as run_batch's reference engine."""
-    from ..batch import features
-    from ..sil import closed_loop
-
-    res = closed_loop.run(e.scenario, "sil", seed=e.seed, substep=substep, mocap=e.mocap,
-                          robot_params=e.robot, engine_kwargs={"library": library})
-    out = res.summary()
-    r = res.rows
-    out["features"] = features.from_rows(e.scenario.goal, r["t"], r["x"], r["y"], r["mode"])
-    return out
+        library = str(library_for(chunk.spec_text))
+    return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine,
+                     library=library)
 
 
 def chunks(experiments: Sequence, workers: int, engine: str = "sil",
@@ -71,7 +55,7 @@ def chunks(experiments: Sequence, workers: int, engine: str = "sil",
 def prepare(spec_text: str | None) -> None:
     """Build the library once here before workers fork, so they do not all compile it."""
     if spec_text is None:
-        from ..sil.core import library_path
+        from ..batch.cbatch import library_path
 
         library_path()
     else:
@@ -84,6 +68,8 @@ def run_experiments(experiments: Sequence, executor, *, engine: str = "sil",
                     spec_text: str | None = None,
                     progress: Callable[[int, int], None] | None = None) -> list[dict]:
     """Results of every experiment, in order, run in chunks on ``executor``."""
+    if spec_text is not None and engine != "sil":
+        raise UserError(f"a candidate spec runs on the sil engine only, not {engine!r}")
     if engine == "sil":
         prepare(spec_text)
     work = chunks(list(experiments), executor.workers, engine, spec_text)
