@@ -80,10 +80,23 @@ def _write_if_changed(path: Path, text: str) -> None:
     os.replace(tmp, path)  # atomic: a concurrent reader sees the old or the new header
 
 
-@lru_cache(maxsize=8)
+def canonical(spec_text: str) -> str:
+    """The spec's design as the loader sees it, written out again: comments, key order and
+    notes do not make two equal designs two builds."""
+    from mamr_codegen.fis import spec_to_toml
+    from mamr_codegen.spec import parse_spec_text
+
+    return spec_to_toml(parse_spec_text(spec_text, "candidate"), note="candidate")
+
+
 def library_for(spec_text: str) -> Path:
     """The batch library (firmware core + batch driver) of the spec ``spec_text``, built on
-    first use, then cached."""
+    first use, then cached (in this process, and on disk by content)."""
+    return _library(canonical(spec_text))
+
+
+@lru_cache(maxsize=8)
+def _library(spec_text: str) -> Path:
     root = _tree(build_dir() / "candidates" / spec_digest(spec_text))
     header = root / firmware_build.INCLUDE_DIR_REL / "mamr_lut_table.h"
     # The folder is named by the spec's hash, so a header already there is this spec's: other
@@ -95,5 +108,5 @@ def library_for(spec_text: str) -> Path:
 
 def clear_cache() -> None:
     """Forget built candidates (tests; a lab reclaiming disk space)."""
-    library_for.cache_clear()
+    _library.cache_clear()
     shutil.rmtree(build_dir() / "candidates", ignore_errors=True)

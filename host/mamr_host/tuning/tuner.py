@@ -77,7 +77,8 @@ def spec_text(spec: Spec, note: str) -> str:
 def fingerprint(uset: UncertaintySet, n: int, seed: int, knobs, start_text: str,
                 start_params: dict) -> str:
     """What must not change between a checkpoint and its resumption."""
-    blob = json.dumps([uset.source, uset.name, uset.duration, sorted(uset.uncertain),
+    dists = sorted((k, repr(v)) for k, v in uset.uncertain.items())
+    blob = json.dumps([uset.source, uset.name, uset.duration, dists, uset.goal_frame,
                        sorted(uset.fixed.items()), n, seed, [k.name for k in knobs],
                        start_text, sorted(start_params.items())])
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
