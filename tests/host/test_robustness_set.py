@@ -134,3 +134,15 @@ def test_an_inconsistent_sampled_robot_is_a_set_error():
     s = parse_set_text("[drive]\nforce_max = 2.0\nstiction = 3.0\n", "bad.toml")
     with pytest.raises(SetError, match="stiction"):
         sampling.robot_for(s, sampling.quantities(s, {}))
+
+
+def test_a_preset_file_is_a_base(tmp_path):
+    (tmp_path / "mine.toml").write_text('base = "prototype"\nI = 0.3\n')
+    (tmp_path / "set.toml").write_text('[meta]\npreset = "mine.toml"\n[robot]\n'
+                                       'mu = { uniform = [0.4, 0.6] }\n')
+    s = load_set(tmp_path / "set.toml")
+    robot = sampling.robot_for(s, {"robot.mu": 0.5})
+    assert robot.I == 0.3 and robot.mu1 == 0.5 and robot.alpha == get_preset("prototype").alpha
+    (tmp_path / "bad.toml").write_text('[meta]\npreset = "missing.toml"\n')
+    with pytest.raises(SetError, match="meta.preset: expected a valid preset file"):
+        load_set(tmp_path / "bad.toml")

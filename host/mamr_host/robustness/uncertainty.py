@@ -17,7 +17,8 @@ from pathlib import Path
 
 from mamr_codegen.errors import SpecError
 
-from ..dynamics.params import PRESETS
+from ..dynamics.params import PRESETS, get_preset
+from ..errors import UserError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -164,9 +165,7 @@ def parse_set(data: dict, source: str = "<dict>") -> UncertaintySet:
     _only(meta, ("name", "description", "preset"), "meta.", source)
     run = _table(data, "run", source)
     _only(run, ("duration",), "run.", source)
-    preset = _string(meta, "preset", "meta.", source, "prototype")
-    if preset not in PRESETS:
-        raise SetError(source, "meta.preset", f"one of {', '.join(sorted(PRESETS))}", preset)
+    preset = _preset(_string(meta, "preset", "meta.", source, "prototype"), source)
     duration = run.get("duration", 90.0)
     if not _is_number(duration) or not 0 < duration <= 3600:
         raise SetError(source, "run.duration", "a number of seconds in (0, 3600]", duration)
@@ -207,6 +206,24 @@ def parse_set(data: dict, source: str = "<dict>") -> UncertaintySet:
         description=_string(meta, "description", "meta.", source, ""),
         preset=preset, duration=float(duration), fixed=fixed, uncertain=uncertain,
         goal_frame=goal_frame, free_x=free_x, source=source)
+
+
+def _preset(name: str, source: str) -> str:
+    """A built-in preset name, or a preset file (``*.toml``, relative to the set's folder) such
+    as ``mamr-host identify`` fits from a lab's logs."""
+    if not name.lower().endswith(".toml"):
+        if name not in PRESETS:
+            raise SetError(source, "meta.preset", f"one of {', '.join(sorted(PRESETS))} or a "
+                           f"preset file FILE.toml", name)
+        return name
+    path = Path(name)
+    if not path.is_absolute() and source not in ("<dict>", "<string>"):
+        path = Path(source).parent / path
+    try:
+        get_preset(str(path))
+    except UserError as exc:
+        raise SetError(source, "meta.preset", "a valid preset file", str(exc)) from None
+    return str(path)
 
 
 def _dist(value: dict, where: str, source: str, lo: float, hi: float) -> Dist:
