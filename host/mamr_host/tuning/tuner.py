@@ -14,6 +14,7 @@ import json
 import logging
 import os
 import pickle
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -173,6 +174,7 @@ class Tuner:
 
     def run(self) -> TuneState:
         """Search until ``generations`` generations are done (counting resumed ones)."""
+        self._t0, self._gens_run = time.monotonic(), 0
         state = self.start_state()
         if state.generation == 0 and not state.history:
             self._record(state, [[space.current(self.start, self.start_params, k)
@@ -184,7 +186,11 @@ class Tuner:
             state.generation += 1
             scores = self._record(state, values)
             state.es.tell(xs, scores)
-            self._say(state, f"generation {state.generation}/{self.generations}")
+            self._gens_run += 1
+            per = (time.monotonic() - self._t0) / self._gens_run
+            eta = per * (self.generations - state.generation)
+            self._say(state, f"generation {state.generation}/{self.generations} "
+                      f"(eta {eta:.0f} s)")
             if self.checkpoint:
                 save(state, self.checkpoint)
         return state
