@@ -3,10 +3,11 @@
 The firmware core includes ``mamr_lut_table.h`` from ``firmware/include``. To run the SIL on a
 candidate table without touching the committed header, the spec is compiled by the table
 compiler (the same path as ``mamr-codegen build``) into a header inside a cache directory that
-mirrors the checkout's ``firmware/`` folders (the core's sources by symlink, the other generated
-headers copied), and :func:`mamr_host.firmware_build.build_core_library` builds the library
-there. Both steps are cached by content, so a worker process or Dask worker that sees the same
-spec text again reuses the library.
+mirrors the checkout (the core's sources and the batch driver by symlink, the other generated
+headers copied), and :func:`mamr_host.firmware_build.build_core_library` builds the core's
+library there, which the batch engine (``run_batch(..., library=...)``) and ``SilEngine`` load.
+Both steps are cached by content, so a worker process or Dask worker that sees the same spec
+text again reuses the library.
 """
 
 from __future__ import annotations
@@ -21,8 +22,20 @@ from .. import firmware_build
 from ..sil.core import build_dir
 
 
+@lru_cache(maxsize=1)
+def _compiler_digest() -> bytes:
+    """The table compiler's own sources: a changed compiler must not reuse an old header."""
+    import mamr_codegen
+
+    h = hashlib.sha256()
+    for path in sorted(Path(mamr_codegen.__file__).parent.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.digest()
+
+
 def spec_digest(spec_text: str) -> str:
-    return hashlib.sha256(spec_text.encode()).hexdigest()[:16]
+    """Names a candidate's cache folder: the spec's text and the compiler that compiles it."""
+    return hashlib.sha256(_compiler_digest() + spec_text.encode()).hexdigest()[:16]
 
 
 def header_for(spec_text: str, label: str = "candidate") -> str:
@@ -36,7 +49,7 @@ def header_for(spec_text: str, label: str = "candidate") -> str:
 
 
 def _tree(root: Path) -> Path:
-    """A checkout-shaped folder whose firmware/lib/mamr_core is the real one."""
+    """A checkout-shaped folder whose core sources and batch driver are the real ones."""
     src = firmware_build.ROOT
     core = root / firmware_build.CORE_DIR_REL
     core.parent.mkdir(parents=True, exist_ok=True)
@@ -44,6 +57,13 @@ def _tree(root: Path) -> Path:
         try:
             os.symlink(src / firmware_build.CORE_DIR_REL, core, target_is_directory=True)
         except FileExistsError:  # another worker made it first
+            pass
+    batch = root / firmware_build.BATCH_SOURCE_REL
+    batch.parent.mkdir(parents=True, exist_ok=True)
+    if not batch.exists():
+        try:
+            os.symlink(src / firmware_build.BATCH_SOURCE_REL, batch)
+        except FileExistsError:
             pass
     inc = root / firmware_build.INCLUDE_DIR_REL
     inc.mkdir(parents=True, exist_ok=True)
@@ -61,16 +81,33 @@ def _write_if_changed(path: Path, text: str) -> None:
     os.replace(tmp, path)  # atomic: a concurrent reader sees the old or the new header
 
 
-@lru_cache(maxsize=8)
+def canonical(spec_text: str) -> str:
+    """The spec's design as the loader sees it, written out again: comments, key order and
+    notes do not make two equal designs two builds."""
+    from mamr_codegen.fis import spec_to_toml
+    from mamr_codegen.spec import parse_spec_text
+
+    return spec_to_toml(parse_spec_text(spec_text, "candidate"), note="candidate")
+
+
 def library_for(spec_text: str) -> Path:
-    """The SIL core library of the spec ``spec_text`` (built on first use, then cached)."""
+    """The firmware core library (core + the spec's table) of the spec ``spec_text``, which both
+    ``SilEngine(library=...)`` and ``run_batch(..., library=...)`` run; built on first use, then cached (in this process, and on disk by content)."""
+    return _library(canonical(spec_text))
+
+
+@lru_cache(maxsize=8)
+def _library(spec_text: str) -> Path:
     root = _tree(build_dir() / "candidates" / spec_digest(spec_text))
-    _write_if_changed(root / firmware_build.INCLUDE_DIR_REL / "mamr_lut_table.h",
-                      header_for(spec_text, f"candidate {spec_digest(spec_text)}"))
+    header = root / firmware_build.INCLUDE_DIR_REL / "mamr_lut_table.h"
+    # The folder is named by the spec's hash, so a header already there is this spec's: other
+    # processes (pool workers, Dask workers on this machine) skip the seconds of compiling.
+    if not header.is_file():
+        _write_if_changed(header, header_for(spec_text, f"candidate {spec_digest(spec_text)}"))
     return firmware_build.build_core_library(root / "lib", project_dir=root)
 
 
 def clear_cache() -> None:
     """Forget built candidates (tests; a lab reclaiming disk space)."""
-    library_for.cache_clear()
+    _library.cache_clear()
     shutil.rmtree(build_dir() / "candidates", ignore_errors=True)
