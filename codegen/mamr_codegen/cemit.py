@@ -12,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 from . import __version__
-from .lut import FRAC_BITS, INV_BITS, Lut
+from .lut import FRAC_BITS, Lut, Warp
 from .model import INPUT_NAMES
 from .units import RAW_PER_UNIT
 
-ABI_VERSION = 1
+ABI_VERSION = 2
 RAW_UNITS = {"e_theta": "binary angle (65536/turn)", "e_y": "mm", "de_theta": "binary angle/s"}
 
 
@@ -33,7 +33,8 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
         " *",
         " * Fuzzy parking controller as a 3-D fixed-point lookup table, read by firmware/lib/mamr_core/",
         " * mamr_lut.c (Python twin: mamr_codegen.lut). Axes: e_theta, e_y, de_theta in raw units",
-        " * (binary angle, mm, binary angle/s); inputs saturate at the first and last breakpoint.",
+        " * (binary angle, mm, binary angle/s), each mapped to a Q8 grid coordinate by a piecewise-",
+        " * linear warp over uniform bins; inputs saturate at the universe bounds.",
         f" * Entries: {ctype}, Q{lut.entry_q} (F = entry / 2^{lut.entry_q}); output of mamr_lut_eval():",
         f" * int16_t, Q{lut.out_q} (F = raw / MAMR_LUT_OUT_SCALE). Flash: {lut.flash_bytes} bytes.",
         " */",
@@ -59,6 +60,8 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
         f"#define MAMR_LUT_OUT_Q {lut.out_q}",
         f"#define MAMR_LUT_OUT_SCALE {lut.out_scale}",
         f"#define MAMR_LUT_FLASH_BYTES {lut.flash_bytes}",
+        "/* 1 when mamr_lut_eval(-x) == -mamr_lut_eval(x) exactly (odd warps, antisymmetric table). */",
+        f"#define MAMR_LUT_ODD {int(lut.is_odd)}",
         "",
         (
             f"/* [brake] Algorithm 1 in raw output units: threshold {spec.brake.threshold:g}, "
@@ -67,11 +70,11 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
         f"#define MAMR_LUT_BRAKE_ON_RAW {lut.brake_on_raw}",
         f"#define MAMR_LUT_BRAKE_OFF_RAW {lut.brake_off_raw}",
         "",
-        "/* [inputs] universes in raw units (= first and last breakpoints). */",
+        "/* [inputs] universes in raw units; per axis the warp: ODD (u = CENTER +- W(|x|), else",
+        " * u = W(x - MIN)), bins of 2^SHIFT raw units, KNOTS the flash array of W at the bin edges. */",
     ]
-    for name, axis in zip(INPUT_NAMES, lut.axes):
-        lines.append(f"#define MAMR_LUT_{name.upper()}_MIN ({int(axis[0])})")
-        lines.append(f"#define MAMR_LUT_{name.upper()}_MAX ({int(axis[-1])})")
+    for warp in lut.warps:
+        lines += _warp_macros(warp)
     lines += [
         "",
         "#ifdef MAMR_LUT_DEFINE_TABLE",
@@ -81,8 +84,8 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
         f"#define MAMR_LUT_READ_ENTRY(p) {reader}(p)",
         "",
     ]
-    for var, axis, inv in zip(spec.inputs, lut.axes, lut.inv):
-        lines += _axis_block(var.name, var.lo, var.hi, axis, inv)
+    for var, warp, nodes in zip(spec.inputs, lut.warps, lut.axes):
+        lines += _axis_block(var.name, var.lo, var.hi, warp, nodes)
     lines += _table_block(lut, ctype)
     lines += [
         "/* Compile-time checks for small targets: sizes as generated, index fits uint16_t. */",
@@ -97,18 +100,29 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
     return "\n".join(lines)
 
 
-def _axis_block(name: str, lo: float, hi: float, axis: np.ndarray, inv: np.ndarray) -> list[str]:
-    """Breakpoints and reciprocal cell widths of one input axis."""
-    physical = ", ".join(f"{v / RAW_PER_UNIT[name]:.6g}" for v in axis)
+def _warp_macros(warp: Warp) -> list[str]:
+    """The constants of one axis' warp (visible without MAMR_LUT_DEFINE_TABLE)."""
+    name = warp.name.upper()
     return [
-        f"/* inputs.{name}: universe [{lo:g}, {hi:g}], {len(axis)} breakpoints in {RAW_UNITS[name]};",
-        f" * physical: {physical} */",
-        f"static const int16_t mamr_lut_bp_{name}[{len(axis)}] MAMR_PGM = {{",
-        *_rows([str(int(v)) for v in axis], 12),
-        "};",
-        f"/* round(2^{INV_BITS} / cell width): the Q{FRAC_BITS} fraction without a division. */",
-        f"static const uint32_t mamr_lut_inv_{name}[{len(inv)}] MAMR_PGM = {{",
-        *_rows([f"{int(v)}ul" for v in inv], 8),
+        f"#define MAMR_LUT_{name}_MIN ({warp.lo})",
+        f"#define MAMR_LUT_{name}_MAX ({warp.hi})",
+        f"#define MAMR_LUT_{name}_ODD {int(warp.odd)}",
+        f"#define MAMR_LUT_{name}_CENTER {warp.center}u",
+        f"#define MAMR_LUT_{name}_SHIFT {warp.shift}",
+        f"#define MAMR_LUT_{name}_KNOTS mamr_lut_warp_{warp.name}",
+    ]
+
+
+def _axis_block(name: str, lo: float, hi: float, warp: Warp, nodes: np.ndarray) -> list[str]:
+    """The warp knots of one input axis, with the grid nodes they put in physical units."""
+    physical = ", ".join(f"{v / RAW_PER_UNIT[name]:.4g}" for v in nodes)
+    return [
+        f"/* inputs.{name}: universe [{lo:g}, {hi:g}] in {RAW_UNITS[name]}, {warp.points} grid nodes at",
+        f" * (physical) {physical}.",
+        f" * Warp: {warp.bins} bins of {1 << warp.shift} raw units on {'|x|' if warp.odd else 'x - MIN'}, "
+        f"knots in Q{FRAC_BITS} grid units. */",
+        f"static const uint16_t mamr_lut_warp_{name}[{len(warp.knots)}] MAMR_PGM = {{",
+        *_rows([f"{int(v)}u" for v in warp.knots], 12),
         "};",
         "",
     ]
@@ -118,7 +132,7 @@ def _table_block(lut: Lut, ctype: str) -> list[str]:
     """Entries in C order [e_theta][e_y][de_theta], one line per (e_theta, e_y) pair."""
     n0, n1, n2 = lut.points
     how = (
-        "F of the float design at each breakpoint"
+        "F of the float design at each grid node"
         if lut.spec.lut.fit == "nodes"
         else "entries least-squares fitted to F near the brake thresholds (lut.fit)"
     )

@@ -33,15 +33,15 @@ ERROR_SCALE = 0.01  # near-threshold errors above this get their weight raised e
 MAX_GROWTH = 4.0  # cap per round, so a point no table can follow cannot take over the fit
 
 
-def _corners(axes, raw_inputs):
-    """Flat entry indices (m, 8) and trilinear weights (m, 8) of each sample."""
+def _corners(locators, shape, raw_inputs):
+    """Flat entry indices (m, 8) and trilinear weights (m, 8) of each sample. ``locators``: per
+    axis, raw int inputs -> (cell, Q8 fraction), the lookup's own (mamr_codegen.lut.Warp.locate)."""
     locs = []
-    for bp, x in zip(axes, raw_inputs):
-        x = np.clip(x, bp[0], bp[-1])
-        i = np.clip(np.searchsorted(bp, x, side="right") - 1, 0, len(bp) - 2)
-        locs.append((i, (x - bp[i]) / (bp[i + 1] - bp[i])))
+    for locate, x in zip(locators, raw_inputs):
+        cell, frac = locate(x)
+        locs.append((cell, frac / 256.0))
     (i, fi), (j, fj), (k, fk) = locs
-    n1, n2 = len(axes[1]), len(axes[2])
+    n1, n2 = shape[1], shape[2]
     index, weight = [], []
     for di in (0, 1):
         for dj in (0, 1):
@@ -60,13 +60,14 @@ def near_threshold_weight(spec: Spec, f: np.ndarray) -> np.ndarray:
     return 1.0 + NEAR_GAIN * np.exp(-((dist / (NEAR_WIDTH * spec.brake.threshold)) ** 2))
 
 
-def fit_entries(spec: Spec, axes, node_values: np.ndarray, engine: FloatEngine) -> np.ndarray:
-    """Least-squares entries (float, output units) for the grid ``axes`` (raw breakpoints)."""
+def fit_entries(spec: Spec, locators, node_values: np.ndarray, engine: FloatEngine) -> np.ndarray:
+    """Least-squares entries (float, output units) for the grid whose axes ``locators`` locate
+    raw inputs on (per axis: raw -> (cell, Q8 fraction))."""
     rng = np.random.default_rng(SEED)
     physical = [rng.uniform(v.lo, v.hi, SAMPLES) for v in spec.inputs]
     target = engine(*physical)
-    raw = [to_raw(name, x).astype(float) for name, x in zip(INPUT_NAMES, physical)]
-    index, weight = _corners([a.astype(float) for a in axes], raw)
+    raw = [to_raw(name, x) for name, x in zip(INPUT_NAMES, physical)]
+    index, weight = _corners(locators, node_values.shape, raw)
     w = near_threshold_weight(spec, target)
     size = node_values.size
     lam = NODE_WEIGHT * SAMPLES / size
