@@ -41,12 +41,14 @@ def committed_lookup(tmp_path_factory):
 
 
 def _raw_inputs(lut, n, seed):
-    """Half inside the universes (plus a margin), half anywhere in int16, plus the corners."""
+    """Half inside the universes (plus a margin), half anywhere in int16, plus the corners and
+    inputs right at the grid nodes."""
     rng = np.random.default_rng(seed)
-    inside = np.stack([rng.integers(int(a[0]) * 5 // 4 - 1, int(a[-1]) * 5 // 4 + 2, n // 2) for a in lut.axes], axis=1)
+    inside = np.stack([rng.integers(w.lo * 5 // 4 - 1, w.hi * 5 // 4 + 2, n // 2) for w in lut.warps], axis=1)
     anywhere = rng.integers(-32768, 32768, size=(n - n // 2, 3))
     corners = np.array([[s * 32767 for s in signs] for signs in np.ndindex(3, 3, 3)]) - 32767
-    exact = np.stack([rng.choice(a, 200) for a in lut.axes], axis=1)  # on breakpoints
+    nodes = [np.clip(np.round(a), -32768, 32767).astype(np.int64) for a in lut.axes]
+    exact = np.stack([rng.choice(a, 200) for a in nodes], axis=1)
     return np.concatenate([inside, anywhere, np.clip(corners, -32768, 32767), exact])
 
 
@@ -80,8 +82,9 @@ def test_c_lookup_equals_python_twin_bit_for_bit(paper_lut, committed_lookup):
         LutOptions(points=(5, 7, 9), entry_bits=8, breakpoints="uniform", fit="nodes"),
         LutOptions(points=(9, 4, 6), entry_bits=16, breakpoints="adaptive", fit="nodes"),
         LutOptions(points=(2, 2, 2), entry_bits=8, breakpoints="uniform", fit="least_squares"),
+        LutOptions(points=(40, 3, 60), entry_bits=8, breakpoints="uniform", fit="nodes"),
     ],
-    ids=["int8-uniform", "int16-adaptive-nodes", "int8-2x2x2"],
+    ids=["int8-uniform", "int16-adaptive-nodes", "int8-2x2x2", "int8-fine-bins"],
 )
 def test_other_layouts_are_bit_identical_too(printed_spec, options, tmp_path):
     lut = compile_lut(dataclasses.replace(printed_spec, lut=options))
@@ -90,10 +93,57 @@ def test_other_layouts_are_bit_identical_too(printed_spec, options, tmp_path):
     np.testing.assert_array_equal(run_c_lookup(exe, raw), lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2]))
 
 
-def test_nodes_fit_reproduces_entries_at_breakpoints(paper_spec):
+def _asymmetric(spec):
+    """The spec with e_y's universe shifted off centre: its warp is not odd (u = W(x - lo))."""
+    e_theta, e_y, de_theta = spec.inputs
+    return dataclasses.replace(spec, inputs=(e_theta, dataclasses.replace(e_y, lo=-0.4, hi=1.3), de_theta),
+                               lut=LutOptions(points=(7, 9, 5), entry_bits=8, fit="nodes"))
+
+
+def test_asymmetric_universe_is_bit_identical_and_not_odd(paper_spec, tmp_path):
+    lut = compile_lut(_asymmetric(paper_spec))
+    assert [w.odd for w in lut.warps] == [True, False, True] and not lut.is_odd
+    exe = build_for_lut(lut, tmp_path)
+    raw = _raw_inputs(lut, 20_000, seed=5)
+    np.testing.assert_array_equal(run_c_lookup(exe, raw), lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2]))
+    assert "#define MAMR_LUT_E_Y_ODD 0" in emit_header(lut, "s", "c")
+
+
+def test_full_scale_int8_entries_are_bit_identical(printed_spec, tmp_path):
+    # Entries up to +-127 (differences of interpolated values beyond int16) exercise the
+    # interpolation's sign-split path with the largest products, in both implementations.
+    lut = compile_lut(dataclasses.replace(printed_spec, lut=LutOptions(points=(6, 5, 7), entry_bits=8, fit="nodes")))
+    rng = np.random.default_rng(7)
+    wild = dataclasses.replace(lut, table=rng.integers(-127, 128, size=lut.table.shape))
+    exe = build_for_lut(wild, tmp_path)
+    raw = _raw_inputs(wild, 20_000, seed=6)
+    np.testing.assert_array_equal(run_c_lookup(exe, raw), wild.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2]))
+
+
+def test_lookup_at_the_grid_nodes_returns_the_entries(paper_spec):
+    # Inputs whose warped coordinate is a whole multiple of 256 sit on a grid node: the lookup
+    # returns that entry exactly (fraction 0 at every stage).
     lut = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(6, 5, 7), fit="nodes")))
-    grid = np.meshgrid(*lut.axes, indexing="ij")
-    np.testing.assert_array_equal(lut.eval_raw(*grid), lut.table << lut.pre_shift)
+    at_node = []
+    for w in lut.warps:
+        x = np.arange(w.lo, w.hi + 1)
+        u = w.u(x)
+        hits = {int(ui) >> 8: int(xi) for xi, ui in zip(x, u) if ui % 256 == 0}
+        # every inner node is hit (u stays strictly inside [0, 256 (n - 1)] on an odd axis)
+        assert set(range(1, w.points - 1)) <= set(hits)
+        at_node.append(hits)
+    idx = [sorted(h) for h in at_node]
+    grid = np.meshgrid(*[[at_node[a][i] for i in idx[a]] for a in range(3)], indexing="ij")
+    np.testing.assert_array_equal(lut.eval_raw(*grid), lut.table[np.ix_(*idx)] << lut.pre_shift)
+
+
+def test_warps_keep_every_knot_step_in_a_byte_and_u_below_the_last_node(paper_lut):
+    for w in paper_lut.warps:
+        steps = np.diff(w.knots)
+        assert steps.min() >= 0 and steps.max() <= 255
+        u = w.u(np.arange(-32768, 32768))
+        assert u.min() >= 0 and u.max() <= 256 * (w.points - 1) - 1
+        assert np.all(np.diff(u) >= 0)  # monotonic
 
 
 int16 = st.integers(-32768, 32767)
@@ -112,31 +162,35 @@ def test_output_stays_in_output_universe(paper_lut, a, b, c):
 def test_inputs_beyond_the_universe_give_the_value_at_the_bound(paper_lut, axis, a, b, c):
     x = [a, b, c]
     at = list(x)
-    bp = paper_lut.axes[axis]
-    at[axis] = int(np.clip(x[axis], bp[0], bp[-1]))
+    w = paper_lut.warps[axis]
+    at[axis] = int(np.clip(x[axis], w.lo, w.hi))
     assert paper_lut.eval_raw(*x) == paper_lut.eval_raw(*at)
 
 
-# The table of an antisymmetric spec is exactly odd (checked at compile time), but the cell
-# fraction is truncated, so frac(-x) may miss 1 - frac(x) by one fraction LSB (2^-15); times a
-# cell's span (< 2^15 raw) that is under one raw output unit per interpolation stage. Three
-# stages: within 3 raw units (3 / MAMR_LUT_OUT_SCALE, about 2e-4 of the output universe).
-ODD_LSB = 3
-
-
-def test_antisymmetric_spec_is_odd_within_one_lsb_per_stage(paper_lut):
+# The table of an antisymmetric spec is exactly odd (checked at compile time), every warp is odd
+# about its axis' centre (u(-x) = 256 (n - 1) - u(x)), and each interpolation rounds
+# (256 a + (b - a) f) / 256 half away from zero, which is odd under (a, b, f) -> (-b, -a, 256 - f):
+# so the lookup mirrors exactly, on every int16 input whose negation is one.
+def test_antisymmetric_spec_is_exactly_odd(paper_lut):
+    assert paper_lut.is_odd
     rng = np.random.default_rng(3)
     raw = rng.integers(-32767, 32768, size=(400_000, 3))
-    raw[:200_000] //= 2  # plenty inside the universes too
+    raw[:200_000] //= 8  # plenty inside the universes too
     f = paper_lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2])
     g = paper_lut.eval_raw(-raw[:, 0], -raw[:, 1], -raw[:, 2])
-    assert np.max(np.abs(f + g)) <= ODD_LSB
+    np.testing.assert_array_equal(f, -g)
+    assert int(paper_lut.eval_raw(0, 0, 0)) == 0
 
 
 @settings(max_examples=200, deadline=None)
 @given(st.integers(-32767, 32767), st.integers(-32767, 32767), st.integers(-32767, 32767))
 def test_antisymmetry_property(paper_lut, a, b, c):
-    assert abs(int(paper_lut.eval_raw(a, b, c)) + int(paper_lut.eval_raw(-a, -b, -c))) <= ODD_LSB
+    assert int(paper_lut.eval_raw(a, b, c)) == -int(paper_lut.eval_raw(-a, -b, -c))
+
+
+def test_printed_spec_is_not_claimed_odd(printed_spec):
+    lut = compile_lut(dataclasses.replace(printed_spec, lut=LutOptions(points=(5, 5, 5), fit="nodes")))
+    assert not lut.is_odd and "#define MAMR_LUT_ODD 0" in emit_header(lut, "s", "c")
 
 
 def test_default_spec_meets_the_certification_bar(paper_spec, paper_lut):
@@ -159,11 +213,12 @@ def test_lut_tracks_float_design(paper_spec, paper_lut):
     assert np.sqrt(np.mean(err**2)) < 0.01
 
 
-def test_breakpoints_are_mirrored_and_span_the_universe(paper_lut, paper_spec):
-    for axis, var in zip(paper_lut.axes, paper_spec.inputs):
-        assert np.array_equal(axis, -axis[::-1])
-        assert np.all(np.diff(axis) > 0)
-        assert from_raw(var.name, axis[-1]) == pytest.approx(var.hi, abs=0.01)
+def test_grid_nodes_are_mirrored_and_span_the_universe(paper_lut, paper_spec):
+    for nodes, warp, var in zip(paper_lut.axes, paper_lut.warps, paper_spec.inputs):
+        assert warp.odd
+        np.testing.assert_allclose(nodes, -nodes[::-1])
+        assert np.all(np.diff(nodes) > 0)
+        assert from_raw(var.name, nodes[-1]) == pytest.approx(var.hi, rel=0.01)
 
 
 @pytest.mark.skipif(shutil.which("avr-gcc") is None, reason="avr-gcc not installed")
@@ -184,9 +239,13 @@ def test_avr_build_is_clean_small_and_divide_free(tmp_path):
 
 
 def test_explicit_and_uniform_breakpoints(paper_spec):
+    # The nodes land on the requested breakpoints to within a warp bin (the warp is sampled at
+    # uniform bin edges, then rounded to Q8).
     explicit = ((-90.0, -10.0, 0.0, 10.0, 90.0), (-1.0, 0.0, 1.0), (-60.0, -5.0, 5.0, 60.0))
     lut = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(5, 3, 4), breakpoints=explicit, fit="nodes")))
-    assert [list(a) for a in lut.axes] == [[-16384, -1820, 0, 1820, 16384], [-1000, 0, 1000], [-10923, -910, 910, 10923]]
+    wanted = [[-16384, -1820, 0, 1820, 16384], [-1000, 0, 1000], [-10923, -910, 910, 10923]]
+    for nodes, warp, want in zip(lut.axes, lut.warps, wanted):
+        assert np.max(np.abs(nodes - np.array(want))) <= (1 << warp.shift)
     uniform = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(5, 3, 4), breakpoints="uniform", fit="nodes")))
-    assert list(uniform.axes[0]) == [-16384, -8192, 0, 8192, 16384]
-    assert uniform.flash_bytes == 5 * 3 * 4 * 2 + 2 * (5 + 3 + 4) + 4 * (4 + 2 + 3)
+    np.testing.assert_allclose(uniform.axes[0], [-16384, -8192, 0, 8192, 16384], atol=1 << uniform.warps[0].shift)
+    assert uniform.flash_bytes == 5 * 3 * 4 * 2 + sum(2 * len(w.knots) for w in uniform.warps)

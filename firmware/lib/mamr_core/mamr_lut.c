@@ -59,7 +59,7 @@ MAMR_LUT_INLINE uint16_t mamr_lut_u(int16_t x, int16_t lo, int16_t hi, uint8_t o
     uint32_t k = mamr_pgm_read_knot(&knots[(uint8_t)(v >> 8)]); /* knot[b], knot[b + 1] */
     uint16_t k0 = (uint16_t)k;
     uint8_t step = (uint8_t)((uint8_t)(k >> 16) - (uint8_t)k0);
-    uint16_t w = (uint16_t)(k0 + (uint8_t)(mamr_mul_u8u8(step, (uint8_t)v) >> 8));
+    uint16_t w = (uint16_t)(k0 + (uint16_t)(mamr_mul_u8u8(step, (uint8_t)v) >> 8));
     if (!odd) {
         return w;
     }
@@ -123,10 +123,10 @@ MAMR_NOINLINE int16_t mamr_lut_eval(int16_t e_theta_bam, int16_t e_y_mm, int16_t
     uint16_t uk = MAMR_LUT_U(DE_THETA, de_theta_bam_s);
     uint8_t fi = (uint8_t)ui, fj = (uint8_t)uj, fk = (uint8_t)uk;
     /* (ci * N1 + cj) * N2 + ck < 2^16 (the header checks the table size): byte products. */
-    uint16_t row = (uint16_t)(mamr_mul_u8u8((uint8_t)(ui >> 8), MAMR_LUT_N_E_Y) + (uint8_t)(uj >> 8));
+    uint16_t row = (uint16_t)(mamr_mul_u8u8((uint8_t)(ui >> 8), MAMR_LUT_N_E_Y) + (uint16_t)(uj >> 8));
     uint16_t index = (uint16_t)(mamr_mul_u8u8((uint8_t)row, MAMR_LUT_N_DE_THETA) +
-                                (uint16_t)((uint16_t)mamr_mul_u8u8((uint8_t)(row >> 8), MAMR_LUT_N_DE_THETA) << 8) +
-                                (uint8_t)(uk >> 8));
+                                (uint16_t)(mamr_mul_u8u8((uint8_t)(row >> 8), MAMR_LUT_N_DE_THETA) << 8) +
+                                (uint16_t)(uk >> 8));
     const mamr_lut_entry_t *p = &mamr_lut_entries[index];
     const mamr_lut_entry_t *q = p + MAMR_LUT_N_E_Y * MAMR_LUT_N_DE_THETA; /* plane i + 1 */
     int16_t c0 = mamr_lut_lerp(mamr_lut_edge(p, fk), mamr_lut_edge(p + MAMR_LUT_N_DE_THETA, fk), fj);

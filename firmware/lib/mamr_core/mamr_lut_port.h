@@ -4,7 +4,8 @@
  * cannot prove to be bytes and then spends three multiplies and a register pair on a product;
  * and it re-addresses flash for every byte it reads. On the AVR these helpers are the
  * instructions themselves (inline assembly: MUL, MULSU, LPM Z+ over consecutive bytes); on
- * every other target (host SIL, fuzzers, tests) they are plain portable C. Both give the same
+ * every other target (host SIL, fuzzers, tests) they are plain portable C (flash read through
+ * mamr_pgm.h, so the C also runs on the AVR). Both give the same
  * results for every operand (tests/pil/test_pil_cycle_budget.py runs all byte pairs through
  * both on the simulated AVR), and MAMR_LUT_PORTABLE forces the C on the AVR too.
  */
@@ -53,7 +54,7 @@ static inline uint16_t mamr_pgm_read_pair(const int8_t *p)
 #if MAMR_LUT_PORT_AVR
     return (uint16_t)pgm_read_word(p);
 #else
-    return (uint16_t)((uint16_t)(uint8_t)p[0] | (uint16_t)((uint16_t)(uint8_t)p[1] << 8));
+    return (uint16_t)((uint8_t)mamr_pgm_read_i8(p) | (uint16_t)((uint16_t)(uint8_t)mamr_pgm_read_i8(p + 1) << 8));
 #endif
 }
 
@@ -66,7 +67,8 @@ static inline uint32_t mamr_pgm_read_knot(const uint16_t *p)
     __asm__("lpm %A0, Z+\n\tlpm %B0, Z+\n\tlpm %C0, Z\n\tclr %D0" : "=r"(v), "+z"(p));
     return v;
 #else
-    return (uint32_t)p[0] | ((uint32_t)(p[1] & 0xFFu) << 16);
+    return (uint32_t)(uint16_t)mamr_pgm_read_i16(p) |
+           ((uint32_t)((uint16_t)mamr_pgm_read_i16(p + 1) & 0xFFu) << 16);
 #endif
 }
 
