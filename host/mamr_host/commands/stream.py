@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..frames import load_calibration
@@ -39,6 +40,9 @@ examples:
   mamr-host stream --port pty:/tmp/mamr-board --source replay:runs/park1.csv     # virtual board
   mamr-host stream --port sil: --source sim?c0=0,0.63,0 --goal 0,0,0 --free-x --stop-when-parked 1
   mamr-host plot runs/park1.csv                                                  # the figure
+
+exit status: 0 when the run ended and the board acknowledged STOP, 1 when STOP was not
+acknowledged (the board may still be armed until its pose timeout), 2 on bad input.
 """
 
 
@@ -50,41 +54,42 @@ def register(subparsers) -> None:
         "telemetry, and show a live status line.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     allow_negative_triples(p)
-    p.add_argument("--port", required=True,
+    p.add_argument("--port", required=True, type=V.port(),
                    help="the board: /dev/ttyACM0 (UNO), pty:PATH (virtual-board) or sil: "
                    "(firmware in this process)")
-    p.add_argument("--source", required=True, help="pose source URL (see below)")
-    p.add_argument("--goal", metavar="X,Y,THETA",
+    p.add_argument("--source", required=True, type=V.source_url(), help="pose source URL (see below)")
+    p.add_argument("--goal", metavar="X,Y,THETA", type=V.triple("--goal"),
                    help="goal in m, m, deg, as for `mamr-host sim` (default: the board's goal)")
     p.add_argument("--free-x", action="store_true",
                    help="x is free: park once y and theta converge (the paper's FLC run)")
-    p.add_argument("--duration", type=float, metavar="S", help="end the run after S seconds")
-    p.add_argument("--rate", type=float, metavar="HZ",
+    p.add_argument("--duration", type=V.positive("s", hi=86400), metavar="S", help="end the run after S seconds")
+    p.add_argument("--rate", type=V.number(1, 1000, "Hz"), metavar="HZ",
                    help="send at this fixed rate (the newest frame each tick) instead of at the "
                    "source's own rate")
-    p.add_argument("--log", metavar="FILE",
+    p.add_argument("--log", metavar="FILE", type=V.output_file((".csv", ".mcap"), make_parents=True),
                    help="run log (default: runs/stream-YYYYmmdd-HHMMSS.csv; .mcap for MCAP)")
     p.add_argument("--log-format", choices=("csv", "mcap"),
                    help="csv (default) or mcap (Foxglove/PlotJuggler; needs mamr[mcap])")
-    p.add_argument("--calibration", metavar="FILE",
+    p.add_argument("--calibration", metavar="FILE", type=V.input_file(),
                    help="frame calibration from `mamr-host calibrate` (mocap and udp sources)")
     p.add_argument("--no-start", action="store_true",
                    help="do not arm: stream poses with the board in IDLE (check the setup: the "
                    "telemetry shows errors and fuzzy output, nothing moves)")
     p.add_argument("--no-rearm", action="store_true",
                    help="after a reconnect, leave the board SAFE instead of sending START again")
-    p.add_argument("--stop-when-parked", type=float, metavar="S",
+    p.add_argument("--stop-when-parked", type=V.number(0, 3600, "s"), metavar="S",
                    help="end the run S seconds after the board reports PARKED")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+    p.add_argument("--baud", type=V.baud(), default=DEFAULT_BAUD,
                    help=f"serial speed (default {DEFAULT_BAUD}, the firmware's)")
-    p.add_argument("--spec", help="local fuzzy spec to compare the board's hash with "
+    p.add_argument("--spec", type=V.input_file(), help="local fuzzy spec to compare the board's hash with "
                    "(default: the shipped paper.toml)")
-    p.add_argument("--stale-ms", type=float, help="send an invalid pose after this long without "
+    p.add_argument("--stale-ms", type=V.number(1, 60000, "ms"), help="send an invalid pose after this long without "
                    "a new frame (default: 3 frame periods, at least 50 ms)")
     p.add_argument("--allow-identical", action="store_true",
                    help="accept bit-identical consecutive poses (a system that quantises or "
                    "smooths to exact repeats); by default 3+ in a row count as a frozen bridge")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --log file")
     p.set_defaults(func=run)
 
 
@@ -92,12 +97,21 @@ def _log_path(args) -> str:
     if args.log:
         return args.log
     suffix = ".mcap" if args.log_format == "mcap" else ".csv"
-    return str(Path("runs") / time.strftime(f"stream-%Y%m%d-%H%M%S{suffix}"))
+    base = Path("runs") / time.strftime("stream-%Y%m%d-%H%M%S")
+    path, n = base.with_suffix(suffix), 1
+    while path.exists():  # two runs in one second: number the second, never overwrite
+        n += 1
+        path = base.with_name(f"{base.name}-{n}{suffix}")
+    V.check_value(V.output_file(make_parents=True), str(path), "run log")
+    return str(path)
 
 
 def run(args) -> int:
     from ..stream import StreamConfig, Streamer
 
+    if args.log and Path(args.log).exists() and not args.force:
+        raise UserError(f"--log {args.log} exists: pass --force to overwrite it, or name a new "
+                        f"file (the default, runs/stream-DATE-TIME.csv, is always new)")
     goal = parse_config(args.goal, "--goal") if args.goal else None
     if args.free_x and goal is None:
         raise UserError("--free-x needs --goal X,Y,THETA (x is then ignored)")
@@ -130,8 +144,11 @@ def run(args) -> int:
     streamer = Streamer(cfg, status=status, warn=warn)
 
     def on_signal(signum, _frame):
-        if streamer.stop_requested:  # second Ctrl-C: the user really wants out now
-            raise KeyboardInterrupt
+        # A second Ctrl-C must not skip STOP: the run ends through _finish either way, and
+        # every wait there is bounded (STOP's retries, the telemetry drain).
+        if streamer.stop_requested:
+            print("\nmamr-host: stopping: STOP is being sent", file=sys.stderr, flush=True)
+            return
         streamer.stop_requested = signal.Signals(signum).name
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -151,4 +168,8 @@ def run(args) -> int:
               f"send jitter ms p50 {jit.get('p50', 0):.2f} p99 {jit.get('p99', 0):.2f} "
               f"max {jit.get('max', 0):.2f}", file=sys.stderr)
     print(cfg.log_path)
+    if not r.stop_acked:
+        print("mamr-host: error: the board did not acknowledge STOP: check that it is stopped "
+              "(it goes SAFE by its pose timeout)", file=sys.stderr)
+        return 1
     return 0
