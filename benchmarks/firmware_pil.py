@@ -51,10 +51,11 @@ from figures_out import add_json_option, emit
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "build" / "bench" / "firmware"
-# The symbols firmware/src/main.cpp keeps out of line for timing, and the lookup's helpers
-# where LTO left them out of line (each one is skipped if this image has no such symbol).
+# The symbols firmware/src/main.cpp keeps out of line for timing (each one is skipped if this
+# image has no such symbol). The lookup has no out-of-line helpers: its warps and
+# interpolations are inlined into mamr_lut_eval.
 STEP_SYMBOLS = (csc.RX, csc.TX, csc.DONE, csc.LUT)
-PROFILED = (*STEP_SYMBOLS, "mamr_lut_locate*", "mamr_lut_lerp*", "mamr_lut_edge*")
+PROFILED = STEP_SYMBOLS
 RATE_LADDER = (100, 200, 300, 400, 450, 500, 525, 550, 575, 600, 700, 800, 1000, 1100, 1200)
 
 

@@ -9,7 +9,7 @@ frames at 100 Hz along a smooth path of heading and lateral errors (the ALIGN ph
 fuzzy table runs every step). Prints measured figures only (nothing is asserted):
 
 * control step: the firmware's own ``compute_us`` (micros() around mamr_core_rx, 4 us ticks);
-* cycles per call of the LUT's out-of-line helpers and other hot routines, and how often they
+* cycles per call of the lookup and other hot routines, and how often they
   run per pose period (LTO inlines the rest, so these are lower bounds on the lookup);
 * pose-frame end byte -> brake pin change, and -> first TELEMETRY byte on the wire (cycles);
 * wall time per simulated second.
@@ -42,7 +42,7 @@ from mamr_host.sil.engines import goal_params, pose_fields
 F_CPU = 16_000_000
 PERIOD_US = 10_000
 BRAKES = (uno_pin(5), uno_pin(6))   # firmware/src/mamr_hal.h defaults
-PROFILED = ("mamr_lut_locate*", "mamr_lut_lerp*", "mamr_lut_edge*", "mamr_crc16",
+PROFILED = ("mamr_lut_eval", "mamr_crc16",
             "mamr_sin_q14", "__divmodsi4", "__udivmodsi4")
 
 

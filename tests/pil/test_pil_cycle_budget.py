@@ -31,18 +31,20 @@ INCLUDE = ROOT / "firmware/include"
 # PARKED).
 RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 5.0)}
 
-# Budgets per table layout (points per axis, entry bits), which sets the lookup's search steps
-# and index products: the max that `python3 benchmarks/control_step_cycles.py` measured over
-# the whole 40 s full_parking run when they were set, plus ~3 %. Measured maxima:
-#   16x16x16 int8: lookup 1,415; rx call 5,294 (in APPROACH_X); rx + tx 7,924; pose->brake 6,328
-#   18x17x17 int8: lookup 1,498; rx call 5,379 (in APPROACH_X); rx + tx 7,988; pose->brake 6,429
-#   lut:     mamr_lut_eval, one call
-#   step_rx: the mamr_fw_rx call that decodes the POSE and runs the step
-#   step:    that call + the mamr_fw_tx call that encodes the TELEMETRY
-#   brake:   POSE frame end byte -> brake pin change
+# Budgets per table layout (points per axis, entry bits), which sets the lookup's index products
+# and the warps' bins: the max that `python3 benchmarks/control_step_cycles.py` measured over
+# the whole 40 s full_parking run when they were set, plus ~3 %. Offline build: Debian avr-gcc
+# 5.4, Arduino core 1.8.7 (PlatformIO's avr-gcc 7.3 makes a different binary: not measured here).
+# Measured maxima (warped lookup, Q8 fractions; the binary-search lookup before it took 1,498):
+#   18x17x17 int8: lookup 491 (mean 382); rx call 4,338 (in APPROACH_X); rx + tx 7,234;
+#                  pose->brake 5,169
+#   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
+#   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
+#   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
+#   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
+#   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (16, 16, 16, 8): {"lut": 1_460, "step_rx": 5_500, "step": 8_220, "brake": 6_520},
-    (18, 17, 17, 8): {"lut": 1_545, "step_rx": 5_550, "step": 8_230, "brake": 6_630},
+    (18, 17, 17, 8): {"lut": 505, "lut_mean": 400, "step_rx": 4_470, "step": 7_450, "brake": 5_330},
 }
 
 
@@ -93,6 +95,8 @@ def test_every_step_was_timed(run):
 def test_lookup_within_budget(run, budget):
     lut = max(run[0]["lut"])
     assert lut <= budget["lut"], f"mamr_lut_eval: max {lut} cycles > {budget['lut']}"
+    mean = sum(run[0]["lut"]) / len(run[0]["lut"])
+    assert mean <= budget["lut_mean"], f"mamr_lut_eval: mean {mean:.1f} cycles > {budget['lut_mean']}"
 
 
 def test_control_step_within_budget(run, budget):
@@ -192,3 +196,93 @@ def test_integer_shortcuts_equal_the_plain_arithmetic(tmp_path):
                    check=True, capture_output=True, text=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout
+
+
+# ---------------------------------------------------------------- the lookup's port seam
+# mamr_lut_port.h: on the AVR inline MUL / MULSU / LPM, elsewhere portable C. Both are built for
+# the AVR here (the C with MAMR_LUT_PORTABLE) and compared on every byte pair and every knot and
+# entry pair of a flash table, on the simulated CPU; the mismatch count comes back over the UART.
+PORT_CHECK = textwrap.dedent(r"""
+    #include <avr/interrupt.h>
+    #include <avr/io.h>
+    #include <avr/sleep.h>
+    #include "mamr_lut_port.h"
+
+    #ifdef MAMR_LUT_PORTABLE
+    #define NAME(x) c_##x
+    #else
+    #define NAME(x) asm_##x
+    #endif
+    uint16_t NAME(uu)(uint8_t a, uint8_t b) { return mamr_mul_u8u8(a, b); }
+    int16_t NAME(su)(int8_t a, uint8_t b) { return mamr_mul_s8u8(a, b); }
+    uint16_t NAME(pair)(const int8_t *p) { return mamr_pgm_read_pair(p); }
+    uint32_t NAME(knot)(const uint16_t *p) { return mamr_pgm_read_knot(p); }
+""")
+PORT_MAIN = textwrap.dedent(r"""
+    #include <avr/interrupt.h>
+    #include <avr/io.h>
+    #include <avr/pgmspace.h>
+    #include <avr/sleep.h>
+    #include <stdint.h>
+    uint16_t c_uu(uint8_t, uint8_t), asm_uu(uint8_t, uint8_t);
+    int16_t c_su(int8_t, uint8_t), asm_su(int8_t, uint8_t);
+    uint16_t c_pair(const int8_t *), asm_pair(const int8_t *);
+    uint32_t c_knot(const uint16_t *), asm_knot(const uint16_t *);
+    static const int8_t bytes[64] PROGMEM = {
+        0, 1, -1, 127, -128, 5, -7, 99, -100, 64, -64, 3, 2, -2, 126, -127,
+        40, -41, 42, -43, 44, -45, 46, -47, 48, -49, 50, -51, 52, -53, 54, -55,
+        1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16,
+        -1, -2, -3, -4, -5, -6, -7, -8, -9, -10, -11, -12, -13, -14, -15, -16};
+    static const uint16_t words[16] PROGMEM = {
+        0, 1, 255, 256, 257, 4095, 4096, 65535, 65280, 511, 512, 1000, 2175, 2176, 30000, 12345};
+    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
+    int main(void)
+    {
+        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
+        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+        uint32_t bad = 0, checked = 0;
+        for (uint16_t a = 0; a < 256; a++)
+            for (uint16_t b = 0; b < 256; b++) {
+                bad += asm_uu((uint8_t)a, (uint8_t)b) != c_uu((uint8_t)a, (uint8_t)b);
+                bad += asm_su((int8_t)a, (uint8_t)b) != c_su((int8_t)a, (uint8_t)b);
+                checked += 2;
+            }
+        for (uint8_t i = 0; i < 63; i++, checked++) bad += asm_pair(&bytes[i]) != c_pair(&bytes[i]);
+        for (uint8_t i = 0; i < 15; i++, checked++) bad += asm_knot(&words[i]) != c_knot(&words[i]);
+        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
+        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
+        put('\n'); put('\n');
+        while (!(UCSR0A & _BV(UDRE0))) {}
+        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
+        for (;;) {}
+    }
+""")
+
+
+def test_lookup_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
+    from mamr_host.pil import PilBoard
+
+    (tmp_path / "port_check.c").write_text(PORT_CHECK)
+    (tmp_path / "port_main.c").write_text(PORT_MAIN)
+    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
+             f"-I{CORE}", f"-I{INCLUDE}"]
+    objs = []
+    for name, defs in (("asm", []), ("c", ["-DMAMR_LUT_PORTABLE"])):
+        obj = tmp_path / f"port_{name}.o"
+        subprocess.run(["avr-gcc", *flags, *defs, "-c", str(tmp_path / "port_check.c"), "-o", str(obj)],
+                       check=True, capture_output=True, text=True)
+        objs.append(str(obj))
+    elf = tmp_path / "port.elf"
+    subprocess.run(["avr-gcc", *flags, str(tmp_path / "port_main.c"), *objs, "-o", str(elf)],
+                   check=True, capture_output=True, text=True)
+    disasm = subprocess.run(["avr-objdump", "-d", str(elf)], check=True, capture_output=True, text=True).stdout
+    asm_uu = disasm.split("<asm_uu>:")[1].split("\n\n")[0]
+    assert "mul\t" in asm_uu and "__mul" not in asm_uu  # the AVR side really is the instruction
+    with PilBoard(elf, pca9685_addr=None) as board:
+        while not board.halted and board.cycle < 200_000_000:
+            board.run_cycles(5_000_000)
+        assert board.state == "done"
+        out = board.read()
+    bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
+    assert checked == 2 * 65536 + 63 + 15
+    assert bad == 0, f"{bad} of {checked} results differ between the AVR assembly and the C"

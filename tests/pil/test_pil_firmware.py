@@ -115,13 +115,16 @@ def test_hbridge_build_drives_pwm_and_direction(firmware_elfs):
         assert link.mirror.motor(1) == 0.0 and board.history.i2c == []
 
 
-def test_lto_renamed_lut_functions_can_be_profiled_by_prefix(firmware_elfs):
+def test_lut_functions_can_be_profiled_by_prefix(firmware_elfs):
+    # A prefix pattern matches LTO-renamed symbols (name.lto_priv.N) as well as plain ones; the
+    # lookup has no out-of-line helpers any more (its warps and interpolations are inlined), so
+    # the pattern here matches mamr_lut_eval: one call per pose.
     link = booted(firmware_elfs["uno"])
     with link.board as board:
-        board.profile("mamr_lut_locate*")                  # LTO: mamr_lut_locate.lto_priv.N
+        board.profile("mamr_lut_ev*")
         link.start(Goal(x=1.0, y=0.0))
         link.pose(0.0, 0.05, 0.2)
         calls = board.calls()
-    assert {c.name for c in calls} == {"mamr_lut_locate*"}
-    assert len(calls) == 3                                  # one breakpoint search per LUT axis
+    assert {c.name for c in calls} == {"mamr_lut_ev*"}
+    assert len(calls) == 1
     assert all(0 < c.cycles < 1_000 for c in calls)
