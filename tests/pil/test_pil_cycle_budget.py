@@ -286,3 +286,72 @@ def test_lookup_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
     bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
     assert checked == 2 * 65536 + 63 + 15
     assert bad == 0, f"{bad} of {checked} results differ between the AVR assembly and the C"
+
+
+# ---------------------------------------------------------------- the CRC's port seam
+# mamr_crc_port.h: on the AVR a flash table and an assembly loop, elsewhere the portable fold.
+# Both are built for the AVR (the fold with MAMR_CRC_PORTABLE, its symbols renamed) and run
+# against each other on the simulated CPU: one byte from every register value (the step only
+# depends on (high byte ^ data, low byte), so this is exhaustive), and whole buffers of every
+# length 0..300 (the loop runs in chunks of at most 255 bytes).
+CRC_RENAME = ["-Dmamr_crc16=c_crc16", "-Dmamr_crc16_update=c_crc16_update",
+              "-Dmamr_frame_encode=c_frame_encode", "-Dmamr_frame_rx_byte=c_frame_rx_byte",
+              "-Dmamr_frame_rx_reset=c_frame_rx_reset"]
+CRC_MAIN = textwrap.dedent(r"""
+    #include <avr/interrupt.h>
+    #include <avr/io.h>
+    #include <avr/sleep.h>
+    #include "mamr_frame.h"
+    uint16_t c_crc16(const uint8_t *, uint16_t);
+    uint16_t c_crc16_update(uint16_t, uint8_t);
+    static uint8_t buf[300];
+    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
+    int main(void)
+    {
+        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
+        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+        uint32_t bad = 0, checked = 0;
+        uint16_t c = 0;
+        do {
+            bad += mamr_crc16_update(c, 0x5A) != c_crc16_update(c, 0x5A);
+            checked++;
+        } while (++c != 0);
+        uint16_t s = 12345;
+        for (uint16_t i = 0; i < sizeof buf; i++) { s = (uint16_t)(s * 25173u + 13849u); buf[i] = (uint8_t)(s >> 8); }
+        for (uint16_t n = 0; n <= sizeof buf; n++, checked++) bad += mamr_crc16(buf, n) != c_crc16(buf, n);
+        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
+        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
+        put('\n'); put('\n');
+        while (!(UCSR0A & _BV(UDRE0))) {}
+        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
+        for (;;) {}
+    }
+""")
+
+
+def test_crc_port_seam_table_and_asm_equal_the_portable_fold_on_the_avr(harness, tmp_path):
+    from mamr_host.pil import PilBoard
+
+    (tmp_path / "crc_main.c").write_text(CRC_MAIN)
+    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
+             f"-I{CORE}", f"-I{INCLUDE}"]
+    objs = []
+    for name, defs in (("table", []), ("fold", ["-DMAMR_CRC_PORTABLE", *CRC_RENAME])):
+        obj = tmp_path / f"frame_{name}.o"
+        subprocess.run(["avr-gcc", *flags, *defs, "-c", str(CORE / "mamr_frame.c"), "-o", str(obj)],
+                       check=True, capture_output=True, text=True)
+        objs.append(str(obj))
+    elf = tmp_path / "crc.elf"
+    subprocess.run(["avr-gcc", *flags, str(tmp_path / "crc_main.c"), *objs, "-o", str(elf)],
+                   check=True, capture_output=True, text=True)
+    symbols = subprocess.run(["avr-nm", str(elf)], check=True, capture_output=True, text=True).stdout
+    table = next(int(line.split()[0], 16) for line in symbols.splitlines() if line.endswith(" mamr_crc16_table"))
+    assert table % 256 == 0  # the assembly loop indexes it with one register
+    with PilBoard(elf, pca9685_addr=None) as board:
+        while not board.halted and board.cycle < 400_000_000:
+            board.run_cycles(5_000_000)
+        assert board.state == "done"
+        out = board.read()
+    bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
+    assert checked == 65536 + 301
+    assert bad == 0, f"{bad} of {checked} CRCs differ between the AVR table and the portable fold"

@@ -1,34 +1,37 @@
 /* COBS + CRC-16 frame codec (see mamr_frame.h). */
 #include "mamr_frame.h"
 
+#include "mamr_crc_port.h"
+
 /* The in-place COBS encoder below relies on no block reaching 254 data bytes. */
 typedef char mamr_frame_payload_below_254[MAMR_FRAME_MAX_PAYLOAD < 254u ? 1 : -1];
 
-/* One byte of CRC-16/CCITT-FALSE (poly 0x1021), all eight shifts folded into one step: with
- * x the byte XOR the register's high byte, and x ^= x >> 4, the eight bitwise steps reduce to
- * crc' = (crc << 8) ^ (x << 12) ^ (x << 5) ^ x, computed here a byte at a time (8-bit shifts
- * are single AVR instructions, 16-bit ones by 5 a loop). No table, ~20 cycles a byte on the
- * AVR instead of ~75, the same code and results on every target. */
-static inline uint16_t crc16_step(uint16_t crc, uint8_t byte)
-{
-    uint8_t x = (uint8_t)((uint8_t)(crc >> 8) ^ byte);
-    x ^= (uint8_t)(x >> 4);
-    uint8_t hi = (uint8_t)((uint8_t)crc ^ (uint8_t)(x << 4) ^ (uint8_t)(x >> 3));
-    uint8_t lo = (uint8_t)((uint8_t)(x << 5) ^ x);
-    return (uint16_t)(((uint16_t)hi << 8) | lo);
-}
-
+/* The CRC's port seam: a flash table and an assembly loop on the AVR, the portable fold
+ * elsewhere (mamr_crc_port.h); the same results on every target. */
 uint16_t mamr_crc16_update(uint16_t crc, uint8_t byte)
 {
-    return crc16_step(crc, byte);
+#if MAMR_CRC_TABLE
+    return mamr_crc16_table_update(crc, byte);
+#else
+    return mamr_crc16_fold(crc, byte);
+#endif
 }
 
 uint16_t mamr_crc16(const uint8_t *data, uint16_t n)
 {
     uint16_t crc = MAMR_CRC16_INIT;
-    for (uint16_t i = 0; i < n; i++) {
-        crc = crc16_step(crc, data[i]);
+#if MAMR_CRC_TABLE
+    while (n != 0) {
+        uint8_t chunk = n > 255u ? 255u : (uint8_t)n;
+        crc = mamr_crc16_table_run(crc, data, chunk);
+        data += chunk;
+        n = (uint16_t)(n - chunk);
     }
+#else
+    for (uint16_t i = 0; i < n; i++) {
+        crc = mamr_crc16_fold(crc, data[i]);
+    }
+#endif
     return (uint16_t)(crc ^ MAMR_CRC16_XOROUT);
 }
 
