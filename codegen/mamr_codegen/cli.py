@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import sys
 import textwrap
 from pathlib import Path
@@ -16,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, algorithm1, fis, report
+from . import validate as V
 from .cemit import emit_header
 from .errors import UserError, run_cli
 from .inference import FloatEngine
@@ -34,6 +36,11 @@ typical use:
 
 The default spec is {spec}.
 """
+
+
+#: Spec and .fis files are a few KiB; anything near this is not one (and would be read whole).
+MAX_SPEC_BYTES = 1 << 20
+SPEC = V.input_file(max_bytes=MAX_SPEC_BYTES, as_path=True)
 
 
 IMPORT_EPILOG = """\
@@ -56,17 +63,23 @@ def _paragraph(text: str) -> str:
 
 
 def _no_rule_fired(text: str):
-    """--no-rule-fired: matlab, no_brake or a number."""
+    """--no-rule-fired: matlab, no_brake or a finite number (the spec checks it is in range)."""
     if text in ("matlab", "no_brake"):
         return text
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected matlab, no_brake or a number, found {text!r}") from None
+        value = float("nan")
+    if not math.isfinite(value):
+        raise UserError(f"expected matlab, no_brake or a finite number, found {text!r}")
+    return value
+
+
+NO_RULE_FIRED = V.parsed(_no_rule_fired, ["x", "nan", "inf", ""], kind="matlab|no_brake|number", example="matlab")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = V.OneLineParser(
         prog="mamr-codegen",
         description="Fuzzy controller spec (TOML) -> float reference -> certified fixed-point "
         "lookup table -> C header for the MAMR firmware.",
@@ -77,16 +90,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("build", help="compile a spec into the C lookup-table header")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
-    p.add_argument("-o", "--output", type=Path, help=f"header to write (default: {display(DEFAULT_HEADER)})")
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
+    p.add_argument("-o", "--output", type=V.output_file((".h",), make_parents=True, as_path=True), help=f"header to write (default: {display(DEFAULT_HEADER)})")
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if the header differs")
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("report", help="measure the LUT against the float design at a few grid sizes")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--points", type=int, default=report.RANDOM_POINTS, help="random inputs (default 1000000)")
-    p.add_argument("--grid", type=int, default=report.GRID_PER_AXIS, help="dense grid points per axis (default 101)")
+    p.add_argument("--points", type=V.integer(1, 10**8), default=report.RANDOM_POINTS, help="random inputs (default 1000000)")
+    p.add_argument("--grid", type=V.integer(2, 301), default=report.GRID_PER_AXIS, help="dense grid points per axis (default 101)")
     p.add_argument("--only-spec-size", action="store_true", help="measure the spec's grid size only")
     p.set_defaults(func=cmd_report)
 
@@ -97,8 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
         "e_theta,e_y,de_theta,F,brake1,brake2 (F in output units, brakes 0/1 by Algorithm 1).",
     )
     p.add_argument("--engine", choices=("float", "lut"), required=True, help="float design or the integer LUT")
-    p.add_argument("--spec", type=Path, default=DEFAULT_SPEC)
-    p.add_argument("--csv", type=Path, required=True, help="input CSV ('-' for stdin)")
+    p.add_argument("--spec", type=SPEC, default=DEFAULT_SPEC)
+    p.add_argument("--csv", type=V.input_file(allow_stdin=True, as_path=True), required=True, help="input CSV ('-' for stdin)")
     p.add_argument(
         "--sequence", action="store_true",
         help="treat rows as a time series and carry the hysteresis state (default: each row from rest)",
@@ -106,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("check", help="validate a spec and print its summary and hash")
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC)
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser(
@@ -123,17 +136,18 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=IMPORT_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("fis", type=Path, help="the .fis file")
-    p.add_argument("-o", "--output", type=Path, help="spec TOML to write (default: stdout)")
-    p.add_argument("--threshold", type=float, metavar="T",
+    p.add_argument("fis", type=V.input_file(max_bytes=MAX_SPEC_BYTES, as_path=True), help="the .fis file")
+    p.add_argument("-o", "--output", type=V.output_file((".toml",), make_parents=True, as_path=True),
+                   help="spec TOML to write (default: stdout)")
+    p.add_argument("--threshold", type=V.positive(), metavar="T",
                    help="Algorithm-1 threshold in F's units: |F| >= T brakes (default: 0.2 of the output "
                    "range's smaller half-width)")
-    p.add_argument("--hysteresis", type=float, metavar="H",
+    p.add_argument("--hysteresis", type=V.number(0.0), metavar="H",
                    help="an engaged brake holds until |F| < T - H, in F's units (default 0)")
-    p.add_argument("--no-rule-fired", metavar="WHAT", type=_no_rule_fired,
+    p.add_argument("--no-rule-fired", metavar="WHAT", type=NO_RULE_FIRED,
                    help="F when no rule fires: 'matlab' (middle of the output range, the default, as "
                    "MATLAB's evalfis), 'no_brake' (F = 0) or a number")
-    p.add_argument("--like", type=Path, metavar="SPEC",
+    p.add_argument("--like", type=SPEC, metavar="SPEC",
                    help="take the options a .fis cannot hold from this spec TOML (e.g. the one exported)")
     p.set_defaults(func=cmd_import_fis)
 
@@ -151,8 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
         "  mamr-codegen import-fis my.fis -o again.toml        round trip: same design, same hash",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("spec", nargs="?", type=Path, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
-    p.add_argument("-o", "--output", type=Path, help=".fis to write (default: stdout)")
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
+    p.add_argument("-o", "--output", type=V.output_file((".fis",), make_parents=True, as_path=True),
+                   help=".fis to write (default: stdout)")
     p.set_defaults(func=cmd_export_fis)
     return parser
 
@@ -179,9 +194,8 @@ def cmd_build(args) -> int:
             return 1
         print(f"{display(output)} is up to date")
         return 0
-    output.parent.mkdir(parents=True, exist_ok=True)
     if not output.is_file() or output.read_text(encoding="utf-8") != text:
-        output.write_text(text, encoding="utf-8")
+        V.write_text(output, text)
     print(f"wrote {display(output)} from {display(args.spec)}")
     return 0
 
@@ -277,7 +291,7 @@ def _emit(text: str, output: Path | None) -> None:
     if output is None:
         sys.stdout.write(text)
     else:
-        output.write_text(text, encoding="utf-8")
+        V.write_text(output, text)
         print(f"wrote {output}", file=sys.stderr)
 
 
