@@ -155,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
         "export-fis",
         help="write a spec as a MATLAB .fis file",
         description=_paragraph(
-            "Write the spec as a Mamdani .fis that MATLAB's readfis, Octave and fuzzylite open. The "
+            "Write the spec as a Mamdani .fis (MATLAB's version 2.0 syntax) for readfis and the Fuzzy Logic Designer. The "
             "options a .fis has no key for are appended as '% mamr: KEY = VALUE' comment lines, which "
             "MATLAB skips and import-fis reads back, so export -> import gives the same design."
         ),
