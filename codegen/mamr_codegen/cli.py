@@ -57,6 +57,13 @@ brakes on the sign of F), Sugeno systems, other than 3 inputs and 1 output.
 """
 
 
+def _command(sub, name: str, summary: str, description: str, examples: str) -> argparse.ArgumentParser:
+    """A sub-command whose --help has a description and examples (one per line, as written)."""
+    lines = "\n".join(f"  {line}" for line in examples.splitlines())
+    return sub.add_parser(name, help=summary, description=_paragraph(description),
+                          epilog=f"examples:\n{lines}", formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def _paragraph(text: str) -> str:
     """Help text wrapped to 88 columns (the raw formatter keeps the examples' layout as written)."""
     return textwrap.fill(text, width=88)
@@ -89,28 +96,50 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"mamr-codegen {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("build", help="compile a spec into the C lookup-table header")
+    p = _command(
+        sub, "build", "compile a spec into the C lookup-table header",
+        "Compile the spec's float design into the fixed-point lookup table and write it as the C "
+        "header the firmware includes (generator, command and spec hash in its first lines). "
+        "Exit status: 0 written or up to date, 1 with --check when the header is stale, 2 bad input.",
+        "mamr-codegen build                                 the paper's spec -> "
+        f"{display(DEFAULT_HEADER)}\n"
+        "mamr-codegen build --check                         CI: fail if the committed header is stale\n"
+        "mamr-codegen build lab.toml -o /tmp/lab/mamr_lut_table.h",
+    )
     p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
     p.add_argument("-o", "--output", type=V.output_file((".h",), make_parents=True, as_path=True), help=f"header to write (default: {display(DEFAULT_HEADER)})")
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if the header differs")
     p.set_defaults(func=cmd_build)
 
-    p = sub.add_parser("report", help="measure the LUT against the float design at a few grid sizes")
-    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
+    p = _command(
+        sub, "report", "measure the LUT against the float design at a few grid sizes",
+        "Certify the table: for the spec's grid size and sizes around it, the flash it takes, and "
+        "on seeded random inputs and on a dense grid the max and RMS error of F (output units), "
+        "how often the table's Algorithm-1 brake decision agrees with the float design's, and how "
+        "far from the threshold the disagreements lie. Defaults: 10^6 random inputs and a 101^3 grid.",
+        "mamr-codegen report                                the paper's spec, all sizes\n"
+        "mamr-codegen report lab.toml --only-spec-size      just the size the spec asks for\n"
+        "mamr-codegen report --points 20000 --grid 21       a quick look (coarser figures)\n"
+        "mamr-codegen report --json > report.json",
+    )
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--points", type=V.integer(1, 10**8), default=report.RANDOM_POINTS, help="random inputs (default 1000000)")
     p.add_argument("--grid", type=V.integer(2, 301), default=report.GRID_PER_AXIS, help="dense grid points per axis (default 101)")
     p.add_argument("--only-spec-size", action="store_true", help="measure the spec's grid size only")
     p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser(
-        "eval",
-        help="evaluate the controller on inputs from a CSV",
-        description="Read a CSV with columns e_theta,e_y,de_theta (deg, m, deg/s) and print CSV "
+    p = _command(
+        sub, "eval", "evaluate the controller on inputs from a CSV",
+        "Read a CSV with columns e_theta,e_y,de_theta (deg, m, deg/s) and print CSV "
         "e_theta,e_y,de_theta,F,brake1,brake2 (F in output units, brakes 0/1 by Algorithm 1).",
+        "mamr-codegen eval --engine float --csv in.csv > float.csv\n"
+        "mamr-codegen eval --engine lut --spec lab.toml --csv in.csv > lut.csv\n"
+        "printf 'e_theta,e_y,de_theta\\n10,0.2,0\\n' | mamr-codegen eval --engine lut --csv -\n"
+        "mamr-codegen eval --engine float --csv run.csv --sequence   hysteresis carried row to row",
     )
     p.add_argument("--engine", choices=("float", "lut"), required=True, help="float design or the integer LUT")
-    p.add_argument("--spec", type=SPEC, default=DEFAULT_SPEC)
+    p.add_argument("--spec", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
     p.add_argument("--csv", type=V.input_file(allow_stdin=True, as_path=True), required=True, help="input CSV ('-' for stdin)")
     p.add_argument(
         "--sequence", action="store_true",
@@ -118,8 +147,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_eval)
 
-    p = sub.add_parser("check", help="validate a spec and print its summary and hash")
-    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC)
+    p = _command(
+        sub, "check", "validate a spec and print its summary and hash",
+        "Load the spec with every check (keys, units, universes, MF parameters, rules, brake band, "
+        "table options) and print its variables, rules, operators and the hash the firmware reports. "
+        "Exit status 0 when valid, 2 with one line naming the file and key otherwise.",
+        "mamr-codegen check                                 the paper's spec\n"
+        "mamr-codegen check lab.toml",
+    )
+    p.add_argument("spec", nargs="?", type=SPEC, default=DEFAULT_SPEC, help="spec TOML (default: the paper's)")
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser(

@@ -9,7 +9,7 @@ systems are accepted; anything else is refused by name rather than approximated.
 
 What the .fis format has no key for (the Algorithm-1 threshold and hysteresis, the table options,
 the number of output samples) travels in comment lines ``% mamr: KEY = TOML value`` that
-:func:`write_fis` appends and the importer reads back; MATLAB and Octave skip them as comments.
+:func:`write_fis` appends and the importer reads back; MATLAB's readfis skips them as comments.
 Whatever is neither in the file nor given by the caller is defaulted, and every default, renamed
 term or dropped parameter is returned as a note for the CLI to print.
 """
