@@ -48,12 +48,13 @@ examples:
   mamr-codegen import-fis lab.fis -o lab.toml                  defaults printed on stderr
   mamr-codegen import-fis lab.fis --threshold 1.3 -o lab.toml  output range [-10 10]: T in F's units
   mamr-codegen import-fis lab.fis --like specs/paper.toml      brake and table options of the paper's
+  mamr-codegen import-fis tipper.fis --brake-zero 0.5          output [0 1]: 'no brake' at 0.5
   mamr-codegen import-fis lab.fis -o lab.toml && mamr-codegen check lab.toml
 
 accepted beyond MATLAB's own output: '#' comment lines, indices written 1.000, trimf with 4
 numbers (the 4th dropped, as MATLAB does), MF names that are not identifiers (renamed, printed).
 refused by name: duplicate MF names in one variable, an output range without F < 0 < F (Algorithm 1
-brakes on the sign of F), Sugeno systems, other than 3 inputs and 1 output.
+brakes on the sign of F: pass --brake-zero), Sugeno systems, other than 3 inputs and 1 output.
 """
 
 
@@ -183,6 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-rule-fired", metavar="WHAT", type=NO_RULE_FIRED,
                    help="F when no rule fires: 'matlab' (middle of the output range, the default, as "
                    "MATLAB's evalfis), 'no_brake' (F = 0) or a number")
+    p.add_argument("--brake-zero", type=V.number(), metavar="Z",
+                   help="for an output range without negative values (e.g. [0 1]): the output value "
+                   "meaning 'no brake'; the output is moved by -Z, so the spec's F is the file's minus Z")
     p.add_argument("--like", type=SPEC, metavar="SPEC",
                    help="take the options a .fis cannot hold from this spec TOML (e.g. the one exported)")
     p.set_defaults(func=cmd_import_fis)
@@ -310,7 +314,7 @@ def cmd_import_fis(args) -> int:
         "defuzzification.no_rule_fired": args.no_rule_fired,
     }
     like = load_spec(args.like) if args.like else None
-    imported = fis.read_fis(args.fis, {k: v for k, v in flags.items() if v is not None}, like)
+    imported = fis.read_fis(args.fis, {k: v for k, v in flags.items() if v is not None}, like, args.brake_zero)
     for note in imported.notes:
         print(f"import-fis: {args.fis.name}: {note}", file=sys.stderr)
     text = fis.spec_to_toml(imported.spec, note=f"imported from {args.fis.name} by mamr-codegen import-fis")

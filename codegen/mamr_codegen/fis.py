@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from . import membership
 from .errors import SpecError
 from .model import INPUT_NAMES, LutOptions, Spec, Variable
 from .spec import DEFUZZ_METHODS, parse_spec
@@ -141,14 +142,17 @@ def _whole(text: str, source: str, key: str) -> int:
     return int(value)
 
 
-def read_fis(path: str | Path, options: dict[str, Any] | None = None, like: Spec | None = None) -> Imported:
-    """Import the .fis at ``path`` (see :func:`import_fis` for ``options`` and ``like``)."""
+def read_fis(
+    path: str | Path, options: dict[str, Any] | None = None, like: Spec | None = None,
+    brake_zero: float | None = None,
+) -> Imported:
+    """Import the .fis at ``path`` (see :func:`import_fis` for the other arguments)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
         raise SpecError(str(path), "(file)", "a readable .fis file", exc.strerror) from None
-    return import_fis(text, str(path), options, like)
+    return import_fis(text, str(path), options, like, brake_zero)
 
 
 def parse_fis(text: str, source: str = "<fis>", threshold: float | None = None) -> Spec:
@@ -158,13 +162,16 @@ def parse_fis(text: str, source: str = "<fis>", threshold: float | None = None) 
 
 
 def import_fis(
-    text: str, source: str = "<fis>", options: dict[str, Any] | None = None, like: Spec | None = None
+    text: str, source: str = "<fis>", options: dict[str, Any] | None = None, like: Spec | None = None,
+    brake_zero: float | None = None,
 ) -> Imported:
     """Parse .fis text into a validated spec.
 
     The keys of :data:`CARRIED` are taken, in this order of precedence, from ``options`` (the
     caller's flags, spec keys such as ``"brake.threshold"``), the file's ``% mamr:`` lines, the
     spec ``like``, and defaults; every default and every key taken from ``like`` is noted.
+    ``brake_zero`` is the output value that means "no brake" when it is not 0 (a range such as
+    [0 1]): the output variable is moved by -brake_zero, so the spec's F is the file's F minus it.
     """
     sections, in_file = _sections(text, source)
     notes: list[str] = []
@@ -189,6 +196,11 @@ def import_fis(
         operators[name] = value
     variables = [_variable(sections, f"Input{i + 1}", source, notes) for i in range(3)]
     output = _variable(sections, "Output1", source, notes)
+    if brake_zero is not None and brake_zero != 0:
+        _recentre(output, brake_zero, notes)
+        if defuzz in ("som", "lom"):
+            notes.append(f"{defuzz} picks among equal maxima by |F|: about the spec's 0 (the file's "
+                         f"{brake_zero:g}), where MATLAB measures from the file's 0")
     carried, sources = _carried(options or {}, in_file, like, output, source, notes)
     threshold = carried.get("brake.threshold")
     _check_output_range(output, threshold, sources.get("brake.threshold"), source)
@@ -304,6 +316,17 @@ def _options_of(spec: Spec) -> dict[str, Any]:
     }
 
 
+def _recentre(output: dict, zero: float, notes: list[str]) -> None:
+    """Move the output variable by -zero (range and every MF), so that F = zero becomes F = 0."""
+    lo, hi = output["universe"]
+    output["universe"] = [lo - zero, hi - zero]
+    for term in output["terms"].values():
+        if term["mf"] in membership.LOCATION_PARAMS:  # an unknown kind is refused by the loader
+            term["params"] = list(membership.shifted(term["mf"], tuple(term["params"]), -zero))
+    notes.append(f"output moved by {-zero:g} (--brake-zero {zero:g}): range [{lo:g} {hi:g}] becomes "
+                 f"[{lo - zero:g} {hi - zero:g}]; the spec's F is the file's F minus {zero:g}")
+
+
 def _check_output_range(output: dict, threshold: Any, origin: str | None, source: str) -> None:
     """Algorithm 1 brakes on the sign of F: the output range must hold [-T, T]."""
     lo, hi = output["universe"]
@@ -312,7 +335,8 @@ def _check_output_range(output: dict, threshold: Any, origin: str | None, source
         raise SpecError(
             source, "[Output1] Range",
             "a range with negative and positive F (Algorithm 1: F >= T brake 1, F <= -T brake 2, "
-            "|F| < T none); shift the output's Range and MF parameters so that 'no brake' is F = 0",
+            "|F| < T none); pass --brake-zero Z, the output value that means 'no brake' (e.g. the "
+            "middle of the range), to move the output so that it is F = 0",
             found,
         )
     if isinstance(threshold, (int, float)) and not isinstance(threshold, bool):

@@ -159,6 +159,29 @@ PARAM_NAMES: dict[str, tuple[str, ...]] = {
 }
 
 
+# Which parameters are places on the x axis (the others are widths, slopes, exponents): moving a
+# function by d adds d to exactly these, which is how a .fis output range gets re-centred.
+LOCATION_PARAMS: dict[str, tuple[int, ...]] = {
+    "trimf": (0, 1, 2),
+    "trapmf": (0, 1, 2, 3),
+    "gaussmf": (1,),
+    "sigmf": (1,),
+    "smf": (0, 1),
+    "zmf": (0, 1),
+    "gbellmf": (2,),
+    "pimf": (0, 1, 2, 3),
+    "dsigmf": (1, 3),
+    "psigmf": (1, 3),
+    "gauss2mf": (1, 3),
+}
+
+
+def shifted(kind: str, params: tuple[float, ...], d: float) -> tuple[float, ...]:
+    """Parameters of the ``kind`` function moved by ``d`` along x: mu'(x + d) = mu(x)."""
+    places = LOCATION_PARAMS[kind]
+    return tuple(p + d if i in places else p for i, p in enumerate(params))
+
+
 def check_params(kind: str, params: tuple[float, ...]) -> str | None:
     """Why ``params`` cannot shape a ``kind`` membership function, or None when they can."""
     names = PARAM_NAMES[kind]

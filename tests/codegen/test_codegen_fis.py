@@ -296,7 +296,7 @@ def test_output_range_and_threshold_errors_say_what_to_pass():
     assert message.startswith("wide.fis: [Output1] Range: expected a range containing [-T, T]")
     assert "T = 12 (from --threshold); pass --threshold T with 0 < T < 10" in message
     assert "brake.threshold" not in message  # a key the .fis does not have
-    with pytest.raises(SpecError, match=r"shift the output's Range .* found '\[0 1\]'"):
+    with pytest.raises(SpecError, match=r"pass --brake-zero Z, the output value that means 'no brake'.* found '\[0 1\]'"):
         fis.parse_fis(_fixture("output_not_signed.fis"), "pos.fis")
     with pytest.raises(SpecError, match=r"brake.hysteresis \(from --hysteresis\): expected 0 <= hysteresis"):
         fis.import_fis(_fixture("wide_output.fis"), "wide.fis", {"brake.hysteresis": 3.0})
@@ -471,3 +471,18 @@ def test_defuzzifiers_by_hand_on_a_plateau(method, expected):
     # 1.7, reached by the running sum 0.5, 1.3, 2.1 at the third sample, y = 0.
     spec = parse_spec_text(PLATEAU.replace("METHOD", method))
     assert FloatEngine(spec)(0.0, 0.0, 0.0) == expected
+
+
+def test_brake_zero_moves_an_output_range_without_negative_values():
+    text = _fixture("output_not_signed.fis")
+    imported = fis.import_fis(text, "pos.fis", brake_zero=0.5)
+    out = imported.spec.output
+    assert (out.lo, out.hi) == (-0.5, 0.5) and [t.params for t in out.terms] == [(-10.0, -0.25), (10.0, 0.25)]
+    assert any("the spec's F is the file's F minus 0.5" in n for n in imported.notes)
+    assert imported.spec.brake.threshold == 0.1  # a fifth of the moved range's half-width
+    # F of the moved design is the file's design's F minus 0.5 (the file's, evaluated unvalidated).
+    as_in_file = dataclasses.replace(out, lo=0.0, hi=1.0, terms=tuple(
+        dataclasses.replace(t, params=(t.params[0], t.params[1] + 0.5)) for t in out.terms))
+    original = dataclasses.replace(imported.spec, output=as_in_file)
+    x = _random_points(imported.spec, 2000, seed=9)
+    np.testing.assert_allclose(FloatEngine(imported.spec)(*x), FloatEngine(original)(*x) - 0.5, atol=1e-12)

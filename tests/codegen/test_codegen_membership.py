@@ -141,3 +141,15 @@ def test_agrees_with_scikit_fuzzy_and_stays_in_unit_interval(kind, data):
 )
 def test_bad_parameters_are_explained(kind, params, reason):
     assert reason in membership.check_params(kind, params)
+
+
+@pytest.mark.parametrize("kind", sorted(membership.FUNCTIONS))
+@settings(max_examples=20, deadline=None)
+@given(data=st.data(), d=st.floats(-30, 30))
+def test_shifted_parameters_move_the_function(kind, data, d):
+    # What re-centres a .fis output range: mu'(x + d) = mu(x) for the moved parameters.
+    ordered = kind in ("trimf", "trapmf", "pimf")  # float shifts must not merge close corners
+    params = data.draw(_params(kind).filter(lambda p: not ordered or min(np.diff(p)) > 1e-3))
+    x = np.linspace(-60, 60, 241)
+    moved = membership.evaluate(kind, membership.shifted(kind, params, d), x + d)
+    np.testing.assert_allclose(moved, membership.evaluate(kind, params, x), atol=1e-9)
