@@ -18,47 +18,24 @@ from __future__ import annotations
 
 import json
 import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from . import membership
 from .errors import SpecError
-from .model import INPUT_NAMES, LutOptions, Spec, Variable
+from .fis_options import located, options_of, parse_option, resolve, toml_value
+from .model import INPUT_NAMES, Spec, Variable
 from .spec import DEFUZZ_METHODS, parse_spec
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on 3.10 only
-    import tomli as tomllib
 
 _MF_LINE = re.compile(r"^'(?P<name>[^']*)'\s*:\s*'(?P<kind>[^']*)'\s*,\s*\[(?P<params>[^\]]*)\]$")
 _RULE_LINE = re.compile(r"^(?P<terms>[-+\d\s,.]+)\((?P<weight>[^)]*)\)\s*:\s*(?P<conn>[\d.]+)$")
-_OPTION = re.compile(r"^mamr:\s*(?P<key>[\w.]+)\s*=\s*(?P<value>.+)$")
 _FIS_OPERATORS = {
     "AndMethod": ("and", ("min", "prod")),
     "OrMethod": ("or", ("max", "probor")),
     "ImpMethod": ("implication", ("min", "prod")),
     "AggMethod": ("aggregation", ("max", "sum")),
 }
-# Spec keys a .fis cannot hold, carried in "% mamr:" lines; the value is the CLI flag, if any.
-CARRIED = {
-    "brake.threshold": "--threshold",
-    "brake.hysteresis": "--hysteresis",
-    "defuzzification.samples": None,
-    "defuzzification.no_rule_fired": "--no-rule-fired",
-    "lut.points": None,
-    "lut.entry_bits": None,
-    "lut.breakpoints": None,
-    "lut.fit": None,
-    "output.unit": None,
-    "meta.description": None,
-}
-# A fifth of the output's smaller half-width: 0.2 on MATLAB's usual [-1, 1], in F's own units.
-DEFAULT_THRESHOLD_FRACTION = 0.2
-
-
 @dataclass(frozen=True)
 class Imported:
     """A spec read from a .fis and what the reader had to decide for it (one line per note)."""
@@ -85,7 +62,7 @@ def _sections(text: str, source: str) -> tuple[dict[str, dict | list], dict[str,
         comment = _comment(line)
         if comment is not None:
             if comment.startswith("mamr:"):
-                key, value = _option(comment, source, number)
+                key, value = parse_option(comment, source, number)
                 options[key] = (number, value)
             continue
         if not line:
@@ -101,21 +78,6 @@ def _sections(text: str, source: str) -> tuple[dict[str, dict | list], dict[str,
         else:
             raise SpecError(source, f"line {number}", "a [Section] header or Key=Value", line)
     return sections, options
-
-
-def _option(comment: str, source: str, number: int) -> tuple[str, Any]:
-    """One ``mamr: KEY = VALUE`` comment, the value in TOML syntax."""
-    match = _OPTION.match(comment)
-    if not match:
-        raise SpecError(source, f"line {number}", "'% mamr: KEY = VALUE'", comment)
-    key = match["key"]
-    if key not in CARRIED:
-        raise SpecError(source, f"line {number}", "a mamr option key (" + ", ".join(CARRIED) + ")", key)
-    try:
-        value = tomllib.loads(f"v = {match['value']}")["v"]
-    except tomllib.TOMLDecodeError:
-        raise SpecError(source, f"line {number} ({key})", "a TOML value", match["value"]) from None
-    return key, value
 
 
 def _value(section: dict, key: str, source: str, where: str) -> str:
@@ -167,7 +129,7 @@ def import_fis(
 ) -> Imported:
     """Parse .fis text into a validated spec.
 
-    The keys of :data:`CARRIED` are taken, in this order of precedence, from ``options`` (the
+    The keys of :data:`~mamr_codegen.fis_options.CARRIED` are taken, in this order of precedence, from ``options`` (the
     caller's flags, spec keys such as ``"brake.threshold"``), the file's ``% mamr:`` lines, the
     spec ``like``, and defaults; every default and every key taken from ``like`` is noted.
     ``brake_zero`` is the output value that means "no brake" when it is not 0 (a range such as
@@ -201,7 +163,7 @@ def import_fis(
         if defuzz in ("som", "lom"):
             notes.append(f"{defuzz} picks among equal maxima by |F|: about the spec's 0 (the file's "
                          f"{brake_zero:g}), where MATLAB measures from the file's 0")
-    carried, sources = _carried(options or {}, in_file, like, output, source, notes)
+    carried, sources = resolve(options or {}, in_file, like, output, source, notes)
     threshold = carried.get("brake.threshold")
     _check_output_range(output, threshold, sources.get("brake.threshold"), source)
     if carried["defuzzification.no_rule_fired"] == "matlab" and isinstance(threshold, (int, float)):
@@ -232,88 +194,8 @@ def import_fis(
     try:
         spec = parse_spec(data, source)
     except SpecError as exc:
-        raise _located(exc, sources) from None
+        raise located(exc, sources) from None
     return Imported(spec=spec, notes=tuple(notes))
-
-
-def _carried(
-    options: dict[str, Any], in_file: dict, like: Spec | None, output: dict, source: str, notes: list[str]
-) -> tuple[dict[str, Any], dict[str, str]]:
-    """Each carried key's value and where it came from (noting defaults and --like values)."""
-    # A --like spec lends its options, not its description (the design is the file's).
-    from_like = _options_of(like) if like is not None else {}
-    from_like.pop("meta.description", None)
-    values: dict[str, Any] = {}
-    sources: dict[str, str] = {}
-    quiet_defaults = []
-    for key, flag in CARRIED.items():
-        if key in options:
-            values[key], sources[key] = options[key], flag or key
-        elif key in in_file:
-            values[key], sources[key] = in_file[key][1], f"{source} line {in_file[key][0]}"
-        elif key in from_like:
-            values[key], sources[key] = from_like[key], f"--like {like.source}"  # type: ignore[union-attr]
-            notes.append(f"{key} = {_toml_value(values[key])} (from --like {like.source})")  # type: ignore[union-attr]
-        else:
-            default = _default(key, output)
-            if default is None:
-                continue
-            values[key], sources[key] = default, "default"
-            if flag:
-                notes.append(f"{key} = {_toml_value(default)} (default{_DEFAULT_WHY.get(key, '')}; "
-                             f"pass {flag} to choose)")
-            else:
-                quiet_defaults.append(f"{key} = {_toml_value(default)}")
-    if quiet_defaults:
-        notes.append("defaults (pass --like SPEC to choose): " + ", ".join(quiet_defaults))
-    return values, sources
-
-
-_DEFAULT_WHY = {
-    "brake.threshold": ": a fifth of the output range's smaller half-width, in F's units",
-    "brake.hysteresis": ": none",
-    "defuzzification.no_rule_fired": ": MATLAB's middle of the output range",
-}
-
-
-def _default(key: str, output: dict) -> Any:
-    """What an imported design gets when nothing says otherwise (None: the spec's own default)."""
-    lo, hi = output["universe"]
-    lut = LutOptions()
-    defaults = {
-        "brake.threshold": round(DEFAULT_THRESHOLD_FRACTION * min(-lo, hi), 12) if lo < 0 < hi else None,
-        "brake.hysteresis": 0.0,
-        "defuzzification.samples": 101,
-        # MATLAB's evalfis answers the mid-range when no rule fires, and the lab checked its
-        # design against evalfis: an imported file keeps MATLAB's meaning (see docs/spec-format.md).
-        "defuzzification.no_rule_fired": "matlab",
-        "lut.points": list(lut.points),
-        "lut.entry_bits": lut.entry_bits,
-        "lut.breakpoints": lut.breakpoints,
-        "lut.fit": lut.fit,
-    }
-    return defaults.get(key)
-
-
-def _options_of(spec: Spec) -> dict[str, Any]:
-    """The carried keys of ``spec`` as spec-file values."""
-    lut = spec.lut
-    breakpoints = (
-        lut.breakpoints if isinstance(lut.breakpoints, str)
-        else {n: list(axis) for n, axis in zip(INPUT_NAMES, lut.breakpoints)}
-    )
-    return {
-        "brake.threshold": spec.brake.threshold,
-        "brake.hysteresis": spec.brake.hysteresis,
-        "defuzzification.samples": spec.defuzz.samples,
-        "defuzzification.no_rule_fired": spec.defuzz.no_rule_fired,
-        "lut.points": list(lut.points),
-        "lut.entry_bits": lut.entry_bits,
-        "lut.breakpoints": breakpoints,
-        "lut.fit": lut.fit,
-        "output.unit": spec.output.unit,
-        "meta.description": spec.description,
-    }
 
 
 def _recentre(output: dict, zero: float, notes: list[str]) -> None:
@@ -347,15 +229,6 @@ def _check_output_range(output: dict, threshold: Any, origin: str | None, source
                 f"(from {origin}); pass --threshold T with 0 < T < {min(-lo, hi):g}, in F's units",
                 found,
             )
-
-
-def _located(exc: SpecError, sources: dict[str, str]) -> SpecError:
-    """A spec error about a carried key, re-addressed to where its value came from."""
-    carried = [k for k in sources if exc.key == k or exc.key.startswith(k + ".")]
-    origin = sources[carried[0]] if carried else None
-    if origin is None or origin == exc.key:
-        return exc
-    return SpecError(exc.source, f"{exc.key} (from {origin})", exc.expected, exc.found)
 
 
 def _strip(var: dict) -> dict:
@@ -449,17 +322,6 @@ def _num(value: float) -> str:
     return text.removesuffix(".0")
 
 
-def _toml_value(value: Any) -> str:
-    """A carried value as TOML text (what a ``% mamr:`` line holds)."""
-    if isinstance(value, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, float):
-        return repr(value)
-    return json.dumps(value)
-
-
 def write_fis(spec: Spec) -> str:
     """The spec as a MATLAB .fis (Mamdani, version 2.0 syntax) plus ``% mamr:`` option lines."""
     ops = spec.operators
@@ -489,7 +351,7 @@ def write_fis(spec: Spec) -> str:
         conn = 1 if rule.connective == "and" else 2
         lines.append(f"{' '.join(map(str, terms))}, {rule.consequent + 1} ({_num(rule.weight)}) : {conn}")
     lines += ["", "% What a .fis has no key for, read back by mamr-codegen import-fis (MATLAB skips comments):"]
-    lines += [f"% mamr: {key} = {_toml_value(value)}" for key, value in _options_of(spec).items()]
+    lines += [f"% mamr: {key} = {toml_value(value)}" for key, value in options_of(spec).items()]
     return "\n".join(lines) + "\n"
 
 
