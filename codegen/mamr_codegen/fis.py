@@ -135,7 +135,8 @@ def import_fis(
     ``brake_zero`` is the output value that means "no brake" when it is not 0 (a range such as
     [0 1]): the output variable is moved by -brake_zero, so the spec's F is the file's F minus it.
     """
-    sections, in_file = _sections(text, source)
+    # Windows editors start files with a byte-order mark and end lines with CR LF.
+    sections, in_file = _sections(text.removeprefix("\ufeff"), source)
     notes: list[str] = []
     system = sections.get("System")
     if not isinstance(system, dict):

@@ -486,3 +486,9 @@ def test_brake_zero_moves_an_output_range_without_negative_values():
     original = dataclasses.replace(imported.spec, output=as_in_file)
     x = _random_points(imported.spec, 2000, seed=9)
     np.testing.assert_allclose(FloatEngine(imported.spec)(*x), FloatEngine(original)(*x) - 0.5, atol=1e-12)
+
+
+def test_windows_line_ends_and_byte_order_mark_read_the_same():
+    text = _fixture("matlab_designer.fis")
+    windows = "\ufeff" + text.replace("\n", "\r\n")
+    assert _design(fis.parse_fis(windows)) == _design(fis.parse_fis(text))
