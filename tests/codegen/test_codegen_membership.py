@@ -148,8 +148,11 @@ def test_bad_parameters_are_explained(kind, params, reason):
 @given(data=st.data(), d=st.floats(-30, 30))
 def test_shifted_parameters_move_the_function(kind, data, d):
     # What re-centres a .fis output range: mu'(x + d) = mu(x) for the moved parameters.
-    ordered = kind in ("trimf", "trapmf", "pimf")  # float shifts must not merge close corners
-    params = data.draw(_params(kind).filter(lambda p: not ordered or min(np.diff(p)) > 1e-3))
+    # Float rounding of x + d against c + d must not decide the result: no corners that a shift
+    # merges, and no bell with b < 0.5 (an infinitely steep cusp at its centre).
+    ordered = kind in ("trimf", "trapmf", "pimf")
+    params = data.draw(_params(kind).filter(
+        lambda p: (not ordered or min(np.diff(p)) > 1e-3) and (kind != "gbellmf" or p[1] >= 0.5)))
     x = np.linspace(-60, 60, 241)
     moved = membership.evaluate(kind, membership.shifted(kind, params, d), x + d)
     np.testing.assert_allclose(moved, membership.evaluate(kind, params, x), atol=1e-9)
