@@ -60,6 +60,7 @@ class SweepSpec:
     engine: str = "sil"
     duration: float = 120.0  # s
     params: dict = field(default_factory=dict)  # firmware parameter overrides
+    spec_text: str | None = None  # a controller spec's TOML to run instead of the committed table
 
     def scenario(self, c0: tuple[float, float, float]) -> Scenario:
         x0, y0, th0 = c0
@@ -86,7 +87,12 @@ def run_point(job: tuple[SweepSpec, tuple]) -> dict:
     from .sil.closed_loop import run
 
     spec, c0 = job
-    return _row(c0, run(spec.scenario(c0), spec.engine).summary())
+    kwargs = None
+    if spec.spec_text is not None:
+        from .sil.spec_library import SpecDesign
+
+        kwargs = {"spec": SpecDesign(spec.spec_text, "sweep spec")}
+    return _row(c0, run(spec.scenario(c0), spec.engine, engine_kwargs=kwargs).summary())
 
 
 def run_sweep(spec: SweepSpec, points: Iterable[tuple], jobs: int | None = None,
@@ -104,7 +110,7 @@ def run_sweep(spec: SweepSpec, points: Iterable[tuple], jobs: int | None = None,
         from .batch import Experiment, run_batch
 
         summaries = run_batch([Experiment(spec.scenario(c0)) for c0 in points], jobs=jobs,
-                              progress=progress)
+                              progress=progress, spec_text=spec.spec_text)
         return [_row(c0, s) for c0, s in zip(points, summaries)]
     work = [(spec, c0) for c0 in points]
     rows: list[dict | None] = [None] * len(work)

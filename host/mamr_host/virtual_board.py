@@ -37,7 +37,9 @@ class BoardEngine:
     """One firmware core on the wall clock: feed bytes in, take bytes out, read outputs."""
 
     def __init__(self, eeprom: bytes | None = None, eeprom_path: str | Path | None = None,
-                 clock=time.monotonic) -> None:
+                 clock=time.monotonic, library: str | Path | None = None) -> None:
+        """``library``: a core library built from another table
+        (:func:`mamr_host.sil.spec_library.sil_library_for_spec`); default: the committed one."""
         from .sil.core import FirmwareCore
         from .errors import UserError
         self.eeprom_path = Path(eeprom_path) if eeprom_path else None
@@ -52,7 +54,7 @@ class BoardEngine:
             # The core takes a uint16 length: 64 KiB + n would wrap to n and read as BLANK.
             raise UserError(f"EEPROM image {self.eeprom_path or '(bytes)'}: {len(eeprom)} bytes, "
                             f"expected at most {EEPROM_BYTES} (the UNO's EEPROM)")
-        self.core = FirmwareCore(eeprom=eeprom)
+        self.core = FirmwareCore(eeprom=eeprom, library=library)
         self.eeprom = eeprom
         self._clock = clock
         self._t0 = clock()

@@ -79,9 +79,11 @@ def library_path():
     return firmware_build.build_batch_library(build_dir())
 
 
-@lru_cache(maxsize=1)
-def library() -> ctypes.CDLL:
-    lib = ctypes.CDLL(str(library_path()))
+@lru_cache(maxsize=8)
+def library(path: str | None = None) -> ctypes.CDLL:
+    """The batch library at ``path`` (default: the committed table's), signatures declared."""
+    path = path or str(library_path())
+    lib = ctypes.CDLL(path)
     lib.mb_exp_size.restype = ctypes.c_size_t
     lib.mb_state_size.restype = ctypes.c_size_t
     lib.mb_step.restype = ctypes.c_int
@@ -93,7 +95,7 @@ def library() -> ctypes.CDLL:
                                    I64]
     for name, cls in (("mb_exp_size", ExpC), ("mb_state_size", StateC)):
         if getattr(lib, name)() != ctypes.sizeof(cls):
-            raise UserError(f"{library_path()}: {name} = {getattr(lib, name)()} bytes but the "
+            raise UserError(f"{path}: {name} = {getattr(lib, name)()} bytes but the "
                             f"ctypes mirror has {ctypes.sizeof(cls)}: update cbatch.py")
     return lib
 

@@ -151,12 +151,19 @@ class _Prepared:
 
 
 def run_experiments(experiments: Sequence[Experiment], substep: float, *, chunk: int = 250,
-                    progress: Callable[[int], None] | None = None, record: bool = False
+                    progress: Callable[[int], None] | None = None, record: bool = False,
+                    spec_text: str | None = None
                     ) -> list[dict] | tuple[list[dict], list[dict]]:
     """Run the experiments in lockstep, ``chunk`` at a time; ``progress(n)`` after each chunk
-    with how many have finished. With ``record`` also returns each experiment's rows."""
-    lib = cbatch.library()
-    lib_path = str(cbatch.library_path())
+    with how many have finished. With ``record`` also returns each experiment's rows.
+    ``spec_text``: run the table of that spec (:mod:`mamr_host.sil.spec_library`)."""
+    if spec_text is None:
+        lib_path = str(cbatch.library_path())
+    else:
+        from ..sil.spec_library import batch_library_for
+
+        lib_path = str(batch_library_for(spec_text))
+    lib = cbatch.library(lib_path)
     out: list[dict] = []
     rows: list[dict] = []
     for lo in range(0, len(experiments), chunk):

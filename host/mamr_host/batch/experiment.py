@@ -25,7 +25,8 @@ class Experiment:
 
 def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUBSTEP,
               engine: str = "sil", progress: Callable[[int, int], None] | None = None,
-              jobs: int = 1, chunk: int | None = None) -> list[dict]:
+              jobs: int = 1, chunk: int | None = None,
+              spec_text: str | None = None) -> list[dict]:
     """One dict per experiment, in order: the run's summary plus ``"features"``.
 
     ``engine``: ``"sil"`` (the firmware core, all experiments stepped together by the batch
@@ -33,6 +34,8 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
     or ``"float"`` (the float design, single runs). ``progress(done, total)`` is called as
     experiments finish. ``jobs`` worker processes share the batch (1: this process); ``chunk``
     experiments are stepped together at a time (default: up to 250, so that progress moves).
+    ``spec_text``: a controller spec's TOML text whose table every engine runs instead of the
+    committed one (:mod:`mamr_host.sil.spec_library`; text, so that it travels to workers).
     """
     experiments = list(experiments)
     for i, e in enumerate(experiments):
@@ -47,12 +50,19 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
     if engine == "sil":
         from .parallel import run_sil
 
-        return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress)
+        return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress,
+                       spec_text=spec_text)
     from .reference import run_one
 
+    kwargs = None
+    if spec_text is not None:
+        from ..sil.spec_library import SpecDesign
+
+        kwargs = {"spec": SpecDesign(spec_text, "candidate")}
     out = []
     for i, e in enumerate(experiments):
-        out.append(run_one(e, engine="sil" if engine == "reference" else engine, substep=substep))
+        out.append(run_one(e, engine="sil" if engine == "reference" else engine, substep=substep,
+                           engine_kwargs=kwargs))
         if progress:
             progress(i + 1, total)
     return out

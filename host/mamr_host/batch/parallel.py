@@ -20,7 +20,8 @@ def _chunk(total: int, jobs: int, chunk: int | None) -> int:
 
 def run_sil(experiments: Sequence[Experiment], substep: float, *, jobs: int = 1,
             chunk: int | None = None,
-            progress: Callable[[int, int], None] | None = None) -> list[dict]:
+            progress: Callable[[int, int], None] | None = None,
+            spec_text: str | None = None) -> list[dict]:
     from .engine import run_experiments
     from .cbatch import library_path
 
@@ -28,14 +29,20 @@ def run_sil(experiments: Sequence[Experiment], substep: float, *, jobs: int = 1,
     size = _chunk(total, jobs, chunk)
     if jobs == 1 or total <= size:
         done = (lambda n: progress(n, total)) if progress else None
-        return run_experiments(experiments, substep, chunk=size, progress=done)
-    library_path()  # build once here, so that the workers do not race to compile it
+        return run_experiments(experiments, substep, chunk=size, progress=done,
+                               spec_text=spec_text)
+    if spec_text is None:
+        library_path()  # build once here, so that the workers do not race to compile it
+    else:
+        from ..sil.spec_library import batch_library_for
+
+        batch_library_for(spec_text)
     pieces = [list(experiments[i:i + size]) for i in range(0, total, size)]
     results: list[list[dict] | None] = [None] * len(pieces)
     ctx = multiprocessing.get_context("spawn" if os.name == "nt" else "fork")
     finished = 0
     with ctx.Pool(min(jobs, len(pieces))) as pool:
-        work = [(i, piece, substep) for i, piece in enumerate(pieces)]
+        work = [(i, piece, substep, spec_text) for i, piece in enumerate(pieces)]
         for i, rows in pool.imap_unordered(_piece, work):
             results[i] = rows
             finished += len(rows)
@@ -47,5 +54,5 @@ def run_sil(experiments: Sequence[Experiment], substep: float, *, jobs: int = 1,
 def _piece(item):
     from .engine import run_experiments
 
-    i, piece, substep = item
-    return i, run_experiments(piece, substep, chunk=len(piece))
+    i, piece, substep, spec_text = item
+    return i, run_experiments(piece, substep, chunk=len(piece), spec_text=spec_text)

@@ -8,11 +8,13 @@ import math
 import shlex
 import sys
 import time
+from pathlib import Path
 
 from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..scenarios import DEFAULT_SCENARIO, SCENARIOS, Goal, get_scenario, parse_config
+from ..specopt import add_spec_option, spec_file
 
 EPILOG = """\
 examples:
@@ -24,6 +26,8 @@ examples:
   mamr-host sim --engine float                    the float design instead of the firmware C
   mamr-host sim --engine pil                      the real AVR image in simavr
   mamr-host sim --json --log run.csv              one JSON line; full log as CSV
+  mamr-host sim --spec lab.toml                   your design's table in the firmware C
+  mamr-host sim --compare paper.toml lab.toml --plot cmp.png   two designs, one table, one figure
 
 engines: sil = the firmware core (the C that runs on the UNO, with the generated table) built
 for this machine; float = the Python float design it approximates; pil = the AVR image in
@@ -35,6 +39,7 @@ them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as p
 
 exit status: 0 when the run parks within the paper-reproduction bands (|e_y| <= 5 cm,
 |e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not, 2 on bad input.
+With --compare: 0 when both designs park, 1 when either does not.
 """
 
 
@@ -63,7 +68,76 @@ def register(sub) -> None:
     p.add_argument("--plot", metavar="FILE.png",
                    type=V.output_file((".png", ".pdf", ".svg"), make_parents=True), help="write the paper-style figure")
     p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
+    add_design_options(p)
     p.set_defaults(func=run_command)
+
+
+# --- any design: --spec and --compare (mamr_host.sil.spec_library) ---------------------------
+
+def add_design_options(p) -> None:
+    add_spec_option(p, "sil builds the core with that spec's table, pil an AVR image with it, "
+                    "float runs its float design (all cached by the spec's digest)")
+    p.add_argument("--compare", nargs=2, type=spec_file(), metavar=("SPEC_A", "SPEC_B"),
+                   help="run the same scenario on two designs: one table of both summaries, "
+                   "one overlaid figure with --plot, both logs with --log (suffixes _A, _B)")
+
+
+def engine_kwargs(design) -> dict | None:
+    """Engine arguments that select a design (every engine takes ``spec``)."""
+    return None if design is None else {"spec": design}
+
+
+def _design_label(design) -> str:
+    return "committed" if design is None else Path(design.label).stem
+
+
+def compare_rows(summaries: list[dict], labels: list[str]) -> list[str]:
+    """The one table of a comparison: a line per figure, a column per design."""
+    keys = ("converged", "final_mode", "t_align", "t_park", "e_x", "e_y", "e_theta",
+            "brake_switches")
+    width = max(12, *(len(lab) for lab in labels))
+    lines = [f"{'':<16}" + "".join(f"{lab:>{width + 2}}" for lab in labels)]
+    for k in keys:
+        cells = ["never" if s[k] is None else (f"{s[k]:g}" if isinstance(s[k], float)
+                 else str(s[k])) for s in summaries]
+        lines.append(f"{k:<16}" + "".join(f"{c:>{width + 2}}" for c in cells))
+    return lines
+
+
+def _suffixed(path: str, tag: str) -> str:
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}_{tag}{p.suffix}"))
+
+
+def run_compare(args, sc, run) -> int:
+    designs = list(args.compare)
+    labels = [_design_label(d) for d in designs]
+    if labels[0] == labels[1]:
+        labels = [f"A:{labels[0]}", f"B:{labels[1]}"]
+    results = [run(sc, args.engine, duration=args.duration, seed=args.seed,
+                   engine_kwargs=engine_kwargs(d)) for d in designs]
+    summaries = [{**r.summary(), "spec": d.label} for r, d in zip(results, designs)]
+    if args.log:
+        for r, d, tag in zip(results, designs, "AB"):
+            write_log(r, _suffixed(args.log, tag), sys.argv[1:], spec=d)
+    if args.plot:
+        from ..plot import plot_run
+
+        plot_run(results[0].rows, args.plot, overlay=({"label": labels[1]}, results[1].rows),
+                 title=f"{sc.name}: {labels[0]} vs {labels[1]} ({args.engine})",
+                 metadata={"label": labels[0], "preset": sc.preset,
+                           "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg]})
+    if args.json:
+        print(json.dumps({"compare": summaries}))
+    else:
+        print(f"scenario {sc.name} on {args.engine} ({sc.preset}): {labels[0]} vs {labels[1]}")
+        for line in compare_rows(summaries, labels):
+            print("  " + line)
+        if args.log:
+            print(f"  logs: {_suffixed(args.log, 'A')}, {_suffixed(args.log, 'B')}")
+        if args.plot:
+            print(f"  figure: {args.plot}")
+    return 0 if all(s["converged"] for s in summaries) else 1
 
 
 def build_scenario(args):
@@ -110,7 +184,7 @@ def print_summary(s: dict, wall: float) -> None:
           f"e_theta={s['e_theta']:+.2f} deg   brake switches {s['brake_switches']}")
 
 
-def write_log(result, path: str, argv: list[str]) -> None:
+def write_log(result, path: str, argv: list[str], spec=None) -> None:
     from .. import protocol
     from ..runlog import RunLogWriter
 
@@ -120,7 +194,8 @@ def write_log(result, path: str, argv: list[str]) -> None:
     meta = {"source": f"sim:{result.engine}", "scenario": sc.name, "preset": sc.preset,
             "c0": list(sc.c0), "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg],
             "free_x": sc.goal.free_x, "protocol_hash": f"0x{protocol.PROTOCOL_HASH:08X}",
-            "command": shlex.join(["mamr-host", *argv]), "summary": result.summary()}
+            "command": shlex.join(["mamr-host", *argv]), "summary": result.summary(),
+            "spec": str(spec.path or spec.label) if spec else "committed table"}
     with RunLogWriter(path, meta, extra) as log:
         cols = list(result.rows)
         for i in range(len(result.rows["t"])):
@@ -137,12 +212,17 @@ def run_command(args) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
     sc = build_scenario(args)
+    if args.compare:
+        if args.spec is not None:
+            raise UserError("--spec and --compare: give the two designs to --compare only")
+        return run_compare(args, sc, run)
     t0 = time.monotonic()
-    result = run(sc, args.engine, duration=args.duration, seed=args.seed)
+    result = run(sc, args.engine, duration=args.duration, seed=args.seed,
+                 engine_kwargs=engine_kwargs(args.spec))
     wall = time.monotonic() - t0
     summary = result.summary()
     if args.log:
-        write_log(result, args.log, sys.argv[1:])
+        write_log(result, args.log, sys.argv[1:], spec=args.spec)
     if args.plot:
         from ..plot import plot_run
 

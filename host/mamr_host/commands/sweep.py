@@ -13,6 +13,7 @@ from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
 from ..scenarios import Goal, parse_config
+from ..specopt import add_spec_option
 
 EPILOG = """\
 examples:
@@ -20,6 +21,7 @@ examples:
   mamr-host sweep --y0 -1.5:1.5:13 --theta0 -90:90:13 --x0 0 --goal 7,0,0 --csv roa.csv --png roa.png
   mamr-host sweep --goal 2.3,0,0 --preset high_friction_093_dc --duration 60 --jobs 2
   mamr-host sweep --goal 0,0,0 --free-x --y0 0.2:1.0:5 --theta0 0
+  mamr-host sweep --spec lab.toml --csv lab_roa.csv --png lab_roa.png   your design's map
 
 axes: A:B:N is N values from A to B, ends included; A,B,C lists values; A is one value.
 A run counts as parked when it ends in PARKED inside 5 cm / 5 deg (and 5 cm in x unless
@@ -60,6 +62,8 @@ def register(sub) -> None:
                    type=V.output_file((".png", ".pdf", ".svg"), make_parents=True, allow_empty=True),
                    help="heatmap out (default sweep.png; '' for none)")
     p.add_argument("--json", action="store_true", help="print the statistics as one JSON line")
+    add_spec_option(p, "the batch engine (sil) is built with that spec's table, float runs its "
+                    "float design (cached by the spec's digest)")
     p.set_defaults(func=run_command)
 
 
@@ -139,12 +143,14 @@ def run_command(args) -> int:
         raise UserError(f"the grid has {len(points)} points; at most 100000")
     spec = sweep.SweepSpec(Goal(gx, gy, beta, free_x=bool(args.free_x)), preset=args.preset,
                            engine=args.engine, duration=args.duration,
-                           params=_params(args.param))
+                           params=_params(args.param),
+                           spec_text=args.spec.text if args.spec else None)
     rows = sweep.run_sweep(spec, points, jobs=args.jobs, progress=ProgressBar())
     sweep.write_csv(rows, args.csv)
     if args.png:
         sweep.plot_heatmap(rows, args.png, title=f"goal {gx:g},{gy:g},{beta:g} deg "
-                           f"({args.preset}, {args.engine})")
+                           f"({args.preset}, {args.engine}"
+                           + (f", spec {Path(args.spec.label).name})" if args.spec else ")"))
     st = sweep.stats(rows)
     if args.json:
         print(json.dumps(st))

@@ -9,6 +9,7 @@ import threading
 import time
 
 from .. import validate as V
+from ..specopt import add_spec_option
 from ..protocol import DEFAULT_BAUD
 
 EPILOG = """\
@@ -23,6 +24,7 @@ what it does:
 
 examples:
   mamr-host virtual-board --link /tmp/mamr-board &
+  mamr-host virtual-board --spec lab.toml --link /tmp/mamr-board &   a board running your design
   mamr-host info --port pty:/tmp/mamr-board
   mamr-host stream --port pty:/tmp/mamr-board --source sim --goal 2.3,0,0 --duration 40
   kill -USR1 %1                                   # unplug and replug the virtual cable
@@ -45,13 +47,22 @@ def register(subparsers) -> None:
                    help="seconds the pty stays away on SIGUSR1 (default 0.5)")
     p.add_argument("--status-s", type=V.number(0, 3600, "s"), default=2.0,
                    help="seconds between status lines on stderr (0 = none)")
+    add_spec_option(p, "the firmware core is built with that spec's table (cached by its "
+                    "digest) instead of the committed one; INFO reports its hash")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from ..virtual_board import VirtualBoard
 
-    vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom)
+    from ..virtual_board import BoardEngine
+
+    engine = None
+    if args.spec is not None:
+        from ..sil.spec_library import sil_library_for_spec
+
+        engine = BoardEngine(eeprom_path=args.eeprom, library=sil_library_for_spec(args.spec))
+    vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom, engine=engine)
     print(vb.path, flush=True)
     print(f"virtual board: firmware core on {vb.tty_path}"
           + (f" (link {vb.link})" if vb.link else "") + "; SIGUSR1 = unplug, Ctrl-C = quit",

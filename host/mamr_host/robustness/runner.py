@@ -8,7 +8,6 @@ another machine builds (and caches) the library itself.
 
 from __future__ import annotations
 
-import inspect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -35,29 +34,8 @@ def run_chunk(chunk: Chunk) -> list[dict]:
     """Run one chunk (module level, so worker processes and Dask can import it)."""
     from ..batch import run_batch
 
-    if chunk.spec_text is None:
-        return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine)
-    from .candidate import library_for
-
-    lib = library_for(chunk.spec_text)
-    if "library" in inspect.signature(run_batch).parameters:
-        return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine,
-                         library=lib)
-    return [_single(e, lib, chunk.substep) for e in chunk.experiments]
-
-
-def _single(e, library, substep: float) -> dict:
-    """One experiment on the single-run SIL with a candidate library (until run_batch takes
-    one): the same summary and features as run_batch's reference engine."""
-    from ..batch import features
-    from ..sil import closed_loop
-
-    res = closed_loop.run(e.scenario, "sil", seed=e.seed, substep=substep, mocap=e.mocap,
-                          robot_params=e.robot, engine_kwargs={"library": library})
-    out = res.summary()
-    r = res.rows
-    out["features"] = features.from_rows(e.scenario.goal, r["t"], r["x"], r["y"], r["mode"])
-    return out
+    return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine,
+                     spec_text=chunk.spec_text)
 
 
 def chunks(experiments: Sequence, workers: int, engine: str = "sil",
@@ -75,9 +53,9 @@ def prepare(spec_text: str | None) -> None:
 
         library_path()
     else:
-        from .candidate import library_for
+        from ..sil.spec_library import batch_library_for
 
-        library_for(spec_text)
+        batch_library_for(spec_text)
 
 
 def run_experiments(experiments: Sequence, executor, *, engine: str = "sil",

@@ -101,21 +101,28 @@ class OutputScaling:
 _SCALINGS: dict[str, OutputScaling] = {}
 
 
+def scaling_of(spec) -> OutputScaling:
+    """:func:`output_scaling` of a parsed :class:`mamr_codegen.spec.Spec`."""
+    bits = spec.lut.entry_bits
+    scale = 1 << (entry_q_for(spec, bits) + 16 - bits)
+    raw = lambda v: int(round_half_away(v * scale))
+    return OutputScaling(scale, raw(spec.brake.threshold), raw(spec.brake.release))
+
+
 def output_scaling(spec_path=DEFAULT_SPEC) -> OutputScaling:
     """The LUT's output Q format and Algorithm-1 defaults, without compiling the table."""
     key = str(spec_path)
     if key not in _SCALINGS:
-        spec = load_spec(spec_path)
-        bits = spec.lut.entry_bits
-        scale = 1 << (entry_q_for(spec, bits) + 16 - bits)
-        raw = lambda v: int(round_half_away(v * scale))
-        _SCALINGS[key] = OutputScaling(scale, raw(spec.brake.threshold), raw(spec.brake.release))
+        _SCALINGS[key] = scaling_of(load_spec(spec_path))
     return _SCALINGS[key]
 
 
 def default_params(spec_path=DEFAULT_SPEC) -> dict[str, int]:
     """The firmware's compiled parameter defaults (LUT-derived ones from the spec)."""
-    sc = output_scaling(spec_path)
+    return _defaults(output_scaling(spec_path))
+
+
+def _defaults(sc: OutputScaling) -> dict[str, int]:
     symbols = {"MAMR_LUT_BRAKE_ON_RAW": sc.brake_on_raw, "MAMR_LUT_BRAKE_OFF_RAW": sc.brake_off_raw}
     return {p.name: (symbols[p.default] if isinstance(p.default, str) else p.default)
             for p in definition.PARAMS}
@@ -128,12 +135,18 @@ class SilEngine:
 
     name = "sil"
 
-    def __init__(self, eeprom: bytes | None = None, library=None) -> None:
-        """``library``: a core library built from another table (default: the current one)."""
+    def __init__(self, eeprom: bytes | None = None, library=None, spec=None) -> None:
+        """``spec``: a spec file (or :class:`~.spec_library.SpecDesign`) whose table the core is
+        built with (:func:`~.spec_library.sil_library_for_spec`); ``library``: a core library
+        built from another table; default: the committed table."""
+        from .spec_library import output_scale, sil_library_for_spec
+
+        if spec is not None and library is None:
+            library = sil_library_for_spec(spec)
         self.core = FirmwareCore(eeprom, library)
         self.reader = protocol.FrameReader()
         self.seq = 0
-        self.out_scale = output_scaling().out_scale
+        self.out_scale = output_scale(spec)
         self.now_us = 0
 
     def _send(self, name: str, t: float, **fields) -> list[protocol.Frame]:
@@ -206,13 +219,23 @@ class FloatEngine:
 
     name = "float"
 
-    def __init__(self, spec_path=DEFAULT_SPEC, f_offset: float = 0.0) -> None:
+    def __init__(self, spec_path=DEFAULT_SPEC, f_offset: float = 0.0, spec=None) -> None:
         """``f_offset`` (output units) is added to every F: how much does the closed loop move
-        when the fuzzy output is off by that much (scripts/reproduce_paper.py measures it)."""
-        self.fuzzy = FuzzyFloat(load_spec(spec_path))
+        when the fuzzy output is off by that much (scripts/reproduce_paper.py measures it).
+        ``spec``: a spec file or :class:`~.spec_library.SpecDesign` (instead of ``spec_path``)."""
+        if spec is not None:
+            from .spec_library import load_design
+
+            parsed = load_design(spec).spec
+            sc = scaling_of(parsed)
+            self.fuzzy = FuzzyFloat(parsed)
+            self.p = _defaults(sc)
+        else:
+            sc = output_scaling(spec_path)
+            self.fuzzy = FuzzyFloat(load_spec(spec_path))
+            self.p = default_params(spec_path)
         self.f_offset = float(f_offset)
-        self.out_scale = output_scaling(spec_path).out_scale
-        self.p = default_params(spec_path)
+        self.out_scale = sc.out_scale
         self.mode = "IDLE"
         self.b1 = self.b2 = 0
         self.drive = 0.0

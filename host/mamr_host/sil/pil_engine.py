@@ -19,7 +19,6 @@ from .engines import (
     Telemetry,
     goal_params,
     mode_name,
-    output_scaling,
     pose_fields,
     telemetry_from_fields,
 )
@@ -46,13 +45,18 @@ class PilEngine:
 
     name = "pil"
 
-    def __init__(self, elf: str | Path | None = None, brake_pins=BRAKE_PINS) -> None:
+    def __init__(self, elf: str | Path | None = None, brake_pins=BRAKE_PINS, spec=None) -> None:
+        """``spec``: a spec file whose table the image is built with (cached by its digest,
+        :func:`~.spec_library.firmware_for_spec`); default: the committed table."""
         from ..pil import PilBoard
+        from .spec_library import firmware_for_spec, output_scale
 
+        if spec is not None and elf is None:
+            elf = firmware_for_spec(spec).elf
         self.board = PilBoard(elf or default_elf())
         self.reader = protocol.FrameReader()
         self.seq = 0
-        self.out_scale = output_scaling().out_scale
+        self.out_scale = output_scale(spec)
         self.brake_pins = brake_pins
         self.last: Telemetry | None = None
         self.mode = "IDLE"
