@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
@@ -11,7 +12,7 @@ import textwrap
 import numpy as np
 import pytest
 from mamr_host.errors import UserError
-from mamr_host.runlog import BASE_COLUMNS, RunLogWriter, data_rows, events, read_run_log
+from mamr_host.runlog import RunLogWriter, data_rows, events, read_run_log, sidecars
 
 META = {"firmware": {"fw_version": "1.0"}, "spec_hash": "0x335109ED", "command": "mamr-host x",
         "parameters": {"kp_x_mN_per_m": 4000}}
@@ -31,17 +32,22 @@ def test_roundtrip_header_metadata_and_columns(tmp_path):
         w.event("START (ACK)")
         w.write_row({**_row(5), "x": math.nan})
     lines = path.read_text().splitlines()
-    assert lines[0] == "# mamr-run-log: 1"
-    header = next(line for line in lines if not line.startswith("#"))
-    assert header.split(",")[:9] == list(BASE_COLUMNS)
+    assert lines[0].split(",")[:9] == ["t", "x", "y", "theta", "ctrl_mode", "brake1", "brake2",
+                                       "drive", "F"]  # the header on line 1, nothing before it
+    assert len(lines) == 7 and not any(line.startswith("#") for line in lines)
+    meta_path, events_path = sidecars(path)
+    assert json.loads(meta_path.read_text())["mamr-run-log"] == 2
+    assert events_path.read_text().splitlines() == ["t,level,event", "0.04,info,START (ACK)"]
     meta, rows = read_run_log(path)
     assert meta["firmware"] == {"fw_version": "1.0"} and meta["parameters"]["kp_x_mN_per_m"] == 4000
+    assert meta["columns"]["ctrl_mode"]["type"] == "str" and meta["columns"]["drive"]["unit"] == "N"
     assert len(rows["t"]) == 7
     mask = data_rows(rows)
     assert mask.sum() == 6 and events(rows) == [(pytest.approx(0.04), "START (ACK)")]
     assert list(rows["seq"][mask]) == [0, 1, 2, 3, 4, 5]
     assert rows["mode"][0] == "ALIGN" and rows["brake1"][1] == 1.0
     assert math.isnan(rows["x"][-1]) and rows["x"][4] == pytest.approx(-0.196)
+    assert list(rows["t"]) == sorted(rows["t"])  # the event sits after the sample of its time
 
 
 def test_unknown_column_is_refused(tmp_path):
@@ -80,7 +86,7 @@ def test_killed_writer_leaves_a_readable_log(tmp_path):
 
 def test_bad_header_is_named(tmp_path):
     (tmp_path / "x.csv").write_text("# a: 1\ntime,x,y\n0,0,0\n")
-    with pytest.raises(UserError, match="expected t,x,y,theta,mode"):
+    with pytest.raises(UserError, match="expected t,x,y,theta,ctrl_mode"):
         read_run_log(tmp_path / "x.csv")
     with pytest.raises(UserError, match="not found"):
         read_run_log(tmp_path / "none.csv")

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from ..runlog import BASE_COLUMNS, data_rows, read_run_log
+from ..runlog import data_rows, is_run_log_header, read_run_log
 from .base import Pose, PoseSource
 
 
@@ -39,7 +39,7 @@ def _load_track(p: Path) -> dict[str, np.ndarray]:
     with open(p, newline="", encoding="utf-8") as fh:
         first = next((line for line in fh if not line.startswith("#")), "")
     header = next(csv.reader([first]), [])
-    if tuple(header[:len(BASE_COLUMNS)]) == BASE_COLUMNS or p.suffix == ".mcap":
+    if is_run_log_header(header) or p.suffix == ".mcap":
         _meta, rows = read_run_log(p)
         keep = data_rows(rows) & np.isfinite(rows["t"])
         rows = {k: v[keep] for k, v in rows.items()}
