@@ -201,6 +201,10 @@ def write_log(result, path: str, argv: list[str], spec=None) -> None:
         for i in range(len(result.rows["t"])):
             log.write_row({c: result.rows[c][i].item() if hasattr(result.rows[c][i], "item")
                            else result.rows[c][i] for c in cols})
+        modes = result.rows["mode"]
+        for i in range(1, len(modes)):  # as the stream logs them: Foxglove's log panel lists them
+            if modes[i] != modes[i - 1]:
+                log.event(f"mode {modes[i - 1]} -> {modes[i]}", float(result.rows["t"][i]))
 
 
 def run_command(args) -> int:
