@@ -109,8 +109,13 @@ def run_sweep(spec: SweepSpec, points: Iterable[tuple], jobs: int | None = None,
     if spec.engine == "sil":
         from .batch import Experiment, run_batch
 
+        library = None
+        if spec.spec_text is not None:
+            from .sil.spec_library import library_for
+
+            library = library_for(spec.spec_text)
         summaries = run_batch([Experiment(spec.scenario(c0)) for c0 in points], jobs=jobs,
-                              progress=progress, spec_text=spec.spec_text)
+                              progress=progress, library=library)
         return [_row(c0, s) for c0, s in zip(points, summaries)]
     work = [(spec, c0) for c0 in points]
     rows: list[dict | None] = [None] * len(work)

@@ -36,6 +36,9 @@ ROW_CASES = [Experiment(s.with_overrides(duration=5.0)) for s in SCENARIOS.value
     Experiment(SCENARIOS["full_parking"].with_overrides(duration=6.0), mocap=NOISY, seed=11),
     Experiment(SCENARIOS["hf_y0.5_th30"].with_overrides(duration=6.0, preset="prototype"),
                mocap=BURSTY, seed=4),
+    # long dropout bursts: the pose timeout sends the firmware SAFE from poll()
+    Experiment(SCENARIOS["full_parking"].with_overrides(duration=3.0),
+               mocap=MocapParams(dropout_prob=0.5, dropout_burst=30.0), seed=2),
 ]
 
 
@@ -44,6 +47,7 @@ def test_rows_equal_single_run_on_every_scenario():
     assert len(results) == len(rows) == len(ROW_CASES)
     for e, r in zip(ROW_CASES, rows):
         _assert_rows_equal(e, r)
+    assert "SAFE" in rows[-1]["mode"]
 
 
 def _start(y0: float, th0: float, goal: Goal, **kw) -> Scenario:
@@ -97,3 +101,31 @@ def test_bad_experiments_are_one_line_errors():
     with pytest.raises(UserError, match="jobs"):
         run_batch([], jobs=0)
     assert run_batch([]) == []
+
+
+def test_library_option_runs_the_given_core(tmp_path):
+    """library= is the core the batch drives (the tuner passes candidate specs' libraries)."""
+    import shutil
+
+    from mamr_host.sil.core import library_path
+
+    copy = tmp_path / "libcandidate.so"
+    shutil.copy(library_path(), copy)
+    exps = SAMPLE[:1]
+    assert run_batch(exps, library=copy) == run_batch(exps, engine="reference", library=copy)
+    (tmp_path / "empty.so").write_bytes(b"")
+    with pytest.raises(UserError, match="core library"):
+        run_batch(exps, library=tmp_path / "empty.so")
+
+
+def test_sweep_rows_are_the_single_runs_rows():
+    """`mamr-host sweep` now runs on the batch engine: its rows are what one closed_loop.run
+    per start gave before."""
+    from mamr_host import sweep
+
+    spec = sweep.SweepSpec(Goal(2.3, 0.0, 0.0), preset="prototype", duration=4.0,
+                           params={"dwell_ms": 300})
+    points = sweep.grid([0.0], [-0.4, 0.5], [35.0])
+    got = sweep.run_sweep(spec, points, jobs=1)
+    want = [sweep._row(c0, closed_loop.run(spec.scenario(c0)).summary()) for c0 in points]
+    assert got == want

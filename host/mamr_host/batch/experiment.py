@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..dynamics import MocapParams, RobotParams
 from ..dynamics.model import DEFAULT_SUBSTEP
@@ -26,7 +27,7 @@ class Experiment:
 def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUBSTEP,
               engine: str = "sil", progress: Callable[[int, int], None] | None = None,
               jobs: int = 1, chunk: int | None = None,
-              spec_text: str | None = None) -> list[dict]:
+              library: str | Path | None = None) -> list[dict]:
     """One dict per experiment, in order: the run's summary plus ``"features"``.
 
     ``engine``: ``"sil"`` (the firmware core, all experiments stepped together by the batch
@@ -34,8 +35,9 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
     or ``"float"`` (the float design, single runs). ``progress(done, total)`` is called as
     experiments finish. ``jobs`` worker processes share the batch (1: this process); ``chunk``
     experiments are stepped together at a time (default: up to 250, so that progress moves).
-    ``spec_text``: a controller spec's TOML text whose table every engine runs instead of the
-    committed one (:mod:`mamr_host.sil.spec_library`; text, so that it travels to workers).
+    ``library``: the firmware core library to run, as built by
+    :func:`mamr_host.firmware_build.build_core_library` (e.g. from a candidate spec; default:
+    the current sources'), for the ``sil`` and ``reference`` engines.
     """
     experiments = list(experiments)
     for i, e in enumerate(experiments):
@@ -51,18 +53,13 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
         from .parallel import run_sil
 
         return run_sil(experiments, substep, jobs=jobs, chunk=chunk, progress=progress,
-                       spec_text=spec_text)
+                       library=library)
     from .reference import run_one
 
-    kwargs = None
-    if spec_text is not None:
-        from ..sil.spec_library import SpecDesign
-
-        kwargs = {"spec": SpecDesign(spec_text, "candidate")}
     out = []
     for i, e in enumerate(experiments):
         out.append(run_one(e, engine="sil" if engine == "reference" else engine, substep=substep,
-                           engine_kwargs=kwargs))
+                           library=library if engine == "reference" else None))
         if progress:
             progress(i + 1, total)
     return out

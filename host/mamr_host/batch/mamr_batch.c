@@ -1,11 +1,12 @@
 /* Batch closed loops for the host: N firmware cores, N mocap models and N robots stepped
  * together on simulated time (mamr_host.batch.engine drives it through ctypes).
  *
- * Host-only. The firmware is the unchanged core (firmware/lib/mamr_core, linked into the same
- * library) driven only through its public API, exactly as mamr_host.sil.engines.SilEngine does:
- * every mocap frame becomes a POSE frame encoded by the core's own encoder, fed to
- * mamr_core_rx at its arrival time, the answer drained with mamr_core_tx, then mamr_core_poll,
- * mamr_core_outputs and mamr_core_mode.
+ * Host-only. The firmware is the unchanged core in its own host library (the one SilEngine
+ * loads, or a candidate spec's), reached only through its public API by function pointers
+ * (mb_core_api_t), exactly as mamr_host.sil.engines.SilEngine drives it: every mocap frame
+ * becomes a POSE frame encoded by the core's own encoder, fed to mamr_core_rx at its arrival
+ * time, the answer drained with mamr_core_tx, then mamr_core_poll, mamr_core_outputs and
+ * mamr_core_mode. This file is compiled without the core, so any core library works with it.
  *
  * The sensor (mamr_host/dynamics/sensor.py) and the equations of motion
  * (mamr_host/dynamics/{model,friction,actuators}.py) are the Python definitions written out
@@ -18,6 +19,8 @@
 #include <stdint.h>
 #include <string.h>
 
+#include "numpy/random/bitgen.h" /* numpy's C interface to its bit generators */
+
 #include "mamr_core.h"
 #include "mamr_frame.h"
 #include "mamr_protocol.h"
@@ -27,7 +30,7 @@
 #define MB_MODES 64      /* mode numbers tracked by the summary */
 #define MB_TX_CAP 4096   /* bytes drained per rx, as SilEngine (HostCore.tx's cap) */
 
-enum { MB_OK = 0, MB_ERR_EDGES = 1, MB_ERR_QUEUE = 2, MB_ERR_DRAWS = 3, MB_ERR_NONFINITE = 4,
+enum { MB_OK = 0, MB_ERR_EDGES = 1, MB_ERR_QUEUE = 2, MB_ERR_NONFINITE = 4,
        MB_ERR_MODE = 5 };
 
 #define MB_PI 3.14159265358979323846 /* math.pi: the same double */
@@ -82,7 +85,9 @@ static int command_brakes(mb_state_t *s, int64_t b1, int64_t b2, double t, const
 }
 
 static void relax(double e, double goal, double tau, double span, double *e_out, double *part) {
-    if (tau == 0.0) {
+    if (tau == 0.0 || e == goal) {
+        /* e == goal: the Python's terms in decay are multiplied by exactly 0.0, so skipping
+         * exp() gives the same doubles (a settled brake, most sub-steps of a run) */
         *e_out = goal;
         *part = goal * span;
         return;
@@ -192,15 +197,22 @@ static int separable_step(double qs0, double qs1, const double a[2], const conta
 }
 
 /* _slide over the contacts of `idx` (count m) with the signs in the bits of `signs`, the first
- * contact's sign in the highest bit: itertools.product((-1.0, 1.0), repeat=m) order. */
-static void slide(double qs0, double qs1, const double a[2], const contact_t *c, const int *idx,
+ * contact's sign in the highest bit: itertools.product((-1.0, 1.0), repeat=m) order.
+ * d0[k], d1[k] are w*J0/a0 and w*J1/a1 of contact k: Python's s * w * J / a with s = +-1 is
+ * exactly +-(w * J / a) (IEEE products and quotients are symmetric in sign), so they are
+ * computed once per step instead of once per candidate. */
+static void slide(double qs0, double qs1, const double *d0, const double *d1, const int *idx,
                   int m, unsigned signs, double *o0, double *o1) {
     double u = qs0, r = qs1;
     for (int k = 0; k < m; k++) {
-        double s = (signs >> (m - 1 - k)) & 1u ? 1.0 : -1.0;
-        const contact_t *ck = &c[idx[k]];
-        u -= s * ck->w * ck->j0 / a[0];
-        r -= s * ck->w * ck->j1 / a[1];
+        int c = idx[k];
+        if ((signs >> (m - 1 - k)) & 1u) {
+            u -= d0[c];
+            r -= d1[c];
+        } else {
+            u -= -d0[c];
+            r -= -d1[c];
+        }
     }
     *o0 = u;
     *o1 = r;
@@ -208,12 +220,18 @@ static void slide(double qs0, double qs1, const double a[2], const contact_t *c,
 
 static void enumerate_step(double qs0, double qs1, const double a[2], const contact_t *c, int n,
                            double *o0, double *o1) {
+    double d0[4], d1[4], denom[4];
+    for (int k = 0; k < n; k++) {
+        d0[k] = c[k].w * c[k].j0 / a[0];
+        d1[k] = c[k].w * c[k].j1 / a[1];
+        denom[k] = c[k].j0 * c[k].j0 / a[0] + c[k].j1 * c[k].j1 / a[1];
+    }
     double b0 = 0.0, b1 = 0.0;
     double best = objective(b0, b1, qs0, qs1, a, c, n);
     int all[4] = {0, 1, 2, 3};
     for (unsigned signs = 0; signs < (1u << n); signs++) {
         double q0, q1;
-        slide(qs0, qs1, a, c, all, n, signs, &q0, &q1);
+        slide(qs0, qs1, d0, d1, all, n, signs, &q0, &q1);
         double v = objective(q0, q1, qs0, qs1, a, c, n);
         if (v < best) {
             b0 = q0;
@@ -227,11 +245,10 @@ static void enumerate_step(double qs0, double qs1, const double a[2], const cont
             if (j != k) others[m++] = j;
         for (unsigned signs = 0; signs < (1u << m); signs++) {
             double s0, s1;
-            slide(qs0, qs1, a, c, others, m, signs, &s0, &s1);
+            slide(qs0, qs1, d0, d1, others, m, signs, &s0, &s1);
             /* _stick: project onto the zero-slip line of contact k */
             double slip = c[k].j0 * s0 + c[k].j1 * s1;
-            double denom = c[k].j0 * c[k].j0 / a[0] + c[k].j1 * c[k].j1 / a[1];
-            double kk = slip / denom;
+            double kk = slip / denom[k];
             double q0 = s0 - kk * c[k].j0 / a[0], q1 = s1 - kk * c[k].j1 / a[1];
             double v = objective(q0, q1, qs0, qs1, a, c, n);
             if (v < best) {
@@ -372,11 +389,16 @@ int mb_step(const mb_robot_t *p, mb_state_t *s, int64_t brake1, int64_t brake2, 
 
 /* --- sensor.py and the SIL engine's wire conversions ------------------------------------ */
 
+/* numpy's own distributions (numpy/random/lib/libnpyrandom.a, linked in): the functions
+ * Generator.random() and Generator.normal() call, so each experiment's Generator gives the
+ * stream MocapSensor draws from it. Declared here because distributions.h needs Python.h. */
+double random_standard_uniform(bitgen_t *bitgen_state);
+double random_normal(bitgen_t *bitgen_state, double loc, double scale);
+
 typedef struct {
     double period, latency, sigma_xy, sigma_theta, p_leave, p_enter;
-    const double *flips; /* one uniform per captured frame (NULL: never drop) */
-    const double *noise; /* three standard normals per captured frame (NULL: all 0) */
-    int64_t n_draws;     /* frames the draws cover */
+    bitgen_t *bitgen; /* the experiment's Generator's bit generator; NULL: a noiseless,
+                         lossless mocap, whose draws could not change a frame */
 } mb_mocap_t;
 
 typedef struct {
@@ -385,7 +407,7 @@ typedef struct {
 } mb_frame_t;
 
 typedef struct {
-    int64_t next_frame, have_last, dropping, drawn, head, count;
+    int64_t next_frame, have_last, dropping, head, count;
     double last_t, last_pose[3];
     mb_frame_t queue[MB_QUEUE];
 } mb_sensor_t;
@@ -397,18 +419,15 @@ static double wrap_angle(double a) {
 
 static int capture(const mb_mocap_t *mp, mb_sensor_t *ss, double tc, const double pose[3]) {
     if (ss->count >= MB_QUEUE) return MB_ERR_QUEUE;
-    double flip = 0.0, n0 = 0.0, n1 = 0.0, n2 = 0.0;
-    if (mp->flips || mp->noise) {
-        if (ss->drawn >= mp->n_draws) return MB_ERR_DRAWS;
-        if (mp->flips) flip = mp->flips[ss->drawn];
-        if (mp->noise) {
-            n0 = mp->noise[3 * ss->drawn];
-            n1 = mp->noise[3 * ss->drawn + 1];
-            n2 = mp->noise[3 * ss->drawn + 2];
-        }
+    double n0 = 0.0, n1 = 0.0, n2 = 0.0;
+    if (mp->bitgen) {
+        /* MocapSensor._capture: rng.random() for the dropout chain, then rng.normal(size=3) */
+        double flip = random_standard_uniform(mp->bitgen);
+        ss->dropping = ss->dropping ? flip >= mp->p_leave : flip < mp->p_enter;
+        n0 = random_normal(mp->bitgen, 0.0, 1.0);
+        n1 = random_normal(mp->bitgen, 0.0, 1.0);
+        n2 = random_normal(mp->bitgen, 0.0, 1.0);
     }
-    ss->drawn++;
-    if (mp->flips) ss->dropping = ss->dropping ? flip >= mp->p_leave : flip < mp->p_enter;
     mb_frame_t *f = &ss->queue[(ss->head + ss->count) % MB_QUEUE];
     ss->count++;
     f->t = tc;
@@ -454,8 +473,11 @@ static void put_le(uint8_t *p, uint32_t v, int n) {
 }
 
 /* engines.pose_fields + protocol.encode_frame("POSE", seq, ...): the wire bytes of a frame */
-uint16_t mb_encode_pose(uint8_t *out, uint16_t cap, uint16_t seq, double t, double x, double y,
-                        double th, int64_t valid) {
+typedef uint16_t (*mb_frame_encode_fn)(uint8_t *out, uint16_t cap, uint8_t id, uint16_t seq,
+                                       const uint8_t *body, uint8_t body_len);
+
+uint16_t mb_encode_pose(mb_frame_encode_fn encode, uint8_t *out, uint16_t cap, uint16_t seq,
+                        double t, double x, double y, double th, int64_t valid) {
     int ok = valid && isfinite(x) && isfinite(y) && isfinite(th);
     int64_t x_um = 0, y_um = 0, yaw = 0;
     if (ok) {
@@ -478,15 +500,28 @@ uint16_t mb_encode_pose(uint8_t *out, uint16_t cap, uint16_t seq, double t, doub
     put_le(body + MAMR_POSE_Y_UM_OFS, (uint32_t)(int32_t)y_um, 4);
     put_le(body + MAMR_POSE_YAW_BAM_OFS, (uint32_t)yaw, 2);
     body[MAMR_POSE_VALID_OFS] = ok ? 1u : 0u;
-    return mamr_frame_encode(out, cap, MAMR_MSG_POSE, seq, body, MAMR_MSG_POSE_LEN);
+    return encode(out, cap, MAMR_MSG_POSE, seq, body, MAMR_MSG_POSE_LEN);
 }
 
 /* --- one experiment of the batch ------------------------------------------------------- */
+
+/* The core library's public entry points (mamr_core.h, mamr_frame.h), filled in by the caller
+ * from the library it loaded. */
+typedef struct {
+    void (*rx)(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t now_us);
+    void (*poll)(mamr_core_t *self, uint32_t now_us);
+    uint16_t (*tx)(mamr_core_t *self, uint8_t *out, uint16_t cap);
+    void (*outputs)(const mamr_core_t *self, mamr_outputs_t *out);
+    uint8_t (*mode)(const mamr_core_t *self);
+    uint16_t (*frame_encode)(uint8_t *out, uint16_t cap, uint8_t id, uint16_t seq,
+                             const uint8_t *body, uint8_t body_len);
+} mb_core_api_t;
 
 typedef struct {
     /* inputs */
     mb_robot_t robot;
     mb_mocap_t mocap;
+    const mb_core_api_t *api; /* the core library's entry points */
     void *core;          /* mamr_core_t, configured and STARTed by the caller */
     int64_t seq;         /* seq of the next frame to the core */
     int64_t n;           /* control periods: rows 0..n */
@@ -512,13 +547,14 @@ typedef struct {
 size_t mb_exp_size(void) { return sizeof(mb_exp_t); }
 size_t mb_state_size(void) { return sizeof(mb_state_t); }
 
-static void drain(mamr_core_t *core) {
+static void drain(const mb_core_api_t *api, mamr_core_t *core) {
     uint8_t buf[MB_TX_CAP];
-    (void)mamr_core_tx(core, buf, MB_TX_CAP);
+    (void)api->tx(core, buf, MB_TX_CAP);
 }
 
 static int tick(mb_exp_t *e, int64_t k) {
     mamr_core_t *core = (mamr_core_t *)e->core;
+    const mb_core_api_t *api = e->api;
     mb_state_t *s = &e->state;
     double t = (double)k * e->period;
     uint32_t now_us = (uint32_t)(to_um(t) & 0xFFFFFFFF);
@@ -529,18 +565,18 @@ static int tick(mb_exp_t *e, int64_t k) {
     while (ss->count > 0 && ss->queue[ss->head].arrival <= t + 1e-12) {
         mb_frame_t *f = &ss->queue[ss->head];
         uint8_t frame[MAMR_FRAME_MAX_ENCODED + 1];
-        uint16_t len = mb_encode_pose(frame, sizeof frame, (uint16_t)e->seq, f->t, f->x, f->y,
-                                      f->th, f->valid);
+        uint16_t len = mb_encode_pose(api->frame_encode, frame, sizeof frame, (uint16_t)e->seq,
+                                      f->t, f->x, f->y, f->th, f->valid);
         e->seq = (e->seq + 1) & 0xFFFF;
-        mamr_core_rx(core, frame, len, now_us);
-        drain(core);
+        api->rx(core, frame, len, now_us);
+        drain(api, core);
         ss->head = (ss->head + 1) % MB_QUEUE;
         ss->count--;
     }
-    mamr_core_poll(core, now_us);
+    api->poll(core, now_us);
     mamr_outputs_t o;
-    mamr_core_outputs(core, &o);
-    int64_t mode = mamr_core_mode(core);
+    api->outputs(core, &o);
+    int64_t mode = api->mode(core);
     if (mode < 0 || mode >= MB_MODES) return MB_ERR_MODE;
     double drive = (double)o.drive_mN / 1000.0;
     /* the row: the summary's figures and the features, accumulated in time order */

@@ -34,8 +34,32 @@ def run_chunk(chunk: Chunk) -> list[dict]:
     """Run one chunk (module level, so worker processes and Dask can import it)."""
     from ..batch import run_batch
 
+    if chunk.spec_text is None:
+        return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine)
+    if chunk.engine == "float":  # the candidate's float design, one run after another
+        return [_float_run(e, chunk.spec_text, chunk.substep) for e in chunk.experiments]
+    from ..sil.spec_library import library_for
+
     return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine,
-                     spec_text=chunk.spec_text)
+                     library=library_for(chunk.spec_text))
+
+
+def _float_run(e, spec_text: str, substep: float) -> dict:
+    """One experiment on the float design of a candidate spec: run_batch's summary and
+    features, as its reference engine computes them."""
+    from ..batch import features
+    from ..sil import closed_loop
+    from ..sil.spec_library import SpecDesign
+
+    res = closed_loop.run(e.scenario, "float", seed=e.seed, substep=substep, mocap=e.mocap,
+                          robot_params=e.robot,
+                          engine_kwargs={"spec": SpecDesign(spec_text, "candidate")})
+    out = res.summary()
+    r = res.rows
+    period = 1.0 / (e.mocap or closed_loop.mocap_for(e.scenario)).rate_hz
+    out["features"] = features.from_rows(e.scenario.goal, r["t"], r["x"], r["y"], r["mode"],
+                                         period=period)
+    return out
 
 
 def chunks(experiments: Sequence, workers: int, engine: str = "sil",
@@ -53,9 +77,9 @@ def prepare(spec_text: str | None) -> None:
 
         library_path()
     else:
-        from ..sil.spec_library import batch_library_for
+        from ..sil.spec_library import library_for
 
-        batch_library_for(spec_text)
+        library_for(spec_text)
 
 
 def run_experiments(experiments: Sequence, executor, *, engine: str = "sil",

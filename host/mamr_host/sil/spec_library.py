@@ -4,12 +4,12 @@ The firmware core includes ``mamr_lut_table.h`` from ``firmware/include``. To ru
 than the committed one (``--spec FILE.toml``, a robustness candidate, one side of ``sim
 --compare``), the spec is compiled by the table compiler (the same path as ``mamr-codegen
 build``) into a header inside a cache folder that mirrors the checkout (the core's sources, the
-sketch, ``platformio.ini`` and the batch driver by symlink, the other generated headers copied),
-and the usual builders run there:
+sketch and ``platformio.ini`` by symlink, the other generated headers copied), and the usual
+builders run there:
 
-* :func:`sil_library_for_spec` -> the SIL core library (:class:`~mamr_host.sil.engines.SilEngine`,
-  the virtual board);
-* :func:`batch_library_for_spec` -> the batch engine's library (``sweep``, robustness);
+* :func:`sil_library_for_spec` -> the SIL core library: :class:`~mamr_host.sil.engines.SilEngine`,
+  the virtual board, and the batch engine (``sweep``, robustness), which steps any core library
+  (``run_batch(library=...)``);
 * :func:`firmware_for_spec` -> the UNO image (the PIL engine).
 
 Everything is cached by the digest of the spec's text and of the table compiler's own sources
@@ -126,8 +126,7 @@ def spec_tree(spec_text: str) -> Path:
     (compiled once per digest; the sources are the checkout's own, by symlink)."""
     root = build_dir() / "candidates" / spec_digest(spec_text)
     src = firmware_build.ROOT
-    for rel in (firmware_build.CORE_DIR_REL, firmware_build.SRC_DIR_REL, Path("platformio.ini"),
-                firmware_build.BATCH_SOURCE_REL):
+    for rel in (firmware_build.CORE_DIR_REL, firmware_build.SRC_DIR_REL, Path("platformio.ini")):
         _link(src / rel, root / rel)
     inc = root / firmware_build.INCLUDE_DIR_REL
     inc.mkdir(parents=True, exist_ok=True)
@@ -154,21 +153,9 @@ def library_for(spec_text: str) -> Path:
     return firmware_build.build_core_library(root / "lib", project_dir=root)
 
 
-@lru_cache(maxsize=8)
-def batch_library_for(spec_text: str) -> Path:
-    """The batch engine's library (core + ``mamr_batch.c``) of the spec ``spec_text``."""
-    root = spec_tree(spec_text)
-    return firmware_build.build_batch_library(root / "lib", project_dir=root)
-
-
 def sil_library_for_spec(spec: str | Path | SpecDesign) -> Path:
     """The SIL core library built from a spec file's table (cached by the spec's digest)."""
     return library_for(_text(spec))
-
-
-def batch_library_for_spec(spec: str | Path | SpecDesign) -> Path:
-    """The batch engine's library built from a spec file's table (cached likewise)."""
-    return batch_library_for(_text(spec))
 
 
 def firmware_for_spec(spec: str | Path | SpecDesign, env: str = "uno"):
@@ -189,5 +176,4 @@ def output_scale(spec: str | Path | SpecDesign | None) -> int:
 def clear_cache() -> None:
     """Forget built candidates (tests; a lab reclaiming disk space)."""
     library_for.cache_clear()
-    batch_library_for.cache_clear()
     shutil.rmtree(build_dir() / "candidates", ignore_errors=True)
