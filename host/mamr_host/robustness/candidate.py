@@ -1,113 +1,11 @@
 """A controller spec other than the committed one, as a SIL library of its own.
 
-The firmware core includes ``mamr_lut_table.h`` from ``firmware/include``. To run the SIL on a
-candidate table without touching the committed header, the spec is compiled by the table
-compiler (the same path as ``mamr-codegen build``) into a header inside a cache directory that
-mirrors the checkout (the core's sources and the batch driver by symlink, the other generated
-headers copied), and :func:`mamr_host.firmware_build.build_core_library` builds the core's
-library there, which the batch engine (``run_batch(..., library=...)``) and ``SilEngine`` load.
-Both steps are cached by content, so a worker process or Dask worker that sees the same spec
-text again reuses the library.
+The one implementation is :mod:`mamr_host.sil.spec_library` (shared with ``--spec`` on ``sim``,
+``sweep`` and ``virtual-board``); these names are kept for the robustness code and its users.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
-import shutil
-from functools import lru_cache
-from pathlib import Path
+from ..sil.spec_library import clear_cache, header_for, library_for, spec_digest
 
-from .. import firmware_build
-from ..sil.core import build_dir
-
-
-@lru_cache(maxsize=1)
-def _compiler_digest() -> bytes:
-    """The table compiler's own sources: a changed compiler must not reuse an old header."""
-    import mamr_codegen
-
-    h = hashlib.sha256()
-    for path in sorted(Path(mamr_codegen.__file__).parent.glob("*.py")):
-        h.update(path.name.encode() + b"\0" + path.read_bytes())
-    return h.digest()
-
-
-def spec_digest(spec_text: str) -> str:
-    """Names a candidate's cache folder: the spec's text and the compiler that compiles it."""
-    return hashlib.sha256(_compiler_digest() + spec_text.encode()).hexdigest()[:16]
-
-
-def header_for(spec_text: str, label: str = "candidate") -> str:
-    """The LUT header of a spec's text, as ``mamr-codegen build`` would write it."""
-    from mamr_codegen.cemit import emit_header
-    from mamr_codegen.lut import compile_lut
-    from mamr_codegen.spec import parse_spec_text
-
-    spec = parse_spec_text(spec_text, label)
-    return emit_header(compile_lut(spec), label, f"mamr-codegen build {label}")
-
-
-def _tree(root: Path) -> Path:
-    """A checkout-shaped folder whose core sources and batch driver are the real ones."""
-    src = firmware_build.ROOT
-    core = root / firmware_build.CORE_DIR_REL
-    core.parent.mkdir(parents=True, exist_ok=True)
-    if not core.exists():
-        try:
-            os.symlink(src / firmware_build.CORE_DIR_REL, core, target_is_directory=True)
-        except FileExistsError:  # another worker made it first
-            pass
-    batch = root / firmware_build.BATCH_SOURCE_REL
-    batch.parent.mkdir(parents=True, exist_ok=True)
-    if not batch.exists():
-        try:
-            os.symlink(src / firmware_build.BATCH_SOURCE_REL, batch)
-        except FileExistsError:
-            pass
-    inc = root / firmware_build.INCLUDE_DIR_REL
-    inc.mkdir(parents=True, exist_ok=True)
-    for h in (src / firmware_build.INCLUDE_DIR_REL).glob("*.h"):
-        if h.name != "mamr_lut_table.h":
-            _write_if_changed(inc / h.name, h.read_text(encoding="utf-8"))
-    return root
-
-
-def _write_if_changed(path: Path, text: str) -> None:
-    if path.is_file() and path.read_text(encoding="utf-8") == text:
-        return
-    tmp = path.with_suffix(path.suffix + f".{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)  # atomic: a concurrent reader sees the old or the new header
-
-
-def canonical(spec_text: str) -> str:
-    """The spec's design as the loader sees it, written out again: comments, key order and
-    notes do not make two equal designs two builds."""
-    from mamr_codegen.fis import spec_to_toml
-    from mamr_codegen.spec import parse_spec_text
-
-    return spec_to_toml(parse_spec_text(spec_text, "candidate"), note="candidate")
-
-
-def library_for(spec_text: str) -> Path:
-    """The firmware core library (core + the spec's table) of the spec ``spec_text``, which both
-    ``SilEngine(library=...)`` and ``run_batch(..., library=...)`` run; built on first use, then cached (in this process, and on disk by content)."""
-    return _library(canonical(spec_text))
-
-
-@lru_cache(maxsize=8)
-def _library(spec_text: str) -> Path:
-    root = _tree(build_dir() / "candidates" / spec_digest(spec_text))
-    header = root / firmware_build.INCLUDE_DIR_REL / "mamr_lut_table.h"
-    # The folder is named by the spec's hash, so a header already there is this spec's: other
-    # processes (pool workers, Dask workers on this machine) skip the seconds of compiling.
-    if not header.is_file():
-        _write_if_changed(header, header_for(spec_text, f"candidate {spec_digest(spec_text)}"))
-    return firmware_build.build_core_library(root / "lib", project_dir=root)
-
-
-def clear_cache() -> None:
-    """Forget built candidates (tests; a lab reclaiming disk space)."""
-    _library.cache_clear()
-    shutil.rmtree(build_dir() / "candidates", ignore_errors=True)
+__all__ = ["clear_cache", "header_for", "library_for", "spec_digest"]

@@ -13,7 +13,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from ..dynamics.model import DEFAULT_SUBSTEP
-from ..errors import UserError
 
 #: Chunks per worker: enough for a live progress bar and load balance, few enough to keep
 #: batches big.
@@ -35,13 +34,32 @@ def run_chunk(chunk: Chunk) -> list[dict]:
     """Run one chunk (module level, so worker processes and Dask can import it)."""
     from ..batch import run_batch
 
-    library = None
-    if chunk.spec_text is not None:
-        from .candidate import library_for
+    if chunk.spec_text is None:
+        return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine)
+    if chunk.engine == "float":  # the candidate's float design, one run after another
+        return [_float_run(e, chunk.spec_text, chunk.substep) for e in chunk.experiments]
+    from ..sil.spec_library import library_for
 
-        library = str(library_for(chunk.spec_text))
     return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine,
-                     library=library)
+                     library=library_for(chunk.spec_text))
+
+
+def _float_run(e, spec_text: str, substep: float) -> dict:
+    """One experiment on the float design of a candidate spec: run_batch's summary and
+    features, as its reference engine computes them."""
+    from ..batch import features
+    from ..sil import closed_loop
+    from ..sil.spec_library import SpecDesign
+
+    res = closed_loop.run(e.scenario, "float", seed=e.seed, substep=substep, mocap=e.mocap,
+                          robot_params=e.robot,
+                          engine_kwargs={"spec": SpecDesign(spec_text, "candidate")})
+    out = res.summary()
+    r = res.rows
+    period = 1.0 / (e.mocap or closed_loop.mocap_for(e.scenario)).rate_hz
+    out["features"] = features.from_rows(e.scenario.goal, r["t"], r["x"], r["y"], r["mode"],
+                                         period=period)
+    return out
 
 
 def chunks(experiments: Sequence, workers: int, engine: str = "sil",
@@ -55,11 +73,11 @@ def chunks(experiments: Sequence, workers: int, engine: str = "sil",
 def prepare(spec_text: str | None) -> None:
     """Build the library once here before workers fork, so they do not all compile it."""
     if spec_text is None:
-        from ..batch.cbatch import library_path
+        from ..sil.core import library_path
 
         library_path()
     else:
-        from .candidate import library_for
+        from ..sil.spec_library import library_for
 
         library_for(spec_text)
 
@@ -68,8 +86,6 @@ def run_experiments(experiments: Sequence, executor, *, engine: str = "sil",
                     spec_text: str | None = None,
                     progress: Callable[[int, int], None] | None = None) -> list[dict]:
     """Results of every experiment, in order, run in chunks on ``executor``."""
-    if spec_text is not None and engine != "sil":
-        raise UserError(f"a candidate spec runs on the sil engine only, not {engine!r}")
     if engine == "sil":
         prepare(spec_text)
     work = chunks(list(experiments), executor.workers, engine, spec_text)
