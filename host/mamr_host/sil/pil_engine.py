@@ -24,7 +24,6 @@ from .engines import (
     Telemetry,
     goal_params,
     mode_name,
-    output_scaling,
     pose_fields,
     telemetry_from_fields,
 )
@@ -53,16 +52,21 @@ class PilEngine:
 
     name = "pil"
 
-    def __init__(self, elf: str | Path | None = None, env: str = "uno") -> None:
+    def __init__(self, elf: str | Path | None = None, env: str = "uno", spec=None) -> None:
+        """``spec``: a spec file whose table the image is built with (cached by its digest,
+        :func:`~.spec_library.firmware_for_spec`); default: the committed table."""
         from ..pil import PilBoard
         from ..pil.hal import DriveObserver, HalConfig
+        from .spec_library import firmware_for_spec, output_scale
 
+        if spec is not None and elf is None:
+            elf = firmware_for_spec(spec, env).elf
         self.board = PilBoard(elf or default_elf(env))
         self.hal = HalConfig.from_platformio(env)
         self.observer = DriveObserver(self.board, self.hal)
         self.reader = protocol.FrameReader()
         self.seq = 0
-        self.out_scale = output_scaling().out_scale
+        self.out_scale = output_scale(spec)
         self.brake_pins = self.hal.brake_pins
         self.last: Telemetry | None = None
         self.mode = "IDLE"
