@@ -94,7 +94,7 @@ def test_params_set_says_the_value_lives_until_reset_and_stream_param_applies_it
     meta, _rows = read_run_log(log)
     assert meta["parameters"][NAME] == 3000 and meta["parameters"]["drive_min_mN"] == 2500
     bad = _mamr("stream", "--port", uno_cli, "--source", "sim", "--param", "nope=1")
-    assert bad.returncode == 2 and "--param 'nope=1'" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "nope" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_a_serial_port_is_left_with_dtr_up_after_close():

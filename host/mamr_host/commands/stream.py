@@ -64,6 +64,7 @@ def register(subparsers) -> None:
     p.add_argument("--goal", metavar="X,Y,THETA", type=V.triple("--goal"),
                    help="goal in m, m, deg, as for `mamr-host sim` (default: the board's goal)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   type=V.param_assignment(),
                    help="set a parameter on this connection before the goal and START "
                    "(repeatable; a UNO resets when the port opens, so settings made by an "
                    "earlier command are gone)")
@@ -113,24 +114,6 @@ def _log_path(args) -> str:
     return str(path)
 
 
-def _param_setting(text: str) -> tuple[str, int]:
-    """``NAME=VALUE`` of --param: a known parameter and an integer in its unit."""
-    from .. import protocol as P
-
-    name, sep, value = text.partition("=")
-    if not sep:
-        raise UserError(f"--param {text!r}: expected NAME=VALUE, e.g. align_drive_mN=3500")
-    try:
-        P.param_by_name(name.strip())
-    except P.ProtocolError as exc:
-        raise UserError(f"--param {text!r}: {exc}") from None
-    try:
-        return name.strip(), int(value.strip(), 0)
-    except ValueError:
-        raise UserError(f"--param {text!r}: VALUE must be an integer in the parameter's unit, "
-                        f"found {value.strip()!r}") from None
-
-
 def run(args) -> int:
     from ..stream import StreamConfig, Streamer
 
@@ -146,7 +129,7 @@ def run(args) -> int:
             raise UserError(f"--{name}: expected a positive number, found {v}")
     cfg = StreamConfig(
         port=args.port, source=args.source, log_path=_log_path(args), goal=goal,
-        params=tuple(_param_setting(text) for text in args.param),
+        params=tuple(args.param),
         free_x=args.free_x, duration=args.duration, rate=args.rate, arm=not args.no_start,
         rearm=not args.no_rearm, stop_after_parked=args.stop_when_parked,
         calibration=load_calibration(args.calibration) if args.calibration else None,
