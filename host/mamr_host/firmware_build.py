@@ -294,7 +294,7 @@ def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None =
 # library from build_core_library, called through its public API), mocap models and robots
 # together. No FMA contraction: the driver's doubles must round
 # exactly as the Python dynamics model's do (tests/host/test_batch_dynamics.py).
-BATCH_SOURCE_REL = Path("host/mamr_host/batch/mamr_batch.c")
+BATCH_DIR_REL = Path("host/mamr_host/batch")
 BATCH_CFLAGS = HOST_CFLAGS + ["-ffp-contract=off"]
 
 
@@ -323,7 +323,9 @@ def build_batch_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None 
         raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
     np_inc, np_random = numpy_random_c()
     _core, headers = core_sources(project_dir)  # the core itself stays in its own library
-    sources = [project_dir / BATCH_SOURCE_REL]
+    batch_dir = project_dir / BATCH_DIR_REL
+    sources = sorted(batch_dir.glob("*.c"))
+    headers = headers + sorted(batch_dir.glob("*.h"))
     digest = hashlib.sha256(" ".join([compiler, numpy.__version__, str(np_random)]
                                      + BATCH_CFLAGS).encode())
     for path in sources + headers:
@@ -337,7 +339,8 @@ def build_batch_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None 
         tmp_path = Path(tmp.name)
     try:
         _run([compiler] + BATCH_CFLAGS + [f"-I{project_dir / INCLUDE_DIR_REL}",
-             f"-I{project_dir / CORE_DIR_REL}", f"-I{np_inc}", "-o", str(tmp_path)]
+             f"-I{project_dir / CORE_DIR_REL}", f"-I{batch_dir}", f"-I{np_inc}",
+             "-o", str(tmp_path)]
              + [str(s) for s in sources] + [str(np_random), "-lm"],
              "compiling the batch engine for the host")
         os.replace(tmp_path, lib)

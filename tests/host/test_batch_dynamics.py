@@ -1,6 +1,6 @@
 """The batch engine's C dynamics and POSE encoder equal the Python definitions bit for bit.
 
-mamr_batch.c writes the equations of motion of mamr_host.dynamics out a second time, in C, so
+mamr_batch_dynamics.c writes the equations of motion of mamr_host.dynamics out a second time, in C, so
 the batch can step a thousand robots without Python in the loop. These tests are what keeps it
 from becoming a second source of truth: on every preset (and with static friction above
 kinetic, brake delays, drive saturation) every field of the state after every step must be

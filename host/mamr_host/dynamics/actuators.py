@@ -2,7 +2,7 @@
 
 Both are pure functions of their inputs, so :class:`mamr_host.dynamics.Robot` stays reentrant.
 
-mamr_host/batch/mamr_batch.c repeats this in C, held to it bit for bit by
+mamr_host/batch/mamr_batch_dynamics.c repeats this in C, held to it bit for bit by
 tests/host/test_batch_dynamics.py and test_batch_equality.py: change both or neither.
 """
 

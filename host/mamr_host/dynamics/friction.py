@@ -9,7 +9,7 @@ sticks with exactly zero slip — no regularisation scale, no chatter, no step-s
 :func:`regularised_coulomb` is the smooth version (``v / sqrt(v^2 + eps^2)``) used only by the
 reference right-hand side of the paper's equations, valid away from zero slip.
 
-mamr_host/batch/mamr_batch.c repeats this in C, held to it bit for bit by
+mamr_host/batch/mamr_batch_dynamics.c repeats this in C, held to it bit for bit by
 tests/host/test_batch_dynamics.py and test_batch_equality.py: change both or neither.
 """
 

@@ -18,7 +18,7 @@ Each sub-step is split so that every physical guarantee holds exactly in discret
 4. the pose by the exact SE(2) exponential of the constant body twist, so a stuck brake point
    does not move and point b only moves along the heading.
 
-The batch engine (``mamr_host/batch/mamr_batch.c``) carries this integration, with
+The batch engine (``mamr_host/batch/mamr_batch_dynamics.c``) carries this integration, with
 :mod:`.friction` and :mod:`.actuators`, in C for speed; tests/host/test_batch_dynamics.py holds
 it to this definition bit for bit, so a change here must be made there too.
 """
