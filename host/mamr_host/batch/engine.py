@@ -57,13 +57,7 @@ class _Prepared:
         c = cbatch.ExpC()
         c.robot = cbatch.robot_struct(params, robot.substep)
         c.state = cbatch.state_struct(robot.at_rest(x=x0, y=y0, theta=th0))
-        m = c.mocap
-        m.period, m.latency = sensor._period, mocap.latency
-        m.sigma_xy, m.sigma_theta = mocap.sigma_xy, mocap.sigma_theta
-        m.p_leave, m.p_enter = sensor._p_leave, sensor._p_enter
-        if mocap.sigma_xy != 0.0 or mocap.sigma_theta != 0.0 or mocap.dropout_prob != 0.0:
-            self.rng = sensor.rng  # drawn from in C; kept alive here for the run
-            m.bitgen = self.rng.bit_generator.ctypes.bit_generator.value
+        self._mocap(c.mocap, sensor)
         # The single run's own engine object sets the parameters and the goal and STARTs
         # (frames in, NAKs refused), then hands its core and frame counter to the C loop.
         self.engine = SilEngine(library=lib_path)
@@ -79,14 +73,28 @@ class _Prepared:
         c.k_align = c.k_park = -1
         self.rows: dict[str, np.ndarray] = {}
         if record:
-            for name in ROW_NAMES:
-                dtype = np.float64 if name in ("x", "y", "theta", "drive") else np.int64
-                self.rows[name] = np.zeros(self.n + 1, dtype)
-            c.row_x, c.row_y, c.row_th, c.row_drive = (
-                self.rows[k].ctypes.data_as(cbatch.DP) for k in ("x", "y", "theta", "drive"))
-            c.row_mode, c.row_b1, c.row_b2 = (
-                self.rows[k].ctypes.data_as(cbatch.IP) for k in ("mode", "brake1", "brake2"))
+            self._row_buffers(c)
         self.c = c
+
+    def _mocap(self, m: cbatch.MocapC, sensor: MocapSensor) -> None:
+        """The sensor model's figures (its own derived ones: period, burst chain) for C."""
+        p = sensor.params
+        m.period, m.latency = sensor._period, p.latency
+        m.sigma_xy, m.sigma_theta = p.sigma_xy, p.sigma_theta
+        m.p_leave, m.p_enter = sensor._p_leave, sensor._p_enter
+        if p.sigma_xy != 0.0 or p.sigma_theta != 0.0 or p.dropout_prob != 0.0:
+            self.rng = sensor.rng  # drawn from in C; kept alive here for the run
+            m.bitgen = self.rng.bit_generator.ctypes.bit_generator.value
+
+    def _row_buffers(self, c: cbatch.ExpC) -> None:
+        """Arrays the C loop writes every row into (tests compare them with closed_loop.run)."""
+        for name in ROW_NAMES:
+            dtype = np.float64 if name in ("x", "y", "theta", "drive") else np.int64
+            self.rows[name] = np.zeros(self.n + 1, dtype)
+        c.row_x, c.row_y, c.row_th, c.row_drive = (
+            self.rows[k].ctypes.data_as(cbatch.DP) for k in ("x", "y", "theta", "drive"))
+        c.row_mode, c.row_b1, c.row_b2 = (
+            self.rows[k].ctypes.data_as(cbatch.IP) for k in ("mode", "brake1", "brake2"))
 
     def result(self) -> dict:
         """The summary (as RunResult.summary computes it) plus the features."""
