@@ -27,9 +27,10 @@ BURSTY = MocapParams(rate_hz=50.0, latency=0.0, dropout_prob=0.1, dropout_burst=
 
 
 def _assert_rows_equal(e: Experiment, rows: dict) -> None:
-    want = closed_loop.run(e.scenario, seed=e.seed, mocap=e.mocap, robot_params=e.robot).rows
+    res = closed_loop.run(e.scenario, seed=e.seed, mocap=e.mocap, robot_params=e.robot)
     for name in ROWS:
-        assert np.array_equal(rows[name], want[name]), f"{e.scenario.name}: column {name}"
+        assert np.array_equal(rows[name], res.rows[name]), f"{e.scenario.name}: column {name}"
+    assert rows["last_telemetry"] == res.telemetry[-1:]  # what the summary reads of it
 
 
 ROW_CASES = [Experiment(s.with_overrides(duration=5.0)) for s in SCENARIOS.values()] + [

@@ -14,14 +14,13 @@ from ..dynamics import DCMotorDrive, RobotParams
 from ..dynamics.state import BrakeState, State
 from ..errors import UserError
 
-MAX_EDGES, QUEUE, MODES = 32, 512, 64  # MB_MAX_EDGES, MB_QUEUE, MB_MODES
+MAX_EDGES, QUEUE = 32, 512  # MB_MAX_EDGES, MB_QUEUE
 D, I64, P = ctypes.c_double, ctypes.c_int64, ctypes.c_void_p
 DP, IP = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64)
 
 ERRORS = {1: "more brake edges in flight than the batch engine holds (brake delays too long)",
           2: "more mocap frames in flight than the batch engine holds (latency x rate too big)",
-          4: "the state became non-finite",
-          5: "the firmware reported a mode number beyond the summary's table"}
+          4: "the state became non-finite"}
 
 
 class RobotC(ctypes.Structure):
@@ -72,19 +71,18 @@ def core_api(core_library: ctypes.CDLL) -> CoreApiC:
                        for field, sym in CORE_SYMBOLS.items()})
 
 
+U8P = ctypes.POINTER(ctypes.c_uint8)
+
+
 class ExpC(ctypes.Structure):
     _fields_ = [
-        ("robot", RobotC), ("mocap", MocapC), ("api", ctypes.POINTER(CoreApiC)), ("core", P), ("seq", I64), ("n", I64),
-        ("period", D), ("goal_x", D), ("goal_y", D), ("cb", D), ("sb", D),
-        ("mode_align", I64), ("mode_parked", I64),
+        ("robot", RobotC), ("mocap", MocapC), ("api", ctypes.POINTER(CoreApiC)), ("core", P),
+        ("seq", I64), ("n", I64), ("period", D),
         ("row_x", DP), ("row_y", DP), ("row_th", DP), ("row_drive", DP),
-        ("row_mode", IP), ("row_b1", IP), ("row_b2", IP),
+        ("row_mode", U8P), ("row_b1", U8P), ("row_b2", U8P),
         ("state", StateC), ("sensor", SensorC),
-        ("prev_b1", I64), ("prev_b2", I64), ("align_seen", I64),
-        ("prev_x", D), ("prev_y", D), ("side", D),
-        ("error", I64), ("k_align", I64), ("k_park", I64), ("brake_switches", I64),
-        ("final_mode", I64), ("max_abs_e_y", D), ("overshoot", D), ("path_length", D),
-        ("mode_count", I64 * MODES), ("mode_order", I64 * MODES), ("n_modes", I64)]
+        ("error", I64), ("last_tel_k", I64), ("last_tel_len", I64),
+        ("last_tel", U8P), ("last_tel_cap", I64)]
 
 
 @lru_cache(maxsize=1)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import ctypes
 import math
 from collections.abc import Callable, Sequence
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -31,17 +32,39 @@ from ..errors import UserError
 from ..firmware_build_hostcore import load_library
 from ..sil import closed_loop
 from ..sil.core import library_path as core_library_path
-from ..sil.engines import SilEngine, mode_name
+from ..sil.engines import SilEngine, Telemetry, mode_name, telemetry_from_fields
 from . import cbatch, features
 from .experiment import Experiment
 
-ROW_NAMES = ("x", "y", "theta", "drive", "mode", "brake1", "brake2")
+#: Memory for the rows of one chunk of experiments stepped together (bytes).
+CHUNK_ROW_BYTES = 96 << 20
+_ROW_BYTES = 4 * 8 + 3  # x, y, theta, drive as doubles; mode, brake1, brake2 as bytes
+
+
+@lru_cache(maxsize=16)
+def _times(n: int, period: float) -> np.ndarray:
+    """The t column of n + 1 rows, rounded as closed_loop.run rounds it (shared, read-only)."""
+    t = np.array([round(k * period, 6) for k in range(n + 1)])
+    t.flags.writeable = False
+    return t
+
+
+@lru_cache(maxsize=1)
+def _mode_names() -> np.ndarray:
+    """Mode name by MODE number (a number the enum lacks shows as MODE_<n>)."""
+    names = []
+    for v in range(256):
+        try:
+            names.append(mode_name(v))
+        except Exception:  # noqa: BLE001 - the protocol's own error type for an unknown value
+            names.append(f"MODE_{v}")
+    return np.array(names)
 
 
 class _Prepared:
     """One experiment made ready for the C loop (owns the buffers the struct points into)."""
 
-    def __init__(self, e: Experiment, substep: float, record: bool, lib_path: str,
+    def __init__(self, e: Experiment, substep: float, lib_path: str,
                  api: cbatch.CoreApiC) -> None:
         sc = e.scenario
         duration = sc.duration
@@ -66,14 +89,7 @@ class _Prepared:
         c.api = ctypes.pointer(api)
         c.seq = self.engine.seq
         c.n, c.period = self.n, self.period
-        c.goal_x, c.goal_y = sc.goal.x, sc.goal.y
-        c.cb, c.sb = math.cos(sc.goal.beta), math.sin(sc.goal.beta)
-        c.mode_align = protocol.enum_value("MODE", "ALIGN")
-        c.mode_parked = protocol.enum_value("MODE", "PARKED")
-        c.k_align = c.k_park = -1
-        self.rows: dict[str, np.ndarray] = {}
-        if record:
-            self._row_buffers(c)
+        self._buffers(c)
         self.c = c
 
     def _mocap(self, m: cbatch.MocapC, sensor: MocapSensor) -> None:
@@ -86,61 +102,57 @@ class _Prepared:
             self.rng = sensor.rng  # drawn from in C; kept alive here for the run
             m.bitgen = self.rng.bit_generator.ctypes.bit_generator.value
 
-    def _row_buffers(self, c: cbatch.ExpC) -> None:
-        """Arrays the C loop writes every row into (tests compare them with closed_loop.run)."""
-        for name in ROW_NAMES:
-            dtype = np.float64 if name in ("x", "y", "theta", "drive") else np.int64
-            self.rows[name] = np.zeros(self.n + 1, dtype)
+    def _buffers(self, c: cbatch.ExpC) -> None:
+        """The arrays the C loop writes every row into, and the last TELEMETRY's buffer."""
+        rows = self.n + 1
+        self.raw = {k: np.zeros(rows, np.float64) for k in ("x", "y", "theta", "drive")}
+        self.raw.update({k: np.zeros(rows, np.uint8) for k in ("mode", "brake1", "brake2")})
         c.row_x, c.row_y, c.row_th, c.row_drive = (
-            self.rows[k].ctypes.data_as(cbatch.DP) for k in ("x", "y", "theta", "drive"))
+            self.raw[k].ctypes.data_as(cbatch.DP) for k in ("x", "y", "theta", "drive"))
         c.row_mode, c.row_b1, c.row_b2 = (
-            self.rows[k].ctypes.data_as(cbatch.IP) for k in ("mode", "brake1", "brake2"))
+            self.raw[k].ctypes.data_as(cbatch.U8P) for k in ("mode", "brake1", "brake2"))
+        self.tel = ctypes.create_string_buffer(512)
+        c.last_tel = ctypes.cast(self.tel, cbatch.U8P)
+        c.last_tel_cap, c.last_tel_k = len(self.tel), -1
+
+    def rows(self) -> dict[str, np.ndarray]:
+        """The rows in closed_loop.run's units (theta in deg, modes by name)."""
+        r = self.raw
+        return {"t": _times(self.n, self.period), "x": r["x"], "y": r["y"],
+                "theta": np.degrees(r["theta"]), "mode": _mode_names()[r["mode"]],
+                "brake1": r["brake1"].astype(np.int64), "brake2": r["brake2"].astype(np.int64),
+                "drive": r["drive"]}
+
+    def telemetry(self) -> list[Telemetry]:
+        """The last TELEMETRY the core sent (what RunResult.summary reads of the telemetry)."""
+        c = self.c
+        if c.last_tel_k < 0:
+            return []
+        frame = protocol.decode_frame(self.tel.raw[:c.last_tel_len])
+        return [telemetry_from_fields(c.last_tel_k * self.period, frame.fields,
+                                      self.engine.out_scale)]
 
     def result(self) -> dict:
-        """The summary (as RunResult.summary computes it) plus the features."""
+        """RunResult.summary of the rows, plus the features: the single run's definitions."""
         c, sc = self.c, self.experiment.scenario
         if c.error:
             raise UserError(f"batch experiment {sc.name!r}: {cbatch.ERRORS.get(c.error, c.error)}")
-        s = c.state
-        t_of = lambda k: None if k < 0 else round(round(k * self.period, 6), 3)
-        theta_deg = math.degrees(s.th)
-        ex, ey, eth = closed_loop.goal_errors(sc, s.x, s.y, theta_deg)
-        final = mode_name(c.final_mode)
-        ok = (final == "PARKED" and abs(ey) <= closed_loop.TOL_Y
-              and abs(eth) <= closed_loop.TOL_THETA_DEG
-              and (sc.goal.free_x or abs(ex) <= closed_loop.TOL_X))
-        out = {
-            "scenario": sc.name, "engine": "sil", "preset": sc.preset,
-            "converged": bool(ok), "t_align": t_of(c.k_align), "t_park": t_of(c.k_park),
-            "x": round(float(s.x), 4), "y": round(float(s.y), 4), "theta": round(theta_deg, 3),
-            "e_x": round(ex, 4), "e_y": round(ey, 4), "e_theta": round(eth, 3),
-            "final_mode": final, "duration": round(round(self.n * self.period, 6), 3),
-            "brake_switches": int(c.brake_switches),
-        }
-        order = [int(c.mode_order[j]) for j in range(c.n_modes)]
-        counts = {mode_name(m): int(c.mode_count[m]) for m in order if c.mode_count[m]}
-        out["features"] = features.assemble(
-            max_abs_e_y=c.max_abs_e_y, overshoot=max(0.0, c.overshoot),
-            path_length=c.path_length, mode_counts=counts, modes=[mode_name(m) for m in order],
-            period=self.period)
+        rows = self.rows()
+        out = closed_loop.RunResult(sc, "sil", rows, self.telemetry()).summary()
+        out["features"] = features.from_rows(sc.goal, rows["t"], rows["x"], rows["y"],
+                                             rows["mode"], period=self.period)
         return out
-
-    def recorded_rows(self) -> dict[str, np.ndarray]:
-        """The rows in closed_loop.run's units (theta in deg, modes as names)."""
-        r = self.rows
-        return {"t": np.array([round(k * self.period, 6) for k in range(self.n + 1)]),
-                "x": r["x"], "y": r["y"], "theta": np.array([math.degrees(v) for v in r["theta"]]),
-                "mode": np.array([mode_name(int(m)) for m in r["mode"]]),
-                "brake1": r["brake1"], "brake2": r["brake2"], "drive": r["drive"]}
 
 
 def run_experiments(experiments: Sequence[Experiment], substep: float, *, chunk: int = 250,
                     progress: Callable[[int], None] | None = None, record: bool = False,
                     library: str | Path | None = None
                     ) -> list[dict] | tuple[list[dict], list[dict]]:
-    """Run the experiments in lockstep, ``chunk`` at a time; ``progress(n)`` after each chunk
-    with how many have finished. ``library``: the firmware core library to run (default: the
-    current sources', as SilEngine). With ``record`` also returns each experiment's rows."""
+    """Run the experiments in lockstep, up to ``chunk`` at a time (fewer when their rows would
+    pass CHUNK_ROW_BYTES); ``progress(n)`` after each chunk with how many have finished.
+    ``library``: the firmware core library to run (default: the current sources', as
+    SilEngine). With ``record`` also returns each experiment's rows (and, under
+    ``"last_telemetry"``, its last TELEMETRY as a one-item list)."""
     lib = cbatch.library()
     lib_path = str(library or core_library_path())
     try:
@@ -150,17 +162,22 @@ def run_experiments(experiments: Sequence[Experiment], substep: float, *, chunk:
                         f"{exc}") from None
     out: list[dict] = []
     rows: list[dict] = []
-    for lo in range(0, len(experiments), chunk):
-        prepared = [_Prepared(e, substep, record, lib_path, api)
-                    for e in experiments[lo:lo + chunk]]
+    lo = 0
+    while lo < len(experiments):
+        prepared: list[_Prepared] = []
+        size = 0
+        while lo < len(experiments) and len(prepared) < chunk and (
+                not prepared or size < CHUNK_ROW_BYTES):
+            prepared.append(_Prepared(experiments[lo], substep, lib_path, api))
+            size += (prepared[-1].n + 1) * _ROW_BYTES
+            lo += 1
         array = (cbatch.ExpC * len(prepared))(*[p.c for p in prepared])
-        last = max(p.n for p in prepared)
-        lib.mb_run(array, len(prepared), 0, last + 1)
+        lib.mb_run(array, len(prepared), 0, max(p.n for p in prepared) + 1)
         for i, p in enumerate(prepared):
             p.c = array[i]
             out.append(p.result())
             if record:
-                rows.append(p.recorded_rows())
+                rows.append({**p.rows(), "last_telemetry": p.telemetry()})
         if progress:
             progress(len(out))
     return (out, rows) if record else out

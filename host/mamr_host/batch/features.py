@@ -52,15 +52,17 @@ def assemble(*, max_abs_e_y: float, overshoot: float, path_length: float,
 
 
 def _counts(modes) -> dict[str, int]:
+    """{mode: rows in it}, in order of first appearance (by runs: modes change rarely)."""
+    modes = np.asarray(modes, dtype=str)
+    if modes.size == 0:
+        return {}
+    starts = np.concatenate(([0], np.flatnonzero(modes[1:] != modes[:-1]) + 1))
+    lengths = np.diff(np.concatenate((starts, [modes.size])))
     out: dict[str, int] = {}
-    for m in modes:
-        out[str(m)] = out.get(str(m), 0) + 1
+    for i, n in zip(starts, lengths):
+        out[str(modes[i])] = out.get(str(modes[i]), 0) + int(n)
     return out
 
 
 def _distinct(modes) -> list[str]:
-    seen: list[str] = []
-    for m in modes:
-        if str(m) not in seen:
-            seen.append(str(m))
-    return seen
+    return list(_counts(modes))

@@ -26,7 +26,6 @@
 #include "mamr_protocol.h"
 
 #define MB_QUEUE 512     /* mocap frames in flight (latency x rate), per robot */
-#define MB_MODES 64      /* mode numbers tracked by the summary */
 #define MB_TX_CAP 4096   /* bytes drained per rx, as SilEngine (HostCore.tx's cap) */
 #define MB_PI 3.14159265358979323846 /* math.pi: the same double */
 
@@ -173,32 +172,44 @@ typedef struct {
     int64_t seq;         /* seq of the next frame to the core */
     int64_t n;           /* control periods: rows 0..n */
     double period;       /* s, = mocap.period (the loop runs at the frame rate) */
-    double goal_x, goal_y, cb, sb; /* goal frame, cos/sin of beta computed by the caller */
-    int64_t mode_align, mode_parked;
-    /* rows (optional, n + 1 each; tests compare them with closed_loop.run's) */
-    double *row_x, *row_y, *row_th, *row_drive;
-    int64_t *row_mode, *row_b1, *row_b2;
+    /* rows 0..n, as closed_loop.run records them (the caller computes the summary) */
+    double *row_x, *row_y, *row_th, *row_drive; /* m, m, rad, N */
+    uint8_t *row_mode, *row_b1, *row_b2;        /* MODE number, 0/1, 0/1 */
     /* state */
     mb_state_t state;
     mb_sensor_t sensor;
-    int64_t prev_b1, prev_b2, align_seen;
-    double prev_x, prev_y, side;
     /* results */
-    int64_t error, k_align, k_park, brake_switches, final_mode;
-    double max_abs_e_y, overshoot, path_length;
-    int64_t mode_count[MB_MODES];
-    int64_t mode_order[MB_MODES];
-    int64_t n_modes;
+    int64_t error;        /* MB_ERR_* of the tick that failed, 0 = none */
+    int64_t last_tel_k;   /* row whose POSE brought the last TELEMETRY back, -1 = none */
+    int64_t last_tel_len; /* bytes of that frame (encoded, with its delimiter) */
+    uint8_t *last_tel;    /* where it is kept (caller's buffer of last_tel_cap bytes) */
+    int64_t last_tel_cap;
 } mb_exp_t;
 
 size_t mb_exp_size(void) { return sizeof(mb_exp_t); }
 size_t mb_state_size(void) { return sizeof(mb_state_t); }
 
-static void drain(const mb_core_api_t *api, mamr_core_t *core) {
+/* Drain what the core sends, as SilEngine does after every frame it writes, keeping the last
+ * TELEMETRY frame whole: frames end with the delimiter, and a frame's id is the byte after its
+ * COBS code byte (ids are never 0, so the first COBS block always carries it). */
+static void drain(mb_exp_t *e, mamr_core_t *core, int64_t k) {
     uint8_t buf[MB_TX_CAP];
-    (void)api->tx(core, buf, MB_TX_CAP);
+    uint16_t n = e->api->tx(core, buf, MB_TX_CAP);
+    const uint8_t *start = buf, *end = buf + n;
+    while (start < end) {
+        const uint8_t *delim = memchr(start, MAMR_FRAME_DELIMITER, (size_t)(end - start));
+        if (!delim) break;
+        size_t len = (size_t)(delim + 1 - start);
+        if (len >= 3 && start[1] == MAMR_MSG_TELEMETRY && len <= (size_t)e->last_tel_cap) {
+            memcpy(e->last_tel, start, len);
+            e->last_tel_len = (int64_t)len;
+            e->last_tel_k = k;
+        }
+        start = delim + 1;
+    }
 }
 
+/* One control period of one experiment: closed_loop.run's loop body. */
 static int tick(mb_exp_t *e, int64_t k) {
     mamr_core_t *core = (mamr_core_t *)e->core;
     const mb_core_api_t *api = e->api;
@@ -216,50 +227,22 @@ static int tick(mb_exp_t *e, int64_t k) {
                                       f->t, f->x, f->y, f->th, f->valid);
         e->seq = (e->seq + 1) & 0xFFFF;
         api->rx(core, frame, len, now_us);
-        drain(api, core);
+        drain(e, core, k);
         ss->head = (ss->head + 1) % MB_QUEUE;
         ss->count--;
     }
     api->poll(core, now_us);
     mamr_outputs_t o;
     api->outputs(core, &o);
-    int64_t mode = api->mode(core);
-    if (mode < 0 || mode >= MB_MODES) return MB_ERR_MODE;
+    uint8_t mode = api->mode(core);
     double drive = (double)o.drive_mN / 1000.0;
-    /* the row: the summary's figures and the features, accumulated in time order */
-    if (e->row_x) {
-        e->row_x[k] = s->x;
-        e->row_y[k] = s->y;
-        e->row_th[k] = s->th;
-        e->row_drive[k] = drive;
-        e->row_mode[k] = mode;
-        e->row_b1[k] = o.brake1;
-        e->row_b2[k] = o.brake2;
-    }
-    double dx = s->x - e->goal_x, dy = s->y - e->goal_y;
-    double e_x = -(dx * e->cb + dy * e->sb), e_y = -(dy * e->cb - dx * e->sb);
-    if (k == 0) {
-        e->side = e_x >= 0.0 ? 1.0 : -1.0;
-        e->max_abs_e_y = fabs(e_y);
-        e->overshoot = -e->side * e_x;
-    } else {
-        e->max_abs_e_y = fmax(e->max_abs_e_y, fabs(e_y));
-        e->overshoot = fmax(e->overshoot, -e->side * e_x);
-        e->path_length += hypot(s->x - e->prev_x, s->y - e->prev_y);
-        e->brake_switches += (o.brake1 != e->prev_b1) + (o.brake2 != e->prev_b2);
-    }
-    e->prev_x = s->x;
-    e->prev_y = s->y;
-    e->prev_b1 = o.brake1;
-    e->prev_b2 = o.brake2;
-    if (e->k_align < 0 && e->align_seen && mode != e->mode_align) e->k_align = k;
-    if (mode == e->mode_align) e->align_seen = 1;
-    if (e->k_park < 0 && mode == e->mode_parked) e->k_park = k;
-    int64_t j = 0;
-    while (j < e->n_modes && e->mode_order[j] != mode) j++;
-    if (j == e->n_modes) e->mode_order[e->n_modes++] = mode;
-    if (k < e->n) e->mode_count[mode]++;
-    e->final_mode = mode;
+    e->row_x[k] = s->x;
+    e->row_y[k] = s->y;
+    e->row_th[k] = s->th;
+    e->row_drive[k] = drive;
+    e->row_mode[k] = mode;
+    e->row_b1[k] = o.brake1;
+    e->row_b2[k] = o.brake2;
     if (k < e->n) return mb_step(&e->robot, s, o.brake1, o.brake2, drive, e->period);
     return MB_OK;
 }
@@ -272,10 +255,6 @@ int64_t mb_run(mb_exp_t *exps, int64_t count, int64_t k0, int64_t k1) {
         for (int64_t i = 0; i < count; i++) {
             mb_exp_t *e = &exps[i];
             if (e->error || k > e->n) continue;
-            if (k == 0) {
-                e->k_align = e->k_park = -1;
-                e->sensor.next_frame = 0;
-            }
             int err = tick(e, k);
             if (err) e->error = err;
         }

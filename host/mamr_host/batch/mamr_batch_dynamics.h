@@ -9,7 +9,7 @@
 
 #define MB_MAX_EDGES 32 /* brake command edges still in their dead time, per robot */
 
-enum { MB_OK = 0, MB_ERR_EDGES = 1, MB_ERR_QUEUE = 2, MB_ERR_NONFINITE = 4, MB_ERR_MODE = 5 };
+enum { MB_OK = 0, MB_ERR_EDGES = 1, MB_ERR_QUEUE = 2, MB_ERR_NONFINITE = 4 };
 
 /* Robot parameters and state: all doubles or int64, so the ctypes mirror has no padding
  * surprises (mamr_host/batch/cbatch.py; sizes checked at load). */
