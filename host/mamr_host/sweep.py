@@ -104,7 +104,7 @@ def run_sweep(spec: SweepSpec, points: Iterable[tuple], jobs: int | None = None,
         from .batch import Experiment, run_batch
 
         summaries = run_batch([Experiment(spec.scenario(c0)) for c0 in points], jobs=jobs,
-                              progress=progress)
+                              progress=progress, substep=None)  # each scenario's, as run()
         return [_row(c0, s) for c0, s in zip(points, summaries)]
     work = [(spec, c0) for c0 in points]
     rows: list[dict | None] = [None] * len(work)

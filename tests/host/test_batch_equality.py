@@ -130,3 +130,11 @@ def test_sweep_rows_are_the_single_runs_rows():
     got = sweep.run_sweep(spec, points, jobs=1)
     want = [sweep._row(c0, closed_loop.run(spec.scenario(c0)).summary()) for c0 in points]
     assert got == want
+
+
+def test_substep_option_equals_single_run():
+    e = [Experiment(_start(0.6, 30.0, Goal(2.3, 0.0, 0.0), duration=3.0, preset="prototype"))]
+    fine = run_batch(e, substep=0.0004)
+    assert fine == run_batch(e, engine="reference", substep=0.0004)
+    assert run_batch(e, substep=None) == run_batch(e)  # None: the scenario's, else the default
+    assert fine[0]["features"]["path_length"] != run_batch(e)[0]["features"]["path_length"]

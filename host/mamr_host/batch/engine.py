@@ -34,7 +34,7 @@ from ..sil import closed_loop
 from ..sil.core import library_path as core_library_path
 from ..sil.engines import SilEngine, Telemetry, mode_name, telemetry_from_fields
 from . import cbatch, features
-from .experiment import Experiment
+from .experiment import Experiment, substep_of
 
 #: Memory for the rows of one chunk of experiments stepped together (bytes).
 CHUNK_ROW_BYTES = 96 << 20
@@ -64,9 +64,10 @@ def _mode_names() -> np.ndarray:
 class _Prepared:
     """One experiment made ready for the C loop (owns the buffers the struct points into)."""
 
-    def __init__(self, e: Experiment, substep: float, lib_path: str,
+    def __init__(self, e: Experiment, substep: float | None, lib_path: str,
                  api: cbatch.CoreApiC) -> None:
         sc = e.scenario
+        substep = substep_of(e, substep)
         duration = sc.duration
         if not (math.isfinite(duration) and 0 < duration <= 3600):
             raise UserError(f"--duration must be in (0, 3600] s, got {duration}")
@@ -144,7 +145,7 @@ class _Prepared:
         return out
 
 
-def run_experiments(experiments: Sequence[Experiment], substep: float, *, chunk: int = 250,
+def run_experiments(experiments: Sequence[Experiment], substep: float | None, *, chunk: int = 250,
                     progress: Callable[[int], None] | None = None, record: bool = False,
                     library: str | Path | None = None
                     ) -> list[dict] | tuple[list[dict], list[dict]]:

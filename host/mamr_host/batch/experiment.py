@@ -24,12 +24,27 @@ class Experiment:
     seed: int = 0  # the mocap noise/dropout seed of this experiment
 
 
-def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUBSTEP,
+def substep_of(e: Experiment, substep: float | None) -> float:
+    """The integration sub-step of an experiment: ``substep`` when given, else the scenario's
+    (when scenarios carry one), else the single run's default."""
+    if substep is not None:
+        return substep
+    own = getattr(e.scenario, "substep", None)
+    if own is not None:
+        return own
+    from ..sil import closed_loop
+
+    return getattr(closed_loop, "SUBSTEP", DEFAULT_SUBSTEP)
+
+
+def run_batch(experiments: Sequence[Experiment], *, substep: float | None = DEFAULT_SUBSTEP,
               engine: str = "sil", progress: Callable[[int, int], None] | None = None,
               jobs: int = 1, chunk: int | None = None,
               library: str | Path | None = None) -> list[dict]:
     """One dict per experiment, in order: the run's summary plus ``"features"``.
 
+    ``substep`` (s): the dynamics' integration sub-step of every experiment; None takes each
+    scenario's own (as :func:`closed_loop.run` does), else the single run's default.
     ``engine``: ``"sil"`` (the firmware core, all experiments stepped together by the batch
     engine), ``"reference"`` (the same by one :func:`closed_loop.run` after another: the oracle)
     or ``"float"`` (the float design, single runs). ``progress(done, total)`` is called as
@@ -58,7 +73,8 @@ def run_batch(experiments: Sequence[Experiment], *, substep: float = DEFAULT_SUB
 
     out = []
     for i, e in enumerate(experiments):
-        out.append(run_one(e, engine="sil" if engine == "reference" else engine, substep=substep,
+        out.append(run_one(e, engine="sil" if engine == "reference" else engine,
+                           substep=substep_of(e, substep),
                            library=library if engine == "reference" else None))
         if progress:
             progress(i + 1, total)
