@@ -137,4 +137,7 @@ def test_substep_option_equals_single_run():
     fine = run_batch(e, substep=0.0004)
     assert fine == run_batch(e, engine="reference", substep=0.0004)
     assert run_batch(e, substep=None) == run_batch(e)  # None: the scenario's, else the default
-    assert fine[0]["features"]["path_length"] != run_batch(e)[0]["features"]["path_length"]
+    # and the sub-step is really used: the trajectory's doubles change with it
+    rows_fine = run_experiments(e, 0.0004, record=True)[1][0]
+    rows_default = run_experiments(e, None, record=True)[1][0]
+    assert not np.array_equal(rows_fine["x"], rows_default["x"])
