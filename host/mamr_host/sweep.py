@@ -115,7 +115,8 @@ def run_sweep(spec: SweepSpec, points: Iterable[tuple], jobs: int | None = None,
 
             library = library_for(spec.spec_text)
         summaries = run_batch([Experiment(spec.scenario(c0)) for c0 in points], jobs=jobs,
-                              progress=progress, library=library)
+                              progress=progress, library=library,
+                              substep=None)  # each scenario's sub-step, as run() takes it
         return [_row(c0, s) for c0, s in zip(points, summaries)]
     work = [(spec, c0) for c0 in points]
     rows: list[dict | None] = [None] * len(work)
