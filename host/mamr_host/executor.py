@@ -104,20 +104,25 @@ class DaskExecutor:
         self.client.close()
 
 
+def check_url(url: str) -> tuple[str, object]:
+    """("local", workers or None) or ("dask", "tcp://HOST:PORT") of an executor URL."""
+    url = url.strip()
+    if url == "local":
+        return "local", None
+    if url.startswith("local:"):
+        n = url.split(":", 1)[1]
+        if not n.isdigit() or int(n) < 1:
+            raise UserError(f"--executor {url!r}: expected local:N with N >= 1 workers")
+        return "local", int(n)
+    if url.startswith("dask://"):
+        host, sep, port = url[len("dask://"):].rpartition(":")
+        if not host or not sep or not port.isdigit():
+            raise UserError(f"--executor {url!r}: expected dask://HOST:PORT")
+        return "dask", f"tcp://{host}:{port}"
+    raise UserError(f"--executor {url!r}: expected local, local:N or dask://HOST:PORT")
+
+
 def make_executor(url: str | None = None):
     """``local`` / ``local:N`` / ``dask://HOST:PORT`` (None: local on all cores)."""
-    url = (url or "local").strip()
-    if url == "local":
-        return LocalExecutor()
-    if url.startswith("local:"):
-        try:
-            return LocalExecutor(int(url.split(":", 1)[1]))
-        except ValueError:
-            raise UserError(f"--executor {url!r}: expected local:N with N a number of "
-                            f"workers") from None
-    if url.startswith("dask://"):
-        hostport = url[len("dask://"):]
-        if not hostport or ":" not in hostport:
-            raise UserError(f"--executor {url!r}: expected dask://HOST:PORT")
-        return DaskExecutor(f"tcp://{hostport}")
-    raise UserError(f"--executor {url!r}: expected local, local:N or dask://HOST:PORT")
+    kind, arg = check_url(url or "local")
+    return LocalExecutor(arg) if kind == "local" else DaskExecutor(arg)

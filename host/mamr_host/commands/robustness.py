@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shlex
 import sys
 from dataclasses import replace
 from pathlib import Path
 
-from ..errors import UserError
 
 EPILOG = """\
 examples:
@@ -27,38 +25,83 @@ OUT/report.md and OUT/map.png (park rate over the two parameters that go most wi
 
 
 def register(sub) -> None:
+    from .. import validate as V
+
     p = sub.add_parser("robustness", help="park rate and failure causes over an uncertainty set",
                        description="Sample an uncertainty set (robot, mocap, starts and goals), "
                        "run every sample in closed loop, and report the park rate with its "
                        "confidence interval, time-to-park and brake-switch distributions, why "
                        "each failure failed, and which parameters go with failure.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("set", metavar="SET.toml", help="uncertainty set file or shipped set name")
+    p.add_argument("set", metavar="SET.toml", type=set_name(),
+                   help="uncertainty set file or shipped set name")
     add_common(p)
-    p.add_argument("--out", metavar="DIR", default=None,
+    p.add_argument("--out", metavar="DIR", default=None, type=V.output_dir(as_path=True),
                    help="output folder (default robustness-<set name>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run_command)
 
 
+def set_name():
+    """An uncertainty set file or the name of a shipped set."""
+    from .. import validate as V
+
+    def parse(text: str) -> str:
+        from ..robustness.uncertainty import resolve
+
+        resolve(text)
+        return text
+
+    return V.parsed(parse, bad=["", "no_such_set"], kind="uncertainty set", keep_text=True,
+                    example="lab")
+
+
+def executor_url():
+    """``local``, ``local:N`` or ``dask://HOST:PORT`` (syntax only: nothing is contacted)."""
+    from .. import validate as V
+
+    def parse(text: str) -> str:
+        from ..executor import check_url
+
+        check_url(text)
+        return text
+
+    return V.parsed(parse, bad=["", "remote", "dask://", "dask://host", "local:0", "local:x"],
+                    kind="executor URL", keep_text=True, example="local")
+
+
 def add_common(p) -> None:
     """Options shared with ``mamr-host tune``."""
-    p.add_argument("--samples", type=int, default=256, metavar="N",
+    from .. import validate as V
+
+    p.add_argument("--samples", type=V.integer(1, 1_000_000), default=256, metavar="N",
                    help="samples of the set (default 256)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="sampling seed (default 0)")
+    p.add_argument("--seed", type=V.integer(0, 2**32 - 1), default=0, metavar="S",
+                   help="sampling seed (default 0)")
     p.add_argument("--sampler", default="lhs", choices=("lhs", "sobol", "random"),
                    help="unit-cube design (default lhs: Latin hypercube)")
-    p.add_argument("--spec", type=Path, default=None, metavar="SPEC",
+    p.add_argument("--spec", type=V.input_file(suffixes=(".toml",), as_path=True),
+                   default=None, metavar="SPEC",
                    help="controller spec TOML to run instead of the committed table")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="firmware parameter override, protocol units (repeatable)")
-    p.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="firmware parameters file (as mamr-host tune writes)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="simulated seconds per sample (default: the set's run.duration)")
+    add_params(p)
     p.add_argument("--engine", default="sil", choices=("sil", "float"),
                    help="controller under test (default sil, the firmware core)")
-    p.add_argument("--executor", default="local", metavar="URL",
+
+
+def add_params(p) -> None:
+    """--param, --params, --duration, --executor (robustness and tune)."""
+    from .. import validate as V
+
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   type=V.param_assignment(keep_text=True),
+                   help="firmware parameter override, protocol units (repeatable)")
+    p.add_argument("--params", type=V.input_file(suffixes=(".toml",), as_path=True),
+                   default=None, metavar="FILE",
+                   help="firmware parameters file (as mamr-host tune writes)")
+    p.add_argument("--duration", type=V.number(0, 3600, unit="s", lo_open=True), default=None,
+                   metavar="S", help="simulated seconds per sample (default: the set's "
+                   "run.duration)")
+    p.add_argument("--executor", type=executor_url(), default="local", metavar="URL",
                    help="local (all cores), local:N, or dask://HOST:PORT")
 
 
@@ -83,12 +126,8 @@ def load(args):
     from ..robustness import load_set
 
     uset = load_set(args.set)
-    if args.duration is not None:
-        if not (math.isfinite(args.duration) and 0 < args.duration <= 3600):
-            raise UserError(f"--duration: expected seconds in (0, 3600], found {args.duration}")
+    if args.duration is not None:  # range-checked by the option's type
         uset = replace(uset, duration=float(args.duration))
-    if not 1 <= args.samples <= 1_000_000:
-        raise UserError(f"--samples: expected 1..1000000, found {args.samples}")
     return uset
 
 

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
-from .robustness import firmware_params, load
+from .robustness import add_params, firmware_params, load, set_name
 
 EPILOG = """\
 examples:
@@ -34,7 +34,24 @@ Knobs: see docs/robustness.md ("Tuning").
 """
 
 
+def knob_list():
+    """A comma list of knob names (docs/robustness.md, "Tuning")."""
+    from .. import validate as V
+
+    def parse(text: str) -> str:
+        from ..tuning.space import select
+
+        if not text.strip():
+            raise UserError("--knobs: expected a comma list of knob names, found ''")
+        select(text)
+        return text
+
+    return V.parsed(parse, bad=["", "e_z.slope", "brake.threshold,nope"], kind="knob list",
+                    keep_text=True, example="brake.threshold")
+
+
 def register(sub) -> None:
+    from .. import validate as V
     from ..tuning.space import DEFAULT_KNOBS
 
     p = sub.add_parser("tune", help="tune the controller for an uncertainty set (CMA-ES)",
@@ -43,37 +60,35 @@ def register(sub) -> None:
                        "uncertainty set (then time to park and brake switches), with CMA-ES, "
                        "common random numbers and a checkpoint per generation.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("set", metavar="SET.toml", help="uncertainty set file or shipped set name")
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="TUNED.toml",
+    p.add_argument("set", metavar="SET.toml", type=set_name(),
+                   help="uncertainty set file or shipped set name")
+    p.add_argument("-o", "--output", type=V.output_file(suffixes=(".toml",), as_path=True),
+                   required=True, metavar="TUNED.toml",
                    help="tuned spec to write (its siblings: .params.toml, .report.md, .png)")
-    p.add_argument("--spec", type=Path, default=None, metavar="START.toml",
-                   help="start design (default: the committed spec)")
-    p.add_argument("--samples", type=int, default=48, metavar="N",
+    p.add_argument("--spec", type=V.input_file(suffixes=(".toml",), as_path=True), default=None,
+                   metavar="START.toml", help="start design (default: the committed spec)")
+    p.add_argument("--samples", type=V.integer(1, 100_000), default=48, metavar="N",
                    help="common samples per candidate (default 48)")
-    p.add_argument("--validation-samples", type=int, default=None, metavar="N",
-                   help="held-out samples for the before/after (default: 2 x --samples)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
+    p.add_argument("--validation-samples", type=V.integer(1, 1_000_000), default=None,
+                   metavar="N", help="held-out samples for the before/after (default: 2 x "
+                   "--samples)")
+    p.add_argument("--seed", type=V.integer(0, 2**31 - 1), default=0, metavar="S",
                    help="seed of the samples and of CMA-ES (default 0)")
-    p.add_argument("--generations", type=int, default=8, metavar="G", help="default 8")
-    p.add_argument("--popsize", type=int, default=8, metavar="P", help="default 8")
-    p.add_argument("--sigma", type=float, default=0.15, metavar="S",
+    p.add_argument("--generations", type=V.integer(1, 10_000), default=8, metavar="G",
+                   help="default 8")
+    p.add_argument("--popsize", type=V.integer(2, 1000), default=8, metavar="P",
+                   help="default 8")
+    p.add_argument("--sigma", type=V.number(0, 1, lo_open=True), default=0.15, metavar="S",
                    help="initial step, fraction of each knob's range (default 0.15)")
-    p.add_argument("--knobs", default=None, metavar="A,B,...",
+    p.add_argument("--knobs", type=knob_list(), default=None, metavar="A,B,...",
                    help=f"knobs to search (default all: {', '.join(DEFAULT_KNOBS)})")
-    p.add_argument("--checkpoint", type=Path, default=None, metavar="FILE",
-                   help="optimiser state, saved each generation and resumed (default "
-                   "TUNED.ckpt)")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="start firmware parameter (repeatable)")
-    p.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="start firmware parameters file")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="simulated seconds per sample (default: the set's)")
-    p.add_argument("--executor", default="local", metavar="URL",
-                   help="local (all cores), local:N, or dask://HOST:PORT")
-    p.add_argument("--cert-points", type=int, default=1_000_000, metavar="N",
-                   help="random inputs of the certification (default 1000000)")
-    p.add_argument("--cert-grid", type=int, default=101, metavar="N",
+    p.add_argument("--checkpoint", type=V.output_file(as_path=True), default=None,
+                   metavar="FILE", help="optimiser state, saved each generation and resumed "
+                   "(default TUNED.ckpt)")
+    add_params(p)
+    p.add_argument("--cert-points", type=V.integer(1000, 10_000_000), default=1_000_000,
+                   metavar="N", help="random inputs of the certification (default 1000000)")
+    p.add_argument("--cert-grid", type=V.integer(3, 301), default=101, metavar="N",
                    help="dense grid points per axis of the certification (default 101)")
     p.add_argument("--skip-paper", action="store_true",
                    help="do not run the paper's scenarios (quick trials: the verdict then "
@@ -98,11 +113,6 @@ def run_command(args) -> int:
     from ..tuning import report, space
     from ..tuning.tuner import Tuner, best_of, spec_text
 
-    for name in ("samples", "generations", "popsize"):
-        if getattr(args, name) < 1:
-            raise UserError(f"--{name}: expected >= 1, found {getattr(args, name)}")
-    if not 0 < args.sigma <= 1:
-        raise UserError(f"--sigma: expected a fraction in (0, 1], found {args.sigma}")
     uset = load(args)
     start_path = args.spec or DEFAULT_SPEC
     start = load_spec(start_path)
