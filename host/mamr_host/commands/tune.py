@@ -111,7 +111,7 @@ def run_command(args) -> int:
     from ..robustness import evaluate, params as params_io
     from ..sil.engines import default_params
     from ..tuning import report, space
-    from ..tuning.tuner import Tuner, best_of, spec_text
+    from ..tuning.tuner import CANDIDATE_NOTE, Tuner, best_of, spec_text
 
     uset = load(args)
     start_path = args.spec or DEFAULT_SPEC
@@ -133,7 +133,7 @@ def run_command(args) -> int:
         state = tuner.run()
         best = best_of(state)
         spec, params, text = tuner.design(best.values)
-        start_text = spec_text(start, "start design")
+        start_text = spec_text(start, CANDIDATE_NOTE)  # the text generation 0 ran: one build
         _say("held-out samples, paper scenarios and certification ...")
         n_val = args.validation_samples or 2 * args.samples
         val_seed = args.seed + 1000

@@ -34,6 +34,9 @@ log = logging.getLogger(__name__)
 #: Weights of the secondary objectives; with n samples one sample is worth 1/n, and these
 #: stay below that for n up to a few hundred (both terms are in [0, 1]).
 W_TIME, W_SWITCH = 0.002, 0.001
+#: The comment line of every simulated candidate's spec text: equal designs, equal texts, one
+#: build in the spec-library cache.
+CANDIDATE_NOTE = "candidate of mamr-host tune"
 #: Brake switches per second counted as "as bad as it gets" by the switch term.
 SWITCH_SCALE = 10.0
 
@@ -77,11 +80,18 @@ def spec_text(spec: Spec, note: str) -> str:
 
 def fingerprint(uset: UncertaintySet, n: int, seed: int, knobs, start_text: str,
                 start_params: dict) -> str:
-    """What must not change between a checkpoint and its resumption."""
+    """What must not change between a checkpoint and its resumption: the problem, and the code
+    that scores it (table compiler, firmware core), or old and new scores would be mixed."""
+    from .. import firmware_build
+    from ..sil.spec_library import _compiler_digest
+
+    code = hashlib.sha256(_compiler_digest())
+    for path in sum(firmware_build.core_sources(), []):
+        code.update(path.name.encode() + b"\0" + path.read_bytes())
     dists = sorted((k, repr(v)) for k, v in uset.uncertain.items())
     blob = json.dumps([uset.source, uset.name, uset.duration, dists, uset.goal_frame,
                        sorted(uset.fixed.items()), n, seed, [k.name for k in knobs],
-                       start_text, sorted(start_params.items())])
+                       start_text, sorted(start_params.items()), code.hexdigest()])
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -128,7 +138,7 @@ class Tuner:
 
     def design(self, values) -> tuple[Spec, dict[str, int], str]:
         spec, params = space.apply(self.start, self.start_params, self.knobs, values)
-        return spec, params, spec_text(spec, "candidate of mamr-host tune")
+        return spec, params, spec_text(spec, CANDIDATE_NOTE)
 
     def _experiments(self, params: dict[str, int]):
         from dataclasses import replace
