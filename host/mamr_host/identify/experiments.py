@@ -82,11 +82,10 @@ def coast_down(force: float) -> Schedule:
 
 def pivot(force: float) -> Schedule:
     ph = [_rest()]
-    for f in (0.5 * force, 1.5 * force):
+    # forward at both forces first, then the same backwards (it ends near its start)
+    for f in (0.5 * force, 1.5 * force, -0.5 * force, -1.5 * force):
         ph += [Phase(1.2, 1, 0, f, f"pivot brake 1 at {f:g} N"), _rest(),
-               Phase(1.2, 0, 1, f, f"pivot brake 2 at {f:g} N"), _rest(),
-               Phase(1.2, 1, 0, -f, f"pivot brake 1 at {-f:g} N"), _rest(),
-               Phase(1.2, 0, 1, -f, f"pivot brake 2 at {-f:g} N"), _rest()]
+               Phase(1.2, 0, 1, f, f"pivot brake 2 at {f:g} N"), _rest()]
     return Schedule("pivot", tuple(ph))
 
 
@@ -104,10 +103,8 @@ def brake_pulses(force: float, widths: tuple[float, ...] = (0.03, 0.06, 0.12, 0.
 def drive_step(force: float, force_max: float) -> Schedule:
     high = 1.5 * force_max  # saturates: the stall force shows as the top speed
     ph = [_rest()]
-    for f in (force, high):
+    for f in (force, high, -force, -high):
         ph += [Phase(0.3, 0, 0, 0.0, "release"), Phase(1.2, 0, 0, f, f"step {f:g} N"),
-               Phase(1.2, 0, 0, 0.0, "coast"), _rest(),
-               Phase(0.3, 0, 0, 0.0, "release"), Phase(1.2, 0, 0, -f, f"step {-f:g} N"),
                Phase(1.2, 0, 0, 0.0, "coast"), _rest()]
     return Schedule("drive_step", tuple(ph))
 

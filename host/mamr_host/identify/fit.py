@@ -405,8 +405,13 @@ def fit(logs: list[LogData], base: RobotParams, free: list[str], *, latency0: fl
     problem = Problem(logs, base, kept, latency0, opts, progress) if fixed else probe
     z0 = problem.initial()
     lo, hi = problem.bounds()
-    sol = least_squares(problem.residuals, z0, jac=problem.jacobian, bounds=(lo, hi),
-                        x_scale=problem.x_scale(), method="trf", tr_solver="lsmr",
+    # A dense Jacobian lets the trust-region solver solve its steps exactly (fewer model
+    # evaluations than the iterative lsmr steps); beyond ~25M entries (~200 MB) go sparse.
+    dense = problem.n * int(problem.offsets[-1]) <= 25_000_000
+    jac = (lambda z: problem.jacobian(z).toarray()) if dense else problem.jacobian
+    sol = least_squares(problem.residuals, z0, jac=jac, bounds=(lo, hi),
+                        x_scale=problem.x_scale(), method="trf",
+                        tr_solver="exact" if dense else "lsmr",
                         max_nfev=opts.max_nfev, ftol=1e-4, xtol=1e-5)
     z = sol.x
     res = problem.residuals(z)
