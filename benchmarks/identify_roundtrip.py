@@ -1,0 +1,87 @@
+"""All parameters at once: the four excitation experiments (and optionally a parking run) made
+on the model with a robot that is no built-in preset, identified back by ``mamr_host.identify``.
+
+    python3 benchmarks/identify_roundtrip.py [--park S] [--substep 0.005] [--json out.json]
+
+Truth: the prototype with I 0.21, mu 0.52/0.41, rollers 0.03, drive 16 N / 31 N*s/m / 1.2 N,
+brakes 22/31 ms dead time and 4/6 ms time constants; mocap 0.5 mm / 0.2 deg noise, 17 ms
+latency. The fit starts from the prototype preset and frees the default set (12 parameters).
+Prints each estimate against the truth, and the wall and CPU seconds of the fit (the issue's
+budget: 5 logs of 30 s in under a minute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from figures_out import add_json_option, emit
+
+from mamr_host.dynamics import PRESETS, BrakeActuator, DCMotorDrive, MocapParams
+from mamr_host.identify import experiments as ex
+from mamr_host.identify.fit import FitOptions, fit
+from mamr_host.identify.freeparams import DEFAULT_FREE, get_value
+from mamr_host.identify.logdata import log_from_rows
+from mamr_host.identify.synthetic import as_captured
+
+PROTO = PRESETS["prototype"]
+TRUTH = PROTO.replace(
+    I=0.21, mu1=0.52, mu2=0.41, roller_resistance=0.03,
+    drive=DCMotorDrive(force_max=16.0, damping=31.0, stiction=1.2),
+    brake=BrakeActuator(delay_on=0.022, delay_off=0.031, tau_on=0.004, tau_off=0.006))
+LATENCY = 0.017
+
+
+def logs(park: float, seed: int):
+    mocap = MocapParams(latency=LATENCY, sigma_xy=0.0005, sigma_theta=math.radians(0.2))
+    out = []
+    for i, kind in enumerate(ex.KINDS):
+        rows = ex.run_on_model(ex.schedule(kind, PROTO), TRUTH, mocap, seed=seed + i)
+        out.append(log_from_rows(kind, {}, ex.rows_to_columns(rows)))
+    if park > 0:
+        from mamr_host.scenarios import get_scenario
+        from mamr_host.sil.closed_loop import run
+
+        lat = 0.02  # a whole number of frames, as the closed loop delivers them
+        sc = get_scenario("full_parking").with_overrides(mocap_latency=lat)
+        res = run(sc, "float", duration=park, robot_params=TRUTH)
+        m = MocapParams(latency=lat, sigma_xy=0.0005, sigma_theta=math.radians(0.2))
+        rows = as_captured(res.rows, m, np.random.default_rng(seed + 9))
+        out.append(log_from_rows("parking", {}, rows))
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--park", type=float, default=0.0, help="add a parking run of S s")
+    ap.add_argument("--substep", type=float, default=0.005)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-evals", type=int, default=30)
+    add_json_option(ap)
+    a = ap.parse_args()
+    data = logs(a.park, a.seed)
+    t0, c0 = time.monotonic(), time.process_time()
+    res = fit(data, PROTO, list(DEFAULT_FREE), latency0=0.01,
+              opts=FitOptions(substep=a.substep, max_nfev=a.max_evals),
+              progress=lambda line: print(line, file=sys.stderr, flush=True))
+    wall, cpu = time.monotonic() - t0, time.process_time() - c0
+    est = {}
+    for name in res.names:
+        true = LATENCY if name == "latency" else get_value(TRUTH, LATENCY, name)
+        est[name] = {"truth": true, "estimate": res.values[name], "sigma": res.sigma[name],
+                     "error_pct": 100 * (res.values[name] - true) / true,
+                     "error_ms": 1000 * (res.values[name] - true)}
+    return emit({"logs": [g.name for g in data], "log_seconds": sum(g.duration for g in data),
+                 "substep_s": a.substep, "evaluations": res.nfev, "wall_s": round(wall, 1),
+                 "cpu_s": round(cpu, 1), "reduced_chi2": res.reduced_chi2,
+                 "fixed": res.fixed, "estimates": est}, a.json)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
