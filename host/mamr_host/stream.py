@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import protocol as P
-from .board_client import BoardClient, BoardError, lut_out_scale
+from .board_client import BoardClient, BoardError, flag_names, lut_out_scale
 from .errors import UserError
 from .frames import Calibration
 from .link import Link, LinkLost, open_link
@@ -44,9 +44,10 @@ STREAM_COLUMNS = [
     "seq", "valid", "reason", "t_capture", "t_host_send", "t_host_recv", "latency_ms",
     "e_x", "e_y", "e_theta", "de_theta", "lut_f_raw", "compute_us", "crc_errors",
     "framing_errors", "unknown_msgs", "pose_rejects", "pose_gaps", "tx_overruns", "event",
+    "faults", "uart_overruns", "uart_frame_errors",
 ]
 _COUNTERS = ("crc_errors", "framing_errors", "unknown_msgs", "pose_rejects", "pose_gaps",
-             "tx_overruns")
+             "tx_overruns", "faults", "uart_overruns", "uart_frame_errors")
 BAM = 360.0 / 65536.0  # deg per binary-angle LSB
 
 
@@ -58,6 +59,7 @@ class StreamConfig:
     source: str | PoseSource
     log_path: str
     goal: tuple[float, float, float] | None = None  # (m, m, deg); None = the board's stored goal
+    params: tuple[tuple[str, int], ...] = ()  # SET_PARAM on every connection, before the goal
     free_x: bool = False
     duration: float | None = None  # s; None = until the source ends or Ctrl-C
     rate: float | None = None  # Hz; None = send each source frame as it arrives
@@ -172,6 +174,9 @@ class Streamer:
             info = client.handshake()
             for w in client.check_identity(self.cfg.spec):
                 self._warn(w, key="identity")
+            # on this connection: a UNO that reset when the port opened has lost its RAM
+            for name, value in self.cfg.params:
+                client.set_param(name, value)
             if self.cfg.goal is not None:
                 x, y, th = self.cfg.goal
                 client.goal(x, y, th, self.cfg.free_x)
@@ -228,6 +233,7 @@ class Streamer:
         try:
             self.status(f"opening source {cfg.source if isinstance(cfg.source, str) else ''}"
                         f" ({source.describe().get('kind')})")
+            source.cancelled = lambda: bool(self.stop_requested)
             source.open()
             writer = RunLogWriter(cfg.log_path, self._metadata(client, source), STREAM_COLUMNS,
                                   fmt=cfg.log_format)
@@ -345,10 +351,11 @@ class Streamer:
         return t_us & 0xFFFFFFFF
 
     def _send(self, client: BoardClient, guard: PoseGuard, pose: Pose, writer) -> None:
-        if pose.valid and self._guard_time_went_back(guard, pose):
-            writer.event(f"source clock went back to {pose.t:.3f} s (bridge restarted?): "
-                         f"timestamps re-anchored")
+        restarts = guard.restarts
         pose = guard.check(pose)
+        if guard.restarts != restarts:
+            writer.event(f"source clock went back to {pose.t:.3f} s and kept advancing there "
+                         f"(bridge restarted?): timestamps re-anchored")
         if pose.valid:
             self._last_valid = time.monotonic()
         else:
@@ -399,13 +406,6 @@ class Streamer:
         else:
             tries = 0
         self._start_inflight = (client.send("START"), now, tries + 1)
-
-    @staticmethod
-    def _guard_time_went_back(guard: PoseGuard, pose: Pose) -> bool:
-        if guard._last_t is not None and pose.t < guard._last_t - 1.0:
-            guard._last_t = guard._last_frame = guard._last_values = None
-            return True
-        return False
 
     # --- telemetry in -------------------------------------------------------------------------
     def _drain(self, reader: _Reader, source: PoseSource, writer) -> None:
@@ -506,6 +506,8 @@ class Streamer:
                 f"{self._mode or '-':10s} | brakes {bits & 1} {(bits >> 1) & 1} | "
                 f"drive {self._drive:5.2f} N | invalid {r.poses_sent - r.valid_sent} | "
                 f"no-telemetry {r.telemetry_lost} | crc {self._counters.get('crc_errors', 0)}")
+        if self._counters.get("faults"):
+            line += f" | FAULT {','.join(flag_names('FAULT', self._counters['faults']))}"
         self.status(line)
         silent = now - (self._last_valid or self.t0)
         if silent > 2.0:
@@ -582,6 +584,7 @@ class Streamer:
                             self._late_telemetry(fr.fields, time.monotonic())
                 except LinkLost:
                     break
+            self._poll_mode(client, writer)
             try:
                 client.stop()
                 self.result.stop_acked = True
@@ -608,6 +611,23 @@ class Streamer:
         failed = getattr(writer, "_failed", None)
         if (log_error or failed) is not None and sys.exc_info()[1] is None:
             raise log_error or failed
+
+    def _poll_mode(self, client: BoardClient, writer) -> None:
+        """Ask the board its mode before STOP: invalid poses get no telemetry, so a board that
+        went SAFE during a dropout would otherwise be reported in its last telemetered mode."""
+        try:
+            mode = client.get_info().mode
+        except (UserError, OSError):
+            return  # no answer: STOP follows regardless, and says whether it was heard
+        if mode != self._mode:
+            if writer is not None and self._mode:
+                try:
+                    writer.event(f"mode {self._mode} -> {mode} (polled at the end)")
+                except UserError:
+                    pass  # the disk failed: reported by _finish
+            self._mode = mode
+            if mode not in self.result.modes_seen:
+                self.result.modes_seen.append(mode)
 
     def _drain_stopped(self, reader: _Reader) -> None:
         """Telemetry the reader queued before it stopped (the loop ended between drains)."""
