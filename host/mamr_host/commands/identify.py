@@ -52,8 +52,12 @@ def register(sub) -> None:
                    help="validate this preset on the logs instead of fitting")
     p.add_argument("--segment", type=float, default=3.0, metavar="S",
                    help="segment length in s (default 3)")
-    p.add_argument("--substep", type=float, default=0.005, metavar="S",
-                   help="model step in the fit, s (default 0.005; the simulator's is 0.001)")
+    p.add_argument("--substep", type=float, metavar="S",
+                   help="model step in the fit, s (default the simulator's 0.001; 0.005 with "
+                   "--engine python)")
+    p.add_argument("--engine", default="c", choices=("c", "python"),
+                   help="c: the batch engine's C copy of the model, bit for bit the same, ~25x "
+                   "faster (default); python: mamr_host.dynamics.Robot itself")
     p.add_argument("--sigma-mm", type=float, default=0.5,
                    help="mocap position noise, mm (default 0.5)")
     p.add_argument("--sigma-deg", type=float, default=0.2,
@@ -72,14 +76,14 @@ def _options(args):
     from ..identify.fit import FitOptions
 
     for name, v, lo, hi in (("--segment", args.segment, 0.3, 60.0),
-                            ("--substep", args.substep, 1e-4, 0.02),
+                            ("--substep", args.substep or 0.001, 1e-4, 0.02),
                             ("--sigma-mm", args.sigma_mm, 1e-3, 100.0),
                             ("--sigma-deg", args.sigma_deg, 1e-4, 20.0)):
         if not (math.isfinite(v) and lo <= v <= hi):
             raise UserError(f"{name}: expected a value in [{lo:g}, {hi:g}], found {v}")
     if args.max_evals < 1:
         raise UserError(f"--max-evals: expected >= 1, found {args.max_evals}")
-    return FitOptions(segment=args.segment, substep=args.substep,
+    return FitOptions(segment=args.segment, substep=args.substep, engine=args.engine,
                       sigma_xy=args.sigma_mm / 1000.0, sigma_theta=math.radians(args.sigma_deg),
                       max_nfev=args.max_evals)
 

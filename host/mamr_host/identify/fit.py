@@ -48,7 +48,11 @@ class FitOptions:
     """How to fit; the defaults suit 100 Hz logs of a robot the size of the MAMR."""
 
     segment: float = 3.0  # s, length of a segment (segment-wise restart)
-    substep: float = 0.005  # s, the model's internal step in the fit (the sim's default is 1 ms)
+    # "c": the batch engine's C transcription of Robot.step (mamr_host/batch/mamr_batch.c, held
+    # bit for bit equal to it by tests/host/test_batch_dynamics.py), ~25x faster; "python":
+    # Robot.step itself. Same numbers either way.
+    engine: str = "c"
+    substep: float | None = None  # s, model step; None: the simulator's 1 ms (5 ms in python)
     sigma_xy: float = 0.0005  # m, mocap position noise: the weight of a position residual
     sigma_theta: float = math.radians(0.2)  # rad, mocap heading noise
     max_latency: float = 0.1  # s, the largest latency the fit may find
@@ -96,6 +100,9 @@ class Problem:
                  latency0: float, opts: FitOptions,
                  progress: Callable[[str], None] | None = None) -> None:
         self.logs, self.base, self.free, self.opts = logs, base, list(free), opts
+        if opts.engine not in ("c", "python"):
+            raise UserError(f"fit engine: expected c or python, found {opts.engine!r}")
+        self.substep = opts.substep or (DEFAULT_SUBSTEP if opts.engine == "c" else 0.005)
         self.latency0 = latency0
         self.progress = progress or (lambda line: None)
         self.segments = self._cut()
@@ -207,7 +214,13 @@ class Problem:
             out.append(states)
         return out
 
-    def simulate(self, robot: Robot, brakes: list[list[BrakeState]], seg: Segment,
+    def robot(self, params: RobotParams):
+        """The model to step: a Robot, or its C twin (see FitOptions.engine)."""
+        if self.opts.engine == "c":
+            return _CRobot(params, self.substep)
+        return Robot(params, substep=self.substep)
+
+    def simulate(self, robot, brakes: list[list[BrakeState]], seg: Segment,
                  u0: float, r0: float) -> np.ndarray:
         """(n, 3) poses relative to the segment's start pose at rows k0..k1."""
         log = self.logs[seg.log]
@@ -218,6 +231,8 @@ class Problem:
         st = State(x=0.0, y=0.0, theta=0.0, xdot_r=u0, thetadot=r0, t=float(log.t[seg.k0]),
                    brakes=b0, stuck=stuck)
         n = seg.k1 - seg.k0 + 1
+        if isinstance(robot, _CRobot):
+            return robot.run(st, log, seg.k0, n)
         out = np.zeros((n, 3))
         t, b1, b2, d = log.t, log.brake1, log.brake2, log.drive
         for j in range(1, n):
@@ -258,7 +273,7 @@ class Problem:
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1], self._cache[2]
         params, _lat = self.model(z)
-        robot = Robot(params, substep=self.opts.substep)
+        robot = self.robot(params)
         brakes = self.brake_replay(params)
         rels = [self.simulate(robot, brakes, s, *self.local(z, i)[3:5])
                 for i, s in enumerate(self.segments)]
@@ -308,7 +323,7 @@ class Problem:
 
         rels, brakes = self._nominal(z)
         params, lat = self.model(z)
-        robot = Robot(params, substep=self.opts.substep)
+        robot = self.robot(params)
         rows_i, cols_i, vals = [], [], []
         preds = []
         for i, s in enumerate(self.segments):
@@ -349,7 +364,7 @@ class Problem:
             zz = z.copy()
             zz[g] = value + step
             p2, _ = self.model(zz)
-            robot2 = Robot(p2, substep=self.opts.substep)
+            robot2 = self.robot(p2)
             brakes2 = self.brake_replay(p2) if PARAMS[name].where == "brake" else brakes
             done = 0
             for i, s in enumerate(self.segments):
@@ -377,6 +392,36 @@ class Problem:
         scale = (o.sigma_xy, o.sigma_xy, o.sigma_theta)
         for axis in range(3):
             self._put(rows_i, cols_i, vals, idx[axis], col, dpred[:, axis] / scale[axis])
+
+
+class _CRobot:
+    """Robot.step through the batch engine's C (one ctypes call per log row)."""
+
+    def __init__(self, params: RobotParams, substep: float) -> None:
+        from ..batch import cbatch
+
+        Robot(params, substep=substep)  # validates as the Python model does
+        self.params = params
+        self.lib = cbatch.library()
+        self.cbatch = cbatch
+        self.c = cbatch.robot_struct(params, substep)
+
+    def run(self, st: State, log: LogData, k0: int, n: int) -> np.ndarray:
+        import ctypes
+
+        cs = self.cbatch.state_struct(st)
+        step, rp, sp = self.lib.mb_step, ctypes.byref(self.c), ctypes.byref(cs)
+        out = np.zeros((n, 3))
+        t = log.t.tolist()
+        b1, b2, d = log.brake1.tolist(), log.brake2.tolist(), log.drive.tolist()
+        for j in range(1, n):
+            k = k0 + j - 1
+            err = step(rp, sp, b1[k], b2[k], d[k], t[k + 1] - t[k])
+            if err:
+                raise UserError(f"{log.name}: the model failed at t = {t[k]:.3f} s: "
+                                f"{self.cbatch.ERRORS.get(err, err)}")
+            out[j] = (cs.x, cs.y, cs.th)
+        return out
 
 
 def _not_excited(problem: Problem, z: np.ndarray) -> dict[str, str]:
