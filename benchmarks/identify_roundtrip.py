@@ -1,7 +1,7 @@
 """All parameters at once: the four excitation experiments (and optionally a parking run) made
 on the model with a robot that is no built-in preset, identified back by ``mamr_host.identify``.
 
-    python3 benchmarks/identify_roundtrip.py [--park S] [--substep 0.005] [--json out.json]
+    python3 benchmarks/identify_roundtrip.py [--park 30 --seconds 30] [--json out.json]
 
 Truth: the prototype with I 0.21, mu 0.52/0.41, rollers 0.03, drive 16 N / 31 N*s/m / 1.2 N,
 brakes 22/31 ms dead time and 4/6 ms time constants; mocap 0.5 mm / 0.2 deg noise, 17 ms
@@ -38,11 +38,15 @@ TRUTH = PROTO.replace(
 LATENCY = 0.017
 
 
-def logs(park: float, seed: int):
+def logs(park: float, seed: int, seconds: float = 0.0):
+    """The four experiments (each repeated until it lasts ``seconds``), and a parking run."""
     mocap = MocapParams(latency=LATENCY, sigma_xy=0.0005, sigma_theta=math.radians(0.2))
     out = []
     for i, kind in enumerate(ex.KINDS):
-        rows = ex.run_on_model(ex.schedule(kind, PROTO), TRUTH, mocap, seed=seed + i)
+        sched = ex.schedule(kind, PROTO)
+        reps = max(1, math.ceil(seconds / sched.duration))
+        sched = ex.Schedule(kind, sched.phases * reps)
+        rows = ex.run_on_model(sched, TRUTH, mocap, seed=seed + i)
         out.append(log_from_rows(kind, {}, ex.rows_to_columns(rows)))
     if park > 0:
         from mamr_host.scenarios import get_scenario
@@ -60,15 +64,19 @@ def logs(park: float, seed: int):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--park", type=float, default=0.0, help="add a parking run of S s")
-    ap.add_argument("--substep", type=float, default=0.005)
+    ap.add_argument("--seconds", type=float, default=0.0,
+                    help="repeat each experiment until it lasts S s (30 with --park 30: the "
+                    "issue's 5 logs of 30 s)")
+    ap.add_argument("--substep", type=float, default=None, help="model step, s (default 1 ms)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-evals", type=int, default=30)
+    ap.add_argument("--solver", default="lsmr", choices=("auto", "exact", "lsmr"))
     add_json_option(ap)
     a = ap.parse_args()
-    data = logs(a.park, a.seed)
+    data = logs(a.park, a.seed, a.seconds)
     t0, c0 = time.monotonic(), time.process_time()
     res = fit(data, PROTO, list(DEFAULT_FREE), latency0=0.01,
-              opts=FitOptions(substep=a.substep, max_nfev=a.max_evals),
+              opts=FitOptions(substep=a.substep, max_nfev=a.max_evals, solver=a.solver),
               progress=lambda line: print(line, file=sys.stderr, flush=True))
     wall, cpu = time.monotonic() - t0, time.process_time() - c0
     est = {}
@@ -78,7 +86,7 @@ def main() -> int:
                      "error_pct": 100 * (res.values[name] - true) / true,
                      "error_ms": 1000 * (res.values[name] - true)}
     return emit({"logs": [g.name for g in data], "log_seconds": sum(g.duration for g in data),
-                 "substep_s": a.substep, "evaluations": res.nfev, "wall_s": round(wall, 1),
+                 "substep_s": a.substep or 0.001, "solver": a.solver, "evaluations": res.nfev, "wall_s": round(wall, 1),
                  "cpu_s": round(cpu, 1), "reduced_chi2": res.reduced_chi2,
                  "fixed": res.fixed, "estimates": est}, a.json)
 

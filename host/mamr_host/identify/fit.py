@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..dynamics import BrakeState, Robot, RobotParams, State
-from ..dynamics.actuators import advance_brakes, command_brakes
 from ..dynamics.model import DEFAULT_SUBSTEP
 from ..errors import UserError
 from .freeparams import PARAMS, get_value, with_values
@@ -58,6 +57,10 @@ class FitOptions:
     max_latency: float = 0.1  # s, the largest latency the fit may find
     max_nfev: int = 30  # model evaluations of the optimiser at most
     window: float = 0.2  # s of poses used to guess each segment's start velocity
+    # trust-region steps: "lsmr" (iterative, sparse Jacobian: 13 model evaluations and 20 CPU
+    # s on benchmarks/identify_roundtrip.py) or "exact" (dense SVD: 24 and 62 s there); "auto":
+    # exact while the Jacobian has at most 25M entries
+    solver: str = "lsmr"
 
 
 @dataclass
@@ -105,6 +108,9 @@ class Problem:
         self.substep = opts.substep or (DEFAULT_SUBSTEP if opts.engine == "c" else 0.005)
         self.latency0 = latency0
         self.progress = progress or (lambda line: None)
+        # plain lists: per-row access from Python is several times faster than numpy's
+        self.lists = [(log.t.tolist(), log.brake1.tolist(), log.brake2.tolist(),
+                       log.drive.tolist()) for log in logs]
         self.segments = self._cut()
         if not self.segments:
             raise UserError("the logs are too short to fit: each needs at least one segment of "
@@ -197,21 +203,31 @@ class Problem:
         return np.array([x0, y0, th0, u0, r0])
 
     # --- simulation ---------------------------------------------------------------------------
-    def brake_replay(self, params: RobotParams) -> list[list[BrakeState]]:
-        """Per log, the brake actuators' state at each row before its command."""
-        out = []
-        act = params.brake
-        for log in self.logs:
-            s = BrakeState.settled(int(log.brake1[0]), int(log.brake2[0]))
-            states = []
-            t = log.t
-            for k in range(len(t)):
-                states.append(s)
-                if k + 1 < len(t):
-                    s = command_brakes(s, int(log.brake1[k]), int(log.brake2[k]), float(t[k]),
-                                       act)
-                    s, _ = advance_brakes(s, float(t[k]), float(t[k + 1] - t[k]), act)
-            out.append(states)
+    def brake_replay(self, params: RobotParams) -> dict[tuple[int, int], BrakeState]:
+        """The brake actuators' state at each segment's first row, before its command.
+
+        It depends on the logged brake commands and the brake model only, so it is replayed by
+        stepping the model itself with the body at rest and the drive off (the actuators evolve
+        exactly as in a full simulation; at rest nothing else costs anything)."""
+        robot = self.robot(params)
+        starts: dict[int, set[int]] = {}
+        for s in self.segments:
+            starts.setdefault(s.log, set()).add(s.k0)
+        out = {}
+        for li, log in enumerate(self.logs):
+            want = starts.get(li, set())
+            last = max(want) if want else -1
+            t, b1, b2, _d = self.lists[li]
+            st = State(t=t[0], brakes=BrakeState.settled(b1[0], b2[0]), stuck=(b1[0], b2[0]))
+            if isinstance(robot, _CRobot):
+                for k, brakes in robot.replay(st, t, b1, b2, want, last):
+                    out[(li, k)] = brakes
+                continue
+            for k in range(last + 1):
+                if k in want:
+                    out[(li, k)] = st.brakes
+                if k < last:
+                    st = robot.step(st, b1[k], b2[k], 0.0, t[k + 1] - t[k])
         return out
 
     def robot(self, params: RobotParams):
@@ -220,19 +236,19 @@ class Problem:
             return _CRobot(params, self.substep)
         return Robot(params, substep=self.substep)
 
-    def simulate(self, robot, brakes: list[list[BrakeState]], seg: Segment,
+    def simulate(self, robot, brakes: dict[tuple[int, int], BrakeState], seg: Segment,
                  u0: float, r0: float) -> np.ndarray:
         """(n, 3) poses relative to the segment's start pose at rows k0..k1."""
         log = self.logs[seg.log]
         p = robot.params
-        b0 = brakes[seg.log][seg.k0]
+        b0 = brakes[(seg.log, seg.k0)]
         stuck = tuple(int(b0.engagement[i] > 0.99 and abs(u0 - (p.y1, p.y2)[i] * r0) < 1e-9)
                       for i in (0, 1))
         st = State(x=0.0, y=0.0, theta=0.0, xdot_r=u0, thetadot=r0, t=float(log.t[seg.k0]),
                    brakes=b0, stuck=stuck)
         n = seg.k1 - seg.k0 + 1
         if isinstance(robot, _CRobot):
-            return robot.run(st, log, seg.k0, n)
+            return robot.run(st, self.lists[seg.log], seg.k0, n, log.name)
         out = np.zeros((n, 3))
         t, b1, b2, d = log.t, log.brake1, log.brake2, log.drive
         for j in range(1, n):
@@ -406,22 +422,34 @@ class _CRobot:
         self.cbatch = cbatch
         self.c = cbatch.robot_struct(params, substep)
 
-    def run(self, st: State, log: LogData, k0: int, n: int) -> np.ndarray:
+    def run(self, st: State, lists, k0: int, n: int, name: str) -> np.ndarray:
         import ctypes
 
         cs = self.cbatch.state_struct(st)
         step, rp, sp = self.lib.mb_step, ctypes.byref(self.c), ctypes.byref(cs)
-        out = np.zeros((n, 3))
-        t = log.t.tolist()
-        b1, b2, d = log.brake1.tolist(), log.brake2.tolist(), log.drive.tolist()
-        for j in range(1, n):
-            k = k0 + j - 1
+        t, b1, b2, d = lists
+        xs, ys, ths = [0.0], [0.0], [0.0]
+        for k in range(k0, k0 + n - 1):
             err = step(rp, sp, b1[k], b2[k], d[k], t[k + 1] - t[k])
             if err:
-                raise UserError(f"{log.name}: the model failed at t = {t[k]:.3f} s: "
+                raise UserError(f"{name}: the model failed at t = {t[k]:.3f} s: "
                                 f"{self.cbatch.ERRORS.get(err, err)}")
-            out[j] = (cs.x, cs.y, cs.th)
-        return out
+            xs.append(cs.x)
+            ys.append(cs.y)
+            ths.append(cs.th)
+        return np.column_stack([xs, ys, ths])
+
+    def replay(self, st: State, t, b1, b2, want: set[int], last: int):
+        """(row, brake state) at the rows in ``want``, stepping at rest with the drive off."""
+        import ctypes
+
+        cs = self.cbatch.state_struct(st)
+        step, rp, sp = self.lib.mb_step, ctypes.byref(self.c), ctypes.byref(cs)
+        for k in range(last + 1):
+            if k in want:
+                yield k, self.cbatch.state_from_struct(cs).brakes
+            if k < last:
+                step(rp, sp, b1[k], b2[k], 0.0, t[k + 1] - t[k])
 
 
 def _not_excited(problem: Problem, z: np.ndarray) -> dict[str, str]:
@@ -452,7 +480,8 @@ def fit(logs: list[LogData], base: RobotParams, free: list[str], *, latency0: fl
     lo, hi = problem.bounds()
     # A dense Jacobian lets the trust-region solver solve its steps exactly (fewer model
     # evaluations than the iterative lsmr steps); beyond ~25M entries (~200 MB) go sparse.
-    dense = problem.n * int(problem.offsets[-1]) <= 25_000_000
+    dense = (opts.solver == "exact" or opts.solver == "auto"
+             and problem.n * int(problem.offsets[-1]) <= 25_000_000)
     jac = (lambda z: problem.jacobian(z).toarray()) if dense else problem.jacobian
     sol = least_squares(problem.residuals, z0, jac=jac, bounds=(lo, hi),
                         x_scale=problem.x_scale(), method="trf",
