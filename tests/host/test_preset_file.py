@@ -118,3 +118,22 @@ def test_sim_refuses_a_bad_preset_file_in_one_line(tmp_path, capsys):
     assert main(["sim", "--preset", str(bad)]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "mu1" in err and "Traceback" not in err
+
+
+def test_robustness_and_tune_take_a_preset_file_for_the_sets_base(tmp_path):
+    """identify -> robustness/tune: --preset FILE.toml replaces the set's meta.preset."""
+    from mamr_host.cli import build_parser
+    from mamr_host.commands.robustness import load
+
+    lab = write(tmp_path, 'base = "prototype"\nI = 0.25\n')
+    parser = build_parser()
+    for argv in (["robustness", "lab", "--preset", str(lab)],
+                 ["tune", "lab", "-o", str(tmp_path / "t.toml"), "--preset", str(lab)]):
+        args = parser.parse_args(argv)
+        if not hasattr(args, "samples"):
+            args.samples = 1
+        uset = load(args)
+        assert uset.preset == str(lab.resolve()) and get_preset(uset.preset).I == 0.25
+    bad = parser.parse_args(["robustness", "lab", "--preset", str(tmp_path / "none.toml")])
+    with pytest.raises(ParameterError, match="not found"):
+        load(bad)

@@ -42,8 +42,16 @@ def register(sub) -> None:
     p.set_defaults(func=run_command)
 
 
+def add_preset_option(p) -> None:
+    """``--preset``: the set's base preset replaced (shared with ``mamr-host tune``)."""
+    p.add_argument("--preset", metavar="NAME|FILE.toml", default=None,
+                   help="base dynamics preset instead of the set's meta.preset: a built-in "
+                   "name or a preset file (mamr-host identify -o FILE.toml)")
+
+
 def add_common(p) -> None:
     """Options shared with ``mamr-host tune``."""
+    add_preset_option(p)
     p.add_argument("--samples", type=V.integer(1, 10**6), default=256, metavar="N",
                    help="samples of the set (default 256)")
     p.add_argument("--seed", type=V.integer(0, 2**32 - 1), default=0, metavar="S", help="sampling seed (default 0)")
@@ -85,6 +93,13 @@ def load(args):
     from ..robustness import load_set
 
     uset = load_set(args.set)
+    if getattr(args, "preset", None):  # e.g. the preset file mamr-host identify fitted
+        from ..dynamics import get_preset
+        from ..dynamics.preset_file import is_preset_path
+
+        get_preset(args.preset)  # a bad name or file fails here, by name
+        preset = str(Path(args.preset).resolve()) if is_preset_path(args.preset) else args.preset
+        uset = replace(uset, preset=preset)
     if args.duration is not None:
         if not (math.isfinite(args.duration) and 0 < args.duration <= 3600):
             raise UserError(f"--duration: expected seconds in (0, 3600], found {args.duration}")

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
-from .robustness import firmware_params, load
+from .robustness import add_preset_option, firmware_params, load
 
 EPILOG = """\
 examples:
@@ -44,6 +44,7 @@ def register(sub) -> None:
                        "common random numbers and a checkpoint per generation.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("set", metavar="SET.toml", help="uncertainty set file or shipped set name")
+    add_preset_option(p)
     p.add_argument("-o", "--output", type=Path, required=True, metavar="TUNED.toml",
                    help="tuned spec to write (its siblings: .params.toml, .report.md, .png)")
     p.add_argument("--spec", type=Path, default=None, metavar="START.toml",
