@@ -70,10 +70,20 @@ def executor_url():
                     kind="executor URL", keep_text=True, example="local")
 
 
+def add_preset_option(p) -> None:
+    """``--preset``: the set's base preset replaced (shared with ``mamr-host tune``)."""
+    from .. import validate as V
+
+    p.add_argument("--preset", metavar="NAME|FILE.toml", default=None, type=V.preset_name(),
+                   help="base dynamics preset instead of the set's meta.preset: a built-in "
+                   "name or a preset file (mamr-host identify -o FILE.toml)")
+
+
 def add_common(p) -> None:
     """Options shared with ``mamr-host tune``."""
     from .. import validate as V
 
+    add_preset_option(p)
     p.add_argument("--samples", type=V.integer(1, 1_000_000), default=256, metavar="N",
                    help="samples of the set (default 256)")
     p.add_argument("--seed", type=V.integer(0, 2**32 - 1), default=0, metavar="S",
@@ -126,6 +136,11 @@ def load(args):
     from ..robustness import load_set
 
     uset = load_set(args.set)
+    if getattr(args, "preset", None):  # e.g. the preset file mamr-host identify fitted
+        from ..dynamics.preset_file import is_preset_path
+
+        preset = str(Path(args.preset).resolve()) if is_preset_path(args.preset) else args.preset
+        uset = replace(uset, preset=preset)
     if args.duration is not None:  # range-checked by the option's type
         uset = replace(uset, duration=float(args.duration))
     return uset

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
-from .robustness import add_params, firmware_params, load, set_name
+from .robustness import add_params, add_preset_option, firmware_params, load, set_name
 
 EPILOG = """\
 examples:
@@ -62,6 +62,7 @@ def register(sub) -> None:
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("set", metavar="SET.toml", type=set_name(),
                    help="uncertainty set file or shipped set name")
+    add_preset_option(p)
     p.add_argument("-o", "--output", type=V.output_file(suffixes=(".toml",), as_path=True),
                    required=True, metavar="TUNED.toml",
                    help="tuned spec to write (its siblings: .params.toml, .report.md, .png)")
