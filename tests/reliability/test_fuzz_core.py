@@ -76,7 +76,8 @@ MUTANTS = {
         "mamr_ctrl.c", "        c->mode = MAMR_MODE_SAFE;\n        outputs_halt(c);",
         "        (void)outputs_halt;"),
     "crc_not_checked": (
-        "mamr_frame.c", "return mamr_crc16(rx->buf, n) == want ? MAMR_FRAME_OK : MAMR_FRAME_ERR_CRC;",
+        "mamr_frame.c",
+        "return (uint16_t)(rx->crc ^ MAMR_CRC16_XOROUT) == want ? MAMR_FRAME_OK : MAMR_FRAME_ERR_CRC;",
         "(void)want; return MAMR_FRAME_OK;"),
     "start_keeps_old_brakes": (
         "mamr_ctrl.c", "    c->drive_mN = 0;\n    c->brake1 = 0;\n    c->brake2 = 0;\n}",

@@ -41,14 +41,20 @@ void mamr_frame_rx_reset(mamr_frame_rx_t *rx)
     rx->code = 0;
     rx->left = 0;
     rx->overflow = 0;
+    rx->crc = MAMR_CRC16_INIT;
 }
 
-/* Append one decoded byte, flagging overflow instead of writing past the buffer. */
+/* Append one decoded byte, flagging overflow instead of writing past the buffer. The byte two
+ * places back cannot be part of the CRC field any more: it enters the CRC now, so the frame's
+ * end costs no CRC pass (the last two bytes, the CRC itself, never enter the register). */
 static void rx_append(mamr_frame_rx_t *rx, uint8_t byte)
 {
     if (rx->len >= MAMR_FRAME_MAX_PAYLOAD) {
         rx->overflow = 1;
         return;
+    }
+    if (rx->len >= MAMR_FRAME_CRC_LEN) {
+        rx->crc = mamr_crc16_update(rx->crc, rx->buf[rx->len - MAMR_FRAME_CRC_LEN]);
     }
     rx->buf[rx->len++] = byte;
 }
@@ -67,7 +73,7 @@ static uint8_t rx_finish(mamr_frame_rx_t *rx)
     }
     uint8_t n = (uint8_t)(rx->len - MAMR_FRAME_CRC_LEN);
     uint16_t want = mamr_get_u16le(rx->buf + n);
-    return mamr_crc16(rx->buf, n) == want ? MAMR_FRAME_OK : MAMR_FRAME_ERR_CRC;
+    return (uint16_t)(rx->crc ^ MAMR_CRC16_XOROUT) == want ? MAMR_FRAME_OK : MAMR_FRAME_ERR_CRC;
 }
 
 uint8_t mamr_frame_rx_byte(mamr_frame_rx_t *rx, uint8_t byte)
@@ -89,6 +95,7 @@ uint8_t mamr_frame_rx_byte(mamr_frame_rx_t *rx, uint8_t byte)
     }
     if (rx->code == 0) {
         rx->len = 0; /* first byte of a new frame */
+        rx->crc = MAMR_CRC16_INIT;
     }
     if (rx->left == 0) {
         /* A code byte opens the next block; the block before it ended in an implied zero

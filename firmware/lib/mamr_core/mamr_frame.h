@@ -27,6 +27,8 @@ typedef struct {
     uint8_t code;     /* code byte of the current COBS block (0 = none yet) */
     uint8_t left;     /* data bytes still expected in the current block */
     uint8_t overflow; /* 1 = frame too long: discard until the delimiter */
+    uint16_t crc;     /* CRC register over buf[0..len-2): kept up as bytes arrive, two behind,
+                       * so at the delimiter it covers exactly the bytes before the CRC */
 } mamr_frame_rx_t;
 
 /* CRC-16/CCITT-FALSE of one more byte. */
