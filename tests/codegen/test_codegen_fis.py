@@ -492,3 +492,15 @@ def test_windows_line_ends_and_byte_order_mark_read_the_same():
     text = _fixture("matlab_designer.fis")
     windows = "\ufeff" + text.replace("\n", "\r\n")
     assert _design(fis.parse_fis(windows)) == _design(fis.parse_fis(text))
+
+
+def test_round_trip_keeps_explicit_breakpoints(paper_spec):
+    axes = tuple(
+        tuple(float(v) for v in np.linspace(var.lo, var.hi, n))
+        for var, n in zip(paper_spec.inputs, paper_spec.lut.points)
+    )
+    spec = dataclasses.replace(paper_spec, lut=dataclasses.replace(paper_spec.lut, breakpoints=axes))
+    text = fis.write_fis(spec)
+    assert "% mamr: lut.breakpoints = { e_theta = [-90.0, " in text
+    again = fis.import_fis(text, "explicit.fis")
+    assert again.spec.lut.breakpoints == axes and again.spec.hash == spec.hash and again.notes == ()
