@@ -26,6 +26,9 @@ examples:
 axes: A:B:N is N values from A to B, ends included; A,B,C lists values; A is one value.
 A run counts as parked when it ends in PARKED inside 5 cm / 5 deg (and 5 cm in x unless
 --free-x), the acceptance bands of the paper reproduction.
+
+exit status: 0 when the sweep ran (and at least --min-park-rate of the starts parked, when
+given), 1 when fewer parked than --min-park-rate, 2 on bad input.
 """
 
 
@@ -64,6 +67,9 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the statistics as one JSON line")
     add_spec_option(p, "the batch engine (sil) is built with that spec's table, float runs its "
                     "float design (cached by the spec's digest)")
+    p.add_argument("--min-park-rate", type=V.number(0, 1), default=None, metavar="R",
+                   help="exit 1 when fewer than this fraction of the starts park (0..1; CI "
+                   "gates, tuning scripts)")
     p.set_defaults(func=run_command)
 
 
@@ -159,4 +165,8 @@ def run_command(args) -> int:
         print(f"{st['converged']}/{st['runs']} starts parked ({st['success_rate']:.0%}); "
               f"median time to park {med}")
         print(f"  csv: {args.csv}" + (f"\n  heatmap: {args.png}" if args.png else ""))
+    if args.min_park_rate is not None and st["success_rate"] < args.min_park_rate:
+        print(f"mamr-host: error: {st['success_rate']:.1%} of the starts parked, below "
+              f"--min-park-rate {args.min_park_rate:g}", file=sys.stderr)
+        return 1
     return 0

@@ -24,7 +24,8 @@ what it does:
 
 examples:
   mamr-host virtual-board --link /tmp/mamr-board &
-  mamr-host virtual-board --spec lab.toml --link /tmp/mamr-board &   a board running your design
+  mamr-host virtual-board --link /tmp/mamr-board --reset-on-open &   # like a UNO (DTR reset)
+  mamr-host virtual-board --spec lab.toml --link /tmp/mamr-board &    # a board running your design
   mamr-host info --port pty:/tmp/mamr-board
   mamr-host stream --port pty:/tmp/mamr-board --source sim --goal 2.3,0,0 --duration 40
   kill -USR1 %1                                   # unplug and replug the virtual cable
@@ -43,6 +44,9 @@ def register(subparsers) -> None:
                    "pacing)")
     p.add_argument("--eeprom", metavar="FILE", type=V.output_file(make_parents=True),
                    help="EEPROM image: loaded at start, written on SAVE_PARAMS")
+    p.add_argument("--reset-on-open", action="store_true",
+                   help="reset the firmware (RAM lost, EEPROM kept) whenever a host opens the "
+                   "port, as a genuine UNO's DTR auto-reset does")
     p.add_argument("--unplug-s", type=V.number(0, 60, "s"), default=0.5,
                    help="seconds the pty stays away on SIGUSR1 (default 0.5)")
     p.add_argument("--status-s", type=V.number(0, 3600, "s"), default=2.0,
@@ -62,7 +66,8 @@ def run(args) -> int:
         from ..sil.spec_library import sil_library_for_spec
 
         engine = BoardEngine(eeprom_path=args.eeprom, library=sil_library_for_spec(args.spec))
-    vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom, engine=engine)
+    vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom,
+                      reset_on_open=args.reset_on_open, engine=engine)
     print(vb.path, flush=True)
     print(f"virtual board: firmware core on {vb.tty_path}"
           + (f" (link {vb.link})" if vb.link else "") + "; SIGUSR1 = unplug, Ctrl-C = quit",

@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from ..dynamics.model import DEFAULT_SUBSTEP
+from ..errors import UserError
 
 #: Chunks per worker: enough for a live progress bar and load balance, few enough to keep
 #: batches big.
@@ -73,7 +74,7 @@ def chunks(experiments: Sequence, workers: int, engine: str = "sil",
 def prepare(spec_text: str | None) -> None:
     """Build the library once here before workers fork, so they do not all compile it."""
     if spec_text is None:
-        from ..sil.core import library_path
+        from ..batch.cbatch import library_path
 
         library_path()
     else:
@@ -86,6 +87,8 @@ def run_experiments(experiments: Sequence, executor, *, engine: str = "sil",
                     spec_text: str | None = None,
                     progress: Callable[[int, int], None] | None = None) -> list[dict]:
     """Results of every experiment, in order, run in chunks on ``executor``."""
+    if spec_text is not None and engine != "sil":
+        raise UserError(f"a candidate spec runs on the sil engine only, not {engine!r}")
     if engine == "sil":
         prepare(spec_text)
     work = chunks(list(experiments), executor.workers, engine, spec_text)
