@@ -95,7 +95,7 @@ def test_convert_refuses_overwrite_and_self(stream_log, tmp_path):
 def test_stream_log_format_must_match_the_extension(tmp_path):
     out = mamr("stream", "--port", "sil:", "--source", "sim", "--duration", "0.5",
                "--log-format", "mcap", "--log", str(tmp_path / "x.csv"))
-    assert out.returncode == 2 and "needs a .mcap file" in out.stderr
+    assert out.returncode == 2 and "the format is the extension" in out.stderr
     assert not (tmp_path / "x.csv").exists()
 
 

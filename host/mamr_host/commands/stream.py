@@ -79,7 +79,8 @@ def register(subparsers) -> None:
     p.add_argument("--log", metavar="FILE", type=V.output_file((".csv", ".mcap"), make_parents=True),
                    help="run log (default: runs/stream-YYYYmmdd-HHMMSS.csv; .mcap for MCAP)")
     p.add_argument("--log-format", choices=("csv", "mcap"),
-                   help="csv (default) or mcap (Foxglove/PlotJuggler; needs mamr[mcap])")
+                   help="format of the default log name: csv (default) or mcap (Foxglove; needs "
+                   "mamr[mcap]); with --log the extension decides, and must agree")
     p.add_argument("--calibration", metavar="FILE", type=V.input_file(),
                    help="frame calibration from `mamr-host calibrate` (mocap and udp sources)")
     p.add_argument("--no-start", action="store_true",
@@ -140,6 +141,9 @@ def run(args) -> int:
     if args.log and Path(args.log).exists() and not args.force:
         raise UserError(f"--log {args.log} exists: pass --force to overwrite it, or name a new "
                         f"file (the default, runs/stream-DATE-TIME.csv, is always new)")
+    if args.log and args.log_format and Path(args.log).suffix.lower() != f".{args.log_format}":
+        raise UserError(f"--log-format {args.log_format} and --log {args.log}: the format is "
+                        f"the extension; name the log .{args.log_format} (or drop --log-format)")
     goal = parse_config(args.goal, "--goal") if args.goal else None
     if args.free_x and goal is None:
         raise UserError("--free-x needs --goal X,Y,THETA (x is then ignored)")
