@@ -12,6 +12,8 @@ from pathlib import Path
 from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
+from ..run_options import EPILOG as RUN_OPTIONS_EPILOG
+from ..run_options import add_run_options, scenario_changes
 from ..scenarios import Goal, parse_config
 from ..specopt import add_spec_option
 
@@ -29,7 +31,8 @@ A run counts as parked when it ends in PARKED inside 5 cm / 5 deg (and 5 cm in x
 
 exit status: 0 when the sweep ran (and at least --min-park-rate of the starts parked, when
 given), 1 when fewer parked than --min-park-rate, 2 on bad input.
-"""
+
+""" + RUN_OPTIONS_EPILOG
 
 
 def register(sub) -> None:
@@ -54,9 +57,6 @@ def register(sub) -> None:
                    help="controller under test (default sil)")
     p.add_argument("--duration", type=V.positive("s", hi=3600), default=120.0, metavar="S",
                    help="simulated seconds per run (default 120)")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   type=V.param_assignment(keep_text=True),
-                   help="firmware parameter override (repeatable)")
     p.add_argument("--jobs", type=V.integer(1, 1024), default=None, metavar="N",
                    help="worker processes (default: all cores)")
     p.add_argument("--csv", default="sweep.csv", metavar="FILE", type=V.output_file((".csv",), make_parents=True),
@@ -70,6 +70,7 @@ def register(sub) -> None:
     p.add_argument("--min-park-rate", type=V.number(0, 1), default=None, metavar="R",
                    help="exit 1 when fewer than this fraction of the starts park (0..1; CI "
                    "gates, tuning scripts)")
+    add_run_options(p)
     p.set_defaults(func=run_command)
 
 
@@ -83,25 +84,6 @@ def _axis(what: str):
             return parse_axis(text, what)
 
     return V.parsed(parse, kind="axis", keep_text=True, bad=["", "a:b:c", "0:1:0", "nan", "0:inf:3"])
-
-
-def _params(items: list[str]) -> dict[str, int]:
-    from .. import protocol
-
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise UserError(f"--param: expected NAME=VALUE, got {item!r}")
-        try:
-            protocol.param_by_name(name.strip())
-        except Exception:  # noqa: BLE001 - the protocol module's own error type varies
-            raise UserError(f"--param: unknown firmware parameter {name.strip()!r}") from None
-        try:
-            out[name.strip()] = int(value)
-        except ValueError:
-            raise UserError(f"--param {name}: value must be an integer, got {value!r}") from None
-    return out
 
 
 class ProgressBar:
@@ -147,9 +129,10 @@ def run_command(args) -> int:
     points = sweep.grid(*axes)
     if len(points) > 100000:
         raise UserError(f"the grid has {len(points)} points; at most 100000")
+    run_changes = scenario_changes(args)
     spec = sweep.SweepSpec(Goal(gx, gy, beta, free_x=bool(args.free_x)), preset=args.preset,
                            engine=args.engine, duration=args.duration,
-                           params=_params(args.param),
+                           params=run_changes.pop("params", {}), run=run_changes,
                            spec_text=args.spec.text if args.spec else None)
     rows = sweep.run_sweep(spec, points, jobs=args.jobs, progress=ProgressBar())
     sweep.write_csv(rows, args.csv)
