@@ -23,6 +23,7 @@ from pathlib import Path
 # benchmarks/ is a folder of scripts, not a package: its siblings import by name
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import avr_micro
+import batch_speed
 import firmware_pil
 import host_speed
 import lut_accuracy
@@ -38,6 +39,7 @@ FULL = {
     "acc_random": 100_000, "acc_grid": 41, "acc_fit": None,
     "repeats": 3, "float_points": 200_000, "sil_duration": None,        # host_speed
     "sweep_points": (3, 2), "sweep_duration": 40.0, "stream_s": 10.0, "rates": (100, 500, 1000),
+    "batch_starts": 1000, "batch_duration": 90.0, "batch_single": 3,     # batch_speed
 }
 # Tiny and fast for the smoke test: no Python twin of the table, the "nodes" fit, one width,
 # seconds of simulated time (seconds of wall time, not minutes).
@@ -48,6 +50,7 @@ QUICK = {
     "acc_fit": "nodes",
     "repeats": 1, "float_points": 2000, "sil_duration": 1.0,
     "sweep_points": (2, 1), "sweep_duration": 1.0, "stream_s": 1.0, "rates": (100,),
+    "batch_starts": 6, "batch_duration": 1.0, "batch_single": 2,
 }
 
 
@@ -69,9 +72,11 @@ def machine() -> dict:
     except OSError:
         pass
     simavr = _first_line(["dpkg-query", "-W", "-f", "${Version}", "simavr"])
+    arduino = _first_line(["dpkg-query", "-W", "-f", "${Version}", "arduino-core-avr"])
     return {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(),
             "python": platform.python_version(), "gcc": _first_line(["gcc", "--version"]),
             "avr_gcc": _first_line(["avr-gcc", "--version"]), "simavr": simavr,
+            "arduino_core": arduino,
             "commit": os.environ.get("MAMR_BENCH_EXPORT") or _first_line(
                 ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"]),
             "tree": ("clean export of the commit (git archive)"
@@ -80,10 +85,19 @@ def machine() -> dict:
             "load_average_1_5_15": [round(v, 2) for v in os.getloadavg()]}
 
 
-def run(cfg: dict, log=print, avr_dir: Path | None = None) -> dict:
+STEPS = ("avr_micro", "firmware", "lut_accuracy", "host", "batch")
+
+
+def run(cfg: dict, log=print, avr_dir: Path | None = None, only: tuple[str, ...] = STEPS,
+        previous: dict | None = None) -> dict:
     """Every benchmark with configuration ``cfg`` (FULL or QUICK); ``avr_dir`` moves the
-    micro-benchmark's build (the smoke test uses a temporary one)."""
+    micro-benchmark's build (the smoke test uses a temporary one). With ``only``, just those
+    steps are measured and the others' figures are taken from ``previous`` (an earlier run's
+    JSON), which is recorded in the results."""
     results = {"machine": machine(), "config": {k: v for k, v in cfg.items()}}
+    if set(only) != set(STEPS):
+        results = {**previous, "config": {**previous.get("config", {}), **cfg}}
+        results["partial"] = {"measured": list(only), "machine": machine()}
     steps = [
         ("avr_micro", lambda: avr_micro.measure(cfg["micro_points"],
                                                 out_dir=avr_dir or avr_micro.DEFAULT_OUT,
@@ -99,8 +113,12 @@ def run(cfg: dict, log=print, avr_dir: Path | None = None) -> dict:
                                             sil_duration=cfg["sil_duration"],
                                             sweep_points=cfg["sweep_points"],
                                             sweep_duration=cfg["sweep_duration"])),
+        ("batch", lambda: batch_speed.measure(cfg["batch_starts"], cfg["batch_duration"],
+                                              cfg["batch_single"])),
     ]
     for name, fn in steps:
+        if name not in only:
+            continue
         t0 = time.perf_counter()
         log(f"[benchmarks] {name} ...")
         results[name] = fn()
@@ -162,6 +180,17 @@ def headline(r: dict) -> list[tuple[str, str]]:
         ("SIL speed, full parking scenario", (f"{host['sil']['sim_s_per_wall_s']['median']:g} "
          "simulated s per wall s (sil engine)")),
         ("PIL speed, same scenario", f"{sc['sim_s_per_wall_s']:g} simulated s per wall s"),
+    ]
+    b = r.get("batch")
+    if b:
+        rows.append((f"batch engine, {b['starts']:,} starts x {b['simulated_s_per_run']:g} s "
+                     "(sweep to 7,0,0, sil)",
+                     (f"{b['batch']['jobs_2']['wall_s']:g} s wall on 2 processes "
+                      f"({b['batch']['jobs_1']['wall_s']:g} s on 1, "
+                      f"{b['batch']['jobs_1'].get('cpu_s', '?')} CPU s); one run at a time: "
+                      f"~{b['single_run']['projected_wall_s_2_jobs']:,.0f} s on 2 (load average "
+                      f"{b['load_average_1_5_15_at_start'][0]:g})")))
+    rows += [
         (f"highest pose rate without loss at {fw['link']['baud']:,} baud",
          (f"{fw['link']['measured_max_rate_hz']} Hz with every TELEMETRY back "
          f"({fw['link']['theoretical_max_rate_hz']:g} Hz from the frame sizes); poses alone: "
@@ -178,8 +207,15 @@ def markdown(r: dict, command: str) -> str:
            (f"Generated by `{command}` on {mach['date_utc']} at commit {mach['commit']} "
            f"in {_minutes(r)}; do not edit by hand. AVR figures are simulated ATmega328P cycles (simavr): deterministic, "
            "exact for this build. Host figures are wall-clock on a shared machine: median of "
-           "repeated runs with their min..max spread."), "",
-           "## Headline", "", "| figure | value |", "| --- | --- |"]
+           "repeated runs with their min..max spread."), "", _compiler_note(_avr_machine(r)), ""]
+    part = r.get("partial")
+    if part:
+        pm = part["machine"]
+        out += [(f"Re-measured since by `python3 benchmarks/run_all.py --only "
+                 f"{','.join(part['measured'])}` on {pm['date_utc']} at commit {pm['commit']}: "
+                 f"the {', '.join(part['measured'])} figures; the others are from the run above."),
+                ""]
+    out += ["## Headline", "", "| figure | value |", "| --- | --- |"]
     out += [f"| {a} | {b} |" for a, b in headline(r)]
 
     out += ["", "## On the ATmega328P: one controller evaluation, table against float", "",
@@ -349,6 +385,7 @@ def markdown(r: dict, command: str) -> str:
         out.append(f"| {s['rate_hz']:g} | {s['poses_sent']} | {s['send_interval_ms_median']:g} | "
                    f"{j['p50']:g} | {j['p99']:g} | {j['max']:g} | {s['seq_consecutive']} | "
                    f"{s['valid_without_telemetry']} | {lat['p50']:g} |")
+    out += batch_markdown(r.get("batch"))
     out += ["", "## Machine", "", "| | |", "| --- | --- |"]
     for k in ("cpu", "cores", "os", "python", "gcc", "avr_gcc", "simavr", "commit", "tree",
               "date_utc",
@@ -357,6 +394,39 @@ def markdown(r: dict, command: str) -> str:
         out.append(f"| {k} | {', '.join(map(str, v)) if isinstance(v, list) else v} |")
     out.append("")
     return "\n".join(out)
+
+
+def batch_markdown(b: dict | None) -> list[str]:
+    """The batch engine's section (issue 13's target: 1,000 x 90 s in <= 60 s, aim 10 s)."""
+    if not b:
+        return []
+    one, two, single = b["batch"]["jobs_1"], b["batch"]["jobs_2"], b["single_run"]
+    return ["", "## Batch closed-loop engine against single runs", "",
+            (f"Reproduce: `python3 benchmarks/batch_speed.py --starts {b['starts']} --duration "
+             f"{b['simulated_s_per_run']:g} --single {single['runs_timed']}`"), "",
+            (f"Method: {b['starts']:,} starts of the region-of-attraction sweep (y0 x theta0 grid, "
+             f"goal {b['goal']}, `{b['preset']}`, {b['simulated_s_per_run']:g} s simulated each, "
+             "`sil` engine) through `mamr_host.batch.run_batch` (every firmware core, mocap and "
+             "robot stepped together in C), wall clock of the whole call; against "
+             f"`closed_loop.run` of {single['runs_timed']} of the same starts one after another "
+             "(the single-run engine), projected to the whole sweep. The sampled starts' "
+             f"summaries equal the single runs': {'yes' if b['sample_equal_to_single_run'] else '**no**'}. "
+             "Load average at start: "
+             f"{', '.join(map(str, b['load_average_1_5_15_at_start']))}."), "",
+            "| engine | wall s | CPU s | runs per s | simulated s per wall s |",
+            "| --- | ---: | ---: | ---: | ---: |",
+            (f"| batch, 1 process | {one['wall_s']:g} | {one.get('cpu_s', '-')} | "
+             f"{one['runs_per_s']:g} | {one['sim_s_per_wall_s']:,.0f} |"),
+            (f"| batch, 2 processes | {two['wall_s']:g} | {two.get('cpu_s', '-')} | "
+             f"{two['runs_per_s']:g} | {two['sim_s_per_wall_s']:,.0f} |"),
+            (f"| single runs, 1 process (projected from {single['wall_s_per_run']:g} s per run) | "
+             f"{single['projected_wall_s_1_job']:,.0f} | {single.get('projected_cpu_s', '-')} | "
+             f"{1 / single['wall_s_per_run']:.2f} | {single['sim_s_per_wall_s']:g} |"),
+            (f"| single runs, 2 processes (projected) | {single['projected_wall_s_2_jobs']:,.0f} | "
+             f"{single.get('projected_cpu_s', '-')} | {2 / single['wall_s_per_run']:.2f} | "
+             f"{2 * single['sim_s_per_wall_s']:g} |"), "",
+            (f"Parked: {b['parked']:,} of {b['starts']:,}. Speed-up on 2 processes: "
+             f"{b['speedup_2_jobs_vs_single_run_2_jobs']:g}x.")]
 
 
 def _run_in_export(args) -> int:
@@ -396,6 +466,25 @@ README_BEGIN = "<!-- benchmarks:begin (written by benchmarks/run_all.py) -->"
 README_END = "<!-- benchmarks:end -->"
 
 
+def _avr_machine(r: dict) -> dict:
+    """The machine record of the run that measured the AVR figures (a partial re-run of them
+    counts)."""
+    part = r.get("partial")
+    if part and {"avr_micro", "firmware"} & set(part["measured"]):
+        return part["machine"]
+    return r["machine"]
+
+
+def _compiler_note(mach: dict) -> str:
+    """Which compiler made the AVR figures, and why a user's image differs."""
+    return (f"Every AVR figure here was measured on the offline build: {mach.get('avr_gcc', '?')} "
+            f"(Debian's gcc-avr) with Debian's Arduino core {mach.get('arduino_core') or '?'} "
+            "(`mamr-host firmware build`). `pio run` builds the image a user flashes with "
+            "PlatformIO's toolchain (avr-gcc 7.3 and a newer Arduino core): a different binary, "
+            "not measured here, so its cycles and bytes differ somewhat; the budgets asserted in "
+            "tests/pil and the 24 KB flash budget keep margin for that.")
+
+
 def readme_section(r: dict) -> str:
     """The README's Benchmarks section body: the headline rows of this run, nothing typed."""
     mach = r["machine"]
@@ -404,7 +493,9 @@ def readme_section(r: dict) -> str:
              f"`python3 benchmarks/run_all.py` ({_minutes(r)} on this machine; it rewrites "
              "[benchmarks/RESULTS.md](benchmarks/RESULTS.md), with the method and the "
              "reproducing command of every figure, and this table). AVR figures are simulated "
-             "ATmega328P cycles in simavr, exact; host figures are wall clock on "
+             f"ATmega328P cycles in simavr, exact, of the offline build ({_avr_machine(r).get('avr_gcc', '?')}, "
+             f"Arduino core {_avr_machine(r).get('arduino_core') or '?'}; `pio run` uses avr-gcc 7.3: a different "
+             "binary); host figures are wall clock on "
              f"{mach['cpu']} ({mach['cores']} shared cores), commit {mach['commit']}."), "",
              "| figure | value |", "| --- | --- |"]
     lines += [f"| {a} | {b} |" for a, b in headline(r)]
@@ -435,18 +526,34 @@ def main() -> int:
                     help="measure the working tree as it is; by default a clean export of HEAD "
                          "is measured, so uncommitted edits (yours or a colleague's, half done) "
                          "cannot mix into the figures")
+    ap.add_argument("--only", metavar="STEP[,STEP]",
+                    help=f"measure only these steps ({', '.join(STEPS)}) and keep the others' "
+                         "figures from the existing --json file, e.g. --only batch")
     ap.add_argument("--readme", type=Path, help=argparse.SUPPRESS)  # set for the export run
     args = ap.parse_args()
+    only = STEPS
+    if args.only:
+        only = tuple(x.strip() for x in args.only.split(",") if x.strip())
+        unknown = sorted(set(only) - set(STEPS))
+        if unknown:
+            ap.error(f"--only: unknown step(s) {unknown}; valid: {', '.join(STEPS)}")
     if not args.worktree:
         return _run_in_export(args)
     cfg = QUICK if args.quick else FULL
     t0 = time.perf_counter()
-    results = run(cfg, log=lambda s: print(s, file=sys.stderr, flush=True))
-    results["total_wall_s"] = round(time.perf_counter() - t0, 1)
+    json_path = args.json or args.out.with_suffix(".json")
+    previous = None
+    if set(only) != set(STEPS):
+        if not json_path.is_file():
+            ap.error(f"--only needs the earlier figures in {json_path} (not found)")
+        previous = json.loads(json_path.read_text())
+    results = run(cfg, log=lambda s: print(s, file=sys.stderr, flush=True), only=only,
+                  previous=previous)
+    if previous is None:
+        results["total_wall_s"] = round(time.perf_counter() - t0, 1)
     command = "python3 benchmarks/run_all.py" + (" --quick" if args.quick else "")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(markdown(results, command))
-    json_path = args.json or args.out.with_suffix(".json")
     json_path.write_text(json.dumps(results, indent=2, default=str) + "\n")
     print(f"wrote {args.out} and {json_path} in {results['total_wall_s']:g} s")
     default_out = args.out.resolve() == (ROOT / "benchmarks" / "RESULTS.md").resolve()

@@ -290,6 +290,65 @@ def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None =
     return lib
 
 
+# The batch engine's host-only C (mamr_host.batch): a driver that steps N cores (of a core
+# library from build_core_library, called through its public API), mocap models and robots
+# together. No FMA contraction: the driver's doubles must round
+# exactly as the Python dynamics model's do (tests/host/test_batch_dynamics.py).
+BATCH_DIR_REL = Path("host/mamr_host/batch")
+BATCH_CFLAGS = HOST_CFLAGS + ["-ffp-contract=off"]
+
+
+def numpy_random_c() -> tuple[Path, Path]:
+    """(include dir, static library) of numpy's C random API (``numpy/random/bitgen.h``,
+    ``libnpyrandom.a``): the batch engine draws each experiment's mocap noise from its own
+    Generator with the very functions Generator.random() and .normal() use."""
+    import numpy
+
+    lib = Path(numpy.__file__).parent / "random" / "lib" / "libnpyrandom.a"
+    inc = Path(numpy.get_include())
+    if not (lib.is_file() and (inc / "numpy" / "random" / "bitgen.h").is_file()):
+        raise UserError(f"numpy {numpy.__version__} has no C random API here ({lib}); the "
+                        "batch engine needs it (any numpy wheel >= 1.19 ships it)")
+    return inc, lib
+
+
+def build_batch_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
+    """Compile the batch driver into ``out_dir`` (cached by content hash, as
+    :func:`build_core_library`; the core's headers give it the types and the POSE layout);
+    returns the shared library."""
+    import numpy
+
+    compiler = cc or os.environ.get("CC", "gcc")
+    if not shutil.which(compiler):
+        raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
+    np_inc, np_random = numpy_random_c()
+    _core, headers = core_sources(project_dir)  # the core itself stays in its own library
+    batch_dir = project_dir / BATCH_DIR_REL
+    sources = sorted(batch_dir.glob("*.c"))
+    headers = headers + sorted(batch_dir.glob("*.h"))
+    digest = hashlib.sha256(" ".join([compiler, numpy.__version__, str(np_random)]
+                                     + BATCH_CFLAGS).encode())
+    for path in sources + headers:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lib = out_dir / f"libmamr_batch-{digest.hexdigest()[:16]}.so"
+    if lib.exists():
+        return lib
+    with tempfile.NamedTemporaryFile(dir=out_dir, suffix=".so", delete=False) as tmp:
+        tmp_path = Path(tmp.name)
+    try:
+        _run([compiler] + BATCH_CFLAGS + [f"-I{project_dir / INCLUDE_DIR_REL}",
+             f"-I{project_dir / CORE_DIR_REL}", f"-I{batch_dir}", f"-I{np_inc}",
+             "-o", str(tmp_path)]
+             + [str(s) for s in sources] + [str(np_random), "-lm"],
+             "compiling the batch engine for the host")
+        os.replace(tmp_path, lib)
+    finally:
+        tmp_path.unlink(missing_ok=True)
+    return lib
+
+
 def build_fuzzer(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
     """Build ``firmware/fuzz/fuzz_core.c`` with the core under ASan + UBSan (any UB aborts).
 

@@ -25,18 +25,44 @@ capture and integration (the same on sim and sweep):
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
+    from . import validate as V
+
+    def checked(option: str, bad: list[str], example: str):
+        """The option's own parser (below) as the validation layer's check: refused at parse
+        time, one line; the text is kept for :func:`scenario_changes`."""
+        def parse(text: str) -> str:
+            _parse_one(option, text)
+            return text
+
+        return V.parsed(parse, bad=bad, kind=option.lstrip("-"), keep_text=True, example=example)
+
     g = p.add_argument_group("capture, firmware parameters, integration")
     g.add_argument("--mocap-noise", metavar="DEG,MM",
+                   type=checked("--mocap-noise", ["", "0.3", "nan,1", "-1,1", "0.3,inf"], "0.3,1"),
                    help="1-sigma mocap noise: heading in deg, position in mm (default 0,0)")
-    g.add_argument("--latency-ms", type=str, metavar="MS", help="mocap latency, ms (default 0)")
-    g.add_argument("--rate-hz", type=str, metavar="HZ", help="pose rate, Hz (default 100)")
+    g.add_argument("--latency-ms", metavar="MS",
+                   type=checked("--latency-ms", ["", "-1", "nan", "1e9"], "30"),
+                   help="mocap latency, ms (default 0)")
+    g.add_argument("--rate-hz", metavar="HZ", type=checked("--rate-hz", ["", "0", "inf", "x"], "100"),
+                   help="pose rate, Hz (default 100)")
     g.add_argument("--dropout", metavar="P[,BURST]",
+                   type=checked("--dropout", ["", "1.5", "nan", "0.1,2,3", "0.5,0.1"], "0.05,3"),
                    help="fraction of frames lost (0..0.99), optional mean burst length in frames")
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   type=V.param_assignment(keep_text=True),
                    help="firmware parameter by its protocol name (repeatable; "
                         "`mamr-host params --help` and docs/protocol.md list them)")
-    g.add_argument("--substep-ms", type=str, metavar="MS",
+    g.add_argument("--substep-ms", metavar="MS",
+                   type=checked("--substep-ms", ["", "0", "-1", "nan", "100"], "0.5"),
                    help="integration sub-step of the dynamics model, ms (default 0.5)")
+
+
+def _parse_one(option: str, text: str) -> None:
+    """Validate one option's text as :func:`scenario_changes` reads it (raises UserError)."""
+    ns = argparse.Namespace(mocap_noise=None, latency_ms=None, rate_hz=None, dropout=None,
+                            param=[], substep_ms=None)
+    setattr(ns, option.lstrip("-").replace("-", "_"), text)
+    scenario_changes(ns)
 
 
 def _number(text: str, option: str, expected: str, lo: float, hi: float,

@@ -42,7 +42,9 @@ def test_seed_corpus_reaches_every_mode_nak_reason_and_eeprom_status():
         if seen["eeprom"] is not None:
             statuses.add(seen["eeprom"])
     assert modes == set(MODE.values())
-    assert naks == set(NAK.values())
+    # FAULT and EEPROM come only from the board's HAL (mamr_core_faults, mamr_core_eeprom_saved),
+    # which the fuzzer has not: test_faults.py reaches them on the AVR image in PIL
+    assert naks == set(NAK.values()) - {NAK["FAULT"], NAK["EEPROM"]}
     assert {EEPROM[s] for s in ("OK", "BLANK", "BAD_MAGIC", "BAD_LAYOUT", "BAD_RANGE")} <= statuses
     assert steps > 100
 
@@ -76,7 +78,8 @@ MUTANTS = {
         "mamr_ctrl.c", "        c->mode = MAMR_MODE_SAFE;\n        outputs_halt(c);",
         "        (void)outputs_halt;"),
     "crc_not_checked": (
-        "mamr_frame.c", "return mamr_crc16(rx->buf, n) == want ? MAMR_FRAME_OK : MAMR_FRAME_ERR_CRC;",
+        "mamr_frame.c",
+        "return (uint16_t)(rx->crc ^ MAMR_CRC16_XOROUT) == want ? MAMR_FRAME_OK : MAMR_FRAME_ERR_CRC;",
         "(void)want; return MAMR_FRAME_OK;"),
     "start_keeps_old_brakes": (
         "mamr_ctrl.c", "    c->drive_mN = 0;\n    c->brake1 = 0;\n    c->brake2 = 0;\n}",
