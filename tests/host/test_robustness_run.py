@@ -74,12 +74,12 @@ def test_blind_mocap_is_classified_safe(tmp_path, capsys):
 def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["robustness", "lab", "--param", "no_such=1", "--out", str(tmp_path)]) == 2
     assert "--param: unknown parameter 'no_such'" in capsys.readouterr().err
-    assert main(["robustness", "lab", "--param", "rate_alpha_q8=999"]) == 2
-    assert "1..256" in capsys.readouterr().err
+    assert main(["robustness", "lab", "--param", "est_alpha_q8=999"]) == 2
+    assert "est_alpha_q8: expected 1..255" in capsys.readouterr().err
     bad = tmp_path / "p.toml"
-    bad.write_text("[params]\nrate_alpha_q8 = 999\n")
+    bad.write_text("[params]\nest_alpha_q8 = 999\n")
     assert main(["robustness", "lab", "--params", str(bad)]) == 2
-    assert "rate_alpha_q8: expected an integer in [1, 256]" in capsys.readouterr().err
+    assert "est_alpha_q8: expected an integer in [1, 255]" in capsys.readouterr().err
     with pytest.raises(UserError, match="dask://HOST:PORT"):
         make_executor("dask://nohostport")
 

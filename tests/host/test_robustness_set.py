@@ -114,9 +114,9 @@ def test_a_sample_becomes_robot_mocap_and_scenario():
     assert mocap.latency == pytest.approx(0.020)
     c0, goal = sampling.start_goal(s, q)
     assert c0 == (0.0, -0.4, 0.0) and (goal.x, goal.y, goal.beta_deg) == (7.0, 0.0, 0.0)
-    exps = sampling.experiments(s, sampling.draw(s, 3, seed=0), {"rate_alpha_q8": 8})
+    exps = sampling.experiments(s, sampling.draw(s, 3, seed=0), {"est_alpha_q8": 128})
     assert len({e.seed for e in exps}) == 3
-    assert all(e.scenario.duration == 30.0 and e.scenario.params == {"rate_alpha_q8": 8}
+    assert all(e.scenario.duration == 30.0 and e.scenario.params == {"est_alpha_q8": 128}
                for e in exps)
 
 

@@ -30,7 +30,7 @@ y = { uniform = [0.3, 0.6] }
 x = 2.3
 """
 # Firmware parameters only: every candidate runs the committed table, no compile per candidate.
-PARAM_KNOBS = "align_drive_mN,rate_alpha_q8"
+PARAM_KNOBS = "align_drive_mN,est_alpha_q8"
 
 
 def test_knobs_round_trip_the_start_design():
@@ -117,7 +117,7 @@ def test_cli_writes_a_spec_that_codegen_compiles(tmp_path, capsys):
     assert tuned.inputs == load_spec(DEFAULT_SPEC).inputs  # no membership knob searched
     for suffix in (".params.toml", ".report.md", ".png", ".json", ".ckpt"):
         assert out.with_suffix(suffix).is_file(), suffix
-    assert "rate_alpha_q8 = " in out.with_suffix(".params.toml").read_text()
+    assert "est_alpha_q8 = " in out.with_suffix(".params.toml").read_text()
     assert main(["robustness", str(tmp_path / "tiny.toml"), "--samples", "1", "--spec",
                  str(out), "--params", str(out.with_suffix(".params.toml")),
                  "--executor", "local:1", "--out", str(tmp_path / "m")]) == 0

@@ -15,7 +15,7 @@ examples:
   mamr-host robustness lab.toml                        shipped set, 256 samples, all cores
   mamr-host robustness lab.toml --samples 2000 --seed 1 --out lab-map
   mamr-host robustness my_robot.toml --spec tuned.toml --params tuned.params.toml
-  mamr-host robustness lab --param rate_alpha_q8=8 --json
+  mamr-host robustness lab --param est_beta_q16=800 --json
   mamr-host robustness lab --executor dask://scheduler:8786
 
 SET is a file, or the name of a shipped set (lab, lab_any_goal); the format is in

@@ -21,7 +21,7 @@ EPILOG = """\
 examples:
   mamr-host tune lab.toml -o tuned.toml                         all knobs, CMA-ES seed 0
   mamr-host tune lab.toml -o tuned.toml --samples 64 --generations 12 --popsize 10
-  mamr-host tune my_robot.toml --spec paper.toml -o mine.toml --knobs brake.threshold,rate_alpha_q8
+  mamr-host tune my_robot.toml --spec paper.toml -o mine.toml --knobs brake.threshold,est_beta_q16
   mamr-host tune lab.toml -o tuned.toml                         (again: resumes from tuned.ckpt)
   mamr-host tune lab.toml -o tuned.toml --executor dask://scheduler:8786
 

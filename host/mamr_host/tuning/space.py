@@ -60,7 +60,8 @@ KNOBS: tuple[Knob, ...] = (
     _param("align_drive_mN", 2000, 8000), _param("drive_min_mN", 1000, 6000),
     _param("drive_max_mN", 4000, 15000), _param("kp_x_mN_per_m", 2000, 20000),
     _param("tol_y_um", 10000, 45000), _param("tol_theta_bam", 182, 910),
-    _param("dwell_ms", 100, 1500), _param("rate_alpha_q8", 4, 64),
+    _param("dwell_ms", 100, 1500), _param("est_alpha_q8", 64, 255),
+    _param("est_beta_q16", 100, 3000),
 )
 DEFAULT_KNOBS = tuple(k.name for k in KNOBS)
 
