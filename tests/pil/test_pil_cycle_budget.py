@@ -39,13 +39,17 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 # took 1,498, rx + tx 7,988 and pose->brake 6,429):
 #   18x17x17 int8: lookup 491 (mean 382); rx call 4,151 (in APPROACH_X); rx + tx 6,423;
 #                  pose->brake 5,442 (mean 4,682: where the UART interrupts fall moves the max)
+#   then protocol 2 (fault fields, halt reason) and the alpha-beta heading tracker with the
+#   re-alignment and no-progress checks (issue 12), re-measured on the merged image:
+#                  lookup 494 (mean 387); rx call 5,442 (in APPROACH_X); rx + tx 7,780;
+#                  pose->brake 6,056 (mean 5,395)
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 505, "lut_mean": 400, "step_rx": 4_280, "step": 6_620, "brake": 5_610},
+    (18, 17, 17, 8): {"lut": 510, "lut_mean": 400, "step_rx": 5_610, "step": 8_020, "brake": 6_240},
 }
 
 
