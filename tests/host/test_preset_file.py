@@ -134,6 +134,7 @@ def test_robustness_and_tune_take_a_preset_file_for_the_sets_base(tmp_path):
             args.samples = 1
         uset = load(args)
         assert uset.preset == str(lab.resolve()) and get_preset(uset.preset).I == 0.25
-    bad = parser.parse_args(["robustness", "lab", "--preset", str(tmp_path / "none.toml")])
-    with pytest.raises(ParameterError, match="not found"):
-        load(bad)
+    # A missing preset file is refused while the arguments are parsed (exit 2, one line).
+    with pytest.raises(SystemExit) as exc:
+        parser.parse_args(["robustness", "lab", "--preset", str(tmp_path / "none.toml")])
+    assert exc.value.code == 2
