@@ -75,7 +75,7 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["robustness", "lab", "--param", "no_such=1", "--out", str(tmp_path)]) == 2
     assert "--param: unknown parameter 'no_such'" in capsys.readouterr().err
     assert main(["robustness", "lab", "--param", "est_alpha_q8=999"]) == 2
-    assert "1..255" in capsys.readouterr().err
+    assert "est_alpha_q8: expected 1..255" in capsys.readouterr().err
     bad = tmp_path / "p.toml"
     bad.write_text("[params]\nest_alpha_q8 = 999\n")
     assert main(["robustness", "lab", "--params", str(bad)]) == 2
