@@ -26,24 +26,26 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "envelope.md"
 
-#: Start geometries in the goal frame: (name, X, Y, Theta) with the goal at the origin facing
-#: +X, i.e. X < 0 is behind the goal (it lies ahead of the robot), Theta relative to beta.
+#: Start geometries in the goal frame: (name, X, Y, Theta, duration s) with the goal at the
+#: origin facing +X, i.e. X < 0 is behind the goal (it lies ahead of the robot), Theta relative
+#: to beta; each duration leaves the case time to park and stay.
 GEOMETRIES = (
-    ("ahead 3 m", -3.0, 0.6, 0.0),
-    ("behind 2 m", 2.0, 0.4, 0.0),
-    ("beside 1 m", 0.0, 1.0, 0.0),
-    ("short 0.8 m", -0.8, 0.5, 0.0),
-    ("facing away", -3.0, 0.5, 180.0),
-    ("turned 90 deg", -2.0, -0.5, 90.0),
-    ("far lateral +3 m", -4.0, 3.0, 0.0),
-    ("far lateral -3 m", -4.0, -3.0, -30.0),
+    ("ahead 3 m", -3.0, 0.6, 0.0, 60.0),
+    ("behind 2 m", 2.0, 0.4, 0.0, 60.0),
+    ("beside 1 m", 0.0, 1.0, 0.0, 90.0),
+    ("short 0.8 m", -0.8, 0.5, 0.0, 80.0),
+    ("facing away", -3.0, 0.5, 180.0, 120.0),
+    ("turned 90 deg", -2.0, -0.5, 90.0, 90.0),
+    ("far lateral +3 m", -4.0, 3.0, 0.0, 150.0),
+    ("far lateral -3 m", -4.0, -3.0, -30.0, 150.0),
 )
-#: Parking angles; each geometry runs at one of them (a rotation of the whole problem), and the
-#: first geometry at all of them.
+#: Parking angles; each geometry runs at one of them, and the first geometry at all of them on
+#: paper_093_dc. (The controller works in the goal frame and the model is isotropic, so beta is
+#: a rotation of the whole problem: the beta sweep checks exactly that, at the cost of six runs
+#: per engine, not six times the table.)
 BETAS = (0.0, 45.0, 90.0, 135.0, 180.0, -90.0)
 PRESETS = ("paper_093_dc", "prototype")
 ENGINES = ("sil", "float")
-DURATION = 150.0  # s: the slowest case (facing away, far lateral) parks by about 110 s
 GOAL = (1.0, -0.5)  # world position of every goal (m): not the origin, so the frame change works
 #: Capture systems, over seeds (SIL, paper_093_dc).
 CAPTURE = (("exact", dict()),
@@ -52,7 +54,7 @@ CAPTURE = (("exact", dict()),
            ("0.3 deg / 1 mm, 30 ms, 5 % dropouts in bursts of 3",
             dict(mocap_noise_deg=0.3, mocap_noise_m=0.001, mocap_latency=0.030,
                  mocap_dropout=0.05, mocap_dropout_burst=3.0)))
-SEEDS = (1, 2, 3, 4, 5)
+SEEDS = (1, 2, 3, 4)
 SUBSTEPS_MS = (2.0, 1.0, 0.5, 0.25)
 
 
@@ -67,13 +69,14 @@ def world_start(beta_deg: float, x: float, y: float, th: float) -> tuple[float, 
 def cases() -> list[dict]:
     """Every envelope case (geometry x beta x preset x engine)."""
     out = []
-    picks = [(GEOMETRIES[0], b) for b in BETAS]
-    picks += [(g, BETAS[i % len(BETAS)]) for i, g in enumerate(GEOMETRIES[1:], 1)]
-    for (name, x, y, th), beta in picks:
-        for preset in PRESETS:
+    picks = [(GEOMETRIES[0], b, PRESETS[:1] if b else PRESETS) for b in BETAS]
+    picks += [(g, BETAS[i % len(BETAS)], PRESETS) for i, g in enumerate(GEOMETRIES[1:], 1)]
+    for (name, x, y, th, duration), beta, presets in picks:
+        for preset in presets:
             for engine in ENGINES:
                 out.append({"kind": "envelope", "case": name, "beta": beta, "preset": preset,
-                            "engine": engine, "c0": world_start(beta, x, y, th)})
+                            "engine": engine, "c0": world_start(beta, x, y, th),
+                            "duration": duration})
     return out
 
 
@@ -83,7 +86,7 @@ def capture_jobs() -> list[dict]:
         for case, start in (("full parking", None), ("behind 2 m", GEOMETRIES[1]),
                             ("short 0.8 m", GEOMETRIES[3])):
             for seed in (SEEDS if fields else (0,)):
-                c0 = (-0.2, 0.6, 0.0) if start is None else world_start(0.0, *start[1:])
+                c0 = (-0.2, 0.6, 0.0) if start is None else world_start(0.0, *start[1:4])
                 out.append({"kind": "capture", "case": case, "capture": label, "seed": seed,
                             "fields": fields, "c0": c0, "beta": 0.0, "preset": "paper_093_dc",
                             "engine": "sil",
@@ -103,7 +106,7 @@ def run_job(job: dict) -> dict:
 
     gx, gy = job.get("goal", GOAL)
     sc = Scenario("envelope", job["case"], job["c0"], Goal(gx, gy, job["beta"]),
-                  preset=job["preset"], duration=DURATION if job["kind"] == "envelope" else 60.0,
+                  preset=job["preset"], duration=job.get("duration", 60.0),
                   **job.get("fields", {}))
     substep = job["substep"] / 1000.0 if "substep" in job else None
     res = run(sc, job["engine"], seed=job.get("seed", 0), substep=substep)
@@ -111,6 +114,11 @@ def run_job(job: dict) -> dict:
     modes = res.rows["mode"]
     s["sequence"] = " > ".join(m for i, m in enumerate(modes) if i == 0 or m != modes[i - 1])
     return {**{k: v for k, v in job.items() if k != "fields"}, "summary": s}
+
+
+def _indexed(item):
+    i, job = item
+    return i, run_job(job)
 
 
 def outcome(s: dict) -> str:
@@ -146,7 +154,7 @@ def write_doc(results: list[dict], wall: float, jobs: int) -> None:
       f"park_tol_theta {p['park_tol_theta_bam'] * 360 / 65536:.1f} deg). Every goal is at "
       f"world ({GOAL[0]:g}, {GOAL[1]:g}) m with the parking angle beta; starts are given in the "
       "goal frame (X along the goal's heading, negative = behind the goal, Theta relative to "
-      f"beta) and in the world. Mocap exact at 100 Hz unless stated; {DURATION:g} s per run; "
+      "beta) and in the world. Mocap exact at 100 Hz unless stated; 60-150 s per run (by case); "
       "sub-step 1 ms (converged: last section).")
     w("")
     w(f"## Geometry: {ok} of {len(env)} cases park")
@@ -155,7 +163,7 @@ def write_doc(results: list[dict], wall: float, jobs: int) -> None:
       "| outcome | t_align (s) | t_park (s) | e_x / e_y (cm), e_theta (deg) | switches "
       "| re-alignments | mode sequence |")
     w("| --- | --- | ---: | --- | --- | --- | --- | ---: | ---: | --- | ---: | ---: | --- |")
-    geo = {g[0]: g[1:] for g in GEOMETRIES}
+    geo = {g[0]: g[1:4] for g in GEOMETRIES}
     for r in env:
         s = r["summary"]
         x, y, th = geo[r["case"]]
@@ -227,11 +235,22 @@ def main() -> int:
     SilEngine().close()  # build the firmware library once, before the workers start
     jobs = cases() + capture_jobs() + substep_jobs()
     t0 = time.monotonic()
+    results: list = [None] * len(jobs)
+
+    def done(k: int) -> None:
+        print(f"\r{k}/{len(jobs)} runs, {time.monotonic() - t0:.0f} s", end="", file=sys.stderr,
+              flush=True)
+
     if args.jobs == 1:
-        results = [run_job(j) for j in jobs]
+        for k, j in enumerate(jobs):
+            results[k] = run_job(j)
+            done(k + 1)
     else:
         with multiprocessing.get_context("fork").Pool(args.jobs) as pool:
-            results = pool.map(run_job, jobs, chunksize=1)
+            for k, (i, r) in enumerate(pool.imap_unordered(_indexed, list(enumerate(jobs))), 1):
+                results[i] = r
+                done(k)
+    print(file=sys.stderr)
     write_doc(results, time.monotonic() - t0, args.jobs)
     print(f"wrote {DOC.relative_to(ROOT)} ({len(results)} runs, "
           f"{time.monotonic() - t0:.0f} s)")

@@ -36,6 +36,16 @@ MAX_FIG_BYTES = 150_000
 ROW_N_OURS = 'N = "N N P   | N N P   | N N P"'
 ROW_N_PRINTED = 'N = "P N N   | P N N   | P N N"'
 
+# Times of the paper's scenarios (t_align, t_park, s) in docs/paper-reproduction.md at b4814cf,
+# the controller before issue 12 (differenced-heading rate filter, ALIGN always forward,
+# PARKED on |e_x| alone): the report explains every change beyond 10 %.
+BEFORE_ISSUE_12 = {
+    "full_parking": (19.1, 26.6), "free_x": (19.8, 19.8), "hf_y0.8_th-40": (19.9, 27.7),
+    "hf_y0.5_th30": (23.2, 26.9), "hf_y-0.5_th-40": (25.1, 25.6), "wide_y1_th0": (28.4, 49.1),
+    "wide_y1_th-60": (21.2, 46.2), "wide_y1_th60": (39.2, 56.1), "wide_y1.5_th0": (40.1, 55.7),
+    "wide_y1.5_th-60": (30.3, 51.3), "wide_y1.5_th60": (50.7, 62.6), "beta22": (23.3, 44.5),
+}
+
 # How the design got here (old -> new, and why); the evidence is in the tables this script
 # writes. Values that are still in force are read from the spec and PARAMS, not from here.
 TUNING = [
@@ -74,12 +84,12 @@ TUNING = [
      ("the rollers slow the turn-out pulses; 4.5 N (0.12 m/s) brings the alignment back to "
       "about 20 s, the paper's figure")),
     ("heading-rate estimate (issue 12)", "rate_alpha_q8 = 16: a first-order filter of "
-     "differenced headings", "an alpha-beta heading tracker on the capture clock, "
-     "est_alpha_q8 = 192, est_beta_q16 = 400",
+     "differenced headings", "an alpha-beta heading tracker on the capture clock with the "
+     "brakes as known input: est_alpha_q8 = 192, est_beta_q16 = 700, est_coast_q8 = 128",
      ("0.3 deg of heading noise with 30 ms latency gave 500-1,100 brake switches and no park "
-      "with the filter; the tracker parks it with 26-34 (13 without noise). Its slow pole "
-      "(~1.3 s) limit-cycles the 8 N x approach of the beta22 and wide runs, which park "
-      "later: docs/envelope.md and docs/controller.md")),
+      "with the filter; the tracker parks it with 26-30 (19 without noise). Without the known "
+      "input (released brakes: the rollers stop the turn) the tracker's low rate gain lagged "
+      "the 8 N x approach and beta22 parked 55 % later: docs/controller.md")),
     ("rate_alpha_q8 (before the tracker)", "96 (time constant 26 ms)", "16 (160 ms)",
      ("the heading rate is a difference of mocap headings: with 0.2 deg of heading noise at "
       "100 Hz the old filter passed about 14 deg/s of noise into de_theta and the brakes "
@@ -302,7 +312,41 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
       "with F just inside the band for seconds (far from the axis e_y is saturated, so F barely "
       "changes), the two cross the threshold at different times, one of them fires one more "
       "pulse, and the runs part by centimetres; the long 90 s runs and the increased-friction "
-      "runs show it (see Known gaps).")
+      "runs show it (see Known gaps). Since the heading tracker (issue 12) the per-sample "
+      "bound tests/sil/test_scenarios.py asserts is 10 cm / 3.5 deg: the tracker's slow pole "
+      "carries such a one-period difference for about a second.")
+    w("")
+    w("### Times against the controller before issue 12")
+    w("")
+    w("| scenario | t_align before -> now (s) | t_park before -> now (s) | change of t_park | "
+      "brake switches now | x approach: brake switches, s |")
+    w("| --- | --- | --- | ---: | ---: | --- |")
+    slower = []
+    for name in SCENARIOS:
+        s = res[f"sil:{name}"]["summary"]
+        rows = res[f"sil:{name}"]["rows"]
+        ta, tp = BEFORE_ISSUE_12[name]
+        now = s["t_park"]
+        change = (now - tp) / tp * 100 if now is not None else float("nan")
+        ax = rows["mode"] == "APPROACH_X"
+        ax_sw = int(np.count_nonzero(np.diff(rows["brake1"][ax])) +
+                    np.count_nonzero(np.diff(rows["brake2"][ax])))
+        ax_t = float(ax.sum()) * float(rows["t"][1] - rows["t"][0])
+        if abs(change) > 10:
+            slower.append((name, change, ax_sw, ax_t))
+        w(f"| {name} | {ta:g} -> {_t(s['t_align'])} | {tp:g} -> {_t(now)} | {change:+.0f} % | "
+          f"{s['brake_switches']} | {ax_sw}, {ax_t:.1f} |")
+    w("")
+    if slower:
+        w("Changes beyond 10 %: " + "; ".join(
+            f"{n} {c:+.0f} % (x approach {t:.1f} s with {k} brake switches)"
+            for n, c, k, t in slower) + ". The cause is the heading tracker: its rate estimate "
+          "lags the faster turns of the 8 N x approach more than the old filter did (which, "
+          "fast but noise-blind, did not park at all with capture noise), so the robot "
+          "limit-cycles there with brake pulses that slow it; docs/controller.md ('The "
+          "price') has the trade and the measured alternatives.")
+    else:
+        w("No t_park changed by more than 10 %.")
     w("")
     w("## Scenario by scenario")
     for name, sc in SCENARIOS.items():
@@ -460,11 +504,11 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
       "would take a band edge F crosses steeply (F depends little on e_y where e_y saturates) "
       "or a table accurate to about 0.002 there.")
     w("- **Heading tracker: noise against lag.** The alpha-beta tracker that replaced the "
-      "differenced-heading filter keeps 0.3 deg of heading noise out of the brakes, but its "
-      "slow pole lags the turn rate of the faster (8 N) x approach: beta22 and the wide runs "
-      "limit-cycle at about 1.5 deg there and park later than with the old filter (times in "
-      "the table; docs/controller.md). A tracker told the brake commands (a known input) "
-      "could have both; not done.")
+      "differenced-heading filter keeps 0.3 deg of heading noise out of the brakes with a low "
+      "rate gain; the lag that costs is made up by a known input (released brakes: the "
+      "rollers stop the turn), not by a faster gain. What is left is in the table of times "
+      "above and in docs/controller.md; the model of an engaged brake (the rate rising to "
+      "about speed / pivot radius) is not in the tracker.")
     if proto["converged"]:
         w(f"- **The `prototype` preset parks, but roughly** ({proto['brake_switches']} brake "
           "switches, against about 20 on paper_093_dc). Its inertia is a sixth of the paper's, "

@@ -316,7 +316,7 @@ PARAMS: tuple[Param, ...] = (
     P(14, "goal_beta_bam", "BAM", 0, -32768, 32767, "goal heading beta"),
     P(15, "free_x", "bool", 0, 0, 1, "1 = PARKED once y and theta converge (x free)"),
     P(16, "parked_brakes", "bool", 1, 0, 1, "brakes in PARKED: 0 off (the paper), 1 on"),
-    P(17, "est_beta_q16", "1/65536", 400, 0, 16384,
+    P(17, "est_beta_q16", "1/65536", 700, 0, 16384,
       "heading tracker: rate gain beta/65536 (rate += beta * residual / dt)"),
     P(18, "realign_max", "count", 3, 0, 255,
       "re-alignments allowed when the x approach ends outside park_tol_y / park_tol_theta; "
@@ -330,6 +330,9 @@ PARAMS: tuple[Param, ...] = (
       "the x approach)"),
     P(22, "park_tol_theta_bam", "BAM", 819, 0, 16384,
       "PARKED only with |e_theta| <= this (819 = 4.5 deg; wider than tol_theta)"),
+    P(23, "est_coast_q8", "1/256", 128, 0, 256,
+      "heading tracker's known input: share of the rate kept per pose while both brakes are "
+      "released (the omni rollers stop a coasting turn); 256 = no model"),
 )
 
 #: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).

@@ -7,7 +7,7 @@
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
 #define MAMR_PROTOCOL_VERSION 2u
-#define MAMR_PROTOCOL_HASH 0x12836E00UL /* reported in INFO */
+#define MAMR_PROTOCOL_HASH 0xE88DE258UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,8 +29,8 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0x00D5u /* digest of the param table */
-#define MAMR_EEPROM_IMAGE_LEN 98u
+#define MAMR_EEPROM_LAYOUT 0xC8E7u /* digest of the param table */
+#define MAMR_EEPROM_IMAGE_LEN 102u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
  * packing or alignment. */
@@ -116,7 +116,7 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_PROTECTION_HBRIDGE 2u /* H-bridge build: the PWM pin is an UNO pin (a pull-down keeps it low in reset) */
 
 /* Parameters: int32 in RAM and EEPROM; SET_PARAM checks [min, max]. */
-#define MAMR_PARAM_COUNT 23u
+#define MAMR_PARAM_COUNT 24u
 #define MAMR_PARAM_ALIGN_DRIVE_MN 0u /* [mN] constant drive force in ALIGN */
 #define MAMR_PARAM_KP_X_MN_PER_M 1u /* [mN/m] APPROACH_X gain: F = kp * e_x */
 #define MAMR_PARAM_DRIVE_MAX_MN 2u /* [mN] APPROACH_X saturation |F| <= max */
@@ -140,6 +140,7 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_PARAM_STALL_UM 20u /* [um] no-progress watchdog: progress = the centre moved this far along x or y */
 #define MAMR_PARAM_PARK_TOL_Y_UM 21u /* [um] PARKED only with |e_y| <= this (wider than tol_y, the ALIGN gate, for the drift of the x approach) */
 #define MAMR_PARAM_PARK_TOL_THETA_BAM 22u /* [BAM] PARKED only with |e_theta| <= this (819 = 4.5 deg; wider than tol_theta) */
+#define MAMR_PARAM_EST_COAST_Q8 23u /* [1/256] heading tracker's known input: share of the rate kept per pose while both brakes are released (the omni rollers stop a coasting turn); 256 = no model */
 /* X(id, default, min, max): defaults named MAMR_LUT_* come from mamr_lut_table.h */
 #define MAMR_PARAM_TABLE(X) \
     X(MAMR_PARAM_ALIGN_DRIVE_MN, 4500L, (-20000L), 20000L) \
@@ -159,12 +160,13 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
     X(MAMR_PARAM_GOAL_BETA_BAM, 0L, (-32768L), 32767L) \
     X(MAMR_PARAM_FREE_X, 0L, 0L, 1L) \
     X(MAMR_PARAM_PARKED_BRAKES, 1L, 0L, 1L) \
-    X(MAMR_PARAM_EST_BETA_Q16, 400L, 0L, 16384L) \
+    X(MAMR_PARAM_EST_BETA_Q16, 700L, 0L, 16384L) \
     X(MAMR_PARAM_REALIGN_MAX, 3L, 0L, 255L) \
     X(MAMR_PARAM_STALL_MS, 4000L, 0L, 60000L) \
     X(MAMR_PARAM_STALL_UM, 20000L, 1000L, 1000000L) \
     X(MAMR_PARAM_PARK_TOL_Y_UM, 45000L, 0L, 1000000L) \
     X(MAMR_PARAM_PARK_TOL_THETA_BAM, 819L, 0L, 16384L) \
+    X(MAMR_PARAM_EST_COAST_Q8, 128L, 0L, 256L) \
     /* end of table */
 
 /* POSE (host->robot): One mocap sample; a valid one runs one control step and is answered by TELEMETRY. */

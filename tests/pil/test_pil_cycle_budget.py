@@ -43,6 +43,8 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #   re-alignment and no-progress checks (issue 12), re-measured on the merged image:
 #                  lookup 494 (mean 387); rx call 5,442 (in APPROACH_X); rx + tx 7,780;
 #                  pose->brake 6,056 (mean 5,395)
+#   then the tracker's known input (est_coast_q8, one multiply): lookup 487 (mean 382); rx call
+#                  5,397; rx + tx 7,727; pose->brake 6,182 (mean 5,700): inside the budgets
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step

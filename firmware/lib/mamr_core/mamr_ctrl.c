@@ -326,8 +326,12 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     if (!c->have_pose) {
         mamr_est_reset(&c->est); /* a pose after a gap restarts the tracker */
     }
+    /* The brakes as they were over the interval this pose closes: the tracker's known input.
+     * Only while driving: a robot at rest with its brakes off (IDLE) may be pushed by hand. */
+    int32_t coast = mamr_ctrl_driving(c) && !c->brake1 && !c->brake2
+                        ? p->v[MAMR_PARAM_EST_COAST_Q8] : 256;
     mamr_est_update(&c->est, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us),
-                    p->v[MAMR_PARAM_EST_ALPHA_Q8], p->v[MAMR_PARAM_EST_BETA_Q16]);
+                    p->v[MAMR_PARAM_EST_ALPHA_Q8], p->v[MAMR_PARAM_EST_BETA_Q16], coast);
     c->err.de_theta_bam_s = mamr_sat16(-(int32_t)mamr_est_rate_bam_s(&c->est));
     c->err.e_theta_bam = mamr_bam_diff((uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM],
                                        mamr_est_heading_bam(&c->est));

@@ -22,7 +22,7 @@ static int32_t predicted_turn_q16(int32_t r_q8, uint32_t dt_q16s)
 }
 
 void mamr_est_update(mamr_est_t *e, uint16_t yaw_bam, uint32_t dt_us, int32_t alpha_q8,
-                     int32_t beta_q16)
+                     int32_t beta_q16, int32_t coast_q8)
 {
     uint32_t measured_q16 = (uint32_t)yaw_bam << 16;
     if (!e->primed || dt_us == 0u || dt_us > MAMR_EST_MAX_GAP_US) {
@@ -33,6 +33,10 @@ void mamr_est_update(mamr_est_t *e, uint16_t yaw_bam, uint32_t dt_us, int32_t al
     }
     /* dt in 2^-16 s: 4295 / 65536 = 0.0655365 per us (65536 / 1e6 to 1e-5); no overflow
      * for dt <= 5e5 us. */
+    if (coast_q8 < 256) {
+        /* |rate| < 2^23 and coast < 2^8: the product fits int32; floor division by 256. */
+        e->rate_q8 = (e->rate_q8 * coast_q8) >> 8;
+    }
     uint32_t dt_q16s = (dt_us * 4295u) >> 16;
     uint32_t predicted = e->heading_q16 + (uint32_t)predicted_turn_q16(e->rate_q8, dt_q16s);
     int32_t residual_q16 = (int32_t)(measured_q16 - predicted); /* wrapped: +-half a turn */

@@ -328,6 +328,8 @@ class FloatEngine:
         if not self.primed or not (0.0 < dt <= MAX_GAP_S):
             self.heading, self.rate, self.primed = s.theta, 0.0, True
             return
+        if self._driving() and not (self.b1 or self.b2):  # the known input (mamr_ctrl.c)
+            self.rate *= self.p["est_coast_q8"] / 256.0
         predicted = self.heading + self.rate * dt
         residual = _wrap(s.theta - predicted)
         self.heading = _wrap(predicted + self.p["est_alpha_q8"] / 256.0 * residual)
