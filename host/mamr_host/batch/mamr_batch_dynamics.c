@@ -112,6 +112,22 @@ static double objective(double q0, double q1, double qs0, double qs1, const doub
     return value;
 }
 
+/* 1 when objective(q) < best, the same test as the enumeration's, but giving up as soon as
+ * the partial sum reaches best: every term is >= 0 and rounding is monotonic, so a partial sum
+ * >= best means the whole sum is >= best too. On success *value is the full objective. */
+static int beats(double q0, double q1, double qs0, double qs1, const double a[2],
+                 const contact_t *c, int n, double best, double *value) {
+    double du = q0 - qs0, dr = q1 - qs1;
+    double v = 0.5 * (a[0] * du * du + a[1] * dr * dr);
+    for (int k = 0; k < n; k++) {
+        if (!(v < best)) return 0; /* written so: a NaN never beats, as in Python */
+        v += c[k].w * fabs(c[k].j0 * q0 + c[k].j1 * q1);
+    }
+    if (!(v < best)) return 0;
+    *value = v;
+    return 1;
+}
+
 static double shrink(double v, double t) {
     if (v > t) return v - t;
     if (v < -t) return v + t;
@@ -180,11 +196,9 @@ static void enumerate_step(double qs0, double qs1, const double a[2], const cont
     for (unsigned signs = 0; signs < (1u << n); signs++) {
         double q0, q1;
         slide(qs0, qs1, d0, d1, all, n, signs, &q0, &q1);
-        double v = objective(q0, q1, qs0, qs1, a, c, n);
-        if (v < best) {
+        if (beats(q0, q1, qs0, qs1, a, c, n, best, &best)) {
             b0 = q0;
             b1 = q1;
-            best = v;
         }
     }
     for (int k = 0; k < n; k++) {
@@ -198,11 +212,9 @@ static void enumerate_step(double qs0, double qs1, const double a[2], const cont
             double slip = c[k].j0 * s0 + c[k].j1 * s1;
             double kk = slip / denom[k];
             double q0 = s0 - kk * c[k].j0 / a[0], q1 = s1 - kk * c[k].j1 / a[1];
-            double v = objective(q0, q1, qs0, qs1, a, c, n);
-            if (v < best) {
+            if (beats(q0, q1, qs0, qs1, a, c, n, best, &best)) {
                 b0 = q0;
                 b1 = q1;
-                best = v;
             }
         }
     }
