@@ -36,7 +36,8 @@ def lines(summary: dict) -> list[str]:
         out.append("parameters that go with failure (Spearman rho; failure rate in the lowest / "
                    "highest quarter):")
         for d in strong:
-            pv = "n/a" if d["p_value"] is None else f"{d['p_value']:.3g}"
+            p = d["p_value"]
+            pv = "n/a" if p is None else ("< 1e-10" if p < 1e-10 else f"{p:.3g}")
             out.append(f"  {d['name']:<24} rho {d['rho']:+.2f} (p {pv}); "
                        f"{_pct(d['fail_rate_low_quarter'] or 0)} / "
                        f"{_pct(d['fail_rate_high_quarter'] or 0)}")

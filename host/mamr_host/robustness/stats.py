@@ -54,7 +54,8 @@ def influence(names: Sequence[str], values: np.ndarray, failed: np.ndarray) -> l
             rho, pval = float(res.statistic), float(res.pvalue)
         lo, hi = np.quantile(col, [0.25, 0.75]) if col.size else (0.0, 0.0)
         low, high = failed[col <= lo], failed[col >= hi]
-        out.append({"name": name, "rho": _r(rho), "p_value": _r(pval, 4),
+        p_sig = float(f"{pval:.3g}") if math.isfinite(pval) else None  # tiny p: keep its digits
+        out.append({"name": name, "rho": _r(rho), "p_value": p_sig,
                     "fail_rate_low_quarter": _r(low.mean() if low.size else float("nan")),
                     "fail_rate_high_quarter": _r(high.mean() if high.size else float("nan"))})
     out.sort(key=lambda d: -abs(d["rho"]) if d["rho"] is not None else 0.0)
