@@ -95,5 +95,16 @@ def test_convert_refuses_overwrite_and_self(stream_log, tmp_path):
 def test_stream_log_format_must_match_the_extension(tmp_path):
     out = mamr("stream", "--port", "sil:", "--source", "sim", "--duration", "0.5",
                "--log-format", "mcap", "--log", str(tmp_path / "x.csv"))
-    assert out.returncode == 2 and "needs a .mcap file" in out.stderr
+    assert out.returncode == 2 and "the format is the extension" in out.stderr
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_stream_exit_status_says_whether_the_run_ended_as_asked(tmp_path):
+    """--stop-when-parked that is never reached (1 s cannot park) is exit 3, named; the same
+    run asked only for its --duration is exit 0 (the fixture above)."""
+    out = mamr("stream", "--port", "sil:", "--source", "sim?c0=0,0.63,0", "--goal", "0,0,0",
+               "--free-x", "--stop-when-parked", "1", "--duration", "1",
+               "--log", str(tmp_path / "p.csv"))
+    assert out.returncode == 3, out.stderr
+    assert "not by PARKED" in out.stderr.strip().splitlines()[-1]
+    assert "exit status" in mamr("stream", "--help").stdout

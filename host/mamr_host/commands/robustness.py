@@ -15,7 +15,7 @@ examples:
   mamr-host robustness lab.toml                        shipped set, 256 samples, all cores
   mamr-host robustness lab.toml --samples 2000 --seed 1 --out lab-map
   mamr-host robustness my_robot.toml --spec tuned.toml --params tuned.params.toml
-  mamr-host robustness lab --param rate_alpha_q8=8 --json
+  mamr-host robustness lab --param est_beta_q16=800 --json
   mamr-host robustness lab --executor dask://scheduler:8786
 
 SET is a file, or the name of a shipped set (lab, lab_any_goal); the format is in
@@ -70,10 +70,20 @@ def executor_url():
                     kind="executor URL", keep_text=True, example="local")
 
 
+def add_preset_option(p) -> None:
+    """``--preset``: the set's base preset replaced (shared with ``mamr-host tune``)."""
+    from .. import validate as V
+
+    p.add_argument("--preset", metavar="NAME|FILE.toml", default=None, type=V.preset_name(),
+                   help="base dynamics preset instead of the set's meta.preset: a built-in "
+                   "name or a preset file (mamr-host identify -o FILE.toml)")
+
+
 def add_common(p) -> None:
     """Options shared with ``mamr-host tune``."""
     from .. import validate as V
 
+    add_preset_option(p)
     p.add_argument("--samples", type=V.integer(1, 1_000_000), default=256, metavar="N",
                    help="samples of the set (default 256)")
     p.add_argument("--seed", type=V.integer(0, 2**32 - 1), default=0, metavar="S",
@@ -126,6 +136,11 @@ def load(args):
     from ..robustness import load_set
 
     uset = load_set(args.set)
+    if getattr(args, "preset", None):  # e.g. the preset file mamr-host identify fitted
+        from ..dynamics.preset_file import is_preset_path
+
+        preset = str(Path(args.preset).resolve()) if is_preset_path(args.preset) else args.preset
+        uset = replace(uset, preset=preset)
     if args.duration is not None:  # range-checked by the option's type
         uset = replace(uset, duration=float(args.duration))
     return uset

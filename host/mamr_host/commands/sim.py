@@ -13,6 +13,8 @@ from pathlib import Path
 from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
+from ..run_options import EPILOG as RUN_OPTIONS_EPILOG
+from ..run_options import add_run_options, scenario_changes
 from ..scenarios import DEFAULT_SCENARIO, SCENARIOS, Goal, get_scenario, parse_config
 from ..specopt import add_spec_option, spec_file
 
@@ -28,6 +30,8 @@ examples:
   mamr-host sim --json --log run.csv              one JSON line; full log as CSV
   mamr-host sim --spec lab.toml                   your design's table in the firmware C
   mamr-host sim --compare paper.toml lab.toml --plot cmp.png   two designs, one table, one figure
+  mamr-host sim --c0 1,0.2,0 --goal 0,0,0         a goal behind the robot (it reverses)
+  mamr-host sim --mocap-noise 0.3,1 --latency-ms 30 --seed 2   a real capture system
 
 engines: sil = the firmware core (the C that runs on the UNO, with the generated table) built
 for this machine; float = the Python float design it approximates; pil = the AVR image in
@@ -38,9 +42,11 @@ them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as p
 `--preset lab.toml` for a preset file (`mamr-host presets`, `mamr-host identify`).
 
 exit status: 0 when the run parks within the paper-reproduction bands (|e_y| <= 5 cm,
-|e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not, 2 on bad input.
-With --compare: 0 when both designs park, 1 when either does not.
-"""
+|e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not (also when the
+controller halts: final mode HALTED with its reason, e.g. GAVE_UP or NO_PROGRESS), 2 on bad
+input. With --compare: 0 when both designs park, 1 when either does not.
+
+""" + RUN_OPTIONS_EPILOG
 
 
 def register(sub) -> None:
@@ -69,6 +75,7 @@ def register(sub) -> None:
                    type=V.output_file((".png", ".pdf", ".svg"), make_parents=True), help="write the paper-style figure")
     p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
     add_design_options(p)
+    add_run_options(p)
     p.set_defaults(func=run_command)
 
 
@@ -157,9 +164,13 @@ def build_scenario(args):
         get_preset(args.preset)  # fails with the list of presets (or the file's bad key)
         changes["preset"] = args.preset
         changes.update(mocap_scenario_fields(args.preset))
+    run_changes = scenario_changes(args)
+    if "params" in run_changes:
+        run_changes["params"] = {**sc.params, **run_changes["params"]}
     if changes and not args.scenario:
         changes["name"] = "custom"
         changes["description"] = "custom run from the command line"
+    changes.update(run_changes)
     return sc.with_overrides(**changes) if changes else sc
 
 
@@ -176,7 +187,9 @@ def _fmt(v, unit: str) -> str:
 def print_summary(s: dict, wall: float) -> None:
     print(f"scenario {s['scenario']} on {s['engine']} ({s['preset']}), "
           f"{s['duration']:g} s simulated in {wall:.1f} s")
-    print(f"  converged: {'yes' if s['converged'] else 'NO'}   final mode {s['final_mode']}")
+    halted = f" ({s['halt_reason']})" if s.get("halt_reason", "NONE") != "NONE" else ""
+    print(f"  converged: {'yes' if s['converged'] else 'NO'}   final mode {s['final_mode']}"
+          f"{halted}   re-alignments {s.get('attempts', 0)}")
     print(f"  y and theta converged (left ALIGN) at {_fmt(s['t_align'], 's')}, "
           f"parked at {_fmt(s['t_park'], 's')}")
     print(f"  final pose x={s['x']:.3f} m  y={s['y']:.3f} m  theta={s['theta']:.2f} deg")

@@ -15,13 +15,13 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
-from .robustness import add_params, firmware_params, load, set_name
+from .robustness import add_params, add_preset_option, firmware_params, load, set_name
 
 EPILOG = """\
 examples:
   mamr-host tune lab.toml -o tuned.toml                         all knobs, CMA-ES seed 0
   mamr-host tune lab.toml -o tuned.toml --samples 64 --generations 12 --popsize 10
-  mamr-host tune my_robot.toml --spec paper.toml -o mine.toml --knobs brake.threshold,rate_alpha_q8
+  mamr-host tune my_robot.toml --spec paper.toml -o mine.toml --knobs brake.threshold,est_beta_q16
   mamr-host tune lab.toml -o tuned.toml                         (again: resumes from tuned.ckpt)
   mamr-host tune lab.toml -o tuned.toml --executor dask://scheduler:8786
 
@@ -62,6 +62,7 @@ def register(sub) -> None:
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("set", metavar="SET.toml", type=set_name(),
                    help="uncertainty set file or shipped set name")
+    add_preset_option(p)
     p.add_argument("-o", "--output", type=V.output_file(suffixes=(".toml",), as_path=True),
                    required=True, metavar="TUNED.toml",
                    help="tuned spec to write (its siblings: .params.toml, .report.md, .png)")

@@ -25,7 +25,7 @@ what it does:
 examples:
   mamr-host virtual-board --link /tmp/mamr-board &
   mamr-host virtual-board --link /tmp/mamr-board --reset-on-open &   # like a UNO (DTR reset)
-  mamr-host virtual-board --spec lab.toml --link /tmp/mamr-board &   a board running your design
+  mamr-host virtual-board --spec lab.toml --link /tmp/mamr-board &    # a board running your design
   mamr-host info --port pty:/tmp/mamr-board
   mamr-host stream --port pty:/tmp/mamr-board --source sim --goal 2.3,0,0 --duration 40
   kill -USR1 %1                                   # unplug and replug the virtual cable
@@ -66,8 +66,8 @@ def run(args) -> int:
         from ..sil.spec_library import sil_library_for_spec
 
         engine = BoardEngine(eeprom_path=args.eeprom, library=sil_library_for_spec(args.spec))
-    vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom, engine=engine,
-                      reset_on_open=args.reset_on_open)
+    vb = VirtualBoard(link=args.link, baud=args.baud, eeprom_path=args.eeprom,
+                      reset_on_open=args.reset_on_open, engine=engine)
     print(vb.path, flush=True)
     print(f"virtual board: firmware core on {vb.tty_path}"
           + (f" (link {vb.link})" if vb.link else "") + "; SIGUSR1 = unplug, Ctrl-C = quit",
