@@ -33,6 +33,7 @@ import numpy as np
 from ..dynamics import BrakeState, Robot, RobotParams, State
 from ..dynamics.model import DEFAULT_SUBSTEP
 from ..errors import UserError
+from .cmodel import CRobot
 from .freeparams import PARAMS, get_value, with_values
 from .logdata import LogData
 
@@ -219,7 +220,7 @@ class Problem:
             last = max(want) if want else -1
             t, b1, b2, _d = self.lists[li]
             st = State(t=t[0], brakes=BrakeState.settled(b1[0], b2[0]), stuck=(b1[0], b2[0]))
-            if isinstance(robot, _CRobot):
+            if isinstance(robot, CRobot):
                 for k, brakes in robot.replay(st, t, b1, b2, want, last):
                     out[(li, k)] = brakes
                 continue
@@ -233,7 +234,7 @@ class Problem:
     def robot(self, params: RobotParams):
         """The model to step: a Robot, or its C twin (see FitOptions.engine)."""
         if self.opts.engine == "c":
-            return _CRobot(params, self.substep)
+            return CRobot(params, self.substep)
         return Robot(params, substep=self.substep)
 
     def simulate(self, robot, brakes: dict[tuple[int, int], BrakeState], seg: Segment,
@@ -247,7 +248,7 @@ class Problem:
         st = State(x=0.0, y=0.0, theta=0.0, xdot_r=u0, thetadot=r0, t=float(log.t[seg.k0]),
                    brakes=b0, stuck=stuck)
         n = seg.k1 - seg.k0 + 1
-        if isinstance(robot, _CRobot):
+        if isinstance(robot, CRobot):
             return robot.run(st, self.lists[seg.log], seg.k0, n, log.name)
         out = np.zeros((n, 3))
         t, b1, b2, d = log.t, log.brake1, log.brake2, log.drive
@@ -408,48 +409,6 @@ class Problem:
         scale = (o.sigma_xy, o.sigma_xy, o.sigma_theta)
         for axis in range(3):
             self._put(rows_i, cols_i, vals, idx[axis], col, dpred[:, axis] / scale[axis])
-
-
-class _CRobot:
-    """Robot.step through the batch engine's C (one ctypes call per log row)."""
-
-    def __init__(self, params: RobotParams, substep: float) -> None:
-        from ..batch import cbatch
-
-        Robot(params, substep=substep)  # validates as the Python model does
-        self.params = params
-        self.lib = cbatch.library()
-        self.cbatch = cbatch
-        self.c = cbatch.robot_struct(params, substep)
-
-    def run(self, st: State, lists, k0: int, n: int, name: str) -> np.ndarray:
-        import ctypes
-
-        cs = self.cbatch.state_struct(st)
-        step, rp, sp = self.lib.mb_step, ctypes.byref(self.c), ctypes.byref(cs)
-        t, b1, b2, d = lists
-        xs, ys, ths = [0.0], [0.0], [0.0]
-        for k in range(k0, k0 + n - 1):
-            err = step(rp, sp, b1[k], b2[k], d[k], t[k + 1] - t[k])
-            if err:
-                raise UserError(f"{name}: the model failed at t = {t[k]:.3f} s: "
-                                f"{self.cbatch.ERRORS.get(err, err)}")
-            xs.append(cs.x)
-            ys.append(cs.y)
-            ths.append(cs.th)
-        return np.column_stack([xs, ys, ths])
-
-    def replay(self, st: State, t, b1, b2, want: set[int], last: int):
-        """(row, brake state) at the rows in ``want``, stepping at rest with the drive off."""
-        import ctypes
-
-        cs = self.cbatch.state_struct(st)
-        step, rp, sp = self.lib.mb_step, ctypes.byref(self.c), ctypes.byref(cs)
-        for k in range(last + 1):
-            if k in want:
-                yield k, self.cbatch.state_from_struct(cs).brakes
-            if k < last:
-                step(rp, sp, b1[k], b2[k], 0.0, t[k + 1] - t[k])
 
 
 def _not_excited(problem: Problem, z: np.ndarray) -> dict[str, str]:
