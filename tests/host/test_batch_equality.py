@@ -27,9 +27,10 @@ BURSTY = MocapParams(rate_hz=50.0, latency=0.0, dropout_prob=0.1, dropout_burst=
 
 
 def _assert_rows_equal(e: Experiment, rows: dict) -> None:
-    want = closed_loop.run(e.scenario, seed=e.seed, mocap=e.mocap, robot_params=e.robot).rows
+    res = closed_loop.run(e.scenario, seed=e.seed, mocap=e.mocap, robot_params=e.robot)
     for name in ROWS:
-        assert np.array_equal(rows[name], want[name]), f"{e.scenario.name}: column {name}"
+        assert np.array_equal(rows[name], res.rows[name]), f"{e.scenario.name}: column {name}"
+    assert rows["last_telemetry"] == res.telemetry[-1:]  # what the summary reads of it
 
 
 ROW_CASES = [Experiment(s.with_overrides(duration=5.0)) for s in SCENARIOS.values()] + [
@@ -129,3 +130,14 @@ def test_sweep_rows_are_the_single_runs_rows():
     got = sweep.run_sweep(spec, points, jobs=1)
     want = [sweep._row(c0, closed_loop.run(spec.scenario(c0)).summary()) for c0 in points]
     assert got == want
+
+
+def test_substep_option_equals_single_run():
+    e = [Experiment(_start(0.6, 30.0, Goal(2.3, 0.0, 0.0), duration=3.0, preset="prototype"))]
+    fine = run_batch(e, substep=0.0004)
+    assert fine == run_batch(e, engine="reference", substep=0.0004)
+    assert run_batch(e, substep=None) == run_batch(e)  # None: the scenario's, else the default
+    # and the sub-step is really used: the trajectory's doubles change with it
+    rows_fine = run_experiments(e, 0.0004, record=True)[1][0]
+    rows_default = run_experiments(e, None, record=True)[1][0]
+    assert not np.array_equal(rows_fine["x"], rows_default["x"])

@@ -6,6 +6,6 @@ The one implementation is :mod:`mamr_host.sil.spec_library` (shared with ``--spe
 
 from __future__ import annotations
 
-from ..sil.spec_library import clear_cache, header_for, library_for, spec_digest
+from ..sil.spec_library import canonical, clear_cache, header_for, library_for, spec_digest
 
-__all__ = ["clear_cache", "header_for", "library_for", "spec_digest"]
+__all__ = ["canonical", "clear_cache", "header_for", "library_for", "spec_digest"]

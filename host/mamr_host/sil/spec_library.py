@@ -146,9 +146,23 @@ def _text(spec: str | Path | SpecDesign) -> str:
     return load_design(spec).text
 
 
-@lru_cache(maxsize=8)
+def canonical(spec_text: str) -> str:
+    """The spec's design as the loader sees it, written out again: comments, key order and
+    notes do not make two equal designs two builds."""
+    from mamr_codegen.fis import spec_to_toml
+
+    return spec_to_toml(_parse(spec_text, "candidate"), note="candidate")
+
+
 def library_for(spec_text: str) -> Path:
-    """The SIL core library of the spec ``spec_text`` (built on first use, then cached)."""
+    """The firmware core library (core + the spec's table) of the spec ``spec_text``, which
+    ``SilEngine(library=...)``, the virtual board and ``run_batch(..., library=...)`` all run;
+    built on first use, then cached (in this process, and on disk by the canonical design)."""
+    return _library(canonical(spec_text))
+
+
+@lru_cache(maxsize=8)
+def _library(spec_text: str) -> Path:
     root = spec_tree(spec_text)
     return firmware_build.build_core_library(root / "lib", project_dir=root)
 
@@ -161,7 +175,7 @@ def sil_library_for_spec(spec: str | Path | SpecDesign) -> Path:
 def firmware_for_spec(spec: str | Path | SpecDesign, env: str = "uno"):
     """The UNO image (:class:`mamr_host.firmware_build.BuildResult`) with a spec's table, built
     offline in the spec's cache folder (the object files are reused across builds)."""
-    root = spec_tree(_text(spec))
+    root = spec_tree(canonical(_text(spec)))
     return firmware_build.build_firmware(env, out_dir=root / "build" / "firmware" / env,
                                          project_dir=root)
 
@@ -175,5 +189,5 @@ def output_scale(spec: str | Path | SpecDesign | None) -> int:
 
 def clear_cache() -> None:
     """Forget built candidates (tests; a lab reclaiming disk space)."""
-    library_for.cache_clear()
+    _library.cache_clear()
     shutil.rmtree(build_dir() / "candidates", ignore_errors=True)
