@@ -15,7 +15,7 @@ from .freeparams import PARAMS, get_value
 from .logdata import LogData
 
 POOR = 0.2  # relative 1-sigma above which an estimate counts as not determined by the logs
-CONFOUNDED = 0.95  # |correlation| above which two estimates are reported as confounded
+CONFOUNDED = 0.9  # |correlation| above which two estimates are reported as confounded
 MISFIT = 4.0  # reduced chi-square above which the fit does not explain the logs to the noise
 
 
