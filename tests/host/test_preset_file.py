@@ -134,6 +134,5 @@ def test_robustness_and_tune_take_a_preset_file_for_the_sets_base(tmp_path):
             args.samples = 1
         uset = load(args)
         assert uset.preset == str(lab.resolve()) and get_preset(uset.preset).I == 0.25
-    bad = parser.parse_args(["robustness", "lab", "--preset", str(tmp_path / "none.toml")])
-    with pytest.raises(ParameterError, match="not found"):
-        load(bad)
+    with pytest.raises(SystemExit):  # a missing file is refused while parsing, by name
+        parser.parse_args(["robustness", "lab", "--preset", str(tmp_path / "none.toml")])
