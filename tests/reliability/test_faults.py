@@ -488,3 +488,26 @@ def test_pil_save_params_onto_a_worn_cell_is_refused_and_boots_defaults(robot):
     frame = next(f for f in r.send("GET_PARAM", param_id=protocol.param_by_name("tol_x_um").id)
                  if f.name == "PARAM")
     assert frame.fields["value"] == default
+
+
+def test_pil_serial_bytes_lost_in_loop_stalls_are_counted(robot):
+    """A stuck bus stalls the loop ~3.5 ms at each 20 ms retry (the bounded TWI wait and the
+    bus clear); an 80 ms burst of serial bytes then overflows the 64-byte receive ring in each
+    stall: the lost bytes are counted in uart_overruns and UART is latched, the frame they broke
+    is counted as a framing error, and the next frames are served again."""
+    from board_faults import FAULT
+
+    r = robot("uno")
+    r.align()
+    r.board.bus("stuck", 0)
+    r.link.step(30_000)
+    before = r.pose()
+    assert before["uart_overruns"] == 0 and not before["faults"] & FAULT["UART"]
+    r.board.write(b"\x55" * 2000 + b"\x00")                 # 80 ms of bytes at 250 kbaud
+    r.link.step(100_000)
+    r.link.collect()
+    tel = [r.pose() for _ in range(3)]
+    last = tel[-1]
+    assert 0 < last["uart_overruns"] <= 2000
+    assert last["faults"] & FAULT["UART"] and last["framing_errors"] > before["framing_errors"]
+    assert r.board.history.lost == []                        # the UART itself kept up: the ring
