@@ -42,6 +42,21 @@ void mamr_boot_capture(void)
     wdt_disable();
 }
 
+// The watchdog runs in "interrupt, then reset" mode: its first time-out (the loop has not come
+// round for 120 ms) runs WDT_vect, which puts the outputs in the halted state at once and leaves
+// a mark in RAM that survives the reset; the second one resets the MCU. The mark is how a
+// watchdog reset is recognised at boot even where the bootloader cleared MCUSR (stock Optiboot).
+static const uint16_t WDT_MARK = 0xD06A;
+uint16_t g_wdt_mark __attribute__((section(".noinit")));
+static volatile bool g_wdt_fired; // the loop was stalled past the first time-out, then resumed
+
+ISR(WDT_vect)
+{
+    g_wdt_mark = WDT_MARK;
+    g_wdt_fired = true;
+    mamr_hal_emergency_halt(); // pins only: the loop may be stuck anywhere, even mid-I2C
+}
+
 // A watchdog reset means the loop stopped: whatever it was doing, the robot must not go on by
 // itself. A brown-out means the supply sagged (stalled motor, flat battery): same. A brown-out
 // flag next to the power-on flag is just the supply ramping up.
@@ -175,6 +190,10 @@ void setup()
     mamr_hal_safe_pins(); // outputs off from reset (OE build: OE high), before anything else
     core_begin();
     g_board.reset_flags = g_reset_flags & 0x0F;
+    if (g_wdt_mark == WDT_MARK && !(g_board.reset_flags & MAMR_RESET_FLAG_POWER_ON)) {
+        g_board.reset_flags |= MAMR_RESET_FLAG_WATCHDOG; // RAM random at power-on: not then
+    }
+    g_wdt_mark = 0;
     g_board.protection = MAMR_HAL_PROTECTION;
     if (reset_halts(g_board.reset_flags)) {
         mamr_core_faults(&g_core, MAMR_FAULT_RESET); // boot halted: SAFE, brakes on
@@ -182,6 +201,7 @@ void setup()
     mamr_uart_begin(MAMR_PROTOCOL_DEFAULT_BAUD);
     mamr_hal_drive_begin(); // a driver that does not answer is a DRIVE fault from the start
     wdt_enable(WDTO_120MS);
+    WDTCSR |= _BV(WDIE); // interrupt first (see WDT_vect), reset at the next time-out
 }
 
 void loop()
@@ -189,7 +209,7 @@ void loop()
     pump_rx();
     uint32_t now_us = micros();
     mamr_core_poll(&g_core, now_us);
-    mamr_core_faults(&g_core, board_faults());
+    mamr_core_faults(&g_core, board_faults() | (g_wdt_fired ? MAMR_FAULT_RESET : 0));
     mamr_core_set_board(&g_core, &g_board);
     mamr_outputs_t out;
     mamr_core_outputs(&g_core, &out);
@@ -208,4 +228,5 @@ void loop()
     // stack overflow, a peripheral wait gone wrong) resets the MCU within 120 ms, and the
     // board then boots halted with reset_flags saying WATCHDOG.
     wdt_reset();
+    WDTCSR |= _BV(WDIE); // the hardware cleared it when WDT_vect ran: re-arm the early stop
 }

@@ -89,6 +89,10 @@
 // Everything off: called first thing at reset, before the core even exists.
 void mamr_hal_safe_pins(void);
 
+// From an interrupt, with the loop stuck: brakes fully on, OE high (OE build), H-bridge PWM
+// off. Pin writes only; the next loop pass (if any) applies the core's outputs again.
+void mamr_hal_emergency_halt(void);
+
 // Bring up I2C and the motor driver: every output off, then (OE build) the outputs enabled.
 // Returns false if any write failed; the driver then stays disabled (mamr_hal_drive_ok false).
 bool mamr_hal_drive_begin(void);

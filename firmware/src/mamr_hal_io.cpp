@@ -14,6 +14,20 @@ void mamr_hal_safe_pins(void)
     g_brake_on[0] = g_brake_on[1] = 0;
 }
 
+void mamr_hal_emergency_halt(void)
+{
+    mamr_pins_pca_oe(false);
+#if MAMR_DRIVE_HBRIDGE
+    mamr_pins_hbridge(false, 0);
+#endif
+    mamr_pins_brake(0, 255);
+    mamr_pins_brake(1, 255);
+    for (uint8_t i = 0; i < 2; i++) {
+        g_brake_on[i] = 1; // what the pins are now: on, at full current
+        g_brake_held[i] = 1;
+    }
+}
+
 // One brake: full current to pull the plunger in, then a lower PWM that still holds it, so
 // the solenoid does not overheat during long ALIGN phases.
 static void brake_apply(uint8_t i, uint8_t on, uint32_t now_ms)

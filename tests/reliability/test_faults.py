@@ -377,22 +377,28 @@ def test_pil_bus_stuck_for_ever_keeps_the_link_served(robot):
 
 
 def test_pil_watchdog_reset_boots_halted_and_says_why(robot):
-    """The main loop stops coming round (a hang): the watchdog resets the MCU within its 120 ms
-    (simavr's 128 kHz watchdog clock: 128 ms), the OE wire keeps the motor off from the reset
-    on, and the robot boots halted: brakes on, SAFE, RESET latched, INFO reset_flags WATCHDOG,
-    START refused until CLEAR_FAULTS."""
-    from board_faults import CYCLES_PER_MS, FAULT, MODE, NAK, RESET
+    """The main loop stops coming round (a hang): the watchdog's first time-out (120 ms nominal;
+    simavr's 128 kHz watchdog clock: 128 ms) runs its interrupt, which puts both brakes on and
+    OE high at once; the second resets the MCU. The robot boots halted: brakes on, SAFE, RESET
+    latched, INFO reset_flags WATCHDOG, START refused until CLEAR_FAULTS."""
+    from board_faults import BRAKES, CYCLES_PER_MS, FAULT, MODE, NAK, RESET
     from mamr_host.pil.hal import duty_between
 
     r = robot("uno_oe")
     r.align()
     t_hang = r.board.cycle
     r.board.hang()
-    r.link.step(200_000)
+    r.link.step(400_000)
     resets = r.board.history.resets
     assert len(resets) == 1
-    assert 100 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 140
-    assert duty_between(r.timeline(), resets[0], r.board.cycle) == {0}
+    braked = [e.cycle for e in r.board.history.pins
+              if e.pin in BRAKES and e.level == 1 and t_hang < e.cycle < resets[0]]
+    oe_high = [e.cycle for e in r.board.history.pins
+               if e.pin == "D7" and e.level == 1 and t_hang < e.cycle < resets[0]]
+    assert braked and 100 <= (braked[0] - t_hang) / CYCLES_PER_MS <= 140     # the early stop
+    assert oe_high and oe_high[0] <= braked[0]
+    assert duty_between(r.timeline(), oe_high[0], r.board.cycle) == {0}
+    assert 200 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 280                # then the reset
     assert r.brakes() == (1, 1)
     tel = r.pose()
     assert tel["mode"] == MODE["SAFE"] and tel["faults"] == FAULT["RESET"]
@@ -401,6 +407,23 @@ def test_pil_watchdog_reset_boots_halted_and_says_why(robot):
     assert r.answer("START") == ("NAK", NAK["FAULT"])
     assert r.answer("CLEAR_FAULTS") == ("ACK", None)
     assert r.answer("START") == ("ACK", None)
+
+
+def test_pil_watchdog_reset_is_recognised_when_the_bootloader_cleared_mcusr(robot):
+    """Stock Optiboot clears MCUSR before the sketch runs: the mark the watchdog interrupt left
+    in RAM still says WATCHDOG, and the robot boots halted (here: the reset's MCUSR zeroed by
+    hand right after it, as the bootloader would)."""
+    from board_faults import FAULT, RESET
+
+    r = robot("uno")
+    r.align()
+    r.board.hang()
+    r.link.step(200_000)                     # past the first time-out: the mark is in RAM
+    assert not r.board.history.resets
+    r.board.reset(0x00)                      # a reset whose cause reads "unknown"
+    r.link.step(20_000)
+    assert r.info()["reset_flags"] == RESET["WATCHDOG"]
+    assert r.brakes() == (1, 1) and r.info()["faults"] == FAULT["RESET"]
 
 
 @pytest.mark.parametrize(("mcusr", "halted"), [("BROWN_OUT", True), ("POWER_ON+BROWN_OUT", False)])
