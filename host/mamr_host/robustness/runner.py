@@ -72,6 +72,9 @@ def chunks(experiments: Sequence, workers: int, engine: str = "sil",
 
 def prepare(spec_text: str | None) -> None:
     """Build the library once here before workers fork, so they do not all compile it."""
+    from ..batch.cbatch import library_path as batch_library_path
+
+    batch_library_path()  # the batch driver, whatever the table
     if spec_text is None:
         from ..sil.core import library_path
 
