@@ -8,13 +8,18 @@ typedef char mamr_frame_payload_below_254[MAMR_FRAME_MAX_PAYLOAD < 254u ? 1 : -1
 
 /* The CRC's port seam: a flash table and an assembly loop on the AVR, the portable fold
  * elsewhere (mamr_crc_port.h); the same results on every target. */
-uint16_t mamr_crc16_update(uint16_t crc, uint8_t byte)
+static inline uint16_t crc16_step(uint16_t crc, uint8_t byte)
 {
 #if MAMR_CRC_TABLE
     return mamr_crc16_table_update(crc, byte);
 #else
     return mamr_crc16_fold(crc, byte);
 #endif
+}
+
+uint16_t mamr_crc16_update(uint16_t crc, uint8_t byte)
+{
+    return crc16_step(crc, byte);
 }
 
 uint16_t mamr_crc16(const uint8_t *data, uint16_t n)
@@ -49,14 +54,16 @@ void mamr_frame_rx_reset(mamr_frame_rx_t *rx)
  * end costs no CRC pass (the last two bytes, the CRC itself, never enter the register). */
 static void rx_append(mamr_frame_rx_t *rx, uint8_t byte)
 {
-    if (rx->len >= MAMR_FRAME_MAX_PAYLOAD) {
+    uint8_t len = rx->len;
+    if (len >= MAMR_FRAME_MAX_PAYLOAD) {
         rx->overflow = 1;
         return;
     }
-    if (rx->len >= MAMR_FRAME_CRC_LEN) {
-        rx->crc = mamr_crc16_update(rx->crc, rx->buf[rx->len - MAMR_FRAME_CRC_LEN]);
+    if (len >= MAMR_FRAME_CRC_LEN) {
+        rx->crc = crc16_step(rx->crc, rx->buf[len - MAMR_FRAME_CRC_LEN]);
     }
-    rx->buf[rx->len++] = byte;
+    rx->buf[len] = byte;
+    rx->len = (uint8_t)(len + 1u);
 }
 
 /* The delimiter arrived: classify what was collected. */
