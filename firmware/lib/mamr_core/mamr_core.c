@@ -67,6 +67,8 @@ static void queue_telemetry(mamr_core_t *self, uint16_t seq, uint32_t t_us)
     t->e_theta_bam = c->err.e_theta_bam;
     t->de_theta_bam_s = c->err.de_theta_bam_s;
     t->lut_f_raw = c->err.lut_f_raw;
+    t->halt_reason = c->halt_reason;
+    t->attempts = c->attempts;
     t->compute_us = 0;
     self->telemetry_pending = 1;
 }
@@ -116,7 +118,11 @@ static uint8_t apply_goal(mamr_core_t *self, const uint8_t *body)
  * and while a save is being written so the image on its way to EEPROM stays the one asked for. */
 static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const uint8_t *body)
 {
-    if (mamr_ctrl_driving(&self->ctrl) || self->saving || self->eeprom_dirty) {
+    if (mamr_ctrl_driving(&self->ctrl)) {
+        nak(self, req, MAMR_NAK_REASON_BUSY);
+        return;
+    }
+    if (self->saving || self->eeprom_dirty) {
         nak(self, req, MAMR_NAK_REASON_BUSY);
         return;
     }

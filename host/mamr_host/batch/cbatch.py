@@ -14,14 +14,13 @@ from ..dynamics import DCMotorDrive, RobotParams
 from ..dynamics.state import BrakeState, State
 from ..errors import UserError
 
-MAX_EDGES, QUEUE, MODES = 32, 512, 64  # MB_MAX_EDGES, MB_QUEUE, MB_MODES
+MAX_EDGES, QUEUE = 32, 512  # MB_MAX_EDGES, MB_QUEUE
 D, I64, P = ctypes.c_double, ctypes.c_int64, ctypes.c_void_p
 DP, IP = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64)
 
 ERRORS = {1: "more brake edges in flight than the batch engine holds (brake delays too long)",
           2: "more mocap frames in flight than the batch engine holds (latency x rate too big)",
-          3: "the mocap ran out of pre-drawn random numbers", 4: "the state became non-finite",
-          5: "the firmware reported a mode number beyond the summary's table"}
+          4: "the state became non-finite"}
 
 
 class RobotC(ctypes.Structure):
@@ -43,7 +42,7 @@ class StateC(ctypes.Structure):
 
 class MocapC(ctypes.Structure):
     _fields_ = [("period", D), ("latency", D), ("sigma_xy", D), ("sigma_theta", D),
-                ("p_leave", D), ("p_enter", D), ("flips", DP), ("noise", DP), ("n_draws", I64)]
+                ("p_leave", D), ("p_enter", D), ("bitgen", P)]
 
 
 class FrameC(ctypes.Structure):
@@ -51,24 +50,39 @@ class FrameC(ctypes.Structure):
 
 
 class SensorC(ctypes.Structure):
-    _fields_ = [("next_frame", I64), ("have_last", I64), ("dropping", I64), ("drawn", I64),
-                ("head", I64), ("count", I64), ("last_t", D), ("last_pose", D * 3),
+    _fields_ = [("next_frame", I64), ("have_last", I64), ("dropping", I64), ("head", I64), ("count", I64), ("last_t", D), ("last_pose", D * 3),
                 ("queue", FrameC * QUEUE)]
+
+
+class CoreApiC(ctypes.Structure):
+    """``mb_core_api_t``: the core library's public entry points."""
+
+    _fields_ = [(n, P) for n in ("rx", "poll", "tx", "outputs", "mode", "frame_encode")]
+
+
+CORE_SYMBOLS = {"rx": "mamr_core_rx", "poll": "mamr_core_poll", "tx": "mamr_core_tx",
+                "outputs": "mamr_core_outputs", "mode": "mamr_core_mode",
+                "frame_encode": "mamr_frame_encode"}
+
+
+def core_api(core_library: ctypes.CDLL) -> CoreApiC:
+    """The entry points of a loaded core library (keep the library loaded while in use)."""
+    return CoreApiC(**{field: ctypes.cast(getattr(core_library, sym), P).value
+                       for field, sym in CORE_SYMBOLS.items()})
+
+
+U8P = ctypes.POINTER(ctypes.c_uint8)
 
 
 class ExpC(ctypes.Structure):
     _fields_ = [
-        ("robot", RobotC), ("mocap", MocapC), ("core", P), ("seq", I64), ("n", I64),
-        ("period", D), ("goal_x", D), ("goal_y", D), ("cb", D), ("sb", D),
-        ("mode_align", I64), ("mode_parked", I64),
+        ("robot", RobotC), ("mocap", MocapC), ("api", ctypes.POINTER(CoreApiC)), ("core", P),
+        ("seq", I64), ("n", I64), ("period", D),
         ("row_x", DP), ("row_y", DP), ("row_th", DP), ("row_drive", DP),
-        ("row_mode", IP), ("row_b1", IP), ("row_b2", IP),
+        ("row_mode", U8P), ("row_b1", U8P), ("row_b2", U8P),
         ("state", StateC), ("sensor", SensorC),
-        ("prev_b1", I64), ("prev_b2", I64), ("align_seen", I64),
-        ("prev_x", D), ("prev_y", D), ("side", D),
-        ("error", I64), ("k_align", I64), ("k_park", I64), ("brake_switches", I64),
-        ("final_mode", I64), ("max_abs_e_y", D), ("overshoot", D), ("path_length", D),
-        ("mode_count", I64 * MODES), ("mode_order", I64 * MODES), ("n_modes", I64)]
+        ("error", I64), ("last_tel_k", I64), ("last_tel_len", I64),
+        ("last_tel", U8P), ("last_tel_cap", I64)]
 
 
 @lru_cache(maxsize=1)
@@ -79,9 +93,11 @@ def library_path():
     return firmware_build.build_batch_library(build_dir())
 
 
-@lru_cache(maxsize=1)
-def library() -> ctypes.CDLL:
-    lib = ctypes.CDLL(str(library_path()))
+@lru_cache(maxsize=8)
+def library(path: str | None = None) -> ctypes.CDLL:
+    """The batch library (``path``: one built from another table, e.g. a tuning candidate's)."""
+    path = path or str(library_path())
+    lib = ctypes.CDLL(path)
     lib.mb_exp_size.restype = ctypes.c_size_t
     lib.mb_state_size.restype = ctypes.c_size_t
     lib.mb_step.restype = ctypes.c_int
@@ -89,11 +105,11 @@ def library() -> ctypes.CDLL:
     lib.mb_run.restype = I64
     lib.mb_run.argtypes = [ctypes.POINTER(ExpC), I64, I64, I64]
     lib.mb_encode_pose.restype = ctypes.c_uint16
-    lib.mb_encode_pose.argtypes = [ctypes.c_char_p, ctypes.c_uint16, ctypes.c_uint16, D, D, D, D,
-                                   I64]
+    lib.mb_encode_pose.argtypes = [P, ctypes.c_char_p, ctypes.c_uint16, ctypes.c_uint16, D, D, D,
+                                   D, I64]
     for name, cls in (("mb_exp_size", ExpC), ("mb_state_size", StateC)):
         if getattr(lib, name)() != ctypes.sizeof(cls):
-            raise UserError(f"{library_path()}: {name} = {getattr(lib, name)()} bytes but the "
+            raise UserError(f"{path}: {name} = {getattr(lib, name)()} bytes but the "
                             f"ctypes mirror has {ctypes.sizeof(cls)}: update cbatch.py")
     return lib
 

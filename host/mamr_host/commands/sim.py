@@ -8,11 +8,15 @@ import math
 import shlex
 import sys
 import time
+from pathlib import Path
 
 from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
+from ..run_options import EPILOG as RUN_OPTIONS_EPILOG
+from ..run_options import add_run_options, scenario_changes
 from ..scenarios import DEFAULT_SCENARIO, SCENARIOS, Goal, get_scenario, parse_config
+from ..specopt import add_spec_option, spec_file
 
 EPILOG = """\
 examples:
@@ -24,6 +28,10 @@ examples:
   mamr-host sim --engine float                    the float design instead of the firmware C
   mamr-host sim --engine pil                      the real AVR image in simavr
   mamr-host sim --json --log run.csv              one JSON line; full log as CSV
+  mamr-host sim --spec lab.toml                   your design's table in the firmware C
+  mamr-host sim --compare paper.toml lab.toml --plot cmp.png   two designs, one table, one figure
+  mamr-host sim --c0 1,0.2,0 --goal 0,0,0         a goal behind the robot (it reverses)
+  mamr-host sim --mocap-noise 0.3,1 --latency-ms 30 --seed 2   a real capture system
 
 engines: sil = the firmware core (the C that runs on the UNO, with the generated table) built
 for this machine; float = the Python float design it approximates; pil = the AVR image in
@@ -34,8 +42,11 @@ them); `--preset` overrides it, e.g. `--preset paper` for the paper's table as p
 `--preset lab.toml` for a preset file (`mamr-host presets`, `mamr-host identify`).
 
 exit status: 0 when the run parks within the paper-reproduction bands (|e_y| <= 5 cm,
-|e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not, 2 on bad input.
-"""
+|e_theta| <= 5 deg, |e_x| <= 5 cm unless --free-x), 1 when it does not (also when the
+controller halts: final mode HALTED with its reason, e.g. GAVE_UP or NO_PROGRESS), 2 on bad
+input. With --compare: 0 when both designs park, 1 when either does not.
+
+""" + RUN_OPTIONS_EPILOG
 
 
 def register(sub) -> None:
@@ -63,7 +74,77 @@ def register(sub) -> None:
     p.add_argument("--plot", metavar="FILE.png",
                    type=V.output_file((".png", ".pdf", ".svg"), make_parents=True), help="write the paper-style figure")
     p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
+    add_design_options(p)
+    add_run_options(p)
     p.set_defaults(func=run_command)
+
+
+# --- any design: --spec and --compare (mamr_host.sil.spec_library) ---------------------------
+
+def add_design_options(p) -> None:
+    add_spec_option(p, "sil builds the core with that spec's table, pil an AVR image with it, "
+                    "float runs its float design (all cached by the spec's digest)")
+    p.add_argument("--compare", nargs=2, type=spec_file(), metavar=("SPEC_A", "SPEC_B"),
+                   help="run the same scenario on two designs: one table of both summaries, "
+                   "one overlaid figure with --plot, both logs with --log (suffixes _A, _B)")
+
+
+def engine_kwargs(design) -> dict | None:
+    """Engine arguments that select a design (every engine takes ``spec``)."""
+    return None if design is None else {"spec": design}
+
+
+def _design_label(design) -> str:
+    return "committed" if design is None else Path(design.label).stem
+
+
+def compare_rows(summaries: list[dict], labels: list[str]) -> list[str]:
+    """The one table of a comparison: a line per figure, a column per design."""
+    keys = ("converged", "final_mode", "t_align", "t_park", "e_x", "e_y", "e_theta",
+            "brake_switches")
+    width = max(12, *(len(lab) for lab in labels))
+    lines = [f"{'':<16}" + "".join(f"{lab:>{width + 2}}" for lab in labels)]
+    for k in keys:
+        cells = ["never" if s[k] is None else (f"{s[k]:g}" if isinstance(s[k], float)
+                 else str(s[k])) for s in summaries]
+        lines.append(f"{k:<16}" + "".join(f"{c:>{width + 2}}" for c in cells))
+    return lines
+
+
+def _suffixed(path: str, tag: str) -> str:
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}_{tag}{p.suffix}"))
+
+
+def run_compare(args, sc, run) -> int:
+    designs = list(args.compare)
+    labels = [_design_label(d) for d in designs]
+    if labels[0] == labels[1]:
+        labels = [f"A:{labels[0]}", f"B:{labels[1]}"]
+    results = [run(sc, args.engine, duration=args.duration, seed=args.seed,
+                   engine_kwargs=engine_kwargs(d)) for d in designs]
+    summaries = [{**r.summary(), "spec": d.label} for r, d in zip(results, designs)]
+    if args.log:
+        for r, d, tag in zip(results, designs, "AB"):
+            write_log(r, _suffixed(args.log, tag), sys.argv[1:], spec=d)
+    if args.plot:
+        from ..plot import plot_run
+
+        plot_run(results[0].rows, args.plot, overlay=({"label": labels[1]}, results[1].rows),
+                 title=f"{sc.name}: {labels[0]} vs {labels[1]} ({args.engine})",
+                 metadata={"label": labels[0], "preset": sc.preset,
+                           "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg]})
+    if args.json:
+        print(json.dumps({"compare": summaries}))
+    else:
+        print(f"scenario {sc.name} on {args.engine} ({sc.preset}): {labels[0]} vs {labels[1]}")
+        for line in compare_rows(summaries, labels):
+            print("  " + line)
+        if args.log:
+            print(f"  logs: {_suffixed(args.log, 'A')}, {_suffixed(args.log, 'B')}")
+        if args.plot:
+            print(f"  figure: {args.plot}")
+    return 0 if all(s["converged"] for s in summaries) else 1
 
 
 def build_scenario(args):
@@ -83,9 +164,13 @@ def build_scenario(args):
         get_preset(args.preset)  # fails with the list of presets (or the file's bad key)
         changes["preset"] = args.preset
         changes.update(mocap_scenario_fields(args.preset))
+    run_changes = scenario_changes(args)
+    if "params" in run_changes:
+        run_changes["params"] = {**sc.params, **run_changes["params"]}
     if changes and not args.scenario:
         changes["name"] = "custom"
         changes["description"] = "custom run from the command line"
+    changes.update(run_changes)
     return sc.with_overrides(**changes) if changes else sc
 
 
@@ -102,7 +187,9 @@ def _fmt(v, unit: str) -> str:
 def print_summary(s: dict, wall: float) -> None:
     print(f"scenario {s['scenario']} on {s['engine']} ({s['preset']}), "
           f"{s['duration']:g} s simulated in {wall:.1f} s")
-    print(f"  converged: {'yes' if s['converged'] else 'NO'}   final mode {s['final_mode']}")
+    halted = f" ({s['halt_reason']})" if s.get("halt_reason", "NONE") != "NONE" else ""
+    print(f"  converged: {'yes' if s['converged'] else 'NO'}   final mode {s['final_mode']}"
+          f"{halted}   re-alignments {s.get('attempts', 0)}")
     print(f"  y and theta converged (left ALIGN) at {_fmt(s['t_align'], 's')}, "
           f"parked at {_fmt(s['t_park'], 's')}")
     print(f"  final pose x={s['x']:.3f} m  y={s['y']:.3f} m  theta={s['theta']:.2f} deg")
@@ -110,7 +197,7 @@ def print_summary(s: dict, wall: float) -> None:
           f"e_theta={s['e_theta']:+.2f} deg   brake switches {s['brake_switches']}")
 
 
-def write_log(result, path: str, argv: list[str]) -> None:
+def write_log(result, path: str, argv: list[str], spec=None) -> None:
     from .. import protocol
     from ..runlog import RunLogWriter
 
@@ -120,12 +207,17 @@ def write_log(result, path: str, argv: list[str]) -> None:
     meta = {"source": f"sim:{result.engine}", "scenario": sc.name, "preset": sc.preset,
             "c0": list(sc.c0), "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg],
             "free_x": sc.goal.free_x, "protocol_hash": f"0x{protocol.PROTOCOL_HASH:08X}",
-            "command": shlex.join(["mamr-host", *argv]), "summary": result.summary()}
+            "command": shlex.join(["mamr-host", *argv]), "summary": result.summary(),
+            "spec": str(spec.path or spec.label) if spec else "committed table"}
     with RunLogWriter(path, meta, extra) as log:
         cols = list(result.rows)
         for i in range(len(result.rows["t"])):
             log.write_row({c: result.rows[c][i].item() if hasattr(result.rows[c][i], "item")
                            else result.rows[c][i] for c in cols})
+        modes = result.rows["mode"]
+        for i in range(1, len(modes)):  # as the stream logs them: Foxglove's log panel lists them
+            if modes[i] != modes[i - 1]:
+                log.event(f"mode {modes[i - 1]} -> {modes[i]}", float(result.rows["t"][i]))
 
 
 def run_command(args) -> int:
@@ -137,12 +229,17 @@ def run_command(args) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
     sc = build_scenario(args)
+    if args.compare:
+        if args.spec is not None:
+            raise UserError("--spec and --compare: give the two designs to --compare only")
+        return run_compare(args, sc, run)
     t0 = time.monotonic()
-    result = run(sc, args.engine, duration=args.duration, seed=args.seed)
+    result = run(sc, args.engine, duration=args.duration, seed=args.seed,
+                 engine_kwargs=engine_kwargs(args.spec))
     wall = time.monotonic() - t0
     summary = result.summary()
     if args.log:
-        write_log(result, args.log, sys.argv[1:])
+        write_log(result, args.log, sys.argv[1:], spec=args.spec)
     if args.plot:
         from ..plot import plot_run
 

@@ -31,7 +31,8 @@ what it does:
 
 status line (every 0.5 s, on stderr):
   t, send rate, median round-trip latency (POSE -> its TELEMETRY), mode, brakes, drive force,
-  invalid poses sent, poses whose telemetry never came, the board's CRC error count.
+  invalid poses sent, poses whose telemetry never came, the board's CRC error count, and
+  FAULT <names> when the board has latched a fault (mamr-host info, docs/safety.md).
 
 examples:
   mamr-host stream --port /dev/ttyACM0 --source vicon://192.168.1.10?body=mamr \\
@@ -39,10 +40,15 @@ examples:
   mamr-host stream --port /dev/ttyACM0 --source sim --goal 2.3,0,0 --duration 40   # HIL, no robot
   mamr-host stream --port pty:/tmp/mamr-board --source replay:runs/park1.csv     # virtual board
   mamr-host stream --port sil: --source sim?c0=0,0.63,0 --goal 0,0,0 --free-x --stop-when-parked 1
+  mamr-host stream --port /dev/ttyACM0 --source replay:still.csv --param brake_on_raw=32767 \
+      --param align_drive_mN=2000 --goal 5,0.1,0      # settings on this connection (UNO resets)
   mamr-host plot runs/park1.csv                                                  # the figure
 
-exit status: 0 when the run ended and the board acknowledged STOP, 1 when STOP was not
-acknowledged (the board may still be armed until its pose timeout), 2 on bad input.
+exit status: 0 when the run ended as asked and the board acknowledged STOP: PARKED for the
+--stop-when-parked time; else the --duration ran out with the board answering; else the source
+ended or Ctrl-C. 1 when STOP was not acknowledged (the board may still be armed until its pose
+timeout), 2 on bad input, 3 when the run ended otherwise than asked (--stop-when-parked never
+reached, the source or Ctrl-C ended it before --duration, or the board never answered a pose).
 """
 
 
@@ -60,6 +66,11 @@ def register(subparsers) -> None:
     p.add_argument("--source", required=True, type=V.source_url(), help="pose source URL (see below)")
     p.add_argument("--goal", metavar="X,Y,THETA", type=V.triple("--goal"),
                    help="goal in m, m, deg, as for `mamr-host sim` (default: the board's goal)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   type=V.param_assignment(),
+                   help="set a parameter on this connection before the goal and START "
+                   "(repeatable; a UNO resets when the port opens, so settings made by an "
+                   "earlier command are gone)")
     p.add_argument("--free-x", action="store_true",
                    help="x is free: park once y and theta converge (the paper's FLC run)")
     p.add_argument("--duration", type=V.positive("s", hi=86400), metavar="S", help="end the run after S seconds")
@@ -69,7 +80,8 @@ def register(subparsers) -> None:
     p.add_argument("--log", metavar="FILE", type=V.output_file((".csv", ".mcap"), make_parents=True),
                    help="run log (default: runs/stream-YYYYmmdd-HHMMSS.csv; .mcap for MCAP)")
     p.add_argument("--log-format", choices=("csv", "mcap"),
-                   help="csv (default) or mcap (Foxglove/PlotJuggler; needs mamr[mcap])")
+                   help="format of the default log name: csv (default) or mcap (Foxglove; needs "
+                   "mamr[mcap]); with --log the extension decides, and must agree")
     p.add_argument("--calibration", metavar="FILE", type=V.input_file(),
                    help="frame calibration from `mamr-host calibrate` (mocap and udp sources)")
     p.add_argument("--no-start", action="store_true",
@@ -112,6 +124,9 @@ def run(args) -> int:
     if args.log and Path(args.log).exists() and not args.force:
         raise UserError(f"--log {args.log} exists: pass --force to overwrite it, or name a new "
                         f"file (the default, runs/stream-DATE-TIME.csv, is always new)")
+    if args.log and args.log_format and Path(args.log).suffix.lower() != f".{args.log_format}":
+        raise UserError(f"--log-format {args.log_format} and --log {args.log}: the format is "
+                        f"the extension; name the log .{args.log_format} (or drop --log-format)")
     goal = parse_config(args.goal, "--goal") if args.goal else None
     if args.free_x and goal is None:
         raise UserError("--free-x needs --goal X,Y,THETA (x is then ignored)")
@@ -121,6 +136,7 @@ def run(args) -> int:
             raise UserError(f"--{name}: expected a positive number, found {v}")
     cfg = StreamConfig(
         port=args.port, source=args.source, log_path=_log_path(args), goal=goal,
+        params=tuple(args.param),
         free_x=args.free_x, duration=args.duration, rate=args.rate, arm=not args.no_start,
         rearm=not args.no_rearm, stop_after_parked=args.stop_when_parked,
         calibration=load_calibration(args.calibration) if args.calibration else None,
@@ -172,4 +188,20 @@ def run(args) -> int:
         print("mamr-host: error: the board did not acknowledge STOP: check that it is stopped "
               "(it goes SAFE by its pose timeout)", file=sys.stderr)
         return 1
-    return 0
+    code, why = exit_status(args, r)
+    if code:
+        print(f"mamr-host: error: {why}", file=sys.stderr)
+    return code
+
+
+def exit_status(args, r) -> tuple[int, str]:
+    """(status, why) of a run whose STOP was acknowledged: 0 when it ended as asked, else 3."""
+    if args.stop_when_parked is not None and r.ended_by != "parked":
+        return 3, (f"the run ended by {r.ended_by or 'an error'}, not by PARKED for "
+                   f"{args.stop_when_parked:g} s as --stop-when-parked asked (final mode "
+                   f"{r.final_mode or '-'})")
+    if args.stop_when_parked is None and args.duration is not None and r.ended_by != "duration":
+        return 3, f"the run ended by {r.ended_by or 'an error'} before --duration {args.duration:g} s"
+    if r.telemetry == 0:
+        return 3, "the board never answered a pose (no TELEMETRY in the whole run)"
+    return 0, ""

@@ -8,7 +8,6 @@ another machine builds (and caches) the library itself.
 
 from __future__ import annotations
 
-import inspect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -37,26 +36,29 @@ def run_chunk(chunk: Chunk) -> list[dict]:
 
     if chunk.spec_text is None:
         return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine)
-    from .candidate import library_for
+    if chunk.engine == "float":  # the candidate's float design, one run after another
+        return [_float_run(e, chunk.spec_text, chunk.substep) for e in chunk.experiments]
+    from ..sil.spec_library import library_for
 
-    lib = library_for(chunk.spec_text)
-    if "library" in inspect.signature(run_batch).parameters:
-        return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine,
-                         library=lib)
-    return [_single(e, lib, chunk.substep) for e in chunk.experiments]
+    return run_batch(chunk.experiments, substep=chunk.substep, engine=chunk.engine,
+                     library=library_for(chunk.spec_text))
 
 
-def _single(e, library, substep: float) -> dict:
-    """One experiment on the single-run SIL with a candidate library (until run_batch takes
-    one): the same summary and features as run_batch's reference engine."""
+def _float_run(e, spec_text: str, substep: float) -> dict:
+    """One experiment on the float design of a candidate spec: run_batch's summary and
+    features, as its reference engine computes them."""
     from ..batch import features
     from ..sil import closed_loop
+    from ..sil.spec_library import SpecDesign
 
-    res = closed_loop.run(e.scenario, "sil", seed=e.seed, substep=substep, mocap=e.mocap,
-                          robot_params=e.robot, engine_kwargs={"library": library})
+    res = closed_loop.run(e.scenario, "float", seed=e.seed, substep=substep, mocap=e.mocap,
+                          robot_params=e.robot,
+                          engine_kwargs={"spec": SpecDesign(spec_text, "candidate")})
     out = res.summary()
     r = res.rows
-    out["features"] = features.from_rows(e.scenario.goal, r["t"], r["x"], r["y"], r["mode"])
+    period = 1.0 / (e.mocap or closed_loop.mocap_for(e.scenario)).rate_hz
+    out["features"] = features.from_rows(e.scenario.goal, r["t"], r["x"], r["y"], r["mode"],
+                                         period=period)
     return out
 
 
@@ -70,12 +72,15 @@ def chunks(experiments: Sequence, workers: int, engine: str = "sil",
 
 def prepare(spec_text: str | None) -> None:
     """Build the library once here before workers fork, so they do not all compile it."""
+    from ..batch.cbatch import library_path as batch_library_path
+
+    batch_library_path()  # the batch driver, whatever the table
     if spec_text is None:
         from ..sil.core import library_path
 
         library_path()
     else:
-        from .candidate import library_for
+        from ..sil.spec_library import library_for
 
         library_for(spec_text)
 
