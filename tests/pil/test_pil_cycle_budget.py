@@ -35,19 +35,23 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 # and the warps' bins: the max that `python3 benchmarks/control_step_cycles.py` measured over
 # the whole 40 s full_parking run when they were set, plus ~3 %. Offline build: Debian avr-gcc
 # 5.4, Arduino core 1.8.7 (PlatformIO's avr-gcc 7.3 makes a different binary: not measured here).
-# Measured maxima (warped lookup with Q8 fractions, CRC by flash table and kept up byte by byte
-# as bytes arrive; before them the lookup took 1,498, rx + tx 7,988 and pose->brake 6,429):
-#   18x17x17 int8: lookup 491 (mean 382); rx call 3,839 (in APPROACH_X); rx + tx 6,108;
-#                  pose->brake 4,983 (mean 4,278: where the UART interrupts fall moves the max)
-# The byte-by-byte CRC moves ~340 cycles off the frame's end onto the bytes before it (each
-# other received byte costs ~60 more: 335 cycles mean, benchmarks/control_step_cycles.py).
+# Measured maxima (warped lookup with Q8 fractions, CRC by flash table; before them the lookup
+# took 1,498, rx + tx 7,988 and pose->brake 6,429):
+#   18x17x17 int8: lookup 491 (mean 382); rx call 4,151 (in APPROACH_X); rx + tx 6,423;
+#                  pose->brake 5,442 (mean 4,682: where the UART interrupts fall moves the max)
+#   then protocol 2 (fault fields, halt reason) and the alpha-beta heading tracker with the
+#   re-alignment and no-progress checks (issue 12), re-measured on the merged image:
+#                  lookup 494 (mean 387); rx call 5,442 (in APPROACH_X); rx + tx 7,780;
+#                  pose->brake 6,056 (mean 5,395)
+#   The second set includes the CRC kept up byte by byte as bytes arrive: ~340 cycles off the
+#   frame's end, ~60 more on each other received byte (benchmarks/control_step_cycles.py).
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 505, "lut_mean": 400, "step_rx": 3_960, "step": 6_290, "brake": 5_140},
+    (18, 17, 17, 8): {"lut": 510, "lut_mean": 400, "step_rx": 5_610, "step": 8_020, "brake": 6_240},
 }
 
 
