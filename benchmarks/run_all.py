@@ -98,6 +98,10 @@ def run(cfg: dict, log=print, avr_dir: Path | None = None, only: tuple[str, ...]
     if set(only) != set(STEPS):
         results = {**previous, "config": {**previous.get("config", {}), **cfg}}
         results["partial"] = {"measured": list(only), "machine": machine()}
+        # Which run measured each step: earlier partial runs stay credited for theirs.
+        by = dict(measured_by(previous))
+        by.update({step: results["partial"]["machine"] for step in only})
+        results["measured_by"] = by
     steps = [
         ("avr_micro", lambda: avr_micro.measure(cfg["micro_points"],
                                                 out_dir=avr_dir or avr_micro.DEFAULT_OUT,
@@ -208,13 +212,10 @@ def markdown(r: dict, command: str) -> str:
            f"in {_minutes(r)}; do not edit by hand. AVR figures are simulated ATmega328P cycles (simavr): deterministic, "
            "exact for this build. Host figures are wall-clock on a shared machine: median of "
            "repeated runs with their min..max spread."), "", _compiler_note(_avr_machine(r)), ""]
-    part = r.get("partial")
-    if part:
-        pm = part["machine"]
-        out += [(f"Re-measured since by `python3 benchmarks/run_all.py --only "
-                 f"{','.join(part['measured'])}` on {pm['date_utc']} at commit {pm['commit']}: "
-                 f"the {', '.join(part['measured'])} figures; the others are from the run above."),
-                ""]
+    since = _remeasured(r)
+    if since:
+        out += [("Re-measured since (`python3 benchmarks/run_all.py --only STEP,...`): "
+                 + "; ".join(since) + ". The other figures are from the run above."), ""]
     out += ["## Headline", "", "| figure | value |", "| --- | --- |"]
     out += [f"| {a} | {b} |" for a, b in headline(r)]
 
@@ -466,13 +467,29 @@ README_BEGIN = "<!-- benchmarks:begin (written by benchmarks/run_all.py) -->"
 README_END = "<!-- benchmarks:end -->"
 
 
+def measured_by(r: dict) -> dict:
+    """step -> machine record of the partial run that last measured it (runs before this
+    record existed credited their one ``partial`` entry)."""
+    if "measured_by" in r:
+        return r["measured_by"]
+    part = r.get("partial")
+    return {step: part["machine"] for step in part["measured"]} if part else {}
+
+
+def _remeasured(r: dict) -> list[str]:
+    """'steps at commit on date' per partial run, oldest first."""
+    groups: dict[tuple, list[str]] = {}
+    for step, m in measured_by(r).items():
+        groups.setdefault((m["date_utc"], m["commit"]), []).append(step)
+    return [f"{', '.join(steps)} on {date} at commit {commit}"
+            for (date, commit), steps in sorted(groups.items())]
+
+
 def _avr_machine(r: dict) -> dict:
     """The machine record of the run that measured the AVR figures (a partial re-run of them
     counts)."""
-    part = r.get("partial")
-    if part and {"avr_micro", "firmware"} & set(part["measured"]):
-        return part["machine"]
-    return r["machine"]
+    by = measured_by(r)
+    return by.get("firmware") or by.get("avr_micro") or r["machine"]
 
 
 def _compiler_note(mach: dict) -> str:
