@@ -71,13 +71,21 @@ static void queue_telemetry(mamr_core_t *self, uint16_t seq, uint32_t t_us)
     self->telemetry_pending = 1;
 }
 
-/* Count skipped POSE seq numbers (a wrapped forward jump; repeats and reorders count none). */
+/* A POSE seq at most this far behind the newest one is a late (reordered) or replayed frame;
+ * further back is a sender that restarted its count. */
+#define POSE_SEQ_LATE_WINDOW 256u
+
+/* Count skipped POSE seq numbers. Only a forward jump counts (by the numbers it skipped); a late
+ * or repeated frame counts none and leaves the newest seq in place, so the frames after it are
+ * not counted as a jump again; a restarted sender is followed from its new seq. */
 static void track_pose_seq(mamr_core_t *self, uint16_t seq)
 {
     if (self->have_pose_seq) {
         uint16_t gap = (uint16_t)(seq - self->last_pose_seq - 1u);
-        if (gap != 0 && gap < 0x8000u) {
+        if (gap < 0x8000u) {
             self->counters.pose_gaps = (uint16_t)(self->counters.pose_gaps + gap);
+        } else if ((uint16_t)(self->last_pose_seq - seq) < POSE_SEQ_LATE_WINDOW) {
+            return;
         }
     }
     self->have_pose_seq = 1;
