@@ -22,7 +22,7 @@ from .cemit import emit_header
 from .errors import UserError, run_cli
 from .inference import FloatEngine
 from .lut import compile_lut
-from .model import INPUT_NAMES
+from .model import INPUT_NAMES, INPUT_UNITS
 from .paths import DEFAULT_HEADER, DEFAULT_SPEC, display, in_checkout
 from .spec import load_spec
 
@@ -263,9 +263,15 @@ def read_inputs(path: Path) -> list[np.ndarray]:
         for line, row in enumerate(reader, start=2):
             for values, name in zip(columns, INPUT_NAMES):
                 try:
-                    values.append(float(row[name]))
+                    value = float(row[name])
                 except (TypeError, ValueError):
                     raise UserError(f"{path}: line {line}, column {name}: expected a number, found {row[name]!r}") from None
+                if not math.isfinite(value):
+                    # NaN compares false everywhere: the table clamps it to an edge, the float
+                    # design to zero, and neither answer would mean anything.
+                    raise UserError(f"{path}: line {line}, column {name}: expected a finite number "
+                                    f"({INPUT_UNITS[name]}), found {row[name].strip()!r}")
+                values.append(value)
     return [np.array(c) for c in columns]
 
 

@@ -203,3 +203,14 @@ def test_ctrl_c_is_one_line_with_status_130(capsys):
     parser.add_subparsers().add_parser("go").set_defaults(func=interrupted)
     assert run_cli(parser, ["go"]) == 130
     assert capsys.readouterr().err == "mamr-x: interrupted\n"
+
+
+@pytest.mark.parametrize("engine, bad", [("lut", "nan"), ("float", " NaN"), ("lut", "-Infinity")])
+def test_eval_refuses_non_finite_inputs_naming_the_row(tmp_path, capsys, engine, bad):
+    # Before: the LUT said brake 2 and the float design 0 for a NaN row, exit 0.
+    (tmp_path / "in.csv").write_text(f"e_theta,e_y,de_theta\n10,0.2,0\n5,{bad},0\n")
+    code, out, err = _run(capsys, "eval", "--engine", engine, "--csv", tmp_path / "in.csv")
+    assert code == 2 and out == ""
+    (line,) = err.strip().splitlines()
+    assert "line 3, column e_y" in line and "finite" in line and "(m)" in line
+    assert bad.strip() in line
