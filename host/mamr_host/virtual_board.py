@@ -2,9 +2,11 @@
 
 ``mamr-host virtual-board`` creates a pty pair, prints the path of the terminal end on its first
 line (or of a stable symlink, with ``--link``), and serves the firmware on the other end with the
-real protocol at the real frame sizes: bytes written to the pty go to ``mamr_core_rx``, every
-byte ``mamr_core_tx`` produces comes back, paced at the UART's baud rate (10 bits per byte) so
-a TELEMETRY takes as long on the wire as on the UNO. The core's clock is the host's monotonic
+real protocol at the real frame sizes and the board's timing (:class:`UnoSerial`): bytes
+written to the pty reach ``mamr_core_rx`` one at a time at the UART's baud rate (10 bits per
+byte), the core's answers pass through a TX ring the size of the UNO's and leave at the baud
+rate, so a TELEMETRY takes as long on the wire as on the UNO and a burst of requests overruns
+the core's reply queue as it does on the board. The core's clock is the host's monotonic
 clock in microseconds. ``mamr-host stream --port pty:PATH`` cannot tell it from a board.
 
 With ``reset_on_open`` it behaves like a genuine UNO, whose DTR line resets it whenever a host
@@ -66,23 +68,26 @@ class BoardEngine:
         self.bytes_in = 0
         self.bytes_out = 0
 
-    def now_us(self) -> int:
-        return int((self._clock() - self._t0) * 1e6) & 0xFFFFFFFF
+    def now_us(self, at: float | None = None) -> int:
+        """The core's clock in us at ``at`` (a time of ``clock``; default: now)."""
+        t = self._clock() if at is None else at
+        return int((t - self._t0) * 1e6) & 0xFFFFFFFF
 
     def reset(self) -> None:
         """An MCU reset: RAM gone, parameters reloaded from the EEPROM image, clock from 0."""
         self.core.init(self.eeprom)
         self._t0 = self._clock()
 
-    def feed(self, data: bytes, cap: int = 4096) -> bytes:
-        """Bytes from the host; returns what the core sends back right away (<= ``cap``)."""
+    def feed(self, data: bytes, cap: int = 4096, at: float | None = None) -> bytes:
+        """Bytes from the host (received at ``at``, default now); returns what the core sends
+        back right away (<= ``cap``)."""
         self.bytes_in += len(data)
-        self.core.rx(data, self.now_us())
+        self.core.rx(data, self.now_us(at))
         return self._out(cap)
 
-    def poll(self, cap: int = 4096) -> bytes:
+    def poll(self, cap: int = 4096, at: float | None = None) -> bytes:
         """Let time pass (pose timeout -> SAFE); returns what the core wants to send."""
-        self.core.poll(self.now_us())
+        self.core.poll(self.now_us(at))
         return self._out(cap)
 
     def _out(self, cap: int = 4096) -> bytes:
@@ -105,6 +110,126 @@ class BoardEngine:
     def outputs(self):
         return self.core.outputs()
 
+#: The UNO's UART rings (firmware/src/mamr_uart.cpp: RING 64, one slot kept empty) and the
+#: most the loop moves per call (firmware/src/main.cpp: 32-byte buffers in pump_rx/pump_tx).
+UART_RING_ROOM = 63
+LOOP_CHUNK = 32
+#: What the UNO's loop costs, in seconds, as measured on the uno build in simavr
+#: (tests/pil/test_pil_serial_timing.py compares bursts with the real image): a pass with nothing to
+#: do; an rx call that ran a control step (a POSE) or took another frame; a tx call that encoded
+#: a new frame. Without them a burst of requests would be answered faster than the board does.
+LOOP_PASS_S = 43e-6
+RX_STEP_S = 165e-6
+RX_FRAME_S = 50e-6
+TX_FRAME_S = 120e-6
+
+
+class UnoSerial:
+    """The UNO's serial path in time: host bytes reach the UART at the baud rate, the firmware's
+    loop reads them, runs the core and moves its answers into a 63-byte TX ring only as it has
+    room, taking the time the board's loop takes, and the ring drains at the baud rate. So a
+    burst of requests is answered as the board answers it: what does not fit into the core's
+    reply queue meanwhile is lost and counted in ``tx_overruns``.
+
+    Time is the caller's (seconds on the engine's clock), so the model is deterministic;
+    ``byte_time`` 0 means an infinitely fast wire, ``cpu=False`` an infinitely fast MCU.
+    """
+
+    def __init__(self, engine: BoardEngine, byte_time: float, now: float,
+                 cpu: bool = True) -> None:
+        self.engine = engine
+        self.byte_time = byte_time
+        self.cpu = cpu
+        self._rx_wire = bytearray()  # host bytes still being shifted in
+        self._rx_ring = bytearray()  # received, not yet read by the loop
+        self._tx_ring = bytearray()  # handed to the UART, not yet on the wire
+        self._rx_start = now - byte_time  # when the byte being (or last) received started
+        self._tx_start = now - byte_time  # when the byte being (or last) sent started
+        self._pass_at = now          # when the loop can start its next pass
+        self._core_has_more = False  # the core may have bytes the ring had no room for
+        self._frame_open = False     # the core's last tx bytes ended inside a frame
+        self.now = now
+
+    def clear(self, now: float) -> None:
+        """A new cable: nothing in flight."""
+        self._rx_wire.clear()
+        self._rx_ring.clear()
+        self._tx_ring.clear()
+        self._rx_start = self._tx_start = now - self.byte_time
+        self._pass_at = self.now = now
+
+    def _next_byte(self) -> float:
+        t = float("inf")
+        if self._rx_wire:
+            t = self._rx_start + self.byte_time
+        if self._tx_ring:
+            t = min(t, self._tx_start + self.byte_time)
+        return t
+
+    def _loop_due(self) -> float:
+        """When the loop next has work: bytes to read, or core bytes and room in the ring."""
+        room = len(self._tx_ring) < UART_RING_ROOM
+        return self._pass_at if self._rx_ring or (self._core_has_more and room) else float("inf")
+
+    def next_event(self) -> float:
+        """When the next byte finishes arriving or leaving or the loop has work (inf: idle)."""
+        return min(self._next_byte(), self._loop_due())
+
+    def receive(self, data: bytes, now: float) -> None:
+        """Bytes the host wrote at ``now``; the first starts on the wire then if the line idles."""
+        if not self._rx_wire:
+            self._rx_start = max(now, self._rx_start + self.byte_time)
+        self._rx_wire += data
+
+    def advance(self, now: float) -> bytes:
+        """Run the board up to ``now``; returns the bytes that reached the host meanwhile."""
+        sent = bytearray()
+        while True:
+            t_byte, t_loop = self._next_byte(), self._loop_due()
+            t = min(t_byte, t_loop)
+            if t > now:
+                break
+            if t_loop < t_byte:
+                self._loop(t_loop)
+            elif self._tx_ring and self._tx_start + self.byte_time <= t:
+                sent.append(self._tx_ring.pop(0))  # the UART's interrupt takes the next one
+                self._tx_start = t
+            else:
+                self._rx_ring.append(self._rx_wire.pop(0))
+                self._rx_start = t
+        if self._pass_at <= now:
+            self._loop(now)  # the loop keeps coming round: the core's timers run
+        self.now = max(self.now, now)
+        return bytes(sent)
+
+    def _loop(self, t: float) -> None:
+        """One pass of the firmware's loop from ``t``: pump_rx (two chunks), poll, pump_tx."""
+        t = max(t, self._pass_at)
+        cpu = 1.0 if self.cpu else 0.0
+        cost = cpu * LOOP_PASS_S
+        for _ in range(2):
+            if not self._rx_ring:
+                break
+            chunk = bytes(self._rx_ring[:LOOP_CHUNK])
+            del self._rx_ring[:LOOP_CHUNK]
+            steps = self.engine.core.steps
+            self.engine.feed(chunk, cap=0, at=t)
+            self._core_has_more = True
+            if self.engine.core.steps != steps:
+                cost += cpu * RX_STEP_S
+            elif 0 in chunk:
+                cost += cpu * RX_FRAME_S
+        room = min(UART_RING_ROOM - len(self._tx_ring), LOOP_CHUNK)
+        out = self.engine.poll(cap=room, at=t + cost)
+        if out:
+            # each frame this call started was encoded by it
+            cost += cpu * ((not self._frame_open) + out[:-1].count(0)) * TX_FRAME_S
+            self._frame_open = out[-1] != 0
+            if not self._tx_ring:  # the UART starts shifting once the last byte is out
+                self._tx_start = max(t + cost, self._tx_start + self.byte_time)
+            self._tx_ring += out
+        self._core_has_more = len(out) == room
+        self._pass_at = t + cost
 
 class VirtualBoard:
     """The engine served on a pty pair; :meth:`serve` runs until :meth:`stop`."""
@@ -172,38 +297,21 @@ class VirtualBoard:
             self._open_pty()
         log.info("cable back: %s -> %s", self.path, self.tty_path)
 
-    def _feed_frames(self, data: bytes, out: bytearray) -> None:
-        """Hand the core one frame at a time, draining its output after each, as the UNO's
-        loop does (it reads the UART byte by byte and sends as it goes), so two POSE frames
-        read together do not overwrite each other's TELEMETRY."""
-        start = 0
-        while start < len(data):
-            end = data.find(b"\x00", start)
-            end = len(data) if end < 0 else end + 1
-            out += self.engine.feed(data[start:end])
-            start = end
-
-    def _write_paced(self, buf: bytearray, now: float) -> None:
-        """Write what the UART would have shifted out by ``now`` (10 bits per byte)."""
-        if self.byte_time:
-            budget = int((now - self._tx_clock) / self.byte_time)
-            if budget <= 0:
-                return
-        else:
-            budget = len(buf)
-        n = min(budget, len(buf))
+    def _to_host(self, buf: bytearray) -> None:
+        """Write what reached the host's end of the wire; a full pty keeps the rest for later."""
+        if not buf:
+            return
         try:
-            written = os.write(self._master, bytes(buf[:n]))
+            written = os.write(self._master, bytes(buf))
         except BlockingIOError:
             written = 0
         except OSError:
-            written = n  # host gone mid-frame: the bytes are lost, as on an unplugged cable
+            written = len(buf)  # host gone mid-frame: the bytes are lost, as on an unplugged cable
         del buf[:written]
-        # The line idles when there is nothing to send; it cannot bank time for a burst.
-        self._tx_clock = now if not buf else self._tx_clock + written * self.byte_time
 
-    def _watch_opens(self, master: int) -> None:
-        """reset_on_open: reset the core when a host has just opened the port (DTR pulse)."""
+    def _watch_opens(self, master: int) -> bool:
+        """reset_on_open: reset the core when a host has just opened the port (DTR pulse);
+        True when it did."""
         poller = select.poll()
         poller.register(master, select.POLLIN)
         hung_up = any(ev & select.POLLHUP for _fd, ev in poller.poll(0))
@@ -214,29 +322,39 @@ class VirtualBoard:
             self.engine.reset()
             self.resets += 1
             log.info("host opened the port: board reset (%d)", self.resets)
+            return True
+        return False
 
     def serve(self) -> None:
-        """Serve until :meth:`stop`: host bytes to the core, core bytes back, time passing."""
-        out = bytearray()
-        self._tx_clock = time.monotonic()
+        """Serve until :meth:`stop`: host bytes to the core and the core's bytes back, both at
+        the baud rate through :class:`UnoSerial`, time passing in between."""
+        clock = self.engine._clock
+        wire = UnoSerial(self.engine, self.byte_time, clock())
+        to_host = bytearray()
         while not self._stop.is_set():
             with self._lock:
                 master = self._master
             if master < 0:
-                out.clear()
+                to_host.clear()
+                wire.clear(clock())
                 time.sleep(0.01)
                 continue
+            # wake for the next byte event, else every 2 ms for the core's timers
+            wait = min(max(wire.next_event() - clock(), 0.0), 0.002)
+            if to_host:
+                wait = min(wait, 0.0005)
             try:
-                ready, _, _ = select.select([master], [], [], 0.0005 if out else 0.002)
+                ready, _, _ = select.select([master], [], [], wait)
             except (OSError, ValueError):
                 continue  # the pty was closed under us by unplug()
             with self._lock:
                 if self._master != master:
-                    out.clear()
+                    to_host.clear()
+                    wire.clear(clock())
                     continue
-                idle = not out
-                if self.reset_on_open:
-                    self._watch_opens(master)
+                if self.reset_on_open and self._watch_opens(master):
+                    to_host.clear()
+                    wire.clear(clock())
                 if ready:
                     try:
                         data = os.read(master, 4096)
@@ -246,12 +364,9 @@ class VirtualBoard:
                         data = b""  # EIO: no host has the terminal open right now
                         time.sleep(0.005)
                     if data:
-                        self._feed_frames(data, out)
-                out += self.engine.poll()
-                if out and idle:
-                    self._tx_clock = time.monotonic()  # the UART starts shifting now
-                if out:
-                    self._write_paced(out, time.monotonic())
+                        wire.receive(data, clock())
+                to_host += wire.advance(clock())
+                self._to_host(to_host)
 
     def stop(self) -> None:
         self._stop.set()
