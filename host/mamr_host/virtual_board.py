@@ -143,8 +143,8 @@ class UnoSerial:
         self._rx_wire = bytearray()  # host bytes still being shifted in
         self._rx_ring = bytearray()  # received, not yet read by the loop
         self._tx_ring = bytearray()  # handed to the UART, not yet on the wire
-        self._rx_start = now - byte_time  # when the byte being (or last) received started
-        self._tx_start = now - byte_time  # when the byte being (or last) sent started
+        self._rx_start = now         # when rx_wire[0] starts arriving (the line is free then)
+        self._tx_start = now         # when tx_ring[0] starts leaving (the line is free then)
         self._pass_at = now          # when the loop can start its next pass
         self._core_has_more = False  # the core may have bytes the ring had no room for
         self._frame_open = False     # the core's last tx bytes ended inside a frame
@@ -155,48 +155,69 @@ class UnoSerial:
         self._rx_wire.clear()
         self._rx_ring.clear()
         self._tx_ring.clear()
-        self._rx_start = self._tx_start = now - self.byte_time
-        self._pass_at = self.now = now
+        self._rx_start = self._tx_start = self._pass_at = self.now = now
 
-    def _next_byte(self) -> float:
-        t = float("inf")
-        if self._rx_wire:
-            t = self._rx_start + self.byte_time
-        if self._tx_ring:
-            t = min(t, self._tx_start + self.byte_time)
-        return t
+    def _rx_event(self) -> tuple[float, int]:
+        """(when, bytes): the next frame end (or the last byte) on the way in. Bytes inside a
+        frame reach the core with its end: the core acts on whole frames only."""
+        if not self._rx_wire:
+            return float("inf"), 0
+        end = self._rx_wire.find(0)
+        n = end + 1 if end >= 0 else len(self._rx_wire)
+        return self._rx_start + n * self.byte_time, n
 
     def _loop_due(self) -> float:
         """When the loop next has work: bytes to read, or core bytes and room in the ring."""
         room = len(self._tx_ring) < UART_RING_ROOM
         return self._pass_at if self._rx_ring or (self._core_has_more and room) else float("inf")
 
+    def _room_due(self) -> float:
+        """When a full ring frees a byte for a core with more to send (else inf)."""
+        if self._core_has_more and len(self._tx_ring) >= UART_RING_ROOM:
+            return self._tx_start + self.byte_time
+        return float("inf")
+
     def next_event(self) -> float:
-        """When the next byte finishes arriving or leaving or the loop has work (inf: idle)."""
-        return min(self._next_byte(), self._loop_due())
+        """When the model next changes state (inf: idle; bytes merely leaving do not count)."""
+        return min(self._rx_event()[0], self._loop_due(), self._room_due(),
+                   self._tx_start + self.byte_time if self._tx_ring else float("inf"))
 
     def receive(self, data: bytes, now: float) -> None:
         """Bytes the host wrote at ``now``; the first starts on the wire then if the line idles."""
         if not self._rx_wire:
-            self._rx_start = max(now, self._rx_start + self.byte_time)
+            self._rx_start = max(now, self._rx_start)
         self._rx_wire += data
+
+    def _drain(self, t: float, sent: bytearray) -> None:
+        """The bytes of the TX ring that are out on the wire by ``t``."""
+        if not self._tx_ring:
+            return
+        if self.byte_time:
+            n = min(len(self._tx_ring), int((t - self._tx_start) / self.byte_time + 1e-6))
+            # (the margin: monotonic seconds are large, their differences lose ~1e-11 s)
+        else:
+            n = len(self._tx_ring)
+        if n > 0:
+            sent += self._tx_ring[:n]
+            del self._tx_ring[:n]
+            self._tx_start += n * self.byte_time
 
     def advance(self, now: float) -> bytes:
         """Run the board up to ``now``; returns the bytes that reached the host meanwhile."""
         sent = bytearray()
         while True:
-            t_byte, t_loop = self._next_byte(), self._loop_due()
-            t = min(t_byte, t_loop)
+            (t_rx, n), t_loop, t_room = self._rx_event(), self._loop_due(), self._room_due()
+            t = min(t_rx, t_loop, t_room)
             if t > now:
                 break
-            if t_loop < t_byte:
+            self._drain(t, sent)
+            if t_rx <= t_loop and t_rx <= t_room:
+                self._rx_ring += self._rx_wire[:n]
+                del self._rx_wire[:n]
+                self._rx_start = t_rx
+            elif t_loop <= t_room:
                 self._loop(t_loop)
-            elif self._tx_ring and self._tx_start + self.byte_time <= t:
-                sent.append(self._tx_ring.pop(0))  # the UART's interrupt takes the next one
-                self._tx_start = t
-            else:
-                self._rx_ring.append(self._rx_wire.pop(0))
-                self._rx_start = t
+        self._drain(now, sent)
         if self._pass_at <= now:
             self._loop(now)  # the loop keeps coming round: the core's timers run
         self.now = max(self.now, now)
@@ -226,7 +247,7 @@ class UnoSerial:
             cost += cpu * ((not self._frame_open) + out[:-1].count(0)) * TX_FRAME_S
             self._frame_open = out[-1] != 0
             if not self._tx_ring:  # the UART starts shifting once the last byte is out
-                self._tx_start = max(t + cost, self._tx_start + self.byte_time)
+                self._tx_start = max(t + cost, self._tx_start)
             self._tx_ring += out
         self._core_has_more = len(out) == room
         self._pass_at = t + cost

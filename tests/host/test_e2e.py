@@ -56,9 +56,13 @@ def test_sim_parks_then_its_replay_parks_the_board_again(board, tmp_path):
     assert meta["firmware"]["protocol_hash"] and "--free-x" in meta["command"]
     assert d["mode"][-1] == "PARKED" and abs(d["y"][-1]) < 0.03 and abs(d["theta"][-1]) < 3
     assert np.all(np.diff(d["seq"]) == 1)  # no pose lost or reordered in the log
-    # Every valid pose got its telemetry. (A host stalled > 50 ms by a busy machine sends an
-    # invalid "stale" pose instead, by design, so invalid rows may appear.)
-    assert np.all(d["mode"][d["valid"] == 1] != "") and np.mean(d["valid"]) > 0.98
+    # Every valid pose got its telemetry, or the board counted it lost: 400 poses/s (speed=4)
+    # fill 80 % of the wire with TELEMETRY, and a host stalled by a busy machine catches up in
+    # a burst the UNO's reply path cannot hold (the virtual board models it). A host stalled
+    # > 50 ms sends an invalid "stale" pose instead, by design, so invalid rows may appear.
+    lost = int(np.sum(d["mode"][d["valid"] == 1] == ""))
+    counted = int(np.nanmax(d["tx_overruns"]))
+    assert counted <= lost <= counted + 2 and np.mean(d["valid"]) > 0.98
     assert "STOP (ACK)" in [e for _t, e in events(rows)]
 
     replay_log = tmp_path / "replay.csv"

@@ -85,14 +85,15 @@ class ReplaySource(PoseSource):
         self.path, self.speed = Path(path), speed
         self._track: dict | None = None
         self._i = 0
-        self._t0_wall = 0.0
+        self._t0_wall: float | None = None
 
     def open(self) -> None:
         self._track = load_track(self.path)
         dt = np.diff(self._track["t"])
         dt = dt[dt > 0]
         self.nominal_rate = float(self.speed / np.median(dt)) if len(dt) else None
-        self._t0_wall = time.monotonic()
+        self._t0_wall = None  # the clock starts with the first pose taken, not at open: the
+        # streamer's handshake comes in between, and a late start would send a burst to catch up
 
     def read(self, timeout: float) -> Pose | None:
         tr = self._track
@@ -100,6 +101,8 @@ class ReplaySource(PoseSource):
             self.finished = True
             time.sleep(min(timeout, 0.01))
             return None
+        if self._t0_wall is None:
+            self._t0_wall = time.monotonic()
         due = self._t0_wall + (tr["t"][self._i] - tr["t"][0]) / self.speed
         wait = due - time.monotonic()
         if wait > timeout:

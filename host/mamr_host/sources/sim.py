@@ -69,7 +69,8 @@ class SimSource(PoseSource):
                         sigma_theta=math.radians(self.noise_deg), dropout_prob=self.dropout),
             rng=np.random.default_rng(self.seed))
         self.sensor.update(0.0, self.state.pose)
-        self._t0_wall = time.monotonic()
+        self._t0_wall = None  # the clock starts at the first read, not at open: the streamer's
+        # handshake comes in between, and a late start would send a burst of poses to catch up
         self._k = 0
 
     #: s without telemetry after which the model assumes the board went SAFE (brakes on, drive
@@ -83,6 +84,8 @@ class SimSource(PoseSource):
 
     def read(self, timeout: float) -> Pose | None:
         period = 1.0 / self.rate
+        if self._t0_wall is None:
+            self._t0_wall = time.monotonic()
         due = self._t0_wall + (self._k + 1) * period / self.speed
         wait = due - time.monotonic()
         if wait > timeout:
