@@ -23,6 +23,7 @@ from .errors import UserError, run_cli
 from .inference import FloatEngine
 from .lut import compile_lut
 from .model import INPUT_NAMES, INPUT_UNITS
+from .progress import Progress
 from .paths import DEFAULT_HEADER, DEFAULT_SPEC, display, in_checkout
 from .spec import load_spec
 
@@ -226,7 +227,8 @@ def cmd_build(args) -> int:
         if not in_checkout():
             raise UserError("build: no -o HEADER given and not running from a mamr checkout")
         output = DEFAULT_HEADER
-    text = header_text(args.spec, output)
+    with Progress().stage(f"compiling the table of {display(args.spec)}"):
+        text = header_text(args.spec, output)
     if args.check:
         current = output.read_text(encoding="utf-8") if output.is_file() else None
         if current != text:
@@ -243,7 +245,9 @@ def cmd_build(args) -> int:
 def cmd_report(args) -> int:
     spec = load_spec(args.spec)
     sizes = [tuple(spec.lut.points)] if args.only_spec_size else None
-    results = report.measure(spec, sizes, args.points, args.grid)
+    bar = Progress("report: float truth, then each table size")
+    results = report.measure(spec, sizes, args.points, args.grid, progress=bar)
+    bar.end()
     if args.json:
         print(json.dumps(report.as_dict(spec, results), indent=2))
     else:

@@ -98,15 +98,21 @@ def measure(
     sizes: list[tuple[int, int, int]] | None = None,
     random_points: int = RANDOM_POINTS,
     grid_per_axis: int = GRID_PER_AXIS,
+    progress=None,
 ) -> list[SizeReport]:
-    """Compile the table at each size and measure it against the float design."""
+    """Compile the table at each size and measure it against the float design;
+    ``progress(done, total)`` after each step (the float truth, then each size)."""
     engine = FloatEngine(spec)
+    sizes = sizes or candidate_sizes(spec)
+    step = progress or (lambda done, total: None)
     sets = input_sets(spec, random_points, grid_per_axis)
     truth = {name: engine(*inputs) for name, inputs in sets.items()}
+    step(1, len(sizes) + 1)
     reports = []
-    for points in sizes or candidate_sizes(spec):
+    for i, points in enumerate(sizes):
         lut = compile_lut(spec, points=points, engine=engine)
         reports.append(measure_lut(lut, sets, truth))
+        step(i + 2, len(sizes) + 1)
     return reports
 
 

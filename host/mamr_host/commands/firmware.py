@@ -63,8 +63,11 @@ def _build(args) -> int:
     ini = args.project / "platformio.ini"
     if ini.exists() and args.env not in envs(ini):
         raise UserError(f"{ini}: no [env:{args.env}]; environments: {', '.join(envs(ini))}")
-    result = firmware_build.build_firmware(args.env, out_dir=args.out,
-                                           arduino_dir=args.arduino_dir, project_dir=args.project)
+    from ..progress import Progress
+    with Progress().stage(f"building firmware [{args.env}]"):
+        result = firmware_build.build_firmware(args.env, out_dir=args.out,
+                                               arduino_dir=args.arduino_dir,
+                                               project_dir=args.project)
     problems = list(result.over_budget)
     if result.float_symbols or result.core_float_refs:
         problems.append("soft-float linked: "

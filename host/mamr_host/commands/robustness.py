@@ -97,7 +97,7 @@ def load(args):
 def run_command(args) -> int:
     from ..executor import make_executor
     from ..robustness import evaluate, report
-    from .sweep import ProgressBar
+    from ..progress import Progress
 
     uset = load(args)
     fw = firmware_params(args)
@@ -109,7 +109,7 @@ def run_command(args) -> int:
     try:
         ev = evaluate(uset, args.samples, seed=args.seed, method=args.sampler, params=fw,
                       spec_text=text, executor=executor, engine=args.engine,
-                      progress=ProgressBar(), meta=meta)
+                      progress=Progress("samples"), meta=meta)
     finally:
         executor.close()
     out = Path(args.out or f"robustness-{uset.name}")

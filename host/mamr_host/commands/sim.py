@@ -109,13 +109,38 @@ def _suffixed(path: str, tag: str) -> str:
     return str(p.with_name(f"{p.stem}_{tag}{p.suffix}"))
 
 
+def _progress(args, sc, label: str):
+    """Simulated seconds as a bar on a terminal (PIL runs take minutes; SIL ones a blink)."""
+    from ..progress import Progress
+    total = sc.duration if args.duration is None else args.duration
+    bar = Progress(f"{label} ({args.engine})")
+    return _SimProgress(bar, total)
+
+
+class _SimProgress:
+    """closed_loop.run calls progress(t) once per simulated second."""
+
+    def __init__(self, bar, total: float) -> None:
+        self.bar, self.total = bar, total
+
+    def __call__(self, t: float) -> None:
+        self.bar(min(round(t), self.total), self.total)
+
+    def end(self) -> None:
+        self.bar.end()
+
+
 def run_compare(args, sc, run) -> int:
     designs = list(args.compare)
     labels = [_design_label(d) for d in designs]
     if labels[0] == labels[1]:
         labels = [f"A:{labels[0]}", f"B:{labels[1]}"]
-    results = [run(sc, args.engine, duration=args.duration, seed=args.seed,
-                   engine_kwargs=engine_kwargs(d)) for d in designs]
+    results = []
+    for d, label in zip(designs, labels):
+        bar = _progress(args, sc, label)
+        results.append(run(sc, args.engine, duration=args.duration, seed=args.seed,
+                           engine_kwargs=engine_kwargs(d), progress=bar))
+        bar.end()
     summaries = [{**r.summary(), "spec": d.label} for r, d in zip(results, designs)]
     if args.log:
         for r, d, tag in zip(results, designs, "AB"):
@@ -221,8 +246,10 @@ def run_command(args) -> int:
             raise UserError("--spec and --compare: give the two designs to --compare only")
         return run_compare(args, sc, run)
     t0 = time.monotonic()
+    bar = _progress(args, sc, sc.name)
     result = run(sc, args.engine, duration=args.duration, seed=args.seed,
-                 engine_kwargs=engine_kwargs(args.spec))
+                 engine_kwargs=engine_kwargs(args.spec), progress=bar)
+    bar.end()
     wall = time.monotonic() - t0
     summary = result.summary()
     if args.log:

@@ -98,30 +98,9 @@ def _params(items: list[str]) -> dict[str, int]:
     return out
 
 
-class ProgressBar:
-    """A one-line bar on stderr: done/total, rate and time left."""
-
-    def __init__(self, stream=None, width: int = 30) -> None:
-        self._stream, self.width, self.t0 = stream, width, time.monotonic()
-
-    @property
-    def stream(self):
-        return self._stream or sys.stderr  # looked up late, so a redirected stderr is honoured
-
-    def __call__(self, done: int, total: int) -> None:
-        el = time.monotonic() - self.t0
-        frac = done / total if total else 1.0
-        bar = "#" * round(frac * self.width)
-        eta = el / done * (total - done) if done else 0.0
-        self.stream.write(f"\r[{bar:<{self.width}}] {done}/{total} runs  {el:5.0f} s  "
-                          f"eta {eta:4.0f} s")
-        if done == total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def run_command(args) -> int:
     from .. import sweep
+    from ..progress import Progress
     from ..dynamics import get_preset
     from ..dynamics.preset_file import is_preset_path
 
@@ -145,7 +124,7 @@ def run_command(args) -> int:
                            engine=args.engine, duration=args.duration,
                            params=_params(args.param),
                            spec_text=args.spec.text if args.spec else None)
-    rows = sweep.run_sweep(spec, points, jobs=args.jobs, progress=ProgressBar())
+    rows = sweep.run_sweep(spec, points, jobs=args.jobs, progress=Progress("runs"))
     sweep.write_csv(rows, args.csv)
     if args.png:
         sweep.plot_heatmap(rows, args.png, title=f"goal {gx:g},{gy:g},{beta:g} deg "

@@ -81,18 +81,22 @@ def register(sub) -> None:
     p.set_defaults(func=run_command, sampler="lhs")
 
 
-def _say(line: str) -> None:
-    if line.startswith("  runs"):
-        sys.stderr.write("\r" + line)
-    else:
-        sys.stderr.write("\r" + line + " " * 10 + "\n")
-    sys.stderr.flush()
+def _say_to(progress):
+    """The tuner's lines: run counts redrawn in place on a terminal only, the rest printed."""
+    def say(line: str) -> None:
+        if line.startswith("  runs"):
+            progress.note(line)
+        else:
+            progress.end()
+            print(line, file=sys.stderr, flush=True)
+    return say
 
 
 def run_command(args) -> int:
     from mamr_codegen.spec import DEFAULT_SPEC, load_spec
 
     from ..executor import make_executor
+    from ..progress import Progress
     from ..robustness import evaluate, params as params_io
     from ..sil.engines import default_params
     from ..tuning import report, space
@@ -115,6 +119,7 @@ def run_command(args) -> int:
     fw_start = {**user, **{k.name: defaults[k.name] for k in knobs if k.kind == "param"}}
     out = args.output
     executor = make_executor(args.executor)
+    _say = _say_to(Progress())
     try:
         tuner = Tuner(uset, start, fw_start, knobs, executor, samples=args.samples,
                       seed=args.seed, popsize=args.popsize, generations=args.generations,
