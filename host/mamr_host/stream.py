@@ -159,6 +159,8 @@ class Streamer:
         self._mode = ""
         self._outputs = 0
         self._drive = 0.0
+        self._pose = (math.nan, math.nan, math.nan)  # last valid pose sent: x, y [m], theta [deg]
+        self._errors = (math.nan, math.nan, math.nan)  # last telemetry: e_y [m], e_theta [deg], F
         self._parked_since: float | None = None
         self._last_warn: dict[str, float] = {}
         self._last_valid: float | None = None  # host time of the last valid pose sent
@@ -388,6 +390,7 @@ class Streamer:
         pend = _Pending(row, pose.valid, t_send)
         self._pending.append(pend)
         if pose.valid:
+            self._pose = (pose.x, pose.y, row["theta"])
             self._by_seq[seq] = pend
             self._send_start(client)
 
@@ -459,6 +462,7 @@ class Streamer:
                 self.result.modes_seen.append(mode)
         self._parked_since = (self._parked_since or t_recv) if mode == "PARKED" else None
         self._outputs, self._drive = f["outputs"], f["drive_mN"] / 1000.0
+        self._errors = (f["e_y_um"] / 1e6, _bam_deg(f["e_theta_bam"]), f["lut_f_raw"] / self.out_scale)
         for k in _COUNTERS:
             prev = self._counters.get(k)
             if prev is not None and f[k] != prev:
@@ -502,8 +506,11 @@ class Streamer:
         lat = f"{np.median(lats):.1f} ms" if lats else "-"
         bits = self._outputs
         r = self.result
+        (x, y, th), (e_y, e_th, force) = self._pose, self._errors
         line = (f"t {now - self.t0:6.1f} s | {rate:4d} Hz | latency {lat} | "
-                f"{self._mode or '-':10s} | brakes {bits & 1} {(bits >> 1) & 1} | "
+                f"{self._mode or '-':10s} | x {x:6.3f} y {y:6.3f} m theta {th:6.1f} deg | "
+                f"e_y {e_y:6.3f} m e_theta {e_th:6.1f} deg F {force:6.3f} | "
+                f"brakes {bits & 1} {(bits >> 1) & 1} | "
                 f"drive {self._drive:5.2f} N | invalid {r.poses_sent - r.valid_sent} | "
                 f"no-telemetry {r.telemetry_lost} | crc {self._counters.get('crc_errors', 0)}")
         if self._counters.get("faults"):
