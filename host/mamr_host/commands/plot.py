@@ -9,19 +9,22 @@ from .. import validate as V
 
 EPILOG = """\
 what it draws (the paper's result figures):
-  y and theta vs time, drive force and brake states vs time, and the x-y path with the robot's
-  outline every 2 s; mode changes are dotted lines. --overlay draws a second run dashed on the
-  same axes: a simulation of the same scenario over a real run ("experiment vs simulation").
+  the controller's modes, y and theta vs time, drive force and brake states vs time, and the x-y
+  path with the robot's outline every 2 s, the goal with its heading and the goal line x'. Mode
+  changes are dotted lines. --overlay draws a second run dashed on the same axes (a simulation
+  of the same scenario over a real run: "experiment vs simulation") and a residual panel.
+  The format follows the extension (.png; .pdf, .svg, .eps are vector).
 
 examples:
   mamr-host plot runs/park1.csv                         # writes runs/park1.png
   mamr-host plot runs/park1.csv --overlay sim/full_parking.csv -o fig_park.png
   mamr-host plot runs/park1.mcap --title "C0 = [-0.2, 0.6, 0], Cd = [2.3, 0, 0]"
+  mamr-host plot runs/park1.csv --style paper --columns 1 -o fig_park.pdf   # one column, vector
 """
 
 
 LOGS = (".csv", ".mcap")
-FIGURES = (".png", ".pdf", ".svg")
+FIGURES = (".png", ".pdf", ".svg", ".eps")
 
 
 def register(subparsers) -> None:
@@ -33,6 +36,8 @@ def register(subparsers) -> None:
     p.add_argument("--overlay", metavar="LOG", type=V.input_file(text=False, suffixes=LOGS), help="second run drawn dashed (e.g. the sim)")
     p.add_argument("-o", "--out", metavar="PNG", type=V.output_file(FIGURES, make_parents=True), help="output image (default: LOG with .png)")
     p.add_argument("--title", type=V.text(), help="figure title (default: the log's name)")
+    from .sim import add_figure_options
+    add_figure_options(p)
     p.set_defaults(func=run)
 
 
@@ -52,5 +57,6 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path(args.log).with_suffix(".png")
     V.check_value(V.output_file(FIGURES), str(out), "output image")  # LOG.png, checked like -o
     overlay = _load(args.overlay) if args.overlay else None
-    print(plot_run(_load(args.log), out, overlay=overlay, title=args.title))
+    print(plot_run(_load(args.log), out, overlay=overlay, title=args.title,
+                   style_name=args.style, columns=args.columns))
     return 0

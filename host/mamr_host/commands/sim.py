@@ -66,10 +66,21 @@ def register(sub) -> None:
     p.add_argument("--log", metavar="FILE.csv", type=V.output_file((".csv", ".mcap"), make_parents=True),
                    help="write the run log (CSV, or .mcap)")
     p.add_argument("--plot", metavar="FILE.png",
-                   type=V.output_file((".png", ".pdf", ".svg"), make_parents=True), help="write the paper-style figure")
+                   type=V.output_file((".png", ".pdf", ".svg", ".eps"), make_parents=True),
+                   help="write the run figure (format by extension: .png, or vector .pdf/.svg/.eps)")
+    add_figure_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
     add_design_options(p)
     p.set_defaults(func=run_command)
+
+
+def add_figure_options(p) -> None:
+    """--style and --columns, shared with `mamr-host plot` (mamr_host.plot.STYLES)."""
+    p.add_argument("--style", choices=("screen", "paper"), default="screen",
+                   help="figure size and type: screen (default) or paper (journal sizes, "
+                   "fonts for print)")
+    p.add_argument("--columns", type=int, choices=(1, 2), default=2,
+                   help="paper columns the figure spans: 1 (3.5 in wide) or 2 (7.16 in; default)")
 
 
 # --- any design: --spec and --compare (mamr_host.sil.spec_library) ---------------------------
@@ -151,7 +162,9 @@ def run_compare(args, sc, run) -> int:
         plot_run(results[0].rows, args.plot, overlay=({"label": labels[1]}, results[1].rows),
                  title=f"{sc.name}: {labels[0]} vs {labels[1]} ({args.engine})",
                  metadata={"label": labels[0], "preset": sc.preset,
-                           "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg]})
+                           "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg],
+                           "free_x": sc.goal.free_x},
+                 style_name=args.style, columns=args.columns)
     if args.json:
         print(json.dumps({"compare": summaries}))
     else:
@@ -258,7 +271,9 @@ def run_command(args) -> int:
         from ..plot import plot_run
 
         plot_run(result.rows, args.plot, title=f"{sc.name}: {sc.description} ({args.engine})",
-                 metadata={"preset": sc.preset, "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg]})
+                 metadata={"preset": sc.preset, "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg],
+                           "free_x": sc.goal.free_x},
+                 style_name=args.style, columns=args.columns)
     if args.json:
         print(json.dumps(summary))
     else:
