@@ -72,11 +72,22 @@ def register(sub) -> None:
     p.add_argument("--log", metavar="FILE.csv", type=V.output_file((".csv", ".mcap"), make_parents=True),
                    help="write the run log (CSV, or .mcap)")
     p.add_argument("--plot", metavar="FILE.png",
-                   type=V.output_file((".png", ".pdf", ".svg"), make_parents=True), help="write the paper-style figure")
+                   type=V.output_file((".png", ".pdf", ".svg", ".eps"), make_parents=True),
+                   help="write the run figure (format by extension: .png, or vector .pdf/.svg/.eps)")
+    add_figure_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON line instead of text")
     add_design_options(p)
     add_run_options(p)
     p.set_defaults(func=run_command)
+
+
+def add_figure_options(p) -> None:
+    """--style and --columns, shared with `mamr-host plot` (mamr_host.plot.STYLES)."""
+    p.add_argument("--style", choices=("screen", "paper"), default="screen",
+                   help="figure size and type: screen (default) or paper (journal sizes, "
+                   "fonts for print)")
+    p.add_argument("--columns", type=int, choices=(1, 2), default=2,
+                   help="paper columns the figure spans: 1 (3.5 in wide) or 2 (7.16 in; default)")
 
 
 # --- any design: --spec and --compare (mamr_host.sil.spec_library) ---------------------------
@@ -116,13 +127,38 @@ def _suffixed(path: str, tag: str) -> str:
     return str(p.with_name(f"{p.stem}_{tag}{p.suffix}"))
 
 
+def _progress(args, sc, label: str):
+    """Simulated seconds as a bar on a terminal (PIL runs take minutes; SIL ones a blink)."""
+    from ..progress import Progress
+    total = sc.duration if args.duration is None else args.duration
+    bar = Progress(f"{label} ({args.engine})")
+    return _SimProgress(bar, total)
+
+
+class _SimProgress:
+    """closed_loop.run calls progress(t) once per simulated second."""
+
+    def __init__(self, bar, total: float) -> None:
+        self.bar, self.total = bar, total
+
+    def __call__(self, t: float) -> None:
+        self.bar(min(round(t), self.total), self.total)
+
+    def end(self) -> None:
+        self.bar.end()
+
+
 def run_compare(args, sc, run) -> int:
     designs = list(args.compare)
     labels = [_design_label(d) for d in designs]
     if labels[0] == labels[1]:
         labels = [f"A:{labels[0]}", f"B:{labels[1]}"]
-    results = [run(sc, args.engine, duration=args.duration, seed=args.seed,
-                   engine_kwargs=engine_kwargs(d)) for d in designs]
+    results = []
+    for d, label in zip(designs, labels):
+        bar = _progress(args, sc, label)
+        results.append(run(sc, args.engine, duration=args.duration, seed=args.seed,
+                           engine_kwargs=engine_kwargs(d), progress=bar))
+        bar.end()
     summaries = [{**r.summary(), "spec": d.label} for r, d in zip(results, designs)]
     if args.log:
         for r, d, tag in zip(results, designs, "AB"):
@@ -133,7 +169,9 @@ def run_compare(args, sc, run) -> int:
         plot_run(results[0].rows, args.plot, overlay=({"label": labels[1]}, results[1].rows),
                  title=f"{sc.name}: {labels[0]} vs {labels[1]} ({args.engine})",
                  metadata={"label": labels[0], "preset": sc.preset,
-                           "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg]})
+                           "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg],
+                           "free_x": sc.goal.free_x},
+                 style_name=args.style, columns=args.columns)
     if args.json:
         print(json.dumps({"compare": summaries}))
     else:
@@ -234,8 +272,10 @@ def run_command(args) -> int:
             raise UserError("--spec and --compare: give the two designs to --compare only")
         return run_compare(args, sc, run)
     t0 = time.monotonic()
+    bar = _progress(args, sc, sc.name)
     result = run(sc, args.engine, duration=args.duration, seed=args.seed,
-                 engine_kwargs=engine_kwargs(args.spec))
+                 engine_kwargs=engine_kwargs(args.spec), progress=bar)
+    bar.end()
     wall = time.monotonic() - t0
     summary = result.summary()
     if args.log:
@@ -244,7 +284,9 @@ def run_command(args) -> int:
         from ..plot import plot_run
 
         plot_run(result.rows, args.plot, title=f"{sc.name}: {sc.description} ({args.engine})",
-                 metadata={"preset": sc.preset, "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg]})
+                 metadata={"preset": sc.preset, "goal": [sc.goal.x, sc.goal.y, sc.goal.beta_deg],
+                           "free_x": sc.goal.free_x},
+                 style_name=args.style, columns=args.columns)
     if args.json:
         print(json.dumps(summary))
     else:
