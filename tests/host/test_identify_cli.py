@@ -62,7 +62,7 @@ def test_identify_writes_a_loadable_preset_and_a_figure_then_check_prefers_it(la
     (["--free", "I,wheelbase", "-o", "x.toml"], "unknown parameter(s) wheelbase"),
     ([], "-o FITTED.toml is required"),
     (["--base", "nope", "-o", "x.toml"], "unknown dynamics preset 'nope'"),
-    (["--segment", "0", "-o", "x.toml"], "--segment: expected a value in"),
+    (["--segment", "0", "-o", "x.toml"], "argument --segment: expected a number in (0, 600] s"),
 ])
 def test_identify_refuses_bad_input_in_one_line(lab, capsys, argv, culprit):
     _d, _truth, log = lab
@@ -73,7 +73,8 @@ def test_identify_refuses_bad_input_in_one_line(lab, capsys, argv, culprit):
 
 def test_identify_names_a_missing_log_and_experiment_a_bad_kind(capsys):
     assert main(["identify", "nowhere.csv", "-o", "x.toml"]) == 2
-    assert "run log nowhere.csv not found" in capsys.readouterr().err
+    assert "argument LOG: expected a readable text file (no such file or directory), found " \
+        "'nowhere.csv'" in capsys.readouterr().err
     assert main(["experiment", "spin", "--log", "x.csv"]) == 2
-    assert "expected one of coast_down, pivot, brake_pulses, drive_step" in \
-        capsys.readouterr().err
+    assert "invalid choice: 'spin' (choose from 'coast_down', 'pivot', 'brake_pulses', " \
+        "'drive_step')" in capsys.readouterr().err

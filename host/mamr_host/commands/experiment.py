@@ -7,7 +7,9 @@ import math
 import shlex
 import sys
 
+from .. import validate as V
 from ..errors import UserError
+from ..identify.experiments import KINDS
 
 EPILOG = """\
 kinds (docs/identification.md gives the order, floor space and repeats):
@@ -36,13 +38,14 @@ def register(sub) -> None:
                        description="Run an open-loop excitation experiment and write its run "
                        "log, for `mamr-host identify`.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("kind", help="coast_down, pivot, brake_pulses or drive_step")
-    p.add_argument("--source", default="sim", help="pose source; sim[:PRESET][?...] (default sim)")
-    p.add_argument("--port", help="the board (needs the firmware's open-loop mode)")
-    p.add_argument("--log", required=True, metavar="FILE.csv", help="the run log to write")
-    p.add_argument("--force", type=float, metavar="N",
+    p.add_argument("kind", choices=KINDS, help="coast_down, pivot, brake_pulses or drive_step")
+    p.add_argument("--source", default="sim", type=V.source_url(), help="pose source; sim[:PRESET][?...] (default sim)")
+    p.add_argument("--port", type=V.port(), help="the board (needs the firmware's open-loop mode)")
+    p.add_argument("--log", required=True, metavar="FILE.csv",
+                   type=V.output_file((".csv", ".mcap"), make_parents=True), help="the run log to write")
+    p.add_argument("--force", type=V.positive("N", hi=1000.0), metavar="N",
                    help="drive force of the experiment, N (default 40 %% of the stall force)")
-    p.add_argument("--seed", type=int, help="seed of the mocap noise (overrides the URL's)")
+    p.add_argument("--seed", type=V.integer(0, 2**32 - 1), help="seed of the mocap noise (overrides the URL's)")
     p.set_defaults(func=run)
 
 

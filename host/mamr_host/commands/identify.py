@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+from .. import validate as V
 from ..errors import UserError
 
 EPILOG = """\
@@ -34,38 +35,59 @@ what it does:
 """
 
 
+def _free_names():
+    """``--free``: parameter names of the fit (checked by name; the base preset's drive model is
+    checked again once the base is known)."""
+    def parse(text: str) -> str:
+        from ..identify.freeparams import PARAMS
+
+        names = [n.strip() for n in text.split(",") if n.strip()]
+        unknown = [n for n in names if n not in PARAMS]
+        if unknown:
+            raise UserError(f"unknown parameter(s) {', '.join(unknown)}; expected some of "
+                            f"{', '.join(PARAMS)}")
+        if not names:
+            raise UserError(f"expected parameter names from {', '.join(PARAMS)}, found {text!r}")
+        return text
+
+    return V.parsed(parse, bad=["", "no_such", "I,no_such"], kind="parameter list",
+                    keep_text=True, example="I,mu1")
+
+
 def register(sub) -> None:
     p = sub.add_parser("identify", help="fit the model's parameters to run logs (grey box)",
                        description="Identify the robot's dynamics parameters from run logs: a "
                        "grey-box fit of the dynamics model, written as a preset file.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("logs", nargs="*", metavar="LOG", help="run logs (CSV or MCAP)")
-    p.add_argument("--base", default="prototype", metavar="PRESET",
+    p.add_argument("logs", nargs="*", metavar="LOG", type=V.input_file(), help="run logs (CSV or MCAP)")
+    p.add_argument("--base", default="prototype", metavar="PRESET", type=V.preset_name(),
                    help="starting point and fixed values: a preset name or file "
                    "(default prototype)")
-    p.add_argument("--free", metavar="NAME,...",
+    p.add_argument("--free", metavar="NAME,...", type=_free_names(),
                    help="parameters to fit (default: all but the mass); see above")
-    p.add_argument("-o", "--output", metavar="FITTED.toml", help="the fitted preset file")
+    p.add_argument("-o", "--output", metavar="FITTED.toml",
+                   type=V.output_file((".toml",), make_parents=True), help="the fitted preset file")
     p.add_argument("--plot", metavar="FILE.png",
+                   type=V.output_file((".png", ".pdf", ".svg"), make_parents=True),
                    help="validation figure (default: the output's name with .png)")
-    p.add_argument("--check", metavar="FITTED.toml",
+    p.add_argument("--check", metavar="FITTED.toml", type=V.preset_name(),
                    help="validate this preset on the logs instead of fitting")
-    p.add_argument("--segment", type=float, default=3.0, metavar="S",
+    p.add_argument("--segment", type=V.positive("s", hi=600.0), default=3.0, metavar="S",
                    help="segment length in s (default 3)")
-    p.add_argument("--substep", type=float, metavar="S",
+    p.add_argument("--substep", type=V.number(1e-5, 0.05, unit="s"), metavar="S",
                    help="model step in the fit, s (default the simulator's 0.001; 0.005 with "
                    "--engine python)")
     p.add_argument("--engine", default="c", choices=("c", "python"),
                    help="c: the batch engine's C copy of the model, bit for bit the same, ~25x "
                    "faster (default); python: mamr_host.dynamics.Robot itself")
-    p.add_argument("--sigma-mm", type=float, default=0.5,
+    p.add_argument("--sigma-mm", type=V.number(0.0, 1000.0, unit="mm", lo_open=True), default=0.5,
                    help="mocap position noise, mm (default 0.5)")
-    p.add_argument("--sigma-deg", type=float, default=0.2,
+    p.add_argument("--sigma-deg", type=V.number(0.0, 180.0, unit="deg", lo_open=True), default=0.2,
                    help="mocap heading noise, deg (default 0.2)")
-    p.add_argument("--latency", type=float, metavar="S",
+    p.add_argument("--latency", type=V.number(0.0, 1.0, unit="s"), metavar="S",
                    help="mocap latency, s: the start value (or the value, if not free); "
                    "default the base file's [mocap] latency, else 0.01 (0 for sim logs)")
-    p.add_argument("--max-evals", type=int, default=30,
+    p.add_argument("--max-evals", type=V.integer(1, 100_000), default=30,
                    help="model evaluations of the optimiser at most (default 30)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
