@@ -58,7 +58,7 @@ def _start(y0: float, th0: float, goal: Goal, **kw) -> Scenario:
 SAMPLE = [
     Experiment(_start(0.9, -60.0, Goal(7.0, 0.0, 0.0), duration=20.0)),
     Experiment(_start(-1.2, 45.0, Goal(2.3, 0.0, 0.0), duration=15.0, preset="prototype")),
-    Experiment(_start(0.5, 10.0, Goal(0.0, 0.0, 0.0, free_x=True), duration=20.0,
+    Experiment(_start(0.5, 10.0, Goal(0.0, 0.0, 0.0, free_x=True), duration=30.0,
                       params={"tol_y_um": 30000})),
     Experiment(_start(0.4, 80.0, Goal(3.0, 1.0, 22.0), duration=12.0),
                robot=get_preset("high_friction_093_dc").replace(I=0.4, mu1=0.5), mocap=NOISY,
