@@ -177,24 +177,30 @@ def stats(rows: Sequence[dict]) -> dict:
             "t_park_max": float(max(times)) if times else None}
 
 
-def _axes(rows: Sequence[dict]) -> tuple[str, str]:
-    """The two start coordinates to map: the ones with most distinct values (y0, theta0 first)."""
-    counts = {k: len({r[k] for r in rows}) for k in ("y0", "theta0", "x0")}
-    ranked = sorted(counts, key=lambda k: -counts[k])  # stable: ties keep y0, theta0, x0
-    return ranked[1], ranked[0]  # (vertical, horizontal)
+#: The map's axes, whatever the grid's shape: theta0 across, y0 up (x0 is aggregated).
+H_KEY, V_KEY = "theta0", "y0"
+UNITS = {"x0": "m", "y0": "m", "theta0": "deg"}
 
 
 def plot_heatmap(rows: Sequence[dict], path: str | Path, title: str = "") -> Path:
-    """Two panels over the two varying start coordinates: success rate, and median time to park
-    of the runs that parked (cells aggregate any third coordinate)."""
-    import matplotlib
+    """:func:`heatmap_figure` written to ``path``."""
+    path = Path(path)
+    heatmap_figure(rows, title).savefig(path, dpi=90)
+    return path
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def heatmap_figure(rows: Sequence[dict], title: str = ""):
+    """Two panels over theta0 (across) and y0 (up), always in that place so maps of different
+    grids compare: success rate, and median time to park of the runs that parked (cells
+    aggregate any x0). Small grids carry each cell's value."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from . import heatmap as H
 
     if not rows:
         raise UserError("no sweep rows to plot")
-    vk, hk = _axes(rows)
+    vk, hk = V_KEY, H_KEY
     vs, hs = sorted({r[vk] for r in rows}), sorted({r[hk] for r in rows})
     succ = np.zeros((len(vs), len(hs)))
     cnt = np.zeros_like(succ)
@@ -208,33 +214,28 @@ def plot_heatmap(rows: Sequence[dict], path: str | Path, title: str = "") -> Pat
                 tpark[i][j].append(r["t_park"])
     rate = np.where(cnt > 0, succ / np.maximum(cnt, 1), np.nan)
     tmed = np.array([[np.median(c) if c else np.nan for c in row] for row in tpark])
-    labels = {"x0": "x0 (m)", "y0": "y0 (m)", "theta0": "theta0 (deg)"}
-
-    def edges(v):
-        v = np.asarray(v, dtype=float)
-        if v.size == 1:
-            return np.array([v[0] - 0.5, v[0] + 0.5])
-        mid = (v[1:] + v[:-1]) / 2
-        return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), constrained_layout=True)
+    fig = Figure(figsize=(11, 4.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
     st = stats(rows)
-    panels = ((rate, "success (fraction parked)", "RdYlGn", 0.0, 1.0),
-              (tmed, "time to park (s, parked runs)", "viridis", None, None))
-    for ax, (data, name, cmap, lo, hi) in zip(axes, panels):
-        m = ax.pcolormesh(edges(hs), edges(vs), np.ma.masked_invalid(data), cmap=cmap,
+    panels = ((rate, "success [fraction parked]", H.RATE_CMAP, 0.0, 1.0, ".2f"),
+              (tmed, "time to park [s] (parked runs)", H.TIME_CMAP, None, None, ".1f"))
+    xe, ye = H.edges(hs), H.edges(vs)
+    for ax, (data, name, cmap, lo, hi, fmt) in zip(axes, panels):
+        m = ax.pcolormesh(xe, ye, np.ma.masked_invalid(data), cmap=cmap,
                           vmin=lo, vmax=hi, shading="flat")
         fig.colorbar(m, ax=ax, label=name)
-        ax.set_xlabel(labels[hk])
-        ax.set_ylabel(labels[vk])
+        H.annotate_cells(ax, m, xe, ye, data, fmt)
+        if len(hs) <= 12 and len(vs) <= 12:  # ticks on the cells' centres: the grid's values
+            ax.set_xticks(hs)
+            ax.set_yticks(vs)
+        ax.set_xlabel(H.label(hk, UNITS[hk]))
+        ax.set_ylabel(H.label(vk, UNITS[vk]))
         ax.set_title(name)
         failed = [(r[hk], r[vk]) for r in rows if not r["converged"]]
         if failed and data is tmed:
             fx, fy = zip(*failed)
-            ax.plot(fx, fy, "x", color="red", ms=5, label="did not park")
+            ax.plot(fx, fy, "x", color="#D55E00", ms=5, label="did not park")
             ax.legend(loc="upper right", fontsize=8)
     fig.suptitle(f"{title}  ({st['converged']}/{st['runs']} parked)".strip())
-    path = Path(path)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return fig

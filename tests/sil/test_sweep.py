@@ -67,7 +67,7 @@ def test_cli_writes_csv_and_png(tmp_path, capsys):
     out = capsys.readouterr()
     assert rc == 0, out.err
     assert '"converged": 1' in out.out
-    assert "1/1 runs" in out.err  # the progress bar
+    assert out.err == ""  # the progress bar is for terminals only (tests/host/test_progress.py)
     rows = sweep.read_csv(csv_path)
     assert len(rows) == 1 and rows[0]["converged"]
     assert png_path.stat().st_size > 1000

@@ -69,14 +69,24 @@ def write_csv(rows: list[dict], path: Path) -> Path:
 
 
 def plot_map(summary: dict, rows: list[dict], path: Path, units: dict[str, str]) -> Path | None:
-    """Park rate over the two most influential parameters (binned), samples on top."""
+    """:func:`map_figure` written to ``path`` (None: nothing to map)."""
+    fig = map_figure(summary, rows, units)
+    if fig is None:
+        return None
+    fig.savefig(path, dpi=90)
+    return path
+
+
+def map_figure(summary: dict, rows: list[dict], units: dict[str, str]):
+    """Park rate over the two most influential parameters (binned): each cell's rate written
+    in it, failed samples on top."""
     names = analysis.top_two(summary)
     if not names or not rows:
         return None
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .. import heatmap as H
 
     ok = np.array([r["converged"] for r in rows])
     x = np.array([r[names[0]] for r in rows], dtype=float)
@@ -84,17 +94,18 @@ def plot_map(summary: dict, rows: list[dict], path: Path, units: dict[str, str])
         np.zeros_like(x)
     bins = analysis.bins_for(len(rows))
     xe, ye, rate = analysis.binned_rate(x, y, ok, bins)
-    fig, ax = plt.subplots(figsize=(7.2, 5.4), constrained_layout=True)
-    m = ax.pcolormesh(xe, ye, np.ma.masked_invalid(rate), cmap="RdYlGn", vmin=0, vmax=1)
-    fig.colorbar(m, ax=ax, label="park rate (fraction of samples in the cell)")
-    ax.plot(x[ok], y[ok], ".", color="black", ms=2, alpha=0.4, label="parked")
-    ax.plot(x[~ok], y[~ok], "x", color="red", ms=4, label="did not park")
-    ax.set_xlabel(f"{names[0]} ({units.get(names[0], '')})")
-    ax.set_ylabel(f"{names[1]} ({units.get(names[1], '')})" if len(names) > 1 else "")
+    fig = Figure(figsize=(7.2, 5.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    m = ax.pcolormesh(xe, ye, np.ma.masked_invalid(rate), cmap=H.RATE_CMAP, vmin=0, vmax=1)
+    fig.colorbar(m, ax=ax, label="park rate [fraction of samples in the cell]")
+    if not H.annotate_cells(ax, m, xe, ye, rate, ".2f"):
+        ax.plot(x[ok], y[ok], ".", color="black", ms=2, alpha=0.4, label="parked")
+    ax.plot(x[~ok], y[~ok], "x", color="#D55E00", ms=4, label="did not park")
+    ax.set_xlabel(H.label(names[0], units.get(names[0], "")))
+    ax.set_ylabel(H.label(names[1], units.get(names[1], "")) if len(names) > 1 else "")
     lo, hi = summary["park_rate_ci95"]
     ax.set_title(f"{summary['set']}: {summary['parked']}/{summary['samples']} parked "
                  f"({_pct(summary['park_rate'])}, 95 % CI {_pct(lo)}-{_pct(hi)})", fontsize=10)
     ax.legend(loc="upper right", fontsize=8)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return fig
