@@ -59,7 +59,10 @@ def test_spec_library_is_cached_by_digest_and_reports_the_spec_hash():
     assert lib == spec_library.sil_library_for_spec(COARSE)  # same text: same library
     assert lib != spec_library.sil_library_for_spec(LAZY)
     root = lib.parents[1]
-    assert root.name == spec_library.spec_digest(COARSE.read_text())
+    # named by the canonical design: a comment or key order does not make a second build
+    assert root.name == spec_library.spec_digest(spec_library.canonical(COARSE.read_text()))
+    reworded = "# a comment the design does not see\n" + COARSE.read_text()
+    assert spec_library.library_for(reworded) == lib
     table = (root / firmware_build.INCLUDE_DIR_REL / "mamr_lut_table.h").read_text()
     assert f"#define MAMR_LUT_SPEC_HASH 0x{load_spec(COARSE).hash:08X}UL" in table
     assert "[6]" in table or "6u" in table or " 6" in table  # the coarse grid, not 18x17x17
@@ -118,6 +121,11 @@ def test_sweep_spec_reaches_the_batch_engine(tmp_path, capsys):
     assert main([*args, "--csv", str(tmp_path / "b.csv"), "--spec", str(LAZY)]) == 0
     lazy = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert base["converged"] == 2 and lazy["converged"] == 0
+    # --min-park-rate: the exit status a CI gate or a tuning script reads
+    gate = [*args, "--csv", str(tmp_path / "c.csv"), "--spec", str(LAZY), "--min-park-rate",
+            "0.5"]
+    assert main(gate) == 1
+    assert "below --min-park-rate 0.5" in capsys.readouterr().err
 
 
 def test_virtual_board_spec_serves_that_table(tmp_path):
