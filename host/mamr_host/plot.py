@@ -211,7 +211,8 @@ def _path_limits(ax, xs, ys, goal) -> float:
 
 
 def _residual(ax, first, second, lw: float) -> None:
-    (_m, ra, oka, la, _k), (_m2, rb, okb, lb, _k2) = first, second
+    _meta, ra, oka, la, _kind = first
+    _meta, rb, okb, lb, _kind = second
     t = ra["t"][oka]
     if len(t) == 0 or okb.sum() < 2:
         return
