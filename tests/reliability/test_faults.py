@@ -138,7 +138,9 @@ def test_bit_flips_both_directions_never_acted_on_and_counted_exactly():
     # Back to the host: damaged telemetry is dropped and counted, never misread.
     assert f["host_accepted_damaged"] == 0 and f["host_rejected"] > 0
     assert f["telemetry_received"] < f["telemetry_sent"]
-    assert f["modes"] == ["ALIGN"]  # losses are scattered: no timeout
+    # Losses are scattered: no timeout. (The poses stand still, so after stall_ms the
+    # no-progress watchdog halts the driven robot, as it should: HALTED, not SAFE.)
+    assert f["modes"] in (["ALIGN"], ["ALIGN", "HALTED"])
 
 
 # --- bad values from the source ---------------------------------------------------------------
@@ -179,10 +181,12 @@ def test_motor_within_configured_dead_zone_parks():
 
 def test_motor_dead_zone_larger_than_configured_stalls_in_approach():
     """A dead zone above drive_min_mN: the robot stalls where kp * e_x falls to the dead zone,
-    in APPROACH_X, short of the goal. Not SAFE (poses keep coming), never a false PARKED; the
-    log shows e_x frozen. Remedy: calibrate drive_min_mN above the dead zone."""
+    in APPROACH_X, short of the goal; stall_ms later the no-progress watchdog halts it in
+    HALTED (NO_PROGRESS). Not SAFE (poses keep coming), never a false PARKED; the log shows e_x
+    frozen. Remedy: calibrate drive_min_mN above the dead zone."""
     f = F.measure_dead_zone(stiction_n=3.5, drive_min_mn=3000)
-    assert f["reached_approach"] and f["final_mode"] == "APPROACH_X"
+    assert f["reached_approach"] and f["final_mode"] == "HALTED"
+    assert f["summary"]["halt_reason"] == "NO_PROGRESS"
     assert not f["parked"] and not f["safe"]
     assert f["e_x_final_m"] == pytest.approx(3.5 / 10.0, abs=0.02)  # stiction / kp_x
     assert f["moved_last_5s_m"] < 0.01
@@ -377,22 +381,28 @@ def test_pil_bus_stuck_for_ever_keeps_the_link_served(robot):
 
 
 def test_pil_watchdog_reset_boots_halted_and_says_why(robot):
-    """The main loop stops coming round (a hang): the watchdog resets the MCU within its 120 ms
-    (simavr's 128 kHz watchdog clock: 128 ms), the OE wire keeps the motor off from the reset
-    on, and the robot boots halted: brakes on, SAFE, RESET latched, INFO reset_flags WATCHDOG,
-    START refused until CLEAR_FAULTS."""
-    from board_faults import CYCLES_PER_MS, FAULT, MODE, NAK, RESET
+    """The main loop stops coming round (a hang): the watchdog's first time-out (120 ms nominal;
+    simavr's 128 kHz watchdog clock: 128 ms) runs its interrupt, which puts both brakes on and
+    OE high at once; the second resets the MCU. The robot boots halted: brakes on, SAFE, RESET
+    latched, INFO reset_flags WATCHDOG, START refused until CLEAR_FAULTS."""
+    from board_faults import BRAKES, CYCLES_PER_MS, FAULT, MODE, NAK, RESET
     from mamr_host.pil.hal import duty_between
 
     r = robot("uno_oe")
     r.align()
     t_hang = r.board.cycle
     r.board.hang()
-    r.link.step(200_000)
+    r.link.step(400_000)
     resets = r.board.history.resets
     assert len(resets) == 1
-    assert 100 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 140
-    assert duty_between(r.timeline(), resets[0], r.board.cycle) == {0}
+    braked = [e.cycle for e in r.board.history.pins
+              if e.pin in BRAKES and e.level == 1 and t_hang < e.cycle < resets[0]]
+    oe_high = [e.cycle for e in r.board.history.pins
+               if e.pin == "D7" and e.level == 1 and t_hang < e.cycle < resets[0]]
+    assert braked and 100 <= (braked[0] - t_hang) / CYCLES_PER_MS <= 140     # the early stop
+    assert oe_high and oe_high[0] <= braked[0]
+    assert duty_between(r.timeline(), oe_high[0], r.board.cycle) == {0}
+    assert 200 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 280                # then the reset
     assert r.brakes() == (1, 1)
     tel = r.pose()
     assert tel["mode"] == MODE["SAFE"] and tel["faults"] == FAULT["RESET"]
@@ -401,6 +411,23 @@ def test_pil_watchdog_reset_boots_halted_and_says_why(robot):
     assert r.answer("START") == ("NAK", NAK["FAULT"])
     assert r.answer("CLEAR_FAULTS") == ("ACK", None)
     assert r.answer("START") == ("ACK", None)
+
+
+def test_pil_watchdog_reset_is_recognised_when_the_bootloader_cleared_mcusr(robot):
+    """Stock Optiboot clears MCUSR before the sketch runs: the mark the watchdog interrupt left
+    in RAM still says WATCHDOG, and the robot boots halted (here: the reset's MCUSR zeroed by
+    hand right after it, as the bootloader would)."""
+    from board_faults import FAULT, RESET
+
+    r = robot("uno")
+    r.align()
+    r.board.hang()
+    r.link.step(200_000)                     # past the first time-out: the mark is in RAM
+    assert not r.board.history.resets
+    r.board.reset(0x00)                      # a reset whose cause reads "unknown"
+    r.link.step(20_000)
+    assert r.info()["reset_flags"] == RESET["WATCHDOG"]
+    assert r.brakes() == (1, 1) and r.info()["faults"] == FAULT["RESET"]
 
 
 @pytest.mark.parametrize(("mcusr", "halted"), [("BROWN_OUT", True), ("POWER_ON+BROWN_OUT", False)])
@@ -488,3 +515,26 @@ def test_pil_save_params_onto_a_worn_cell_is_refused_and_boots_defaults(robot):
     frame = next(f for f in r.send("GET_PARAM", param_id=protocol.param_by_name("tol_x_um").id)
                  if f.name == "PARAM")
     assert frame.fields["value"] == default
+
+
+def test_pil_serial_bytes_lost_in_loop_stalls_are_counted(robot):
+    """A stuck bus stalls the loop ~3.5 ms at each 20 ms retry (the bounded TWI wait and the
+    bus clear); an 80 ms burst of serial bytes then overflows the 64-byte receive ring in each
+    stall: the lost bytes are counted in uart_overruns and UART is latched, the frame they broke
+    is counted as a framing error, and the next frames are served again."""
+    from board_faults import FAULT
+
+    r = robot("uno")
+    r.align()
+    r.board.bus("stuck", 0)
+    r.link.step(30_000)
+    before = r.pose()
+    assert before["uart_overruns"] == 0 and not before["faults"] & FAULT["UART"]
+    r.board.write(b"\x55" * 2000 + b"\x00")                 # 80 ms of bytes at 250 kbaud
+    r.link.step(100_000)
+    r.link.collect()
+    tel = [r.pose() for _ in range(3)]
+    last = tel[-1]
+    assert 0 < last["uart_overruns"] <= 2000
+    assert last["faults"] & FAULT["UART"] and last["framing_errors"] > before["framing_errors"]
+    assert r.board.history.lost == []                        # the UART itself kept up: the ring
