@@ -21,7 +21,7 @@ import json
 from dataclasses import dataclass, field
 
 #: Bumped by hand only for changes the hash cannot express (e.g. a changed meaning of a field).
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 
 #: Default serial speed. 250000 baud is an exact divider of 16 MHz (0 % error) on the ATmega328P
 #: and on the UNO's 16U2 USB bridge, and is accepted by CH340 clones; 25 kB/s is ~5x what a
@@ -201,6 +201,8 @@ MESSAGES: tuple[Message, ...] = (
         F("bus_recoveries", "u16", "count", "times the I2C bus was found stuck and clocked free"),
         F("uart_overruns", "u16", "count", "received bytes lost: UART overrun or RX ring full"),
         F("uart_frame_errors", "u16", "count", "received bytes with a UART framing error"),
+        F("law_id", "u8", "enum", "the control law this image was built with (-DMAMR_LAW)",
+          "LAW"),
     )),
     Message("PARAM", 0x83, R2H, "One parameter with its range (answer to GET_PARAM).", (
         F("param_id", "u8", "", "parameter id"),
@@ -290,6 +292,12 @@ ENUMS: tuple[Enum, ...] = (
         ("HBRIDGE", 2, "H-bridge build: the PWM pin is an UNO pin (a pull-down keeps it low in "
                        "reset)"),
     )),
+    Enum("LAW", "INFO.law_id: the control law compiled in (-DMAMR_LAW=MAMR_LAW_<name>). The "
+         "law registry: a law is firmware/lib/mamr_core/mamr_law_<name>.c plus its line here.", (
+        ("FUZZY", 0, "the paper's fuzzy table + Algorithm 1 (mamr_law_fuzzy.c)"),
+        ("SMC", 1, "sliding-mode control: brakes switch on s = e_theta + tau de_theta + "
+                   "sat(k e_y) (mamr_law_smc.c)"),
+    )),
 )
 
 P = Param
@@ -330,6 +338,15 @@ PARAMS: tuple[Param, ...] = (
       "the x approach)"),
     P(22, "park_tol_theta_bam", "BAM", 819, 0, 16384,
       "PARKED only with |e_theta| <= this (819 = 4.5 deg; wider than tol_theta)"),
+    P(23, "smc_k_bam_per_m", "BAM/m", 20861, 0, 21000,
+      "SMC surface slope k: s = e_theta + tau de_theta + sat(k e_y) (20861 = 2 rad/m)"),
+    P(24, "smc_theta_max_bam", "BAM", 5461, 0, 16384,
+      "SMC: |k e_y| saturates here, the steepest approach angle (5461 = 30 deg)"),
+    P(25, "smc_tau_ms", "ms", 100, 0, 2000, "SMC: lead on the heading-rate estimate in s"),
+    P(26, "smc_band_on_bam", "BAM", 455, 0, 16384,
+      "SMC boundary layer: |s| >= on engages a brake (455 = 2.5 deg)"),
+    P(27, "smc_band_off_bam", "BAM", 182, 0, 16384,
+      "SMC hysteresis: an engaged brake releases when |s| < off (182 = 1 deg)"),
 )
 
 #: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).

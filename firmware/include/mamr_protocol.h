@@ -6,8 +6,8 @@
 #include <stdint.h>
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
-#define MAMR_PROTOCOL_VERSION 2u
-#define MAMR_PROTOCOL_HASH 0x12836E00UL /* reported in INFO */
+#define MAMR_PROTOCOL_VERSION 3u
+#define MAMR_PROTOCOL_HASH 0xAB821D7FUL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,8 +29,8 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0x00D5u /* digest of the param table */
-#define MAMR_EEPROM_IMAGE_LEN 98u
+#define MAMR_EEPROM_LAYOUT 0xD934u /* digest of the param table */
+#define MAMR_EEPROM_IMAGE_LEN 118u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
  * packing or alignment. */
@@ -115,8 +115,12 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_PROTECTION_PCA_OE 1u /* the PCA9685 OE pin is wired to an UNO pin with a pull-up: outputs off until the firmware enables them */
 #define MAMR_PROTECTION_HBRIDGE 2u /* H-bridge build: the PWM pin is an UNO pin (a pull-down keeps it low in reset) */
 
+/* LAW: INFO.law_id: the control law compiled in (-DMAMR_LAW=MAMR_LAW_<name>). The law registry: a law is firmware/lib/mamr_core/mamr_law_<name>.c plus its line here. */
+#define MAMR_LAW_FUZZY 0u /* the paper's fuzzy table + Algorithm 1 (mamr_law_fuzzy.c) */
+#define MAMR_LAW_SMC 1u /* sliding-mode control: brakes switch on s = e_theta + tau de_theta + sat(k e_y) (mamr_law_smc.c) */
+
 /* Parameters: int32 in RAM and EEPROM; SET_PARAM checks [min, max]. */
-#define MAMR_PARAM_COUNT 23u
+#define MAMR_PARAM_COUNT 28u
 #define MAMR_PARAM_ALIGN_DRIVE_MN 0u /* [mN] constant drive force in ALIGN */
 #define MAMR_PARAM_KP_X_MN_PER_M 1u /* [mN/m] APPROACH_X gain: F = kp * e_x */
 #define MAMR_PARAM_DRIVE_MAX_MN 2u /* [mN] APPROACH_X saturation |F| <= max */
@@ -140,6 +144,11 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
 #define MAMR_PARAM_STALL_UM 20u /* [um] no-progress watchdog: progress = the centre moved this far along x or y */
 #define MAMR_PARAM_PARK_TOL_Y_UM 21u /* [um] PARKED only with |e_y| <= this (wider than tol_y, the ALIGN gate, for the drift of the x approach) */
 #define MAMR_PARAM_PARK_TOL_THETA_BAM 22u /* [BAM] PARKED only with |e_theta| <= this (819 = 4.5 deg; wider than tol_theta) */
+#define MAMR_PARAM_SMC_K_BAM_PER_M 23u /* [BAM/m] SMC surface slope k: s = e_theta + tau de_theta + sat(k e_y) (20861 = 2 rad/m) */
+#define MAMR_PARAM_SMC_THETA_MAX_BAM 24u /* [BAM] SMC: |k e_y| saturates here, the steepest approach angle (5461 = 30 deg) */
+#define MAMR_PARAM_SMC_TAU_MS 25u /* [ms] SMC: lead on the heading-rate estimate in s */
+#define MAMR_PARAM_SMC_BAND_ON_BAM 26u /* [BAM] SMC boundary layer: |s| >= on engages a brake (455 = 2.5 deg) */
+#define MAMR_PARAM_SMC_BAND_OFF_BAM 27u /* [BAM] SMC hysteresis: an engaged brake releases when |s| < off (182 = 1 deg) */
 /* X(id, default, min, max): defaults named MAMR_LUT_* come from mamr_lut_table.h */
 #define MAMR_PARAM_TABLE(X) \
     X(MAMR_PARAM_ALIGN_DRIVE_MN, 4500L, (-20000L), 20000L) \
@@ -165,6 +174,11 @@ static inline void mamr_put_u32le(uint8_t *p, uint32_t v)
     X(MAMR_PARAM_STALL_UM, 20000L, 1000L, 1000000L) \
     X(MAMR_PARAM_PARK_TOL_Y_UM, 45000L, 0L, 1000000L) \
     X(MAMR_PARAM_PARK_TOL_THETA_BAM, 819L, 0L, 16384L) \
+    X(MAMR_PARAM_SMC_K_BAM_PER_M, 20861L, 0L, 21000L) \
+    X(MAMR_PARAM_SMC_THETA_MAX_BAM, 5461L, 0L, 16384L) \
+    X(MAMR_PARAM_SMC_TAU_MS, 100L, 0L, 2000L) \
+    X(MAMR_PARAM_SMC_BAND_ON_BAM, 455L, 0L, 16384L) \
+    X(MAMR_PARAM_SMC_BAND_OFF_BAM, 182L, 0L, 16384L) \
     /* end of table */
 
 /* POSE (host->robot): One mocap sample; a valid one runs one control step and is answered by TELEMETRY. */
@@ -389,7 +403,7 @@ static inline void mamr_msg_telemetry_pack(const mamr_msg_telemetry_t *m, uint8_
 
 /* INFO (robot->host): Firmware identity and state (answer to INFO_REQ). */
 #define MAMR_MSG_INFO 0x82u
-#define MAMR_MSG_INFO_LEN 23u
+#define MAMR_MSG_INFO_LEN 24u
 #define MAMR_INFO_FW_VERSION_OFS 0u
 #define MAMR_INFO_PROTOCOL_VERSION_OFS 2u
 #define MAMR_INFO_PROTOCOL_HASH_OFS 3u
@@ -403,6 +417,7 @@ static inline void mamr_msg_telemetry_pack(const mamr_msg_telemetry_t *m, uint8_
 #define MAMR_INFO_BUS_RECOVERIES_OFS 17u
 #define MAMR_INFO_UART_OVERRUNS_OFS 19u
 #define MAMR_INFO_UART_FRAME_ERRORS_OFS 21u
+#define MAMR_INFO_LAW_ID_OFS 23u
 typedef struct {
     uint16_t fw_version; /* firmware version, major*256 + minor */
     uint8_t protocol_version; /* PROTOCOL_VERSION */
@@ -417,6 +432,7 @@ typedef struct {
     uint16_t bus_recoveries; /* times the I2C bus was found stuck and clocked free [count] */
     uint16_t uart_overruns; /* received bytes lost: UART overrun or RX ring full [count] */
     uint16_t uart_frame_errors; /* received bytes with a UART framing error [count] */
+    uint8_t law_id; /* the control law this image was built with (-DMAMR_LAW) [enum] */
 } mamr_msg_info_t;
 static inline void mamr_msg_info_unpack(mamr_msg_info_t *m, const uint8_t *b)
 {
@@ -433,6 +449,7 @@ static inline void mamr_msg_info_unpack(mamr_msg_info_t *m, const uint8_t *b)
     m->bus_recoveries = mamr_get_u16le(b + 17);
     m->uart_overruns = mamr_get_u16le(b + 19);
     m->uart_frame_errors = mamr_get_u16le(b + 21);
+    m->law_id = b[23];
 }
 static inline void mamr_msg_info_pack(const mamr_msg_info_t *m, uint8_t *b)
 {
@@ -449,6 +466,7 @@ static inline void mamr_msg_info_pack(const mamr_msg_info_t *m, uint8_t *b)
     mamr_put_u16le(b + 17, (uint16_t)m->bus_recoveries);
     mamr_put_u16le(b + 19, (uint16_t)m->uart_overruns);
     mamr_put_u16le(b + 21, (uint16_t)m->uart_frame_errors);
+    b[23] = (uint8_t)m->law_id;
 }
 
 /* PARAM (robot->host): One parameter with its range (answer to GET_PARAM). */

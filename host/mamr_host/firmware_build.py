@@ -258,19 +258,39 @@ def core_sources(project_dir: Path = ROOT) -> tuple[list[Path], list[Path]]:
     return sorted(core.glob("*.c")), sorted(core.glob("*.h")) + sorted(inc.glob("*.h"))
 
 
-def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
+def law_names() -> list[str]:
+    """The control laws the core can be built with (the protocol's LAW enum, lower case)."""
+    from mamr_codegen import protocol as definition
+
+    (law_enum,) = [e for e in definition.ENUMS if e.name == "LAW"]
+    return [name.lower() for name, _v, _d in law_enum.values]
+
+
+def law_flags(law: str = "fuzzy") -> list[str]:
+    """The build flag that compiles the control law ``law`` (a name of the protocol's LAW enum,
+    any case) into the core: the one choice shared by the host library and the AVR image."""
+    names = law_names()
+    if law.lower() not in names:
+        raise UserError(f"unknown control law {law!r}; valid: {', '.join(names)}")
+    return [f"-DMAMR_LAW=MAMR_LAW_{law.upper()}"]
+
+
+def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None,
+                       law: str = "fuzzy") -> Path:
     """Compile the firmware core for the host into ``out_dir``; returns the shared library.
 
-    The file name carries a hash of every source, header and flag, so a cached library is
-    reused exactly when nothing changed, and several versions can coexist (xdist, bisects).
+    ``law``: the control law compiled in (:func:`law_flags`). The file name carries a hash of
+    every source, header and flag, so a cached library is reused exactly when nothing changed,
+    and several versions (and laws) can coexist (xdist, bisects).
     """
     compiler = cc or os.environ.get("CC", "gcc")
+    flags = HOST_CFLAGS + law_flags(law)
     if not shutil.which(compiler):
         raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
     sources, headers = core_sources(project_dir)
     if not sources:
         raise UserError(f"no C sources in {project_dir / CORE_DIR_REL}")
-    digest = hashlib.sha256(" ".join([compiler] + HOST_CFLAGS).encode())
+    digest = hashlib.sha256(" ".join([compiler] + flags).encode())
     for path in sources + headers:
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     out_dir = Path(out_dir)
@@ -281,7 +301,7 @@ def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None =
     with tempfile.NamedTemporaryFile(dir=out_dir, suffix=".so", delete=False) as tmp:
         tmp_path = Path(tmp.name)
     try:
-        _run([compiler] + HOST_CFLAGS + [f"-I{project_dir / INCLUDE_DIR_REL}",
+        _run([compiler] + flags + [f"-I{project_dir / INCLUDE_DIR_REL}",
              f"-I{project_dir / CORE_DIR_REL}", "-o", str(tmp_path)] + [str(s) for s in sources],
              "compiling the firmware core for the host")
         os.replace(tmp_path, lib)  # atomic: concurrent builders never see half a library

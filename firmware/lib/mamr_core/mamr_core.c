@@ -262,7 +262,8 @@ static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_
         mamr_msg_info_t m = {MAMR_FW_VERSION, MAMR_PROTOCOL_VERSION, MAMR_PROTOCOL_HASH,
                              mamr_lut_spec_hash(), self->eeprom_status, self->ctrl.mode,
                              MAMR_PARAM_COUNT, self->faults, b->reset_flags, b->protection,
-                             b->bus_recoveries, b->uart_overruns, b->uart_frame_errors};
+                             b->bus_recoveries, b->uart_overruns, b->uart_frame_errors,
+                             MAMR_LAW};
         mamr_msg_info_pack(&m, body);
         *len = MAMR_MSG_INFO_LEN;
     } else if (r->msg == MAMR_MSG_PARAM) {

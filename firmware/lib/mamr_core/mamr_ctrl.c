@@ -336,11 +336,14 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
         halt(c, MAMR_HALT_REASON_NO_PROGRESS);
     }
     c->drive_mN = mode_drive(c, p);
-    mamr_law_in_t in = {c->err.e_y_um, c->err.e_theta_bam, c->err.de_theta_bam_s,
-                        (int8_t)(c->drive_mN < 0 || (c->drive_mN == 0 && c->dir < 0) ? -1 : 1)};
+    mamr_law_in_t in = {c->err.e_x_um, c->err.e_y_um, c->err.e_theta_bam,
+                        c->err.de_theta_bam_s, c->drive_mN,
+                        (int8_t)(c->drive_mN < 0 || (c->drive_mN == 0 && c->dir < 0) ? -1 : 1),
+                        (uint8_t)(p->v[MAMR_PARAM_FREE_X] != 0)};
     mamr_law_out_t out;
     mamr_law_step(&c->law, p, &in, &out);
     c->err.lut_f_raw = out.u_raw;
+    c->drive_mN = out.drive_mN; /* same sign as the sequence's (mamr_law.h) */
     set_outputs(c, p, out.brake);
     c->have_pose = 1;
     c->last_rx_us = now_us;

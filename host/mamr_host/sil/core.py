@@ -24,10 +24,11 @@ def build_dir() -> Path:
     return Path(os.environ.get("MAMR_BUILD_DIR", firmware_build.ROOT / "build")) / "host"
 
 
-@lru_cache(maxsize=1)
-def library_path() -> Path:
-    """The current sources' library, built on first use in this process."""
-    return firmware_build.build_core_library(build_dir())
+@lru_cache(maxsize=None)
+def library_path(law: str = "fuzzy") -> Path:
+    """The current sources' library with control law ``law``, built on first use in this
+    process (and cached on disk by content hash, one per law)."""
+    return firmware_build.build_core_library(build_dir(), law=law)
 
 
 class FirmwareCore(HostCore):

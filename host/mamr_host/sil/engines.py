@@ -137,14 +137,19 @@ class SilEngine:
 
     name = "sil"
 
-    def __init__(self, eeprom: bytes | None = None, library=None, spec=None) -> None:
+    def __init__(self, eeprom: bytes | None = None, library=None, spec=None,
+                 law: str = "fuzzy") -> None:
         """``spec``: a spec file (or :class:`~.spec_library.SpecDesign`) whose table the core is
         built with (:func:`~.spec_library.sil_library_for_spec`); ``library``: a core library
-        built from another table; default: the committed table."""
+        built from another table; default: the committed table. ``law``: the control law the
+        core is built with (``firmware_build.law_names()``)."""
+        from .core import library_path
         from .spec_library import output_scale, sil_library_for_spec
 
         if spec is not None and library is None:
             library = sil_library_for_spec(spec)
+        if library is None and law != "fuzzy":
+            library = library_path(law)
         self.core = FirmwareCore(eeprom, library)
         self.reader = protocol.FrameReader()
         self.seq = 0
@@ -452,8 +457,13 @@ RATE_MAX = 32767 * 2.0 * math.pi / BAM_PER_TURN
 ENGINES = ("sil", "float", "pil")
 
 
-def make_engine(name: str, **kwargs):
-    """An engine by name; ``pil`` needs the firmware ELF (see :mod:`mamr_host.sil.pil_engine`)."""
+def make_engine(name: str, law: str = "fuzzy", **kwargs):
+    """An engine by name running control law ``law``; ``pil`` needs the firmware ELF (see
+    :mod:`mamr_host.sil.pil_engine`; another law is another platformio environment)."""
+    if law != "fuzzy":
+        from .laws import make_law_engine
+
+        return make_law_engine(name, law, **kwargs)
     if name == "sil":
         return SilEngine(**kwargs)
     if name == "float":
