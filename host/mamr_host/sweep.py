@@ -62,6 +62,7 @@ class SweepSpec:
     params: dict = field(default_factory=dict)  # firmware parameter overrides
     spec_text: str | None = None  # a controller spec's TOML to run instead of the committed table
     run: dict = field(default_factory=dict)  # other Scenario fields: mocap model, substep
+    law: str = "fuzzy"  # control law compiled into the controller (firmware_build.law_names)
 
     def scenario(self, c0: tuple[float, float, float]) -> Scenario:
         x0, y0, th0 = c0
@@ -93,6 +94,8 @@ def run_point(job: tuple[SweepSpec, tuple]) -> dict:
         from .sil.spec_library import SpecDesign
 
         kwargs = {"spec": SpecDesign(spec.spec_text, "sweep spec")}
+    if spec.law != "fuzzy":
+        kwargs = {**(kwargs or {}), "law": spec.law}
     return _row(c0, run(spec.scenario(c0), spec.engine, engine_kwargs=kwargs).summary())
 
 
@@ -115,6 +118,12 @@ def run_sweep(spec: SweepSpec, points: Iterable[tuple], jobs: int | None = None,
             from .sil.spec_library import library_for
 
             library = library_for(spec.spec_text)
+        if spec.law != "fuzzy":
+            from .sil.core import library_path
+
+            if spec.spec_text is not None:
+                raise UserError(f"a spec is a fuzzy table: it does not apply to law {spec.law}")
+            library = str(library_path(spec.law))
         summaries = run_batch([Experiment(spec.scenario(c0)) for c0 in points], jobs=jobs,
                               progress=progress, library=library,
                               substep=None)  # each scenario's sub-step, as run() takes it

@@ -27,6 +27,8 @@ examples:
   mamr-host sim --goal 0,0,0 --free-x             stop once y and theta converge
   mamr-host sim --engine float                    the float design instead of the firmware C
   mamr-host sim --engine pil                      the real AVR image in simavr
+  mamr-host sim --law smc                         the sliding-mode law instead of the fuzzy one
+  mamr-host sim --law smc --engine pil            ... on its AVR image ([env:uno_smc])
   mamr-host sim --json --log run.csv              one JSON line; full log as CSV
   mamr-host sim --spec lab.toml                   your design's table in the firmware C
   mamr-host sim --compare paper.toml lab.toml --plot cmp.png   two designs, one table, one figure
@@ -67,6 +69,7 @@ def register(sub) -> None:
                    "a file's [mocap] table sets the mocap latency and noise")
     p.add_argument("--engine", default="sil", choices=("sil", "float", "pil"),
                    help="controller under test (default sil)")
+    add_law_option(p)
     p.add_argument("--duration", type=V.positive("s", hi=3600), metavar="S", help="simulated seconds")
     p.add_argument("--seed", type=V.integer(0, 2**32 - 1), default=0, help="seed of the mocap noise (default 0)")
     p.add_argument("--log", metavar="FILE.csv", type=V.output_file((".csv", ".mcap"), make_parents=True),
@@ -89,9 +92,23 @@ def add_design_options(p) -> None:
                    "one overlaid figure with --plot, both logs with --log (suffixes _A, _B)")
 
 
-def engine_kwargs(design) -> dict | None:
-    """Engine arguments that select a design (every engine takes ``spec``)."""
-    return None if design is None else {"spec": design}
+def add_law_option(p) -> None:
+    from ..firmware_build import law_names
+
+    p.add_argument("--law", default="fuzzy", choices=law_names(),
+                   help="control law compiled into the controller (default fuzzy; smc = "
+                   "sliding mode, docs/controller.md): sil loads the core library built with "
+                   "it, pil the image of [env:uno_<law>], float its float twin")
+
+
+def engine_kwargs(design, law: str = "fuzzy") -> dict | None:
+    """Engine arguments that select a design (every engine takes ``spec``) and a law."""
+    if design is not None and law != "fuzzy":
+        raise UserError(f"--spec is a fuzzy table: it does not apply to --law {law}")
+    kwargs = {} if design is None else {"spec": design}
+    if law != "fuzzy":
+        kwargs["law"] = law
+    return kwargs or None
 
 
 def _design_label(design) -> str:
@@ -122,7 +139,7 @@ def run_compare(args, sc, run) -> int:
     if labels[0] == labels[1]:
         labels = [f"A:{labels[0]}", f"B:{labels[1]}"]
     results = [run(sc, args.engine, duration=args.duration, seed=args.seed,
-                   engine_kwargs=engine_kwargs(d)) for d in designs]
+                   engine_kwargs=engine_kwargs(d, args.law)) for d in designs]
     summaries = [{**r.summary(), "spec": d.label} for r, d in zip(results, designs)]
     if args.log:
         for r, d, tag in zip(results, designs, "AB"):
@@ -185,7 +202,7 @@ def _fmt(v, unit: str) -> str:
 
 
 def print_summary(s: dict, wall: float) -> None:
-    print(f"scenario {s['scenario']} on {s['engine']} ({s['preset']}), "
+    print(f"scenario {s['scenario']} on {s['engine']} ({s['preset']}, law {s.get('law', 'fuzzy')}), "
           f"{s['duration']:g} s simulated in {wall:.1f} s")
     halted = f" ({s['halt_reason']})" if s.get("halt_reason", "NONE") != "NONE" else ""
     print(f"  converged: {'yes' if s['converged'] else 'NO'}   final mode {s['final_mode']}"
@@ -235,9 +252,9 @@ def run_command(args) -> int:
         return run_compare(args, sc, run)
     t0 = time.monotonic()
     result = run(sc, args.engine, duration=args.duration, seed=args.seed,
-                 engine_kwargs=engine_kwargs(args.spec))
+                 engine_kwargs=engine_kwargs(args.spec, args.law))
     wall = time.monotonic() - t0
-    summary = result.summary()
+    summary = {**result.summary(), "law": args.law}
     if args.log:
         write_log(result, args.log, sys.argv[1:], spec=args.spec)
     if args.plot:

@@ -23,6 +23,7 @@ examples:
   mamr-host sweep --y0 -1.5:1.5:13 --theta0 -90:90:13 --x0 0 --goal 7,0,0 --csv roa.csv --png roa.png
   mamr-host sweep --goal 2.3,0,0 --preset high_friction_093_dc --duration 60 --jobs 2
   mamr-host sweep --goal 0,0,0 --free-x --y0 0.2:1.0:5 --theta0 0
+  mamr-host sweep --law smc --goal 2.3,0,0 --duration 60       the sliding-mode law's map
   mamr-host sweep --spec lab.toml --csv lab_roa.csv --png lab_roa.png   your design's map
 
 axes: A:B:N is N values from A to B, ends included; A,B,C lists values; A is one value.
@@ -53,6 +54,9 @@ def register(sub) -> None:
     p.add_argument("--preset", default="paper_093_dc", metavar="NAME|FILE.toml", type=V.preset_name(),
                    help="dynamics preset: a built-in name or a preset file (default "
                    "paper_093_dc; `mamr-host presets`, docs/dynamics.md)")
+    from .sim import add_law_option
+
+    add_law_option(p)
     p.add_argument("--engine", default="sil", choices=("sil", "float"),
                    help="controller under test (default sil)")
     p.add_argument("--duration", type=V.positive("s", hi=3600), default=120.0, metavar="S",
@@ -133,12 +137,12 @@ def run_command(args) -> int:
     spec = sweep.SweepSpec(Goal(gx, gy, beta, free_x=bool(args.free_x)), preset=args.preset,
                            engine=args.engine, duration=args.duration,
                            params=run_changes.pop("params", {}), run=run_changes,
-                           spec_text=args.spec.text if args.spec else None)
+                           spec_text=args.spec.text if args.spec else None, law=args.law)
     rows = sweep.run_sweep(spec, points, jobs=args.jobs, progress=ProgressBar())
     sweep.write_csv(rows, args.csv)
     if args.png:
         sweep.plot_heatmap(rows, args.png, title=f"goal {gx:g},{gy:g},{beta:g} deg "
-                           f"({args.preset}, {args.engine}"
+                           f"({args.preset}, {args.engine}, {args.law}"
                            + (f", spec {Path(args.spec.label).name})" if args.spec else ")"))
     st = sweep.stats(rows)
     if args.json:
