@@ -121,3 +121,24 @@ def test_smc_output_is_the_surface_in_degrees():
     on_deg = 455 * 360 / 65536
     assert np.all(np.abs(F[~b.astype(bool)]) < on_deg + 1e-6)
     assert np.abs(F).max() > on_deg  # it did have to steer
+
+
+def test_sweep_and_sim_run_the_law_they_are_given(tmp_path, capsys):
+    """`mamr-host sweep --law smc` (the batch engine on the SMC library) and `sim --law smc`
+    reproduce the single SMC run of free_x, not the fuzzy one (they differ: 25.8 s vs 23.2 s)."""
+    import json
+
+    from mamr_host.cli import main
+
+    want = smc_result("free_x").summary()
+    assert main(["sweep", "--law", "smc", "--goal", "0,0,0", "--free-x", "--x0", "0", "--y0",
+                 "0.63", "--theta0", "0", "--duration", "40", "--jobs", "1", "--csv",
+                 str(tmp_path / "s.csv"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["t_park_median"] == \
+        pytest.approx(want["t_park"])
+    assert main(["sim", "--law", "smc", "--scenario", "free_x", "--engine", "float",
+                 "--json"]) == 0
+    got = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert got["law"] == "smc" and got["converged"]
+    assert main(["sim", "--law", "pid"]) == 2
+    assert "invalid choice: 'pid'" in capsys.readouterr().err

@@ -1,0 +1,225 @@
+#!/usr/bin/env python3
+"""Regenerate docs/controllers.md: the fuzzy and the sliding-mode law side by side.
+
+    python3 scripts/controllers.py             # everything (about a minute on two cores)
+    python3 scripts/controllers.py --jobs 1    # in this process only
+
+Every number on the page comes from a run this script makes: the paper's scenarios and a
+handful of envelope geometries (goal not at the origin, several parking angles, starts ahead,
+behind, beside and facing away) on the SIL core built with each law (the batch engine, one core
+library per law), the same cases under capture noise over seeds, and both UNO images
+([env:uno], [env:uno_smc]): flash and static RAM from the offline build, the control step's
+compute time from TELEMETRY.compute_us on the AVR in simavr (PIL, the first seconds of the full
+parking run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "controllers.md"
+LAWS = ("fuzzy", "smc")
+ENVS = {"fuzzy": "uno", "smc": "uno_smc"}
+GOAL = (1.0, -0.5)  # world position of every envelope goal (m)
+#: Envelope starts in the goal frame (name, X, Y, Theta deg, beta deg), goal at the origin
+#: facing +X: X < 0 means the goal lies ahead of the robot.
+ENVELOPE = (
+    ("ahead 3 m", -3.0, 0.6, 0.0, 0.0),
+    ("ahead 3 m, beta 90", -3.0, 0.6, 0.0, 90.0),
+    ("behind 2 m", 2.0, 0.4, 0.0, 45.0),
+    ("beside 1 m", 0.0, 1.0, 0.0, -90.0),
+    ("short 0.8 m", -0.8, 0.5, 0.0, 135.0),
+    ("facing away", -3.0, 0.5, 180.0, 0.0),
+)
+DURATION = 150.0  # s for the envelope cases
+NOISE = dict(mocap_noise_deg=0.3, mocap_noise_m=0.001, mocap_latency=0.030)
+SEEDS = (1, 2, 3, 4)
+PIL_SECONDS = 8.0
+
+
+def envelope_scenario(name, X, Y, th, beta):
+    from mamr_host.scenarios import Goal, Scenario
+
+    b = math.radians(beta)
+    x = GOAL[0] + X * math.cos(b) - Y * math.sin(b)
+    y = GOAL[1] + X * math.sin(b) + Y * math.cos(b)
+    return Scenario(f"env {name}", "envelope case", (x, y, th + beta),
+                    Goal(GOAL[0], GOAL[1], beta), duration=DURATION)
+
+
+def cases():
+    """(label, scenario) of every noise-free case: the paper's, then the envelope's."""
+    from mamr_host.scenarios import SCENARIOS
+
+    return ([(name, sc) for name, sc in SCENARIOS.items()]
+            + [(f"envelope: {e[0]}", envelope_scenario(*e)) for e in ENVELOPE])
+
+
+def batch(law: str, experiments, jobs: int) -> list[dict]:
+    from mamr_host.batch import run_batch
+    from mamr_host.sil.core import library_path
+
+    return run_batch(experiments, jobs=jobs, substep=None, library=str(library_path(law)))
+
+
+def measure(jobs: int) -> dict:
+    from dataclasses import replace
+
+    from mamr_host.batch import Experiment
+
+    out: dict = {"cases": [label for label, _ in cases()]}
+    for law in LAWS:
+        print(f"{law}: noise-free cases", file=sys.stderr)
+        out[law, "exact"] = batch(law, [Experiment(sc) for _, sc in cases()], jobs)
+        noisy = [Experiment(replace(sc, **NOISE), seed=s) for _, sc in cases() for s in SEEDS]
+        print(f"{law}: {len(noisy)} noisy runs", file=sys.stderr)
+        res = batch(law, noisy, jobs)
+        out[law, "noisy"] = [res[i * len(SEEDS):(i + 1) * len(SEEDS)]
+                             for i in range(len(out["cases"]))]
+        out[law, "uno"] = uno_figures(law)
+    return out
+
+
+def uno_figures(law: str) -> dict:
+    from mamr_host.firmware_build import build_firmware
+
+    build = build_firmware(ENVS[law])
+    us = np.array(pil_compute_us(law, build.elf))
+    return {"flash": build.flash_bytes, "ram": build.ram_bytes, "lut": build.lut_flash_bytes,
+            "steps": len(us), "us_mean": float(us.mean()), "us_max": int(us.max())}
+
+
+def pil_compute_us(law: str, elf) -> list[int]:
+    """TELEMETRY.compute_us of every step of the first PIL_SECONDS of the full parking run
+    (the closed loop of closed_loop.run, kept here to read the engine's raw frames)."""
+    from mamr_host.dynamics import MocapSensor, Robot, get_preset
+    from mamr_host.scenarios import get_scenario
+    from mamr_host.sil.closed_loop import mocap_for
+    from mamr_host.sil.engines import make_engine
+
+    sc = get_scenario("full_parking")
+    robot = Robot(get_preset(sc.preset))
+    state = robot.at_rest(*sc.c0_rad)
+    sensor = MocapSensor(mocap_for(sc), rng=np.random.default_rng(0))
+    eng = make_engine("pil", law=law, elf=elf)
+    period = 1.0 / sensor.params.rate_hz
+    try:
+        eng.configure(sc.goal, dict(sc.params), t=0.0)
+        for k in range(int(round(PIL_SECONDS / period)) + 1):
+            t = k * period
+            for sample in sensor.update(t, state.pose):
+                eng.pose(t, sample)
+            eng.poll(t)
+            b1, b2, drive = eng.outputs()
+            state = robot.step(state, b1, b2, drive, period)
+        return [f["compute_us"] for f in eng.telemetry_frames]
+    finally:
+        eng.close()
+
+
+def _fmt_t(v):
+    return "-" if v is None else f"{v:.1f}"
+
+
+def render(m: dict) -> str:
+    lines = [
+        "# Two control laws on one robot: fuzzy and sliding mode",
+        "",
+        "<!-- generated by scripts/controllers.py; do not edit by hand -->",
+        "",
+        "The paper's fuzzy law (`mamr_law_fuzzy.c`) and the sliding-mode law (`mamr_law_smc.c`,",
+        "derived in `docs/controller.md`) on the same sequence, safety rules, dynamics model and",
+        "firmware, each the SIL core built with its `-DMAMR_LAW` (the batch engine). Same default",
+        "parameters; the SMC gains are its `smc_*` defaults, not tuned per case.",
+        "",
+        "## Noise-free: time to PARKED and brake switches",
+        "",
+        "| case | fuzzy: parked at (s) | fuzzy: switches | smc: parked at (s) | smc: switches |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for i, label in enumerate(m["cases"]):
+        f, s = m["fuzzy", "exact"][i], m["smc", "exact"][i]
+        cell = [(_fmt_t(r["t_park"]) if r["converged"] else f"no ({r['final_mode']})",
+                 str(r["brake_switches"])) for r in (f, s)]
+        lines.append(f"| {label} | {cell[0][0]} | {cell[0][1]} | {cell[1][0]} | {cell[1][1]} |")
+    lines += [
+        "",
+        f"## Under capture noise ({NOISE['mocap_noise_deg']} deg / "
+        f"{NOISE['mocap_noise_m'] * 1000:g} mm, {NOISE['mocap_latency'] * 1000:g} ms latency, "
+        f"seeds {', '.join(map(str, SEEDS))})",
+        "",
+        "Park rate over the seeds, median time to PARKED of the runs that parked, median brake "
+        "switches.",
+        "",
+        "| case | fuzzy: parked | fuzzy: t (s) | fuzzy: switches | smc: parked | smc: t (s) "
+        "| smc: switches |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    totals = {law: [0, 0] for law in LAWS}
+    for i, label in enumerate(m["cases"]):
+        cells = []
+        for law in LAWS:
+            runs = m[law, "noisy"][i]
+            ok = [r for r in runs if r["converged"]]
+            totals[law][0] += len(ok)
+            totals[law][1] += len(runs)
+            t = _fmt_t(float(np.median([r["t_park"] for r in ok]))) if ok else "-"
+            sw = int(np.median([r["brake_switches"] for r in runs]))
+            cells += [f"{len(ok)}/{len(runs)}", t, str(sw)]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines.append("| **all** | " + " | ".join(
+        f"**{totals[law][0]}/{totals[law][1]}** | | " for law in LAWS).rstrip(" |") + " |")
+    lines += [
+        "",
+        "## On the UNO",
+        "",
+        f"Offline AVR build of each environment; compute time of the control step is "
+        f"TELEMETRY.compute_us on the image in simavr over the first {PIL_SECONDS:g} s of the "
+        "full parking run (16 cycles per us).",
+        "",
+        "| law (env) | flash (B) | fuzzy table + lookup (B) | static RAM (B) | step compute mean "
+        "(us) | max (us) | max (cycles) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for law in LAWS:
+        u = m[law, "uno"]
+        lines.append(f"| {law} ({ENVS[law]}) | {u['flash']:,} | {u['lut']:,} | {u['ram']:,} | "
+                     f"{u['us_mean']:.0f} | {u['us_max']} | {u['us_max'] * 16:,} |")
+    lines += [
+        "",
+        "## Reading it",
+        "",
+        "- Both laws run the same sequence (ALIGN gate, honest PARKED, re-alignment, watchdog), so",
+        "  a difference is the law's. The SMC law turns onto a 30 deg approach line at once and",
+        "  then follows `e_theta = -k e_y`; the fuzzy table's approach angle is set by its",
+        "  membership functions.",
+        "- Brake switches: the SMC's boundary layer (2.5 deg on, 1 deg off) is narrower in heading",
+        "  terms than Algorithm 1's band on F, so it switches more; widening it trades switches",
+        "  for a wider band about the surface (`smc_band_on_bam`, `smc_band_off_bam`).",
+        "- The SMC image carries no table: the flash difference is the fuzzy table and its",
+        "  lookup.",
+        "",
+        "Regenerate: `python3 scripts/controllers.py`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    args = ap.parse_args()
+    DOC.write_text(render(measure(args.jobs)))
+    print(f"wrote {DOC}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
