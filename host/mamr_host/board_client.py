@@ -91,6 +91,7 @@ class BoardInfo:
     bus_recoveries: int = 0
     uart_overruns: int = 0
     uart_frame_errors: int = 0
+    law: str = "FUZZY"  # LAW the image was built with (INFO.law_id)
 
     def as_dict(self) -> dict:
         return {"fw_version": self.fw_version, "protocol_version": self.protocol_version,
@@ -102,7 +103,7 @@ class BoardInfo:
                 "reset_cause": ",".join(self.reset_flags) or "unknown",
                 "protection": self.protection, "bus_recoveries": self.bus_recoveries,
                 "uart_overruns": self.uart_overruns,
-                "uart_frame_errors": self.uart_frame_errors}
+                "uart_frame_errors": self.uart_frame_errors, "law": self.law}
 
 
 def local_spec_hash(spec_path: str | None = None) -> tuple[int, str]:
@@ -305,4 +306,5 @@ def _info(fr: P.Frame, elapsed: float, reset_seen: bool) -> BoardInfo:
                      reset_flags=tuple(flag_names("RESET_FLAG", f["reset_flags"])),
                      protection=P.enum_name("PROTECTION", f["protection"]),
                      bus_recoveries=f["bus_recoveries"], uart_overruns=f["uart_overruns"],
-                     uart_frame_errors=f["uart_frame_errors"])
+                     uart_frame_errors=f["uart_frame_errors"],
+                     law=P.enum_name("LAW", f["law_id"]))

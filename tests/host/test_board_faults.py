@@ -13,7 +13,7 @@ def _info_frame(**over) -> P.Frame:
               "protocol_hash": 1, "lut_spec_hash": 2, "eeprom_status": 0, "mode": 1,
               "param_count": len(P.definition.PARAMS), "faults": 0, "reset_flags": 0,
               "protection": 0, "bus_recoveries": 0, "uart_overruns": 0,
-              "uart_frame_errors": 0, **over}
+              "uart_frame_errors": 0, "law_id": 0, **over}
     raw = P.encode_frame("INFO", 7, **fields)
     return P.FrameReader().feed(raw)[0]
 
