@@ -324,7 +324,7 @@ PARAMS: tuple[Param, ...] = (
     P(14, "goal_beta_bam", "BAM", 0, -32768, 32767, "goal heading beta"),
     P(15, "free_x", "bool", 0, 0, 1, "1 = PARKED once y and theta converge (x free)"),
     P(16, "parked_brakes", "bool", 1, 0, 1, "brakes in PARKED: 0 off (the paper), 1 on"),
-    P(17, "est_beta_q16", "1/65536", 400, 0, 16384,
+    P(17, "est_beta_q16", "1/65536", 700, 0, 16384,
       "heading tracker: rate gain beta/65536 (rate += beta * residual / dt)"),
     P(18, "realign_max", "count", 3, 0, 255,
       "re-alignments allowed when the x approach ends outside park_tol_y / park_tol_theta; "
@@ -338,14 +338,17 @@ PARAMS: tuple[Param, ...] = (
       "the x approach)"),
     P(22, "park_tol_theta_bam", "BAM", 819, 0, 16384,
       "PARKED only with |e_theta| <= this (819 = 4.5 deg; wider than tol_theta)"),
-    P(23, "smc_k_bam_per_m", "BAM/m", 20861, 0, 21000,
+    P(23, "est_coast_q8", "1/256", 128, 0, 256,
+      "heading tracker's known input: share of the rate kept per pose while both brakes are "
+      "released (the omni rollers stop a coasting turn); 256 = no model"),
+    P(24, "smc_k_bam_per_m", "BAM/m", 20861, 0, 21000,
       "SMC surface slope k: s = e_theta + tau de_theta + sat(k e_y) (20861 = 2 rad/m)"),
-    P(24, "smc_theta_max_bam", "BAM", 5461, 0, 16384,
+    P(25, "smc_theta_max_bam", "BAM", 5461, 0, 16384,
       "SMC: |k e_y| saturates here, the steepest approach angle (5461 = 30 deg)"),
-    P(25, "smc_tau_ms", "ms", 100, 0, 2000, "SMC: lead on the heading-rate estimate in s"),
-    P(26, "smc_band_on_bam", "BAM", 455, 0, 16384,
+    P(26, "smc_tau_ms", "ms", 100, 0, 2000, "SMC: lead on the heading-rate estimate in s"),
+    P(27, "smc_band_on_bam", "BAM", 455, 0, 16384,
       "SMC boundary layer: |s| >= on engages a brake (455 = 2.5 deg)"),
-    P(27, "smc_band_off_bam", "BAM", 182, 0, 16384,
+    P(28, "smc_band_off_bam", "BAM", 182, 0, 16384,
       "SMC hysteresis: an engaged brake releases when |s| < off (182 = 1 deg)"),
 )
 
