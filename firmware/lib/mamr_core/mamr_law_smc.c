@@ -50,8 +50,8 @@ static int16_t drive(const mamr_params_t *p, const mamr_law_in_t *in)
     if (fmin > p->v[MAMR_PARAM_DRIVE_MAX_MN]) {
         fmin = p->v[MAMR_PARAM_DRIVE_MAX_MN];
     }
-    if (in->e_x_um != 0 && cap < fmin) {
-        cap = fmin;
+    if (cap < fmin) {
+        cap = fmin; /* also at e_x = 0: an ALIGN that starts beside the goal must still move */
     }
     int32_t f = mamr_abs32(in->drive_mN);
     if (f > cap) {

@@ -50,8 +50,7 @@ class SmcFloatEngine(FloatEngine):
             return f
         cap = abs(self._approach_drive(e_x))
         fmin = min(p["drive_min_mN"], p["drive_max_mN"]) / 1000.0
-        if e_x != 0.0 and cap < fmin:
-            cap = fmin
+        cap = max(cap, fmin)  # also at e_x = 0 (an ALIGN beside the goal must move)
         return math.copysign(min(abs(f), cap), f)
 
     def _law(self, e_y: float, e_th: float, de_th: float, direction: int) -> float:
