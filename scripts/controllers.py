@@ -203,7 +203,7 @@ def render(m: dict) -> str:
         "  terms than Algorithm 1's band on F, so it switches more; widening it trades switches",
         "  for a wider band about the surface (`smc_band_on_bam`, `smc_band_off_bam`).",
         "- Where the SMC loses: the wide runs (7 m of x, 1 to 1.5 m of y) and beta22. In",
-        "  APPROACH_X at 8 N its heading limit-cycles about the surface by +-3.5 deg (the",
+        "  APPROACH_X at 8 N its heading limit-cycles about the surface by +-4 deg (the",
         "  heading tracker's lag against the 2.5 deg layer), and the brake pulses slow the robot",
         "  until the scenario's time runs out; under noise more runs miss. A lead `smc_tau_ms`",
         "  matched to the tracker, or a layer scaled with speed, is the next step; these",
