@@ -312,9 +312,11 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
       "with F just inside the band for seconds (far from the axis e_y is saturated, so F barely "
       "changes), the two cross the threshold at different times, one of them fires one more "
       "pulse, and the runs part by centimetres; the long 90 s runs and the increased-friction "
-      "runs show it (see Known gaps). Since the heading tracker (issue 12) the per-sample "
-      "bound tests/sil/test_scenarios.py asserts is 10 cm / 3.5 deg: the tracker's slow pole "
-      "carries such a one-period difference for about a second.")
+      "runs show it (see Known gaps). Since the heading tracker (issue 12) tests/sil/test_scenarios.py "
+      "asserts the 2 cm / 2 deg up to the first sample where the two engines' modes differ: "
+      "where y hovers at the ALIGN gate one engine leaves ALIGN seconds before the other, and "
+      "with x free (free_x) the one still driving goes on along x, so the whole-run maximum "
+      "in the table is larger there.")
     w("")
     w("### Times against the controller before issue 12")
     w("")
@@ -333,19 +335,28 @@ def write_report(res: dict, args, t_wall: float, sweep_info: dict | None) -> Non
                     np.count_nonzero(np.diff(rows["brake2"][ax])))
         ax_t = float(ax.sum()) * float(rows["t"][1] - rows["t"][0])
         if abs(change) > 10:
-            slower.append((name, change, ax_sw, ax_t))
+            slower.append((name, change, ax_sw, ax_t, tp - ta))
         w(f"| {name} | {ta:g} -> {_t(s['t_align'])} | {tp:g} -> {_t(now)} | {change:+.0f} % | "
           f"{s['brake_switches']} | {ax_sw}, {ax_t:.1f} |")
     w("")
-    if slower:
-        w("Changes beyond 10 %: " + "; ".join(
-            f"{n} {c:+.0f} % (x approach {t:.1f} s with {k} brake switches)"
-            for n, c, k, t in slower) + ". The cause is the heading tracker: its rate estimate "
-          "lags the faster turns of the 8 N x approach more than the old filter did (which, "
-          "fast but noise-blind, did not park at all with capture noise), so the robot "
-          "limit-cycles there with brake pulses that slow it; docs/controller.md ('The "
-          "price') has the trade and the measured alternatives.")
-    else:
+    later = [x for x in slower if x[1] > 0]
+    sooner = [x for x in slower if x[1] < 0]
+    if later:
+        w("Slower by more than 10 %: " + "; ".join(
+            f"{n} {c:+.0f} % (x approach {t:.1f} s with {k} brake switches, {t0:.1f} s before)"
+            for n, c, k, t, t0 in later) + ". The cause is the heading tracker: its rate "
+          "estimate lags an engaging brake more than the old filter did (which, fast but "
+          "noise-blind, did not park at all with capture noise), so in a long x approach at "
+          "the saturated 8 N drive the robot limit-cycles with brake pulses that slow it; "
+          "docs/controller.md ('The price') has the trade and the measured alternatives.")
+        w("")
+    if sooner:
+        w("Faster by more than 10 %: " + "; ".join(
+            f"{n} {c:+.0f} % (x approach {t:.1f} s, {t0:.1f} s before)"
+            for n, c, k, t, t0 in sooner) + ". ALIGN ended later (the tracker's estimate "
+          "differs from the filter's, so the dwell gate is met at another moment) and so "
+          "nearer the goal's x, and the x approach is that much shorter.")
+    if not slower:
         w("No t_park changed by more than 10 %.")
     w("")
     w("## Scenario by scenario")

@@ -30,11 +30,13 @@ from mamr_host.sil.closed_loop import TOL_THETA_DEG, TOL_X, TOL_Y, goal_errors, 
 ALIGN_WITHIN = {"free_x": 25.0, "full_parking": 25.0}  # s, the Done-when bound
 AGREEMENT = ("free_x", "full_parking")  # the runs the per-sample agreement is asked of
 STAY = 3.0  # s: every scenario must hold its parked pose at least this long before its end
-#: SIL vs float design, per sample. 2 cm / 2 deg with the old differenced-heading filter; the
-#: heading tracker's slow pole (~1.3 s at the default gains) carries a brake pulse that one
-#: engine fires one 10 ms period before the other for longer, so the paths part by up to
-#: 9 cm / 3.0 deg mid-run (measured at the tracker's introduction) before both park alike.
-AGREE_M, AGREE_DEG = 0.10, 3.5
+#: SIL vs float design, per sample, until the first sample where their modes differ. Over the
+#: whole run with the old differenced-heading filter; with the heading tracker, where y hovers
+#: at the ALIGN gate, one engine leaves ALIGN seconds before the other (free_x: 19.65 s against
+#: 22.97 s; both park, and with x free the one still driving goes on by 36 cm). Up to that
+#: sample they agree as before (measured: free_x 1.2 cm / 1.9 deg, full_parking 1.1 cm /
+#: 1.3 deg); test_sil_and_float_design_reach_the_same_outcome holds the rest.
+AGREE_M, AGREE_DEG = 0.02, 2.0
 
 
 @functools.cache
@@ -127,7 +129,10 @@ def test_sil_and_float_design_reach_the_same_outcome(name):
 
 @pytest.mark.parametrize("name", AGREEMENT)
 def test_sil_and_float_design_agree_at_every_sample(name):
-    dpos, dth = _deviation(result(name).rows, result(name, "float").rows)
+    a, b = result(name).rows, result(name, "float").rows
+    differ = np.flatnonzero(a["mode"] != b["mode"])
+    n = int(differ[0]) if differ.size else len(a["mode"])
+    dpos, dth = _deviation({k: v[:n] for k, v in a.items()}, {k: v[:n] for k, v in b.items()})
     assert dpos <= AGREE_M and dth <= AGREE_DEG, f"{dpos * 100:.1f} cm, {dth:.2f} deg"
 
 
@@ -173,15 +178,16 @@ REAL_MOCAP = MocapParams(rate_hz=100, latency=0.030, sigma_xy=0.001, sigma_theta
 
 def test_parks_with_a_real_mocap_at_the_default_tracker_gains():
     """The heading tracker keeps capture noise out of the brakes at its default gains, over
-    three seeds: every run parks, the mean brake-switch count stays within three times the
-    noise-free run's (the differenced-heading filter it replaced made 500-1,100) and no run
-    takes 15 % longer to park. docs/envelope.md has the statistics over more seeds."""
+    three seeds: every run parks, the mean brake-switch count stays within twice the
+    noise-free run's (issue 12; measured 30, 26, 40 against 19; the differenced-heading filter
+    it replaced made 500-1,100 and did not park) and no run takes 10 % longer to park.
+    docs/envelope.md has the statistics over more seeds and with dropouts."""
     clean = result("full_parking").summary()
     runs = [run(SCENARIOS["full_parking"], "sil", mocap=REAL_MOCAP, seed=s).summary()
             for s in (1, 2, 3)]
     assert all(r["converged"] for r in runs), runs
-    assert np.mean([r["brake_switches"] for r in runs]) <= 3 * clean["brake_switches"], runs
-    assert max(r["t_park"] for r in runs) <= 1.15 * clean["t_park"], runs
+    assert np.mean([r["brake_switches"] for r in runs]) <= 2 * clean["brake_switches"], runs
+    assert max(r["t_park"] for r in runs) <= 1.10 * clean["t_park"], runs
 
 
 def test_sil_run_is_deterministic():
