@@ -214,9 +214,21 @@ def write_doc(results: list[dict], wall: float, jobs: int) -> None:
         w(f"| {r['preset']} | {r['substep']:g} | {'yes' if s['converged'] else 'no'} | "
           f"{_t(s['t_align'])} | {_t(s['t_park'])} | {s['brake_switches']} |")
     w("")
-    w("The closed loop's default sub-step (mamr_host.sil.closed_loop.SUBSTEP) is 1 ms: halving "
-      "it from there changes the park time by well under the 10 % the issue allows and the "
-      "brake-switch count by a few switches; 2 ms is visibly different on `prototype`.")
+    sub = [r for r in results if r["kind"] == "substep"]
+    notes = []
+    for preset in PRESETS:
+        rs = {r["substep"]: r["summary"] for r in sub if r["preset"] == preset}
+        fine = rs[min(rs)]
+        for ms in sorted(rs, reverse=True):
+            s = rs[ms]
+            if ms == min(rs) or not (s["converged"] and fine["converged"]):
+                continue
+            dt = abs(s["t_park"] - fine["t_park"]) / fine["t_park"] * 100
+            dsw = s["brake_switches"] - fine["brake_switches"]
+            notes.append(f"{preset} at {ms:g} ms: t_park {dt:.1f} % and {dsw:+d} brake switches "
+                         f"from {min(rs):g} ms")
+    w("The closed loop's default sub-step (mamr_host.sil.closed_loop.SUBSTEP) is 1 ms. "
+      "Against the finest step: " + "; ".join(notes) + ".")
     w("")
     DOC.write_text("\n".join(lines) + "\n")
 

@@ -54,7 +54,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                         "`mamr-host params --help` and docs/protocol.md list them)")
     g.add_argument("--substep-ms", metavar="MS",
                    type=checked("--substep-ms", ["", "0", "-1", "nan", "100"], "0.5"),
-                   help="integration sub-step of the dynamics model, ms (default 0.5)")
+                   help="integration sub-step of the dynamics model, ms "
+                        "(default 1, converged: docs/envelope.md)")
 
 
 def _parse_one(option: str, text: str) -> None:

@@ -27,9 +27,9 @@ COLUMNS = ("t", "x", "y", "theta", "mode", "brake1", "brake2", "drive", "F",
 
 #: Integration sub-step of the closed loop, s. The brakes and the omni rollers are stiff
 #: contacts; with the heading tracker the closed loop is converged at 1 ms on every preset
-#: (prototype full parking: 67, 69, 71 brake switches at 1, 0.5, 0.25 ms, park times within
-#: 1.4 %; 27 and 26.8 s at 2 ms, which is not), as scripts/envelope.py measures and
-#: docs/envelope.md shows.
+#: (prototype full parking: 17, 17, 19 brake switches at 1, 0.5, 0.25 ms and park times
+#: within 0.5 %; before the tracker's known input 67, 69, 71, and 27 at 2 ms, which was not
+#: converged), as scripts/envelope.py measures and docs/envelope.md shows.
 SUBSTEP = DEFAULT_SUBSTEP
 
 #: Acceptance bands of the paper reproduction (issue: |e_y| <= 5 cm, |e_theta| <= 5 deg, ...).
