@@ -45,6 +45,8 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  pose->brake 6,056 (mean 5,395)
 #   then the tracker's known input (est_coast_q8, one multiply): lookup 487 (mean 382); rx call
 #                  5,397; rx + tx 7,727; pose->brake 6,182 (mean 5,700): inside the budgets
+#   The second set includes the CRC kept up byte by byte as bytes arrive: ~340 cycles off the
+#   frame's end, ~60 more on each other received byte (benchmarks/control_step_cycles.py).
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
