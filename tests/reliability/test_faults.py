@@ -476,7 +476,9 @@ def test_pil_save_params_writes_without_stalling_and_acks_after_read_back(robot,
     r.send("SAVE_PARAMS", 0)
     start_answer = r.answer("START")
     telemetry = poses = 0
-    while not r.answers_to(save_id) and poses < 40:
+    # every changed cell takes 3.3 ms; allow that many pose periods and a margin
+    max_poses = int(changed * 3.296 / (PERIOD_US / 1000)) + 10
+    while not r.answers_to(save_id) and poses < max_poses:
         telemetry += r.pose() is not None
         poses += 1
     assert [a[1:] for a in r.answers_to(save_id)] == [("ACK", None)]
@@ -503,7 +505,9 @@ def test_pil_save_params_onto_a_worn_cell_is_refused_and_boots_defaults(robot):
     r = robot("uno")
     r.board.eeprom_fail(10)
     r.set_param("tol_x_um", 12_345)
-    frames = r.send("SAVE_PARAMS", 400_000)
+    # long enough for every cell of the image to be written (3.3 ms each) and read back
+    n = protocol.definition.eeprom_image_len()
+    frames = r.send("SAVE_PARAMS", int(n * 3_300 * 1.5))
     answers = [(f.name, f.fields.get("reason")) for f in frames if f.name in ("ACK", "NAK")]
     assert answers == [("NAK", NAK["EEPROM"])]
     assert r.info()["faults"] == FAULT["EEPROM"]

@@ -77,8 +77,10 @@ def test_mocap_bridge_killed_mid_run_robot_told_and_log_complete(tmp_path):
     the firmware goes SAFE after timeout_ms), and every pose the bridge delivered is logged."""
     f = H.measure_bridge_crash(tmp_path)
     assert f["returncode"] == 0 and not f["traceback"], f["stderr"]
-    # Every datagram the bridge sent is in the log (the last one may still have been in flight).
-    assert f["poses_lost"] in (0, 1), f
+    # Every datagram the bridge sent is in the log: the last one may still have been in flight
+    # (+1), or the SIGKILL may land between its sendto and its print, so that one more datagram
+    # arrived than the bridge counted (-1).
+    assert f["poses_lost"] in (-1, 0, 1), f
     assert f["invalid_after_crash"] >= 10 and f["valid_after_crash"] == 0
     assert f["reasons_after_crash"] == ["stale"]
     assert "STOP (ACK)" in f["events"]
