@@ -275,39 +275,53 @@ def law_flags(law: str = "fuzzy") -> list[str]:
     return [f"-DMAMR_LAW=MAMR_LAW_{law.upper()}"]
 
 
-def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None,
-                       law: str = "fuzzy") -> Path:
-    """Compile the firmware core for the host into ``out_dir``; returns the shared library.
-
-    ``law``: the control law compiled in (:func:`law_flags`). The file name carries a hash of
-    every source, header and flag, so a cached library is reused exactly when nothing changed,
-    and several versions (and laws) can coexist (xdist, bisects).
-    """
+def _host_compiler(cc: str | None) -> str:
     compiler = cc or os.environ.get("CC", "gcc")
-    flags = HOST_CFLAGS + law_flags(law)
     if not shutil.which(compiler):
         raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
-    sources, headers = core_sources(project_dir)
-    if not sources:
-        raise UserError(f"no C sources in {project_dir / CORE_DIR_REL}")
-    digest = hashlib.sha256(" ".join([compiler] + flags).encode())
-    for path in sources + headers:
+    return compiler
+
+
+def _cached_shared_library(out_dir: Path, stem: str, key: list[str], inputs: list[Path],
+                           command: list[str], what: str) -> Path:
+    """``out_dir/STEM-HASH.so`` built by ``command + ["-o", OUT]`` unless already there. The hash
+    covers ``key`` (compiler, flags) and every input file's name and bytes, so a cached library
+    is reused exactly when nothing changed and several versions can coexist (xdist, bisects);
+    the rename is atomic, so concurrent builders never see half a library."""
+    digest = hashlib.sha256(" ".join(key).encode())
+    for path in inputs:
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    lib = out_dir / f"libmamr_core-{digest.hexdigest()[:16]}.so"
+    lib = out_dir / f"{stem}-{digest.hexdigest()[:16]}.so"
     if lib.exists():
         return lib
     with tempfile.NamedTemporaryFile(dir=out_dir, suffix=".so", delete=False) as tmp:
         tmp_path = Path(tmp.name)
     try:
-        _run([compiler] + flags + [f"-I{project_dir / INCLUDE_DIR_REL}",
-             f"-I{project_dir / CORE_DIR_REL}", "-o", str(tmp_path)] + [str(s) for s in sources],
-             "compiling the firmware core for the host")
-        os.replace(tmp_path, lib)  # atomic: concurrent builders never see half a library
+        _run(command + ["-o", str(tmp_path)], what)
+        os.replace(tmp_path, lib)
     finally:
         tmp_path.unlink(missing_ok=True)
     return lib
+
+
+def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None,
+                       law: str = "fuzzy") -> Path:
+    """Compile the firmware core for the host into ``out_dir``; returns the shared library.
+
+    ``law``: the control law compiled in (:func:`law_flags`). Cached by content
+    (:func:`_cached_shared_library`), so several versions and laws can coexist.
+    """
+    compiler = _host_compiler(cc)
+    flags = HOST_CFLAGS + law_flags(law)
+    sources, headers = core_sources(project_dir)
+    if not sources:
+        raise UserError(f"no C sources in {project_dir / CORE_DIR_REL}")
+    command = ([compiler] + flags + [f"-I{project_dir / INCLUDE_DIR_REL}",
+               f"-I{project_dir / CORE_DIR_REL}"] + [str(x) for x in sources])
+    return _cached_shared_library(out_dir, "libmamr_core", [compiler] + flags, sources + headers,
+                                  command, "compiling the firmware core for the host")
 
 
 # The batch engine's host-only C (mamr_host.batch): a driver that steps N cores (of a core
@@ -338,35 +352,19 @@ def build_batch_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None 
     returns the shared library."""
     import numpy
 
-    compiler = cc or os.environ.get("CC", "gcc")
-    if not shutil.which(compiler):
-        raise UserError(f"host C compiler {compiler!r} not found (set CC or install gcc)")
+    compiler = _host_compiler(cc)
     np_inc, np_random = numpy_random_c()
     _core, headers = core_sources(project_dir)  # the core itself stays in its own library
     batch_dir = project_dir / BATCH_DIR_REL
     sources = sorted(batch_dir.glob("*.c"))
     headers = headers + sorted(batch_dir.glob("*.h"))
-    digest = hashlib.sha256(" ".join([compiler, numpy.__version__, str(np_random)]
-                                     + BATCH_CFLAGS).encode())
-    for path in sources + headers:
-        digest.update(path.name.encode() + b"\0" + path.read_bytes())
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lib = out_dir / f"libmamr_batch-{digest.hexdigest()[:16]}.so"
-    if lib.exists():
-        return lib
-    with tempfile.NamedTemporaryFile(dir=out_dir, suffix=".so", delete=False) as tmp:
-        tmp_path = Path(tmp.name)
-    try:
-        _run([compiler] + BATCH_CFLAGS + [f"-I{project_dir / INCLUDE_DIR_REL}",
-             f"-I{project_dir / CORE_DIR_REL}", f"-I{batch_dir}", f"-I{np_inc}",
-             "-o", str(tmp_path)]
-             + [str(s) for s in sources] + [str(np_random), "-lm"],
-             "compiling the batch engine for the host")
-        os.replace(tmp_path, lib)
-    finally:
-        tmp_path.unlink(missing_ok=True)
-    return lib
+    command = ([compiler] + BATCH_CFLAGS + [f"-I{project_dir / INCLUDE_DIR_REL}",
+               f"-I{project_dir / CORE_DIR_REL}", f"-I{batch_dir}", f"-I{np_inc}"]
+               + [str(x) for x in sources] + [str(np_random), "-lm"])
+    return _cached_shared_library(out_dir, "libmamr_batch",
+                                  [compiler, numpy.__version__, str(np_random)] + BATCH_CFLAGS,
+                                  sources + headers, command,
+                                  "compiling the batch engine for the host")
 
 
 def build_fuzzer(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None) -> Path:
