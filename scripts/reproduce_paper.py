@@ -130,9 +130,9 @@ def _job(job: dict) -> dict:
 
 
 def run_all(jobs: list[dict], workers: int) -> dict:
-    from mamr_host.commands.sweep import ProgressBar
+    from mamr_host.progress import Progress
 
-    bar = ProgressBar()
+    bar = Progress("runs")
     out = {}
     if workers <= 1:
         for i, j in enumerate(jobs, 1):
@@ -664,14 +664,14 @@ def main() -> int:
 
 def roa_sweep(workers: int) -> dict:
     from mamr_host import sweep
-    from mamr_host.commands.sweep import ProgressBar
+    from mamr_host.progress import Progress
     from mamr_host.scenarios import Goal
 
     y0s, th0s = sweep.parse_axis("-1.5:1.5:7", "y0"), sweep.parse_axis("-90:90:7", "theta0")
     spec = sweep.SweepSpec(Goal(7.0, 0.0, 0.0), engine="sil", duration=120.0)
     print("region-of-attraction sweep", file=sys.stderr)
     rows = sweep.run_sweep(spec, sweep.grid([0.0], y0s, th0s), jobs=workers,
-                           progress=ProgressBar())
+                           progress=Progress("runs"))
     png = FIGS / "repro_roa.png"
     sweep.plot_heatmap(rows, png, title="region of attraction, goal [7, 0, 0], paper_093_dc, SIL")
     shrink_png(png)
