@@ -7,7 +7,7 @@
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
 #define MAMR_PROTOCOL_VERSION 4u
-#define MAMR_PROTOCOL_HASH 0x21E832DCUL /* reported in INFO */
+#define MAMR_PROTOCOL_HASH 0x56B0FF04UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,7 +29,7 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0x5DEFu /* digest of the param table */
+#define MAMR_EEPROM_LAYOUT 0x40DEu /* digest of the param table */
 #define MAMR_EEPROM_IMAGE_LEN 162u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
@@ -174,9 +174,9 @@ static inline uint16_t mamr_mode_step_next(uint8_t from)
 #define MAMR_PARAM_EST_COAST_Q8 23u /* [1/256] heading tracker's known input: share of the rate kept per pose while both brakes are released (the omni rollers stop a coasting turn); 256 = no model */
 #define MAMR_PARAM_SMC_K_BAM_PER_M 24u /* [BAM/m] SMC surface slope k: s = e_theta + tau de_theta + sat(k e_y) (20861 = 2 rad/m) */
 #define MAMR_PARAM_SMC_THETA_MAX_BAM 25u /* [BAM] SMC: |k e_y| saturates here, the steepest approach angle (5461 = 30 deg) */
-#define MAMR_PARAM_SMC_TAU_MS 26u /* [ms] SMC: lead on the heading-rate estimate in s */
-#define MAMR_PARAM_SMC_BAND_ON_BAM 27u /* [BAM] SMC boundary layer: |s| >= on engages a brake (455 = 2.5 deg) */
-#define MAMR_PARAM_SMC_BAND_OFF_BAM 28u /* [BAM] SMC hysteresis: an engaged brake releases when |s| < off (182 = 1 deg) */
+#define MAMR_PARAM_SMC_TAU_MS 26u /* [ms] SMC: lead on the heading-rate estimate in s (the turn a brake leaves behind: yaw momentum, brake release and the tracker's lag) */
+#define MAMR_PARAM_SMC_BAND_ON_BAM 27u /* [BAM] SMC boundary layer: |s| >= on engages a brake (910 = 5 deg) */
+#define MAMR_PARAM_SMC_BAND_OFF_BAM 28u /* [BAM] SMC hysteresis: an engaged brake releases when |s| < off (546 = 3 deg) */
 #define MAMR_PARAM_EXCITE_MAX_MN 29u /* [mN] EXCITE: largest |drive_mN| accepted; 0 = open-loop mode disarmed (EXCITE refused) */
 #define MAMR_PARAM_EXCITE_MAX_MS 30u /* [ms] EXCITE: longest duration_ms one command may hold its outputs */
 #define MAMR_PARAM_SPEED_GAIN_MN_PER_MM 31u /* [mN/mm] drive speed loop: force added per mm the robot lags its reference path (driven at the reference speed); 0 = the mode's force alone, open loop */
@@ -215,9 +215,9 @@ static inline uint16_t mamr_mode_step_next(uint8_t from)
     X(MAMR_PARAM_EST_COAST_Q8, 128L, 0L, 256L) \
     X(MAMR_PARAM_SMC_K_BAM_PER_M, 20861L, 0L, 21000L) \
     X(MAMR_PARAM_SMC_THETA_MAX_BAM, 5461L, 0L, 16384L) \
-    X(MAMR_PARAM_SMC_TAU_MS, 100L, 0L, 2000L) \
-    X(MAMR_PARAM_SMC_BAND_ON_BAM, 455L, 0L, 16384L) \
-    X(MAMR_PARAM_SMC_BAND_OFF_BAM, 182L, 0L, 16384L) \
+    X(MAMR_PARAM_SMC_TAU_MS, 600L, 0L, 2000L) \
+    X(MAMR_PARAM_SMC_BAND_ON_BAM, 910L, 0L, 16384L) \
+    X(MAMR_PARAM_SMC_BAND_OFF_BAM, 546L, 0L, 16384L) \
     X(MAMR_PARAM_EXCITE_MAX_MN, 0L, 0L, 32000L) \
     X(MAMR_PARAM_EXCITE_MAX_MS, 3000L, 100L, 10000L) \
     X(MAMR_PARAM_SPEED_GAIN_MN_PER_MM, 20L, 0L, 1000L) \

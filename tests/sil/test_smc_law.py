@@ -120,14 +120,17 @@ def test_smc_output_is_the_surface_in_degrees():
     res = smc_result("free_x")
     F = np.array([tel.F for tel in res.telemetry])
     b = np.array([tel.brake1 or tel.brake2 for tel in res.telemetry])
-    on_deg = 455 * 360 / 65536
+    from mamr_codegen import protocol as definition
+
+    (band,) = [q.default for q in definition.PARAMS if q.name == "smc_band_on_bam"]
+    on_deg = band * 360 / 65536
     assert np.all(np.abs(F[~b.astype(bool)]) < on_deg + 1e-6)
     assert np.abs(F).max() > on_deg  # it did have to steer
 
 
 def test_sweep_and_sim_run_the_law_they_are_given(tmp_path, capsys):
     """`mamr-host sweep --law smc` (the batch engine on the SMC library) and `sim --law smc`
-    reproduce the single SMC run of free_x, not the fuzzy one (they differ: 25.8 s vs 23.2 s)."""
+    reproduce the single SMC run of free_x, not the fuzzy one (they differ)."""
     import json
 
     from mamr_host.cli import main

@@ -5,8 +5,11 @@
  * On s = 0 the heading error follows -k e_y (saturated at the steepest approach angle), so
  * e_y decays per metre travelled, whatever the speed. The brakes are the discontinuous input:
  * s >= on brakes the left wheel (turns the robot left, s falls), s <= -on the right; an engaged
- * brake holds until |s| < off (boundary layer with hysteresis against chatter). The lead
- * tau * de_theta releases a brake before the tracker's and the brake's lags overshoot.
+ * brake holds until |s| < off (boundary layer with hysteresis against chatter). A brake
+ * changes the turn rate, not the heading (a released robot coasts on turning), so without the
+ * lead tau * de_theta the brakes would not appear in ds/dt at all: the lead makes s of
+ * relative degree one and releases a brake while the turn it started still carries s into
+ * the layer.
  *
  * Drive: x is controlled at the same time. Unless x is free, the force is the sequence's
  * capped by the x approach law, max(drive_min, |kp_x e_x|): the robot slows as it nears the
