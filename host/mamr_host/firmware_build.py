@@ -186,9 +186,16 @@ def _core_float_refs(base: list[str], out_dir: Path) -> list[str]:
 
 def build_firmware(env: str = "uno", out_dir: Path | None = None,
                    arduino_dir: Path | None = None, project_dir: Path = ROOT,
-                   jobs: int | None = None) -> BuildResult:
-    """Build the UNO image of platformio.ini's ``[env:<env>]`` offline; see the module doc."""
+                   jobs: int | None = None, law: str | None = None) -> BuildResult:
+    """Build the UNO image of platformio.ini's ``[env:<env>]`` offline; see the module doc.
+    ``law``: compile that control law in (:func:`law_flags`; the environment must not choose
+    one itself), into ``build/firmware/<env>-<law>`` unless ``out_dir`` says otherwise."""
     cfg = read_env(project_dir / "platformio.ini", env)
+    flags = list(cfg.build_flags)
+    if law is not None:
+        if any(f.startswith("-DMAMR_LAW=") for f in flags):
+            raise UserError(f"[env:{env}] already chooses a control law; build it without law=")
+        flags += law_flags(law, project_dir)
     board = cfg.get("board", "")
     if board not in BOARDS:
         raise UserError(f"{project_dir / 'platformio.ini'} [env:{env}] board: expected one of "
@@ -201,7 +208,7 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
     if not (core_src / "Arduino.h").exists():
         raise UserError(f"Arduino AVR core not found at {arduino} (expected cores/arduino/"
                         f"Arduino.h): apt-get install arduino-core-avr, or set MAMR_ARDUINO_AVR")
-    out = Path(out_dir or project_dir / "build" / "firmware" / env)
+    out = Path(out_dir or project_dir / "build" / "firmware" / (f"{env}-{law}" if law else env))
     # The sketch uses the Arduino core and the header-only EEPROM library (no Wire: the HAL has
     # its own polled TWI master), which is what PlatformIO's dependency finder picks too.
     includes = [project_dir / INCLUDE_DIR_REL, project_dir / CORE_DIR_REL, core_src,
@@ -209,8 +216,8 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
     base = [f"-mmcu={mcu}", f"-DF_CPU={f_cpu}L", "-DARDUINO=10807", f"-D{board_macro}",
             "-DARDUINO_ARCH_AVR"] + [f"-I{p}" for p in includes]
     # As in PlatformIO: -I paths are replaced by the include list above, -Wl,... go to the link.
-    user_flags = [f for f in cfg.build_flags if not f.startswith(("-I", "-Wl,"))]
-    link_flags = [f for f in cfg.build_flags if f.startswith("-Wl,")]
+    user_flags = [f for f in flags if not f.startswith(("-I", "-Wl,"))]
+    link_flags = [f for f in flags if f.startswith("-Wl,")]
     jobs_list = []
     for src in _sources(project_dir / SRC_DIR_REL) + _sources(project_dir / CORE_DIR_REL):
         extra = user_flags + ["-Werror"]
@@ -272,13 +279,33 @@ def law_names() -> list[str]:
     return [name.lower() for name, _v, _d in law_enum.values]
 
 
-def law_flags(law: str = "fuzzy") -> list[str]:
+def law_flags(law: str = "fuzzy", project_dir: Path | None = None) -> list[str]:
     """The build flag that compiles the control law ``law`` (a name of the protocol's LAW enum,
-    any case) into the core: the one choice shared by the host library and the AVR image."""
+    any case) into the core: the one choice shared by the host library and the AVR image.
+    With ``project_dir``, the law's file ``mamr_law_<law>.c`` must be in its core."""
     names = law_names()
     if law.lower() not in names:
         raise UserError(f"unknown control law {law!r}; valid: {', '.join(names)}")
+    if project_dir is not None:
+        src = Path(project_dir) / CORE_DIR_REL / f"mamr_law_{law.lower()}.c"
+        if not src.is_file():
+            raise UserError(f"control law {law!r} is in the LAW enum but {src} does not exist")
     return [f"-DMAMR_LAW=MAMR_LAW_{law.upper()}"]
+
+
+def law_env(law: str = "fuzzy", project_dir: Path = ROOT) -> tuple[str, str | None]:
+    """(platformio environment, law to add to its flags) of the UNO image that runs ``law``:
+    ``uno`` for the fuzzy law, ``[env:uno_<law>]`` when platformio.ini has one (what users
+    flash), else ``uno`` built with the law's flag (:func:`build_firmware` ``law=``), so a new
+    law runs in PIL with no environment of its own."""
+    from .firmware_build_ini import envs
+
+    law = law.lower()
+    if law == "fuzzy":
+        return "uno", None
+    if f"uno_{law}" in envs(project_dir / "platformio.ini"):
+        return f"uno_{law}", None
+    return "uno", law
 
 
 def _host_compiler(cc: str | None) -> str:
@@ -320,7 +347,7 @@ def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None =
     (:func:`_cached_shared_library`), so several versions and laws can coexist.
     """
     compiler = _host_compiler(cc)
-    flags = HOST_CFLAGS + law_flags(law)
+    flags = HOST_CFLAGS + law_flags(law, project_dir)
     sources, headers = core_sources(project_dir)
     if not sources:
         raise UserError(f"no C sources in {project_dir / CORE_DIR_REL}")

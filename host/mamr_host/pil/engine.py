@@ -34,11 +34,12 @@ POSE_REPLY_BOUND_S = 0.006
 BRAKE_PINS = ("D5", "D6")
 
 
-def default_elf(env: str = "uno") -> Path:
-    """The offline build's image (built on demand, cached by the build)."""
+def default_elf(env: str = "uno", law: str | None = None) -> Path:
+    """The offline build's image (built on demand, cached by the build); ``law``: built with
+    that control law's flag (``firmware_build.law_env``)."""
     from ..firmware_build import build_firmware
 
-    result = build_firmware(env)
+    result = build_firmware(env, law=law)
     return Path(result.elf)
 
 
@@ -51,17 +52,19 @@ class PilEngine:
                  law: str = "fuzzy") -> None:
         """``spec``: a spec file whose table the image is built with (cached by its digest,
         :func:`~mamr_host.sil.spec_library.firmware_for_spec`); default: the committed table.
-        ``law``: the control law of the image (platformio environment ``uno`` for the fuzzy
-        law, ``uno_<law>`` for another, unless ``env`` names one)."""
+        ``law``: the control law of the image (``firmware_build.law_env``: ``uno`` for the
+        fuzzy law, ``uno_<law>`` when platformio.ini has it, else ``uno`` built with the law's
+        flag), unless ``env`` names an environment."""
+        from ..firmware_build import law_env
         from ..sil.spec_library import firmware_for_spec, load_design
         from .board import PilBoard
         from .hal import DriveObserver, HalConfig
 
-        env = env or ("uno" if law == "fuzzy" else f"uno_{law}")
+        env, add_law = (env, None) if env else law_env(law)
 
         if spec is not None and elf is None:
             elf = firmware_for_spec(spec, env).elf
-        self.board = PilBoard(elf or default_elf(env))
+        self.board = PilBoard(elf or default_elf(env, add_law))
         self.hal = HalConfig.from_platformio(env)
         self.observer = DriveObserver(self.board, self.hal)
         self.reader = protocol.FrameReader()
