@@ -3,7 +3,7 @@
 
     python3 scripts/controllers.py             # everything (a few minutes on two cores)
     python3 scripts/controllers.py --jobs 1    # in this process only
-    python3 scripts/controllers.py --samples 300   # samples of the robustness set per law
+    python3 scripts/controllers.py --samples 500   # samples of the robustness set per law and seed
 
 Every number on the page comes from a run this script makes: the paper's scenarios and a
 handful of envelope geometries (goal not at the origin, several parking angles, starts ahead,
@@ -12,7 +12,7 @@ library per law), the same cases under capture noise over seeds, and both UNO im
 ([env:uno], [env:uno_smc]): flash and static RAM from the offline build, the control step's
 compute time from TELEMETRY.compute_us on the AVR in simavr (PIL, the first seconds of the full
 parking run), and the robustness map of each law over the shipped uncertainty set lab.toml
-(the same samples for both laws: same seed, same design).
+(the same samples for both laws: same seeds, same design), on two seeds.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ NOISE = dict(mocap_noise_deg=0.3, mocap_noise_m=0.001, mocap_latency=0.030)
 SEEDS = (1, 2, 3, 4)
 PIL_SECONDS = 8.0
 ROBUST_SET = "lab"
-ROBUST_SEED = 0
+ROBUST_SEEDS = (0, 1)  # the SMC gains were chosen on seed 5 (docs/controller.md): not these
 FIGURES = ROOT / "docs" / "figures"
 
 
@@ -73,21 +73,23 @@ def batch(law: str, experiments, jobs: int) -> list[dict]:
     return run_batch(experiments, jobs=jobs, substep=None, library=str(library_path(law)))
 
 
-def robustness(law: str, samples: int, jobs: int) -> dict:
-    """The robustness map of ``law`` over ROBUST_SET (mamr-host robustness --law LAW), its
-    map figure written beside the page."""
+def robustness(law: str, samples: int, jobs: int, seed: int, figure: bool) -> dict:
+    """The robustness map of ``law`` over ROBUST_SET (mamr-host robustness --law LAW), with
+    ``figure`` its map written beside the page."""
     from mamr_host.executor import make_executor
     from mamr_host.robustness import evaluate, load_set, report
 
     uset = load_set(ROBUST_SET)
     executor = make_executor(f"local:{jobs}")
     try:
-        ev = evaluate(uset, samples, seed=ROBUST_SEED, executor=executor, law=law)
+        ev = evaluate(uset, samples, seed=seed, executor=executor, law=law)
     finally:
         executor.close()
-    fig = FIGURES / f"controllers_robustness_{law}.png"
-    units = {n: uset.unit(n) for n in uset.names}
-    written = report.plot_map(ev.summary, ev.rows, fig, units)
+    written = None
+    if figure:
+        fig = FIGURES / f"controllers_robustness_{law}.png"
+        units = {n: uset.unit(n) for n in uset.names}
+        written = report.plot_map(ev.summary, ev.rows, fig, units)
     return {**ev.summary, "figure": written.name if written else None,
             "duration": uset.duration}
 
@@ -107,8 +109,10 @@ def measure(jobs: int, samples: int) -> dict:
         out[law, "noisy"] = [res[i * len(SEEDS):(i + 1) * len(SEEDS)]
                              for i in range(len(out["cases"]))]
         out[law, "uno"] = uno_figures(law)
-        print(f"{law}: robustness over {ROBUST_SET}.toml, {samples} samples", file=sys.stderr)
-        out[law, "robust"] = robustness(law, samples, jobs)
+        for i, seed in enumerate(ROBUST_SEEDS):
+            print(f"{law}: robustness over {ROBUST_SET}.toml, {samples} samples, seed {seed}",
+                  file=sys.stderr)
+            out[law, "robust", seed] = robustness(law, samples, jobs, seed, figure=i == 0)
     return out
 
 
@@ -137,7 +141,19 @@ def _fmt_t(v):
     return "-" if v is None else f"{v:.1f}"
 
 
+def _deg(bam: int) -> str:
+    return f"{bam * 360 / 65536:.1f}".rstrip("0").rstrip(".")
+
+
 def render(m: dict) -> str:
+    from mamr_codegen import protocol as definition
+
+    g = {p.name: p.default for p in definition.PARAMS}
+    sw_exact = {law: float(np.median([r["brake_switches"] for r in m[law, "exact"]]))
+                for law in LAWS}
+    first = {law: m[law, "robust", ROBUST_SEEDS[0]] for law in LAWS}
+    rs = {law: first[law]["brake_switches"]["p50"] for law in LAWS}
+    rt = {law: first[law]["t_park"]["p50"] for law in LAWS}
     lines = [
         "# Two control laws on one robot: fuzzy and sliding mode",
         "",
@@ -206,19 +222,27 @@ def render(m: dict) -> str:
         "",
         "## Reading it",
         "",
-        "- Both laws run the same sequence (ALIGN gate, honest PARKED, re-alignment, watchdog), so",
-        "  a difference is the law's. The SMC law turns onto a 30 deg approach line at once and",
-        "  then follows `e_theta = -k e_y`; the fuzzy table's approach angle is set by its",
-        "  membership functions.",
-        "- Brake switches: the SMC's boundary layer (2.5 deg on, 1 deg off) is narrower in heading",
-        "  terms than Algorithm 1's band on F, so it switches more; widening it trades switches",
-        "  for a wider band about the surface (`smc_band_on_bam`, `smc_band_off_bam`).",
-        "- Where the SMC loses: the wide runs (7 m of x, 1 to 1.5 m of y) and beta22. In",
-        "  APPROACH_X at 8 N its heading limit-cycles about the surface by +-4 deg (the",
-        "  heading tracker's lag against the 2.5 deg layer), and the brake pulses slow the robot",
-        "  until the scenario's time runs out; under noise more runs miss. A lead `smc_tau_ms`",
-        "  matched to the tracker, or a layer scaled with speed, is the next step; these",
-        "  defaults were not tuned on any case here.",
+        "- Both laws run the same sequence (ALIGN gate, honest PARKED, re-alignment, watchdog)",
+        "  and the same drive speed loop on the force their law returns, so a difference is the",
+        f"  law's. The SMC law turns onto a {_deg(g['smc_theta_max_bam'])} deg approach line at "
+        "once and then",
+        "  follows `e_theta = -k e_y`; the fuzzy table's approach angle is set by its membership",
+        "  functions (and the steeper approach far from the line, `steer_*`).",
+        f"- The SMC's defaults: lead `smc_tau_ms` {g['smc_tau_ms']} ms, boundary layer "
+        f"{_deg(g['smc_band_on_bam'])} deg on /",
+        f"  {_deg(g['smc_band_off_bam'])} deg off, chosen on seed 5 of `lab.toml` "
+        "(docs/controller.md, \"Why these",
+        "  numbers\"), not on the robustness seeds here; the noisy runs above were watched",
+        "  during that scan (every candidate with a lead of 300 ms or more parked all of them). A brake",
+        "  changes the turn rate, not the heading, so the lead is what makes the surface reachable;",
+        "  the first defaults (a 100 ms lead, a 2.5 / 1 deg layer) limit-cycled about the surface",
+        "  in APPROACH_X and lost the wide runs, beta22 and most of the lab's low-roller-resistance",
+        "  robots.",
+        f"- Brake switches, median over the noise-free cases: fuzzy {sw_exact['fuzzy']:.0f}, "
+        f"smc {sw_exact['smc']:.0f}; over",
+        f"  the robustness samples (seed {ROBUST_SEEDS[0]}): fuzzy {rs['fuzzy']:.0f}, smc "
+        f"{rs['smc']:.0f}. Time to PARKED, same samples: fuzzy {rt['fuzzy']:.1f} s, smc "
+        f"{rt['smc']:.1f} s.",
         "- The SMC image carries no table: the flash difference is the fuzzy table and its",
         "  lookup; its step costs more cycles (three divisions by 1000 and the x cap).",
         "",
@@ -233,40 +257,50 @@ def _pct(v: float) -> str:
 
 
 def robustness_section(m: dict) -> list[str]:
-    """Park rate, failure classes and the two most influential parameters of each law."""
-    r0 = m[LAWS[0], "robust"]
+    """Park rate, failure classes and the two most influential parameters of each law and seed;
+    the maps of the first seed."""
+    r0 = m[LAWS[0], "robust", ROBUST_SEEDS[0]]
+    seeds = " and ".join(str(s) for s in ROBUST_SEEDS)
     lines = ["", "## Robustness over the lab's uncertainty set", "",
              f"`mamr-host robustness {ROBUST_SET} --law LAW --samples {m['samples']} --seed "
-             f"{ROBUST_SEED}`: the same {m['samples']} samples (Latin hypercube) of "
-             f"`{ROBUST_SET}.toml` (robot parameters, mocap noise and latency, starts and "
-             f"goals; {r0['duration']:g} s per run) for both laws, default parameters.", "",
-             "| law | parked | park rate (95 % CI) | t park median (s) | brake switches median "
-             "| failure classes | most influential (Spearman rho with failure) |",
-             "|---|---:|---:|---:|---:|---|---|"]
+             f"SEED`, seeds {seeds}: the same {m['samples']} samples (Latin hypercube) of "
+             f"`{ROBUST_SET}.toml` per seed (robot parameters, mocap noise and latency, starts "
+             f"and goals; {r0['duration']:g} s per run) for both laws, default parameters. "
+             "Neither seed was used to choose the SMC's gains (docs/controller.md).", "",
+             "| law | seed | parked | park rate (95 % CI) | t park median (s) | brake switches "
+             "median | failure classes | most influential (Spearman rho with failure) |",
+             "|---|---:|---:|---:|---:|---:|---|---|"]
     for law in LAWS:
-        r = m[law, "robust"]
-        lo, hi = r["park_rate_ci95"]
-        fails = ", ".join(f"{k} {v}" for k, v in sorted(r["classes"].items()) if k != "parked"
-                          and v) or "none"
-        infl = ", ".join(f"{d['name']} {d['rho']:+.2f}" for d in r["influence"][:2]
-                         if d["rho"] is not None) or "-"
-        tp = r["t_park"]["p50"] if r["t_park"] else None
-        bs = r["brake_switches"]["p50"] if r["brake_switches"] else None
-        lines.append(f"| {law} | {r['parked']}/{r['samples']} | {_pct(r['park_rate'])} "
-                     f"({_pct(lo)} - {_pct(hi)}) | {_fmt_t(tp)} | "
-                     f"{'-' if bs is None else f'{bs:.0f}'} | {fails} | {infl} |")
+        for seed in ROBUST_SEEDS:
+            r = m[law, "robust", seed]
+            lo, hi = r["park_rate_ci95"]
+            fails = ", ".join(f"{k} {v}" for k, v in sorted(r["classes"].items())
+                              if k != "parked" and v) or "none"
+            infl = ", ".join(f"{d['name']} {d['rho']:+.2f}" for d in r["influence"][:2]
+                             if d["rho"] is not None) or "-"
+            tp = r["t_park"]["p50"] if r["t_park"] else None
+            bs = r["brake_switches"]["p50"] if r["brake_switches"] else None
+            lines.append(f"| {law} | {seed} | {r['parked']}/{r['samples']} | "
+                         f"{_pct(r['park_rate'])} ({_pct(lo)} - {_pct(hi)}) | {_fmt_t(tp)} | "
+                         f"{'-' if bs is None else f'{bs:.0f}'} | {fails} | {infl} |")
     lines += [""]
     for law in LAWS:
-        r = m[law, "robust"]
-        fails = {k: v for k, v in r["classes"].items() if k != "parked" and v}
+        fails: dict[str, int] = {}
+        for seed in ROBUST_SEEDS:
+            for k, v in m[law, "robust", seed]["classes"].items():
+                if k != "parked" and v:
+                    fails[k] = fails.get(k, 0) + v
         if fails:
             worst = max(fails, key=fails.get)
-            lines.append(f"- {law}: {sum(fails.values())} failures, most of them `{worst}` "
-                         f"({fails[worst]}); classes as in docs/robustness.md.")
-    lines += ["", "Park rate over the two parameters that go most with failure (each law its "
-              "own two; failed samples marked):"]
+            n = sum(fails.values())
+            lines.append(f"- {law}: {n} failure{'s' if n > 1 else ''} over both seeds, most of "
+                         f"them `{worst}` ({fails[worst]}); classes as in docs/robustness.md.")
+        else:
+            lines.append(f"- {law}: no failure on either seed.")
+    lines += ["", f"Park rate over the two parameters that go most with failure (seed "
+              f"{ROBUST_SEEDS[0]}; each law its own two; failed samples marked):"]
     for law in LAWS:
-        fig = m[law, "robust"]["figure"]
+        fig = m[law, "robust", ROBUST_SEEDS[0]]["figure"]
         if fig:
             lines += ["", f"![{law}: robustness map](figures/{fig})"]
     return lines
@@ -276,8 +310,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    ap.add_argument("--samples", type=int, default=300,
-                    help=f"samples of {ROBUST_SET}.toml per law (default 300)")
+    ap.add_argument("--samples", type=int, default=500,
+                    help=f"samples of {ROBUST_SET}.toml per law and seed (default 500)")
     args = ap.parse_args()
     DOC.write_text(render(measure(args.jobs, args.samples)))
     print(f"wrote {DOC}")
