@@ -53,7 +53,9 @@ typedef struct {
     int16_t u_raw;    /* law output, reported in TELEMETRY (fuzzy: F raw; smc: s in BAM) */
     int8_t brake;     /* +1 brake 1 (left), -1 brake 2 (right), 0 neither */
     int16_t drive_mN; /* drive command [mN]: the sequence's, or the law's with the same sign
-                       * (a law scales the force; the sequence owns the direction) */
+                       * (a law scales the force; the sequence owns the direction). The drive
+                       * speed loop (mamr_ctrl_speed_loop) then reads it as a request for the
+                       * nominal motor's speed at that force and trims the force to get it */
 } mamr_law_out_t;
 
 void mamr_law_reset(mamr_law_t *s);
