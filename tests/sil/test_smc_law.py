@@ -147,3 +147,18 @@ def test_sweep_and_sim_run_the_law_they_are_given(tmp_path, capsys):
     assert got["law"] == "smc" and got["converged"]
     assert main(["sim", "--law", "pid"]) == 2
     assert "invalid choice: 'pid'" in capsys.readouterr().err
+
+
+def test_controller_doc_states_the_smc_defaults():
+    """docs/controller.md's parameter list of the SMC is the protocol definition's defaults."""
+    import re
+
+    from mamr_codegen import protocol as definition
+    from mamr_host.firmware_build import ROOT
+
+    text = (ROOT / "docs/controller.md").read_text()
+    section = text[text.index("## The sliding-mode law"):]
+    stated = {name: int(v.replace(",", "")) for name, v in
+              re.findall(r"`(smc_\w+)` \(([\d,]+)", section)}
+    defaults = {p.name: p.default for p in definition.PARAMS if p.name.startswith("smc_")}
+    assert stated == defaults
