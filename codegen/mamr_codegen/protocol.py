@@ -390,8 +390,9 @@ PARAMS: tuple[Param, ...] = (
     P(37, "steer_bam_per_m", "BAM/m", 7282, 0, 20000,
       "fuzzy law: how fast the approach steepens per m of |e_y| beyond steer_from_um "
       "(7282 = 40 deg/m); 0 = the table's approach angle alone"),
-    P(38, "steer_max_bam", "BAM", 6372, 0, 16384,
-      "fuzzy law: the most the approach steepens (6372 = 35 deg)"),
+    P(38, "steer_max_bam", "BAM", 10923, 0, 16384,
+      "fuzzy law: the most the approach steepens (10923 = 60 deg; only goals more than "
+      "1.575 m beside reach 35 deg and more)"),
 )
 
 #: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).

@@ -7,7 +7,7 @@
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
 #define MAMR_PROTOCOL_VERSION 4u
-#define MAMR_PROTOCOL_HASH 0x21E832DCUL /* reported in INFO */
+#define MAMR_PROTOCOL_HASH 0xE04EE1D2UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,7 +29,7 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0x5DEFu /* digest of the param table */
+#define MAMR_EEPROM_LAYOUT 0x65F7u /* digest of the param table */
 #define MAMR_EEPROM_IMAGE_LEN 162u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
@@ -186,7 +186,7 @@ static inline uint16_t mamr_mode_step_next(uint8_t from)
 #define MAMR_PARAM_SPEED_SETTLE_MS 35u /* [ms] drive speed loop: integrates only once both brakes have been released this long (a brake slows the robot; the loop is for the motor's losses, not the brakes' drag) */
 #define MAMR_PARAM_STEER_FROM_UM 36u /* [um] fuzzy law: beyond this |e_y| the approach to the goal line steepens (a goal far beside the robot is reached in less travel along its axis) */
 #define MAMR_PARAM_STEER_BAM_PER_M 37u /* [BAM/m] fuzzy law: how fast the approach steepens per m of |e_y| beyond steer_from_um (7282 = 40 deg/m); 0 = the table's approach angle alone */
-#define MAMR_PARAM_STEER_MAX_BAM 38u /* [BAM] fuzzy law: the most the approach steepens (6372 = 35 deg) */
+#define MAMR_PARAM_STEER_MAX_BAM 38u /* [BAM] fuzzy law: the most the approach steepens (10923 = 60 deg; only goals more than 1.575 m beside reach 35 deg and more) */
 /* X(id, default, min, max): defaults named MAMR_LUT_* come from mamr_lut_table.h */
 #define MAMR_PARAM_TABLE(X) \
     X(MAMR_PARAM_ALIGN_DRIVE_MN, 4500L, (-20000L), 20000L) \
@@ -227,7 +227,7 @@ static inline uint16_t mamr_mode_step_next(uint8_t from)
     X(MAMR_PARAM_SPEED_SETTLE_MS, 500L, 0L, 60000L) \
     X(MAMR_PARAM_STEER_FROM_UM, 700000L, 0L, 100000000L) \
     X(MAMR_PARAM_STEER_BAM_PER_M, 7282L, 0L, 20000L) \
-    X(MAMR_PARAM_STEER_MAX_BAM, 6372L, 0L, 16384L) \
+    X(MAMR_PARAM_STEER_MAX_BAM, 10923L, 0L, 16384L) \
     /* end of table */
 
 /* POSE (host->robot): One mocap sample; a valid one runs one control step and is answered by TELEMETRY. */

@@ -154,6 +154,18 @@ def test_goal_far_beside_the_start_parks_sooner_with_the_steeper_approach():
     assert flat["t_park"] is None or flat["t_park"] > s["t_park"] + 20.0, flat
 
 
+def test_goal_4m_beside_parks_sooner_with_the_60_deg_cap():
+    """Beyond 1.575 m of |e_y| the 35 deg cap held the approach at 57 deg: a goal 4 m beside,
+    1 m behind and at 30 deg (prototype) parked at 102.8 s. The 60 deg default parks it at
+    83.8 s (and without the steer it does not park in 150 s)."""
+    sc = Scenario("beside_4m", "beside_4m", (0.0, 0.0, 0.0), Goal(-1.0, 4.0, 30.0),
+                  preset="prototype", duration=150.0)
+    s = run(sc, "sil").summary()
+    assert s["converged"] and s["t_park"] < 95.0, s
+    old_cap = run(sc.with_overrides(params={"steer_max_bam": 6372}), "sil").summary()
+    assert old_cap["t_park"] is None or old_cap["t_park"] > s["t_park"] + 10.0, old_cap
+
+
 def test_speed_loop_parks_a_robot_whose_motor_the_forces_do_not_move():
     """A lab.toml robot (stiction 2.97 N, damping 20 N s/m) that the open-loop forces
     strand: APPROACH_X's 3 N minimum cannot beat the stiction 0.3 m short of the goal
