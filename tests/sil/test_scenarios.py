@@ -233,3 +233,19 @@ def test_robot_params_replace_the_scenarios_preset():
     first = result("free_x").rows
     assert np.array_equal(same["theta"], first["theta"][: len(same["theta"])])
     assert not np.array_equal(free["theta"], same["theta"])
+
+
+def test_a_halt_out_of_align_is_not_reported_as_alignment():
+    """A motor that cannot beat its gearbox never moves: the watchdog halts the run out of
+    ALIGN (NO_PROGRESS). The summary's t_align is the time y and theta converged, so it must
+    stay empty rather than report the halt as the end of alignment."""
+    from mamr_host.dynamics.params import DCMotorDrive
+    from mamr_host.scenarios import Goal, Scenario
+
+    robot = get_preset("prototype").replace(
+        drive=DCMotorDrive(force_max=20.0, damping=25.0, stiction=19.0))
+    sc = Scenario("stuck", "stuck", (0.0, 0.5, 0.0), Goal(3.0, 0.0, 0.0),
+                  preset="prototype", duration=12.0)
+    s = run(sc, "sil", robot_params=robot).summary()
+    assert s["final_mode"] == "HALTED" and s["halt_reason"] == "NO_PROGRESS", s
+    assert s["t_align"] is None, s

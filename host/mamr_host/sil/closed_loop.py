@@ -49,7 +49,9 @@ class RunResult:
     def summary(self) -> dict:
         r, sc = self.rows, self.scenario
         modes = r["mode"]
-        t_align = _first(r["t"], modes != "ALIGN", after=modes == "ALIGN")
+        # Left ALIGN because y and theta converged: into APPROACH_X (or PARKED with free x).
+        # A halt or SAFE out of ALIGN is not an alignment.
+        t_align = _first(r["t"], np.isin(modes, ("APPROACH_X", "PARKED")), after=modes == "ALIGN")
         t_park = _first(r["t"], modes == "PARKED")
         ex, ey, eth = goal_errors(sc, r["x"][-1], r["y"][-1], r["theta"][-1])
         ok = (modes[-1] == "PARKED" and abs(ey) <= TOL_Y and abs(eth) <= TOL_THETA_DEG
