@@ -244,6 +244,11 @@ class RunLogWriter:
             self._close_files()
             raise self._failed from None
 
+    @property
+    def failed(self) -> UserError | None:
+        """The first write failure (disk full, ...), or None while every write has succeeded."""
+        return self._failed
+
     def _open(self, path: Path):
         fh = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115 - kept open for the run
         self._files.append(fh)

@@ -24,19 +24,17 @@ import queue
 import sys
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from . import protocol as P
-from .board_client import BoardClient, BoardError, flag_names
+from .board_client import BoardClient, BoardError
 from .errors import UserError
 from .frames import Calibration
 from .link import Link, LinkLost, open_link
 from .runlog import RunLogWriter
 from .sources import Pose, PoseGuard, PoseSource, open_source
-from .stream_parts import RowJoiner, StartArming
+from .stream_parts import CaptureClock, LinkHealth, RowJoiner, StartArming, percentiles, \
+    send_jitter
 from .wire import LAW_OUT_FIELD, TELEMETRY_COUNTERS, FrameSender, decode_telemetry, \
     law_out_scale, pose_fields, sample_pose_fields
 
@@ -151,18 +149,10 @@ class Streamer:
         self._pose_seqs = FrameSender(first=1)  # POSE seqs: contiguous, so gaps mean loss
         self.rows = RowJoiner()  # pose rows joined with their telemetry, in send order
         self.start = StartArming(cfg.start_retry, cfg.start_tries)
-        self._sends: list[float] = []
-        self._recent_send: deque[float] = deque()
-        self._counters: dict = {}
+        self.health = LinkHealth(cfg, self.status, self.warn, self.result.warnings)
+        self.clock = CaptureClock()  # capture times -> POSE t_us (replaced for each run)
         self._mode = ""
-        self._outputs = 0
-        self._drive = 0.0
-        self._pose = (math.nan, math.nan, math.nan)  # last valid pose sent: x, y [m], theta [deg]
-        self._errors = (math.nan, math.nan, math.nan)  # last telemetry: e_y [m], e_theta [deg], F
         self._parked_since: float | None = None
-        self._last_warn: dict[str, float] = {}
-        self._last_valid: float | None = None  # host time of the last valid pose sent
-        self._last_reason = ""  # why the last invalid pose was invalid
 
     # --- setup --------------------------------------------------------------------------------
     def _connect(self) -> tuple[Link, BoardClient]:
@@ -171,7 +161,7 @@ class Streamer:
         try:
             info = client.handshake()
             for w in client.check_identity(self.cfg.spec):
-                self._warn(w, key="identity")
+                self.health.warn(w, key="identity")
             # on this connection: a UNO that reset when the port opened has lost its RAM
             for name, value in self.cfg.params:
                 client.set_param(name, value)
@@ -239,6 +229,7 @@ class Streamer:
             self.status(f"logging to {cfg.log_path}; source {source.describe().get('kind')}")
             self.writer = writer
             self.t0 = time.monotonic()
+            self.health.log_to(writer.event, self.t0)
             # START goes out right after the first valid POSE, not before: the firmware's pose
             # timeout runs from START, and a mocap that takes longer than timeout_ms to deliver
             # its first frame would otherwise leave the robot SAFE before it ever moved.
@@ -261,8 +252,7 @@ class Streamer:
         stale = cfg.stale_timeout or (max(3.0 / nominal, 0.05) if nominal else 0.1)
         period = 1.0 / cfg.rate if cfg.rate else None
         guard = PoseGuard(exact_repeats_ok=source.exact_repeats_ok or cfg.allow_identical)
-        self._guard = guard
-        self._anchor: tuple[float, int] | None = None  # (capture t, t_us) of the first pose
+        self.clock = CaptureClock()
         next_tick = time.monotonic() + (period or 0.0)
         last_sent = time.monotonic()
         last_status = 0.0
@@ -287,7 +277,7 @@ class Streamer:
                 self._drain(reader, source, writer)
                 if now - last_status >= cfg.status_interval:
                     last_status = now
-                    self._status_line(nominal)
+                    self.health.status_line(self._mode, self.result, self.rows, nominal)
                 if period is None:
                     pose = source.read(min(cfg.read_slice, max(0.0, last_sent + stale - now)))
                     if pose is None:
@@ -335,20 +325,6 @@ class Streamer:
     def _stale_pose(self, reason: str) -> Pose:
         return Pose(time.monotonic(), math.nan, math.nan, math.nan, False, reason)
 
-    def _t_us(self, pose: Pose) -> int:
-        """Firmware timestamp: capture time mapped onto a us counter that only moves forward."""
-        if self._anchor is None:
-            self._anchor = (pose.t, 1000)
-        t_cap, base = self._anchor
-        t_us = base + round((pose.t - t_cap) * 1e6)
-        if pose.valid and t_us <= getattr(self, "_last_t_us", -1):
-            # The source clock restarted (bridge restarted): re-anchor just after the last one.
-            self._anchor = (pose.t, self._last_t_us + 1000)
-            t_us = self._last_t_us + 1000
-        if pose.valid:
-            self._last_t_us = t_us
-        return t_us & 0xFFFFFFFF
-
     def _send(self, client: BoardClient, guard: PoseGuard, pose: Pose, writer) -> None:
         restarts = guard.restarts
         pose = guard.check(pose)
@@ -356,13 +332,12 @@ class Streamer:
             writer.event(f"source clock went back to {pose.t:.3f} s and kept advancing there "
                          f"(bridge restarted?): timestamps re-anchored")
         seq = self._pose_seqs.take()
-        fields = sample_pose_fields(pose, self._t_us(pose)) if pose.valid else None
+        fields = sample_pose_fields(pose, self.clock.stamp(pose.t, pose.valid)) \
+            if pose.valid else None
         if fields is not None and not fields["valid"]:  # beyond the protocol's POSE_LIMIT_UM
             pose = pose.invalid("out of range: beyond the protocol's pose limit")
-        if pose.valid:
-            self._last_valid = time.monotonic()
-        else:
-            self._last_reason = pose.reason
+        self.health.source_pose(pose.valid, pose.reason)
+        if not pose.valid:
             fields = pose_fields(int((time.monotonic() - self.t0) * 1e6), 0.0, 0.0, 0.0, False)
         t_send = time.monotonic()
         try:
@@ -375,15 +350,13 @@ class Streamer:
             raise
         self.result.poses_sent += 1
         self.result.valid_sent += int(pose.valid)
-        self._sends.append(t_send)
-        self._recent_send.append(t_send)
         row = {"t": t_send - self.t0, "x": pose.x, "y": pose.y,
                "theta": math.degrees(pose.theta) if math.isfinite(pose.theta) else math.nan,
                "seq": seq, "valid": int(pose.valid), "reason": pose.reason,
                "t_capture": pose.t, "t_host_send": t_send}
         self.rows.sent(seq, row, pose.valid, t_send)
+        self.health.sent(t_send, (pose.x, pose.y, row["theta"]) if pose.valid else None)
         if pose.valid:
-            self._pose = (pose.x, pose.y, row["theta"])
             self.start.send(client, time.monotonic())  # its ACK is matched in _drain
 
     # --- telemetry in -------------------------------------------------------------------------
@@ -419,7 +392,7 @@ class Streamer:
         if kind == "ack":
             self.writer.event(text, t_recv - self.t0)
         else:
-            self._warn(f"START refused by the board: {text}", key="start")
+            self.health.warn(f"START refused by the board: {text}", key="start")
 
     def _on_telemetry(self, f: dict, t_recv: float) -> None:
         tel = decode_telemetry(t_recv, f, self.out_scale)
@@ -431,13 +404,7 @@ class Streamer:
             if mode not in self.result.modes_seen:
                 self.result.modes_seen.append(mode)
         self._parked_since = (self._parked_since or t_recv) if mode == "PARKED" else None
-        self._outputs, self._drive = f["outputs"], tel.drive
-        self._errors = (tel.e_y, tel.e_theta, tel.F)
-        for k, v in tel.counters.items():
-            prev = self._counters.get(k)
-            if prev is not None and v != prev:
-                self._warn(f"board counter {k} rose {prev} -> {v}", key=k)
-            self._counters[k] = v
+        self.health.telemetry(tel, f["outputs"])
 
     def _telemetry_cells(self, f: dict, t_recv: float, lat: float) -> dict:
         tel = decode_telemetry(t_recv, f, self.out_scale)
@@ -457,54 +424,6 @@ class Streamer:
 
         self.rows.flush(write, force_before)
         self.result.telemetry_lost = self.rows.lost
-
-    # --- status -------------------------------------------------------------------------------
-    def _status_line(self, nominal: float | None) -> None:
-        now = time.monotonic()
-        window = self.cfg.rate_window
-        while self._recent_send and self._recent_send[0] < now - window:
-            self._recent_send.popleft()
-        recent = self.rows.recent
-        while recent and recent[0][0] < now - window:
-            recent.popleft()
-        rate = int(round(len(self._recent_send) / window))
-        lats = [v for _t, v in recent]
-        lat = f"{np.median(lats):.1f} ms" if lats else "-"
-        bits = self._outputs
-        r = self.result
-        (x, y, th), (e_y, e_th, force) = self._pose, self._errors
-        line = (f"t {now - self.t0:6.1f} s | {rate:4d} Hz | latency {lat} | "
-                f"{self._mode or '-':10s} | x {x:6.3f} y {y:6.3f} m theta {th:6.1f} deg | "
-                f"e_y {e_y:6.3f} m e_theta {e_th:6.1f} deg F {force:6.3f} | "
-                f"brakes {bits & 1} {(bits >> 1) & 1} | "
-                f"drive {self._drive:5.2f} N | invalid {r.poses_sent - r.valid_sent} | "
-                f"no-telemetry {r.telemetry_lost} | crc {self._counters.get('crc_errors', 0)}")
-        if self._counters.get("faults"):
-            line += f" | FAULT {','.join(flag_names('FAULT', self._counters['faults']))}"
-        self.status(line)
-        silent = now - (self._last_valid or self.t0)
-        if silent > self.cfg.silent_warn:
-            self._warn(f"no valid pose from the source for {silent:.0f} s (last: "
-                       f"{self._last_reason or 'nothing received'}): body tracked? "
-                       f"host and port right?", key="silent")
-        elif nominal and now - self.t0 > self.cfg.silent_warn \
-                and rate < self.cfg.rate_warn_fraction * nominal:
-            self._warn(f"send rate {rate} Hz is below {self.cfg.rate_warn_fraction:.0%} of "
-                       f"{nominal:.0f} Hz: is the mocap dropping frames?", key="rate")
-        if lats and np.median(lats) > self.cfg.latency_warn_ms:
-            self._warn(f"round-trip latency {np.median(lats):.1f} ms exceeds "
-                       f"{self.cfg.latency_warn_ms:g} ms", key="latency")
-
-    def _warn(self, text: str, key: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -1e9) < self.cfg.warn_repeat:
-            return
-        self._last_warn[key] = now
-        self.result.warnings.append(text)
-        self.warn(text)
-        w = getattr(self, "writer", None)
-        if w is not None:
-            w.event(f"warning: {text}", now - self.t0)
 
     # --- faults -------------------------------------------------------------------------------
     def _reconnect(self, exc, link, client, reader, writer):
@@ -580,9 +499,9 @@ class Streamer:
             if link is not None:
                 link.close()
         self.result.final_mode = self._mode
-        self.result.latency_ms = _stats(self.rows.latencies)
-        self.result.send_jitter_ms = _jitter(self._sends)
-        failed = getattr(writer, "_failed", None)
+        self.result.latency_ms = percentiles(self.rows.latencies)
+        self.result.send_jitter_ms = send_jitter(self.health.sends)
+        failed = writer.failed if writer is not None else None
         if (log_error or failed) is not None and sys.exc_info()[1] is None:
             raise log_error or failed
 
@@ -613,21 +532,3 @@ class Streamer:
             if not isinstance(item, LinkLost) and item.name == "TELEMETRY":
                 self._telemetry(item.fields, t_recv)
 
-
-def _stats(values: list[float]) -> dict:
-    if not values:
-        return {}
-    a = np.asarray(values)
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
-            "max": float(a.max()), "n": int(a.size)}
-
-
-def _jitter(sends: list[float]) -> dict:
-    """Deviation (ms) of send intervals from their median: how regularly poses went out."""
-    if len(sends) < 3:
-        return {}
-    d = np.diff(np.asarray(sends))
-    dev = np.abs(d - np.median(d)) * 1000.0
-    out = _stats(list(dev))
-    out["period_ms"] = float(np.median(d) * 1000.0)
-    return out

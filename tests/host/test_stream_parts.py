@@ -1,11 +1,14 @@
-"""The stream's stateful parts on their own: rows joined with telemetry, START arming."""
+"""The stream's stateful parts on their own: rows joined with telemetry, START arming, the
+capture clock and the link health (status line, counters, warnings)."""
 
 from __future__ import annotations
 
 import pytest
 from mamr_host import protocol as P
 from mamr_host.errors import UserError
-from mamr_host.stream_parts import RowJoiner, StartArming
+from mamr_host.stream import StreamConfig, StreamResult
+from mamr_host.stream_parts import CaptureClock, LinkHealth, RowJoiner, StartArming
+from mamr_host.wire import Telemetry
 
 
 def _cells(f, t_recv, lat):
@@ -82,3 +85,52 @@ def test_start_gives_up_by_name_and_a_nak_says_why():
     a.send(c, 1.0)
     fault = P.enum_value("NAK_REASON", "FAULT")
     assert a.answer(_answer("NAK", c.sent + 40, reason=fault)) == ("nak", "FAULT")
+
+
+def test_capture_times_map_onto_a_counter_that_only_moves_forward():
+    c = CaptureClock(start_us=1000, restart_gap_us=1000)
+    assert c.stamp(50.0, True) == 1000
+    assert c.stamp(50.25, True) == 251_000
+    assert c.stamp(50.1, False) == 101_000  # an invalid pose moves nothing forward
+    assert c.stamp(3.0, True) == 252_000  # the bridge restarted: just after the last one
+    assert c.stamp(3.5, True) == 752_000  # and counting from there
+    big = CaptureClock(start_us=0)
+    assert big.stamp(0.0, True) == 0 and big.stamp(4295.0, True) == 4_295_000_000 - 2**32
+
+
+def _tel(**counters):
+    return Telemetry(t=0.0, pose_seq=1, mode="ALIGN", brake1=1, brake2=0, drive=1.5, F=0.25,
+                     e_x=0.1, e_y=-0.2, e_theta=3.0, de_theta=0.0, counters=counters)
+
+
+def _health(**cfg):
+    said, events = [], []
+    c = StreamConfig(port="sil:", source="sim", log_path="-", **cfg)
+    h = LinkHealth(c, status=said.append, warn=said.append, warnings=[])
+    h.log_to(lambda text, t: events.append(text), t0=0.0)
+    return h, said, events
+
+
+def test_a_counter_that_rises_is_warned_once_per_repeat_and_logged():
+    h, said, events = _health(warn_repeat=60.0)
+    h.telemetry(_tel(crc_errors=0), outputs=1)
+    h.telemetry(_tel(crc_errors=2), outputs=1)
+    h.telemetry(_tel(crc_errors=3), outputs=1)  # same kind within warn_repeat: not repeated
+    assert said == ["board counter crc_errors rose 0 -> 2"] == h.warnings
+    assert events == ["warning: board counter crc_errors rose 0 -> 2"]
+    assert h.counters == {"crc_errors": 3}
+
+
+def test_the_status_line_shows_the_last_pose_and_telemetry_and_warns_of_silence():
+    h, said, _ = _health(silent_warn=-1.0)  # any silence is too long
+    rows = RowJoiner()
+    h.source_pose(False, "stale: no frame for 50 ms")
+    h.sent(0.0, None)
+    h.sent(0.0, (0.5, -0.25, 12.0))
+    h.telemetry(_tel(crc_errors=4), outputs=0b01)
+    h.status_line("ALIGN", StreamResult("-", poses_sent=2, valid_sent=1), rows, nominal=None)
+    line = said[0]
+    assert "ALIGN" in line and "x  0.500 y -0.250 m theta   12.0 deg" in line
+    assert "e_y -0.200 m e_theta    3.0 deg F  0.250" in line and "brakes 1 0" in line
+    assert "invalid 1" in line and "crc 4" in line
+    assert said[1].startswith("no valid pose from the source") and "stale: no frame" in said[1]
