@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from . import protocol as P
+from .docblocks import splice_generated
 
 HEADER_REL = Path("firmware/include/mamr_protocol.h")
 DOC_REL = Path("docs/protocol.md")
@@ -243,11 +244,7 @@ def emit_doc_tables() -> str:
 
 def splice_doc(doc_text: str) -> str:
     """Replace the generated section of the protocol doc; the prose around it is kept."""
-    if DOC_BEGIN not in doc_text or DOC_END not in doc_text:
-        raise ValueError(f"{DOC_REL}: markers {DOC_BEGIN!r} / {DOC_END!r} not found")
-    head, rest = doc_text.split(DOC_BEGIN, 1)
-    _old, tail = rest.split(DOC_END, 1)
-    return f"{head}{DOC_BEGIN}\n\n{emit_doc_tables()}\n{DOC_END}{tail}"
+    return splice_generated(doc_text, DOC_BEGIN, DOC_END, f"\n{emit_doc_tables()}\n", DOC_REL)
 
 
 def default_root() -> Path:

@@ -6,16 +6,17 @@ tests/host/test_robustness_docs.py fails when the doc is stale.
 
 from __future__ import annotations
 
-import re
 import sys
 from pathlib import Path
+
+from mamr_codegen.docblocks import splice_generated
 
 from .. import firmware_build
 from . import classify
 from .uncertainty import KNOWN
 
 DOC = firmware_build.ROOT / "docs" / "robustness.md"
-_BLOCK = re.compile(r"(<!-- generated: (\w+) .*?-->\n)(.*?)(<!-- end generated -->)", re.S)
+END = "<!-- end generated -->"
 
 
 def keys_table() -> str:
@@ -46,10 +47,9 @@ TABLES = {"keys": keys_table, "classes": classes_table, "knobs": knobs_table}
 
 def render(text: str) -> str:
     """``text`` with every generated block replaced by the current table."""
-    def one(m):
-        return m.group(1) + TABLES[m.group(2)]() + m.group(4)
-
-    return _BLOCK.sub(one, text)
+    for name, table in TABLES.items():
+        text = splice_generated(text, f"<!-- generated: {name} ", END, table(), DOC.name)
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
