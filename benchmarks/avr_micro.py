@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fis_header
 from figures_out import add_json_option, emit
 from mamr_codegen.inference import FloatInference

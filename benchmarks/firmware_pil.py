@@ -47,7 +47,6 @@ from mamr_host.sil import closed_loop
 from mamr_host.pil.engine import BOOT_S, BRAKE_PINS, PilEngine
 from mamr_host.wire import sample_pose_fields
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 # The step analysis of the firmware's own benchmark (benchmarks/control_step_cycles.py): the
 # same symbols, timed in this one PIL run instead of a second one.
 import control_step_cycles as csc

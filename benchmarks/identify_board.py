@@ -19,7 +19,6 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 from figures_out import add_json_option, emit
 
 from mamr_host.dynamics import PRESETS, get_preset

@@ -18,11 +18,9 @@ import math
 import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 from figures_out import add_json_option, emit
 
 from mamr_host.dynamics import PRESETS, BrakeActuator, DCMotorDrive, MocapParams

@@ -20,8 +20,6 @@ import sys
 import time
 from pathlib import Path
 
-# benchmarks/ is a folder of scripts, not a package: its siblings import by name
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 import avr_micro
 import batch_speed
 import firmware_pil

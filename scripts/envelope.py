@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from mamr_codegen.paths import require_checkout
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "envelope.md"
@@ -240,8 +241,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.jobs < 1:
         ap.error(f"--jobs must be >= 1, got {args.jobs}")
-    sys.path.insert(0, str(ROOT / "host"))
-    sys.path.insert(0, str(ROOT / "codegen"))
+    require_checkout(ROOT, "scripts/envelope.py")
     from mamr_host.sil.sil_engine import SilEngine
 
     SilEngine().close()  # build the firmware library once, before the workers start

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from mamr_codegen.paths import require_checkout
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "paper-reproduction.md"
@@ -592,8 +593,7 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                     help="worker processes (default 2: the machine is shared)")
     args = ap.parse_args()
-    sys.path.insert(0, str(ROOT / "host"))
-    sys.path.insert(0, str(ROOT / "codegen"))
+    require_checkout(ROOT, "scripts/reproduce_paper.py")
     from mamr_host.dynamics import MocapParams
     from mamr_host.scenarios import SCENARIOS
     from mamr_host.sil.sil_engine import SilEngine

@@ -26,6 +26,8 @@ import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from mamr_codegen.docblocks import splice_generated
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "safety.md"
 FIGURES = ROOT / "docs" / "safety-figures.json"
@@ -58,11 +60,21 @@ def run_tests(fuzz_seconds: int, work: Path) -> dict:
     return {"outcomes": outcomes, "fuzz": fuzz}
 
 
+def _test_module(rel: str):
+    """A test module of tests/ loaded by path: what a figure counts is what that test runs."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(Path(rel).stem, ROOT / "tests" / rel)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def state_machine_stats(examples: int) -> dict:
     from hypothesis import HealthCheck, settings
     from hypothesis.stateful import run_state_machine_as_test
-    from test_protocol_state_machine import ProtocolMachine
 
+    ProtocolMachine = _test_module("reliability/test_protocol_state_machine.py").ProtocolMachine
     ProtocolMachine.stats.clear()
     run_state_machine_as_test(ProtocolMachine, settings=settings(
         max_examples=examples, stateful_step_count=50, deadline=None, database=None,
@@ -179,29 +191,30 @@ def cli_matrix_figures() -> dict:
     import io
     import tempfile
 
-    sys.path.insert(0, str(ROOT / "tests" / "host"))
-    import test_cli_matrix as M
+    from mamr_host import climatrix as M
 
+    rows = M.options()
     tried = one_line = accepted = unchecked = 0
-    commands = {(prog, path) for _w, prog, path, _a in M.OPTIONS}
+    commands = {(prog, path) for _w, prog, path, _a in rows}
     with tempfile.TemporaryDirectory() as tmp:
         scratch = Path(tmp)
-        for _what, prog, path, action in M.OPTIONS:
+        for _what, prog, path, action in rows:
             if not M.is_checked(action):
                 unchecked += 1
                 continue
-            sub = M._parser_at(prog, path)
-            for value in M._bad_values(action, scratch):
+            sub = M.parser_at(prog, path)
+            for value in M.bad_values(action, scratch):
                 tried += 1
                 err = io.StringIO()
                 try:
                     with contextlib.redirect_stderr(err):
-                        M.CLIS[prog].build_parser().parse_args(M._argv(path, sub, action, value))
+                        M.CLIS[prog].build_parser().parse_args(M.argv_with(path, sub, action,
+                                                                           value))
                     accepted += 1
                 except SystemExit as exc:
                     lines = err.getvalue().strip().splitlines()
                     one_line += int(exc.code == 2 and len(lines) == 1)
-    return {"commands": len(commands), "options": len(M.OPTIONS), "unchecked": unchecked,
+    return {"commands": len(commands), "options": len(rows), "unchecked": unchecked,
             "bad_values": tried, "exit2_one_line": one_line, "accepted": accepted}
 
 
@@ -406,9 +419,8 @@ def render(fig: dict) -> str:
 
 
 def splice(doc: str, table: str) -> str:
-    head, _, rest = doc.partition(BEGIN)
-    _, _, tail = rest.partition(END)
-    return f"{head}{BEGIN}\n{table}{END}{tail}"
+    """docs/safety.md with ``table`` between its FIGURES markers."""
+    return splice_generated(doc, BEGIN, END, table, "docs/safety.md")
 
 
 def main(argv=None) -> int:

@@ -25,4 +25,20 @@ def display(path: Path) -> str:
         return path.as_posix()
 
 
-__all__ = ["DEFAULT_HEADER", "DEFAULT_SPEC", "REPO_ROOT", "display", "in_checkout"]
+def require_checkout(root: Path, script: str, packages=("mamr_codegen", "mamr_host")) -> None:
+    """Exit with a message when any of ``packages`` is imported from another place than the
+    checkout at ``root``: a script of one checkout must not measure another checkout's code."""
+    import importlib.util
+
+    root = Path(root).resolve()
+    for name in packages:
+        found = importlib.util.find_spec(name)
+        where = Path(found.origin).resolve() if found and found.origin else None
+        if where is None or root not in where.parents:
+            raise SystemExit(
+                f"{script}: {name} is imported from {where or 'nowhere'}, not from this checkout "
+                f"({root}): pip install -e {root}, or set PYTHONPATH={root}/codegen:{root}/host")
+
+
+__all__ = ["DEFAULT_HEADER", "DEFAULT_SPEC", "REPO_ROOT", "display", "in_checkout",
+           "require_checkout"]

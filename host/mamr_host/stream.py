@@ -67,7 +67,10 @@ class StreamConfig:
     log_format: str | None = None
     baud: int = P.DEFAULT_BAUD
     spec: str | None = None  # local fuzzy spec to compare the board's hash with
-    stale_timeout: float | None = None  # s; default: 3 frame periods, at least 50 ms
+    stale_timeout: float | None = None  # s; default: stale_periods frame periods, >= stale_min
+    stale_periods: float = 3.0  # frame periods without a frame before the pose is stale
+    stale_min: float = 0.05  # s: the shortest default stale_timeout
+    stale_unknown_rate: float = 0.1  # s: the default stale_timeout of a source of unknown rate
     allow_identical: bool = False  # accept bit-identical consecutive frames (quantising systems)
     telemetry_timeout: float = 0.25  # s to wait for a pose's telemetry before logging it bare
     reconnect_interval: float = 0.5  # s
@@ -82,6 +85,9 @@ class StreamConfig:
     rate_window: float = 1.0  # s over which the status line's rate and latency are taken
     final_wait: float = 0.2  # s to collect telemetry still in flight before STOP
     read_slice: float = 0.002  # s the loop waits on the source at a time
+    link_slice: float = 0.05  # s the reader thread waits on the link at a time
+    final_slice: float = 0.02  # s each wait for in-flight telemetry at the end
+    backlog_max: int = 100000  # frames discarded at most after an outage
     command_line: str = ""
     metadata: dict = field(default_factory=dict)  # extra metadata for the log header
     on_row: object = None  # callable(row dict) after each row is logged (--plot-live's feed)
@@ -109,7 +115,7 @@ class StreamResult:
 class _Reader(threading.Thread):
     """Receives frames from the link and timestamps them on arrival (host monotonic s)."""
 
-    def __init__(self, link: Link, reader: P.FrameReader) -> None:
+    def __init__(self, link: Link, reader: P.FrameReader, slice_s: float) -> None:
         super().__init__(name="link-reader", daemon=True)
         self.link = link
         self.frames: queue.Queue = queue.Queue()
@@ -117,11 +123,12 @@ class _Reader(threading.Thread):
         # by the client's next read instead of being lost with the thread.
         self.reader = reader
         self._halt = threading.Event()
+        self.slice_s = slice_s  # s each read waits
 
     def run(self) -> None:
         while not self._halt.is_set():
             try:
-                data = self.link.read(0.05)
+                data = self.link.read(self.slice_s)
             except LinkLost as exc:
                 self.frames.put((time.monotonic(), exc))
                 return
@@ -234,7 +241,7 @@ class Streamer:
             # timeout runs from START, and a mocap that takes longer than timeout_ms to deliver
             # its first frame would otherwise leave the robot SAFE before it ever moved.
             self.start.owe("START (ACK)" if cfg.arm else None)
-            reader = _Reader(link, client.reader)
+            reader = _Reader(link, client.reader, self.cfg.link_slice)
             reader.start()
             self._cur = (link, client, reader)
             self._loop(source, link, client, reader, writer)
@@ -249,7 +256,8 @@ class Streamer:
     def _loop(self, source, link, client, reader, writer) -> None:
         cfg = self.cfg
         nominal = cfg.rate or source.nominal_rate
-        stale = cfg.stale_timeout or (max(3.0 / nominal, 0.05) if nominal else 0.1)
+        stale = cfg.stale_timeout or (max(cfg.stale_periods / nominal, cfg.stale_min)
+                                      if nominal else cfg.stale_unknown_rate)
         period = 1.0 / cfg.rate if cfg.rate else None
         guard = PoseGuard(exact_repeats_ok=source.exact_repeats_ok or cfg.allow_identical)
         self.clock = CaptureClock()
@@ -305,7 +313,7 @@ class Streamer:
                 link, client, reader = self._reconnect(exc, link, client, reader, writer)
                 if link is None:
                     return
-                skipped = self._skip_backlog(source)
+                skipped = self._skip_backlog(source, cfg.backlog_max)
                 if skipped:
                     writer.event(f"skipped {skipped} frames that arrived while the link was down")
                 latest = None
@@ -313,11 +321,11 @@ class Streamer:
                 next_tick = last_sent + (period or 0.0)
 
     @staticmethod
-    def _skip_backlog(source: PoseSource) -> int:
+    def _skip_backlog(source: PoseSource, most: int) -> int:
         """Discard frames queued during an outage: the robot must get the present, not a burst
         of the past."""
         n = 0
-        while n < 100000 and source.read(0.0) is not None:
+        while n < most and source.read(0.0) is not None:
             n += 1
         return n
 
@@ -458,7 +466,7 @@ class Streamer:
             if cfg.arm and cfg.rearm:
                 self.start.owe("START (ACK) after reconnect")
             self.status(f"link back after {back - t_lost:.1f} s")
-            reader = _Reader(link, client.reader)
+            reader = _Reader(link, client.reader, self.cfg.link_slice)
             reader.start()
             self._cur = (link, client, reader)
             return link, client, reader
@@ -472,7 +480,7 @@ class Streamer:
             end = time.monotonic() + self.cfg.final_wait
             while self.rows.waiting and time.monotonic() < end:
                 try:
-                    for fr in client.receive(0.02):
+                    for fr in client.receive(self.cfg.final_slice):
                         if fr.name == "TELEMETRY":
                             self._telemetry(fr.fields, time.monotonic())
                 except LinkLost:

@@ -5,12 +5,10 @@ only have to be positive). The full run is `python3 benchmarks/run_all.py`."""
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
 ARDUINO = Path("/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h")
 
 
@@ -30,12 +28,9 @@ def run_all():
     reason = _missing()
     if reason:
         pytest.skip(f"benchmarks need the AVR toolchain and simavr: {reason}")
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import run_all as module
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return module
+    import run_all  # benchmarks/ is on pytest's pythonpath (pyproject.toml)
+
+    return run_all
 
 
 @pytest.fixture(scope="module")
@@ -103,11 +98,7 @@ def test_results_markdown_renders(run_all, results):
 
 
 def test_fis_header_is_emitted_from_the_spec():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import fis_header
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    import fis_header
     from mamr_codegen.spec import load_spec
 
     spec = load_spec(fis_header.DEFAULT_SPEC)
