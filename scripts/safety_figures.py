@@ -223,7 +223,7 @@ def datagram_figures(n: int = 20000, seed: int = 16) -> dict:
     import random
     import struct
 
-    from mamr_host.frames import Calibration
+    from mamr_host.sources.calibration import Calibration
     from mamr_host.sources import PoseGuard
     from mamr_host.sources.udp import DatagramError, encode_binary, encode_json, parse_binary, \
         parse_json

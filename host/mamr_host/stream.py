@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from . import protocol as P
 from .board_client import BoardClient, BoardError
 from .errors import UserError
-from .frames import Calibration
+from .sources.calibration import Calibration
 from .link import Link, LinkLost, open_link
 from .runlog import RunLogWriter
 from .sources import Pose, PoseGuard, PoseSource, open_source

@@ -14,7 +14,7 @@ import time
 
 import pytest
 from mamr_host.errors import UserError
-from mamr_host.frames import Calibration
+from mamr_host.sources.calibration import Calibration
 from mamr_host.runlog import RunLogWriter, read_run_log
 from mamr_host.sources import Pose, PoseGuard
 from mamr_host.sources.udp import DatagramError, encode_binary, parse_binary, parse_json

@@ -11,7 +11,7 @@ import struct
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from mamr_codegen.errors import UserError
-from mamr_host.frames import Calibration, load_calibration
+from mamr_host.sources.calibration import Calibration, load_calibration
 from mamr_host.runlog import read_run_log
 from mamr_host.scenarios import parse_config
 from mamr_host.sources import PoseGuard

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mamr_host.errors import UserError
-from mamr_host.frames import (
+from mamr_host.sources.calibration import (
     Calibration,
     circular_mean,
     load_calibration,

@@ -11,7 +11,7 @@ import time
 from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
-from ..frames import Calibration, circular_mean, save_calibration, solve_origin
+from ..sources.calibration import Calibration, circular_mean, save_calibration, solve_origin
 from ..scenarios import parse_config
 
 EPILOG = """\
@@ -26,7 +26,8 @@ how to calibrate:
   4. Check: `mamr-host stream ... --calibration FILE --no-start` shows the pose in the log.
 
   Y-up systems (OptiTrack Motive's default, many VRPN servers): --up y. The mapping and all
-  conventions are documented in mamr_host.frames (python -m pydoc mamr_host.frames).
+  conventions are documented in mamr_host.sources.calibration
+  (python -m pydoc mamr_host.sources.calibration).
 
 examples:
   mamr-host calibrate --source vicon://192.168.1.10?body=mamr --out lab.json

@@ -12,7 +12,7 @@ from pathlib import Path
 from .. import validate as V
 from ..cliargs import allow_negative_triples
 from ..errors import UserError
-from ..frames import load_calibration
+from ..sources.calibration import load_calibration
 from ..live_plot import add_plot_live_option
 from ..protocol import DEFAULT_BAUD
 from ..scenarios import parse_config

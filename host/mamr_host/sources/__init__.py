@@ -9,7 +9,8 @@ qualisys, vrpn, nokov, fzmotion, mock, ...)   (:mod:`.mocap`; extra ``mamr[mocap
 ==========================================  ==================================================
 
 Common query keys: ``up=z|y`` (axis convention), ``rate=HZ`` (nominal rate, when the system does
-not say). ``--calibration FILE`` (see :mod:`mamr_host.frames`) applies to mocap and UDP sources.
+not say). ``--calibration FILE`` (see :mod:`mamr_host.sources.calibration`) applies to mocap and
+UDP sources.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import math
 from urllib.parse import parse_qsl, urlsplit
 
 from ..errors import UserError
-from ..frames import Calibration
+from .calibration import Calibration
 from .base import Pose, PoseGuard, PoseSource
 
 __all__ = ["SOURCE_HELP", "Pose", "PoseGuard", "PoseSource", "open_source"]

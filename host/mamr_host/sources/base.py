@@ -1,9 +1,9 @@
 """What every pose source delivers, and the guard that turns bad frames into invalid poses.
 
 A source yields :class:`Pose` objects already in the world frame of the robot's point G (the
-source applies the :class:`~mamr_host.frames.Calibration`). The stream never holds a previous
-value: a frame the guard does not trust is sent to the robot as *invalid* (valid = 0), so the
-firmware skips the control step and, after ``timeout_ms``, goes SAFE.
+source applies the :class:`~mamr_host.sources.calibration.Calibration`). The stream never holds
+a previous value: a frame the guard does not trust is sent to the robot as *invalid* (valid =
+0), so the firmware skips the control step and, after ``timeout_ms``, goes SAFE.
 """
 
 from __future__ import annotations

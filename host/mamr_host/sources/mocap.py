@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
-from ..frames import Calibration
+from .calibration import Calibration
 from .base import Pose, PoseSource
 
 log = logging.getLogger(__name__)

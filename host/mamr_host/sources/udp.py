@@ -41,7 +41,7 @@ import struct
 import time
 
 from ..errors import UserError
-from ..frames import Calibration
+from .calibration import Calibration
 from .base import Pose, PoseSource
 
 log = logging.getLogger(__name__)

@@ -1,4 +1,4 @@
-"""Coordinate frames: from what a mocap system reports to the pose the firmware expects.
+"""Mocap calibration: from what a mocap system reports to the pose the firmware expects (frames).
 
 The firmware wants the planar pose of the robot's reference point (the centre of mass G, the
 paper's origin of the local frame x_r, y_r) in the *world frame* in which goals are given:
@@ -33,7 +33,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .errors import UserError
+from ..errors import UserError
 
 UP_AXES = ("z", "y")
 
