@@ -1,4 +1,4 @@
-"""Talking to a board over any :class:`~mamr_host.link.Link`: handshake, commands, ACK/NAK.
+"""Talking to a board over any :class:`~mamr_host.link.ByteLink`: handshake, commands, ACK/NAK.
 
 Every command is one request frame and one answer: ACK/NAK matched by the echoed id and seq,
 PARAM by parameter id, INFO by kind (the firmware numbers its own frames). A request that gets
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from . import protocol as P
 from .errors import UserError
-from .link import Link
+from .link import ByteLink
 from .wire import FrameSender, deg_to_bam, signed_bam
 
 log = logging.getLogger(__name__)
@@ -118,7 +118,7 @@ def local_spec_hash(spec_path: str | None = None) -> tuple[int, str]:
 class BoardClient:
     """Request/answer over a link; telemetry that arrives meanwhile is kept in ``telemetry``."""
 
-    def __init__(self, link: Link, timeout: float = 0.3, retries: int = 3) -> None:
+    def __init__(self, link: ByteLink, timeout: float = 0.3, retries: int = 3) -> None:
         self.link = link
         self.timeout = timeout
         self.retries = retries

@@ -10,7 +10,7 @@
                         thread, no reset (see :mod:`mamr_host.virtual_board`)
 ======================  =====================================================================
 
-The stream, the board client and the logger see only :class:`Link`: ``write``, ``read``,
+The stream, the board client and the logger see only :class:`ByteLink`: ``write``, ``read``,
 ``close``. A vanished device (cable pulled, pty closed) raises :class:`LinkLost` from either call;
 reopening the same URL is how the stream reconnects.
 """
@@ -33,8 +33,8 @@ class LinkLost(UserError):
     """The device went away (unplugged, pty closed); reopening the URL may bring it back."""
 
 
-class Link(ABC):
-    """A byte pipe to one board."""
+class ByteLink(ABC):
+    """A byte pipe to one board (the transport the URL chose; frames are the client's job)."""
 
     url: str = ""
     #: True when opening the link resets the board (a genuine UNO on USB, DTR).
@@ -51,14 +51,14 @@ class Link(ABC):
     def close(self) -> None:
         """Release the device; safe to call twice."""
 
-    def __enter__(self) -> Link:  # noqa: PYI034 - Self needs Python 3.11
+    def __enter__(self) -> ByteLink:  # noqa: PYI034 - Self needs Python 3.11
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
 
-class SerialLink(Link):
+class SerialLink(ByteLink):
     """pyserial port (real UNO, or a pty path)."""
 
     def __init__(self, path: str, baud: int = DEFAULT_BAUD, pty: bool = False,
@@ -142,7 +142,7 @@ def _open_error(path: str, exc: Exception) -> str:
     return f"cannot open {path}: {text}"
 
 
-class SilLink(Link):
+class SilLink(ByteLink):
     """The SIL firmware core in-process: writes feed it, reads drain it (wall-clock time)."""
 
     resets_on_open = False
@@ -168,7 +168,7 @@ class SilLink(Link):
             time.sleep(min(0.0005, max(0.0, deadline - time.monotonic())))
 
 
-def open_link(url: str, baud: int = DEFAULT_BAUD, dtr: bool = True) -> Link:
+def open_link(url: str, baud: int = DEFAULT_BAUD, dtr: bool = True) -> ByteLink:
     """The transport for ``url`` (a serial path, ``pty:PATH`` or ``sil:``)."""
     if not url:
         raise UserError("no port given: --port /dev/ttyACM0 (a UNO), pty:PATH "

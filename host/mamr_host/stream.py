@@ -30,7 +30,7 @@ from . import protocol as P
 from .board_client import BoardClient, BoardError
 from .errors import UserError
 from .sources.calibration import Calibration
-from .link import Link, LinkLost, open_link
+from .link import ByteLink, LinkLost, open_link
 from .runlog import RunLogWriter
 from .sources import Pose, PoseGuard, PoseSource, open_source
 from .stream_parts import CaptureClock, LinkHealth, RowJoiner, StartArming, percentiles, \
@@ -115,7 +115,7 @@ class StreamResult:
 class _Reader(threading.Thread):
     """Receives frames from the link and timestamps them on arrival (host monotonic s)."""
 
-    def __init__(self, link: Link, reader: P.FrameReader, slice_s: float) -> None:
+    def __init__(self, link: ByteLink, reader: P.FrameReader, slice_s: float) -> None:
         super().__init__(name="link-reader", daemon=True)
         self.link = link
         self.frames: queue.Queue = queue.Queue()
@@ -162,7 +162,7 @@ class Streamer:
         self._parked_since: float | None = None
 
     # --- setup --------------------------------------------------------------------------------
-    def _connect(self) -> tuple[Link, BoardClient]:
+    def _connect(self) -> tuple[ByteLink, BoardClient]:
         link = self.link_factory()
         client = BoardClient(link)
         try:
