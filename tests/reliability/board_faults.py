@@ -10,7 +10,7 @@ import shutil
 import pytest
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
-from mamr_host.pil import PilBoard, PilLink, default_build_dir
+from mamr_host.pil import PilBoard, PilHost, default_build_dir
 from mamr_host.pil.build import SIMAVR_INCLUDE
 from mamr_host.pil.hal import DriveObserver, HalConfig, drive_timeline
 from mamr_host.scenarios import Goal
@@ -49,7 +49,7 @@ class BoardRun:
         self.board = PilBoard(elf)
         if eeprom is not None:
             self.board.eeprom(eeprom)
-        self.link = PilLink(self.board)
+        self.link = PilHost(self.board)
         self.hal = HalConfig.from_platformio(env)
         self.drive = DriveObserver(self.board, self.hal)
         self.received: list[tuple[int, protocol.Frame]] = []  # every frame, with its cycle

@@ -3,7 +3,7 @@
 - :mod:`.build` compiles the C harness (``harness.c``) against libsimavr, cached by content.
 - :mod:`.board` drives it: :class:`PilBoard` (UART0, GPIO, PCA9685 on I2C, PWM registers).
 - :mod:`.measure` turns the cycle-stamped history into latencies.
-- :mod:`.link` speaks protocol frames over the board's UART in lockstep.
+- :mod:`.host` (:class:`PilHost`) speaks protocol frames over the board's UART in lockstep.
 - :mod:`.pca9685` rebuilds the Motor Shield's drive command from the I2C register writes.
 """
 
@@ -23,10 +23,12 @@ from .board import (
                     uno_pin,
 )
 from .build import build_harness, default_build_dir
-from .link import PilLink
+from .host import PilHost
 from .measure import (CallStats, FrameLatency, StackUse, call_stats, frame_end_to_pin_latency,
                       stack_use)
 from .pca9685 import Pca9685Mirror, channel_duty, motor_command
+
+PilLink = PilHost  # the old name, while tests/pil still import it
 
 __all__ = [
                     "F_CPU_HZ",
@@ -40,6 +42,7 @@ __all__ = [
                     "Pca9685Mirror",
                     "PilBoard",
                     "PilError",
+                    "PilHost",
                     "PilLink",
                     "PinEvent",
                     "PwmEvent",

@@ -13,8 +13,8 @@ from .board import PilBoard
 from .pca9685 import Pca9685Mirror
 
 
-class PilLink:
-    """Host side of the serial link to the simulated UNO."""
+class PilHost:
+    """The host end of a PIL board's UART0: frames out, simulated time stepped, frames back."""
 
     def __init__(self, board: PilBoard, *, pca9685_addr: int = 0x60) -> None:
         self.board = board
