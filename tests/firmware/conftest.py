@@ -7,7 +7,7 @@ import pytest
 from mamr_host.firmware_build import build_core_library
 from mamr_host.sil.hostcore import HostCore
 
-from fw_link import Link
+from core_host import CoreHost
 
 
 @pytest.fixture(scope="session")
@@ -24,4 +24,4 @@ def core(core_lib):
 
 @pytest.fixture
 def link(core):
-    return Link(core)
+    return CoreHost(core)

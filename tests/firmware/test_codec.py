@@ -12,7 +12,7 @@ from mamr_codegen import protocol as P
 from mamr_host import protocol as proto
 from mamr_host.sil.hostcore import HostCore, load_library
 
-from fw_link import Link, mode
+from core_host import CoreHost, mode
 
 
 @given(st.integers(0, 255), st.integers(0, 0xFFFF), st.binary(max_size=P.FRAME_MAX_BODY))
@@ -59,7 +59,7 @@ def test_random_bytes_never_move_an_output(core_lib, chunks):
 @given(st.binary(min_size=1, max_size=200))
 @settings(max_examples=300)
 def test_garbage_while_driving_changes_nothing(core_lib, garbage):
-    link = Link(HostCore(core_lib))
+    link = CoreHost(HostCore(core_lib))
     link.send("START")
     link.pose(-500_000, 300_000, 0)
     before = link.core.outputs()

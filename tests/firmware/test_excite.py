@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from mamr_host import protocol as proto
 
-from fw_link import Link, mode
+from core_host import CoreHost, mode
 
 B1, B2 = proto.enum_value("OUTPUT", "BRAKE1"), proto.enum_value("OUTPUT", "BRAKE2")
 
@@ -18,7 +18,7 @@ def nak_reason(frames) -> str | None:
     return proto.enum_name("NAK_REASON", f.fields["reason"]) if f.name == "NAK" else None
 
 
-def outs(link: Link) -> tuple[int, int, int, str]:
+def outs(link: CoreHost) -> tuple[int, int, int, str]:
     o = link.core.outputs()
     return o.brake1, o.brake2, o.drive_mN, proto.enum_name("MODE", o.mode)
 
@@ -28,12 +28,12 @@ def tel(frames) -> dict:
     return t.fields
 
 
-def armed(link: Link, max_mN: int = 6000) -> Link:
+def armed(link: CoreHost, max_mN: int = 6000) -> CoreHost:
     assert link.set_param("excite_max_mN", max_mN).name == "ACK"
     return link
 
 
-def excite(link: Link, brakes: int, drive_mN: int, duration_ms: int):
+def excite(link: CoreHost, brakes: int, drive_mN: int, duration_ms: int):
     return link.send("EXCITE", brakes=brakes, drive_mN=drive_mN, duration_ms=duration_ms)
 
 

@@ -13,7 +13,7 @@ from mamr_host import protocol as proto
 from mamr_host.firmware_build import ROOT
 from mamr_host.sil.hostcore import HostCore
 
-from fw_link import Link
+from core_host import CoreHost
 
 STATUS = {name: value for name, value, _doc in proto.enum("EEPROM_STATUS").values}
 
@@ -27,7 +27,7 @@ def default(p: P.Param) -> int:
     return p.default if isinstance(p.default, int) else lut_macro(p.default)
 
 
-def get(link: Link, p: P.Param) -> dict:
+def get(link: CoreHost, p: P.Param) -> dict:
     (reply,) = link.send("GET_PARAM", param_id=p.id)
     assert reply.name == "PARAM"
     return reply.fields
@@ -42,7 +42,7 @@ def test_every_parameter_reports_the_definition(link):
 @given(st.sampled_from(P.PARAMS), st.integers(-2**31, 2**31 - 1))
 @settings(max_examples=200)
 def test_set_param_is_range_checked(core_lib, p, value):
-    link = Link(HostCore(core_lib))
+    link = CoreHost(HostCore(core_lib))
     reply = link.set_param(p.name, value)
     if p.min <= value <= p.max:
         assert reply.name == "ACK"
@@ -81,7 +81,7 @@ def test_load_defaults(link):
     assert link.core.param(kp.id) == kp.default
 
 
-def _saved_image(link: Link) -> bytes:
+def _saved_image(link: CoreHost) -> bytes:
     link.set_param("kp_x_mN_per_m", 1234)
     link.set_param("goal_beta_bam", -9000)
     (ack,) = link.send("SAVE_PARAMS")
@@ -100,7 +100,7 @@ def test_save_and_reload_round_trip(link, core_lib):
     again = HostCore(core_lib, image)
     assert again.eeprom_status == STATUS["OK"]
     assert [again.param(i) for i in range(len(P.PARAMS))] == values
-    (info,) = Link(again).send("INFO_REQ")
+    (info,) = CoreHost(again).send("INFO_REQ")
     assert info.fields["eeprom_status"] == STATUS["OK"]
 
 
@@ -111,7 +111,7 @@ def test_unusable_images_fall_back_to_defaults(core_lib, image, status):
     core = HostCore(core_lib, image)
     assert core.eeprom_status == STATUS[status]
     assert [core.param(p.id) for p in P.PARAMS] == [default(p) for p in P.PARAMS]
-    (info,) = Link(core).send("INFO_REQ")
+    (info,) = CoreHost(core).send("INFO_REQ")
     assert info.fields["eeprom_status"] == STATUS[status]
     assert info.fields["protocol_hash"] == proto.PROTOCOL_HASH
 
@@ -119,7 +119,7 @@ def test_unusable_images_fall_back_to_defaults(core_lib, image, status):
 @given(st.data())
 @settings(max_examples=150)
 def test_any_corrupted_byte_gives_defaults(core_lib, data):
-    image = bytearray(_saved_image(Link(HostCore(core_lib))))
+    image = bytearray(_saved_image(CoreHost(HostCore(core_lib))))
     i = data.draw(st.integers(0, len(image) - 1))
     image[i] ^= data.draw(st.integers(1, 255))
     core = HostCore(core_lib, bytes(image))

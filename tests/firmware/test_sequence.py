@@ -6,7 +6,7 @@ import pytest
 
 from mamr_host import protocol as proto
 
-from fw_link import Link, mode
+from core_host import CoreHost, mode
 
 
 def mode_name(value: int) -> str:
@@ -18,7 +18,7 @@ HALT = (1, 1, 0)
 PARKED_OUTPUTS = 3 if proto.param_by_name("parked_brakes").default else 0
 
 
-def outs(link: Link) -> tuple[int, int, int]:
+def outs(link: CoreHost) -> tuple[int, int, int]:
     o = link.core.outputs()
     return o.brake1, o.brake2, o.drive_mN
 
@@ -28,7 +28,7 @@ def telemetry(frames) -> dict:
     return t.fields
 
 
-def converge(link: Link, x_um: int = 0, n: int = 60) -> list:
+def converge(link: CoreHost, x_um: int = 0, n: int = 60) -> list:
     """Hold the robot on the goal line, aligned, for n poses (10 ms apart)."""
     frames = []
     for _ in range(n):

@@ -1,4 +1,4 @@
-"""Host end of a simulated serial link to the firmware core (shared by the firmware tests)."""
+"""The firmware tests' host end of a host-built core: frames in and out, its own clock."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from mamr_host.sil.hostcore import HostCore
 from mamr_host.wire import FrameSender
 
 
-class Link:
-    """Host end of a simulated serial link to a core, with its own clock and seq counter."""
+class CoreHost:
+    """The host end of a :class:`HostCore`'s serial line, with its own clock and seq counter."""
 
     def __init__(self, core: HostCore):
         self.core = core
