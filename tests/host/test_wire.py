@@ -3,6 +3,7 @@ the law output's scale, the counter names and the seq counter."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -11,6 +12,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from mamr_codegen import protocol as definition
+from mamr_host import pose as mamr_pose
 from mamr_host import protocol, wire
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.sources import Pose
@@ -23,7 +25,7 @@ angle = st.floats(-50.0, 50.0, allow_nan=False)
 @given(x=finite, y=finite, th=angle, t=st.floats(0, 5000, allow_nan=False))
 def test_pose_encoder_rounds_as_the_engines_always_did(x, y, th, t):
     """Half-even rounding of um, rad/(2 pi) * 65536 modulo a turn; beyond the limit: invalid."""
-    f = wire.sample_pose_fields(PoseSample(t, x, y, th, True, t))
+    f = wire.sample_pose_fields(PoseSample(t=t, x=x, y=y, theta=th, t_arrival=t))
     x_um, y_um = int(round(x * 1e6)), int(round(y * 1e6))
     inside = max(abs(x_um), abs(y_um)) <= definition.POSE_LIMIT_UM
     assert f["valid"] == int(inside) and f["t_us"] == int(round(t * 1e6)) & 0xFFFFFFFF
@@ -48,11 +50,13 @@ def test_an_invalid_pose_goes_out_invalid_and_empty(bad):
     assert f == {"t_us": 77, "x_um": 0, "y_um": 0, "yaw_bam": 0, "valid": 0}
 
 
-def test_a_source_pose_and_a_model_sample_encode_alike():
+def test_a_source_pose_and_a_model_sample_are_one_type_and_encode_alike():
+    assert PoseSample is Pose is mamr_pose.Pose  # the model's name for the one pose type
     p = Pose(1.5, 0.25, -0.5, 1.0)
-    s = PoseSample(1.5, 0.25, -0.5, 1.0, True, 1.6)
-    assert p.yaw == p.theta == 1.0
+    s = PoseSample(t=1.5, x=0.25, y=-0.5, theta=1.0, valid=True, t_arrival=1.6)
+    assert p.yaw == p.theta == 1.0 and s.t_arrival == 1.6 and p.t_arrival is None
     assert wire.sample_pose_fields(p) == wire.sample_pose_fields(s)
+    assert dataclasses.replace(s, t_arrival=None) == p  # the model only adds its arrival time
 
 
 def test_telemetry_decodes_to_physical_units():

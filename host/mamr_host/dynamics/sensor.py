@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..pose import Pose
 from .params import ParameterError, check_number
 
 
@@ -46,16 +47,10 @@ class MocapParams:
                     f"lose {self.dropout_prob:.0%} of frames; use >= {shortest:.3g} or 0")
 
 
-@dataclass(frozen=True)
-class PoseSample:
-    """One mocap frame. When ``valid`` is False (dropout) x, y, theta are 0 and mean nothing."""
-
-    t: float  # s, capture time
-    x: float  # m
-    y: float  # m
-    theta: float  # rad, wrapped to (-pi, pi]
-    valid: bool  # False for a dropped frame
-    t_arrival: float  # s, when the host receives it (t + latency)
+#: One mocap frame: the host's one pose type (:class:`mamr_host.pose.Pose`) under the model's
+#: name. The model's frames carry ``t_arrival`` (t + latency, s) and theta wrapped to (-pi, pi];
+#: a dropped frame has valid False and x, y, theta 0.
+PoseSample = Pose
 
 
 def wrap_angle(a: float) -> float:

@@ -10,34 +10,9 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
-
-@dataclass(frozen=True)
-class Pose:
-    """One pose sample of the robot's point G in the world frame, as a pose source delivers it
-    (the model's :class:`~mamr_host.dynamics.sensor.PoseSample` names its fields the same:
-    t, x, y, theta, valid; :func:`mamr_host.wire.pose_fields` encodes either)."""
-
-    t: float  # s, capture time on the source's clock (monotonic within one run)
-    x: float  # m
-    y: float  # m
-    theta: float  # rad, heading CCW from world +x (the mocap's yaw)
-    valid: bool = True
-    reason: str = ""  # why the pose is invalid ("lost tracking", "NaN", ...); "" when valid
-    frame: int | None = None  # the source's frame number, when it has one (repeat detection)
-
-    def invalid(self, reason: str) -> Pose:
-        return replace(self, valid=False, reason=reason)
-
-    @property
-    def yaw(self) -> float:
-        """The heading under the mocap's name (rad): the same value as ``theta``."""
-        return self.theta
-
-    @property
-    def theta_deg(self) -> float:
-        return math.degrees(self.theta)
+from ..pose import Pose
 
 
 class PoseSource(ABC):
