@@ -173,8 +173,8 @@ class Streamer:
             for name, value in self.cfg.params:
                 client.set_param(name, value)
             if self.cfg.goal is not None:
-                x, y, th = self.cfg.goal
-                client.goal(x, y, th, self.cfg.free_x)
+                x, y, beta_deg = self.cfg.goal
+                client.goal(x, y, beta_deg, self.cfg.free_x)
         except BaseException:
             link.close()
             raise

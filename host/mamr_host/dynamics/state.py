@@ -38,7 +38,8 @@ class BrakeState:
 
 @dataclass(frozen=True)
 class State:
-    """Robot state. Heading ``theta`` is continuous (not wrapped), so turns can be counted."""
+    """Robot state. Heading ``theta`` is continuous (not wrapped), so turns can be counted; rad,
+    as everywhere inside the host (rows are in deg: docs/architecture.md, "Host angle units")."""
 
     x: float = 0.0  # m, centre of mass G in the global frame
     y: float = 0.0  # m, centre of mass G in the global frame
