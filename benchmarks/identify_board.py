@@ -26,25 +26,10 @@ from mamr_host.identify.experiments import KINDS
 from mamr_host.identify.fit import FitOptions, fit
 from mamr_host.identify.freeparams import DEFAULT_FREE, get_value
 from mamr_host.identify.logdata import load_log
+from mamr_host.identify.synthetic import TRUTH_TOML
 from mamr_host.reliability.host_faults import virtual_board
 
 CLI = [sys.executable, "-m", "mamr_host.cli"]
-TRUTH = """\
-base = "prototype"
-I = 0.21
-mu1 = 0.52
-mu2 = 0.41
-roller_resistance = 0.03
-[drive]
-force_max = 16.0
-damping = 31.0
-stiction = 1.2
-[brake]
-delay_on = 0.022
-delay_off = 0.031
-tau_on = 0.004
-tau_off = 0.006
-"""
 LATENCY = 0.02
 MS = ("delay_on", "delay_off", "tau_on", "tau_off", "latency")
 
@@ -72,7 +57,7 @@ def measure(seeds=(1, 2)) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         truth_file = work / "truth.toml"
-        truth_file.write_text(TRUTH)
+        truth_file.write_text(TRUTH_TOML)
         truth = get_preset(str(truth_file))
         for seed in seeds:
             t0 = time.monotonic()

@@ -23,18 +23,15 @@ import numpy as np
 
 from figures_out import add_json_option, emit
 
-from mamr_host.dynamics import PRESETS, BrakeActuator, DCMotorDrive, MocapParams
+from mamr_host.dynamics import PRESETS, MocapParams
 from mamr_host.identify import experiments as ex
 from mamr_host.identify.fit import FitOptions, fit
 from mamr_host.identify.freeparams import DEFAULT_FREE, get_value
 from mamr_host.identify.logdata import log_from_rows
-from mamr_host.identify.synthetic import as_captured
+from mamr_host.identify.synthetic import as_captured, truth_robot
 
 PROTO = PRESETS["prototype"]
-TRUTH = PROTO.replace(
-    I=0.21, mu1=0.52, mu2=0.41, roller_resistance=0.03,
-    drive=DCMotorDrive(force_max=16.0, damping=31.0, stiction=1.2),
-    brake=BrakeActuator(delay_on=0.022, delay_off=0.031, tau_on=0.004, tau_off=0.006))
+TRUTH = truth_robot()
 LATENCY = 0.017
 
 

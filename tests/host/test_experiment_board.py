@@ -23,29 +23,13 @@ from mamr_host.identify.board_run import arm_value, make_streamer
 from mamr_host.identify.fit import FitOptions, fit
 from mamr_host.identify.freeparams import get_value, with_values
 from mamr_host.identify.logdata import load_log
+from mamr_host.identify.synthetic import TRUTH_TOML
 from mamr_host.reliability.host_faults import virtual_board
 from mamr_host.runlog import data_rows, events, read_run_log
 from mamr_host.sources.sim import SimSource
 
 CLI = [sys.executable, "-m", "mamr_host.cli"]
 PROTO = PRESETS["prototype"]
-#: A robot that is no built-in preset (as tests/host/test_identify_roundtrip.py's).
-TRUTH_TOML = """\
-base = "prototype"
-I = 0.21
-mu1 = 0.52
-mu2 = 0.41
-roller_resistance = 0.03
-[drive]
-force_max = 16.0
-damping = 31.0
-stiction = 1.2
-[brake]
-delay_on = 0.022
-delay_off = 0.031
-tau_on = 0.004
-tau_off = 0.006
-"""
 LATENCY = 0.02  # s, the sim mocap's; the pty and the host loop add about 1-3 ms to it
 
 

@@ -4,6 +4,8 @@
 the same run would hold, at each row, the pose captured one mocap latency earlier, with the
 capture system's noise: :func:`as_captured` makes that log, so closed-loop runs can test the
 identification under realistic measurements (tests, benchmarks).
+
+:data:`TRUTH_TOML` is the robot those round trips recover (:func:`truth_robot` as parameters).
 """
 
 from __future__ import annotations
@@ -12,7 +14,37 @@ import math
 
 import numpy as np
 
-from ..dynamics import MocapParams
+from ..dynamics import MocapParams, RobotParams
+from ..dynamics.preset_file import parse_preset
+
+#: The robot the identification round trips recover (tests and benchmarks), as a preset file:
+#: the prototype with other values in every group the fit estimates, so that no built-in preset
+#: is the answer.
+TRUTH_TOML = """\
+base = "prototype"
+I = 0.21
+mu1 = 0.52
+mu2 = 0.41
+roller_resistance = 0.03
+[drive]
+force_max = 16.0
+damping = 31.0
+stiction = 1.2
+[brake]
+delay_on = 0.022
+delay_off = 0.031
+tau_on = 0.004
+tau_off = 0.006
+"""
+
+
+def truth_robot() -> RobotParams:
+    """:data:`TRUTH_TOML` as parameters."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        import tomli as tomllib
+    return parse_preset(tomllib.loads(TRUTH_TOML), "mamr_host.identify.synthetic.TRUTH_TOML").params
 
 
 def as_captured(rows: dict[str, np.ndarray], mocap: MocapParams,
