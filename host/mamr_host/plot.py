@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UserError
-from .runlog import data_rows, read_run_log
+from .runlog import read_run_log, sample_rows
 
 OUTLINE_EVERY = 2.0  # s of run time between two robot outlines on the path
 FORMATS = (".png", ".pdf", ".svg", ".eps")
@@ -89,8 +89,7 @@ def _load(run, metadata: dict | None = None):
     if missing:
         raise UserError(f"{label}: run has no column(s) {missing} to plot")
     rows.setdefault("mode", np.array([""] * len(rows["t"]), dtype=object))
-    keep = data_rows(rows)
-    rows = {k: v[keep] for k, v in rows.items()}
+    rows = sample_rows(rows)
     if "valid" in rows:  # poses the mocap lost carry no position
         ok = np.nan_to_num(rows["valid"].astype(float), nan=1.0) != 0
     else:

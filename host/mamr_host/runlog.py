@@ -667,6 +667,12 @@ def data_rows(rows: dict[str, np.ndarray]) -> np.ndarray:
     return np.array([e == "" for e in rows["event"]], dtype=bool)
 
 
+def sample_rows(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Every column of ``rows`` with the event rows left out (the samples)."""
+    keep = data_rows(rows)
+    return {k: np.asarray(v)[keep] for k, v in rows.items()}
+
+
 def events(rows: dict[str, np.ndarray]) -> list[tuple[float, str]]:
     """(t, text) of every event row."""
     if "event" not in rows:

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from mamr_host.runlog import data_rows, events, read_run_log
+from mamr_host.runlog import events, read_run_log, sample_rows
 
 CLI = [sys.executable, "-m", "mamr_host.cli"]
 
@@ -34,7 +34,7 @@ def board(tmp_path):
 
 def _data(log):
     meta, rows = read_run_log(log)
-    return meta, rows, {k: v[data_rows(rows)] for k, v in rows.items()}
+    return meta, rows, sample_rows(rows)
 
 
 def _board_mode(port) -> str:

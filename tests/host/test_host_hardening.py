@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -71,33 +70,14 @@ def test_one_old_datagram_after_good_ones_is_never_sent_valid():
     assert verdicts == [False, False, True, True, True] and g.restarts == 1
 
 
-def test_a_stale_datagram_mid_stream_goes_out_invalid(tmp_path):
+def test_a_stale_datagram_mid_stream_goes_out_invalid(tmp_path, udp_bridge):
     """Through the stream and the SIL firmware: the board never steps on the old pose."""
-    from mamr_host.sources.udp import encode_json
-    from mamr_host.stream import StreamConfig, Streamer
-    import threading
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    log = tmp_path / "stale.csv"
-    cfg = StreamConfig(port="sil:", source=f"udp://127.0.0.1:{port}?rate=100", log_path=str(log),
+    from mamr_host.stream import StreamConfig
+    cfg = StreamConfig(port="sil:", source=udp_bridge.url, log_path=str(tmp_path / "stale.csv"),
                        duration=0.8, stale_timeout=0.5, goal=(2.3, 0.0, 0.0))
-    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-
-    def bridge():
-        time.sleep(0.2)
-        ts = [100 + 0.01 * k for k in range(20)] + [95.0] + [100.2 + 0.01 * k for k in range(5)]
-        for t in ts:
-            y = 2.0 if t == 95.0 else 0.3
-            sender.sendto(encode_json(t=t, x=0.0, y=y, theta=0.0), ("127.0.0.1", port))
-            time.sleep(0.01)
-
-    th = threading.Thread(target=bridge)
-    th.start()
-    r = Streamer(cfg).run()
-    th.join()
-    sender.close()
-    _meta, rows = read_run_log(log)
+    ts = [100 + 0.01 * k for k in range(20)] + [95.0] + [100.2 + 0.01 * k for k in range(5)]
+    frames = [{"t": t, "x": 0.0, "y": 2.0 if t == 95.0 else 0.3, "theta": 0.0} for t in ts]
+    r, rows = udp_bridge.stream(cfg, frames, delay=0.2)
     far = [i for i, y in enumerate(rows["y"]) if y == 2.0]
     assert len(far) == 1 and rows["valid"][far[0]] == 0 and r.stop_acked
     assert all(abs(e) < 1.0 for e in rows["e_y"] if not math.isnan(e))  # never e_y = 2 m

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from mamr_host import cli, live_plot
 from mamr_host.live_plot import LivePlot
-from mamr_host.runlog import data_rows, read_run_log
+from mamr_host.runlog import data_rows, read_run_log, sample_rows
 from mamr_host.stream import StreamConfig, Streamer
 
 SPEC = str(Path(__file__).parents[2] / "codegen" / "mamr_codegen" / "specs" / "paper.toml")
@@ -35,7 +35,7 @@ def test_a_stream_over_a_pty_draws_every_row_it_logs(vb, tmp_path):
     live.join(10)
     assert r.stop_acked and "error" not in res, res
     _meta, rows = read_run_log(log)
-    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    d = sample_rows(rows)
     assert res["rows"] == len(d["t"]) == r.poses_sent and res["dropped"] == 0
     ok = d["valid"] == 1
     # the path on the figure is the log's valid poses, point for point (the 2 lost frames, and

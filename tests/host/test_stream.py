@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import math
-import socket
 import threading
-import time
 
 import numpy as np
 from mamr_host.board_client import BoardClient
 from mamr_host.link import open_link
-from mamr_host.runlog import data_rows, events, read_run_log
-from mamr_host.sources.udp import encode_json
+from mamr_host.runlog import events, read_run_log, sample_rows
 from mamr_host.stream import StreamConfig, Streamer
 
 
@@ -39,7 +36,7 @@ def test_every_pose_sent_is_one_row_in_order_with_its_telemetry(vb, tmp_path):
     meta, rows = read_run_log(log)
     assert meta["command"] == "mamr-host test" and meta["firmware"]["mode"] == "IDLE"
     assert meta["parameters"]["goal_x_um"] == 2_300_000 and meta["source"]["kind"] == "replay"
-    everything = {k: v[data_rows(rows)] for k, v in rows.items()}
+    everything = sample_rows(rows)
     assert list(everything["seq"]) == list(range(1, r.poses_sent + 1))
     # A host stalled > 50 ms on a busy machine adds "stale" invalid poses; all else is the track.
     recorded = np.array([not str(x).startswith("stale") for x in everything["reason"]])
@@ -58,32 +55,14 @@ def test_every_pose_sent_is_one_row_in_order_with_its_telemetry(vb, tmp_path):
     assert _mode_of(vb) == "STOPPED"
 
 
-def test_a_silent_source_sends_invalid_poses_not_the_last_one(tmp_path):
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    log = tmp_path / "stale.csv"
-    cfg = StreamConfig(port="sil:", source=f"udp://127.0.0.1:{port}?rate=100",
-                       log_path=str(log), duration=0.8)
-    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-
-    def bridge():  # five fresh frames, then the same values with fresh stamps, then silence
-        time.sleep(0.2)
-        for i in range(5):
-            sender.sendto(encode_json(t=i * 0.01, x=0.1 * i, y=0.5, theta=1.0 * i),
-                          ("127.0.0.1", port))
-            time.sleep(0.01)
-        for i in range(5, 10):
-            sender.sendto(encode_json(t=i * 0.01, x=0.4, y=0.5, theta=4.0), ("127.0.0.1", port))
-            time.sleep(0.01)
-
-    th = threading.Thread(target=bridge)
-    th.start()
-    r = Streamer(cfg).run()
-    th.join()
-    sender.close()
-    _meta, rows = read_run_log(log)
-    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+def test_a_silent_source_sends_invalid_poses_not_the_last_one(tmp_path, udp_bridge):
+    cfg = StreamConfig(port="sil:", source=udp_bridge.url, log_path=str(tmp_path / "stale.csv"),
+                       duration=0.8)
+    # five fresh frames, then the same values with fresh stamps, then silence
+    frames = [{"t": i * 0.01, "x": 0.1 * i, "y": 0.5, "theta": 1.0 * i} for i in range(5)]
+    frames += [{"t": i * 0.01, "x": 0.4, "y": 0.5, "theta": 4.0} for i in range(5, 10)]
+    r, rows = udp_bridge.stream(cfg, frames, delay=0.2)
+    d = sample_rows(rows)
     reasons = list(d["reason"])
     assert sum(d["valid"]) == 7  # 5 moving frames + the first 2 repeats of the frozen value
     assert any(x.startswith("frozen values") for x in reasons)
@@ -91,13 +70,16 @@ def test_a_silent_source_sends_invalid_poses_not_the_last_one(tmp_path):
     assert r.poses_sent == len(reasons)
 
 
-def test_fixed_rate_sends_each_frame_at_most_once(tmp_path):
-    log = tmp_path / "rate.csv"
+def _replayed_at(tmp_path, rate: float) -> dict:
+    """The samples of a stream of the 100 Hz track (no losses) sent at a fixed ``rate``."""
     cfg = StreamConfig(port="sil:", source=f"replay:{_track(tmp_path / 't.csv', lost=())}",
-                       log_path=str(log), rate=40.0, arm=False)
+                       log_path=str(tmp_path / "rate.csv"), rate=rate, arm=False)
     Streamer(cfg).run()
-    _meta, rows = read_run_log(log)
-    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    return sample_rows(read_run_log(cfg.log_path)[1])
+
+
+def test_fixed_rate_sends_each_frame_at_most_once(tmp_path):
+    d = _replayed_at(tmp_path, 40.0)
     caps = d["t_capture"][d["valid"] == 1]
     assert len(caps) == len(set(caps)) and 15 <= len(caps) <= 40
     assert np.all(np.diff(caps) > 0)
@@ -117,7 +99,7 @@ def test_pulled_cable_is_survived_and_rearmed(vb, tmp_path):
     lost = next(i for i, e in enumerate(texts) if e.startswith("link lost"))
     back = next(i for i, e in enumerate(texts) if e.startswith("link back"))
     assert lost < back < texts.index("START (ACK) after reconnect")
-    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    d = sample_rows(rows)
     t_back = next(t for t, e in events(rows) if e.startswith("link back"))
     after = d["mode"][(d["t"] > t_back + 0.1) & (d["valid"] == 1)]
     assert len(after) > 20 and set(after) == {"ALIGN"}  # driving again after the replug
@@ -137,30 +119,16 @@ def test_stop_request_ends_with_stop_and_a_closed_log(vb, tmp_path):
     assert math.isfinite(rows["t"][-1]) and _mode_of(vb) == "STOPPED"
 
 
-def test_a_restarted_bridge_clock_is_reanchored_not_rejected(vb, tmp_path):
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    log = tmp_path / "restart.csv"
-    cfg = StreamConfig(port=f"pty:{vb.path}", source=f"udp://127.0.0.1:{port}?rate=100",
-                       log_path=str(log), duration=0.9, stale_timeout=0.5)
+def test_a_restarted_bridge_clock_is_reanchored_not_rejected(vb, tmp_path, udp_bridge):
+    cfg = StreamConfig(port=f"pty:{vb.path}", source=udp_bridge.url,
+                       log_path=str(tmp_path / "restart.csv"), duration=0.9, stale_timeout=0.5)
     # The bridge starts 0.3 s late, longer than the firmware's 250 ms pose timeout: START
     # must follow the first pose, or the board would be SAFE before the first frame.
-    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-
-    def bridge():  # 10 frames, then the bridge restarts and its clock begins again at 0
-        time.sleep(0.3)
-        for i, t in enumerate([50 + k * 0.01 for k in range(10)] + [k * 0.01 for k in range(10)]):
-            sender.sendto(encode_json(t=t, x=0.01 * i, y=0.3, theta=0.5 * i), ("127.0.0.1", port))
-            time.sleep(0.01)
-
-    th = threading.Thread(target=bridge)
-    th.start()
-    Streamer(cfg).run()
-    th.join()
-    sender.close()
-    _meta, rows = read_run_log(log)
-    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    # 10 frames, then the bridge restarts and its clock begins again at 0.
+    ts = [50 + k * 0.01 for k in range(10)] + [k * 0.01 for k in range(10)]
+    frames = [{"t": t, "x": 0.01 * i, "y": 0.3, "theta": 0.5 * i} for i, t in enumerate(ts)]
+    _r, rows = udp_bridge.stream(cfg, frames, delay=0.3)
+    d = sample_rows(rows)
     fresh = d["reason"] == ""
     modes = list(d["mode"][fresh])
     # The restarted clock is trusted from its 3rd advancing frame (PoseGuard.restart_frames):
@@ -171,12 +139,7 @@ def test_a_restarted_bridge_clock_is_reanchored_not_rejected(vb, tmp_path):
 
 
 def test_fixed_rate_above_the_source_rate_skips_ticks_instead_of_repeating(tmp_path):
-    log = tmp_path / "fast.csv"
-    cfg = StreamConfig(port="sil:", source=f"replay:{_track(tmp_path / 't.csv', lost=())}",
-                       log_path=str(log), rate=250.0, arm=False)
-    Streamer(cfg).run()
-    _meta, rows = read_run_log(log)
-    d = {k: v[data_rows(rows)] for k, v in rows.items()}
+    d = _replayed_at(tmp_path, 250.0)
     caps = d["t_capture"][d["valid"] == 1]
     assert len(caps) == len(set(caps))  # no frame sent twice
     assert sum(str(r).startswith("stale") for r in d["reason"]) <= 2  # ticks skipped, not stale

@@ -16,7 +16,7 @@ from mamr_host.reliability import faults as F
 import pytest
 from mamr_host import protocol
 from mamr_host.commands.sim import write_log
-from mamr_host.runlog import data_rows, events, read_run_log
+from mamr_host.runlog import events, read_run_log, sample_rows
 from mamr_host.reliability.harness import MODE, Wire, is_halt, is_off, pose_fields
 
 TIMEOUT = F.timeout_s()
@@ -53,7 +53,7 @@ def test_dropout_500ms_goes_safe_within_timeout_and_stays_halted_until_start(tmp
     write_log(f["result"], str(log), ["sim", "--scenario", "full_parking"])
     _meta, rows = read_run_log(log)
     assert ("mode ALIGN -> SAFE" in [e for _t, e in events(rows)])  # the log's events say it too
-    rows = {k: v[data_rows(rows)] for k, v in rows.items()}  # the samples
+    rows = sample_rows(rows)
     safe_rows = rows["mode"] == "SAFE"
     assert safe_rows.any() and rows["t"][safe_rows][0] == pytest.approx(f["t_safe"])
     assert all(rows["mode"][rows["t"] >= f["t_safe"]] == "SAFE")

@@ -91,11 +91,10 @@ def _mode_spans(t: np.ndarray, modes: np.ndarray) -> list[dict]:
 
 def summarise(path: str | Path) -> dict:
     """What ``log info`` prints, as a dict."""
-    from ..runlog import data_rows, event_level, events, read_run_log
+    from ..runlog import event_level, events, read_run_log, sample_rows
 
     meta, rows = read_run_log(path)
-    keep = data_rows(rows)
-    d = {k: v[keep] for k, v in rows.items()}
+    d = sample_rows(rows)
     t = d["t"][np.isfinite(d["t"])]
     dt = np.diff(t)
     duration = float(t[-1] - t[0]) if len(t) > 1 else 0.0
@@ -128,7 +127,7 @@ def summarise(path: str | Path) -> dict:
         "version": meta.get("mamr-run-log"), "source": src.get("kind") if isinstance(src, dict)
         else src or meta.get("kind"), "command": meta.get("command"),
         "start_time_utc": meta.get("start_time_utc") or meta.get("start_time"),
-        "spec": meta.get("spec") or meta.get("spec_hash"), "rows": int(keep.sum()),
+        "spec": meta.get("spec") or meta.get("spec_hash"), "rows": len(d["t"]),
         "events": len(evs), "duration_s": round(duration, 6),
         "rate_hz": round((len(t) - 1) / duration, 3) if duration > 0 else None,
         "median_dt_ms": round(float(np.median(dt)) * 1000, 3) if len(dt) else None,

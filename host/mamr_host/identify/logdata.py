@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from ..runlog import data_rows, read_run_log
+from ..runlog import read_run_log, sample_rows
 
 
 @dataclass(frozen=True)
@@ -77,8 +77,7 @@ def _model_clock(meta: dict, r: dict[str, np.ndarray]) -> np.ndarray:
 
 def log_from_rows(name: str, meta: dict, rows: dict[str, np.ndarray]) -> LogData:
     """LogData from the columns of a run log (event rows are dropped)."""
-    keep = data_rows(rows)
-    r = {k: np.asarray(v)[keep] for k, v in rows.items()}
+    r = sample_rows(rows)
     t = _model_clock(meta, r)
     order = np.flatnonzero(np.isfinite(t))
     if len(order) < 10:

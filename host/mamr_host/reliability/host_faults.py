@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from mamr_host.runlog import data_rows, events, read_run_log
+from mamr_host.runlog import data_rows, events, read_run_log, sample_rows
 
 CLI = [sys.executable, "-m", "mamr_host.cli"]
 
@@ -86,8 +86,7 @@ def invalid_after_last_valid(log: Path) -> int:
 def logged(log: Path):
     """(metadata, data rows by column, event texts) of a run log."""
     meta, rows = read_run_log(log)
-    sel = data_rows(rows)
-    return meta, {k: v[sel] for k, v in rows.items()}, [e for _t, e in events(rows)]
+    return meta, sample_rows(rows), [e for _t, e in events(rows)]
 
 
 def summary_poses_sent(stderr: str) -> int | None:
