@@ -78,6 +78,18 @@ class Check:
         raise argparse.ArgumentTypeError(f"expected {expected}, found {text!r}")
 
 
+class PathCheck(Check):
+    """A check of a path: ``as_path`` gives a Path, else the text as typed."""
+
+    def __init__(self, as_path: bool = False) -> None:
+        super().__init__()
+        self.as_path = as_path
+
+    def value(self, text: str):
+        """What the checked ``text`` converts to."""
+        return Path(text) if self.as_path else text
+
+
 def _fmt(v: float) -> str:
     return f"{v:g}"
 
@@ -183,7 +195,7 @@ def _writable_dir(d: Path) -> bool:
     return d.is_dir() and os.access(d, os.W_OK | os.X_OK)
 
 
-class OutputFile(Check):
+class OutputFile(PathCheck):
     """A file to write: a regular file or a new name in a writable directory (made if missing
     when ``make_parents``), with one of ``suffixes``; ``-`` is stdout when ``allow_stdout``.
 
@@ -196,10 +208,10 @@ class OutputFile(Check):
     def __init__(self, suffixes: Iterable[str] = (), allow_stdout: bool = False,
                  make_parents: bool = False, as_path: bool = False,
                  allow_empty: bool = False) -> None:
-        super().__init__()
+        super().__init__(as_path)
         self.suffixes = tuple(s.lower() for s in suffixes)
         self.allow_stdout, self.make_parents = allow_stdout, make_parents
-        self.as_path, self.allow_empty = as_path, allow_empty
+        self.allow_empty = allow_empty
 
     def describe(self) -> str:
         what = "a writable file"
@@ -211,7 +223,7 @@ class OutputFile(Check):
         if (self.allow_stdout and text == "-") or (self.allow_empty and text == ""):
             return text
         self.check(text)
-        return Path(text) if self.as_path else text
+        return self.value(text)
 
     def check(self, text: str) -> None:
         if not text or "\0" in text:
@@ -253,18 +265,14 @@ class OutputFile(Check):
         return out
 
 
-class OutputDir(Check):
+class OutputDir(PathCheck):
     """A directory to write into: an existing writable directory or a new one under one."""
 
     kind = "output directory"
 
-    def __init__(self, as_path: bool = False) -> None:
-        super().__init__()
-        self.as_path = as_path
-
     def convert(self, text: str):
         self.check(text)
-        return Path(text) if self.as_path else text
+        return self.value(text)
 
     def check(self, text: str) -> None:
         if not text or "\0" in text:
@@ -295,16 +303,16 @@ def _looks_binary(path: Path) -> bool:
     return False
 
 
-class InputFile(Check):
+class InputFile(PathCheck):
     """An existing regular file I can read (UTF-8 text when ``text``), at most ``max_bytes``."""
 
     kind = "input file"
 
     def __init__(self, text: bool = True, suffixes: Iterable[str] = (), allow_stdin: bool = False,
                  max_bytes: int = 1 << 30, as_path: bool = False) -> None:
-        super().__init__()
+        super().__init__(as_path)
         self.text, self.suffixes = text, tuple(s.lower() for s in suffixes)
-        self.allow_stdin, self.max_bytes, self.as_path = allow_stdin, max_bytes, as_path
+        self.allow_stdin, self.max_bytes = allow_stdin, max_bytes
 
     def describe(self) -> str:
         what = "a readable " + ("text file" if self.text else "file")
@@ -315,7 +323,7 @@ class InputFile(Check):
     def convert(self, text: str):
         if not (self.allow_stdin and text == "-"):
             self.check(text)
-        return Path(text) if self.as_path else text
+        return self.value(text)
 
     def check(self, text: str) -> None:
         if not text or "\0" in text:
@@ -351,19 +359,15 @@ class InputFile(Check):
         return out
 
 
-class InputDir(Check):
+class InputDir(PathCheck):
     """An existing directory."""
 
     kind = "input directory"
 
-    def __init__(self, as_path: bool = False) -> None:
-        super().__init__()
-        self.as_path = as_path
-
     def convert(self, text: str):
         if not text or not Path(text).is_dir():
             self.fail("an existing directory", text)
-        return Path(text) if self.as_path else text
+        return self.value(text)
 
     def bad_values(self, scratch: Path) -> list[str]:
         f = scratch / "a-file"

@@ -23,6 +23,21 @@ log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]
 
 
+def _in_order(finished, n: int, weights: Sequence[int] | None,
+              progress: Progress | None) -> list:
+    """The results of ``finished`` ((item index, result) as items finish) in item order,
+    reporting ``progress`` with the items weighted by ``weights`` (default 1 each)."""
+    weights = list(weights or [1] * n)
+    total, done = sum(weights), 0
+    results: list = [None] * n
+    for i, result in finished:
+        results[i] = result
+        done += weights[i]
+        if progress:
+            progress(done, total)
+    return results
+
+
 class LocalExecutor:
     """Work items on ``jobs`` worker processes of this machine (1: in this process)."""
 
@@ -37,27 +52,14 @@ class LocalExecutor:
 
     def map(self, fn: Callable, items: Sequence, progress: Progress | None = None,
             weights: Sequence[int] | None = None) -> list:
-        weights = list(weights or [1] * len(items))
-        total, done = sum(weights), 0
         if self.jobs == 1 or len(items) <= 1:
-            out = []
-            for item, w in zip(items, weights):
-                out.append(fn(item))
-                done += w
-                if progress:
-                    progress(done, total)
-            return out
+            return _in_order(((i, fn(item)) for i, item in enumerate(items)), len(items),
+                             weights, progress)
         ctx = multiprocessing.get_context("spawn" if os.name == "nt" else "fork")
-        results: list = [None] * len(items)
         with ProcessPoolExecutor(max_workers=min(self.jobs, len(items)), mp_context=ctx) as pool:
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
-            for fut in as_completed(futures):
-                i = futures[fut]
-                results[i] = fut.result()
-                done += weights[i]
-                if progress:
-                    progress(done, total)
-        return results
+            return _in_order(((futures[f], f.result()) for f in as_completed(futures)),
+                             len(items), weights, progress)
 
     def close(self) -> None:
         pass
@@ -86,19 +88,11 @@ class DaskExecutor:
             weights: Sequence[int] | None = None) -> list:
         from distributed import as_completed as dask_completed
 
-        weights = list(weights or [1] * len(items))
-        total, done = sum(weights), 0
         # pure=False: two equal items are two runs (a seed may repeat on purpose).
         futures = self.client.map(fn, list(items), pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
-        results: list = [None] * len(items)
-        for fut in dask_completed(futures):
-            i = index[fut.key]
-            results[i] = fut.result()
-            done += weights[i]
-            if progress:
-                progress(done, total)
-        return results
+        return _in_order(((index[f.key], f.result()) for f in dask_completed(futures)),
+                         len(items), weights, progress)
 
     def close(self) -> None:
         self.client.close()

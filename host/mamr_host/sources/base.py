@@ -9,10 +9,34 @@ a previous value: a frame the guard does not trust is sent to the robot as *inva
 from __future__ import annotations
 
 import math
+import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 from ..pose import Pose
+
+
+class WallPacer:
+    """Paces a recorded or simulated source on the wall clock. Its clock starts at the first
+    :meth:`wait`, not at open: the streamer's handshake comes in between, and a late start
+    would send a burst of poses to catch up."""
+
+    def __init__(self) -> None:
+        self._t0: float | None = None  # host time of the first wait
+
+    def wait(self, offset: float, timeout: float) -> float | None:
+        """Sleep until ``offset`` s after the first call; the host time it was due, or None
+        (after sleeping ``timeout``) when that is further than ``timeout`` away."""
+        if self._t0 is None:
+            self._t0 = time.monotonic()
+        due = self._t0 + offset
+        wait = due - time.monotonic()
+        if wait > timeout:
+            time.sleep(max(0.0, timeout))
+            return None
+        if wait > 0:
+            time.sleep(wait)
+        return due
 
 
 class PoseSource(ABC):

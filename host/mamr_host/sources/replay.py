@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..runlog import data_rows, is_run_log_header, read_run_log
-from .base import Pose, PoseSource
+from .base import Pose, PoseSource, WallPacer
 
 
 def load_track(path: str | Path) -> dict[str, np.ndarray]:
@@ -85,15 +85,14 @@ class ReplaySource(PoseSource):
         self.path, self.speed = Path(path), speed
         self._track: dict | None = None
         self._i = 0
-        self._t0_wall: float | None = None
+        self._pace = WallPacer()
 
     def open(self) -> None:
         self._track = load_track(self.path)
         dt = np.diff(self._track["t"])
         dt = dt[dt > 0]
         self.nominal_rate = float(self.speed / np.median(dt)) if len(dt) else None
-        self._t0_wall = None  # the clock starts with the first pose taken, not at open: the
-        # streamer's handshake comes in between, and a late start would send a burst to catch up
+        self._pace = WallPacer()  # starts with the first pose taken
 
     def read(self, timeout: float) -> Pose | None:
         tr = self._track
@@ -101,15 +100,8 @@ class ReplaySource(PoseSource):
             self.finished = True
             time.sleep(min(timeout, 0.01))
             return None
-        if self._t0_wall is None:
-            self._t0_wall = time.monotonic()
-        due = self._t0_wall + (tr["t"][self._i] - tr["t"][0]) / self.speed
-        wait = due - time.monotonic()
-        if wait > timeout:
-            time.sleep(max(0.0, timeout))
+        if self._pace.wait((tr["t"][self._i] - tr["t"][0]) / self.speed, timeout) is None:
             return None
-        if wait > 0:
-            time.sleep(wait)
         i = self._i
         self._i += 1
         valid = bool(tr["valid"][i])

@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 from ..errors import UserError
-from .base import Pose, PoseSource
+from .base import Pose, PoseSource, WallPacer
 
 DEFAULT_C0 = (-0.20, 0.60, 0.0)  # m, m, deg: the paper's full-parking start
 
@@ -69,8 +69,7 @@ class SimSource(PoseSource):
                         sigma_theta=math.radians(self.noise_deg), dropout_prob=self.dropout),
             rng=np.random.default_rng(self.seed))
         self.sensor.update(0.0, self.state.pose)
-        self._t0_wall = None  # the clock starts at the first read, not at open: the streamer's
-        # handshake comes in between, and a late start would send a burst of poses to catch up
+        self._pace = WallPacer()  # starts at the first read
         self._k = 0
 
     #: s without telemetry after which the model assumes the board went SAFE (brakes on, drive
@@ -92,15 +91,9 @@ class SimSource(PoseSource):
 
     def read(self, timeout: float) -> Pose | None:
         period = 1.0 / self.rate
-        if self._t0_wall is None:
-            self._t0_wall = time.monotonic()
-        due = self._t0_wall + (self._k + 1) * period / self.speed
-        wait = due - time.monotonic()
-        if wait > timeout:
-            time.sleep(max(0.0, timeout))
+        due = self._pace.wait((self._k + 1) * period / self.speed, timeout)
+        if due is None:
             return None
-        if wait > 0:
-            time.sleep(wait)
         sent = getattr(self, "_awaiting", None) if self.wait_for_answers else None
         if sent is not None and time.monotonic() - max(due, sent) < self.answer_grace:
             time.sleep(min(max(timeout, 0.0), 0.0005))
