@@ -85,9 +85,24 @@ class PathCheck(Check):
         super().__init__()
         self.as_path = as_path
 
+    #: Endings a file name must have (lower case; empty: any).
+    suffixes: tuple[str, ...] = ()
+
     def value(self, text: str):
         """What the checked ``text`` converts to."""
         return Path(text) if self.as_path else text
+
+    def describe(self) -> str:
+        return self.kind
+
+    def named(self, text: str) -> Path:
+        """``text`` as a Path when it can name a file with one of :attr:`suffixes`."""
+        if not text or "\0" in text:
+            self.fail(self.describe(), text)
+        path = Path(text)
+        if self.suffixes and path.suffix.lower() not in self.suffixes:
+            self.fail(self.describe(), text)
+        return path
 
 
 def _fmt(v: float) -> str:
@@ -226,11 +241,7 @@ class OutputFile(PathCheck):
         return self.value(text)
 
     def check(self, text: str) -> None:
-        if not text or "\0" in text:
-            self.fail(self.describe(), text)
-        path = Path(text)
-        if self.suffixes and path.suffix.lower() not in self.suffixes:
-            self.fail(self.describe(), text)
+        path = self.named(text)
         if path.exists() or path.is_symlink():
             try:
                 mode = path.stat().st_mode
@@ -326,11 +337,7 @@ class InputFile(PathCheck):
         return self.value(text)
 
     def check(self, text: str) -> None:
-        if not text or "\0" in text:
-            self.fail(self.describe(), text)
-        path = Path(text)
-        if self.suffixes and path.suffix.lower() not in self.suffixes:
-            self.fail(self.describe(), text)
+        path = self.named(text)
         try:
             st = path.stat()
         except OSError as exc:
