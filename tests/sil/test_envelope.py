@@ -141,6 +141,15 @@ def test_envelope_case_world_start_is_the_goal_frame_start():
             assert math.isclose(math.remainder(-e_th - th, 360.0), 0.0, abs_tol=1e-2)
 
 
+def _parks_sooner_than_with(sc: Scenario, t_max: float, params: dict, by: float) -> None:
+    """``sc`` parks on the SIL within ``t_max`` s, and more than ``by`` s sooner than with
+    ``params`` (which may not park at all)."""
+    s = run(sc, "sil").summary()
+    assert s["converged"] and s["t_park"] < t_max, s
+    other = run(sc.with_overrides(params=params), "sil").summary()
+    assert other["t_park"] is None or other["t_park"] > s["t_park"] + by, other
+
+
 def test_goal_far_beside_the_start_parks_sooner_with_the_steeper_approach():
     """A goal 3 m beside the start and 2 m ahead (prototype): at the table's 22 deg approach
     alignment needs ~7.5 m along the axis and overshoots the goal's x by ~5 m; the steeper
@@ -148,10 +157,7 @@ def test_goal_far_beside_the_start_parks_sooner_with_the_steeper_approach():
     against 109.2 s with steer_bam_per_m = 0)."""
     sc = Scenario("beside_3m", "beside_3m", (0.0, 0.0, 0.0), Goal(2.0, 3.0, 0.0),
                   preset="prototype", duration=120.0)
-    s = run(sc, "sil").summary()
-    assert s["converged"] and s["t_park"] < 90.0, s
-    flat = run(sc.with_overrides(params={"steer_bam_per_m": 0}), "sil").summary()
-    assert flat["t_park"] is None or flat["t_park"] > s["t_park"] + 20.0, flat
+    _parks_sooner_than_with(sc, t_max=90.0, params={"steer_bam_per_m": 0}, by=20.0)
 
 
 def test_goal_4m_beside_parks_sooner_with_the_60_deg_cap():
@@ -160,10 +166,7 @@ def test_goal_4m_beside_parks_sooner_with_the_60_deg_cap():
     83.8 s (and without the steer it does not park in 150 s)."""
     sc = Scenario("beside_4m", "beside_4m", (0.0, 0.0, 0.0), Goal(-1.0, 4.0, 30.0),
                   preset="prototype", duration=150.0)
-    s = run(sc, "sil").summary()
-    assert s["converged"] and s["t_park"] < 95.0, s
-    old_cap = run(sc.with_overrides(params={"steer_max_bam": 6372}), "sil").summary()
-    assert old_cap["t_park"] is None or old_cap["t_park"] > s["t_park"] + 10.0, old_cap
+    _parks_sooner_than_with(sc, t_max=95.0, params={"steer_max_bam": 6372}, by=10.0)
 
 
 def test_speed_loop_parks_a_robot_whose_motor_the_forces_do_not_move():
