@@ -132,7 +132,15 @@ def test_stop_not_acknowledged_is_not_exit_0(tmp_path):
     p = subprocess.Popen([*CLI, "stream", "--port", f"pty:{vb.path}", "--source",
                           "sim?c0=0,0.5,0", "--duration", "3", "--log", str(tmp_path / "r.csv"),
                           "--quiet"], stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+    # Mid-run means after the startup reads (INFO, every parameter) and START: wait for the
+    # log's first data rows rather than a fixed time, which a loaded machine may not reach.
+    log = tmp_path / "r.csv"
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline and p.poll() is None:
+        if log.exists() and sum(1 for ln in log.read_text().splitlines()
+                                if ln and ln[0].isdigit()) >= 20:
+            break
+        time.sleep(0.05)
     vb.close()  # board gone for good
     _out, err = p.communicate(timeout=30)
     assert p.returncode == 1 and "NOT acknowledged" in err, err
