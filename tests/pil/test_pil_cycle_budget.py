@@ -240,6 +240,32 @@ CHECKER = textwrap.dedent(r"""
             }
         }
         CHECK(fast > 10000000u);                        /* the fast path is the usual one */
+        for (int i = 0; i < 20000000; i++) {          /* gain_q18_wide: every case, 64-bit-free */
+            uint16_t b = (uint16_t)((i % 5) ? next() % 16385u : next());
+            int32_t r = (int32_t)(next() >> (next() % 32));
+            if (next() & 1u) r = -r;
+            if (i % 1000 == 0) r = INT32_MIN;
+            if (i % 1000 == 1) r = INT32_MAX;
+            uint32_t d = (i % 3 == 0) ? 1u + next() % 500000u  /* the tracker's dt range */
+                       : (i % 3 == 1) ? 1u + (next() >> (1 + next() % 31))
+                       : 1u + next() % 0x7FFFFFFEu;
+            int64_t want = (int64_t)b * r * 15625 / ((int64_t)d << 18);
+            int64_t cap = want > MAMR_GAIN_Q18_CAP ? MAMR_GAIN_Q18_CAP
+                        : want < -MAMR_GAIN_Q18_CAP ? -MAMR_GAIN_Q18_CAP : want;
+            CHECK(mamr_gain_q18_wide(b, r, d) == cap);
+        }
+        for (uint32_t d = 1; d < 3000u; d++)           /* quotients at the cap's edge */
+            for (int32_t k = -2; k <= 2; k++) {
+                /* b = 16384 and |r| around where the quotient reaches the cap */
+                int64_t r64 = (((int64_t)MAMR_GAIN_Q18_CAP * d + k) << 18) / (16384LL * 15625);
+                for (int64_t rr = r64 - 1; rr <= r64 + 1; rr++) {
+                    if (rr > INT32_MAX) continue;
+                    int64_t want = 16384LL * rr * 15625 / ((int64_t)d << 18);
+                    int64_t cap = want > MAMR_GAIN_Q18_CAP ? MAMR_GAIN_Q18_CAP : want;
+                    CHECK(mamr_gain_q18_wide(16384u, (int32_t)rr, d) == cap);
+                    CHECK(mamr_gain_q18_wide(16384u, (int32_t)-rr, d) == -cap);
+                }
+            }
         printf("%lu mismatches\n", bad);
         return bad != 0;
     }
@@ -420,7 +446,8 @@ def test_crc_port_seam_table_and_asm_equal_the_portable_fold_on_the_avr(harness,
 # mamr_fix.h: mamr_udiv16_step (the tracker's rate gain, mamr_div_sat16) is assembly on the AVR
 # and C elsewhere. Both are built for the AVR (the C with MAMR_FIX_PORTABLE) and run against
 # each other on the simulated CPU: every divisor's edges and seeded random operands, and the
-# whole rate gain (mamr_gain_q18) on top of each.
+# whole rate gain (mamr_gain_q18) on top of each; and the wide gain (mamr_gain_q18_wide, no
+# 64-bit arithmetic) against libgcc's 64-bit division on the AVR itself.
 DIV_CHECK = textwrap.dedent(r"""
     #include "mamr_fix.h"
     uint16_t DIV(uint32_t x, uint16_t d) { return mamr_udiv16_step(x, d); }
@@ -435,6 +462,7 @@ DIV_MAIN = textwrap.dedent(r"""
     #include <avr/io.h>
     #include <avr/sleep.h>
     #include <stdint.h>
+    #include "mamr_fix.h"
     uint16_t asm_div(uint32_t, uint16_t), c_div(uint32_t, uint16_t);
     int32_t asm_gain(int32_t, int32_t, uint32_t), c_gain(int32_t, int32_t, uint32_t);
     static uint32_t rng = 2463534242u;
@@ -458,6 +486,15 @@ DIV_MAIN = textwrap.dedent(r"""
             int32_t b = (int32_t)(next() % 16385u), r = (int32_t)(next() >> (next() % 32));
             uint32_t d = 1u + next() % 65535u;
             bad += asm_gain(b, (i & 1) ? r : -r, d) != c_gain(b, (i & 1) ? r : -r, d);
+        }
+        for (uint16_t i = 0; i < 3000; i++, checked++) {   /* the wide gain against libgcc's 64 bits */
+            uint16_t b = (uint16_t)(next() % 16385u);
+            int32_t r = (int32_t)(next() >> (next() % 32));
+            uint32_t d = 1u + next() % ((i & 1) ? 500000u : 70000u);
+            if (i & 2) r = -r;
+            int64_t want = (int64_t)b * r * 15625 / ((int64_t)d << 18);
+            want = want > MAMR_GAIN_Q18_CAP ? MAMR_GAIN_Q18_CAP : want < -MAMR_GAIN_Q18_CAP ? -MAMR_GAIN_Q18_CAP : want;
+            bad += mamr_gain_q18_wide(b, r, d) != (int32_t)want;
         }
         for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
         for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
@@ -495,5 +532,5 @@ def test_division_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
         assert board.state == "done"
         out = board.read()
     bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
-    assert checked == 4 * 255 + 20000 + 5000
+    assert checked == 4 * 255 + 20000 + 5000 + 3000
     assert bad == 0, f"{bad} of {checked} results differ between the AVR assembly and the C"

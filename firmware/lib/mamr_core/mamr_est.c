@@ -49,23 +49,16 @@ void mamr_est_update(mamr_est_t *e, uint16_t yaw_bam, uint32_t dt_us, int32_t al
     e->heading_q16 = predicted + (uint32_t)((residual_q16 >> 8) * alpha_q8);
     /* rate += beta * residual / dt: in BAM/s * 256 that is
      * beta_q16 * residual_q16 * 256e6 / (2^32 * dt_us) = ... * 15625 / (2^18 * dt_us).
-     * Usually in 32 bits (mamr_gain_q18, ~1,000 cycles less on the AVR); the 64-bit
-     * division (~560 B of flash) only for gains, gaps or residuals beyond its range. */
+     * Usually by mamr_gain_q18 (~1,000 cycles less on the AVR than a 64-bit division); for
+     * gaps over 65 ms or residuals beyond its range by mamr_gain_q18_wide: both exact, both
+     * capped at 2^25, where the clamp below saturates anyway (|rate| <= 2^23). beta is
+     * 0..16384 by its parameter range (mamr_params_set); the clamp keeps the contract. */
     int32_t gain;
-    if (mamr_gain_q18(beta_q16, residual_q16, dt_us, &gain)) {
-        /* The same quotient in 32 bits (mamr_fix.h); |rate| + |gain| <= 2^23 + 2^25. */
-        e->rate_q8 = mamr_clamp32(e->rate_q8 + gain, -MAMR_EST_RATE_MAX_Q8, MAMR_EST_RATE_MAX_Q8);
-        return;
+    if (!mamr_gain_q18(beta_q16, residual_q16, dt_us, &gain)) {
+        uint16_t b = (uint16_t)mamr_clamp32(beta_q16, 0, 0xFFFF);
+        gain = mamr_gain_q18_wide(b, residual_q16, dt_us);
     }
-    int64_t num = (int64_t)beta_q16 * residual_q16 * 15625;
-    int64_t den = (int64_t)dt_us << 18;
-    int64_t rate = e->rate_q8 + num / den; /* a tiny dt can make the step huge: clamp in 64 */
-    if (rate > MAMR_EST_RATE_MAX_Q8) {
-        rate = MAMR_EST_RATE_MAX_Q8;
-    } else if (rate < -MAMR_EST_RATE_MAX_Q8) {
-        rate = -MAMR_EST_RATE_MAX_Q8;
-    }
-    e->rate_q8 = (int32_t)rate;
+    e->rate_q8 = mamr_clamp32(e->rate_q8 + gain, -MAMR_EST_RATE_MAX_Q8, MAMR_EST_RATE_MAX_Q8);
 }
 
 int16_t mamr_est_rate_bam_s(const mamr_est_t *e)

@@ -23,9 +23,9 @@ typedef struct {
 void mamr_est_reset(mamr_est_t *e);
 
 /* One measured yaw, dt_us after the previous one on the capture clock (ignored when the
- * tracker is not primed). alpha in 1/256, beta in 1/65536. coast_q8 < 256: both brakes were
- * released over the interval, and the rate is predicted to fall to coast_q8 / 256 of itself
- * (a known input: released brakes let the omni rollers stop the turn). */
+ * tracker is not primed). alpha in 1/256, beta in 1/65536 (0..65535). coast_q8 < 256: both
+ * brakes were released over the interval, and the rate is predicted to fall to coast_q8 / 256
+ * of itself (a known input: released brakes let the omni rollers stop the turn). */
 void mamr_est_update(mamr_est_t *e, uint16_t yaw_bam, uint32_t dt_us, int32_t alpha_q8,
                      int32_t beta_q16, int32_t coast_q8);
 

@@ -210,6 +210,43 @@ static inline uint8_t mamr_gain_q18(int32_t b, int32_t r, uint32_t d, int32_t *q
     return 1;
 }
 
+/* The same rate gain where mamr_gain_q18 declines, still without 64-bit arithmetic (libgcc's
+ * 64-bit multiply and divide cost ~640 B of flash): its magnitude
+ * min(floor(b |r| 15625 / (d 2^18)), MAMR_GAIN_Q18_CAP) for 0 <= b <= 0xFFFF, any r and
+ * 1 <= d < 2^31, signed as r. N = (b 15625) |r| < 2^30 2^31 is formed exactly in two 32-bit
+ * words from four 16x16 products; then a shift-subtract division of floor(N / 2^18) (bits 60..18
+ * of N, 43 steps) by d, remainder < d < 2^31. The quotient only grows as bits are appended, so
+ * it is capped the moment it reaches the cap. Rare (big residuals, gaps over 65 ms): ~1,200
+ * cycles. tests/pil/test_pil_cycle_budget.py checks it against the 64-bit form. */
+static inline int32_t mamr_gain_q18_wide(uint16_t b, int32_t r, uint32_t d)
+{
+    uint32_t m = r < 0 ? 0u - (uint32_t)r : (uint32_t)r;
+    uint32_t bb = (uint32_t)b * (uint16_t)15625u; /* < 2^30 */
+    uint16_t bh = (uint16_t)(bb >> 16), bl = (uint16_t)bb, mh = (uint16_t)(m >> 16), ml = (uint16_t)m;
+    uint32_t ll = (uint32_t)bl * ml;
+    uint32_t mid = (uint32_t)bl * mh + (uint32_t)bh * ml; /* < 2^31 + 2^30 */
+    uint32_t lo = ll + (mid << 16);
+    uint32_t hi = (uint32_t)bh * mh + (mid >> 16) + (lo < ll ? 1u : 0u); /* N = hi 2^32 + lo */
+    hi = (hi << 3) | (lo >> 29); /* N < 2^61: bit 60 to the top */
+    lo <<= 3;
+    uint32_t rem = 0, q = 0;
+    for (uint8_t i = 0; i < 43; i++) {
+        rem = (rem << 1) | (hi >> 31);
+        hi = (hi << 1) | (lo >> 31);
+        lo <<= 1;
+        q <<= 1;
+        if (rem >= d) {
+            rem -= d;
+            q |= 1u;
+        }
+        if (q >= (uint32_t)MAMR_GAIN_Q18_CAP) {
+            q = (uint32_t)MAMR_GAIN_Q18_CAP;
+            break;
+        }
+    }
+    return r < 0 ? -(int32_t)q : (int32_t)q;
+}
+
 /* sin of a binary angle (65536 per turn) in Q14, |error| < 2.5e-4. */
 int16_t mamr_sin_q14(uint16_t bam);
 
