@@ -153,25 +153,31 @@ static MAMR_NOINLINE uint8_t on_excite(mamr_core_t *self, const uint8_t *body, u
     return 0;
 }
 
+/* POSE: the brake decision first and the brakes switched by the hook; everything that does
+ * not feed the brakes (the speed loop's trim, the seq bookkeeping, TELEMETRY) after it. */
 static void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body, uint32_t now_us)
 {
     mamr_msg_pose_t pose;
     mamr_msg_pose_unpack(&pose, body);
+    uint8_t accepted = mamr_ctrl_pose(&self->ctrl, &self->params, &pose, now_us);
+    if (accepted) {
+        if (self->ctrl.mode == MAMR_MODE_EXCITE) {
+            excite_step(self, pose.t_us);
+        }
+        if (self->on_outputs) {
+            mamr_outputs_t out; /* act first: the reply is built after the brakes have switched */
+            mamr_core_outputs(self, &out);
+            self->on_outputs(&out);
+        }
+        mamr_ctrl_pose_finish(&self->ctrl, &self->params, &pose);
+    }
     uint16_t seq = mamr_get_u16le(req + 1);
     track_pose_seq(self, seq);
-    if (!mamr_ctrl_pose(&self->ctrl, &self->params, &pose, now_us)) {
+    if (!accepted) {
         self->counters.pose_rejects++;
         return;
     }
-    if (self->ctrl.mode == MAMR_MODE_EXCITE) {
-        excite_step(self, pose.t_us);
-    }
     self->steps++;
-    if (self->on_outputs) {
-        mamr_outputs_t out; /* act first: the reply is built after the brakes have switched */
-        mamr_core_outputs(self, &out);
-        self->on_outputs(&out);
-    }
     queue_telemetry(self, seq, pose.t_us);
 }
 

@@ -65,8 +65,10 @@ typedef struct {
 } mamr_board_t;
 
 /* Optional HAL hook: called with the new actuator commands the moment a control step has
- * decided them, before its TELEMETRY is built or anything else is done, so the HAL can switch
- * the brakes within microseconds of the POSE frame's end (mamr_core_on_outputs). */
+ * decided the brakes, before the speed loop's drive trim, the step's bookkeeping and its
+ * TELEMETRY, so the HAL can switch the brakes within microseconds of the POSE frame's end
+ * (mamr_core_on_outputs). Its drive_mN is the law's, before the trim: the final drive is what
+ * mamr_core_outputs gives after mamr_core_rx returns. */
 typedef void (*mamr_core_outputs_fn)(const mamr_outputs_t *out);
 
 /* EXCITE: the host's open-loop command (docs/protocol.md). */

@@ -380,7 +380,8 @@ static void set_outputs(mamr_ctrl_t *c, const mamr_params_t *p, int8_t brake)
  * UINT32_MAX (hold) after a gap, while a brake was on over it and for speed_settle_ms after
  * (a braked wheel takes the drive's force and slows the robot: the loop is for the motor's
  * losses; pushing harder against a brake would turn the robot faster than the law assumes),
- * unless the robot is stuck: no progress for a quarter of stall_ms (the watchdog's anchor). */
+ * unless the robot is stuck: no progress for a quarter of stall_ms (the watchdog's anchor).
+ * Run by mamr_ctrl_pose_finish: the brakes over the interval are speed_braked. */
 static uint32_t speed_dt_us(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
 {
     uint32_t dt = (uint32_t)(pose->t_us - c->last_t_us);
@@ -392,7 +393,7 @@ static uint32_t speed_dt_us(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_m
         (uint32_t)(pose->t_us - c->anchor_t_us) >= (ms_to_us(p->v[MAMR_PARAM_STALL_MS]) >> 2)) {
         return dt; /* stuck, braked or not */
     }
-    if (c->brake1 || c->brake2) {
+    if (c->speed_braked) {
         c->speed_free_t_us = pose->t_us;
         return UINT32_MAX;
     }
@@ -439,15 +440,30 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     mamr_law_out_t out;
     mamr_law_step(&c->law, p, &in, &out);
     c->err.law_out_raw = out.u_raw;
-    /* Same sign as the sequence's (mamr_law.h); the speed loop keeps it. */
-    c->drive_mN = mamr_ctrl_speed_loop(&c->speed_lag_um, p, out.drive_mN,
-                                       pose->x_um - c->last_x_um, pose->y_um - c->last_y_um,
-                                       speed_dt_us(c, p, pose), mamr_est_heading_bam(&c->est));
+    /* The speed loop (mamr_ctrl_pose_finish) reads the brakes of the interval this pose
+     * closes: kept before set_outputs switches them. */
+    c->speed_braked = (uint8_t)(c->brake1 || c->brake2);
+    c->law_drive_mN = out.drive_mN;
+    c->drive_mN = out.drive_mN; /* the speed loop's trim follows in mamr_ctrl_pose_finish */
     set_outputs(c, p, out.brake);
-    c->have_pose = 1;
     c->last_rx_us = now_us;
+    return 1;
+}
+
+void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
+{
+    /* Same sign as the sequence's (mamr_law.h); the speed loop keeps it. It runs (and
+     * integrates) in every mode, as the step always did; its force is the command only where
+     * set_outputs left the law's drive standing (the driving modes but EXCITE, whose command
+     * is the host's). */
+    int16_t f = mamr_ctrl_speed_loop(&c->speed_lag_um, p, c->law_drive_mN,
+                                     pose->x_um - c->last_x_um, pose->y_um - c->last_y_um,
+                                     speed_dt_us(c, p, pose), mamr_est_heading_bam(&c->est));
+    if (c->mode == MAMR_MODE_ALIGN || c->mode == MAMR_MODE_APPROACH_X) {
+        c->drive_mN = f;
+    }
+    c->have_pose = 1;
     c->last_t_us = pose->t_us;
     c->last_x_um = pose->x_um;
     c->last_y_um = pose->y_um;
-    return 1;
 }

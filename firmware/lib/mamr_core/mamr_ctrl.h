@@ -48,6 +48,8 @@ typedef struct {
      * reference speed since START [um, along its heading; clamped by the trim bound]. */
     int32_t speed_lag_um;
     uint32_t speed_free_t_us; /* capture time since which both brakes have been released [us] */
+    uint8_t speed_braked;   /* 1 = a brake was on over the interval this step closes */
+    int16_t law_drive_mN;   /* this step's drive before the speed loop's trim [mN] */
     /* No-progress watchdog: where the robot was when it last made progress. */
     uint8_t anchor_valid;   /* 0 = the next driving step sets the anchor */
     uint32_t anchor_t_us;   /* capture time of the anchor pose [us] */
@@ -89,9 +91,14 @@ static inline uint8_t mamr_ctrl_driving(const mamr_ctrl_t *c)
 /* Time passes: SAFE if driving and no valid pose for timeout_ms. */
 void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
 
-/* One pose: returns 1 if it was accepted and a control step ran, 0 if rejected (state kept). */
+/* One pose, in two calls. mamr_ctrl_pose returns 1 if the pose was accepted and a control
+ * step ran, 0 if it was rejected (state kept). On 1 the mode and the brakes are decided (the
+ * caller may switch the brakes at once); mamr_ctrl_pose_finish must follow with the same pose
+ * before the next one: it adds the speed loop's trim to the drive and keeps the pose as the
+ * previous one. Nothing the brakes depend on is left to the second call. */
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us);
+void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose);
 
 /* Algorithm 1 with a threshold band: new brake state (+1, 0, -1) from F and the previous
  * state. |F| >= on engages; an engaged side holds while |F| > off (off >= on: no hysteresis). */
