@@ -160,6 +160,8 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
     }
     int32_t tmax = p->v[MAMR_PARAM_SPEED_TRIM_MAX_MN];
     int32_t lag = *lag_um;
+    int32_t trim = 0; /* lag * gain / 1000 [mN], once lag is final */
+    uint8_t have_trim = 0;
     if (dt_us <= MAMR_EST_MAX_GAP_US) {
         /* Reference speed [mm/s]: |f| <= 32767 mN times <= 200 mm/s/N fits int32. Its path
          * over dt [um]: vref <= 6554 mm/s times dt <= 5e5 us < 2^32, and vref is at most
@@ -177,13 +179,20 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
         }
         int32_t next = mamr_clamp32(lag + ahead - moved, -MAMR_SPEED_LAG_MAX_UM,
                                     MAMR_SPEED_LAG_MAX_UM);
-        /* Anti-windup: no further integration while the correction is at its bound. */
-        if (mamr_abs32(mamr_div1000(next * gain)) <= tmax || mamr_abs32(next) < mamr_abs32(lag)) {
+        /* Anti-windup: no further integration while the correction is at its bound. The
+         * correction of the new lag is the output's, so it is computed once. */
+        int32_t next_trim = mamr_div1000(next * gain);
+        if (mamr_abs32(next_trim) <= tmax || mamr_abs32(next) < mamr_abs32(lag)) {
             lag = next;
             *lag_um = lag;
+            trim = next_trim;
+            have_trim = 1;
         }
     }
-    int32_t out = f + mamr_clamp32(mamr_div1000(lag * gain), -tmax, tmax);
+    if (!have_trim) {
+        trim = mamr_div1000(lag * gain);
+    }
+    int32_t out = f + mamr_clamp32(trim, -tmax, tmax);
     out = mamr_clamp32(out, 0, MAMR_DRIVE_LIMIT_MN);
     return (int16_t)(f_mN < 0 ? -out : out);
 }
