@@ -40,6 +40,7 @@ from figures_out import add_json_option, emit
 from mamr_codegen.inference import FloatInference
 from mamr_codegen.spec import load_spec
 from mamr_codegen.units import RAW_PER_UNIT, to_raw
+from mamr_host import avr_toolchain
 from mamr_host.pil import PilBoard
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,9 +48,10 @@ BASELINE = ROOT / "firmware" / "baseline"
 CORE = ROOT / "firmware" / "lib" / "mamr_core"
 INCLUDE = ROOT / "firmware" / "include"
 DEFAULT_OUT = ROOT / "build" / "bench" / "avr"
-# The firmware's compile flags (platformio.ini / mamr_host.firmware_build): -Os, sections, LTO.
-CFLAGS = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-g", "-std=gnu11", "-flto",
-          "-ffunction-sections", "-fdata-sections", "-Wall", "-Wextra", "-Werror"]
+# The firmware's compile flags (mamr_host.avr_toolchain: platformio.ini's board, -Os, sections,
+# LTO), warnings as errors.
+CFLAGS = [*avr_toolchain.mcu_flags(), *avr_toolchain.OPTIMISE, "-g", *avr_toolchain.C_STD,
+          "-flto", *avr_toolchain.SECTIONS, *avr_toolchain.WARNINGS]
 LDFLAGS = ["-Wl,--gc-sections", "-lm"]
 FUNCTIONS = {"lut": "mamr_lut_eval", "fis": "mamr_fis_eval", "fis_tabled": "mamr_fis_eval_tabled",
              "fis_per_term": "mamr_fis_eval_per_term"}

@@ -25,6 +25,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import avr_toolchain
 from .errors import UserError
 from .firmware_build_ini import read_env
 
@@ -34,25 +35,18 @@ CORE_DIR_REL = Path("firmware/lib/mamr_core")
 INCLUDE_DIR_REL = Path("firmware/include")
 SRC_DIR_REL = Path("firmware/src")
 
-#: Board id (platformio ``board``) -> MCU, clock, Arduino variant and board macro.
-BOARDS = {
-    "uno": ("atmega328p", 16000000, "standard", "ARDUINO_AVR_UNO"),
-    "nanoatmega328": ("atmega328p", 16000000, "eightanaloginputs", "ARDUINO_AVR_NANO"),
-}
-
 #: libgcc soft-float entry points: any of them in the image means float arithmetic was linked.
 SOFT_FLOAT = re.compile(r"^__(add|sub|mul|div|neg|cmp|eq|ne|lt|le|gt|ge|unord)sf3?$|"
                         r"^__(fix|fixuns)sf[sd]i$|^__float(un)?s[id]sf$|^__fp_\w+$|"
                         r"^(sin|cos|tan|atan2?|sqrt|pow|exp|log|floor|ceil|fmod|round|lround)f?$")
 
-# Flags Arduino's platform.txt uses for every compile (PlatformIO's atmelavr builder matches).
-_COMMON = ["-Os", "-g", "-ffunction-sections", "-fdata-sections", "-flto", "-MMD"]
-_CFLAGS = ["-std=gnu11", "-fno-fat-lto-objects"]
-_CXXFLAGS = ["-std=gnu++11", "-fpermissive", "-fno-exceptions", "-fno-threadsafe-statics",
-             "-Wno-error=narrowing"]
-_LDFLAGS = ["-Os", "-g", "-flto", "-fuse-linker-plugin", "-Wl,--gc-sections"]
-# Debian's Arduino core + avr-gcc 5.4: WString.cpp needs DECIMAL_DIG, which that libc lacks.
-_ARDUINO_EXTRA = ["-DDECIMAL_DIG=9", "-w"]
+# The toolchain definition (mamr_host.avr_toolchain): the Arduino platform's flags around
+# platformio.ini's own.
+_COMMON = avr_toolchain.COMMON
+_CFLAGS = avr_toolchain.CFLAGS
+_CXXFLAGS = avr_toolchain.CXXFLAGS
+_LDFLAGS = avr_toolchain.LDFLAGS
+_ARDUINO_EXTRA = avr_toolchain.ARDUINO_EXTRA
 
 
 @dataclass
@@ -178,7 +172,8 @@ def _core_float_refs(base: list[str], out_dir: Path) -> list[str]:
     refs: set[str] = set()
     for src in _sources(ROOT / CORE_DIR_REL):
         obj = out_dir / "core-check" / (src.stem + ".o")
-        cmd = [_tool("avr-gcc"), "-Os", "-std=gnu11", "-ffunction-sections", "-MMD"] + base
+        cmd = ([_tool("avr-gcc"), *avr_toolchain.OPTIMISE, *avr_toolchain.C_STD,
+                "-ffunction-sections", "-MMD"] + base)
         _compile(cmd, src, obj)
         refs |= set(float_symbols(obj, undefined_only=True))
     return sorted(refs)
@@ -188,14 +183,9 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
                    arduino_dir: Path | None = None, project_dir: Path = ROOT,
                    jobs: int | None = None) -> BuildResult:
     """Build the UNO image of platformio.ini's ``[env:<env>]`` offline; see the module doc."""
-    cfg = read_env(project_dir / "platformio.ini", env)
-    board = cfg.get("board", "")
-    if board not in BOARDS:
-        raise UserError(f"{project_dir / 'platformio.ini'} [env:{env}] board: expected one of "
-                        f"{', '.join(BOARDS)}, found {board!r}")
-    mcu, f_cpu, variant, board_macro = BOARDS[board]
-    mcu = cfg.get("board_build.mcu", mcu)
-    f_cpu = int(cfg.get("board_build.f_cpu", str(f_cpu)).rstrip("Ll"))
+    ini = project_dir / "platformio.ini"
+    cfg = read_env(ini, env)
+    mcu, _f_cpu, variant, _macro = avr_toolchain.board(env, ini)
     arduino = Path(arduino_dir or os.environ.get("MAMR_ARDUINO_AVR", DEFAULT_ARDUINO_AVR))
     core_src = arduino / "cores" / "arduino"
     if not (core_src / "Arduino.h").exists():
@@ -206,8 +196,8 @@ def build_firmware(env: str = "uno", out_dir: Path | None = None,
     # its own polled TWI master), which is what PlatformIO's dependency finder picks too.
     includes = [project_dir / INCLUDE_DIR_REL, project_dir / CORE_DIR_REL, core_src,
                 arduino / "variants" / variant, arduino / "libraries" / "EEPROM" / "src"]
-    base = [f"-mmcu={mcu}", f"-DF_CPU={f_cpu}L", "-DARDUINO=10807", f"-D{board_macro}",
-            "-DARDUINO_ARCH_AVR"] + [f"-I{p}" for p in includes]
+    base = (avr_toolchain.mcu_flags(env, ini) + avr_toolchain.arduino_defines(env, ini)
+            + [f"-I{p}" for p in includes])
     # As in PlatformIO: -I paths are replaced by the include list above, -Wl,... go to the link.
     user_flags = [f for f in cfg.build_flags if not f.startswith(("-I", "-Wl,"))]
     link_flags = [f for f in cfg.build_flags if f.startswith("-Wl,")]

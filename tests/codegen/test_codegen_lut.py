@@ -223,10 +223,13 @@ def test_grid_nodes_are_mirrored_and_span_the_universe(paper_lut, paper_spec):
 
 @pytest.mark.skipif(shutil.which("avr-gcc") is None, reason="avr-gcc not installed")
 def test_avr_build_is_clean_small_and_divide_free(tmp_path):
+    from mamr_host import avr_toolchain
+
     obj = tmp_path / "mamr_lut.o"
     flags = [f for f in C_FLAGS if f != "-pedantic"]
     subprocess.run(
-        ["avr-gcc", "-mmcu=atmega328p", "-Os", *flags, f"-I{INCLUDE}", f"-I{CORE}", "-c", str(CORE / "mamr_lut.c"), "-o", str(obj)],
+        ["avr-gcc", *avr_toolchain.mcu_flags(), *avr_toolchain.OPTIMISE, *flags, f"-I{INCLUDE}",
+         f"-I{CORE}", "-c", str(CORE / "mamr_lut.c"), "-o", str(obj)],
         check=True, capture_output=True, text=True,
     )
     symbols = subprocess.run(["avr-nm", "-u", str(obj)], check=True, capture_output=True, text=True).stdout

@@ -8,7 +8,7 @@ import shutil
 
 import pytest
 
-from mamr_host import firmware_build
+from mamr_host import avr_toolchain, firmware_build
 from mamr_host.cli import main as cli_main
 
 pytestmark = pytest.mark.skipif(
@@ -55,8 +55,8 @@ def test_float_detector_detects_float(tmp_path):
     src = tmp_path / "f.c"
     src.write_text("float g(float a, float b) { return a * b + (float)(long)a; }\n")
     obj = tmp_path / "f.o"
-    firmware_build._run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-c", str(src), "-o", str(obj)],
-                        "compile")
+    firmware_build._run(["avr-gcc", *avr_toolchain.mcu_flags(), *avr_toolchain.OPTIMISE, "-c",
+                         str(src), "-o", str(obj)], "compile")
     assert {"__mulsf3", "__addsf3"} <= set(firmware_build.float_symbols(obj, undefined_only=True))
 
 
@@ -79,3 +79,20 @@ def test_cli_exit_status_follows_the_budgets(tmp_path, capsys):
 def test_cli_names_a_missing_env(capsys):
     assert cli_main(["firmware", "build", "--env", "mega"]) == 2
     assert "no [env:mega]" in capsys.readouterr().err
+
+
+def test_one_avr_toolchain_definition():
+    # MCU and clock come from platformio.ini's board through mamr_host.avr_toolchain; no other
+    # build, test or benchmark spells them (test_pil_bare's other-MCU image is the exception it
+    # means to be).
+    root = firmware_build.ROOT
+    assert avr_toolchain.mcu_flags() == ["-mmcu=atmega328p", "-DF_CPU=16000000L"]
+    spelled = []
+    for folder in ("host", "tests", "benchmarks", "scripts", "firmware"):
+        for path in (root / folder).rglob("*.py"):
+            if path.name in ("avr_toolchain.py", "test_pil_bare.py", "test_avr_build.py"):
+                continue
+            text = path.read_text()
+            if re.search(r"-mmcu=atmega|-DF_CPU=\d", text):
+                spelled.append(str(path.relative_to(root)))
+    assert spelled == [], f"AVR flags spelled outside mamr_host/avr_toolchain.py: {spelled}"

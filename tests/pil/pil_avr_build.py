@@ -14,13 +14,16 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from mamr_host import avr_toolchain
+from mamr_host.firmware_build import DEFAULT_ARDUINO_AVR as ARDUINO
+
 FIXTURES = Path(__file__).with_name("fixtures")
-ARDUINO = Path("/usr/share/arduino/hardware/arduino/avr")
-MCU_FLAGS = ["-mmcu=atmega328p", "-DF_CPU=16000000L"]
-# Debian's core with avr-gcc 5.4 needs DECIMAL_DIG for WString.cpp.
-ARDUINO_DEFS = ["-DARDUINO=10807", "-DARDUINO_AVR_UNO", "-DARDUINO_ARCH_AVR", "-DDECIMAL_DIG=9"]
-COMMON = ["-Os", "-ffunction-sections", "-fdata-sections"]
-CXX_FLAGS = ["-std=gnu++11", "-fno-exceptions", "-fno-threadsafe-statics", "-fpermissive"]
+# The toolchain definition (mamr_host.avr_toolchain): platformio.ini's default board, the
+# firmware's optimisation and sections (no LTO: the fixtures are small), Arduino's macros.
+MCU_FLAGS = avr_toolchain.mcu_flags()
+ARDUINO_DEFS = [*avr_toolchain.arduino_defines(), *avr_toolchain.ARDUINO_LIBC_FIX]
+COMMON = [*avr_toolchain.OPTIMISE, *avr_toolchain.SECTIONS]
+CXX_FLAGS = avr_toolchain.CXX_STD
 
 
 def missing_tools() -> str | None:
@@ -94,12 +97,13 @@ def build_sketch(name: str, cache_dir: Path) -> Path:
                 i, s = i_s
                 obj = str(Path(objdir) / f"{i:02d}-{s.name}.o")
                 if s.suffix == ".c":
-                    _run(["avr-gcc", *flags, "-std=gnu11", "-c", str(s), "-o", obj])
+                    _run(["avr-gcc", *flags, *avr_toolchain.C_STD, "-c", str(s), "-o", obj])
                 else:
                     _run(["avr-g++", *flags, *CXX_FLAGS, "-c", str(s), "-o", obj])
                 return obj
             with ThreadPoolExecutor(max_workers=2) as pool:
                 objs = list(pool.map(compile_one, enumerate(sources)))
-            _run(["avr-gcc", *MCU_FLAGS, "-Os", "-Wl,--gc-sections", "-o", tmp, *objs, "-lm"])
+            _run(["avr-gcc", *MCU_FLAGS, *avr_toolchain.OPTIMISE, "-Wl,--gc-sections", "-o", tmp,
+                  *objs, "-lm"])
 
     return _atomic_link(out, link)

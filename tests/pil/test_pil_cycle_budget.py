@@ -22,9 +22,14 @@ from pathlib import Path
 
 import pytest
 
+from mamr_host.avr_toolchain import program_flags
+
 ROOT = Path(__file__).resolve().parents[2]
 CORE = ROOT / "firmware/lib/mamr_core"
 INCLUDE = ROOT / "firmware/include"
+# The seam checks' AVR programs: the toolchain definition's flags for a bare program
+# (platformio.ini's board, the firmware's -Os and C standard, warnings as errors).
+AVR_PROGRAM_FLAGS = program_flags()
 
 # Two short closed-loop runs, between them every mode that runs the lookup: 8 s of full_parking
 # (ALIGN with brake decisions both ways) and 5 s from just behind the goal (ALIGN, APPROACH_X,
@@ -349,8 +354,7 @@ def test_lookup_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
 
     (tmp_path / "port_check.c").write_text(PORT_CHECK)
     (tmp_path / "port_main.c").write_text(PORT_MAIN)
-    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
-             f"-I{CORE}", f"-I{INCLUDE}"]
+    flags = [*AVR_PROGRAM_FLAGS, f"-I{CORE}", f"-I{INCLUDE}"]
     objs = []
     for name, defs in (("asm", []), ("c", ["-DMAMR_LUT_PORTABLE"])):
         obj = tmp_path / f"port_{name}.o"
@@ -418,8 +422,7 @@ def test_crc_port_seam_table_and_asm_equal_the_portable_fold_on_the_avr(harness,
     from mamr_host.pil import PilBoard
 
     (tmp_path / "crc_main.c").write_text(CRC_MAIN)
-    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
-             f"-I{CORE}", f"-I{INCLUDE}"]
+    flags = [*AVR_PROGRAM_FLAGS, f"-I{CORE}", f"-I{INCLUDE}"]
     objs = []
     for name, defs in (("table", []), ("fold", ["-DMAMR_CRC_PORTABLE", *CRC_RENAME])):
         obj = tmp_path / f"frame_{name}.o"
@@ -511,8 +514,7 @@ def test_division_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
 
     (tmp_path / "div_check.c").write_text(DIV_CHECK)
     (tmp_path / "div_main.c").write_text(DIV_MAIN)
-    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
-             f"-I{CORE}", f"-I{INCLUDE}"]
+    flags = [*AVR_PROGRAM_FLAGS, f"-I{CORE}", f"-I{INCLUDE}"]
     objs = []
     for name, defs in (("asm", []), ("c", ["-DMAMR_FIX_PORTABLE"])):
         obj = tmp_path / f"div_{name}.o"
