@@ -1,4 +1,5 @@
-"""Suite-wide guard: tests write into tmp_path, never into the checkout.
+"""Suite-wide guard: tests write into tmp_path, never into the checkout; and the one way tests
+load a benchmarks/ script (``bench_module``).
 
 A command run with its default output names (``sweep.png``, ``sweep.csv``) from the repository
 root leaves a file there that then gets committed by mistake (sweep.png was, twice). This hook
@@ -7,6 +8,8 @@ lists the root before and after the session and fails the run if a test left som
 
 from __future__ import annotations
 
+import importlib
+import sys
 from pathlib import Path
 
 import pytest
@@ -39,3 +42,20 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
             tr.write_line(msg, red=True)
         else:
             print(msg)
+
+
+def _load_benchmark(name: str):
+    """benchmarks/<name>.py as a module. benchmarks/ is a folder of scripts, not a package (they
+    import each other by name), so it is on sys.path only while the import runs."""
+    folder = str(ROOT / "benchmarks")
+    sys.path.insert(0, folder)
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(folder)
+
+
+@pytest.fixture(scope="session")
+def bench_module():
+    """``bench_module("firmware_pil")``: a benchmarks/ script's module (see _load_benchmark)."""
+    return _load_benchmark

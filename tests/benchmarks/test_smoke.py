@@ -5,12 +5,10 @@ only have to be positive). The full run is `python3 benchmarks/run_all.py`."""
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
 ARDUINO = Path("/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h")
 
 
@@ -26,16 +24,11 @@ def _missing() -> str | None:
 
 
 @pytest.fixture(scope="module")
-def run_all():
+def run_all(bench_module):
     reason = _missing()
     if reason:
         pytest.skip(f"benchmarks need the AVR toolchain and simavr: {reason}")
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import run_all as module
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return module
+    return bench_module("run_all")
 
 
 @pytest.fixture(scope="module")
@@ -102,12 +95,8 @@ def test_results_markdown_renders(run_all, results):
         assert heading in text
 
 
-def test_fis_header_is_emitted_from_the_spec():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import fis_header
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+def test_fis_header_is_emitted_from_the_spec(bench_module):
+    fis_header = bench_module("fis_header")
     from mamr_codegen.spec import load_spec
 
     spec = load_spec(fis_header.DEFAULT_SPEC)

@@ -2,18 +2,9 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def test_batch_speed_tiny():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import batch_speed
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+def test_batch_speed_tiny(bench_module):
+    batch_speed = bench_module("batch_speed")
     assert len(batch_speed.starts(1000)) == 1000
     assert len(set(batch_speed.starts(1000))) == 1000
     r = batch_speed.measure(n_starts=4, duration=1.0, n_single=2)

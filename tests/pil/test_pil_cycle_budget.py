@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import re
 import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -107,22 +106,13 @@ def budget() -> dict[str, int]:
     return BUDGETS[layout]
 
 
-def _bench():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import control_step_cycles
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return control_step_cycles
-
-
 @pytest.fixture(scope="module", params=sorted(RUNS))
-def run(request, firmware_elfs):
+def run(request, firmware_elfs, bench_module):
     """(step cycles as benchmarks/control_step_cycles.step_cycles gives them, history,
     telemetry) of one run."""
     from mamr_host.scenarios import get_scenario
 
-    bench = _bench()
+    bench = bench_module("control_step_cycles")
     what, duration = RUNS[request.param]
     scenario = (get_scenario(what) if isinstance(what, str) else
                 get_scenario("full_parking").with_overrides(name=request.param, c0=what))
@@ -288,6 +278,68 @@ def test_integer_shortcuts_equal_the_plain_arithmetic(tmp_path):
     assert out.returncode == 0, out.stdout
 
 
+# ---------------------------------------------------------------- the port seams, on the AVR
+# Each seam check builds one source twice for the AVR (the AVR form and the portable C, told
+# apart by -D flags), links both with a main program that runs them against each other and
+# sends (mismatches, cases checked) as two little-endian uint32 over the UART (SEAM_IO), and
+# runs it.
+SEAM_IO = textwrap.dedent(r"""
+    #include <avr/interrupt.h>
+    #include <avr/io.h>
+    #include <avr/sleep.h>
+    #include <stdint.h>
+    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
+    /* TX at 1 MBd (U2X, UBRR 0): the PIL board reads what comes. */
+    static void seam_begin(void)
+    {
+        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
+        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+    }
+    /* Send the two counts, let the last byte leave, and stop the CPU (the board sees "done"). */
+    static void seam_report(uint32_t bad, uint32_t checked)
+    {
+        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
+        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
+        put('\n'); put('\n');
+        while (!(UCSR0A & _BV(UDRE0))) {}
+        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
+        for (;;) {}
+    }
+""")
+
+
+def _build_seam_check(tmp_path, name: str, main: str, source, variants) -> tuple[Path, list[str]]:
+    """-> (ELF, the two objects); ``source`` is a Path or C text, ``variants`` two
+    (suffix, -D flags) pairs."""
+    if isinstance(source, str):
+        (tmp_path / f"{name}_check.c").write_text(source)
+        source = tmp_path / f"{name}_check.c"
+    (tmp_path / f"{name}_main.c").write_text(SEAM_IO + main)
+    flags = [*AVR_PROGRAM_FLAGS, f"-I{CORE}", f"-I{INCLUDE}"]
+    objs = []
+    for suffix, defs in variants:
+        obj = tmp_path / f"{name}_{suffix}.o"
+        subprocess.run(["avr-gcc", *flags, *defs, "-c", str(source), "-o", str(obj)],
+                       check=True, capture_output=True, text=True)
+        objs.append(str(obj))
+    elf = tmp_path / f"{name}.elf"
+    subprocess.run(["avr-gcc", *flags, str(tmp_path / f"{name}_main.c"), *objs, "-o", str(elf)],
+                   check=True, capture_output=True, text=True)
+    return elf, objs
+
+
+def _run_seam_check(elf: Path, max_cycles: int) -> tuple[int, int]:
+    """Run a seam check's ELF to its end on the PIL board -> (mismatches, cases checked)."""
+    from mamr_host.pil import PilBoard
+
+    with PilBoard(elf, pca9685_addr=None) as board:
+        while not board.halted and board.cycle < max_cycles:
+            board.run_cycles(5_000_000)
+        assert board.state == "done"
+        out = board.read()
+    return int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
+
+
 # ---------------------------------------------------------------- the lookup's port seam
 # mamr_lut_port.h: on the AVR inline MUL / MULSU / LPM, elsewhere portable C. Both are built for
 # the AVR here (the C with MAMR_LUT_PORTABLE) and compared on every byte pair and every knot and
@@ -325,11 +377,9 @@ PORT_MAIN = textwrap.dedent(r"""
         -1, -2, -3, -4, -5, -6, -7, -8, -9, -10, -11, -12, -13, -14, -15, -16};
     static const uint16_t words[16] PROGMEM = {
         0, 1, 255, 256, 257, 4095, 4096, 65535, 65280, 511, 512, 1000, 2175, 2176, 30000, 12345};
-    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
     int main(void)
     {
-        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
-        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+        seam_begin();
         uint32_t bad = 0, checked = 0;
         for (uint16_t a = 0; a < 256; a++)
             for (uint16_t b = 0; b < 256; b++) {
@@ -339,40 +389,18 @@ PORT_MAIN = textwrap.dedent(r"""
             }
         for (uint8_t i = 0; i < 63; i++, checked++) bad += asm_pair(&bytes[i]) != c_pair(&bytes[i]);
         for (uint8_t i = 0; i < 15; i++, checked++) bad += asm_knot(&words[i]) != c_knot(&words[i]);
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
-        put('\n'); put('\n');
-        while (!(UCSR0A & _BV(UDRE0))) {}
-        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
-        for (;;) {}
+        seam_report(bad, checked);
     }
 """)
 
 
 def test_lookup_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
-    from mamr_host.pil import PilBoard
-
-    (tmp_path / "port_check.c").write_text(PORT_CHECK)
-    (tmp_path / "port_main.c").write_text(PORT_MAIN)
-    flags = [*AVR_PROGRAM_FLAGS, f"-I{CORE}", f"-I{INCLUDE}"]
-    objs = []
-    for name, defs in (("asm", []), ("c", ["-DMAMR_LUT_PORTABLE"])):
-        obj = tmp_path / f"port_{name}.o"
-        subprocess.run(["avr-gcc", *flags, *defs, "-c", str(tmp_path / "port_check.c"), "-o", str(obj)],
-                       check=True, capture_output=True, text=True)
-        objs.append(str(obj))
-    elf = tmp_path / "port.elf"
-    subprocess.run(["avr-gcc", *flags, str(tmp_path / "port_main.c"), *objs, "-o", str(elf)],
-                   check=True, capture_output=True, text=True)
+    elf, _objs = _build_seam_check(tmp_path, "port", PORT_MAIN, PORT_CHECK,
+                                   (("asm", []), ("c", ["-DMAMR_LUT_PORTABLE"])))
     disasm = subprocess.run(["avr-objdump", "-d", str(elf)], check=True, capture_output=True, text=True).stdout
     asm_uu = disasm.split("<asm_uu>:")[1].split("\n\n")[0]
     assert "mul\t" in asm_uu and "__mul" not in asm_uu  # the AVR side really is the instruction
-    with PilBoard(elf, pca9685_addr=None) as board:
-        while not board.halted and board.cycle < 200_000_000:
-            board.run_cycles(5_000_000)
-        assert board.state == "done"
-        out = board.read()
-    bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
+    bad, checked = _run_seam_check(elf, 200_000_000)
     assert checked == 2 * 65536 + 63 + 15
     assert bad == 0, f"{bad} of {checked} results differ between the AVR assembly and the C"
 
@@ -394,11 +422,9 @@ CRC_MAIN = textwrap.dedent(r"""
     uint16_t c_crc16(const uint8_t *, uint16_t);
     uint16_t c_crc16_update(uint16_t, uint8_t);
     static uint8_t buf[300];
-    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
     int main(void)
     {
-        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
-        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+        seam_begin();
         uint32_t bad = 0, checked = 0;
         uint16_t c = 0;
         do {
@@ -408,39 +434,18 @@ CRC_MAIN = textwrap.dedent(r"""
         uint16_t s = 12345;
         for (uint16_t i = 0; i < sizeof buf; i++) { s = (uint16_t)(s * 25173u + 13849u); buf[i] = (uint8_t)(s >> 8); }
         for (uint16_t n = 0; n <= sizeof buf; n++, checked++) bad += mamr_crc16(buf, n) != c_crc16(buf, n);
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
-        put('\n'); put('\n');
-        while (!(UCSR0A & _BV(UDRE0))) {}
-        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
-        for (;;) {}
+        seam_report(bad, checked);
     }
 """)
 
 
 def test_crc_port_seam_table_and_asm_equal_the_portable_fold_on_the_avr(harness, tmp_path):
-    from mamr_host.pil import PilBoard
-
-    (tmp_path / "crc_main.c").write_text(CRC_MAIN)
-    flags = [*AVR_PROGRAM_FLAGS, f"-I{CORE}", f"-I{INCLUDE}"]
-    objs = []
-    for name, defs in (("table", []), ("fold", ["-DMAMR_CRC_PORTABLE", *CRC_RENAME])):
-        obj = tmp_path / f"frame_{name}.o"
-        subprocess.run(["avr-gcc", *flags, *defs, "-c", str(CORE / "mamr_frame.c"), "-o", str(obj)],
-                       check=True, capture_output=True, text=True)
-        objs.append(str(obj))
-    elf = tmp_path / "crc.elf"
-    subprocess.run(["avr-gcc", *flags, str(tmp_path / "crc_main.c"), *objs, "-o", str(elf)],
-                   check=True, capture_output=True, text=True)
+    elf, _objs = _build_seam_check(tmp_path, "crc", CRC_MAIN, CORE / "mamr_frame.c",
+                                   (("table", []), ("fold", ["-DMAMR_CRC_PORTABLE", *CRC_RENAME])))
     symbols = subprocess.run(["avr-nm", str(elf)], check=True, capture_output=True, text=True).stdout
     table = next(int(line.split()[0], 16) for line in symbols.splitlines() if line.endswith(" mamr_crc16_table"))
     assert table % 256 == 0  # the assembly loop indexes it with one register
-    with PilBoard(elf, pca9685_addr=None) as board:
-        while not board.halted and board.cycle < 400_000_000:
-            board.run_cycles(5_000_000)
-        assert board.state == "done"
-        out = board.read()
-    bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
+    bad, checked = _run_seam_check(elf, 400_000_000)
     assert checked == 65536 + 301
     assert bad == 0, f"{bad} of {checked} CRCs differ between the AVR table and the portable fold"
 
@@ -470,11 +475,9 @@ DIV_MAIN = textwrap.dedent(r"""
     int32_t asm_gain(int32_t, int32_t, uint32_t), c_gain(int32_t, int32_t, uint32_t);
     static uint32_t rng = 2463534242u;
     static uint32_t next(void) { rng ^= rng << 13; rng ^= rng >> 17; rng ^= rng << 5; return rng; }
-    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
     int main(void)
     {
-        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
-        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+        seam_begin();
         uint32_t bad = 0, checked = 0;
         for (uint32_t d = 1; d < 65536u; d += 257u) {     /* each divisor's edges */
             uint32_t xs[4] = {0, ((d - 1) << 16) | 0xFFFFu, (d - 1) << 16, d * 3u};
@@ -499,40 +502,19 @@ DIV_MAIN = textwrap.dedent(r"""
             want = want > MAMR_GAIN_Q18_CAP ? MAMR_GAIN_Q18_CAP : want < -MAMR_GAIN_Q18_CAP ? -MAMR_GAIN_Q18_CAP : want;
             bad += mamr_gain_q18_wide(b, r, d) != (int32_t)want;
         }
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
-        put('\n'); put('\n');
-        while (!(UCSR0A & _BV(UDRE0))) {}
-        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
-        for (;;) {}
+        seam_report(bad, checked);
     }
 """)
 
 
 def test_division_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
-    from mamr_host.pil import PilBoard
-
-    (tmp_path / "div_check.c").write_text(DIV_CHECK)
-    (tmp_path / "div_main.c").write_text(DIV_MAIN)
-    flags = [*AVR_PROGRAM_FLAGS, f"-I{CORE}", f"-I{INCLUDE}"]
-    objs = []
-    for name, defs in (("asm", []), ("c", ["-DMAMR_FIX_PORTABLE"])):
-        obj = tmp_path / f"div_{name}.o"
-        subprocess.run(["avr-gcc", *flags, *defs, f"-DDIV={name}_div", f"-DGAIN={name}_gain", "-c",
-                        str(tmp_path / "div_check.c"), "-o", str(obj)],
-                       check=True, capture_output=True, text=True)
-        objs.append(str(obj))
-    elf = tmp_path / "div.elf"
-    subprocess.run(["avr-gcc", *flags, str(tmp_path / "div_main.c"), *objs, "-o", str(elf)],
-                   check=True, capture_output=True, text=True)
+    elf, objs = _build_seam_check(
+        tmp_path, "div", DIV_MAIN, DIV_CHECK,
+        [(n, [*defs, f"-DDIV={n}_div", f"-DGAIN={n}_gain"])
+         for n, defs in (("asm", []), ("c", ["-DMAMR_FIX_PORTABLE"]))])
     code = [subprocess.run(["avr-objdump", "-d", o], check=True, capture_output=True, text=True)
             .stdout.split("<mamr_udiv16_step>:")[1].split("\n\n")[0] for o in objs]
     assert code[0] != code[1]  # the two sides really are two implementations
-    with PilBoard(elf, pca9685_addr=None) as board:
-        while not board.halted and board.cycle < 400_000_000:
-            board.run_cycles(5_000_000)
-        assert board.state == "done"
-        out = board.read()
-    bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
+    bad, checked = _run_seam_check(elf, 400_000_000)
     assert checked == 4 * 255 + 20000 + 5000 + 3000
     assert bad == 0, f"{bad} of {checked} results differ between the AVR assembly and the C"

@@ -12,21 +12,11 @@ Rates and budgets here are measured figures (benchmarks/RESULTS.md), not timers.
 from __future__ import annotations
 
 import re
-import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _firmware_pil():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import firmware_pil
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return firmware_pil
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +34,8 @@ CASES = [("uno_500k", 500_000, 900), ("uno_1m", 1_000_000, 1000)]
 
 
 @pytest.mark.parametrize(("env", "baud", "rate"), CASES)
-def test_fast_build_answers_every_pose(fast_elfs, env, baud, rate):
-    fp = _firmware_pil()
+def test_fast_build_answers_every_pose(fast_elfs, bench_module, env, baud, rate):
+    fp = bench_module("firmware_pil")
     assert fp.env_baud(env) == baud
     r = fp.rate_ok(str(fast_elfs[env]), rate, 300)
     assert r["lost_rx_bytes"] == 0 and r["pose_gaps"] == 0, r
