@@ -308,10 +308,35 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
     }
 }
 
+/* Decoded length of a POSE frame once its capture time and yaw are in: four byte-times (valid
+ * flag, CRC, delimiter) before the frame ends. */
+#define POSE_YAW_IN_LEN (MAMR_FRAME_HEADER_LEN + MAMR_POSE_YAW_BAM_OFS + 2u)
+MAMR_STATIC_ASSERT(MAMR_POSE_T_US_OFS + 4u <= MAMR_POSE_YAW_BAM_OFS + 2u &&
+                       MAMR_POSE_YAW_BAM_OFS + 2u <= MAMR_MSG_POSE_LEN,
+                   pose_time_and_yaw_arrive_before_the_frame_ends);
+
+/* A POSE frame's capture time and yaw are in: work ahead on the heading tracker, so that less
+ * is left between the frame's end and the brakes. Exact: the step takes the result only if its
+ * inputs are the same then (mamr_ctrl_pose_prepare). */
+static MAMR_NOINLINE void pose_yaw_in(mamr_core_t *self)
+{
+    const uint8_t *body = self->rx.buf + MAMR_FRAME_HEADER_LEN;
+    mamr_ctrl_pose_prepare(&self->ctrl, &self->params, mamr_get_u32le(body + MAMR_POSE_T_US_OFS),
+                           mamr_get_u16le(body + MAMR_POSE_YAW_BAM_OFS));
+}
+
 void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t now_us)
 {
     for (uint16_t i = 0; i < n; i++) {
-        switch (mamr_frame_rx_byte(&self->rx, bytes[i])) {
+        uint8_t event = mamr_frame_rx_byte(&self->rx, bytes[i]);
+        if (event == MAMR_FRAME_NONE) {
+            if (self->rx.len == POSE_YAW_IN_LEN && self->rx.buf[0] == MAMR_MSG_POSE &&
+                !self->ctrl.est_memo.valid) {
+                pose_yaw_in(self);
+            }
+            continue;
+        }
+        switch (event) {
         case MAMR_FRAME_OK:
             /* Time first, so a frame that arrives after a silent gap still finds the robot
              * SAFE even if the HAL never polled in between. Once per frame, not per call: a
@@ -332,6 +357,7 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
         default:
             break;
         }
+        self->ctrl.est_memo.valid = 0; /* work ahead is for the frame that just ended only */
     }
 }
 

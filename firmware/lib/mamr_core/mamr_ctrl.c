@@ -412,6 +412,54 @@ static uint32_t speed_dt_us(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_m
     return dt;
 }
 
+/* The tracker's known input over the interval this pose closes: the brakes as they were, only
+ * while driving (a robot at rest with its brakes off, IDLE, may be pushed by hand). */
+static int16_t est_coast_q8(const mamr_ctrl_t *c, const mamr_params_t *p)
+{
+    return (int16_t)(mamr_ctrl_driving(c) && !c->brake1 && !c->brake2
+                         ? p->v[MAMR_PARAM_EST_COAST_Q8] : 256);
+}
+
+/* True if two tracker states are the same, field by field. */
+static uint8_t est_same(const mamr_est_t *a, const mamr_est_t *b)
+{
+    return a->heading_q16 == b->heading_q16 && a->rate_q8 == b->rate_q8 &&
+           a->primed == b->primed;
+}
+
+void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
+                            uint16_t yaw_bam)
+{
+    mamr_est_memo_t *m = &c->est_memo;
+    if (c->have_pose) {
+        m->before = c->est;
+    } else {
+        mamr_est_reset(&m->before); /* as mamr_ctrl_pose restarts it after a gap */
+    }
+    m->yaw_bam = yaw_bam;
+    m->dt_us = (uint32_t)(t_us - c->last_t_us);
+    m->coast_q8 = est_coast_q8(c, p);
+    m->after = m->before;
+    mamr_est_update(&m->after, m->yaw_bam, m->dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
+                    p->v[MAMR_PARAM_EST_BETA_Q16], m->coast_q8);
+    m->valid = 1;
+}
+
+/* The tracker's update for this pose: the memo's result when it was computed from the same
+ * inputs (the same function of the same values), else computed now. */
+static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, uint32_t dt_us)
+{
+    const mamr_est_memo_t *m = &c->est_memo;
+    int16_t coast = est_coast_q8(c, p);
+    if (m->valid && m->yaw_bam == yaw_bam && m->dt_us == dt_us && m->coast_q8 == coast &&
+        est_same(&m->before, &c->est)) {
+        c->est = m->after;
+        return;
+    }
+    mamr_est_update(&c->est, yaw_bam, dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
+                    p->v[MAMR_PARAM_EST_BETA_Q16], coast);
+}
+
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us)
 {
@@ -428,12 +476,7 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     if (!c->have_pose) {
         mamr_est_reset(&c->est); /* a pose after a gap restarts the tracker */
     }
-    /* The brakes as they were over the interval this pose closes: the tracker's known input.
-     * Only while driving: a robot at rest with its brakes off (IDLE) may be pushed by hand. */
-    int32_t coast = mamr_ctrl_driving(c) && !c->brake1 && !c->brake2
-                        ? p->v[MAMR_PARAM_EST_COAST_Q8] : 256;
-    mamr_est_update(&c->est, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us),
-                    p->v[MAMR_PARAM_EST_ALPHA_Q8], p->v[MAMR_PARAM_EST_BETA_Q16], coast);
+    est_step(c, p, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us));
     c->err.de_theta_bam_s = mamr_sat16(-(int32_t)mamr_est_rate_bam_s(&c->est));
     c->err.e_theta_bam = mamr_bam_diff((uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM],
                                        mamr_est_heading_bam(&c->est));

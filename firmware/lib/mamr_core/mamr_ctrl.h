@@ -25,6 +25,18 @@ typedef struct {
 /* Largest drive force the controller commands [mN] (the drive parameters' range). */
 #define MAMR_DRIVE_LIMIT_MN 20000
 
+/* One heading-tracker update computed ahead (mamr_ctrl_pose_prepare): the inputs it was
+ * computed from and its result. mamr_ctrl_pose takes the result only when its own inputs are
+ * the same, so the memo changes when the work is done, never what it gives. */
+typedef struct {
+    uint8_t valid;        /* 1 = the fields below hold a computed update */
+    uint16_t yaw_bam;     /* measured yaw it was given [BAM] */
+    uint32_t dt_us;       /* capture interval it was given [us] */
+    int16_t coast_q8;     /* known input it was given [1/256] (0..256) */
+    mamr_est_t before;    /* tracker state it started from */
+    mamr_est_t after;     /* tracker state it produced */
+} mamr_est_memo_t;
+
 /* Controller state. Zeroed by mamr_ctrl_init; no hidden globals. */
 typedef struct {
     /* Actuator commands, valid in every mode. */
@@ -37,6 +49,7 @@ typedef struct {
     int8_t dir;             /* drive direction of this ALIGN: +1 forward, -1 backward, 0 unset */
     mamr_law_t law;         /* the turn-command law's memory */
     mamr_est_t est;         /* heading tracker */
+    mamr_est_memo_t est_memo; /* its next update, computed ahead while a POSE frame arrives */
     uint8_t have_pose;      /* 1 = last_* below describe an accepted pose */
     uint8_t converged;      /* 1 = y and theta inside their bands since converged_since_us */
     uint32_t converged_since_us; /* capture time of the pose convergence began [us, host clock] */
@@ -99,6 +112,15 @@ void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us);
 void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose);
+
+/* Work ahead for a pose whose frame has not ended yet (its capture time and yaw are in, the
+ * rest is still arriving): compute the heading tracker's update mamr_ctrl_pose would make for
+ * them now, into c->est_memo. Changes nothing else. mamr_ctrl_pose uses the memo only if its
+ * tracker inputs (state, yaw, interval, known input) turn out the same, with the same
+ * parameters: the caller clears est_memo.valid when the frame ends, and parameters change only
+ * between frames. */
+void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
+                            uint16_t yaw_bam);
 
 /* Algorithm 1 with a threshold band: new brake state (+1, 0, -1) from F and the previous
  * state. |F| >= on engages; an engaged side holds while |F| > off (off >= on: no hysteresis). */
