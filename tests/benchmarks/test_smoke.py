@@ -104,3 +104,21 @@ def test_fis_header_is_emitted_from_the_spec(bench_module):
     assert f"#define MAMR_FIS_N_RULES {len(spec.rules)}" in text
     assert f"0x{spec.hash:08X}" in text
     assert text.count("FIS_SIGMF") + text.count("FIS_GAUSSMF") >= len(spec.output.terms)
+
+
+def test_compiler_note_names_the_compiler_of_each_avr_figure(bench_module):
+    # RESULTS.md says which compiler measured every AVR figure, also when the micro-benchmark
+    # and the firmware figures come from runs on different toolchains.
+    run_all = bench_module("run_all")
+    old = {"avr_gcc": "avr-gcc (GCC) 5.4.0", "arduino_core": "1.8.7", "date_utc": "d1",
+           "commit": "a"}
+    new = {"avr_gcc": "avr-gcc (GCC) 7.3.0", "arduino_core": "1.8.19", "date_utc": "d2",
+           "commit": "b"}
+    same = {"machine": old}
+    assert "Every AVR figure here was measured on the offline build: avr-gcc (GCC) 5.4.0" in \
+        run_all._compiler_note(same)
+    mixed = {"machine": old, "partial": {"measured": ["firmware"], "machine": new}}
+    note = run_all._compiler_note(mixed)
+    assert "micro-benchmark with avr-gcc (GCC) 5.4.0" in note
+    assert "in the loop with avr-gcc (GCC) 7.3.0 and Arduino core 1.8.19" in note
+    assert "(avr_micro)" in run_all._compilers_short(mixed)

@@ -80,13 +80,24 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  lookup 492 (mean 388); rx call 6,233 (mean 5,173 in ALIGN, 5,995 in
 #                  APPROACH_X); rx + tx 8,149 (mean 6,711); pose->brake 5,651 (mean 4,366);
 #                  flash 24,108 B (468 B under the 24,576 B budget), RAM 856 B
+#   then issue 19 again (this tree): libgcc's 64-bit routines out (the tracker's wide gain in
+#                  32 bits), the speed loop's trim, its interval and the pose bookkeeping after
+#                  the brake hook (mamr_ctrl_pose_finish), the lag's correction computed once,
+#                  and the tracker's update worked out ahead while the frame's last four bytes
+#                  arrive (memo keyed by its inputs): 40 s full_parking max (mean): lookup 500
+#                  (388); rx call 5,111 (3,880; 4,190 in ALIGN, 4,926 in APPROACH_X); rx + tx
+#                  7,017 (5,808); pose->brake 3,136 (2,703); near_goal: rx call 5,097, rx + tx
+#                  7,036, pose->brake 2,578. The work ahead runs inside one received byte's rx
+#                  call (those now reach ~2,030 cycles, mean 258 over all bytes). Flash 23,894 B,
+#                  RAM 886 B. Budgets: these maxima + ~3 % (the lookup's max moved by where an
+#                  interrupt fell: the table code is unchanged).
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 510, "lut_mean": 400, "step_rx": 6_420, "step": 8_390, "brake": 5_820},
+    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_270, "step": 7_250, "brake": 3_230},
 }
 
 

@@ -222,7 +222,8 @@ static inline int32_t mamr_gain_q18_wide(uint16_t b, int32_t r, uint32_t d)
 {
     uint32_t m = r < 0 ? 0u - (uint32_t)r : (uint32_t)r;
     uint32_t bb = (uint32_t)b * (uint16_t)15625u; /* < 2^30 */
-    uint16_t bh = (uint16_t)(bb >> 16), bl = (uint16_t)bb, mh = (uint16_t)(m >> 16), ml = (uint16_t)m;
+    uint16_t bh = (uint16_t)(bb >> 16), bl = (uint16_t)bb;
+    uint16_t mh = (uint16_t)(m >> 16), ml = (uint16_t)m;
     uint32_t ll = (uint32_t)bl * ml;
     uint32_t mid = (uint32_t)bl * mh + (uint32_t)bh * ml; /* < 2^31 + 2^30 */
     uint32_t lo = ll + (mid << 16);
