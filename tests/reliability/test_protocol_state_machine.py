@@ -685,7 +685,7 @@ MUTANTS = {
     "stale_stream_keeps_history": (
         "mamr_ctrl.c", "        c->have_pose = 0; /* stale stream", "        (void)0; /* stale stream"),
     "speed_loop_integrates_against_a_brake": (
-        "mamr_ctrl.c", "    if (c->brake1 || c->brake2) {\n        c->speed_free_t_us",
+        "mamr_ctrl.c", "    if (c->speed_braked) {\n        c->speed_free_t_us",
         "    if (0) {\n        c->speed_free_t_us"),
 }
 
