@@ -556,19 +556,20 @@ def _avr_machine(r: dict) -> dict:
     return by.get("firmware") or by.get("avr_micro") or r["machine"]
 
 
-AVR_STEPS = {"avr_micro": "the one-evaluation micro-benchmark", "firmware": "the image in the loop"}
+AVR_STEPS = {"avr_micro": "the one-evaluation micro-benchmark (a bare avr-libc program)",
+             "firmware": "the image in the loop"}
 
 
 def _avr_compilers(r: dict) -> list[tuple[list[str], str, str]]:
     """(AVR steps, avr-gcc, Arduino core) per toolchain that measured them: each AVR step's
-    figures come from the run that last measured that step (partial re-runs included)."""
+    figures come from the run that last measured that step (partial re-runs included). The
+    Arduino core is the firmware's (the micro-benchmark does not link it)."""
     by = measured_by(r)
-    groups: dict[tuple[str, str], list[str]] = {}
+    core = (by.get("firmware") or r["machine"]).get("arduino_core") or "?"
+    groups: dict[str, list[str]] = {}
     for step in AVR_STEPS:
-        mach = by.get(step) or r["machine"]
-        key = (mach.get("avr_gcc") or "?", mach.get("arduino_core") or "?")
-        groups.setdefault(key, []).append(step)
-    return [(steps, gcc, core) for (gcc, core), steps in groups.items()]
+        groups.setdefault((by.get(step) or r["machine"]).get("avr_gcc") or "?", []).append(step)
+    return [(steps, gcc, core) for gcc, steps in groups.items()]
 
 
 def _compiler_note(r: dict) -> str:
@@ -579,10 +580,11 @@ def _compiler_note(r: dict) -> str:
         which = (f"Every AVR figure here was measured on the offline build: {gcc} (Debian's "
                  f"gcc-avr) with Debian's Arduino core {core} (`mamr-host firmware build`).")
     else:
-        parts = [f"{' and '.join(AVR_STEPS[s] for s in steps)} with {gcc} and Arduino core {core}"
-                 for steps, gcc, core in groups]
+        parts = [f"{' and '.join(AVR_STEPS[s] for s in steps)} with {gcc}"
+                 for steps, gcc, _core in groups]
         which = ("The AVR figures were measured on the offline build (`mamr-host firmware "
-                 f"build`) by different runs: {'; '.join(parts)}.")
+                 f"build`, Debian's Arduino core {groups[0][2]}) by runs on different "
+                 f"compilers: {'; '.join(parts)}.")
     return (f"{which} `pio run` builds the image a user flashes with "
             "PlatformIO's toolchain (avr-gcc 7.3 and a newer Arduino core): a different binary, "
             "not measured here, so its cycles and bytes differ somewhat; the budgets asserted in "
@@ -592,9 +594,9 @@ def _compiler_note(r: dict) -> str:
 def _compilers_short(r: dict) -> str:
     """'avr-gcc ..., Arduino core ...' of the AVR figures; per step when runs differ."""
     groups = _avr_compilers(r)
-    return "; ".join(f"{gcc}, Arduino core {core}"
-                     + (f" ({', '.join(steps)})" if len(groups) > 1 else "")
-                     for steps, gcc, core in groups)
+    gccs = "; ".join(gcc + (f" ({', '.join(steps)})" if len(groups) > 1 else "")
+                     for steps, gcc, _core in groups)
+    return f"{gccs}, Arduino core {groups[0][2]}"
 
 
 def readme_section(r: dict) -> str:

@@ -119,6 +119,10 @@ def test_compiler_note_names_the_compiler_of_each_avr_figure(bench_module):
         run_all._compiler_note(same)
     mixed = {"machine": old, "partial": {"measured": ["firmware"], "machine": new}}
     note = run_all._compiler_note(mixed)
-    assert "micro-benchmark with avr-gcc (GCC) 5.4.0" in note
-    assert "in the loop with avr-gcc (GCC) 7.3.0 and Arduino core 1.8.19" in note
+    assert "micro-benchmark (a bare avr-libc program) with avr-gcc (GCC) 5.4.0" in note
+    assert "in the loop with avr-gcc (GCC) 7.3.0" in note and "core 1.8.19" in note
     assert "(avr_micro)" in run_all._compilers_short(mixed)
+    # the micro-benchmark links no Arduino core: a record without one does not split the note
+    assert run_all._compiler_note({"machine": {**old, "arduino_core": None},
+                                   "partial": {"measured": ["firmware"], "machine": old}}) \
+        .startswith("Every AVR figure here")

@@ -308,6 +308,14 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
     }
 }
 
+/* Work ahead on a POSE's tracker update while its last four bytes arrive (docs/hardware.md):
+ * worth it where a byte takes longer than the work's share (250 and 500 kBd: the brakes switch
+ * ~35 us sooner; it costs ~800 cycles more CPU a pose: the memo's copies and checks); not where
+ * the CPU, not the wire, limits the pose rate (1 MBd: platformio.ini's uno_1m sets 0). */
+#ifndef MAMR_CORE_WORK_AHEAD
+#define MAMR_CORE_WORK_AHEAD 1
+#endif
+
 /* Decoded length of a POSE frame once its capture time and yaw are in: four byte-times (valid
  * flag, CRC, delimiter) before the frame ends. */
 #define POSE_YAW_IN_LEN (MAMR_FRAME_HEADER_LEN + MAMR_POSE_YAW_BAM_OFS + 2u)
@@ -330,8 +338,8 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
     for (uint16_t i = 0; i < n; i++) {
         uint8_t event = mamr_frame_rx_byte(&self->rx, bytes[i]);
         if (event == MAMR_FRAME_NONE) {
-            if (self->rx.len == POSE_YAW_IN_LEN && self->rx.buf[0] == MAMR_MSG_POSE &&
-                !self->ctrl.est_memo.valid) {
+            if (MAMR_CORE_WORK_AHEAD && self->rx.len == POSE_YAW_IN_LEN &&
+                self->rx.buf[0] == MAMR_MSG_POSE && !self->ctrl.est_memo.valid) {
                 pose_yaw_in(self);
             }
             continue;
