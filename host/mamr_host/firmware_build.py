@@ -303,14 +303,19 @@ def _cached_shared_library(out_dir: Path, stem: str, key: list[str], inputs: lis
 
 
 def build_core_library(out_dir: Path, project_dir: Path = ROOT, cc: str | None = None,
-                       law: str = "fuzzy") -> Path:
+                       law: str = "fuzzy", defines: tuple[str, ...] = ()) -> Path:
     """Compile the firmware core for the host into ``out_dir``; returns the shared library.
 
-    ``law``: the control law compiled in (:func:`law_flags`). Cached by content
-    (:func:`_cached_shared_library`), so several versions and laws can coexist.
+    ``law``: the control law compiled in (:func:`law_flags`); ``defines``: further ``-D``
+    flags, the core's build options (e.g. ``"-DMAMR_CORE_WORK_AHEAD=0"``, as platformio.ini's
+    uno_1m). Cached by content (:func:`_cached_shared_library`), so several versions, laws and
+    options can coexist.
     """
     compiler = _host_compiler(cc)
-    flags = HOST_CFLAGS + law_flags(law)
+    bad = [d for d in defines if not d.startswith("-D")]
+    if bad:
+        raise UserError(f"core build option {bad[0]!r}: expected -DNAME or -DNAME=VALUE")
+    flags = HOST_CFLAGS + law_flags(law) + list(defines)
     sources, headers = core_sources(project_dir)
     if not sources:
         raise UserError(f"no C sources in {project_dir / CORE_DIR_REL}")

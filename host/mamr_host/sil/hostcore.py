@@ -58,6 +58,7 @@ _SIGNATURES = {
     "mamr_core_init": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint16]),
     "mamr_core_rx": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint16, ctypes.c_uint32]),
     "mamr_core_poll": (None, [ctypes.c_void_p, ctypes.c_uint32]),
+    "mamr_core_faults": (None, [ctypes.c_void_p, ctypes.c_uint8]),
     "mamr_core_tx": (ctypes.c_uint16, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint16]),
     "mamr_core_outputs": (None, [ctypes.c_void_p, ctypes.POINTER(OutputsC)]),
     "mamr_core_set_compute_us": (None, [ctypes.c_void_p, ctypes.c_uint16]),
@@ -128,6 +129,11 @@ class HostCore:
 
     def poll(self, now_us: int) -> None:
         self.lib.mamr_core_poll(self._self, now_us & 0xFFFFFFFF)
+
+    def faults(self, active: int) -> None:
+        """The board's fault conditions present now (MAMR_FAULT_* bits), as the HAL reports
+        them; the core latches each and goes SAFE on a halting one."""
+        self.lib.mamr_core_faults(self._self, active & 0xFF)
 
     def tx(self, cap: int = 4096) -> bytes:
         """Everything the core wants to send (up to ``cap`` bytes)."""

@@ -1,0 +1,101 @@
+"""The core's work ahead on a POSE (MAMR_CORE_WORK_AHEAD: the heading tracker's update computed
+while the frame's last bytes arrive, kept in a memo keyed by its inputs) changes when the work
+is done, never what comes out: the core built with it and without it answer the same byte
+stream with the same bytes and the same outputs, however the stream is cut into calls."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from mamr_host import protocol as proto
+from mamr_host.firmware_build import build_core_library
+from mamr_host.sil.hostcore import HostCore
+from mamr_host.wire import FrameSender
+
+
+@pytest.fixture(scope="module")
+def cores(tmp_path_factory):
+    out = tmp_path_factory.mktemp("work-ahead")
+    return (build_core_library(out / "ahead"),
+            build_core_library(out / "plain", defines=("-DMAMR_CORE_WORK_AHEAD=0",)))
+
+
+def _stream(seed: int) -> list[tuple[bytes, int]]:
+    """(bytes, HAL time of their arrival) of a driven run that exercises the tracker's every
+    path: steady 10 ms poses with noise, yaw jumps (the wide gain), gaps past 65 ms and past
+    the tracker's 0.5 s, a stale stream (pose timeout), invalid poses, a GET_PARAM and a torn
+    frame between poses. Cut into random pieces, the
+    stream also meets a halting fault or a pose timeout between two pieces of a frame."""
+    rng = random.Random(seed)
+    send = FrameSender(first=1)
+    now, t, x, y, yaw = 1_000_000, 5_000_000, -600_000, 300_000, 3000
+    out = [(send.frame("START"), now)]
+    for i in range(700):
+        gap = rng.choice([10_000] * 30 + [3_000, 70_000, 120_000, 600_000])
+        now += gap + rng.randrange(0, 300)
+        t += gap
+        x += 4_000 + rng.randrange(-300, 300)
+        y -= rng.randrange(0, 600)
+        yaw = (yaw + rng.randrange(-200, 200) + (rng.choice([0] * 40 + [9000, -12000]))) & 0xFFFF
+        if i == 400:
+            now += 400_000  # longer than the pose timeout: SAFE, a stale stream
+        valid = 0 if rng.random() < 0.02 else 1
+        frame = send.frame("POSE", t_us=t & 0xFFFFFFFF, x_um=x, y_um=y, yaw_bam=yaw, valid=valid)
+        if rng.random() < 0.03:
+            out.append((frame[: rng.randrange(1, len(frame) - 1)], now))  # torn, then resent
+        if rng.random() < 0.02:
+            out.append((send.frame("GET_PARAM", param_id=17), now))
+        out.append((frame, now + 88))
+    return out
+
+
+def _run(lib, stream, cut: str, seed: int) -> tuple[bytes, list]:
+    core, rng, tx, outs = HostCore(lib), random.Random(seed), b"", []
+    for data, now in stream:
+        if cut == "frame":
+            pieces = [data]
+        elif cut == "byte":
+            pieces = [data[i:i + 1] for i in range(len(data))]
+        else:
+            cuts = sorted(rng.sample(range(1, len(data)), min(3, len(data) - 1)))
+            pieces = [data[a:b] for a, b in zip([0, *cuts], [*cuts, len(data)])]
+        late = cut == "random" and len(data) > 20 and rng.random() < 0.1
+        if late:
+            pieces = [data[:-2], data[-2:]]  # all but its last CRC byte and the delimiter
+        fault = late and rng.random() < 0.5
+        for k, piece in enumerate(pieces):
+            core.rx(piece, now + 4 * k)  # a piece's bytes arrive over a few us
+            if late and k == 0:
+                # the HAL's housekeeping between the two pieces, after the work ahead and
+                # before the frame ends, finds a halting fault (SAFE, brakes on: the tracker's
+                # known input changes) or a stale stream: the memo must not be taken
+                if fault:
+                    core.faults(proto.enum_value("FAULT", "DRIVE"))
+                else:
+                    core.poll(now + 1_000_000)
+        if fault:
+            core.faults(0)
+            core.rx(proto.encode_frame("CLEAR_FAULTS", 0), now + 300)
+        if late:
+            core.rx(proto.encode_frame("START", 0), now + 300)  # and the host starts again
+        core.poll(now + 500)
+        tx += core.tx()
+        o = core.outputs()
+        outs.append((o.brake1, o.brake2, o.drive_mN, o.mode))
+    return tx, outs
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_work_ahead_changes_no_byte_and_no_output(cores, seed):
+    ahead, plain = cores
+    stream = _stream(seed)
+    for cut in ("frame", "byte", "random"):  # the same calls to both builds
+        want_tx, want_outs = _run(plain, stream, cut, seed)
+        telemetry = [f for f in proto.FrameReader().feed(want_tx) if f.name == "TELEMETRY"]
+        assert len(telemetry) > 500, cut  # the run really stepped
+        assert len({f.fields["outputs"] for f in telemetry}) > 1, cut  # and switched brakes
+        tx, outs = _run(ahead, stream, cut, seed)
+        assert outs == want_outs, cut
+        assert tx == want_tx, cut
