@@ -321,7 +321,10 @@ static void cmd_reset(unsigned long mcusr)
 }
 
 /* HANG <flash addr>: the main loop stops coming round (a firmware bug stand-in): the CPU jumps
- * to a self-loop, interrupts still enabled, so only the watchdog can get it out. */
+ * to a self-loop, interrupts enabled (also when the jump lands inside an ISR or a cli section,
+ * where the I flag is clear: a loop hung there would leave the watchdog's interrupt-then-reset
+ * mode waiting for its interrupt for ever, which is not the hang this stands in for), so only
+ * the watchdog can get it out. */
 static void cmd_hang(unsigned long addr)
 {
 	if (addr >= H.avr->flashend || addr & 1) {
@@ -329,6 +332,7 @@ static void cmd_hang(unsigned long addr)
 		return;
 	}
 	H.avr->pc = (avr_flashaddr_t)addr;
+	avr_sreg_set(H.avr, S_I, 1);
 	fprintf(H.out, "OK %x\n", (unsigned)H.avr->pc);
 }
 

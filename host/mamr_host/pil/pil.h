@@ -19,6 +19,7 @@
 #include <unistd.h>
 
 #include "sim_avr.h"
+#include "sim_core.h" /* avr_sreg_set */
 #include "sim_elf.h"
 #include "sim_irq.h"
 #include "sim_io.h"
