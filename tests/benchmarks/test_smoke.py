@@ -24,11 +24,13 @@ def _missing() -> str | None:
 
 
 @pytest.fixture(scope="module")
-def run_all(bench_module):
+def run_all():
     reason = _missing()
     if reason:
         pytest.skip(f"benchmarks need the AVR toolchain and simavr: {reason}")
-    return bench_module("run_all")
+    import run_all  # benchmarks/ is on pytest's pythonpath (pyproject.toml)
+
+    return run_all
 
 
 @pytest.fixture(scope="module")
@@ -95,8 +97,8 @@ def test_results_markdown_renders(run_all, results):
         assert heading in text
 
 
-def test_fis_header_is_emitted_from_the_spec(bench_module):
-    fis_header = bench_module("fis_header")
+def test_fis_header_is_emitted_from_the_spec():
+    import fis_header
     from mamr_codegen.spec import load_spec
 
     spec = load_spec(fis_header.DEFAULT_SPEC)
@@ -106,10 +108,10 @@ def test_fis_header_is_emitted_from_the_spec(bench_module):
     assert text.count("FIS_SIGMF") + text.count("FIS_GAUSSMF") >= len(spec.output.terms)
 
 
-def test_compiler_note_names_the_compiler_of_each_avr_figure(bench_module):
+def test_compiler_note_names_the_compiler_of_each_avr_figure():
     # RESULTS.md says which compiler measured every AVR figure, also when the micro-benchmark
     # and the firmware figures come from runs on different toolchains.
-    run_all = bench_module("run_all")
+    import run_all
     old = {"avr_gcc": "avr-gcc (GCC) 5.4.0", "arduino_core": "1.8.7", "date_utc": "d1",
            "commit": "a"}
     new = {"avr_gcc": "avr-gcc (GCC) 7.3.0", "arduino_core": "1.8.19", "date_utc": "d2",

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 
-def test_batch_speed_tiny(bench_module):
-    batch_speed = bench_module("batch_speed")
+def test_batch_speed_tiny():
+    import batch_speed  # benchmarks/ is on pytest's pythonpath (pyproject.toml)
     assert len(batch_speed.starts(1000)) == 1000
     assert len(set(batch_speed.starts(1000))) == 1000
     r = batch_speed.measure(n_starts=4, duration=1.0, n_single=2)

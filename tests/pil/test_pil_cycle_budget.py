@@ -118,12 +118,12 @@ def budget() -> dict[str, int]:
 
 
 @pytest.fixture(scope="module", params=sorted(RUNS))
-def run(request, firmware_elfs, bench_module):
+def run(request, firmware_elfs):
     """(step cycles as benchmarks/control_step_cycles.step_cycles gives them, history,
     telemetry) of one run."""
     from mamr_host.scenarios import get_scenario
 
-    bench = bench_module("control_step_cycles")
+    import control_step_cycles as bench  # benchmarks/ is on pytest's pythonpath (pyproject.toml)
     what, duration = RUNS[request.param]
     scenario = (get_scenario(what) if isinstance(what, str) else
                 get_scenario("full_parking").with_overrides(name=request.param, c0=what))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
-from mamr_host.pil import PilBoard, PilLink, frame_end_to_pin_latency, uno_pin
+from mamr_host.pil import PilBoard, PilHost, frame_end_to_pin_latency, uno_pin
 from mamr_host.scenarios import Goal
 from mamr_host.wire import goal_params
 from mamr_host.wire import sample_pose_fields as pose_fields
@@ -22,7 +22,7 @@ BOOT_US = 50_000
 PERIOD_US = 10_000                            # 100 Hz mocap
 
 
-class Link(PilLink):
+class Link(PilHost):
     """The test's host: goal, START and poses at the mocap period."""
 
     def send(self, name: str, wait_us: int = 2_000, **fields) -> list:

@@ -34,8 +34,9 @@ CASES = [("uno_500k", 500_000, 900), ("uno_1m", 1_000_000, 1000)]
 
 
 @pytest.mark.parametrize(("env", "baud", "rate"), CASES)
-def test_fast_build_answers_every_pose(fast_elfs, bench_module, env, baud, rate):
-    fp = bench_module("firmware_pil")
+def test_fast_build_answers_every_pose(fast_elfs, env, baud, rate):
+    import firmware_pil as fp  # benchmarks/ is on pytest's pythonpath (pyproject.toml)
+
     assert fp.env_baud(env) == baud
     r = fp.rate_ok(str(fast_elfs[env]), rate, 300)
     assert r["lost_rx_bytes"] == 0 and r["pose_gaps"] == 0, r
