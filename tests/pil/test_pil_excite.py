@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 from mamr_host import protocol
-from mamr_host.pil import PilBoard, PilLink, uno_pin
+from mamr_host.pil import PilBoard, PilHost, uno_pin
 from mamr_host.sil.core import FirmwareCore
 
 BRAKE1, BRAKE2 = uno_pin(5), uno_pin(6)
@@ -54,7 +54,7 @@ def test_excite_on_the_avr_image_equals_sil_and_drives_the_pins(firmware_elfs):
         sil_frames += reader.feed(sil.tx())
     pins = []
     with PilBoard(firmware_elfs["uno"]) as board:
-        link = PilLink(board)
+        link = PilHost(board)
         link.step(BOOT_US)
         pil_frames = []
         for name, fields in frames():

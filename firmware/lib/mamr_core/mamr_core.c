@@ -153,25 +153,31 @@ static MAMR_NOINLINE uint8_t on_excite(mamr_core_t *self, const uint8_t *body, u
     return 0;
 }
 
+/* POSE: the brake decision first and the brakes switched by the hook; everything that does
+ * not feed the brakes (the speed loop's trim, the seq bookkeeping, TELEMETRY) after it. */
 static void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body, uint32_t now_us)
 {
     mamr_msg_pose_t pose;
     mamr_msg_pose_unpack(&pose, body);
+    uint8_t accepted = mamr_ctrl_pose(&self->ctrl, &self->params, &pose, now_us);
+    if (accepted) {
+        if (self->ctrl.mode == MAMR_MODE_EXCITE) {
+            excite_step(self, pose.t_us);
+        }
+        if (self->on_outputs) {
+            mamr_outputs_t out; /* act first: the reply is built after the brakes have switched */
+            mamr_core_outputs(self, &out);
+            self->on_outputs(&out);
+        }
+        mamr_ctrl_pose_finish(&self->ctrl, &self->params, &pose);
+    }
     uint16_t seq = mamr_get_u16le(req + 1);
     track_pose_seq(self, seq);
-    if (!mamr_ctrl_pose(&self->ctrl, &self->params, &pose, now_us)) {
+    if (!accepted) {
         self->counters.pose_rejects++;
         return;
     }
-    if (self->ctrl.mode == MAMR_MODE_EXCITE) {
-        excite_step(self, pose.t_us);
-    }
     self->steps++;
-    if (self->on_outputs) {
-        mamr_outputs_t out; /* act first: the reply is built after the brakes have switched */
-        mamr_core_outputs(self, &out);
-        self->on_outputs(&out);
-    }
     queue_telemetry(self, seq, pose.t_us);
 }
 
@@ -302,10 +308,43 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
     }
 }
 
+/* Work ahead on a POSE's tracker update while its last four bytes arrive (docs/hardware.md):
+ * worth it where a byte takes longer than the work's share (250 and 500 kBd: the brakes switch
+ * ~35 us sooner; it costs ~800 cycles more CPU a pose: the memo's copies and checks); not where
+ * the CPU, not the wire, limits the pose rate (1 MBd: platformio.ini's uno_1m sets 0). */
+#ifndef MAMR_CORE_WORK_AHEAD
+#define MAMR_CORE_WORK_AHEAD 1
+#endif
+
+/* Decoded length of a POSE frame once its capture time and yaw are in: four byte-times (valid
+ * flag, CRC, delimiter) before the frame ends. */
+#define POSE_YAW_IN_LEN (MAMR_FRAME_HEADER_LEN + MAMR_POSE_YAW_BAM_OFS + 2u)
+MAMR_STATIC_ASSERT(MAMR_POSE_T_US_OFS + 4u <= MAMR_POSE_YAW_BAM_OFS + 2u &&
+                       MAMR_POSE_YAW_BAM_OFS + 2u <= MAMR_MSG_POSE_LEN,
+                   pose_time_and_yaw_arrive_before_the_frame_ends);
+
+/* A POSE frame's capture time and yaw are in: work ahead on the heading tracker, so that less
+ * is left between the frame's end and the brakes. Exact: the step takes the result only if its
+ * inputs are the same then (mamr_ctrl_pose_prepare). */
+static MAMR_NOINLINE void pose_yaw_in(mamr_core_t *self)
+{
+    const uint8_t *body = self->rx.buf + MAMR_FRAME_HEADER_LEN;
+    mamr_ctrl_pose_prepare(&self->ctrl, &self->params, mamr_get_u32le(body + MAMR_POSE_T_US_OFS),
+                           mamr_get_u16le(body + MAMR_POSE_YAW_BAM_OFS));
+}
+
 void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t now_us)
 {
     for (uint16_t i = 0; i < n; i++) {
-        switch (mamr_frame_rx_byte(&self->rx, bytes[i])) {
+        uint8_t event = mamr_frame_rx_byte(&self->rx, bytes[i]);
+        if (event == MAMR_FRAME_NONE) {
+            if (MAMR_CORE_WORK_AHEAD && self->rx.len == POSE_YAW_IN_LEN &&
+                self->rx.buf[0] == MAMR_MSG_POSE && !self->ctrl.est_memo.valid) {
+                pose_yaw_in(self);
+            }
+            continue;
+        }
+        switch (event) {
         case MAMR_FRAME_OK:
             /* Time first, so a frame that arrives after a silent gap still finds the robot
              * SAFE even if the HAL never polled in between. Once per frame, not per call: a
@@ -326,6 +365,7 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
         default:
             break;
         }
+        self->ctrl.est_memo.valid = 0; /* work ahead is for the frame that just ended only */
     }
 }
 

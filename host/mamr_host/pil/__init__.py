@@ -28,8 +28,6 @@ from .measure import (CallStats, FrameLatency, StackUse, call_stats, frame_end_t
                       stack_use)
 from .pca9685 import Pca9685Mirror, channel_duty, motor_command
 
-PilLink = PilHost  # the old name, while tests/pil still import it
-
 __all__ = [
                     "F_CPU_HZ",
                     "CallStats",
@@ -43,7 +41,6 @@ __all__ = [
                     "PilBoard",
                     "PilError",
                     "PilHost",
-                    "PilLink",
                     "PinEvent",
                     "PwmEvent",
                     "RunResult",
