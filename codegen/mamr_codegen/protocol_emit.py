@@ -143,6 +143,18 @@ def _param_block() -> list[str]:
     return out + [""]
 
 
+def _request_len_block() -> list[str]:
+    """Body length of every host->robot message, for the core's receiver and the fuzz model."""
+    out = ["/* Body length of each host->robot message, or -1 for an id the robot does not",
+           " * accept. */",
+           "static inline int16_t mamr_msg_request_len(uint8_t id)", "{", "    switch (id) {"]
+    for m in P.MESSAGES:
+        if m.direction == P.H2R:
+            out.append(f"    case MAMR_MSG_{m.name}: return MAMR_MSG_{m.name}_LEN;")
+    out += ["    default: return -1;", "    }", "}", ""]
+    return out
+
+
 def emit_header() -> str:
     """The complete text of ``firmware/include/mamr_protocol.h``."""
     problems = P.validate()
@@ -195,6 +207,7 @@ def emit_header() -> str:
     lines += _param_block()
     for m in P.MESSAGES:
         lines += _message_block(m)
+    lines += _request_len_block()
     lines += ["#endif /* MAMR_PROTOCOL_H */", ""]
     return "\n".join(lines)
 

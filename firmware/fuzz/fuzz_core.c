@@ -308,24 +308,6 @@ static void expect_answer(const model_t *m, uint8_t id, uint16_t seq, uint8_t re
     }
 }
 
-static int16_t want_len(uint8_t id)
-{
-    switch (id) {
-    case MAMR_MSG_POSE: return MAMR_MSG_POSE_LEN;
-    case MAMR_MSG_GOAL: return MAMR_MSG_GOAL_LEN;
-    case MAMR_MSG_START: return MAMR_MSG_START_LEN;
-    case MAMR_MSG_STOP: return MAMR_MSG_STOP_LEN;
-    case MAMR_MSG_SET_PARAM: return MAMR_MSG_SET_PARAM_LEN;
-    case MAMR_MSG_GET_PARAM: return MAMR_MSG_GET_PARAM_LEN;
-    case MAMR_MSG_INFO_REQ: return MAMR_MSG_INFO_REQ_LEN;
-    case MAMR_MSG_SAVE_PARAMS: return MAMR_MSG_SAVE_PARAMS_LEN;
-    case MAMR_MSG_LOAD_DEFAULTS: return MAMR_MSG_LOAD_DEFAULTS_LEN;
-    case MAMR_MSG_CLEAR_FAULTS: return MAMR_MSG_CLEAR_FAULTS_LEN;
-    case MAMR_MSG_EXCITE: return MAMR_MSG_EXCITE_LEN;
-    default: return -1;
-    }
-}
-
 /* Range check of one parameter value, from the core's table (0 = accepted, else NAK reason). */
 static uint8_t model_param_check(uint8_t id, int32_t value)
 {
@@ -528,7 +510,7 @@ static void check_valid_frame(model_t *m, const snapshot_t *before, const snapsh
 {
     uint8_t id = payload[0];
     uint16_t seq = (uint16_t)(payload[1] | (payload[2] << 8));
-    int16_t want = want_len(id);
+    int16_t want = mamr_msg_request_len(id);
     size_t body_len = len - MAMR_FRAME_HEADER_LEN - MAMR_FRAME_CRC_LEN;
     if (after->counters.crc_errors != before->counters.crc_errors ||
         after->counters.framing_errors != before->counters.framing_errors) {
@@ -816,7 +798,7 @@ static size_t random_payload(uint8_t *p, uint32_t *t_us)
                                   MAMR_MSG_EXCITE, MAMR_MSG_EXCITE,
                                   MAMR_MSG_SET_PARAM /* arms EXCITE now and then */};
     uint8_t id = ids[rng() % sizeof ids];
-    int16_t len = want_len(id);
+    int16_t len = mamr_msg_request_len(id);
     size_t body = len < 0 ? rng() % 8u : (size_t)len;
     if (rng() % 32u == 0) body = rng() % 20u; /* now and then a wrong length */
     p[0] = id;

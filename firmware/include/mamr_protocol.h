@@ -618,4 +618,24 @@ static inline void mamr_msg_nak_pack(const mamr_msg_nak_t *m, uint8_t *b)
     b[3] = (uint8_t)m->reason;
 }
 
+/* Body length of each host->robot message, or -1 for an id the robot does not
+ * accept. */
+static inline int16_t mamr_msg_request_len(uint8_t id)
+{
+    switch (id) {
+    case MAMR_MSG_POSE: return MAMR_MSG_POSE_LEN;
+    case MAMR_MSG_GOAL: return MAMR_MSG_GOAL_LEN;
+    case MAMR_MSG_START: return MAMR_MSG_START_LEN;
+    case MAMR_MSG_STOP: return MAMR_MSG_STOP_LEN;
+    case MAMR_MSG_SET_PARAM: return MAMR_MSG_SET_PARAM_LEN;
+    case MAMR_MSG_GET_PARAM: return MAMR_MSG_GET_PARAM_LEN;
+    case MAMR_MSG_INFO_REQ: return MAMR_MSG_INFO_REQ_LEN;
+    case MAMR_MSG_SAVE_PARAMS: return MAMR_MSG_SAVE_PARAMS_LEN;
+    case MAMR_MSG_LOAD_DEFAULTS: return MAMR_MSG_LOAD_DEFAULTS_LEN;
+    case MAMR_MSG_CLEAR_FAULTS: return MAMR_MSG_CLEAR_FAULTS_LEN;
+    case MAMR_MSG_EXCITE: return MAMR_MSG_EXCITE_LEN;
+    default: return -1;
+    }
+}
+
 #endif /* MAMR_PROTOCOL_H */

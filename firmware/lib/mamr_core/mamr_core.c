@@ -230,25 +230,6 @@ static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const u
     answer(self, req, r);
 }
 
-/* Body length of each host->robot message, or -1 for an id the robot does not accept. */
-static int16_t expected_len(uint8_t id)
-{
-    switch (id) {
-    case MAMR_MSG_POSE: return MAMR_MSG_POSE_LEN;
-    case MAMR_MSG_GOAL: return MAMR_MSG_GOAL_LEN;
-    case MAMR_MSG_START: return MAMR_MSG_START_LEN;
-    case MAMR_MSG_STOP: return MAMR_MSG_STOP_LEN;
-    case MAMR_MSG_SET_PARAM: return MAMR_MSG_SET_PARAM_LEN;
-    case MAMR_MSG_GET_PARAM: return MAMR_MSG_GET_PARAM_LEN;
-    case MAMR_MSG_INFO_REQ: return MAMR_MSG_INFO_REQ_LEN;
-    case MAMR_MSG_SAVE_PARAMS: return MAMR_MSG_SAVE_PARAMS_LEN;
-    case MAMR_MSG_LOAD_DEFAULTS: return MAMR_MSG_LOAD_DEFAULTS_LEN;
-    case MAMR_MSG_CLEAR_FAULTS: return MAMR_MSG_CLEAR_FAULTS_LEN;
-    case MAMR_MSG_EXCITE: return MAMR_MSG_EXCITE_LEN;
-    default: return -1;
-    }
-}
-
 /* One CRC-valid payload: id, seq, body. Out of line, so that the per-byte path of
  * mamr_core_rx stays small (LTO would inline the whole controller into it and make every byte
  * save and restore its registers). */
@@ -257,7 +238,7 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
 {
     uint8_t id = req[0];
     const uint8_t *body = req + MAMR_FRAME_HEADER_LEN;
-    int16_t want = expected_len(id);
+    int16_t want = mamr_msg_request_len(id);
     if (want < 0 || want != body_len) {
         self->counters.unknown_msgs++;
         nak(self, req, want < 0 ? (id & 0x80u ? MAMR_NAK_REASON_NOT_FOR_ROBOT
