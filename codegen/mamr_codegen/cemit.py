@@ -70,6 +70,8 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
         f"#define MAMR_LUT_BRAKE_ON_RAW {lut.brake_on_raw}",
         f"#define MAMR_LUT_BRAKE_OFF_RAW {lut.brake_off_raw}",
         "",
+        *_params_macro(spec.params),
+        "",
         "/* [inputs] universes in raw units; per axis the warp: ODD (u = CENTER +- W(|x|), else",
         " * u = W(x - MIN)), bins of 2^SHIFT raw units, KNOTS the flash array of W at the bin edges. */",
     ]
@@ -98,6 +100,21 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _params_macro(params: tuple[tuple[str, int], ...]) -> list[str]:
+    """[params] as one constant expression: the default of parameter ``id`` given the protocol's
+    ``def`` (mamr_params.c folds it into its flash table, so the defaults cost no code)."""
+    head = "#define MAMR_LUT_PARAM_DEFAULT(id, def)"
+    if not params:
+        return ["/* [params] none: every firmware parameter has the protocol's default. */",
+                f"{head} (def)"]
+    listed = ", ".join(f"{name} = {value}" for name, value in params)
+    lines = [f"/* [params] firmware parameter defaults of the spec (ids in mamr_protocol.h): {listed}.",
+             " * Read by mamr_params.c; `mamr-host params set` still changes them at run time. */",
+             f"{head} ( \\"]
+    lines += [f"    (id) == MAMR_PARAM_{name.upper()} ? {value}L : \\" for name, value in params]
+    return lines + ["    (def))"]
 
 
 def _warp_macros(warp: Warp) -> list[str]:

@@ -189,7 +189,9 @@ def import_fis(
         "lut": {},
     }
     for key, value in carried.items():
-        if key != "meta.description":
+        if key == "params":
+            data["params"] = value
+        elif key != "meta.description":
             table, name = key.split(".")
             data[table][name] = value
     try:
@@ -401,6 +403,8 @@ def spec_to_toml(spec: Spec, note: str = "") -> str:
         ]
     lut = spec.lut
     out += ["[brake]", f"threshold = {spec.brake.threshold!r}", f"hysteresis = {spec.brake.hysteresis!r}", ""]
+    if spec.params:
+        out += ["[params]", *(f"{name} = {value}" for name, value in spec.params), ""]
     out += ["[lut]", f"points = [{', '.join(map(str, lut.points))}]", f"entry_bits = {lut.entry_bits}", f"fit = {q(lut.fit)}"]
     if isinstance(lut.breakpoints, str):
         out.append(f"breakpoints = {q(lut.breakpoints)}")

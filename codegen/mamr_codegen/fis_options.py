@@ -35,6 +35,7 @@ CARRIED = {
     "lut.fit": None,
     "output.unit": None,
     "meta.description": None,
+    "params": None,  # the spec's [params] as one inline table
 }
 # A fifth of the output's smaller half-width: 0.2 on MATLAB's usual [-1, 1], in F's own units.
 DEFAULT_THRESHOLD_FRACTION = 0.2
@@ -121,7 +122,7 @@ def options_of(spec: Spec) -> dict[str, Any]:
         lut.breakpoints if isinstance(lut.breakpoints, str)
         else {n: list(axis) for n, axis in zip(INPUT_NAMES, lut.breakpoints)}
     )
-    return {
+    carried = {
         "brake.threshold": spec.brake.threshold,
         "brake.hysteresis": spec.brake.hysteresis,
         "defuzzification.samples": spec.defuzz.samples,
@@ -133,6 +134,9 @@ def options_of(spec: Spec) -> dict[str, Any]:
         "output.unit": spec.output.unit,
         "meta.description": spec.description,
     }
+    if spec.params:
+        carried["params"] = dict(spec.params)
+    return carried
 
 
 def located(exc: SpecError, sources: dict[str, str]) -> SpecError:

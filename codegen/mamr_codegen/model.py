@@ -127,12 +127,17 @@ class Spec:
     defuzz: Defuzzification = field(default_factory=Defuzzification)
     brake: Brake = field(default_factory=lambda: Brake(threshold=0.2))
     lut: LutOptions = field(default_factory=LutOptions)
+    #: ``[params]``: firmware parameter defaults the header compiles in, as (protocol name,
+    #: value) pairs in protocol id order; empty = the protocol's own defaults.
+    params: tuple[tuple[str, int], ...] = ()
     source: str = "<memory>"
 
     def canonical_json(self) -> str:
         """The design as sorted, compact JSON: what the hash covers (not comments, not layout)."""
         data = asdict(self)
         data.pop("source")
+        if not self.params:  # a spec without [params] keeps the hash it had before they existed
+            data.pop("params")
         return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
     @property

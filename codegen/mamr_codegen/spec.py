@@ -144,7 +144,9 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     """Validate an already-parsed TOML tree."""
     r = _Reader(source)
     r.only_keys(
-        data, ("meta", "inputs", "output", "operators", "defuzzification", "rules", "brake", "lut"), ""
+        data,
+        ("meta", "inputs", "output", "operators", "defuzzification", "rules", "brake", "lut", "params"),
+        "",
     )
     meta = r.table(data, "meta", "", required=False)
     r.only_keys(meta, ("name", "description"), "meta.")
@@ -156,6 +158,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     _check_terms_used(r, inputs, output, rules)
     brake = _brake(r, r.table(data, "brake", ""), output)
     lut = _lut(r, r.table(data, "lut", "", required=False), inputs)
+    params = _params(r, r.table(data, "params", "", required=False))
     return Spec(
         name=r.string(meta, "name", "meta.", Path(source).stem),
         description=r.string(meta, "description", "meta.", ""),
@@ -166,6 +169,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         defuzz=defuzz,
         brake=brake,
         lut=lut,
+        params=params,
         source=source,
     )
 
@@ -365,3 +369,31 @@ def _explicit_breakpoints(
             )
         axes.append(values)
     return tuple(axes)
+
+
+#: Parameters a spec may not set: the Algorithm 1 band is ``[brake]``'s (the header derives
+#: brake_on_raw / brake_off_raw from it), and arming the open-loop EXCITE mode must stay an
+#: explicit ``params set`` on the robot, never a compiled default.
+PARAMS_NOT_IN_SPEC = {
+    "brake_on_raw": "set [brake] threshold / hysteresis instead",
+    "brake_off_raw": "set [brake] threshold / hysteresis instead",
+    "excite_max_mN": "arm EXCITE on the robot with `mamr-host params set excite_max_mN N`",
+}
+
+
+def _params(r: _Reader, data: dict) -> tuple[tuple[str, int], ...]:
+    """``[params]``: firmware parameter defaults by protocol name, each inside its range."""
+    from .protocol import PARAMS
+
+    by_name = {p.name: p for p in PARAMS}
+    for key, value in data.items():
+        where = f"params.{key}"
+        if key in PARAMS_NOT_IN_SPEC:
+            raise r.fail(where, f"a parameter a spec may set ({PARAMS_NOT_IN_SPEC[key]})", key)
+        if key not in by_name:
+            raise r.fail(where, "a firmware parameter name of the protocol (docs/protocol.md, "
+                         "\"Parameters\")", key)
+        p = by_name[key]
+        if isinstance(value, bool) or not isinstance(value, int) or not p.min <= value <= p.max:
+            raise r.fail(where, f"an integer in {p.min}..{p.max} [{p.unit}]", value)
+    return tuple((p.name, data[p.name]) for p in PARAMS if p.name in data)

@@ -38,6 +38,9 @@
 #define MAMR_LUT_BRAKE_ON_RAW 2130
 #define MAMR_LUT_BRAKE_OFF_RAW 1475
 
+/* [params] none: every firmware parameter has the protocol's default. */
+#define MAMR_LUT_PARAM_DEFAULT(id, def) (def)
+
 /* [inputs] universes in raw units; per axis the warp: ODD (u = CENTER +- W(|x|), else
  * u = W(x - MIN)), bins of 2^SHIFT raw units, KNOTS the flash array of W at the bin edges. */
 #define MAMR_LUT_E_THETA_MIN (-16384)

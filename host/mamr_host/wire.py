@@ -115,6 +115,8 @@ class OutputScaling:
     out_scale: int
     brake_on_raw: int  # default of the brake_on_raw parameter
     brake_off_raw: int  # default of the brake_off_raw parameter
+    #: the spec's [params]: (name, value) defaults the header compiles in over the protocol's
+    params: tuple[tuple[str, int], ...] = ()
 
 
 _SCALINGS: dict[str, OutputScaling] = {}
@@ -128,7 +130,8 @@ def scaling_of(spec) -> OutputScaling:
     bits = spec.lut.entry_bits
     scale = 1 << (entry_q_for(spec, bits) + 16 - bits)
     raw = lambda v: int(round_half_away(v * scale))
-    return OutputScaling(scale, raw(spec.brake.threshold), raw(spec.brake.release))
+    return OutputScaling(scale, raw(spec.brake.threshold), raw(spec.brake.release),
+                         tuple(spec.params))
 
 
 def output_scaling(spec_path=None) -> OutputScaling:
@@ -159,15 +162,18 @@ def law_out_scale(law: str = "fuzzy", spec=None) -> float:
 
 
 def default_params(spec_path=None) -> dict[str, int]:
-    """The firmware's compiled parameter defaults (LUT-derived ones from the spec)."""
+    """The firmware's compiled parameter defaults (LUT-derived ones and [params] from the spec)."""
     return params_for(output_scaling(spec_path))
 
 
 def params_for(sc: OutputScaling) -> dict[str, int]:
-    """Compiled parameter defaults, with the LUT-derived ones of ``sc``."""
+    """Compiled parameter defaults, with the LUT-derived ones and the spec's [params] of ``sc``
+    (what mamr_params.c's table holds for that spec's header)."""
     symbols = {"MAMR_LUT_BRAKE_ON_RAW": sc.brake_on_raw, "MAMR_LUT_BRAKE_OFF_RAW": sc.brake_off_raw}
-    return {p.name: (symbols[p.default] if isinstance(p.default, str) else p.default)
-            for p in definition.PARAMS}
+    out = {p.name: (symbols[p.default] if isinstance(p.default, str) else p.default)
+           for p in definition.PARAMS}
+    out.update(sc.params)
+    return out
 
 
 # --- TELEMETRY ------------------------------------------------------------------------------

@@ -2,15 +2,20 @@
 #include "mamr_params.h"
 
 #include "mamr_frame.h"
-#include "mamr_lut_table.h" /* symbolic defaults: MAMR_LUT_BRAKE_ON_RAW / _OFF_RAW */
+#include "mamr_lut_table.h" /* MAMR_LUT_BRAKE_ON_RAW / _OFF_RAW and the spec's [params] */
 #include "mamr_pgm.h"
+
+#ifndef MAMR_LUT_PARAM_DEFAULT
+#error "mamr_lut_table.h predates spec parameter defaults: regenerate it (mamr-codegen build)"
+#endif
 
 #define MAMR_EEPROM_VALUES_AT 4u /* after magic and layout digest */
 
 /* Range and default of every parameter, in flash: a plain const table would be copied into the
- * AVR's 2 KB of RAM at startup, so it is read through the mamr_pgm.h seam. */
+ * AVR's 2 KB of RAM at startup, so it is read through the mamr_pgm.h seam. A default is the
+ * spec's [params] value where it has one, else the protocol's (a constant expression). */
 static const int32_t MAMR_PARAM_SPECS[MAMR_PARAM_COUNT][3] MAMR_PGM = {
-#define MAMR_PARAM_ROW(pid, def, lo, hi) {(lo), (hi), (def)},
+#define MAMR_PARAM_ROW(pid, def, lo, hi) {(lo), (hi), MAMR_LUT_PARAM_DEFAULT(pid, def)},
     MAMR_PARAM_TABLE(MAMR_PARAM_ROW)
 #undef MAMR_PARAM_ROW
 };
