@@ -24,6 +24,11 @@ import numpy as np
 from .errors import UserError
 from .scenarios import Goal, Scenario
 
+#: The default region-of-attraction grid (``mamr-host sweep`` without --x0/--y0/--theta0/--goal;
+#: the tuner's sweep constraint): 13 x 13 starts at x = 0 to the goal 7 m ahead.
+DEFAULT_X0, DEFAULT_Y0, DEFAULT_THETA0 = "0", "-1.5:1.5:13", "-90:90:13"
+DEFAULT_GOAL = (7.0, 0.0, 0.0)  # m, m, deg
+
 #: CSV columns, one row per run.
 CSV_COLUMNS = ("x0", "y0", "theta0", "converged", "t_align", "t_park", "e_x", "e_y", "e_theta",
                "final_mode")

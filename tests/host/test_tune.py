@@ -109,18 +109,74 @@ def test_cli_writes_a_spec_that_codegen_compiles(tmp_path, capsys):
     out = tmp_path / "tuned.toml"
     assert main(["tune", str(tmp_path / "tiny.toml"), "-o", str(out), "--samples", "2",
                  "--generations", "1", "--popsize", "2", "--knobs", PARAM_KNOBS,
-                 "--executor", "local:1", "--skip-paper",
+                 "--executor", "local:1", "--skip-paper", "--no-roa",
                  "--cert-points", "2000", "--cert-grid", "11"]) == 0
     text = capsys.readouterr().out
     assert "verdict: not a default" in text and "paper scenarios not run" in text
     tuned = load_spec(out)
     assert tuned.inputs == load_spec(DEFAULT_SPEC).inputs  # no membership knob searched
-    for suffix in (".params.toml", ".report.md", ".png", ".json", ".ckpt"):
+    for suffix in (".report.md", ".png", ".json", ".ckpt"):
         assert out.with_suffix(suffix).is_file(), suffix
-    assert "est_alpha_q8 = " in out.with_suffix(".params.toml").read_text()
+    # The tuned firmware parameters are the spec's compiled defaults, by protocol name.
+    assert [name for name, _v in tuned.params] == PARAM_KNOBS.split(",")
     assert main(["robustness", str(tmp_path / "tiny.toml"), "--samples", "1", "--spec",
-                 str(out), "--params", str(out.with_suffix(".params.toml")),
-                 "--executor", "local:1", "--out", str(tmp_path / "m")]) == 0
+                 str(out), "--executor", "local:1", "--out", str(tmp_path / "m")]) == 0
     from mamr_codegen.cli import main as codegen
 
     assert codegen(["build", str(out), "-o", str(tmp_path / "t.h")]) == 0
+    header = (tmp_path / "t.h").read_text()
+    for name, value in tuned.params:
+        assert f"(id) == MAMR_PARAM_{name.upper()} ? {value}L" in header
+
+
+def test_one_lost_sweep_start_outweighs_the_whole_set():
+    parked = {"converged": True, "t_park": 100.0, "brake_switches": 5000, "duration": 100.0}
+    failed = {"converged": False, "t_park": None, "brake_switches": 0, "duration": 100.0}
+    # Parks nothing of the set but every sweep start, against everything but one sweep start.
+    keeps = score([failed] * 64, 100.0, [parked] * 6)[0]
+    loses = score([{**parked, "t_park": 1.0, "brake_switches": 0}] * 64, 100.0,
+                  [parked] * 5 + [failed])[0]
+    assert keeps < loses
+    assert score([parked] * 4, 100.0, [parked, failed, failed])[0] > \
+        score([parked] * 4, 100.0, [parked, parked, failed])[0]
+
+
+# Six starts to 2.3,0,0 on paper_093_dc: the default design parks all six within 40 s, and
+# the two from 1 m off the line need more than 25 s.
+ROA = dict(preset="paper_093_dc", y0="0.2,0.6,1.0", theta0="-30,30", goal=(2.3, 0.0, 0.0))
+
+
+def _roa_tuner(tmp_path, duration, generations=1):
+    from mamr_host.tuning.roa import RoaConstraint
+
+    t = _tuner(tmp_path, generations, ckpt=f"roa{duration:g}.ckpt")
+    t.roa = RoaConstraint(**ROA, duration=duration)
+    t.__post_init__()
+    return t
+
+
+def test_the_sweep_constraint_counts_what_the_sweep_command_counts(tmp_path):
+    from mamr_host import sweep
+    from mamr_host.scenarios import Goal
+
+    state = _roa_tuner(tmp_path, 25.0).run()
+    start = state.history[0]
+    c = _roa_tuner(tmp_path, 25.0).roa
+    rows = sweep.run_sweep(sweep.SweepSpec(Goal(*c.goal), preset=c.preset, duration=25.0),
+                           c.starts(), jobs=1)  # the single-run engine, start by start
+    assert start.roa_lost == sum(not r["converged"] for r in rows) == 2
+    assert all(cand.roa_lost is not None for cand in state.history)
+    # Scores carry the lost starts: no candidate losing more is ranked above one losing fewer.
+    ranked = sorted(state.history, key=lambda cand: cand.score)
+    assert [cand.roa_lost for cand in ranked] == sorted(cand.roa_lost for cand in ranked)
+
+
+def test_a_start_design_that_keeps_the_sweep_is_never_traded_for_park_rate(tmp_path):
+    state = _roa_tuner(tmp_path, 40.0, generations=2).run()
+    assert state.history[0].roa_lost == 0
+    assert best_of(state).roa_lost == 0 and best_of(state).score <= state.history[0].score
+    # Resuming with another constraint is another run.
+    other = _roa_tuner(tmp_path, 25.0)
+    other.checkpoint = tmp_path / "roa40.ckpt"
+    with pytest.raises(UserError, match="sweep constraint"):
+        other.run()

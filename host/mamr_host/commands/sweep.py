@@ -37,18 +37,20 @@ given), 1 when fewer parked than --min-park-rate, 2 on bad input.
 
 
 def register(sub) -> None:
+    from .. import sweep
+
     p = sub.add_parser("sweep", help="region-of-attraction map over a grid of starts",
                        description="Run the closed loop from every initial configuration of a "
                        "grid to one goal, on all cores, and write the results as CSV and a "
                        "heatmap of success and time to park.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     allow_negative_triples(p)
-    p.add_argument("--x0", default="0", metavar="A:B:N", type=_axis("--x0"), help="initial x values, m (default 0)")
-    p.add_argument("--y0", default="-1.5:1.5:13", metavar="A:B:N", type=_axis("--y0"),
+    p.add_argument("--x0", default=sweep.DEFAULT_X0, metavar="A:B:N", type=_axis("--x0"), help="initial x values, m (default 0)")
+    p.add_argument("--y0", default=sweep.DEFAULT_Y0, metavar="A:B:N", type=_axis("--y0"),
                    help="initial y values, m (default -1.5:1.5:13)")
-    p.add_argument("--theta0", default="-90:90:13", metavar="A:B:N", type=_axis("--theta0"),
+    p.add_argument("--theta0", default=sweep.DEFAULT_THETA0, metavar="A:B:N", type=_axis("--theta0"),
                    help="initial heading values, deg (default -90:90:13)")
-    p.add_argument("--goal", default="7,0,0", metavar="X,Y,BETA", type=V.triple("--goal"),
+    p.add_argument("--goal", default=",".join(f"{v:g}" for v in sweep.DEFAULT_GOAL), metavar="X,Y,BETA", type=V.triple("--goal"),
                    help="goal (m, m, deg; default 7,0,0)")
     p.add_argument("--free-x", action="store_true", help="x uncontrolled: park once y, theta converge")
     p.add_argument("--preset", default="paper_093_dc", metavar="NAME|FILE.toml", type=V.preset_name(),

@@ -25,11 +25,16 @@ examples:
   mamr-host tune lab.toml -o tuned.toml                         (again: resumes from tuned.ckpt)
   mamr-host tune lab.toml -o tuned.toml --executor dask://scheduler:8786
 
-Writes TUNED.toml (the spec: membership functions, Algorithm 1), TUNED.params.toml (firmware
-parameters), TUNED.report.md + TUNED.png (before/after on held-out samples, the paper's
-scenarios, the table's certification) and TUNED.json. Then:
+Every candidate must also park every start of the region-of-attraction sweep (mamr-host
+sweep's default grid, 169 starts to 7,0,0) on --roa-preset (default prototype); one lost start
+scores worse than any candidate that keeps them all. --no-roa drops the constraint.
+
+Writes TUNED.toml (the spec: membership functions, Algorithm 1 and, in [params], the tuned
+firmware parameters as compiled defaults), TUNED.report.md + TUNED.png (before/after on
+held-out samples, the sweep, the paper's scenarios, the table's certification) and
+TUNED.json. Then:
   mamr-codegen build TUNED.toml -o my_table.h && mamr-codegen report TUNED.toml
-  mamr-host robustness lab.toml --spec TUNED.toml --params TUNED.params.toml
+  mamr-host robustness lab.toml --spec TUNED.toml
 Knobs: see docs/robustness.md ("Tuning").
 """
 
@@ -91,6 +96,11 @@ def register(sub) -> None:
                    metavar="N", help="random inputs of the certification (default 1000000)")
     p.add_argument("--cert-grid", type=V.integer(3, 301), default=101, metavar="N",
                    help="dense grid points per axis of the certification (default 101)")
+    p.add_argument("--roa-preset", type=V.preset_name(), default="prototype",
+                   metavar="NAME|FILE.toml", help="preset of the region-of-attraction sweep "
+                   "every candidate must park entirely (default prototype)")
+    p.add_argument("--no-roa", action="store_true",
+                   help="no sweep constraint: the set's park rate alone ranks candidates")
     p.add_argument("--skip-paper", action="store_true",
                    help="do not run the paper's scenarios (quick trials: the verdict then "
                    "cannot recommend a default)")
@@ -113,9 +123,12 @@ def run_command(args) -> int:
 
     from ..executor import make_executor
     from ..progress import Progress
-    from ..robustness import evaluate, params as params_io
+    from dataclasses import replace
+
+    from ..robustness import evaluate
     from ..wire import default_params
     from ..tuning import report, space
+    from ..tuning.roa import RoaConstraint
     from ..tuning.tuner import CANDIDATE_NOTE, Tuner, best_of, spec_text
 
     uset = load(args)
@@ -129,13 +142,14 @@ def run_command(args) -> int:
     defaults = {**default_params(start_path), **user}
     fw_start = {**user, **{k.name: defaults[k.name] for k in knobs if k.kind == "param"}}
     out = args.output
+    roa = None if args.no_roa else RoaConstraint(preset=args.roa_preset)
     executor = make_executor(args.executor)
     _say = _say_to(Progress())
     try:
         tuner = Tuner(uset, start, fw_start, knobs, executor, samples=args.samples,
                       seed=args.seed, popsize=args.popsize, generations=args.generations,
                       sigma0=args.sigma, checkpoint=args.checkpoint or out.with_suffix(".ckpt"),
-                      progress=_say)
+                      progress=_say, roa=roa)
         state = tuner.run()
         best = best_of(state)
         spec, params, text = tuner.design(best.values)
@@ -153,11 +167,16 @@ def run_command(args) -> int:
     b, a = ev["before"].summary, ev["after"].summary
     lost = [n for n, ok in paper["before"].items() if ok and not paper["after"][n]]
     better = a["parked"] > b["parked"]
-    verdict = ("better on held-out samples, no paper scenario lost, table certified: a "
-               "candidate for the default"
-               if better and not lost and cert["certified"] and not args.skip_paper else
+    # The sweep is noise-free and the same for every candidate: the search's own runs of it
+    # are the before/after.
+    sweep_lost = 0 if roa is None else best.roa_lost
+    verdict = ("better on held-out samples, every sweep start parked, no paper scenario lost, "
+               "table certified: a candidate for the default"
+               if better and not lost and not sweep_lost and cert["certified"]
+               and not args.skip_paper else
                "not a default: " + "; ".join(
                    ([] if better else ["no more held-out samples parked"])
+                   + ([f"loses {sweep_lost} sweep start(s)"] if sweep_lost else [])
                    + ([f"loses {', '.join(lost)}"] if lost else [])
                    + (["paper scenarios not run"] if args.skip_paper else [])
                    + ([] if cert["certified"] else ["table not certified"])))
@@ -167,15 +186,21 @@ def run_command(args) -> int:
             "tuning_before": state.history[0].park_rate, "tuning_after": best.park_rate,
             "paper_before": paper["before"], "paper_after": paper["after"],
             "certification": cert, "verdict": verdict,
+            "roa": None if roa is None else {
+                "what": roa.describe(), "starts": len(roa.starts()),
+                "before_lost": state.history[0].roa_lost, "after_lost": best.roa_lost},
             "command": "mamr-host tune " + " ".join(shlex.quote(x) for x in sys.argv[2:]),
             "knobs": [(k.name, space.current(start, fw_start, k), v, k.unit)
                       for k, v in zip(knobs, best.values)]}
     note = (f"tuned by mamr-host tune over {uset.name} ({uset.source}) from {start_path}\n"
             f"{verdict}")
-    out.write_text(spec_text(spec, note.replace("\n", "; ")), encoding="utf-8")
     tuned_params = {k.name: int(v) for k, v in zip(knobs, best.values) if k.kind == "param"}
-    params_path = out.with_suffix(".params.toml")
-    params_path.write_text(params_io.to_toml(tuned_params, note))
+    # The tuned firmware parameters become the spec's compiled defaults ([params]); the
+    # user's --param overrides were a condition of the run, not part of the design.
+    spec_params = {**dict(start.params), **tuned_params}
+    spec = replace(spec, params=tuple((p, spec_params[p]) for p in default_params()
+                                      if p in spec_params))
+    out.write_text(spec_text(spec, note.replace("\n", "; ")), encoding="utf-8")
     fig = report.plot(info, state.history, out.with_suffix(".png"))
     out.with_suffix(".report.md").write_text(report.markdown(info, fig.name))
     out.with_suffix(".json").write_text(json.dumps(info, indent=2, default=str) + "\n")
@@ -183,5 +208,5 @@ def run_command(args) -> int:
           f"paper scenarios {sum(paper['before'].values())} -> {sum(paper['after'].values())}"
           f"/{len(paper['after'])}; certified: {cert['certified']}")
     print(f"verdict: {verdict}")
-    print(f"  written: {out}, {params_path}, {out.with_suffix('.report.md')}, {fig}")
+    print(f"  written: {out}, {out.with_suffix('.report.md')}, {fig}")
     return 0

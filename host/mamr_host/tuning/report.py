@@ -58,7 +58,15 @@ def markdown(info: dict, figure: str | None) -> str:
              f"| median time to park (held-out) | {med(b)} | {med(a)} |",
              f"| paper scenarios parked | {sum(info['paper_before'].values())}/"
              f"{len(info['paper_before'])} | {sum(info['paper_after'].values())}/"
-             f"{len(info['paper_after'])} |", ""]
+             f"{len(info['paper_after'])} |"]
+    roa = info.get("roa")
+    if roa:
+        n = roa["starts"]
+        lines.append(f"| sweep starts parked (constraint) | {n - roa['before_lost']}/{n} | "
+                     f"{n - roa['after_lost']}/{n} |")
+    lines.append("")
+    lines.append("Constraint: " + (f"every start of the {roa['what']} must park."
+                                   if roa else "none (--no-roa)."))
     lost = [n for n, ok in info["paper_before"].items() if ok and not info["paper_after"][n]]
     lines.append(f"Paper scenarios lost: {', '.join(lost) or 'none'}.")
     c = info["certification"]

@@ -62,8 +62,11 @@ KNOBS: tuple[Knob, ...] = (
     _param("tol_y_um", 10000, 45000), _param("tol_theta_bam", 182, 910),
     _param("dwell_ms", 100, 1500), _param("est_alpha_q8", 64, 255),
     _param("est_beta_q16", 100, 3000),
-    _param("speed_gain_mN_per_mm", 0, 60), _param("vref_mm_s_per_N", 20, 80),
+    _param("speed_gain_mN_per_mm", 0, 60), _param("speed_trim_max_mN", 2000, 14000),
+    _param("vref_mm_s_per_N", 20, 80), _param("vref_dead_mN", 500, 3500),
     _param("speed_settle_ms", 100, 1500),
+    _param("steer_from_um", 300000, 1200000), _param("steer_bam_per_m", 0, 14564),
+    _param("steer_max_bam", 1820, 10923),
 )
 DEFAULT_KNOBS = tuple(k.name for k in KNOBS)
 

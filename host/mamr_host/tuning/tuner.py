@@ -2,9 +2,11 @@
 
 Every candidate runs the same samples with the same mocap seeds (common random numbers), so
 the difference between two candidates is the design, not the luck of the draw. The score to
-minimise is the failure rate, then (with small weights that cannot outvote one more parked
-sample) the mean time to park and the brake switch rate. The optimiser's state is pickled after
-every generation, so a stopped run resumes where it was.
+minimise is, first, the starts of the region-of-attraction constraint (:mod:`.roa`) it loses,
+each weighted above everything else together (a candidate that loses one is worse than any
+that keeps them all); then the failure rate over the set; then (with small weights that
+cannot outvote one more parked sample) the mean time to park and the brake switch rate. The
+optimiser's state is pickled after every generation, so a stopped run resumes where it was.
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ W_TIME, W_SWITCH = 0.002, 0.001
 CANDIDATE_NOTE = "candidate of mamr-host tune"
 #: Brake switches per second counted as "as bad as it gets" by the switch term.
 SWITCH_SCALE = 10.0
+#: Weight of one lost start of the region-of-attraction constraint: above the largest score a
+#: candidate that keeps them all can have (1 + W_TIME + W_SWITCH).
+W_ROA = 2.0
 
 
 @dataclass
@@ -51,6 +56,7 @@ class Candidate:
     park_rate: float
     t_park_median: float | None
     switch_rate: float
+    roa_lost: int | None = None  # starts of the constraint sweep not parked (None: no constraint)
 
 
 @dataclass
@@ -63,14 +69,18 @@ class TuneState:
     generation: int = 0
 
 
-def score(results: list[dict], duration: float) -> tuple[float, float, float]:
-    """(score, park rate, brake switches per second) of one candidate's results."""
+def score(results: list[dict], duration: float,
+          roa_results: list[dict] | None = None) -> tuple[float, float, float]:
+    """(score, park rate, brake switches per second) of one candidate's results on the set
+    (and on the constraint sweep, when there is one)."""
     n = len(results)
     parked = sum(bool(r["converged"]) for r in results)
     t = np.mean([(r["t_park"] if r["converged"] and r["t_park"] is not None else duration)
                  / duration for r in results])
     sw = float(np.mean([r["brake_switches"] / max(r["duration"], 1e-9) for r in results]))
     s = (1 - parked / n) + W_TIME * float(t) + W_SWITCH * min(sw / SWITCH_SCALE, 1.0)
+    if roa_results is not None:
+        s += W_ROA * sum(not r["converged"] for r in roa_results)
     return float(s), parked / n, sw
 
 
@@ -79,7 +89,7 @@ def spec_text(spec: Spec, note: str) -> str:
 
 
 def fingerprint(uset: UncertaintySet, n: int, seed: int, knobs, start_text: str,
-                start_params: dict) -> str:
+                start_params: dict, roa=None) -> str:
     """What must not change between a checkpoint and its resumption: the problem, and the code
     that scores it (table compiler, firmware core), or old and new scores would be mixed."""
     from .. import firmware_build
@@ -91,7 +101,8 @@ def fingerprint(uset: UncertaintySet, n: int, seed: int, knobs, start_text: str,
     dists = sorted((k, repr(v)) for k, v in uset.uncertain.items())
     blob = json.dumps([uset.source, uset.name, uset.duration, dists, uset.goal_frame,
                        sorted(uset.fixed.items()), n, seed, [k.name for k in knobs],
-                       start_text, sorted(start_params.items()), code.hexdigest()])
+                       start_text, sorted(start_params.items()), code.hexdigest(),
+                       repr(roa)])
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -107,8 +118,9 @@ def load(path: Path, expected: str) -> TuneState:
     except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
         raise UserError(f"{path}: expected a tune checkpoint, found {exc}") from None
     if not isinstance(state, TuneState) or state.fingerprint != expected:
-        raise UserError(f"{path}: checkpoint of another tuning run (set, samples, seed, knobs "
-                        f"or start design differ); delete it or pass another --checkpoint")
+        raise UserError(f"{path}: checkpoint of another tuning run (set, samples, seed, knobs, "
+                        f"start design or sweep constraint differ); delete it or pass another "
+                        f"--checkpoint")
     return state
 
 
@@ -129,11 +141,13 @@ class Tuner:
     checkpoint: Path | None = None
     engine: str = "sil"
     progress: Callable[[str], None] | None = None
+    roa: object | None = None  # a roa.RoaConstraint every candidate must park entirely
 
     def __post_init__(self) -> None:
         draws = sampling.draw(self.uset, self.samples, self.seed)
         # Common random numbers: these samples and seeds, for every candidate.
         self._base = sampling.experiments(self.uset, draws, {})
+        self._roa = self.roa.experiments() if self.roa is not None else []
         self._start_text = spec_text(self.start, "start design")
 
     def design(self, values) -> tuple[Spec, dict[str, int], str]:
@@ -141,13 +155,20 @@ class Tuner:
         return spec, params, spec_text(spec, CANDIDATE_NOTE)
 
     def _experiments(self, params: dict[str, int]):
+        """The set's samples, then the constraint sweep's starts, with a design's params."""
         from dataclasses import replace
 
-        return [replace(e, scenario=replace(e.scenario, params=dict(params)))
-                for e in self._base]
+        return [replace(e, scenario=replace(e.scenario, params={**e.scenario.params, **params}))
+                for e in self._base + self._roa]
+
+    def split(self, results: list[dict]) -> tuple[list[dict], list[dict] | None]:
+        """One design's results as (set samples, constraint sweep or None)."""
+        n = len(self._base)
+        return results[:n], (results[n:] if self.roa is not None else None)
 
     def evaluate_many(self, designs: list[tuple[dict, str]]) -> list[list[dict]]:
-        """Run every design (params, spec text) on the common samples, all in one map."""
+        """Run every design (params, spec text) on the common samples and the constraint sweep,
+        all in one map (results: the samples', then the sweep's)."""
         texts = sorted({t for _p, t in designs})
         self.executor.map(_warm, texts)  # build each candidate's library once, in parallel
         work, owner = [], []
@@ -172,7 +193,7 @@ class Tuner:
         import cma
 
         fp = fingerprint(self.uset, self.samples, self.seed, self.knobs, self._start_text,
-                         self.start_params)
+                         self.start_params, self.roa)
         if self.checkpoint and self.checkpoint.is_file():
             state = load(self.checkpoint, fp)
             log.info("resuming from %s at generation %d", self.checkpoint, state.generation)
@@ -209,19 +230,23 @@ class Tuner:
         designs = [self.design(v)[1:] for v in values]
         results = self.evaluate_many(designs)
         scores = []
-        for v, res in zip(values, results):
-            s, rate, sw = score(res, self.uset.duration)
+        for v, both in zip(values, results):
+            res, roa_res = self.split(both)
+            s, rate, sw = score(res, self.uset.duration, roa_res)
             tp = [r["t_park"] for r in res if r["converged"] and r["t_park"] is not None]
+            lost = None if roa_res is None else sum(not r["converged"] for r in roa_res)
             state.history.append(Candidate(state.generation, list(v), s, rate,
-                                           float(np.median(tp)) if tp else None, sw))
+                                           float(np.median(tp)) if tp else None, sw, lost))
             scores.append(s)
         return scores
 
     def _say(self, state: TuneState, what: str) -> None:
         best = best_of(state)
         if self.progress:
-            self.progress(f"{what}: best park rate {best.park_rate:.1%} (score {best.score:.4f}, "
-                          f"generation {best.generation})")
+            roa = "" if best.roa_lost is None else \
+                f", sweep {len(self._roa) - best.roa_lost}/{len(self._roa)} parked"
+            self.progress(f"{what}: best park rate {best.park_rate:.1%}{roa} (score "
+                          f"{best.score:.4f}, generation {best.generation})")
 
     def ranked(self, state: TuneState) -> list[Candidate]:
         return sorted(state.history, key=lambda c: (c.score, c.generation))
