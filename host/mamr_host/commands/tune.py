@@ -129,7 +129,7 @@ def run_command(args) -> int:
     from ..wire import default_params
     from ..tuning import report, space
     from ..tuning.roa import RoaConstraint
-    from ..tuning.tuner import CANDIDATE_NOTE, Tuner, best_of, spec_text
+    from ..tuning.tuner import CANDIDATE_NOTE, Tuner, best_of, score, spec_text
 
     uset = load(args)
     start_path = args.spec or DEFAULT_SPEC
@@ -166,7 +166,11 @@ def run_command(args) -> int:
     cert = report.certify(spec, args.cert_points, args.cert_grid)
     b, a = ev["before"].summary, ev["after"].summary
     lost = [n for n, ok in paper["before"].items() if ok and not paper["after"][n]]
-    better = a["parked"] > b["parked"]
+    # Better as the search ranks: more held-out samples parked, or as many and a lower score
+    # (mean time to park, then brake switches).
+    held = {k: score(ev[k].results, uset.duration)[0] for k in ev}
+    better = a["parked"] > b["parked"] or (a["parked"] == b["parked"]
+                                           and held["after"] < held["before"])
     # The sweep is noise-free and the same for every candidate: the search's own runs of it
     # are the before/after.
     sweep_lost = 0 if roa is None else best.roa_lost
@@ -175,7 +179,7 @@ def run_command(args) -> int:
                if better and not lost and not sweep_lost and cert["certified"]
                and not args.skip_paper else
                "not a default: " + "; ".join(
-                   ([] if better else ["no more held-out samples parked"])
+                   ([] if better else ["not better on the held-out samples"])
                    + ([f"loses {sweep_lost} sweep start(s)"] if sweep_lost else [])
                    + ([f"loses {', '.join(lost)}"] if lost else [])
                    + (["paper scenarios not run"] if args.skip_paper else [])
@@ -183,6 +187,7 @@ def run_command(args) -> int:
     info = {"set": uset.name, "seed": args.seed, "generations": state.generation,
             "popsize": args.popsize, "samples": args.samples, "evaluations": len(state.history),
             "validation_seed": val_seed, "before": b, "after": a,
+            "held_out_score": held,
             "tuning_before": state.history[0].park_rate, "tuning_after": best.park_rate,
             "paper_before": paper["before"], "paper_after": paper["after"],
             "certification": cert, "verdict": verdict,

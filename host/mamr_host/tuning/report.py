@@ -56,6 +56,9 @@ def markdown(info: dict, figure: str | None) -> str:
              f"{info['tuning_after']:.1%} |",
              f"| park rate, held-out samples | {rate(b)} | {rate(a)} |",
              f"| median time to park (held-out) | {med(b)} | {med(a)} |",
+             *([f"| score on held-out samples (lower is better) | "
+                f"{info['held_out_score']['before']:.4f} | {info['held_out_score']['after']:.4f} |"]
+               if "held_out_score" in info else []),
              f"| paper scenarios parked | {sum(info['paper_before'].values())}/"
              f"{len(info['paper_before'])} | {sum(info['paper_after'].values())}/"
              f"{len(info['paper_after'])} |"]
