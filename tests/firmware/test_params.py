@@ -24,6 +24,13 @@ def lut_macro(name: str) -> int:
 
 
 def default(p: P.Param) -> int:
+    """The protocol's default, the LUT header's for symbolic ones, the default spec's [params]
+    where it sets one."""
+    from mamr_codegen.spec import DEFAULT_SPEC, load_spec
+
+    spec_params = dict(load_spec(DEFAULT_SPEC).params)
+    if p.name in spec_params:
+        return spec_params[p.name]
     return p.default if isinstance(p.default, int) else lut_macro(p.default)
 
 

@@ -14,7 +14,7 @@ EPILOG = """\
 examples:
   mamr-host robustness lab.toml                        shipped set, 256 samples, all cores
   mamr-host robustness lab.toml --samples 2000 --seed 1 --out lab-map
-  mamr-host robustness my_robot.toml --spec tuned.toml --params tuned.params.toml
+  mamr-host robustness my_robot.toml --spec tuned.toml     a tuned spec carries its [params]
   mamr-host robustness lab --param est_beta_q16=800 --json
   mamr-host robustness lab --executor dask://scheduler:8786
   mamr-host robustness lab --law smc --samples 300     the sliding-mode law's map
@@ -111,7 +111,8 @@ def add_params(p) -> None:
                    help="firmware parameter override, protocol units (repeatable)")
     p.add_argument("--params", type=V.input_file(suffixes=(".toml",), as_path=True),
                    default=None, metavar="FILE",
-                   help="firmware parameters file (as mamr-host tune writes)")
+                   help="firmware parameter overrides file ([params] NAME = VALUE; a tuned "
+                   "spec carries its own [params] and needs none)")
     p.add_argument("--duration", type=V.number(0, 3600, unit="s", lo_open=True), default=None,
                    metavar="S", help="simulated seconds per sample (default: the set's "
                    "run.duration)")

@@ -70,7 +70,8 @@ def register(sub) -> None:
     add_preset_option(p)
     p.add_argument("-o", "--output", type=V.output_file(suffixes=(".toml",), as_path=True),
                    required=True, metavar="TUNED.toml",
-                   help="tuned spec to write (its siblings: .params.toml, .report.md, .png)")
+                   help="tuned spec to write, firmware parameters in its [params] (its "
+                   "siblings: .report.md, .png, .json)")
     p.add_argument("--spec", type=V.input_file(suffixes=(".toml",), as_path=True), default=None,
                    metavar="START.toml", help="start design (default: the committed spec)")
     p.add_argument("--samples", type=V.integer(1, 100_000), default=48, metavar="N",
