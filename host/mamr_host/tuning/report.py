@@ -85,29 +85,41 @@ def markdown(info: dict, figure: str | None) -> str:
 
 
 def plot(info: dict, history, path: Path) -> Path:
+    """Three panels: every candidate's score by generation (those losing sweep starts marked),
+    the park rates with their intervals, and the held-out time to park."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
     gens = np.array([c.generation for c in history])
-    rates = np.array([c.park_rate for c in history])
-    ax1.plot(gens, rates, "o", color="grey", ms=4, alpha=0.6, label="candidate")
-    best = np.maximum.accumulate([max(rates[gens == g]) for g in sorted(set(gens))])
-    ax1.plot(sorted(set(gens)), best, "-", color="C0", label="best so far")
+    scores = np.array([c.score for c in history])
+    lost = np.array([bool(getattr(c, "roa_lost", None)) for c in history])
+    ax1.semilogy(gens[~lost], scores[~lost], "o", color="grey", ms=4, alpha=0.6,
+                 label="candidate")
+    if lost.any():
+        ax1.semilogy(gens[lost], scores[lost], "x", color="C3", ms=5,
+                     label="loses sweep starts")
+    steps = sorted(set(gens))
+    best = np.minimum.accumulate([min(scores[gens == g]) for g in steps])
+    ax1.semilogy(steps, best, "-", color="C0", label="best so far")
     ax1.set_xlabel("generation (0 = start design)")
-    ax1.set_ylabel("park rate on the tuning samples")
+    ax1.set_ylabel("score on the tuning samples (lower is better)")
     ax1.legend(fontsize=8)
-    labels = ["tuning (start)", "tuning (tuned)", "held-out (start)", "held-out (tuned)"]
+    labels = ["tuning\n(start)", "tuning\n(tuned)", "held-out\n(start)", "held-out\n(tuned)"]
     b, a = info["before"], info["after"]
     vals = [info["tuning_before"], info["tuning_after"], b["park_rate"], a["park_rate"]]
     ci = [None, None, wilson(b["parked"], b["samples"]), wilson(a["parked"], a["samples"])]
     err = np.array([[v - c[0], c[1] - v] if c else [0, 0] for v, c in zip(vals, ci)]).T
     ax2.bar(labels, vals, yerr=err, color=["#bbb", "C0", "#bbb", "C0"], capsize=4)
-    ax2.set_ylim(0, 1)
+    low = min(v - e for v, e in zip(vals, err[0]))
+    ax2.set_ylim(max(0.0, low - 0.05 * (1.0 - low) - 0.01), 1.0)
     ax2.set_ylabel("park rate (95 % Wilson CI on held-out)")
     ax2.set_title(info["set"])
+    med = [s["t_park"]["p50"] if s["t_park"] else np.nan for s in (b, a)]
+    ax3.bar(["held-out\n(start)", "held-out\n(tuned)"], med, color=["#bbb", "C0"])
+    ax3.set_ylabel("median time to park, s")
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
