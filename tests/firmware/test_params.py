@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import re
 
 import pytest
@@ -23,14 +24,18 @@ def lut_macro(name: str) -> int:
     return int(re.search(rf"#define {name} \(?(-?\d+)", text).group(1))
 
 
+@functools.lru_cache(maxsize=1)
+def default_spec_params() -> dict[str, int]:
+    from mamr_codegen.spec import DEFAULT_SPEC, load_spec
+
+    return dict(load_spec(DEFAULT_SPEC).params)
+
+
 def default(p: P.Param) -> int:
     """The protocol's default, the LUT header's for symbolic ones, the default spec's [params]
     where it sets one."""
-    from mamr_codegen.spec import DEFAULT_SPEC, load_spec
-
-    spec_params = dict(load_spec(DEFAULT_SPEC).params)
-    if p.name in spec_params:
-        return spec_params[p.name]
+    if p.name in default_spec_params():
+        return default_spec_params()[p.name]
     return p.default if isinstance(p.default, int) else lut_macro(p.default)
 
 
