@@ -148,13 +148,13 @@ def main(argv: list[str] | None = None) -> int:
                     for s in (args.first, args.second))
     finally:
         executor.close()
-    out = args.output
-    out.with_suffix(".json").write_text(json.dumps(dict(zip(labels, res)), indent=2) + "\n")
-    out.with_suffix(".md").write_text(markdown(labels, res, args.samples, args.seed) +
-                                      f"\n![{labels[0]} against {labels[1]}]"
-                                      f"({out.with_suffix('.png').name})\n")
-    figure(labels, res, out.with_suffix(".png"))
-    print(f"wrote {out.with_suffix('.md')}", file=sys.stderr)
+    # OUT + suffix, not with_suffix: OUT is "lab_tuned.evaluation", a stem with a dot.
+    out = {ext: args.output.with_name(args.output.name + ext) for ext in (".md", ".png", ".json")}
+    out[".json"].write_text(json.dumps(dict(zip(labels, res)), indent=2) + "\n")
+    out[".md"].write_text(markdown(labels, res, args.samples, args.seed) +
+                          f"\n![{labels[0]} against {labels[1]}]({out['.png'].name})\n")
+    figure(labels, res, out[".png"])
+    print(f"wrote {out['.md']}, {out['.png']}, {out['.json']}", file=sys.stderr)
     return 0
 
 
