@@ -115,6 +115,7 @@ def test_cli_writes_a_spec_that_codegen_compiles(tmp_path, capsys):
     assert "verdict: not a default" in text and "paper scenarios not run" in text
     tuned = load_spec(out)
     assert tuned.inputs == load_spec(DEFAULT_SPEC).inputs  # no membership knob searched
+    assert tuned.name == "tuned"  # its own name in INFO, beside its hash
     for suffix in (".report.md", ".png", ".json", ".ckpt"):
         assert out.with_suffix(suffix).is_file(), suffix
     # The tuned firmware parameters are the spec's compiled defaults, by protocol name.

@@ -198,14 +198,19 @@ def run_command(args) -> int:
             "command": "mamr-host tune " + " ".join(shlex.quote(x) for x in sys.argv[2:]),
             "knobs": [(k.name, space.current(start, fw_start, k), v, k.unit)
                       for k, v in zip(knobs, best.values)]}
-    note = (f"tuned by mamr-host tune over {uset.name} ({uset.source}) from {start_path}\n"
-            f"{verdict}")
+    def shown(path) -> str:  # relative to the working folder when inside it (no home paths)
+        path = Path(path).resolve()
+        return str(path.relative_to(Path.cwd())) if path.is_relative_to(Path.cwd()) else str(path)
+
+    note = (f"tuned by mamr-host tune over {uset.name} ({shown(uset.source)}) from "
+            f"{shown(start_path)}\n{verdict}")
     tuned_params = {k.name: int(v) for k, v in zip(knobs, best.values) if k.kind == "param"}
     # The tuned firmware parameters become the spec's compiled defaults ([params]); the
     # user's --param overrides were a condition of the run, not part of the design.
     spec_params = {**dict(start.params), **tuned_params}
-    spec = replace(spec, params=tuple((p, spec_params[p]) for p in default_params()
-                                      if p in spec_params))
+    # Its own name: the firmware reports it (INFO) beside the hash.
+    spec = replace(spec, name=out.stem, params=tuple((p, spec_params[p]) for p in
+                                                     default_params() if p in spec_params))
     out.write_text(spec_text(spec, note.replace("\n", "; ")), encoding="utf-8")
     fig = report.plot(info, state.history, out.with_suffix(".png"))
     out.with_suffix(".report.md").write_text(report.markdown(info, fig.name))
