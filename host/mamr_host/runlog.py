@@ -244,6 +244,11 @@ class RunLogWriter:
             self._close_files()
             raise self._failed from None
 
+    @property
+    def failed(self) -> UserError | None:
+        """The first write failure (disk full, ...), or None while every write has succeeded."""
+        return self._failed
+
     def _open(self, path: Path):
         fh = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115 - kept open for the run
         self._files.append(fh)
@@ -660,6 +665,12 @@ def data_rows(rows: dict[str, np.ndarray]) -> np.ndarray:
     if "event" not in rows:
         return np.ones(len(rows["t"]), dtype=bool)
     return np.array([e == "" for e in rows["event"]], dtype=bool)
+
+
+def sample_rows(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Every column of ``rows`` with the event rows left out (the samples)."""
+    keep = data_rows(rows)
+    return {k: np.asarray(v)[keep] for k, v in rows.items()}
 
 
 def events(rows: dict[str, np.ndarray]) -> list[tuple[float, str]]:

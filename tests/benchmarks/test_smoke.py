@@ -5,12 +5,10 @@ only have to be positive). The full run is `python3 benchmarks/run_all.py`."""
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
 ARDUINO = Path("/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h")
 
 
@@ -30,12 +28,9 @@ def run_all():
     reason = _missing()
     if reason:
         pytest.skip(f"benchmarks need the AVR toolchain and simavr: {reason}")
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import run_all as module
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return module
+    import run_all  # benchmarks/ is on pytest's pythonpath (pyproject.toml)
+
+    return run_all
 
 
 @pytest.fixture(scope="module")
@@ -103,11 +98,7 @@ def test_results_markdown_renders(run_all, results):
 
 
 def test_fis_header_is_emitted_from_the_spec():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import fis_header
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    import fis_header
     from mamr_codegen.spec import load_spec
 
     spec = load_spec(fis_header.DEFAULT_SPEC)
@@ -115,3 +106,25 @@ def test_fis_header_is_emitted_from_the_spec():
     assert f"#define MAMR_FIS_N_RULES {len(spec.rules)}" in text
     assert f"0x{spec.hash:08X}" in text
     assert text.count("FIS_SIGMF") + text.count("FIS_GAUSSMF") >= len(spec.output.terms)
+
+
+def test_compiler_note_names_the_compiler_of_each_avr_figure():
+    # RESULTS.md says which compiler measured every AVR figure, also when the micro-benchmark
+    # and the firmware figures come from runs on different toolchains.
+    import run_all
+    old = {"avr_gcc": "avr-gcc (GCC) 5.4.0", "arduino_core": "1.8.7", "date_utc": "d1",
+           "commit": "a"}
+    new = {"avr_gcc": "avr-gcc (GCC) 7.3.0", "arduino_core": "1.8.19", "date_utc": "d2",
+           "commit": "b"}
+    same = {"machine": old}
+    assert "Every AVR figure here was measured on the offline build: avr-gcc (GCC) 5.4.0" in \
+        run_all._compiler_note(same)
+    mixed = {"machine": old, "partial": {"measured": ["firmware"], "machine": new}}
+    note = run_all._compiler_note(mixed)
+    assert "micro-benchmark (a bare avr-libc program) with avr-gcc (GCC) 5.4.0" in note
+    assert "in the loop with avr-gcc (GCC) 7.3.0" in note and "core 1.8.19" in note
+    assert "(avr_micro)" in run_all._compilers_short(mixed)
+    # the micro-benchmark links no Arduino core: a record without one does not split the note
+    assert run_all._compiler_note({"machine": {**old, "arduino_core": None},
+                                   "partial": {"measured": ["firmware"], "machine": old}}) \
+        .startswith("Every AVR figure here")

@@ -16,15 +16,19 @@ from __future__ import annotations
 
 import re
 import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
 import pytest
 
+from mamr_host.avr_toolchain import program_flags
+
 ROOT = Path(__file__).resolve().parents[2]
 CORE = ROOT / "firmware/lib/mamr_core"
 INCLUDE = ROOT / "firmware/include"
+# The seam checks' AVR programs: the toolchain definition's flags for a bare program
+# (platformio.ini's board, the firmware's -Os and C standard, warnings as errors).
+AVR_PROGRAM_FLAGS = program_flags()
 
 # Two short closed-loop runs, between them every mode that runs the lookup: 8 s of full_parking
 # (ALIGN with brake decisions both ways) and 5 s from just behind the goal (ALIGN, APPROACH_X,
@@ -76,13 +80,24 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  lookup 492 (mean 388); rx call 6,233 (mean 5,173 in ALIGN, 5,995 in
 #                  APPROACH_X); rx + tx 8,149 (mean 6,711); pose->brake 5,651 (mean 4,366);
 #                  flash 24,108 B (468 B under the 24,576 B budget), RAM 856 B
+#   then issue 19 again (this tree): libgcc's 64-bit routines out (the tracker's wide gain in
+#                  32 bits), the speed loop's trim, its interval and the pose bookkeeping after
+#                  the brake hook (mamr_ctrl_pose_finish), the lag's correction computed once,
+#                  and the tracker's update worked out ahead while the frame's last four bytes
+#                  arrive (memo keyed by its inputs): 40 s full_parking max (mean): lookup 500
+#                  (388); rx call 5,111 (3,880; 4,190 in ALIGN, 4,926 in APPROACH_X); rx + tx
+#                  7,017 (5,808); pose->brake 3,136 (2,703); near_goal: rx call 5,097, rx + tx
+#                  7,036, pose->brake 2,578. The work ahead runs inside one received byte's rx
+#                  call (those now reach ~2,030 cycles, mean 258 over all bytes). Flash 23,894 B,
+#                  RAM 886 B. Budgets: these maxima + ~3 % (the lookup's max moved by where an
+#                  interrupt fell: the table code is unchanged).
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 510, "lut_mean": 400, "step_rx": 6_420, "step": 8_390, "brake": 5_820},
+    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_270, "step": 7_250, "brake": 3_230},
 }
 
 
@@ -102,22 +117,13 @@ def budget() -> dict[str, int]:
     return BUDGETS[layout]
 
 
-def _bench():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import control_step_cycles
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return control_step_cycles
-
-
 @pytest.fixture(scope="module", params=sorted(RUNS))
 def run(request, firmware_elfs):
     """(step cycles as benchmarks/control_step_cycles.step_cycles gives them, history,
     telemetry) of one run."""
     from mamr_host.scenarios import get_scenario
 
-    bench = _bench()
+    import control_step_cycles as bench  # benchmarks/ is on pytest's pythonpath (pyproject.toml)
     what, duration = RUNS[request.param]
     scenario = (get_scenario(what) if isinstance(what, str) else
                 get_scenario("full_parking").with_overrides(name=request.param, c0=what))
@@ -240,6 +246,32 @@ CHECKER = textwrap.dedent(r"""
             }
         }
         CHECK(fast > 10000000u);                        /* the fast path is the usual one */
+        for (int i = 0; i < 20000000; i++) {          /* gain_q18_wide: every case, 64-bit-free */
+            uint16_t b = (uint16_t)((i % 5) ? next() % 16385u : next());
+            int32_t r = (int32_t)(next() >> (next() % 32));
+            if (next() & 1u) r = -r;
+            if (i % 1000 == 0) r = INT32_MIN;
+            if (i % 1000 == 1) r = INT32_MAX;
+            uint32_t d = (i % 3 == 0) ? 1u + next() % 500000u  /* the tracker's dt range */
+                       : (i % 3 == 1) ? 1u + (next() >> (1 + next() % 31))
+                       : 1u + next() % 0x7FFFFFFEu;
+            int64_t want = (int64_t)b * r * 15625 / ((int64_t)d << 18);
+            int64_t cap = want > MAMR_GAIN_Q18_CAP ? MAMR_GAIN_Q18_CAP
+                        : want < -MAMR_GAIN_Q18_CAP ? -MAMR_GAIN_Q18_CAP : want;
+            CHECK(mamr_gain_q18_wide(b, r, d) == cap);
+        }
+        for (uint32_t d = 1; d < 3000u; d++)           /* quotients at the cap's edge */
+            for (int32_t k = -2; k <= 2; k++) {
+                /* b = 16384 and |r| around where the quotient reaches the cap */
+                int64_t r64 = (((int64_t)MAMR_GAIN_Q18_CAP * d + k) << 18) / (16384LL * 15625);
+                for (int64_t rr = r64 - 1; rr <= r64 + 1; rr++) {
+                    if (rr > INT32_MAX) continue;
+                    int64_t want = 16384LL * rr * 15625 / ((int64_t)d << 18);
+                    int64_t cap = want > MAMR_GAIN_Q18_CAP ? MAMR_GAIN_Q18_CAP : want;
+                    CHECK(mamr_gain_q18_wide(16384u, (int32_t)rr, d) == cap);
+                    CHECK(mamr_gain_q18_wide(16384u, (int32_t)-rr, d) == -cap);
+                }
+            }
         printf("%lu mismatches\n", bad);
         return bad != 0;
     }
@@ -255,6 +287,68 @@ def test_integer_shortcuts_equal_the_plain_arithmetic(tmp_path):
                    check=True, capture_output=True, text=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout
+
+
+# ---------------------------------------------------------------- the port seams, on the AVR
+# Each seam check builds one source twice for the AVR (the AVR form and the portable C, told
+# apart by -D flags), links both with a main program that runs them against each other and
+# sends (mismatches, cases checked) as two little-endian uint32 over the UART (SEAM_IO), and
+# runs it.
+SEAM_IO = textwrap.dedent(r"""
+    #include <avr/interrupt.h>
+    #include <avr/io.h>
+    #include <avr/sleep.h>
+    #include <stdint.h>
+    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
+    /* TX at 1 MBd (U2X, UBRR 0): the PIL board reads what comes. */
+    static void seam_begin(void)
+    {
+        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
+        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+    }
+    /* Send the two counts, let the last byte leave, and stop the CPU (the board sees "done"). */
+    static void seam_report(uint32_t bad, uint32_t checked)
+    {
+        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
+        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
+        put('\n'); put('\n');
+        while (!(UCSR0A & _BV(UDRE0))) {}
+        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
+        for (;;) {}
+    }
+""")
+
+
+def _build_seam_check(tmp_path, name: str, main: str, source, variants) -> tuple[Path, list[str]]:
+    """-> (ELF, the two objects); ``source`` is a Path or C text, ``variants`` two
+    (suffix, -D flags) pairs."""
+    if isinstance(source, str):
+        (tmp_path / f"{name}_check.c").write_text(source)
+        source = tmp_path / f"{name}_check.c"
+    (tmp_path / f"{name}_main.c").write_text(SEAM_IO + main)
+    flags = [*AVR_PROGRAM_FLAGS, f"-I{CORE}", f"-I{INCLUDE}"]
+    objs = []
+    for suffix, defs in variants:
+        obj = tmp_path / f"{name}_{suffix}.o"
+        subprocess.run(["avr-gcc", *flags, *defs, "-c", str(source), "-o", str(obj)],
+                       check=True, capture_output=True, text=True)
+        objs.append(str(obj))
+    elf = tmp_path / f"{name}.elf"
+    subprocess.run(["avr-gcc", *flags, str(tmp_path / f"{name}_main.c"), *objs, "-o", str(elf)],
+                   check=True, capture_output=True, text=True)
+    return elf, objs
+
+
+def _run_seam_check(elf: Path, max_cycles: int) -> tuple[int, int]:
+    """Run a seam check's ELF to its end on the PIL board -> (mismatches, cases checked)."""
+    from mamr_host.pil import PilBoard
+
+    with PilBoard(elf, pca9685_addr=None) as board:
+        while not board.halted and board.cycle < max_cycles:
+            board.run_cycles(5_000_000)
+        assert board.state == "done"
+        out = board.read()
+    return int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
 
 
 # ---------------------------------------------------------------- the lookup's port seam
@@ -294,11 +388,9 @@ PORT_MAIN = textwrap.dedent(r"""
         -1, -2, -3, -4, -5, -6, -7, -8, -9, -10, -11, -12, -13, -14, -15, -16};
     static const uint16_t words[16] PROGMEM = {
         0, 1, 255, 256, 257, 4095, 4096, 65535, 65280, 511, 512, 1000, 2175, 2176, 30000, 12345};
-    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
     int main(void)
     {
-        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
-        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+        seam_begin();
         uint32_t bad = 0, checked = 0;
         for (uint16_t a = 0; a < 256; a++)
             for (uint16_t b = 0; b < 256; b++) {
@@ -308,41 +400,18 @@ PORT_MAIN = textwrap.dedent(r"""
             }
         for (uint8_t i = 0; i < 63; i++, checked++) bad += asm_pair(&bytes[i]) != c_pair(&bytes[i]);
         for (uint8_t i = 0; i < 15; i++, checked++) bad += asm_knot(&words[i]) != c_knot(&words[i]);
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
-        put('\n'); put('\n');
-        while (!(UCSR0A & _BV(UDRE0))) {}
-        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
-        for (;;) {}
+        seam_report(bad, checked);
     }
 """)
 
 
 def test_lookup_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
-    from mamr_host.pil import PilBoard
-
-    (tmp_path / "port_check.c").write_text(PORT_CHECK)
-    (tmp_path / "port_main.c").write_text(PORT_MAIN)
-    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
-             f"-I{CORE}", f"-I{INCLUDE}"]
-    objs = []
-    for name, defs in (("asm", []), ("c", ["-DMAMR_LUT_PORTABLE"])):
-        obj = tmp_path / f"port_{name}.o"
-        subprocess.run(["avr-gcc", *flags, *defs, "-c", str(tmp_path / "port_check.c"), "-o", str(obj)],
-                       check=True, capture_output=True, text=True)
-        objs.append(str(obj))
-    elf = tmp_path / "port.elf"
-    subprocess.run(["avr-gcc", *flags, str(tmp_path / "port_main.c"), *objs, "-o", str(elf)],
-                   check=True, capture_output=True, text=True)
+    elf, _objs = _build_seam_check(tmp_path, "port", PORT_MAIN, PORT_CHECK,
+                                   (("asm", []), ("c", ["-DMAMR_LUT_PORTABLE"])))
     disasm = subprocess.run(["avr-objdump", "-d", str(elf)], check=True, capture_output=True, text=True).stdout
     asm_uu = disasm.split("<asm_uu>:")[1].split("\n\n")[0]
     assert "mul\t" in asm_uu and "__mul" not in asm_uu  # the AVR side really is the instruction
-    with PilBoard(elf, pca9685_addr=None) as board:
-        while not board.halted and board.cycle < 200_000_000:
-            board.run_cycles(5_000_000)
-        assert board.state == "done"
-        out = board.read()
-    bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
+    bad, checked = _run_seam_check(elf, 200_000_000)
     assert checked == 2 * 65536 + 63 + 15
     assert bad == 0, f"{bad} of {checked} results differ between the AVR assembly and the C"
 
@@ -364,11 +433,9 @@ CRC_MAIN = textwrap.dedent(r"""
     uint16_t c_crc16(const uint8_t *, uint16_t);
     uint16_t c_crc16_update(uint16_t, uint8_t);
     static uint8_t buf[300];
-    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
     int main(void)
     {
-        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
-        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+        seam_begin();
         uint32_t bad = 0, checked = 0;
         uint16_t c = 0;
         do {
@@ -378,40 +445,18 @@ CRC_MAIN = textwrap.dedent(r"""
         uint16_t s = 12345;
         for (uint16_t i = 0; i < sizeof buf; i++) { s = (uint16_t)(s * 25173u + 13849u); buf[i] = (uint8_t)(s >> 8); }
         for (uint16_t n = 0; n <= sizeof buf; n++, checked++) bad += mamr_crc16(buf, n) != c_crc16(buf, n);
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
-        put('\n'); put('\n');
-        while (!(UCSR0A & _BV(UDRE0))) {}
-        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
-        for (;;) {}
+        seam_report(bad, checked);
     }
 """)
 
 
 def test_crc_port_seam_table_and_asm_equal_the_portable_fold_on_the_avr(harness, tmp_path):
-    from mamr_host.pil import PilBoard
-
-    (tmp_path / "crc_main.c").write_text(CRC_MAIN)
-    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
-             f"-I{CORE}", f"-I{INCLUDE}"]
-    objs = []
-    for name, defs in (("table", []), ("fold", ["-DMAMR_CRC_PORTABLE", *CRC_RENAME])):
-        obj = tmp_path / f"frame_{name}.o"
-        subprocess.run(["avr-gcc", *flags, *defs, "-c", str(CORE / "mamr_frame.c"), "-o", str(obj)],
-                       check=True, capture_output=True, text=True)
-        objs.append(str(obj))
-    elf = tmp_path / "crc.elf"
-    subprocess.run(["avr-gcc", *flags, str(tmp_path / "crc_main.c"), *objs, "-o", str(elf)],
-                   check=True, capture_output=True, text=True)
+    elf, _objs = _build_seam_check(tmp_path, "crc", CRC_MAIN, CORE / "mamr_frame.c",
+                                   (("table", []), ("fold", ["-DMAMR_CRC_PORTABLE", *CRC_RENAME])))
     symbols = subprocess.run(["avr-nm", str(elf)], check=True, capture_output=True, text=True).stdout
     table = next(int(line.split()[0], 16) for line in symbols.splitlines() if line.endswith(" mamr_crc16_table"))
     assert table % 256 == 0  # the assembly loop indexes it with one register
-    with PilBoard(elf, pca9685_addr=None) as board:
-        while not board.halted and board.cycle < 400_000_000:
-            board.run_cycles(5_000_000)
-        assert board.state == "done"
-        out = board.read()
-    bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
+    bad, checked = _run_seam_check(elf, 400_000_000)
     assert checked == 65536 + 301
     assert bad == 0, f"{bad} of {checked} CRCs differ between the AVR table and the portable fold"
 
@@ -420,7 +465,8 @@ def test_crc_port_seam_table_and_asm_equal_the_portable_fold_on_the_avr(harness,
 # mamr_fix.h: mamr_udiv16_step (the tracker's rate gain, mamr_div_sat16) is assembly on the AVR
 # and C elsewhere. Both are built for the AVR (the C with MAMR_FIX_PORTABLE) and run against
 # each other on the simulated CPU: every divisor's edges and seeded random operands, and the
-# whole rate gain (mamr_gain_q18) on top of each.
+# whole rate gain (mamr_gain_q18) on top of each; and the wide gain (mamr_gain_q18_wide, no
+# 64-bit arithmetic) against libgcc's 64-bit division on the AVR itself.
 DIV_CHECK = textwrap.dedent(r"""
     #include "mamr_fix.h"
     uint16_t DIV(uint32_t x, uint16_t d) { return mamr_udiv16_step(x, d); }
@@ -435,15 +481,14 @@ DIV_MAIN = textwrap.dedent(r"""
     #include <avr/io.h>
     #include <avr/sleep.h>
     #include <stdint.h>
+    #include "mamr_fix.h"
     uint16_t asm_div(uint32_t, uint16_t), c_div(uint32_t, uint16_t);
     int32_t asm_gain(int32_t, int32_t, uint32_t), c_gain(int32_t, int32_t, uint32_t);
     static uint32_t rng = 2463534242u;
     static uint32_t next(void) { rng ^= rng << 13; rng ^= rng >> 17; rng ^= rng << 5; return rng; }
-    static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) {} UDR0 = b; }
     int main(void)
     {
-        UBRR0H = 0; UBRR0L = 0; UCSR0A = _BV(U2X0);
-        UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); UCSR0B = _BV(TXEN0);
+        seam_begin();
         uint32_t bad = 0, checked = 0;
         for (uint32_t d = 1; d < 65536u; d += 257u) {     /* each divisor's edges */
             uint32_t xs[4] = {0, ((d - 1) << 16) | 0xFFFFu, (d - 1) << 16, d * 3u};
@@ -459,41 +504,28 @@ DIV_MAIN = textwrap.dedent(r"""
             uint32_t d = 1u + next() % 65535u;
             bad += asm_gain(b, (i & 1) ? r : -r, d) != c_gain(b, (i & 1) ? r : -r, d);
         }
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(bad >> (8 * k)));
-        for (uint8_t k = 0; k < 4; k++) put((uint8_t)(checked >> (8 * k)));
-        put('\n'); put('\n');
-        while (!(UCSR0A & _BV(UDRE0))) {}
-        cli(); set_sleep_mode(SLEEP_MODE_PWR_DOWN); sleep_enable(); sleep_cpu();
-        for (;;) {}
+        for (uint16_t i = 0; i < 3000; i++, checked++) {   /* the wide gain against libgcc's 64 bits */
+            uint16_t b = (uint16_t)(next() % 16385u);
+            int32_t r = (int32_t)(next() >> (next() % 32));
+            uint32_t d = 1u + next() % ((i & 1) ? 500000u : 70000u);
+            if (i & 2) r = -r;
+            int64_t want = (int64_t)b * r * 15625 / ((int64_t)d << 18);
+            want = want > MAMR_GAIN_Q18_CAP ? MAMR_GAIN_Q18_CAP : want < -MAMR_GAIN_Q18_CAP ? -MAMR_GAIN_Q18_CAP : want;
+            bad += mamr_gain_q18_wide(b, r, d) != (int32_t)want;
+        }
+        seam_report(bad, checked);
     }
 """)
 
 
 def test_division_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
-    from mamr_host.pil import PilBoard
-
-    (tmp_path / "div_check.c").write_text(DIV_CHECK)
-    (tmp_path / "div_main.c").write_text(DIV_MAIN)
-    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
-             f"-I{CORE}", f"-I{INCLUDE}"]
-    objs = []
-    for name, defs in (("asm", []), ("c", ["-DMAMR_FIX_PORTABLE"])):
-        obj = tmp_path / f"div_{name}.o"
-        subprocess.run(["avr-gcc", *flags, *defs, f"-DDIV={name}_div", f"-DGAIN={name}_gain", "-c",
-                        str(tmp_path / "div_check.c"), "-o", str(obj)],
-                       check=True, capture_output=True, text=True)
-        objs.append(str(obj))
-    elf = tmp_path / "div.elf"
-    subprocess.run(["avr-gcc", *flags, str(tmp_path / "div_main.c"), *objs, "-o", str(elf)],
-                   check=True, capture_output=True, text=True)
+    elf, objs = _build_seam_check(
+        tmp_path, "div", DIV_MAIN, DIV_CHECK,
+        [(n, [*defs, f"-DDIV={n}_div", f"-DGAIN={n}_gain"])
+         for n, defs in (("asm", []), ("c", ["-DMAMR_FIX_PORTABLE"]))])
     code = [subprocess.run(["avr-objdump", "-d", o], check=True, capture_output=True, text=True)
             .stdout.split("<mamr_udiv16_step>:")[1].split("\n\n")[0] for o in objs]
     assert code[0] != code[1]  # the two sides really are two implementations
-    with PilBoard(elf, pca9685_addr=None) as board:
-        while not board.halted and board.cycle < 400_000_000:
-            board.run_cycles(5_000_000)
-        assert board.state == "done"
-        out = board.read()
-    bad, checked = int.from_bytes(out[0:4], "little"), int.from_bytes(out[4:8], "little")
-    assert checked == 4 * 255 + 20000 + 5000
+    bad, checked = _run_seam_check(elf, 400_000_000)
+    assert checked == 4 * 255 + 20000 + 5000 + 3000
     assert bad == 0, f"{bad} of {checked} results differ between the AVR assembly and the C"

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
-from mamr_host.pil import PilBoard, PilLink
+from mamr_host.pil import PilBoard, PilHost
 from mamr_host.scenarios import Goal
 from mamr_host.wire import goal_params
 from mamr_host.wire import sample_pose_fields as pose_fields
@@ -23,7 +23,7 @@ DWELL_FRAMES = 50          # dwell_ms = 500 (the default) at 100 Hz
 def first_approach_frame(elf, shift_us: int) -> int | None:
     """Poses on the goal line from the first frame; frame DWELL_FRAMES is sent shift_us late."""
     with PilBoard(elf) as board:
-        link = PilLink(board)
+        link = PilHost(board)
         link.step(50_000)
         for name, value in {**goal_params(Goal(2.3, 0.0)), "dwell_ms": 500}.items():
             link.send("SET_PARAM", 2_000, param_id=protocol.param_by_name(name).id, value=value)

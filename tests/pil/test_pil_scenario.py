@@ -15,7 +15,7 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
-from mamr_host.pil import PilBoard, PilLink
+from mamr_host.pil import PilBoard, PilHost
 from mamr_host.pil.hal import DriveObserver, HalConfig, firmware_permil
 from mamr_host.scenarios import get_scenario
 from mamr_host.sil import closed_loop
@@ -46,7 +46,7 @@ def sil_identity() -> dict:
 
 def pil_identity(elf) -> dict:
     with PilBoard(elf) as board:
-        link = PilLink(board)
+        link = PilHost(board)
         link.step(50_000)
         return identity(lambda name, **f: link.send(name, 5_000, **f))
 

@@ -160,6 +160,8 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
     }
     int32_t tmax = p->v[MAMR_PARAM_SPEED_TRIM_MAX_MN];
     int32_t lag = *lag_um;
+    int32_t trim = 0; /* lag * gain / 1000 [mN], once lag is final */
+    uint8_t have_trim = 0;
     if (dt_us <= MAMR_EST_MAX_GAP_US) {
         /* Reference speed [mm/s]: |f| <= 32767 mN times <= 200 mm/s/N fits int32. Its path
          * over dt [um]: vref <= 6554 mm/s times dt <= 5e5 us < 2^32, and vref is at most
@@ -177,13 +179,20 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
         }
         int32_t next = mamr_clamp32(lag + ahead - moved, -MAMR_SPEED_LAG_MAX_UM,
                                     MAMR_SPEED_LAG_MAX_UM);
-        /* Anti-windup: no further integration while the correction is at its bound. */
-        if (mamr_abs32(mamr_div1000(next * gain)) <= tmax || mamr_abs32(next) < mamr_abs32(lag)) {
+        /* Anti-windup: no further integration while the correction is at its bound. The
+         * correction of the new lag is the output's, so it is computed once. */
+        int32_t next_trim = mamr_div1000(next * gain);
+        if (mamr_abs32(next_trim) <= tmax || mamr_abs32(next) < mamr_abs32(lag)) {
             lag = next;
             *lag_um = lag;
+            trim = next_trim;
+            have_trim = 1;
         }
     }
-    int32_t out = f + mamr_clamp32(mamr_div1000(lag * gain), -tmax, tmax);
+    if (!have_trim) {
+        trim = mamr_div1000(lag * gain);
+    }
+    int32_t out = f + mamr_clamp32(trim, -tmax, tmax);
     out = mamr_clamp32(out, 0, MAMR_DRIVE_LIMIT_MN);
     return (int16_t)(f_mN < 0 ? -out : out);
 }
@@ -380,7 +389,8 @@ static void set_outputs(mamr_ctrl_t *c, const mamr_params_t *p, int8_t brake)
  * UINT32_MAX (hold) after a gap, while a brake was on over it and for speed_settle_ms after
  * (a braked wheel takes the drive's force and slows the robot: the loop is for the motor's
  * losses; pushing harder against a brake would turn the robot faster than the law assumes),
- * unless the robot is stuck: no progress for a quarter of stall_ms (the watchdog's anchor). */
+ * unless the robot is stuck: no progress for a quarter of stall_ms (the watchdog's anchor).
+ * Run by mamr_ctrl_pose_finish: the brakes over the interval are speed_braked. */
 static uint32_t speed_dt_us(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
 {
     uint32_t dt = (uint32_t)(pose->t_us - c->last_t_us);
@@ -392,7 +402,7 @@ static uint32_t speed_dt_us(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_m
         (uint32_t)(pose->t_us - c->anchor_t_us) >= (ms_to_us(p->v[MAMR_PARAM_STALL_MS]) >> 2)) {
         return dt; /* stuck, braked or not */
     }
-    if (c->brake1 || c->brake2) {
+    if (c->speed_braked) {
         c->speed_free_t_us = pose->t_us;
         return UINT32_MAX;
     }
@@ -400,6 +410,54 @@ static uint32_t speed_dt_us(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_m
         return UINT32_MAX;
     }
     return dt;
+}
+
+/* The tracker's known input over the interval this pose closes: the brakes as they were, only
+ * while driving (a robot at rest with its brakes off, IDLE, may be pushed by hand). */
+static int16_t est_coast_q8(const mamr_ctrl_t *c, const mamr_params_t *p)
+{
+    return (int16_t)(mamr_ctrl_driving(c) && !c->brake1 && !c->brake2
+                         ? p->v[MAMR_PARAM_EST_COAST_Q8] : 256);
+}
+
+/* True if two tracker states are the same, field by field. */
+static uint8_t est_same(const mamr_est_t *a, const mamr_est_t *b)
+{
+    return a->heading_q16 == b->heading_q16 && a->rate_q8 == b->rate_q8 &&
+           a->primed == b->primed;
+}
+
+void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
+                            uint16_t yaw_bam)
+{
+    mamr_est_memo_t *m = &c->est_memo;
+    if (c->have_pose) {
+        m->before = c->est;
+    } else {
+        mamr_est_reset(&m->before); /* as mamr_ctrl_pose restarts it after a gap */
+    }
+    m->yaw_bam = yaw_bam;
+    m->dt_us = (uint32_t)(t_us - c->last_t_us);
+    m->coast_q8 = est_coast_q8(c, p);
+    m->after = m->before;
+    mamr_est_update(&m->after, m->yaw_bam, m->dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
+                    p->v[MAMR_PARAM_EST_BETA_Q16], m->coast_q8);
+    m->valid = 1;
+}
+
+/* The tracker's update for this pose: the memo's result when it was computed from the same
+ * inputs (the same function of the same values), else computed now. */
+static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, uint32_t dt_us)
+{
+    const mamr_est_memo_t *m = &c->est_memo;
+    int16_t coast = est_coast_q8(c, p);
+    if (m->valid && m->yaw_bam == yaw_bam && m->dt_us == dt_us && m->coast_q8 == coast &&
+        est_same(&m->before, &c->est)) {
+        c->est = m->after;
+        return;
+    }
+    mamr_est_update(&c->est, yaw_bam, dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
+                    p->v[MAMR_PARAM_EST_BETA_Q16], coast);
 }
 
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
@@ -418,12 +476,7 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     if (!c->have_pose) {
         mamr_est_reset(&c->est); /* a pose after a gap restarts the tracker */
     }
-    /* The brakes as they were over the interval this pose closes: the tracker's known input.
-     * Only while driving: a robot at rest with its brakes off (IDLE) may be pushed by hand. */
-    int32_t coast = mamr_ctrl_driving(c) && !c->brake1 && !c->brake2
-                        ? p->v[MAMR_PARAM_EST_COAST_Q8] : 256;
-    mamr_est_update(&c->est, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us),
-                    p->v[MAMR_PARAM_EST_ALPHA_Q8], p->v[MAMR_PARAM_EST_BETA_Q16], coast);
+    est_step(c, p, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us));
     c->err.de_theta_bam_s = mamr_sat16(-(int32_t)mamr_est_rate_bam_s(&c->est));
     c->err.e_theta_bam = mamr_bam_diff((uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM],
                                        mamr_est_heading_bam(&c->est));
@@ -439,15 +492,30 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     mamr_law_out_t out;
     mamr_law_step(&c->law, p, &in, &out);
     c->err.law_out_raw = out.u_raw;
-    /* Same sign as the sequence's (mamr_law.h); the speed loop keeps it. */
-    c->drive_mN = mamr_ctrl_speed_loop(&c->speed_lag_um, p, out.drive_mN,
-                                       pose->x_um - c->last_x_um, pose->y_um - c->last_y_um,
-                                       speed_dt_us(c, p, pose), mamr_est_heading_bam(&c->est));
+    /* The speed loop (mamr_ctrl_pose_finish) reads the brakes of the interval this pose
+     * closes: kept before set_outputs switches them. */
+    c->speed_braked = (uint8_t)(c->brake1 || c->brake2);
+    c->law_drive_mN = out.drive_mN;
+    c->drive_mN = out.drive_mN; /* the speed loop's trim follows in mamr_ctrl_pose_finish */
     set_outputs(c, p, out.brake);
-    c->have_pose = 1;
     c->last_rx_us = now_us;
+    return 1;
+}
+
+void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
+{
+    /* Same sign as the sequence's (mamr_law.h); the speed loop keeps it. It runs (and
+     * integrates) in every mode, as the step always did; its force is the command only where
+     * set_outputs left the law's drive standing (the driving modes but EXCITE, whose command
+     * is the host's). */
+    int16_t f = mamr_ctrl_speed_loop(&c->speed_lag_um, p, c->law_drive_mN,
+                                     pose->x_um - c->last_x_um, pose->y_um - c->last_y_um,
+                                     speed_dt_us(c, p, pose), mamr_est_heading_bam(&c->est));
+    if (c->mode == MAMR_MODE_ALIGN || c->mode == MAMR_MODE_APPROACH_X) {
+        c->drive_mN = f;
+    }
+    c->have_pose = 1;
     c->last_t_us = pose->t_us;
     c->last_x_um = pose->x_um;
     c->last_y_um = pose->y_um;
-    return 1;
 }

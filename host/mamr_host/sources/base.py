@@ -1,43 +1,42 @@
 """What every pose source delivers, and the guard that turns bad frames into invalid poses.
 
 A source yields :class:`Pose` objects already in the world frame of the robot's point G (the
-source applies the :class:`~mamr_host.frames.Calibration`). The stream never holds a previous
-value: a frame the guard does not trust is sent to the robot as *invalid* (valid = 0), so the
-firmware skips the control step and, after ``timeout_ms``, goes SAFE.
+source applies the :class:`~mamr_host.sources.calibration.Calibration`). The stream never holds
+a previous value: a frame the guard does not trust is sent to the robot as *invalid* (valid =
+0), so the firmware skips the control step and, after ``timeout_ms``, goes SAFE.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+
+from ..pose import Pose
 
 
-@dataclass(frozen=True)
-class Pose:
-    """One pose sample of the robot's point G in the world frame, as a pose source delivers it
-    (the model's :class:`~mamr_host.dynamics.sensor.PoseSample` names its fields the same:
-    t, x, y, theta, valid; :func:`mamr_host.wire.pose_fields` encodes either)."""
+class WallPacer:
+    """Paces a recorded or simulated source on the wall clock. Its clock starts at the first
+    :meth:`wait`, not at open: the streamer's handshake comes in between, and a late start
+    would send a burst of poses to catch up."""
 
-    t: float  # s, capture time on the source's clock (monotonic within one run)
-    x: float  # m
-    y: float  # m
-    theta: float  # rad, heading CCW from world +x (the mocap's yaw)
-    valid: bool = True
-    reason: str = ""  # why the pose is invalid ("lost tracking", "NaN", ...); "" when valid
-    frame: int | None = None  # the source's frame number, when it has one (repeat detection)
+    def __init__(self) -> None:
+        self._t0: float | None = None  # host time of the first wait
 
-    def invalid(self, reason: str) -> Pose:
-        return replace(self, valid=False, reason=reason)
-
-    @property
-    def yaw(self) -> float:
-        """The heading under the mocap's name (rad): the same value as ``theta``."""
-        return self.theta
-
-    @property
-    def theta_deg(self) -> float:
-        return math.degrees(self.theta)
+    def wait(self, offset: float, timeout: float) -> float | None:
+        """Sleep until ``offset`` s after the first call; the host time it was due, or None
+        (after sleeping ``timeout``) when that is further than ``timeout`` away."""
+        if self._t0 is None:
+            self._t0 = time.monotonic()
+        due = self._t0 + offset
+        wait = due - time.monotonic()
+        if wait > timeout:
+            time.sleep(max(0.0, timeout))
+            return None
+        if wait > 0:
+            time.sleep(wait)
+        return due
 
 
 class PoseSource(ABC):
