@@ -13,7 +13,7 @@ from mamr_host.sil.hostcore import HostCore
 from mamr_host.sil.spec_library import sil_library_for_spec
 from mamr_host.wire import default_params
 
-from fw_link import Link
+from core_host import CoreHost
 
 #: Off the protocol's defaults on purpose, inside their ranges.
 SET = {"align_drive_mN": 4711, "est_beta_q16": 333, "speed_gain_mN_per_mm": 7,
@@ -29,13 +29,13 @@ def spec_with_params(tmp_path_factory) -> Path:
     return path
 
 
-def _get(link: Link, name: str) -> dict:
+def _get(link: CoreHost, name: str) -> dict:
     (reply,) = link.send("GET_PARAM", param_id=P.PARAMS[[p.name for p in P.PARAMS].index(name)].id)
     return reply.fields
 
 
 def test_header_defaults_are_the_specs_and_set_param_still_works(spec_with_params):
-    link = Link(HostCore(sil_library_for_spec(spec_with_params)))
+    link = CoreHost(HostCore(sil_library_for_spec(spec_with_params)))
     host_side = default_params(spec_with_params)
     plain = default_params(DEFAULT_SPEC)
     for p in P.PARAMS:
