@@ -5,6 +5,7 @@ from __future__ import annotations
 import socket
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from mamr_host.runlog import read_run_log
@@ -37,10 +38,16 @@ class UdpBridge:
 
     def stream(self, cfg: StreamConfig, frames: list[dict], delay: float):
         """Run the stream of ``cfg`` while a thread sends ``frames`` (encode_json's keywords)
-        10 ms apart, the first ``delay`` s after the start; (StreamResult, the log's rows)."""
+        10 ms apart, the first ``delay`` s after the stream started logging (its source is
+        open by then: frames sent before would be lost, and a cold start, which builds the
+        SIL core library, takes seconds); (StreamResult, the log's rows)."""
         sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        log = Path(cfg.log_path)
 
         def bridge() -> None:
+            deadline = time.monotonic() + 60.0
+            while not log.exists() and time.monotonic() < deadline:
+                time.sleep(0.005)
             time.sleep(delay)
             for f in frames:
                 sender.sendto(encode_json(**f), ("127.0.0.1", self.port))
