@@ -697,7 +697,9 @@ def test_the_model_catches_a_core_that_breaks_a_rule(name, tmp_path, monkeypatch
     with pytest.raises(AssertionError):
         run_state_machine_as_test(ProtocolMachine, settings=settings(
             max_examples=300, stateful_step_count=50, deadline=None, phases=[Phase.generate],
-            database=None, suppress_health_check=list(HealthCheck)))
+            database=None, suppress_health_check=list(HealthCheck),
+            # One fixed search: a random one missed the stale-stream mutant once in ~10 runs.
+            derandomize=True))
 
 
 ProtocolMachine.TestCase.settings = settings(
