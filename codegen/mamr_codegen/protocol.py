@@ -21,7 +21,8 @@ import json
 from dataclasses import dataclass, field
 
 #: Bumped by hand only for changes the hash cannot express (e.g. a changed meaning of a field).
-PROTOCOL_VERSION = 4  # 4: EXCITE (host-driven open-loop excitation)
+PROTOCOL_VERSION = 5  # 5: POSE sends t_us, yaw, valid before x, y; TELEMETRY_COMPACT
+# (4: EXCITE, host-driven open-loop excitation)
 
 #: Default serial speed. 250000 baud is an exact divider of 16 MHz (0 % error) on the ATmega328P
 #: and on the UNO's 16U2 USB bridge, and is accepted by CH340 clones; 25 kB/s is ~5x what a
@@ -126,14 +127,48 @@ class Param:
 F = Field
 H2R, R2H = "host->robot", "robot->host"
 
+#: TELEMETRY's fields: what a closed loop and a per-step log need first (up to compute_us),
+#: then what changes rarely (counters, faults, halt reason, attempts).
+_TELEMETRY_FIELDS: tuple[Field, ...] = (
+    F("pose_seq", "u16", "", "seq of the POSE frame this step used"),
+    F("pose_t_us", "u32", "us", "that pose's capture timestamp"),
+    F("mode", "u8", "enum", "mode after the step", "MODE"),
+    F("outputs", "u8", "bits", "bit0 brake1, bit1 brake2 (after the step)", "OUTPUT"),
+    F("drive_mN", "i16", "mN", "drive force command"),
+    F("e_x_um", "i32", "um", "x error in the goal frame (x_d' - x')"),
+    F("e_y_um", "i32", "um", "y error in the goal frame (y_d' - y')"),
+    F("e_theta_bam", "i16", "BAM", "heading error beta - yaw, wrapped"),
+    F("de_theta_bam_s", "i16", "BAM/s", "filtered heading-error rate (-yaw rate)"),
+    F("law_out_raw", "i16", "raw", "control law output as the law computes it: the fuzzy "
+      "F (raw = F * MAMR_LUT_OUT_SCALE) or the SMC surface s (BAM)"),
+    F("compute_us", "u16", "us", "control-step compute time measured by the HAL"),
+    F("crc_errors", "u16", "count", "frames dropped for a bad CRC (wraps)"),
+    F("framing_errors", "u16", "count", "frames dropped: bad COBS, too short or too long"),
+    F("unknown_msgs", "u16", "count", "frames with an unknown id or wrong body length"),
+    F("pose_rejects", "u16", "count", "POSE frames rejected (invalid flag, range, time)"),
+    F("pose_gaps", "u16", "count", "POSE seq numbers skipped (lost frames)"),
+    F("tx_overruns", "u16", "count", "robot frames dropped because the link was busy"),
+    F("faults", "u8", "bits", "latched faults (see INFO)", "FAULT"),
+    F("uart_overruns", "u16", "count", "received bytes lost: UART overrun or RX ring full"),
+    F("uart_frame_errors", "u16", "count", "received bytes with a UART framing error "
+      "(baud mismatch, noise)"),
+    F("halt_reason", "u8", "enum", "why the controller is in HALTED (NONE otherwise)",
+      "HALT_REASON"),
+    F("attempts", "u8", "count", "re-alignments since START (bounded by realign_max)"),
+)
+#: TELEMETRY_COMPACT is TELEMETRY cut after this many fields (after compute_us): 26 of 45 B.
+_TELEMETRY_COMPACT_FIELDS = 11
+
 MESSAGES: tuple[Message, ...] = (
     Message("POSE", 0x01, H2R, "One mocap sample; a valid one runs one control step and is "
             "answered by TELEMETRY.", (
+                # What the heading tracker needs first, x and y last: the robot works ahead on
+                # the tracker while the position is still on the wire (docs/protocol.md).
                 F("t_us", "u32", "us", "capture timestamp on the host clock (wraps)"),
-                F("x_um", "i32", "um", "x of the robot's centre in the world frame"),
-                F("y_um", "i32", "um", "y of the robot's centre in the world frame"),
                 F("yaw_bam", "u16", "BAM", "heading, 65536 per turn, CCW from world x"),
                 F("valid", "u8", "bool", "1 = tracked; 0 = mocap lost the body (step skipped)"),
+                F("x_um", "i32", "um", "x of the robot's centre in the world frame"),
+                F("y_um", "i32", "um", "y of the robot's centre in the world frame"),
             )),
     Message("GOAL", 0x02, H2R, "Set the parking goal (the goal_* parameters, not saved). "
             "NAK BUSY while driving.", (
@@ -170,33 +205,14 @@ MESSAGES: tuple[Message, ...] = (
                 F("duration_ms", "u16", "ms", "how long to hold it, 1..excite_max_ms, on the "
                   "poses' capture clock; then STOPPED unless another EXCITE came"),
             )),
-    Message("TELEMETRY", 0x81, R2H, "One per control step (per valid POSE).", (
-        F("pose_seq", "u16", "", "seq of the POSE frame this step used"),
-        F("pose_t_us", "u32", "us", "that pose's capture timestamp"),
-        F("mode", "u8", "enum", "mode after the step", "MODE"),
-        F("outputs", "u8", "bits", "bit0 brake1, bit1 brake2 (after the step)", "OUTPUT"),
-        F("drive_mN", "i16", "mN", "drive force command"),
-        F("e_x_um", "i32", "um", "x error in the goal frame (x_d' - x')"),
-        F("e_y_um", "i32", "um", "y error in the goal frame (y_d' - y')"),
-        F("e_theta_bam", "i16", "BAM", "heading error beta - yaw, wrapped"),
-        F("de_theta_bam_s", "i16", "BAM/s", "filtered heading-error rate (-yaw rate)"),
-        F("law_out_raw", "i16", "raw", "control law output as the law computes it: the fuzzy "
-          "F (raw = F * MAMR_LUT_OUT_SCALE) or the SMC surface s (BAM)"),
-        F("compute_us", "u16", "us", "control-step compute time measured by the HAL"),
-        F("crc_errors", "u16", "count", "frames dropped for a bad CRC (wraps)"),
-        F("framing_errors", "u16", "count", "frames dropped: bad COBS, too short or too long"),
-        F("unknown_msgs", "u16", "count", "frames with an unknown id or wrong body length"),
-        F("pose_rejects", "u16", "count", "POSE frames rejected (invalid flag, range, time)"),
-        F("pose_gaps", "u16", "count", "POSE seq numbers skipped (lost frames)"),
-        F("tx_overruns", "u16", "count", "robot frames dropped because the link was busy"),
-        F("faults", "u8", "bits", "latched faults (see INFO)", "FAULT"),
-        F("uart_overruns", "u16", "count", "received bytes lost: UART overrun or RX ring full"),
-        F("uart_frame_errors", "u16", "count", "received bytes with a UART framing error "
-          "(baud mismatch, noise)"),
-        F("halt_reason", "u8", "enum", "why the controller is in HALTED (NONE otherwise)",
-          "HALT_REASON"),
-        F("attempts", "u8", "count", "re-alignments since START (bounded by realign_max)"),
-    )),
+    Message("TELEMETRY", 0x81, R2H, "The full report of a control step: sent for the first "
+            "step, after INFO_REQ, whenever a field past compute_us (counters, faults, halt "
+            "reason, attempts) differs from the last full one sent, and at least every "
+            "MAMR_TELEMETRY_FULL_EVERY-th step; every other step is answered by "
+            "TELEMETRY_COMPACT.", _TELEMETRY_FIELDS),
+    Message("TELEMETRY_COMPACT", 0x86, R2H, "The report of a control step whose other "
+            "TELEMETRY fields are those of the last full TELEMETRY: the full one's first "
+            "fields, byte for byte.", _TELEMETRY_FIELDS[:_TELEMETRY_COMPACT_FIELDS]),
     Message("INFO", 0x82, R2H, "Firmware identity and state (answer to INFO_REQ).", (
         F("fw_version", "u16", "", "firmware version, major*256 + minor"),
         F("protocol_version", "u8", "", "PROTOCOL_VERSION"),
@@ -556,6 +572,13 @@ def validate() -> list[str]:
         else:
             p.check(prm.default.startswith("MAMR_LUT_"),
                     f"param {prm.name}: symbolic default {prm.default!r} must be a LUT macro")
+    by_name = {m.name: m for m in MESSAGES}
+    full, compact = by_name.get("TELEMETRY"), by_name.get("TELEMETRY_COMPACT")
+    p.check(full is not None and compact is not None and
+            full.fields[:len(compact.fields)] == compact.fields and
+            compact.body_len < full.body_len,
+            "message TELEMETRY_COMPACT: must be TELEMETRY's first fields (the robot sends a "
+            "prefix of the full body; the host carries the rest forward)")
     p.check(len(PARAMS) < 256, "more than 255 parameters")
     modes = {n for n, _v, _d in next(e for e in ENUMS if e.name == "MODE").values}
     reasons = {n for n, _v, _d in next(e for e in ENUMS if e.name == "HALT_REASON").values}

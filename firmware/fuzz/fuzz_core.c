@@ -155,6 +155,10 @@ typedef struct {
     uint8_t replies[8][MAMR_FRAME_MAX_PAYLOAD]; /* frames sent during the last step */
     size_t reply_len[8];
     size_t reply_count;
+    /* TELEMETRY_COMPACT as a host reads it: the tail of the last full TELEMETRY */
+    uint8_t have_tail;
+    uint8_t tel_tail[MAMR_TELEMETRY_TAIL_LEN];
+    unsigned compact_run;    /* compact ones since the last full one */
 } model_t;
 
 static int32_t param(const model_t *m, uint8_t id)
@@ -233,6 +237,28 @@ static void check_outputs(const model_t *m)
     }
 }
 
+
+/* A TELEMETRY_COMPACT becomes the full TELEMETRY it stands for, the left-out tail carried from
+ * the last full one (as the host does); a full one is remembered. A compact one before any
+ * full one, or more than MAMR_TELEMETRY_FULL_EVERY - 1 in a row, is a violation. */
+static void complete_telemetry(model_t *m, uint8_t *payload, size_t *len)
+{
+    uint8_t *tail = payload + MAMR_FRAME_HEADER_LEN + MAMR_MSG_TELEMETRY_COMPACT_LEN;
+    if (payload[0] == MAMR_MSG_TELEMETRY) {
+        memcpy(m->tel_tail, tail, MAMR_TELEMETRY_TAIL_LEN);
+        m->have_tail = 1;
+        m->compact_run = 0;
+    } else if (payload[0] == MAMR_MSG_TELEMETRY_COMPACT) {
+        if (!m->have_tail) FAIL("TELEMETRY_COMPACT before any full TELEMETRY");
+        if (++m->compact_run >= MAMR_TELEMETRY_FULL_EVERY) {
+            FAIL("%u TELEMETRY_COMPACT in a row", m->compact_run);
+        }
+        memcpy(tail, m->tel_tail, MAMR_TELEMETRY_TAIL_LEN);
+        payload[0] = MAMR_MSG_TELEMETRY;
+        *len = MAMR_FRAME_HEADER_LEN + MAMR_MSG_TELEMETRY_LEN + MAMR_FRAME_CRC_LEN;
+    }
+}
+
 /* Drain everything the core wants to send; every frame must decode and be numbered in order. */
 static void drain_tx(model_t *m)
 {
@@ -250,6 +276,7 @@ static void drain_tx(model_t *m)
             if (m->have_tx_seq && seq != m->next_tx_seq) FAIL("robot seq jumped to %u", seq);
             m->have_tx_seq = 1;
             m->next_tx_seq = (uint16_t)(seq + 1u);
+            complete_telemetry(m, payload, &len);
             if (m->reply_count < 8) {
                 memcpy(m->replies[m->reply_count], payload, len);
                 m->reply_len[m->reply_count] = len;
@@ -419,7 +446,9 @@ static void check_pose(model_t *m, const snapshot_t *before, const snapshot_t *a
     }
     if (t.crc_errors != after->counters.crc_errors ||
         t.framing_errors != after->counters.framing_errors ||
-        t.pose_rejects != after->counters.pose_rejects) {
+        t.pose_rejects != after->counters.pose_rejects ||
+        t.unknown_msgs != after->counters.unknown_msgs ||
+        t.pose_gaps != after->counters.pose_gaps) {
         FAIL("TELEMETRY counters differ from the core's");
     }
 }

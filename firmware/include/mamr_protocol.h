@@ -6,8 +6,8 @@
 #include <stdint.h>
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
-#define MAMR_PROTOCOL_VERSION 4u
-#define MAMR_PROTOCOL_HASH 0x34049F74UL /* reported in INFO */
+#define MAMR_PROTOCOL_VERSION 5u
+#define MAMR_PROTOCOL_HASH 0x7364BF04UL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -234,32 +234,32 @@ static inline uint16_t mamr_mode_step_next(uint8_t from)
 #define MAMR_MSG_POSE 0x01u
 #define MAMR_MSG_POSE_LEN 15u
 #define MAMR_POSE_T_US_OFS 0u
-#define MAMR_POSE_X_UM_OFS 4u
-#define MAMR_POSE_Y_UM_OFS 8u
-#define MAMR_POSE_YAW_BAM_OFS 12u
-#define MAMR_POSE_VALID_OFS 14u
+#define MAMR_POSE_YAW_BAM_OFS 4u
+#define MAMR_POSE_VALID_OFS 6u
+#define MAMR_POSE_X_UM_OFS 7u
+#define MAMR_POSE_Y_UM_OFS 11u
 typedef struct {
     uint32_t t_us; /* capture timestamp on the host clock (wraps) [us] */
-    int32_t x_um; /* x of the robot's centre in the world frame [um] */
-    int32_t y_um; /* y of the robot's centre in the world frame [um] */
     uint16_t yaw_bam; /* heading, 65536 per turn, CCW from world x [BAM] */
     uint8_t valid; /* 1 = tracked; 0 = mocap lost the body (step skipped) [bool] */
+    int32_t x_um; /* x of the robot's centre in the world frame [um] */
+    int32_t y_um; /* y of the robot's centre in the world frame [um] */
 } mamr_msg_pose_t;
 static inline void mamr_msg_pose_unpack(mamr_msg_pose_t *m, const uint8_t *b)
 {
     m->t_us = mamr_get_u32le(b + 0);
-    m->x_um = (int32_t)mamr_get_u32le(b + 4);
-    m->y_um = (int32_t)mamr_get_u32le(b + 8);
-    m->yaw_bam = mamr_get_u16le(b + 12);
-    m->valid = b[14];
+    m->yaw_bam = mamr_get_u16le(b + 4);
+    m->valid = b[6];
+    m->x_um = (int32_t)mamr_get_u32le(b + 7);
+    m->y_um = (int32_t)mamr_get_u32le(b + 11);
 }
 static inline void mamr_msg_pose_pack(const mamr_msg_pose_t *m, uint8_t *b)
 {
     mamr_put_u32le(b + 0, (uint32_t)m->t_us);
-    mamr_put_u32le(b + 4, (uint32_t)m->x_um);
-    mamr_put_u32le(b + 8, (uint32_t)m->y_um);
-    mamr_put_u16le(b + 12, (uint16_t)m->yaw_bam);
-    b[14] = (uint8_t)m->valid;
+    mamr_put_u16le(b + 4, (uint16_t)m->yaw_bam);
+    b[6] = (uint8_t)m->valid;
+    mamr_put_u32le(b + 7, (uint32_t)m->x_um);
+    mamr_put_u32le(b + 11, (uint32_t)m->y_um);
 }
 
 /* GOAL (host->robot): Set the parking goal (the goal_* parameters, not saved). NAK BUSY while driving. */
@@ -374,7 +374,7 @@ static inline void mamr_msg_excite_pack(const mamr_msg_excite_t *m, uint8_t *b)
     mamr_put_u16le(b + 3, (uint16_t)m->duration_ms);
 }
 
-/* TELEMETRY (robot->host): One per control step (per valid POSE). */
+/* TELEMETRY (robot->host): The full report of a control step: sent for the first step, after INFO_REQ, whenever a field past compute_us (counters, faults, halt reason, attempts) differs from the last full one sent, and at least every MAMR_TELEMETRY_FULL_EVERY-th step; every other step is answered by TELEMETRY_COMPACT. */
 #define MAMR_MSG_TELEMETRY 0x81u
 #define MAMR_MSG_TELEMETRY_LEN 45u
 #define MAMR_TELEMETRY_POSE_SEQ_OFS 0u
@@ -472,6 +472,62 @@ static inline void mamr_msg_telemetry_pack(const mamr_msg_telemetry_t *m, uint8_
     mamr_put_u16le(b + 41, (uint16_t)m->uart_frame_errors);
     b[43] = (uint8_t)m->halt_reason;
     b[44] = (uint8_t)m->attempts;
+}
+
+/* TELEMETRY_COMPACT (robot->host): The report of a control step whose other TELEMETRY fields are those of the last full TELEMETRY: the full one's first fields, byte for byte. */
+#define MAMR_MSG_TELEMETRY_COMPACT 0x86u
+#define MAMR_MSG_TELEMETRY_COMPACT_LEN 26u
+#define MAMR_TELEMETRY_COMPACT_POSE_SEQ_OFS 0u
+#define MAMR_TELEMETRY_COMPACT_POSE_T_US_OFS 2u
+#define MAMR_TELEMETRY_COMPACT_MODE_OFS 6u
+#define MAMR_TELEMETRY_COMPACT_OUTPUTS_OFS 7u
+#define MAMR_TELEMETRY_COMPACT_DRIVE_MN_OFS 8u
+#define MAMR_TELEMETRY_COMPACT_E_X_UM_OFS 10u
+#define MAMR_TELEMETRY_COMPACT_E_Y_UM_OFS 14u
+#define MAMR_TELEMETRY_COMPACT_E_THETA_BAM_OFS 18u
+#define MAMR_TELEMETRY_COMPACT_DE_THETA_BAM_S_OFS 20u
+#define MAMR_TELEMETRY_COMPACT_LAW_OUT_RAW_OFS 22u
+#define MAMR_TELEMETRY_COMPACT_COMPUTE_US_OFS 24u
+typedef struct {
+    uint16_t pose_seq; /* seq of the POSE frame this step used */
+    uint32_t pose_t_us; /* that pose's capture timestamp [us] */
+    uint8_t mode; /* mode after the step [enum] */
+    uint8_t outputs; /* bit0 brake1, bit1 brake2 (after the step) [bits] */
+    int16_t drive_mN; /* drive force command [mN] */
+    int32_t e_x_um; /* x error in the goal frame (x_d' - x') [um] */
+    int32_t e_y_um; /* y error in the goal frame (y_d' - y') [um] */
+    int16_t e_theta_bam; /* heading error beta - yaw, wrapped [BAM] */
+    int16_t de_theta_bam_s; /* filtered heading-error rate (-yaw rate) [BAM/s] */
+    int16_t law_out_raw; /* control law output as the law computes it: the fuzzy F (raw = F * MAMR_LUT_OUT_SCALE) or the SMC surface s (BAM) [raw] */
+    uint16_t compute_us; /* control-step compute time measured by the HAL [us] */
+} mamr_msg_telemetry_compact_t;
+static inline void mamr_msg_telemetry_compact_unpack(mamr_msg_telemetry_compact_t *m, const uint8_t *b)
+{
+    m->pose_seq = mamr_get_u16le(b + 0);
+    m->pose_t_us = mamr_get_u32le(b + 2);
+    m->mode = b[6];
+    m->outputs = b[7];
+    m->drive_mN = (int16_t)mamr_get_u16le(b + 8);
+    m->e_x_um = (int32_t)mamr_get_u32le(b + 10);
+    m->e_y_um = (int32_t)mamr_get_u32le(b + 14);
+    m->e_theta_bam = (int16_t)mamr_get_u16le(b + 18);
+    m->de_theta_bam_s = (int16_t)mamr_get_u16le(b + 20);
+    m->law_out_raw = (int16_t)mamr_get_u16le(b + 22);
+    m->compute_us = mamr_get_u16le(b + 24);
+}
+static inline void mamr_msg_telemetry_compact_pack(const mamr_msg_telemetry_compact_t *m, uint8_t *b)
+{
+    mamr_put_u16le(b + 0, (uint16_t)m->pose_seq);
+    mamr_put_u32le(b + 2, (uint32_t)m->pose_t_us);
+    b[6] = (uint8_t)m->mode;
+    b[7] = (uint8_t)m->outputs;
+    mamr_put_u16le(b + 8, (uint16_t)m->drive_mN);
+    mamr_put_u32le(b + 10, (uint32_t)m->e_x_um);
+    mamr_put_u32le(b + 14, (uint32_t)m->e_y_um);
+    mamr_put_u16le(b + 18, (uint16_t)m->e_theta_bam);
+    mamr_put_u16le(b + 20, (uint16_t)m->de_theta_bam_s);
+    mamr_put_u16le(b + 22, (uint16_t)m->law_out_raw);
+    mamr_put_u16le(b + 24, (uint16_t)m->compute_us);
 }
 
 /* INFO (robot->host): Firmware identity and state (answer to INFO_REQ). */

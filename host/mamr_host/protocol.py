@@ -9,7 +9,7 @@ Typical use::
     raw = encode_frame("POSE", seq, t_us=..., x_um=..., y_um=..., yaw_bam=..., valid=1)
     reader = FrameReader()
     for frame in reader.feed(serial_bytes):
-        if frame.name == "TELEMETRY":
+        if frame.name == "TELEMETRY":  # a TELEMETRY_COMPACT arrives completed, compact=True
             frame.fields["drive_mN"]
 """
 
@@ -30,6 +30,9 @@ _BY_NAME = {m.name: m for m in definition.MESSAGES}
 _BY_ID = {m.id: m for m in definition.MESSAGES}
 _ENUMS = {e.name: e for e in definition.ENUMS}
 _PARAMS = {p.name: p for p in definition.PARAMS}
+_TELEMETRY, _TELEMETRY_COMPACT = _BY_NAME["TELEMETRY"], _BY_NAME["TELEMETRY_COMPACT"]
+#: TELEMETRY's fields that TELEMETRY_COMPACT leaves out (counters, faults, halt reason, attempts)
+_TELEMETRY_TAIL = tuple(f.name for f in _TELEMETRY.fields[len(_TELEMETRY_COMPACT.fields):])
 
 
 class ProtocolError(ValueError):
@@ -51,6 +54,9 @@ class Frame:
     message: Message
     seq: int
     fields: dict = field(default_factory=dict)
+    #: 1 = a TELEMETRY_COMPACT that :class:`FrameReader` completed into a TELEMETRY: the fields
+    #: it left out are those of the last full TELEMETRY (carried forward).
+    compact: bool = False
 
     @property
     def name(self) -> str:
@@ -257,6 +263,8 @@ class FrameReader:
     unknown_msgs: int = 0
     last_error: str = ""
     _buf: bytearray = field(default_factory=bytearray)
+    #: the fields of the last full TELEMETRY that TELEMETRY_COMPACT leaves out (None: none yet)
+    telemetry_tail: dict | None = None
 
     def feed(self, data: bytes) -> list[Frame]:
         frames = []
@@ -269,8 +277,20 @@ class FrameReader:
             if raw:
                 frame = self._decode(raw)
                 if frame is not None:
-                    frames.append(frame)
+                    frames.append(self._complete(frame))
         return frames
+
+    def _complete(self, frame: Frame) -> Frame:
+        """A TELEMETRY_COMPACT becomes the TELEMETRY it stands for (the left-out fields carried
+        forward from the last full one; 0 before any full one came); a full TELEMETRY is
+        remembered for that."""
+        if frame.message is _TELEMETRY:
+            self.telemetry_tail = {k: frame.fields[k] for k in _TELEMETRY_TAIL}
+            return frame
+        if frame.message is not _TELEMETRY_COMPACT:
+            return frame
+        tail = self.telemetry_tail or dict.fromkeys(_TELEMETRY_TAIL, 0)
+        return Frame(_TELEMETRY, frame.seq, {**frame.fields, **tail}, compact=True)
 
     def _decode(self, raw: bytes) -> Frame | None:
         try:

@@ -18,6 +18,11 @@ MAMR_STATIC_ASSERT(sizeof(((mamr_core_t *)0)->tx_buf) <= 255u, tx_buf_is_counted
 MAMR_STATIC_ASSERT(MAMR_MSG_TELEMETRY_LEN <= MAMR_FRAME_MAX_BODY, telemetry_fits_a_frame);
 MAMR_STATIC_ASSERT(MAMR_MSG_INFO_LEN <= MAMR_FRAME_MAX_BODY, info_fits_a_frame);
 MAMR_STATIC_ASSERT(MAMR_MSG_PARAM_LEN <= MAMR_FRAME_MAX_BODY, param_fits_a_frame);
+/* TELEMETRY_COMPACT is the full body cut where the rarely changing fields begin. */
+MAMR_STATIC_ASSERT(MAMR_MSG_TELEMETRY_COMPACT_LEN == MAMR_TELEMETRY_CRC_ERRORS_OFS,
+                   compact_telemetry_is_the_full_ones_head);
+MAMR_STATIC_ASSERT(MAMR_TELEMETRY_FULL_EVERY >= 1 && MAMR_TELEMETRY_FULL_EVERY <= 255,
+                   full_telemetry_interval_is_counted_in_a_byte);
 
 size_t mamr_core_sizeof(void)
 {
@@ -282,6 +287,7 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
         break;
     case MAMR_MSG_INFO_REQ:
         reply(self, MAMR_MSG_INFO, req, 0);
+        self->tel_compact_left = 0; /* a host that just (re)connected gets a full one next */
         break;
     default: /* GOAL, SET_PARAM, SAVE_PARAMS, LOAD_DEFAULTS */
         on_config(self, req, id, body);
@@ -289,27 +295,33 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
     }
 }
 
-/* Work ahead on a POSE's tracker update while its last four bytes arrive (docs/hardware.md):
- * worth it where a byte takes longer than the work's share (250 and 500 kBd: the brakes switch
- * ~35 us sooner; it costs ~800 cycles more CPU a pose: the memo's copies and checks); not where
- * the CPU, not the wire, limits the pose rate (1 MBd: platformio.ini's uno_1m sets 0). */
+/* Work ahead on a POSE's tracker update while the rest of its frame arrives (docs/hardware.md):
+ * protocol 5 sends the capture time, yaw and valid flag first, so x, y, CRC and delimiter (at
+ * least eleven byte-times) are still on the wire while it runs. Worth it where a byte takes
+ * longer than the work's share (250 and 500 kBd: the brakes switch sooner); it costs CPU a
+ * pose (the memo's copies and checks), so builds whose pose rate the CPU limits may set 0. */
 #ifndef MAMR_CORE_WORK_AHEAD
 #define MAMR_CORE_WORK_AHEAD 1
 #endif
 
-/* Decoded length of a POSE frame once its capture time and yaw are in: four byte-times (valid
- * flag, CRC, delimiter) before the frame ends. */
-#define POSE_YAW_IN_LEN (MAMR_FRAME_HEADER_LEN + MAMR_POSE_YAW_BAM_OFS + 2u)
-MAMR_STATIC_ASSERT(MAMR_POSE_T_US_OFS + 4u <= MAMR_POSE_YAW_BAM_OFS + 2u &&
-                       MAMR_POSE_YAW_BAM_OFS + 2u <= MAMR_MSG_POSE_LEN,
-                   pose_time_and_yaw_arrive_before_the_frame_ends);
+/* Decoded length of a POSE frame once its capture time, yaw and valid flag are in. */
+#define POSE_YAW_IN_LEN (MAMR_FRAME_HEADER_LEN + MAMR_POSE_VALID_OFS + 1u)
+MAMR_STATIC_ASSERT(MAMR_POSE_T_US_OFS + 4u <= MAMR_POSE_VALID_OFS &&
+                       MAMR_POSE_YAW_BAM_OFS + 2u <= MAMR_POSE_VALID_OFS &&
+                       MAMR_POSE_VALID_OFS + 1u <= MAMR_POSE_X_UM_OFS &&
+                       MAMR_POSE_VALID_OFS + 1u <= MAMR_POSE_Y_UM_OFS,
+                   pose_time_yaw_and_valid_arrive_before_the_position);
 
-/* A POSE frame's capture time and yaw are in: work ahead on the heading tracker, so that less
- * is left between the frame's end and the brakes. Exact: the step takes the result only if its
- * inputs are the same then (mamr_ctrl_pose_prepare). */
+/* A POSE frame's capture time, yaw and valid flag are in: work ahead on the heading tracker,
+ * so that less is left between the frame's end and the brakes (an invalid pose runs no step:
+ * nothing to prepare). Exact: the step takes the result only if its inputs are the same then
+ * (mamr_ctrl_pose_prepare). */
 static MAMR_NOINLINE void pose_yaw_in(mamr_core_t *self)
 {
     const uint8_t *body = self->rx.buf + MAMR_FRAME_HEADER_LEN;
+    if (body[MAMR_POSE_VALID_OFS] != 1u) {
+        return;
+    }
     mamr_ctrl_pose_prepare(&self->ctrl, &self->params, mamr_get_u32le(body + MAMR_POSE_T_US_OFS),
                            mamr_get_u16le(body + MAMR_POSE_YAW_BAM_OFS));
 }
@@ -387,6 +399,26 @@ static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_
     return r->msg;
 }
 
+/* Full or compact TELEMETRY for a packed body whose tail (what the compact one leaves out)
+ * is at tail: the compact one when the host already has this tail and the full one is not
+ * due; else the full one, remembering its tail. */
+static uint8_t telemetry_kind(mamr_core_t *self, const uint8_t *tail)
+{
+    uint8_t same = self->tel_compact_left != 0;
+    for (uint8_t i = 0; same && i < MAMR_TELEMETRY_TAIL_LEN; i++) {
+        same = tail[i] == self->tel_tail[i];
+    }
+    if (same) {
+        self->tel_compact_left--;
+        return MAMR_MSG_TELEMETRY_COMPACT;
+    }
+    for (uint8_t i = 0; i < MAMR_TELEMETRY_TAIL_LEN; i++) {
+        self->tel_tail[i] = tail[i];
+    }
+    self->tel_compact_left = (uint8_t)(MAMR_TELEMETRY_FULL_EVERY - 1);
+    return MAMR_MSG_TELEMETRY;
+}
+
 /* Encode the next frame to send into tx_buf: answers first, then telemetry. */
 static void load_next_frame(mamr_core_t *self)
 {
@@ -412,8 +444,8 @@ static void load_next_frame(mamr_core_t *self)
         t->uart_overruns = self->board.uart_overruns;
         t->uart_frame_errors = self->board.uart_frame_errors;
         mamr_msg_telemetry_pack(t, body);
-        len = MAMR_MSG_TELEMETRY_LEN;
-        id = MAMR_MSG_TELEMETRY;
+        id = telemetry_kind(self, body + MAMR_MSG_TELEMETRY_COMPACT_LEN);
+        len = id == MAMR_MSG_TELEMETRY ? MAMR_MSG_TELEMETRY_LEN : MAMR_MSG_TELEMETRY_COMPACT_LEN;
         self->telemetry_pending = 0;
     } else {
         return;

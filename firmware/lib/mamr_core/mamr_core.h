@@ -29,6 +29,16 @@ extern "C" {
 #define MAMR_FW_VERSION 0x0100u /* major * 256 + minor, reported in INFO */
 #define MAMR_CORE_REPLY_SLOTS 4u /* queued ACK/NAK/PARAM/INFO answers */
 
+/* TELEMETRY_COMPACT (docs/protocol.md): a step is answered by the full TELEMETRY at least
+ * every MAMR_TELEMETRY_FULL_EVERY-th step (1..255; 1 = always full, protocol 4's reply), and
+ * whenever the fields the compact one leaves out differ from the last full one sent; by the
+ * compact one otherwise. 10: a host that lost a full one is right again within 10 steps. */
+#ifndef MAMR_TELEMETRY_FULL_EVERY
+#define MAMR_TELEMETRY_FULL_EVERY 10
+#endif
+/* Bytes of TELEMETRY the compact one leaves out (counters, faults, halt reason, attempts). */
+#define MAMR_TELEMETRY_TAIL_LEN (MAMR_MSG_TELEMETRY_LEN - MAMR_MSG_TELEMETRY_COMPACT_LEN)
+
 /* Actuator commands for the HAL. */
 typedef struct {
     uint8_t brake1;   /* 1 = energise brake 1 (+y_r side, the robot's left) */
@@ -90,6 +100,8 @@ typedef struct mamr_core {
     mamr_counters_t counters; /* link and pose error counters */
     mamr_msg_telemetry_t telemetry; /* last step's report, counters filled when encoded */
     uint8_t telemetry_pending;      /* 1 = telemetry not yet encoded */
+    uint8_t tel_compact_left; /* compact TELEMETRY allowed before the next full one (0 = full) */
+    uint8_t tel_tail[MAMR_TELEMETRY_TAIL_LEN]; /* the tail of the last full TELEMETRY sent */
     mamr_reply_t replies[MAMR_CORE_REPLY_SLOTS]; /* FIFO of answers */
     uint8_t reply_head;       /* index of the oldest answer */
     uint8_t reply_count;      /* answers queued */
