@@ -82,7 +82,7 @@ class ExpC(ctypes.Structure):
         ("row_mode", U8P), ("row_b1", U8P), ("row_b2", U8P),
         ("state", StateC), ("sensor", SensorC),
         ("error", I64), ("last_tel_k", I64), ("last_tel_len", I64),
-        ("last_tel", U8P), ("last_tel_cap", I64)]
+        ("last_tel", U8P), ("last_tel_cap", I64), ("last_full_len", I64)]
 
 
 @lru_cache(maxsize=1)

@@ -130,7 +130,11 @@ class _Prepared:
         c = self.c
         if c.last_tel_k < 0:
             return []
-        frame = protocol.decode_frame(self.tel.raw[:c.last_tel_len])
+        # The last full one first, so a compact last one is completed with its tail as a
+        # host's reader completes it.
+        half = len(self.tel) // 2
+        raw = self.tel.raw[half:half + c.last_full_len] + self.tel.raw[:c.last_tel_len]
+        frame = protocol.FrameReader().feed(raw)[-1]
         return [decode_telemetry(c.last_tel_k * self.period, frame.fields,
                                       self.engine.out_scale)]
 

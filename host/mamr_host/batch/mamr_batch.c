@@ -182,8 +182,11 @@ typedef struct {
     int64_t error;        /* MB_ERR_* of the tick that failed, 0 = none */
     int64_t last_tel_k;   /* row whose POSE brought the last TELEMETRY back, -1 = none */
     int64_t last_tel_len; /* bytes of that frame (encoded, with its delimiter) */
-    uint8_t *last_tel;    /* where it is kept (caller's buffer of last_tel_cap bytes) */
+    uint8_t *last_tel;    /* where it is kept (caller's buffer of last_tel_cap bytes: the last
+                             TELEMETRY or TELEMETRY_COMPACT in the first half, the last full
+                             TELEMETRY, whose tail a compact one stands on, in the second) */
     int64_t last_tel_cap;
+    int64_t last_full_len; /* bytes of that full TELEMETRY (0 = none yet) */
 } mb_exp_t;
 
 size_t mb_exp_size(void) { return sizeof(mb_exp_t); }
@@ -200,10 +203,16 @@ static void drain(mb_exp_t *e, mamr_core_t *core, int64_t k) {
         const uint8_t *delim = memchr(start, MAMR_FRAME_DELIMITER, (size_t)(end - start));
         if (!delim) break;
         size_t len = (size_t)(delim + 1 - start);
-        if (len >= 3 && start[1] == MAMR_MSG_TELEMETRY && len <= (size_t)e->last_tel_cap) {
+        size_t half = (size_t)e->last_tel_cap / 2u;
+        uint8_t id = len >= 3 ? start[1] : 0u;
+        if ((id == MAMR_MSG_TELEMETRY || id == MAMR_MSG_TELEMETRY_COMPACT) && len <= half) {
             memcpy(e->last_tel, start, len);
             e->last_tel_len = (int64_t)len;
             e->last_tel_k = k;
+            if (id == MAMR_MSG_TELEMETRY) {
+                memcpy(e->last_tel + half, start, len);
+                e->last_full_len = (int64_t)len;
+            }
         }
         start = delim + 1;
     }
