@@ -1,7 +1,10 @@
 """The core's work ahead on a POSE (MAMR_CORE_WORK_AHEAD: the heading tracker's update computed
-while the frame's last bytes arrive, kept in a memo keyed by its inputs) changes when the work
-is done, never what comes out: the core built with it and without it answer the same byte
-stream with the same bytes and the same outputs, however the stream is cut into calls."""
+while the rest of the frame arrives, x and y included since protocol 5, kept in a memo keyed by
+its inputs) changes when the work is done, never what comes out: the core built with it and
+without it answer the same byte stream with the same bytes and the same outputs, however the
+stream is cut into calls. And TELEMETRY_COMPACT loses nothing: completed by the host's reader,
+the default build's replies are, field for field, the full ones of a build that sends the full
+TELEMETRY every step (MAMR_TELEMETRY_FULL_EVERY=1, protocol 4's reply)."""
 
 from __future__ import annotations
 
@@ -20,6 +23,12 @@ def cores(tmp_path_factory):
     out = tmp_path_factory.mktemp("work-ahead")
     return (build_core_library(out / "ahead"),
             build_core_library(out / "plain", defines=("-DMAMR_CORE_WORK_AHEAD=0",)))
+
+
+@pytest.fixture(scope="module")
+def full_every_step(tmp_path_factory):
+    return build_core_library(tmp_path_factory.mktemp("full-telemetry"),
+                              defines=("-DMAMR_TELEMETRY_FULL_EVERY=1",))
 
 
 def _stream(seed: int) -> list[tuple[bytes, int]]:
@@ -99,3 +108,32 @@ def test_work_ahead_changes_no_byte_and_no_output(cores, seed):
         tx, outs = _run(ahead, stream, cut, seed)
         assert outs == want_outs, cut
         assert tx == want_tx, cut
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_compact_telemetry_completed_by_the_host_is_the_full_one(cores, full_every_step, seed):
+    ahead, _plain = cores
+    stream = _stream(seed)
+    want_tx, want_outs = _run(full_every_step, stream, "random", seed)
+    tx, outs = _run(ahead, stream, "random", seed)
+    assert outs == want_outs
+    want = proto.FrameReader().feed(want_tx)
+    assert not any(f.compact for f in want)  # that build sends no compact one
+    reader = proto.FrameReader()
+    got = reader.feed(tx)
+    assert [(f.name, f.seq, f.fields) for f in got] == [(f.name, f.seq, f.fields) for f in want]
+    telemetry = [f for f in got if f.name == "TELEMETRY"]
+    compact = [f for f in telemetry if f.compact]
+    # mostly compact, and a full one wherever the counters changed (the rejected poses, the
+    # GET_PARAMs between poses do not change them; the torn frames do)
+    assert len(compact) > len(telemetry) // 2
+    rose = [b for a, b in zip(telemetry, telemetry[1:])
+            if a.fields["pose_rejects"] != b.fields["pose_rejects"]
+            or a.fields["framing_errors"] != b.fields["framing_errors"]]
+    assert rose and not any(f.compact for f in rose)
+    # at least every MAMR_TELEMETRY_FULL_EVERY-th (10) step is full
+    run = 0
+    for f in telemetry:
+        run = run + 1 if f.compact else 0
+        assert run < 10
+    assert len(tx) < 0.8 * len(want_tx)  # what it is for: fewer bytes on the wire
