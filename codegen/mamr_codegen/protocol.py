@@ -206,10 +206,10 @@ MESSAGES: tuple[Message, ...] = (
                   "poses' capture clock; then STOPPED unless another EXCITE came"),
             )),
     Message("TELEMETRY", 0x81, R2H, "The full report of a control step: sent for the first "
-            "step, after INFO_REQ, whenever a field past compute_us (counters, faults, halt "
-            "reason, attempts) differs from the last full one sent, and at least every "
-            "MAMR_TELEMETRY_FULL_EVERY-th step; every other step is answered by "
-            "TELEMETRY_COMPACT.", _TELEMETRY_FIELDS),
+            "step, after INFO_REQ, whenever a field past compute_us (counters but "
+            "tx_overruns, faults, halt reason, attempts) differs from the last full one sent, "
+            "and at least every MAMR_TELEMETRY_FULL_EVERY-th step; every other step is "
+            "answered by TELEMETRY_COMPACT.", _TELEMETRY_FIELDS),
     Message("TELEMETRY_COMPACT", 0x86, R2H, "The report of a control step whose other "
             "TELEMETRY fields are those of the last full TELEMETRY: the full one's first "
             "fields, byte for byte.", _TELEMETRY_FIELDS[:_TELEMETRY_COMPACT_FIELDS]),

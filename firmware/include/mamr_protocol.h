@@ -374,7 +374,7 @@ static inline void mamr_msg_excite_pack(const mamr_msg_excite_t *m, uint8_t *b)
     mamr_put_u16le(b + 3, (uint16_t)m->duration_ms);
 }
 
-/* TELEMETRY (robot->host): The full report of a control step: sent for the first step, after INFO_REQ, whenever a field past compute_us (counters, faults, halt reason, attempts) differs from the last full one sent, and at least every MAMR_TELEMETRY_FULL_EVERY-th step; every other step is answered by TELEMETRY_COMPACT. */
+/* TELEMETRY (robot->host): The full report of a control step: sent for the first step, after INFO_REQ, whenever a field past compute_us (counters but tx_overruns, faults, halt reason, attempts) differs from the last full one sent, and at least every MAMR_TELEMETRY_FULL_EVERY-th step; every other step is answered by TELEMETRY_COMPACT. */
 #define MAMR_MSG_TELEMETRY 0x81u
 #define MAMR_MSG_TELEMETRY_LEN 45u
 #define MAMR_TELEMETRY_POSE_SEQ_OFS 0u

@@ -399,14 +399,19 @@ static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_
     return r->msg;
 }
 
+/* Where tx_overruns sits in the tail: a rise of it alone does not call for a full one (it
+ * rises when the link is saturated, and full replies would saturate it more); the next full
+ * one carries it, at most MAMR_TELEMETRY_FULL_EVERY steps later. */
+#define TAIL_TX_OVERRUNS (MAMR_TELEMETRY_TX_OVERRUNS_OFS - MAMR_MSG_TELEMETRY_COMPACT_LEN)
+
 /* Full or compact TELEMETRY for a packed body whose tail (what the compact one leaves out)
- * is at tail: the compact one when the host already has this tail and the full one is not
- * due; else the full one, remembering its tail. */
+ * is at tail: the compact one when the host already has this tail (tx_overruns aside) and the
+ * full one is not due; else the full one, remembering its tail. */
 static uint8_t telemetry_kind(mamr_core_t *self, const uint8_t *tail)
 {
     uint8_t same = self->tel_compact_left != 0;
     for (uint8_t i = 0; same && i < MAMR_TELEMETRY_TAIL_LEN; i++) {
-        same = tail[i] == self->tel_tail[i];
+        same = tail[i] == self->tel_tail[i] || (uint8_t)(i - TAIL_TX_OVERRUNS) < 2u;
     }
     if (same) {
         self->tel_compact_left--;

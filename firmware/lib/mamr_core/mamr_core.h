@@ -31,8 +31,8 @@ extern "C" {
 
 /* TELEMETRY_COMPACT (docs/protocol.md): a step is answered by the full TELEMETRY at least
  * every MAMR_TELEMETRY_FULL_EVERY-th step (1..255; 1 = always full, protocol 4's reply), and
- * whenever the fields the compact one leaves out differ from the last full one sent; by the
- * compact one otherwise. 10: a host that lost a full one is right again within 10 steps. */
+ * whenever the fields the compact one leaves out (tx_overruns aside) differ from the last full
+ * one sent; by the compact one otherwise. 10: a host that lost a full one is right again within 10 steps. */
 #ifndef MAMR_TELEMETRY_FULL_EVERY
 #define MAMR_TELEMETRY_FULL_EVERY 10
 #endif
