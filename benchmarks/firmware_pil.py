@@ -31,6 +31,7 @@ import fcntl
 import hashlib
 import math
 import os
+import re
 import resource
 import sys
 import time
@@ -61,9 +62,10 @@ STEP_SYMBOLS = (csc.RX, csc.TX, csc.DONE, csc.LUT)
 PROFILED = STEP_SYMBOLS
 RATE_LADDER = (100, 200, 300, 400, 450, 475, 500, 525, 550, 575, 600, 700, 800, 1000, 1100, 1200)
 # The faster builds of platformio.ini (MAMR_UART_BAUD) and the rates tried on each: up to and
-# past the rate one TELEMETRY per POSE allows at that speed (961 Hz at 500 kBd, 1,923 at 1 MBd).
-FAST_LADDERS = {"uno_500k": (700, 800, 900, 950, 1000),
-                "uno_1m": (900, 1000, 1050, 1100, 1200, 1300, 1500, 1900)}
+# past the rate the replies allow at that speed (protocol 5, mostly TELEMETRY_COMPACT: 1,433 Hz
+# at 500 kBd, 2,865 at 1 MBd; the CPU limits them sooner).
+FAST_LADDERS = {"uno_500k": (800, 900, 1000, 1100, 1200, 1300, 1400, 1500),
+                "uno_1m": (1000, 1100, 1200, 1300, 1400, 1500, 1700, 1900, 2100)}
 
 
 def stats(values) -> dict | None:
@@ -198,6 +200,16 @@ def frame_bytes(name: str) -> int:
     return payload + 1 + payload // 254 + 1
 
 
+def telemetry_full_every() -> int:
+    """The firmware's default MAMR_TELEMETRY_FULL_EVERY (mamr_core.h): one full TELEMETRY per
+    that many steps of a steady stream, TELEMETRY_COMPACT for the others."""
+    text = (ROOT / "firmware/lib/mamr_core/mamr_core.h").read_text()
+    m = re.search(r"#define MAMR_TELEMETRY_FULL_EVERY (\d+)", text)
+    if not m:
+        raise RuntimeError("firmware/lib/mamr_core/mamr_core.h: no MAMR_TELEMETRY_FULL_EVERY")
+    return int(m.group(1))
+
+
 def rate_ok(elf: str, rate: float, n: int) -> dict:
     """Send n POSE frames at ``rate`` Hz to a STARTed board; did everything come through?"""
     eng = PilEngine(elf=elf)
@@ -247,9 +259,15 @@ def link_capacity(elf: str, n: int = 200, ladder=RATE_LADDER,
                   baud: int = protocol.DEFAULT_BAUD) -> dict:
     bytes_per_s = baud / 10  # 8N1: 10 bit times per byte
     pose, tel = frame_bytes("POSE"), frame_bytes("TELEMETRY")
+    compact, every = frame_bytes("TELEMETRY_COMPACT"), telemetry_full_every()
+    # a steady stream (no counter rising): one full TELEMETRY every `every` steps, else compact
+    reply = ((every - 1) * compact + tel) / every
     out = {"baud": baud, "pose_frame_bytes": pose, "telemetry_frame_bytes": tel,
+           "telemetry_compact_frame_bytes": compact, "telemetry_full_every": every,
+           "reply_bytes_mean": round(reply, 2),
            "max_rate_host_to_board_hz": round(bytes_per_s / pose, 1),
-           "max_rate_board_to_host_hz": round(bytes_per_s / tel, 1),
+           "max_rate_board_to_host_hz": round(bytes_per_s / reply, 1),
+           "max_rate_board_to_host_full_hz": round(bytes_per_s / tel, 1),
            "ladder": []}
     out["theoretical_max_rate_hz"] = min(out["max_rate_host_to_board_hz"],
                                          out["max_rate_board_to_host_hz"])
