@@ -74,3 +74,37 @@ def test_lookups():
     assert proto.param_by_name("kp_x_mN_per_m").id == 1
     assert proto.enum_name("MODE", proto.enum_value("MODE", "PARKED")) == "PARKED"
     assert proto.enum_name("MODE", 200) == "?200"
+
+
+def _telemetry(seq: int, **over) -> dict:
+    full = proto.message_by_name("TELEMETRY")
+    fields = {f.name: 0 for f in full.fields}
+    fields.update(pose_seq=seq, mode=3, drive_mN=4500, e_y_um=-300_000, **over)
+    return fields
+
+
+def test_reader_completes_compact_telemetry_from_the_last_full_one():
+    compact = proto.message_by_name("TELEMETRY_COMPACT")
+    head = [f.name for f in compact.fields]
+    first = _telemetry(1, crc_errors=3, pose_rejects=7, halt_reason=0, attempts=2)
+    later = _telemetry(2, e_x_um=123, compute_us=250)
+    reader = proto.FrameReader()
+    out = reader.feed(proto.encode_frame("TELEMETRY", 10, **first) +
+                      proto.encode_frame("TELEMETRY_COMPACT", 11,
+                                         **{k: later[k] for k in head}))
+    assert [(f.name, f.seq, f.compact) for f in out] == [("TELEMETRY", 10, False),
+                                                         ("TELEMETRY", 11, True)]
+    # the head is the compact frame's own, the tail the full one's, carried forward
+    assert out[1].fields == {**{k: later[k] for k in head},
+                             **{k: first[k] for k in first if k not in head}}
+    assert out[1].fields["crc_errors"] == 3 and out[1].fields["attempts"] == 2
+
+
+def test_compact_telemetry_before_any_full_one_carries_zeros():
+    compact = proto.message_by_name("TELEMETRY_COMPACT")
+    fields = {k: v for k, v in _telemetry(5).items() if k in {f.name for f in compact.fields}}
+    (got,) = proto.FrameReader().feed(proto.encode_frame("TELEMETRY_COMPACT", 1, **fields))
+    assert got.name == "TELEMETRY" and got.compact and got.fields["pose_rejects"] == 0
+    # the stateless decoder gives the frame as it came
+    assert proto.decode_frame(proto.encode_frame("TELEMETRY_COMPACT", 1, **fields)).name == \
+        "TELEMETRY_COMPACT"

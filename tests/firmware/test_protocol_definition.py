@@ -68,3 +68,21 @@ def test_baud_is_documented_once_and_exact_at_16_mhz():
 
 def test_bodies_fit_the_frame_buffers():
     assert max(m.body_len for m in P.MESSAGES) <= P.FRAME_MAX_BODY
+
+
+def test_compact_telemetry_must_be_the_full_ones_head(monkeypatch):
+    import dataclasses
+    msgs = list(P.MESSAGES)
+    i = next(k for k, m in enumerate(msgs) if m.name == "TELEMETRY_COMPACT")
+    full = next(m for m in msgs if m.name == "TELEMETRY")
+    # the first fields in another order: same size, but not the full body's head
+    swapped = (full.fields[1], full.fields[0]) + full.fields[2:len(msgs[i].fields)]
+    msgs[i] = dataclasses.replace(msgs[i], fields=swapped)
+    monkeypatch.setattr(P, "MESSAGES", tuple(msgs))
+    assert any("TELEMETRY_COMPACT: must be TELEMETRY's first fields" in p for p in P.validate())
+
+
+def test_pose_sends_what_the_tracker_needs_before_the_position():
+    pose = next(m for m in P.MESSAGES if m.name == "POSE")
+    names = [f.name for f in pose.fields]
+    assert names[:3] == ["t_us", "yaw_bam", "valid"] and set(names[3:]) == {"x_um", "y_um"}
