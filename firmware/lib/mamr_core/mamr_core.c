@@ -403,22 +403,36 @@ static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_
  * rises when the link is saturated, and full replies would saturate it more); the next full
  * one carries it, at most MAMR_TELEMETRY_FULL_EVERY steps later. */
 #define TAIL_TX_OVERRUNS (MAMR_TELEMETRY_TX_OVERRUNS_OFS - MAMR_MSG_TELEMETRY_COMPACT_LEN)
+MAMR_STATIC_ASSERT(TAIL_TX_OVERRUNS >= 1u && TAIL_TX_OVERRUNS + 2u < MAMR_TELEMETRY_TAIL_LEN,
+                   tx_overruns_sits_inside_the_tail);
+
+/* Copy n >= 1 bytes from to last; nonzero if any differed. */
+static uint8_t sync_bytes(uint8_t *last, const uint8_t *from, uint8_t n)
+{
+    uint8_t diff = 0;
+    do {
+        uint8_t b = *from++;
+        diff |= (uint8_t)(b ^ *last);
+        *last++ = b;
+    } while (--n);
+    return diff;
+}
 
 /* Full or compact TELEMETRY for a packed body whose tail (what the compact one leaves out)
  * is at tail: the compact one when the host already has this tail (tx_overruns aside) and the
- * full one is not due; else the full one, remembering its tail. */
+ * full one is not due; else the full one. The tail is remembered either way: it differs only
+ * in tx_overruns when the compact one goes, which is never compared. */
 static uint8_t telemetry_kind(mamr_core_t *self, const uint8_t *tail)
 {
-    uint8_t same = self->tel_compact_left != 0;
-    for (uint8_t i = 0; same && i < MAMR_TELEMETRY_TAIL_LEN; i++) {
-        same = tail[i] == self->tel_tail[i] || (uint8_t)(i - TAIL_TX_OVERRUNS) < 2u;
-    }
-    if (same) {
+    uint8_t *last = self->tel_tail;
+    uint8_t diff = sync_bytes(last, tail, TAIL_TX_OVERRUNS);
+    last[TAIL_TX_OVERRUNS] = tail[TAIL_TX_OVERRUNS];
+    last[TAIL_TX_OVERRUNS + 1u] = tail[TAIL_TX_OVERRUNS + 1u];
+    diff |= sync_bytes(last + TAIL_TX_OVERRUNS + 2u, tail + TAIL_TX_OVERRUNS + 2u,
+                       (uint8_t)(MAMR_TELEMETRY_TAIL_LEN - TAIL_TX_OVERRUNS - 2u));
+    if (!diff && self->tel_compact_left) {
         self->tel_compact_left--;
         return MAMR_MSG_TELEMETRY_COMPACT;
-    }
-    for (uint8_t i = 0; i < MAMR_TELEMETRY_TAIL_LEN; i++) {
-        self->tel_tail[i] = tail[i];
     }
     self->tel_compact_left = (uint8_t)(MAMR_TELEMETRY_FULL_EVERY - 1);
     return MAMR_MSG_TELEMETRY;
