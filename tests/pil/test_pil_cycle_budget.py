@@ -91,13 +91,26 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  call (those now reach ~2,030 cycles, mean 258 over all bytes). Flash 23,894 B,
 #                  RAM 886 B. Budgets: these maxima + ~3 % (the lookup's max moved by where an
 #                  interrupt fell: the table code is unchanged).
+#   then protocol 5 (issue 19: POSE sends t_us, yaw, valid before x, y, so the tracker's work
+#                  ahead starts at the valid byte; TELEMETRY_COMPACT, the full body's 26-byte
+#                  head, answers a step whose tail the host already has: the tx call compares
+#                  and remembers the 19-byte tail, then CRCs and COBS-encodes 31 bytes of
+#                  payload instead of 50): 40 s full_parking max (mean): lookup 496 (388); rx
+#                  call 5,176 (3,862); tx call 2,315 (1,635: ~1,650 compact, ~2,200 full);
+#                  rx + tx 7,371 (5,496); pose->brake 2,750 (2,563); near_goal: rx call 5,189,
+#                  rx + tx 7,219, pose->brake 2,394. The mean step fell ~310 cycles, its max
+#                  (a full reply after the longest rx call) rose ~350: the full reply pays the
+#                  tail's compare and copy (~200) on top of protocol 4's. Flash 23,954 B, RAM
+#                  906 B. Budgets: these maxima + ~3 %: step_rx 5,189 -> 5,350, step 7,371 ->
+#                  7,590, brake 2,750 -> 2,830 (lowered: the 3,230 of before left ~17 % slack);
+#                  lut unchanged (496 + 3 % = 511 <= 515, the table code is unchanged).
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_270, "step": 7_250, "brake": 3_230},
+    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_350, "step": 7_590, "brake": 2_830},
 }
 
 

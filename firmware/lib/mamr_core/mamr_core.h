@@ -55,7 +55,8 @@ typedef struct {
     uint8_t arg;     /* NAK reason, or PARAM id */
 } mamr_reply_t;
 
-/* Link error counters (uint16, wrapping), reported in every TELEMETRY. */
+/* Link error counters (uint16, wrapping), reported in the full TELEMETRY (a compact one stands
+ * on the last full one: a change but tx_overruns calls for a full one). */
 typedef struct {
     uint16_t crc_errors;     /* frames with a bad CRC */
     uint16_t framing_errors; /* bad COBS, too short or too long */
