@@ -50,19 +50,59 @@ void mamr_boot_capture(void)
     }
 }
 
-// The watchdog runs in "interrupt, then reset" mode: its first time-out (the loop has not come
-// round for 120 ms) runs WDT_vect, which puts the outputs in the halted state at once and leaves
-// a mark in RAM that survives the reset; the second one resets the MCU. The mark is how a
-// watchdog reset is recognised at boot even where the bootloader cleared MCUSR (stock Optiboot).
+// Two guards against a loop that stops coming round (docs/safety.md B5, docs/hardware.md):
+// - The watchdog, in plain system-reset mode (WDE, no WDIE), fed once per complete loop pass:
+//   120 ms without a pass resets the MCU, whatever the CPU is doing, interrupts on or off. Its
+//   "interrupt, then reset" mode is not used: the switch to the reset happens only when WDT_vect
+//   runs, so a hang with interrupts off (in an ISR, a cli section) left it pending for ever, no
+//   reset ever came, and the PCA9685 kept driving.
+// - The early stop, a heartbeat checked by Timer1 (free in this sketch: Timer0 is millis() and the
+//   brake PWM, Timer2 the H-bridge PWM) every 10 ms: when the loop has not come round for 50-60
+//   ms, it puts the outputs in the halted state (pins only: the loop may be stuck anywhere, even
+//   mid-I2C) and leaves a mark in RAM that survives the reset. That needs interrupts on; with
+//   them off, the reset is the stop.
+// The mark is how a hang is recognised at boot where the bootloader cleared MCUSR (stock
+// Optiboot): a hang with interrupts off leaves none, and there only the reset itself says so.
 static const uint16_t WDT_MARK = 0xD06A;
 uint16_t g_wdt_mark __attribute__((section(".noinit")));
-static volatile bool g_wdt_fired; // the loop was stalled past the first time-out, then resumed
+static volatile bool g_wdt_fired; // the loop was stalled past the early stop, then resumed
+static volatile uint8_t g_stall_ticks; // Timer1 ticks since the loop last came round
+static const uint8_t STALL_TICKS = 6; // 50-60 ms: well past a slow pass (~4 ms: a stuck bus)
 
-ISR(WDT_vect)
+ISR(TIMER1_COMPA_vect, __attribute__((flatten)))
 {
+    if (++g_stall_ticks < STALL_TICKS) {
+        return;
+    }
+    g_stall_ticks = STALL_TICKS; // stays stalled (no wrap) until the loop comes round
     g_wdt_mark = WDT_MARK;
     g_wdt_fired = true;
-    mamr_hal_emergency_halt(); // pins only: the loop may be stuck anywhere, even mid-I2C
+    mamr_hal_emergency_halt();
+}
+
+// Timer1 in CTC mode, /64, TOP 2499: a compare interrupt every 10 ms (replaces the core's
+// 8-bit PWM setup of init(); nothing here uses OC1A / OC1B).
+static void stall_timer_begin(void)
+{
+    TCCR1A = 0;
+    OCR1A = 2499;
+    TCCR1B = _BV(WGM12) | _BV(CS11) | _BV(CS10);
+    TIMSK1 = _BV(OCIE1A);
+}
+
+// Optiboot 8 leaves EXTRF set when it exits its bootloader (after the reset pin: the button, the
+// host's DTR) with a watchdog reset of its own: that WDRF is not ours. Then a mark from the
+// early stop says WATCHDOG; never after a power-on (RAM random then).
+static uint8_t boot_cause(uint8_t flags)
+{
+    if (flags & MAMR_RESET_FLAG_EXTERNAL) {
+        flags &= (uint8_t)~MAMR_RESET_FLAG_WATCHDOG;
+    }
+    if (g_wdt_mark == WDT_MARK && !(flags & MAMR_RESET_FLAG_POWER_ON)) {
+        flags |= MAMR_RESET_FLAG_WATCHDOG;
+    }
+    g_wdt_mark = 0;
+    return flags;
 }
 
 // A watchdog reset means the loop stopped: whatever it was doing, the robot must not go on by
@@ -224,21 +264,18 @@ static uint8_t board_faults(void)
 void setup()
 {
     mamr_hal_safe_pins(); // outputs off from reset (OE build: OE high), before anything else
+    wdt_enable(WDTO_120MS); // reset mode: a setup() that hangs (a bus wait) resets too
     core_begin();
     mamr_core_on_outputs(&g_core, apply_brakes_now);
-    g_board.reset_flags = g_reset_flags & 0x0F;
-    if (g_wdt_mark == WDT_MARK && !(g_board.reset_flags & MAMR_RESET_FLAG_POWER_ON)) {
-        g_board.reset_flags |= MAMR_RESET_FLAG_WATCHDOG; // RAM random at power-on: not then
-    }
-    g_wdt_mark = 0;
+    g_board.reset_flags = boot_cause(g_reset_flags & 0x0F);
     g_board.protection = MAMR_HAL_PROTECTION;
     if (reset_halts(g_board.reset_flags)) {
         mamr_core_faults(&g_core, MAMR_FAULT_RESET); // boot halted: SAFE, brakes on
     }
     mamr_uart_begin(MAMR_UART_BAUD); // platformio.ini; the host's --baud must match
     mamr_hal_drive_begin(); // a driver that does not answer is a DRIVE fault from the start
-    wdt_enable(WDTO_120MS);
-    WDTCSR |= _BV(WDIE); // interrupt first (see WDT_vect), reset at the next time-out
+    wdt_reset();
+    stall_timer_begin();
 }
 
 // Everything but moving bytes and EEPROM cells: the pose timeout, faults, outputs, LED. Run once
@@ -284,8 +321,9 @@ void loop()
     pump_tx();
     persist_params(); // every pass: the next EEPROM cell starts the moment the last is done
     // Fed only here, once per complete pass: a loop that hangs or stops coming round (a bug, a
-    // stack overflow, a peripheral wait gone wrong) resets the MCU within 120 ms, and the
-    // board then boots halted with reset_flags saying WATCHDOG.
+    // stack overflow, a peripheral wait gone wrong, interrupts on or off) is stopped within
+    // 60 ms (interrupts on) and resets the MCU within 120 ms; the board then boots halted with
+    // reset_flags saying WATCHDOG (where the cause can be read: docs/hardware.md).
     wdt_reset();
-    WDTCSR |= _BV(WDIE); // the hardware cleared it when WDT_vect ran: re-arm the early stop
+    g_stall_ticks = 0;
 }

@@ -390,29 +390,35 @@ def test_pil_bus_stuck_for_ever_keeps_the_link_served(robot):
     assert r.board.history.lost == [] and r.board.history.resets == []
 
 
-def test_pil_watchdog_reset_boots_halted_and_says_why(robot):
-    """The main loop stops coming round (a hang): the watchdog's first time-out (120 ms nominal;
-    simavr's 128 kHz watchdog clock: 128 ms) runs its interrupt, which puts both brakes on and
-    OE high at once; the second resets the MCU. The robot boots halted: brakes on, SAFE, RESET
-    latched, INFO reset_flags WATCHDOG, START refused until CLEAR_FAULTS."""
-    from board_faults import BRAKES, CYCLES_PER_MS, FAULT, MODE, NAK, RESET
+@pytest.mark.parametrize("interrupts", [True, False], ids=["interrupts-on", "interrupts-off"])
+def test_pil_watchdog_reset_boots_halted_and_says_why(robot, interrupts):
+    """The main loop stops coming round (a hang), with interrupts on or off (hung inside an ISR
+    or a cli section): the watchdog, in reset mode, resets the MCU one time-out after the last
+    loop pass (120 ms nominal; simavr's 128 kHz watchdog clock: 128 ms). With interrupts on the
+    early stop (Timer1's heartbeat check) has put both brakes on and OE high 50-60 ms after that
+    pass; with them off nothing runs until the reset. Either way the robot boots halted: brakes
+    on, SAFE, RESET latched, INFO reset_flags WATCHDOG, START refused until CLEAR_FAULTS."""
+    from board_faults import BRAKES, CYCLES_PER_MS, FAULT, MODE, NAK, OE_PIN, RESET
     from mamr_host.pil.hal import duty_between
 
     r = robot("uno_oe")
     r.align()
     t_hang = r.board.cycle
-    r.board.hang()
-    r.link.step(400_000)
+    r.board.hang(interrupts=interrupts)
+    r.link.step(300_000)
     resets = r.board.history.resets
     assert len(resets) == 1
-    braked = [e.cycle for e in r.board.history.pins
-              if e.pin in BRAKES and e.level == 1 and t_hang < e.cycle < resets[0]]
-    oe_high = [e.cycle for e in r.board.history.pins
-               if e.pin == "D7" and e.level == 1 and t_hang < e.cycle < resets[0]]
-    assert braked and 100 <= (braked[0] - t_hang) / CYCLES_PER_MS <= 140     # the early stop
-    assert oe_high and oe_high[0] <= braked[0]
-    assert duty_between(r.timeline(), oe_high[0], r.board.cycle) == {0}
-    assert 200 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 280                # then the reset
+    assert 110 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 130               # the reset
+    before = [e for e in r.board.history.pins if t_hang < e.cycle < resets[0]]
+    braked = [e.cycle for e in before if e.pin in BRAKES and e.level == 1]
+    oe_high = [e.cycle for e in before if e.pin == OE_PIN and e.level == 1]
+    if interrupts:
+        assert braked and 40 <= (braked[0] - t_hang) / CYCLES_PER_MS <= 62  # the early stop
+        assert oe_high and oe_high[0] <= braked[0]
+        assert duty_between(r.timeline(), oe_high[0], r.board.cycle) == {0}
+    else:
+        assert before == []                                                 # nothing ran
+        assert duty_between(r.timeline(), resets[0], r.board.cycle) == {0}
     assert r.brakes() == (1, 1)
     tel = r.pose()
     assert tel["mode"] == MODE["SAFE"] and tel["faults"] == FAULT["RESET"]
@@ -424,20 +430,43 @@ def test_pil_watchdog_reset_boots_halted_and_says_why(robot):
 
 
 def test_pil_watchdog_reset_is_recognised_when_the_bootloader_cleared_mcusr(robot):
-    """Stock Optiboot clears MCUSR before the sketch runs: the mark the watchdog interrupt left
-    in RAM still says WATCHDOG, and the robot boots halted (here: the reset's MCUSR zeroed by
-    hand right after it, as the bootloader would)."""
+    """Stock Optiboot clears MCUSR before the sketch runs: the mark the early stop left in RAM
+    (before the reset) still says WATCHDOG, and the robot boots halted (here: the reset's MCUSR
+    zeroed by hand right after the early stop, as the bootloader would). A hang with interrupts
+    off leaves no mark: there the cause reads 0, unknown (docs/hardware.md)."""
     from board_faults import FAULT, RESET
 
     r = robot("uno")
     r.align()
     r.board.hang()
-    r.link.step(200_000)                     # past the first time-out: the mark is in RAM
+    r.link.step(80_000)                      # past the early stop, before the reset
     assert not r.board.history.resets
     r.board.reset(0x00)                      # a reset whose cause reads "unknown"
     r.link.step(20_000)
     assert r.info()["reset_flags"] == RESET["WATCHDOG"]
     assert r.brakes() == (1, 1) and r.info()["faults"] == FAULT["RESET"]
+
+
+@pytest.mark.parametrize(("mcusr", "mark", "reported"), [
+    ("EXTERNAL+WATCHDOG", False, "EXTERNAL"),   # Optiboot 8 leaving its bootloader after DTR
+    ("POWER_ON", True, "POWER_ON"),             # power-on: the RAM (mark) is random
+])
+def test_pil_resets_that_are_not_the_firmware_watchdog_boot_idle(robot, mcusr, mark, reported):
+    """Resets the firmware's watchdog did not cause are not reported as WATCHDOG and do not halt:
+    the host opening the port on an Optiboot 8 board (its bootloader exits through a watchdog
+    reset of its own, EXTRF kept next to WDRF), and a power-on with a watchdog mark in RAM."""
+    from board_faults import MODE, RESET
+
+    r = robot("uno")
+    if mark:
+        r.board.hang()
+        r.link.step(80_000)                  # the early stop left its mark
+        assert not r.board.history.resets
+    r.board.reset(sum(RESET[n] for n in mcusr.split("+")))
+    r.link.step(20_000)
+    info = r.info()
+    assert info["reset_flags"] == RESET[reported] and info["faults"] == 0
+    assert info["mode"] == MODE["IDLE"] and r.brakes() == (0, 0)
 
 
 @pytest.mark.parametrize(("mcusr", "halted"), [("BROWN_OUT", True), ("POWER_ON+BROWN_OUT", False)])

@@ -293,14 +293,15 @@ class PilBoard:
         the host side of the UART are not reset (the shield is powered from the UNO's 5 V)."""
         self._command(f"RESET {int(mcusr):x}")
 
-    def hang(self) -> None:
+    def hang(self, interrupts: bool = True) -> None:
         """Make the firmware's main loop stop coming round (a stand-in for a hang bug): the CPU
-        jumps to avr-libc's ``__stop_program`` self-loop with interrupts left on."""
+        jumps to avr-libc's ``__stop_program`` self-loop with interrupts left on, or with
+        ``interrupts=False`` off (a hang inside an ISR or a cli section: no interrupt runs)."""
         try:
             addr = int(self._command("SYM __stop_program").split()[0], 16)
         except PilError:
             addr = int(self._command("SYM _exit").split()[0], 16) + 2  # after its cli
-        self._command(f"HANG {addr:x}")
+        self._command(f"HANG {addr:x}" + ("" if interrupts else " cli"))
 
     def bus(self, mode: str, clocks: int = 0) -> None:
         """Inject an I2C fault: ``"gone"`` (the PCA9685 stops acknowledging but keeps its

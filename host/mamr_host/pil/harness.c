@@ -24,7 +24,8 @@
  *   PCA           all 256 emulated PCA9685 registers -> "OK <512 hex digits>"
  *   RESET [<mcusr hex>]  reset pin / brown-out: restart from the vector with that MCUSR
  *                 (default 02 = EXTRF); RAM, EEPROM and PCA9685 kept -> "OK <cycle>"
- *   HANG <flash addr hex>  jump to a self-loop there (interrupts on): a hung main loop
+ *   HANG <flash addr hex> [cli]  jump to a self-loop there, interrupts on (or off with cli):
+ *                 a hung main loop (or one hung in an ISR, a cli section)
  *   BUS ok|gone|stuck <clocks>  inject a bus fault: the PCA9685 stops acknowledging, or a
  *                 slave holds SDA low until <clocks> SCL pulses clocked by hand (0: for ever)
  *   EEPROM [<hex>]  load the EEPROM from address 0 (if given), then dump it -> "OK <hex>"
@@ -320,19 +321,18 @@ static void cmd_reset(unsigned long mcusr)
 	fprintf(H.out, "OK %" PRIu64 "\n", (uint64_t)H.avr->cycle);
 }
 
-/* HANG <flash addr>: the main loop stops coming round (a firmware bug stand-in): the CPU jumps
- * to a self-loop, interrupts enabled (also when the jump lands inside an ISR or a cli section,
- * where the I flag is clear: a loop hung there would leave the watchdog's interrupt-then-reset
- * mode waiting for its interrupt for ever, which is not the hang this stands in for), so only
- * the watchdog can get it out. */
-static void cmd_hang(unsigned long addr)
+/* HANG <flash addr> [cli]: the main loop stops coming round (a firmware bug stand-in): the CPU
+ * jumps to a self-loop there with the I flag set (a loop hung with interrupts on: the timer
+ * interrupts still run) or, with cli, clear (hung inside an ISR or a cli section: nothing but
+ * the hardware runs), so only the watchdog can get it out. */
+static void cmd_hang(unsigned long addr, int interrupts)
 {
 	if (addr >= H.avr->flashend || addr & 1) {
 		fprintf(H.out, "ERR HANG %#lx is not a flash word address\n", addr);
 		return;
 	}
 	H.avr->pc = (avr_flashaddr_t)addr;
-	avr_sreg_set(H.avr, S_I, 1);
+	avr_sreg_set(H.avr, S_I, interrupts);
 	fprintf(H.out, "OK %x\n", (unsigned)H.avr->pc);
 }
 
@@ -421,8 +421,8 @@ static void command_loop(void)
 			fputc('\n', H.out);
 		} else if (strcmp(cmd, "RESET") == 0) {
 			cmd_reset(n >= 2 ? strtoul(arg1, NULL, 16) : 0x02);
-		} else if (strcmp(cmd, "HANG") == 0 && n >= 2) {
-			cmd_hang(strtoul(arg1, NULL, 16));
+		} else if (strcmp(cmd, "HANG") == 0 && n >= 2 && (n < 3 || strcmp(arg2, "cli") == 0)) {
+			cmd_hang(strtoul(arg1, NULL, 16), n < 3);
 		} else if (strcmp(cmd, "BUS") == 0 && n >= 2) {
 			cmd_bus(arg1, n >= 3 ? arg2 : "0");
 		} else if (strcmp(cmd, "EEPROM") == 0) {
