@@ -408,12 +408,12 @@ def test_pil_watchdog_reset_boots_halted_and_says_why(robot, interrupts):
     r.link.step(300_000)
     resets = r.board.history.resets
     assert len(resets) == 1
-    assert 110 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 130               # the reset
+    assert 120 <= (resets[0] - t_hang) / CYCLES_PER_MS <= 130               # the reset
     before = [e for e in r.board.history.pins if t_hang < e.cycle < resets[0]]
     braked = [e.cycle for e in before if e.pin in BRAKES and e.level == 1]
     oe_high = [e.cycle for e in before if e.pin == OE_PIN and e.level == 1]
     if interrupts:
-        assert braked and 40 <= (braked[0] - t_hang) / CYCLES_PER_MS <= 62  # the early stop
+        assert braked and 48 <= (braked[0] - t_hang) / CYCLES_PER_MS <= 61  # the early stop
         assert oe_high and oe_high[0] <= braked[0]
         assert duty_between(r.timeline(), oe_high[0], r.board.cycle) == {0}
     else:
