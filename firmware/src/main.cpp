@@ -65,10 +65,12 @@ void mamr_boot_capture(void)
 // Optiboot): a hang with interrupts off leaves none, and there only the reset itself says so.
 static const uint16_t WDT_MARK = 0xD06A;
 uint16_t g_wdt_mark __attribute__((section(".noinit")));
-static volatile bool g_wdt_fired; // the loop was stalled past the early stop, then resumed
+static volatile bool g_wdt_fired; // the early stop ran (latched as RESET if the loop comes back)
 static volatile uint8_t g_stall_ticks; // Timer1 ticks since the loop last came round
 static const uint8_t STALL_TICKS = 6; // 50-60 ms: well past a slow pass (~4 ms: a stuck bus)
 
+// flatten: the halt is inlined, so the ISR saves only the registers it uses (~30 cycles a
+// tick; a call would make it save every call-clobbered one, ~60 more).
 ISR(TIMER1_COMPA_vect, __attribute__((flatten)))
 {
     if (++g_stall_ticks < STALL_TICKS) {

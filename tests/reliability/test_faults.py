@@ -447,6 +447,27 @@ def test_pil_watchdog_reset_is_recognised_when_the_bootloader_cleared_mcusr(robo
     assert r.brakes() == (1, 1) and r.info()["faults"] == FAULT["RESET"]
 
 
+def test_pil_hang_with_interrupts_off_on_stock_optiboot_boots_idle_with_the_drive_off(robot):
+    """What cannot be told apart: a hang with interrupts off leaves no mark (nothing ran), and
+    stock Optiboot clears the WDRF of the reset that ends it, so the boot reads 0 (unknown), like
+    the host opening the port. The safe thing still happens: no halt latched, but the board boots
+    IDLE with every PCA9685 channel written off, brakes off, and nothing moves before START.
+    (Here the reset whose MCUSR reads 0 is injected 100 ms into the hang, before the watchdog's.)"""
+    from board_faults import MODE
+
+    r = robot("uno")
+    assert r.align()["drive_mN"] != 0
+    r.board.hang(interrupts=False)
+    r.link.step(100_000)
+    assert not r.board.history.resets and r.drive.permil() != 0   # the shield as sold: held
+    r.board.reset(0x00)
+    r.link.step(20_000)
+    info = r.info()
+    assert info["reset_flags"] == 0 and info["faults"] == 0 and info["mode"] == MODE["IDLE"]
+    assert r.channels_off() and r.drive.permil() == 0 and r.brakes() == (0, 0)
+    assert r.pose()["drive_mN"] == 0
+
+
 @pytest.mark.parametrize(("mcusr", "mark", "reported"), [
     ("EXTERNAL+WATCHDOG", False, "EXTERNAL"),   # Optiboot 8 leaving its bootloader after DTR
     ("POWER_ON", True, "POWER_ON"),             # power-on: the RAM (mark) is random
