@@ -231,8 +231,15 @@ class Streamer:
                         f" ({source.describe().get('kind')})")
             source.cancelled = lambda: bool(self.stop_requested)
             source.open()
-            writer = RunLogWriter(cfg.log_path, self._metadata(client, source), STREAM_COLUMNS,
-                                  fmt=cfg.log_format)
+            try:
+                meta = self._metadata(client, source)
+            except LinkLost as exc:
+                # Before the log exists there is no run to resume: nothing was armed, so end
+                # with an error that says so rather than reconnecting into a half-started run.
+                raise LinkLost(f"link lost while reading the board's parameters at startup "
+                               f"({exc}); nothing was armed and no log was written: check the "
+                               f"cable and run again") from exc
+            writer = RunLogWriter(cfg.log_path, meta, STREAM_COLUMNS, fmt=cfg.log_format)
             self.status(f"logging to {cfg.log_path}; source {source.describe().get('kind')}")
             self.writer = writer
             self.t0 = time.monotonic()
