@@ -289,7 +289,8 @@ def _outcome_row(label: str, s: dict) -> str:
 def _header(r: Report) -> dict:
     from mamr_host.sil.closed_loop import TOL_THETA_DEG, TOL_X, TOL_Y
 
-    return {"runs": len(r.res), "wall_s": f"{r.t_wall:.0f}", "cores": os.cpu_count(),
+    runs = sum(not key.startswith("fig:") for key in r.res)  # r.res also holds the figures
+    return {"runs": runs, "wall_s": f"{r.t_wall:.0f}", "cores": os.cpu_count(),
             "tol_y_cm": f"{TOL_Y * 100:.0f}", "tol_theta_deg": f"{TOL_THETA_DEG:.0f}",
             "tol_x_cm": f"{TOL_X * 100:.0f}", "lut": r.args.lut}
 
@@ -588,7 +589,6 @@ def main() -> int:
             res[f"fig:{name}"] = figure(name, sc, sil, flt, "float design")
     sweep_info = None if args.quick else roa_sweep(args.jobs)
     write_report({k: v for k, v in res.items()}, args, time.monotonic() - t0, sweep_info)
-    # The results dict also holds figure paths; count runs only in the header.
     print(f"wrote {DOC.relative_to(ROOT)} and {len(list(FIGS.glob('repro_*.png')))} figures",
           file=sys.stderr)
     return 0
