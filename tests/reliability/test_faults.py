@@ -137,6 +137,9 @@ def test_bit_flips_both_directions_never_acted_on_and_counted_exactly():
     assert f["telemetry_wrong_time"] == 0
     # Back to the host: damaged telemetry is dropped and counted, never misread.
     assert f["host_accepted_damaged"] == 0 and f["host_rejected"] > 0
+    # A compact TELEMETRY after a lost full one carries the older counters forward (stale
+    # until the next full one): that happens at this rate, and only after a lost full one.
+    assert f["host_stale_carried"] > 0 and f["host_stale_carried_unexplained"] == 0
     assert f["telemetry_received"] < f["telemetry_sent"]
     # Losses are scattered: no timeout. (The poses stand still, so after stall_ms the
     # no-progress watchdog halts the driven robot, as it should: HALTED, not SAFE.)

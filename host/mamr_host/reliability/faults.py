@@ -7,6 +7,7 @@ the same functions to fill the table of docs/safety.md, so no figure there is ty
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 
@@ -198,6 +199,12 @@ def _flip_bits(data: bytes, rate: float, rng: np.random.Generator) -> tuple[byte
     return out, int(bits.sum())
 
 
+def _last_full_arrived(full_seqs: list[int], arrived: set[int], seq: int) -> bool:
+    """True if the last full TELEMETRY sent before frame ``seq`` reached the host."""
+    i = bisect.bisect_left(full_seqs, seq) - 1
+    return i >= 0 and full_seqs[i] in arrived
+
+
 def measure_bit_flips(rate: float = 1e-3, n_poses: int = 3000, seed: int = 7) -> dict:
     """START then ``n_poses`` poses at 100 Hz over a link flipping bits at ``rate`` per bit in
     both directions. The host's FrameReader is the oracle for what arrived intact."""
@@ -233,8 +240,23 @@ def measure_bit_flips(rate: float = 1e-3, n_poses: int = 3000, seed: int = 7) ->
     wrong_time = [f for f in telemetry_clean if sent_t.get(f.fields["pose_seq"])
                   != f.fields["pose_t_us"]]
     last = telemetry_clean[-1].fields
+    # A frame is misread when what it carries differs from what was sent: for a
+    # TELEMETRY_COMPACT its own fields. The fields it stands on (carried forward from the last
+    # full TELEMETRY the host got) are stale when a full one was lost since: counted apart, and
+    # each stale one must have such a lost full one before it.
+    head = [x.name for x in protocol.message_by_name("TELEMETRY_COMPACT").fields]
     clean_by_seq = {f.seq: f.fields for f in telemetry_clean}
-    host_mismatch = [f for f in telemetry_host if clean_by_seq.get(f.seq) != f.fields]
+
+    def carried(f) -> dict:
+        return {k: f.fields[k] for k in head} if f.compact else f.fields
+
+    host_mismatch = [f for f in telemetry_host if f.seq not in clean_by_seq or
+                     carried(f) != {k: clean_by_seq[f.seq][k] for k in carried(f)}]
+    stale = [f for f in telemetry_host if f.compact and f not in host_mismatch
+             and clean_by_seq[f.seq] != f.fields]
+    full_seqs = [f.seq for f in telemetry_clean if not f.compact]
+    host_seqs = {f.seq for f in telemetry_host}
+    unexplained = [f for f in stale if _last_full_arrived(full_seqs, host_seqs, f.seq)]
     return {
         "rate_per_bit": rate, "poses_sent": n_poses, "frames_hit": flipped_frames,
         "bits_flipped_to_robot": flipped_bits_down, "bits_flipped_to_host": flipped_bits_up,
@@ -249,6 +271,7 @@ def measure_bit_flips(rate: float = 1e-3, n_poses: int = 3000, seed: int = 7) ->
         "telemetry_sent": len(telemetry_clean), "telemetry_received": len(telemetry_host),
         "host_rejected": host.crc_errors + host.framing_errors,
         "host_accepted_damaged": len(host_mismatch),
+        "host_stale_carried": len(stale), "host_stale_carried_unexplained": len(unexplained),
         "modes": sorted(protocol.enum_name("MODE", m) for m in modes),
     }
 
