@@ -104,6 +104,8 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  906 B. Budgets: these maxima + ~3 %: step_rx 5,189 -> 5,350, step 7,371 ->
 #                  7,590, brake 2,750 -> 2,830 (lowered: the 3,230 of before left ~17 % slack);
 #                  lut unchanged (496 + 3 % = 511 <= 515, the table code is unchanged).
+#                  Re-checked after merging main's watchdog work (Timer1 heartbeat): 40 s max
+#                  rx call 5,166, rx + tx 7,263, pose->brake 2,770: inside them.
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
