@@ -19,7 +19,8 @@ examples:
   mamr-host robustness lab --executor dask://scheduler:8786
   mamr-host robustness lab --law smc --samples 300     the sliding-mode law's map
 
-SET is a file, or the name of a shipped set (lab, lab_any_goal); the format is in
+SET is a file, or the name of a shipped set (lab, lab_any_goal, and the weak corners
+lab_low_roller, lab_heavy, lab_bad_mocap, lab_low_rate_low_roller); the format is in
 docs/robustness.md. Writes OUT/samples.csv (one row per sample), OUT/summary.json,
 OUT/report.md and OUT/map.png (park rate over the two parameters that go most with failure).
 """
