@@ -146,3 +146,33 @@ def test_a_preset_file_is_a_base(tmp_path):
     (tmp_path / "bad.toml").write_text('[meta]\npreset = "missing.toml"\n')
     with pytest.raises(SetError, match="meta.preset: expected a valid preset file"):
         load_set(tmp_path / "bad.toml")
+
+
+# The weak-corner regression sets (docs/robustness.md, "Weak corners"): each is lab_any_goal with
+# only what it probes changed, so a number measured on one is about that corner alone.
+CORNERS = {
+    "lab_low_roller": {"robot.roller_resistance": ("uniform", (0.0, 0.005))},
+    "lab_heavy": {"robot.m": ("uniform", (4.0, 25.0)), "robot.alpha": ("uniform", (0.05, 0.5)),
+                  "robot.I": ("uniform", (0.1, 4.0))},
+    "lab_bad_mocap": {"mocap.latency_ms": ("uniform", (20.0, 100.0)),
+                      "mocap.sigma_theta_deg": ("uniform", (0.1, 0.6)),
+                      "mocap.sigma_xy_mm": ("uniform", (0.5, 2.0)),
+                      "mocap.dropout_burst": ("uniform", (1.5, 3.0))},
+    "lab_low_rate_low_roller": {"robot.roller_resistance": ("uniform", (0.0, 0.005)),
+                                "mocap.rate_hz": ("uniform", (30.0, 50.0))},
+}
+
+
+def _dists(uset) -> dict:
+    return {k: (d.kind, tuple(d.args)) for k, d in uset.uncertain.items()}
+
+
+@pytest.mark.parametrize("name", sorted(CORNERS))
+def test_corner_sets_change_only_what_they_probe(name):
+    base, corner = load_set("lab_any_goal"), load_set(name)
+    expected = {**_dists(base), **CORNERS[name]}
+    assert _dists(corner) == expected
+    assert (corner.fixed, corner.preset, corner.duration, corner.goal_frame) == \
+        (base.fixed, base.preset, base.duration, base.goal_frame)
+    # every sample is a valid robot and capture (the ranges stay inside what the model accepts)
+    assert len(sampling.experiments(corner, sampling.draw(corner, 16, seed=0))) == 16
