@@ -411,6 +411,10 @@ PARAMS: tuple[Param, ...] = (
     P(38, "steer_max_bam", "BAM", 10923, 0, 16384,
       "fuzzy law: the most the approach steepens (10923 = 60 deg; only goals more than "
       "1.575 m beside reach 35 deg and more)"),
+    P(39, "pivot_trim_mN_per_s", "mN/s", 15000, 0, 20000,
+      "braked pivot: force added per s the robot stays stuck (no progress, turning under "
+      "2 deg/s) beyond half of stall_ms while a brake is on; zero again once it moves or turns "
+      "or the brakes release; 0 = off"),
 )
 
 #: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).

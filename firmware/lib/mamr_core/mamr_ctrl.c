@@ -502,6 +502,33 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     return 1;
 }
 
+/* The braked pivot's extra force: while a brake is on and the robot has made no progress
+ * (the watchdog's anchor) for more than a quarter of stall_ms, pivot_trim_mN_per_s per s
+ * beyond that; nothing once it moves or the brakes release (never held into free driving). */
+/* Above this heading rate [BAM/s] (2 deg/s) the robot is turning: a slow pivot, not stuck. */
+#define MAMR_PIVOT_TURNING_BAM_S INT32_C(364)
+
+/* The braked pivot's extra force: while a brake is on, the robot is not turning and it has made
+ * no progress (the watchdog's anchor) for more than half of stall_ms, pivot_trim_mN_per_s per s
+ * beyond that; nothing once it moves or turns or the brakes release (never held into free
+ * driving, unlike the speed loop's lag). Half of stall_ms leaves the stucks the speed loop
+ * frees alone. */
+static int16_t pivot_trim(const mamr_ctrl_t *c, const mamr_params_t *p, int16_t f, uint32_t t_us)
+{
+    int32_t rate = p->v[MAMR_PARAM_PIVOT_TRIM_MN_PER_S];
+    uint32_t from_us = ms_to_us(p->v[MAMR_PARAM_STALL_MS]) >> 1;
+    uint32_t stuck_us = (uint32_t)(t_us - c->anchor_t_us);
+    if (rate == 0 || f == 0 || from_us == 0 || !c->anchor_valid || !(c->brake1 || c->brake2) ||
+        stuck_us <= from_us || mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S) {
+        return f;
+    }
+    /* ms beyond the half, at most 60000: times rate <= 20000 fits int32. */
+    uint32_t beyond_us = stuck_us - from_us;
+    int32_t ms = mamr_div1000((int32_t)(beyond_us < 60000000u ? beyond_us : 60000000u));
+    int32_t out = mamr_clamp32(mamr_abs32(f) + mamr_div1000(ms * rate), 0, MAMR_DRIVE_LIMIT_MN);
+    return (int16_t)(f < 0 ? -out : out);
+}
+
 void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
 {
     /* Same sign as the sequence's (mamr_law.h); the speed loop keeps it. It runs (and
@@ -512,7 +539,7 @@ void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_ms
                                      pose->x_um - c->last_x_um, pose->y_um - c->last_y_um,
                                      speed_dt_us(c, p, pose), mamr_est_heading_bam(&c->est));
     if (c->mode == MAMR_MODE_ALIGN || c->mode == MAMR_MODE_APPROACH_X) {
-        c->drive_mN = f;
+        c->drive_mN = pivot_trim(c, p, f, pose->t_us);
     }
     c->have_pose = 1;
     c->last_t_us = pose->t_us;

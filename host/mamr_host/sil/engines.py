@@ -196,6 +196,19 @@ class FloatEngine:
         out = max(0.0, min(DRIVE_LIMIT, out))
         return -out if f < 0 else out
 
+    def _pivot_trim(self, f: float, s: PoseSample) -> float:
+        """pivot_trim (mamr_ctrl.c): while a brake is on, the robot not turning and stuck for
+        more than half of stall_ms, pivot_trim_mN_per_s per s beyond that; else nothing."""
+        p = self.p
+        rate, a = p["pivot_trim_mN_per_s"], self.anchor
+        if rate == 0 or f == 0.0 or p["stall_ms"] == 0 or a is None or not (self.b1 or self.b2):
+            return f
+        beyond = s.t - a[0] - p["stall_ms"] / 2000.0
+        if beyond <= 0 or abs(self.rate) > PIVOT_TURNING:
+            return f
+        out = min(DRIVE_LIMIT, abs(f) + min(beyond, 60.0) * rate / 1000.0)
+        return -out if f < 0 else out
+
     def _track(self, s: PoseSample) -> None:
         """mamr_est_update: alpha-beta tracker of heading and rate on the capture clock."""
         dt = s.t - self.last_t if self.have_pose else 0.0
@@ -256,6 +269,8 @@ class FloatEngine:
         F = self._law(e_y, e_th, de_th, direction)
         self.drive = self._speed_loop(self.drive, s)
         self._set_outputs()
+        if self._driving():
+            self.drive = self._pivot_trim(self.drive, s)
         self.have_pose, self.last_rx, self.last_t = True, t, s.t
         self.last_xy = (s.x, s.y)
         return Telemetry(t=t, pose_seq=0, mode=self.mode, brake1=self.b1, brake2=self.b2,
@@ -341,3 +356,5 @@ RATE_MAX = 32767 * 2.0 * math.pi / BAM_PER_TURN
 SPEED_LAG_MAX = 2.0
 #: Largest drive force the controller commands (MAMR_DRIVE_LIMIT_MN) [N].
 DRIVE_LIMIT = 20.0
+#: Heading rate above which a braked robot is turning, not stuck (MAMR_PIVOT_TURNING_BAM_S).
+PIVOT_TURNING = 364 * 2.0 * math.pi / BAM_PER_TURN
