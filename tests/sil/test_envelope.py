@@ -112,9 +112,10 @@ def test_gives_up_honestly_when_the_goal_cannot_hold():
 
 def test_dead_drive_halts_with_no_progress():
     """A drive that never moves the robot (align_drive 0.5 N, under the gearbox's stiction)
-    halts in HALTED with NO_PROGRESS after stall_ms, instead of ALIGN forever."""
+    halts in HALTED with NO_PROGRESS after stall_ms, instead of ALIGN forever. The pivot trim
+    is off: it would push this (live) drive free after half of stall_ms, which is its job."""
     sc = Scenario("dead", "dead", (0.0, 0.3, 0.0), Goal(2.0, 0.0, 0.0), duration=10.0,
-                  params={"align_drive_mN": 500})
+                  params={"align_drive_mN": 500, "pivot_trim_mN_per_s": 0})
     res = run(sc, "sil")
     s = res.summary()
     assert (s["final_mode"], s["halt_reason"]) == ("HALTED", "NO_PROGRESS"), s
