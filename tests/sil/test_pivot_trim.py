@@ -1,0 +1,35 @@
+"""The pivot trim (pivot_trim_mN_per_s, docs/robustness.md "Weak corners"): heavy, long robots of
+lab_heavy that halted NO_PROGRESS in ALIGN's braked pivot now park; with the trim off (as before
+it) the same samples still halt. Samples 2 and 16 of `mamr-host robustness lab_heavy --samples
+300 --seed 3`, run on the batch engine (equal to SIL: tests/host/test_batch_equality.py)."""
+
+from __future__ import annotations
+
+import pytest
+
+from mamr_host.batch import run_batch
+from mamr_host.robustness import sampling
+from mamr_host.robustness.uncertainty import load_set
+
+
+def _heavy_samples(params: dict[str, int]) -> list:
+    uset = load_set("lab_heavy")
+    exps = sampling.experiments(uset, sampling.draw(uset, 300, seed=3), params)
+    return [exps[2], exps[16]]
+
+
+@pytest.fixture(scope="module")
+def with_and_without():
+    on = run_batch(_heavy_samples({}))
+    off = run_batch(_heavy_samples({"pivot_trim_mN_per_s": 0}))
+    return on, off
+
+
+def test_heavy_pivots_that_halted_now_park(with_and_without):
+    on, _off = with_and_without
+    assert [r["final_mode"] for r in on] == ["PARKED", "PARKED"], on
+
+
+def test_without_the_trim_they_halt_in_the_braked_pivot(with_and_without):
+    _on, off = with_and_without
+    assert [(r["final_mode"], r["halt_reason"]) for r in off] == [("HALTED", "NO_PROGRESS")] * 2
