@@ -33,3 +33,16 @@ def test_heavy_pivots_that_halted_now_park(with_and_without):
 def test_without_the_trim_they_halt_in_the_braked_pivot(with_and_without):
     _on, off = with_and_without
     assert [(r["final_mode"], r["halt_reason"]) for r in off] == [("HALTED", "NO_PROGRESS")] * 2
+
+
+@pytest.mark.parametrize("params, expected", [({}, ("PARKED", "NONE")),
+                                              ({"pivot_trim_mN_per_s": 0},
+                                               ("HALTED", "NO_PROGRESS"))])
+def test_the_float_twin_does_the_same(params, expected):
+    """The float twin's _pivot_trim (mamr_host/sil/engines.py) on sample 2: the same outcome."""
+    from mamr_host.sil import closed_loop
+
+    e = _heavy_samples(params)[0]
+    s = closed_loop.run(e.scenario, "float", seed=e.seed, mocap=e.mocap,
+                        robot_params=e.robot).summary()
+    assert (s["final_mode"], s["halt_reason"]) == expected, s

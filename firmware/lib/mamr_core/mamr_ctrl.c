@@ -522,9 +522,9 @@ static int16_t pivot_trim(const mamr_ctrl_t *c, const mamr_params_t *p, int16_t 
         stuck_us <= from_us || mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S) {
         return f;
     }
-    /* ms beyond the half, at most 60000: times rate <= 20000 fits int32. */
-    uint32_t beyond_us = stuck_us - from_us;
-    int32_t ms = mamr_div1000((int32_t)(beyond_us < 60000000u ? beyond_us : 60000000u));
+    /* ms beyond the half: under stall_ms / 2 <= 30000 (the watchdog halts at stall_ms, before
+     * this runs), so times rate <= 20000 fits int32. */
+    int32_t ms = mamr_div1000((int32_t)(stuck_us - from_us));
     int32_t out = mamr_clamp32(mamr_abs32(f) + mamr_div1000(ms * rate), 0, MAMR_DRIVE_LIMIT_MN);
     return (int16_t)(f < 0 ? -out : out);
 }

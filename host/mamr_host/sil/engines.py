@@ -206,7 +206,7 @@ class FloatEngine:
         beyond = s.t - a[0] - p["stall_ms"] / 2000.0
         if beyond <= 0 or abs(self.rate) > PIVOT_TURNING:
             return f
-        out = min(DRIVE_LIMIT, abs(f) + min(beyond, 60.0) * rate / 1000.0)
+        out = min(DRIVE_LIMIT, abs(f) + beyond * rate / 1000.0)
         return -out if f < 0 else out
 
     def _track(self, s: PoseSample) -> None:
