@@ -123,6 +123,25 @@ def test_dead_drive_halts_with_no_progress():
     assert 4.0 <= t_halt <= 4.1  # stall_ms = 4000 from the first driven pose
 
 
+def test_a_motor_too_weak_to_move_the_robot_halts_with_the_pivot_trim_on():
+    """The default pivot trim raises the command of a stuck robot, not the motor's force: a
+    motor whose stall force only just beats its gearbox (1 N against 0.95 N) still never moves
+    the robot, and the watchdog halts it after stall_ms as with the trim off."""
+    from mamr_host.dynamics import get_preset
+    from mamr_host.dynamics.params import DCMotorDrive
+
+    robot = get_preset("prototype").replace(drive=DCMotorDrive(force_max=1.0, stiction=0.95))
+    sc = Scenario("weak", "weak", (0.0, 0.3, 0.0), Goal(2.0, 0.0, 0.0), duration=10.0,
+                  preset="prototype")
+    res = run(sc, "sil", robot_params=robot)
+    s = res.summary()
+    assert (s["final_mode"], s["halt_reason"]) == ("HALTED", "NO_PROGRESS"), s
+    t_halt = float(res.rows["t"][np.argmax(res.rows["mode"] == "HALTED")])
+    assert 4.0 <= t_halt <= 4.1
+    moved = np.hypot(res.rows["x"] - res.rows["x"][0], res.rows["y"] - res.rows["y"][0])
+    assert float(moved.max()) < 0.005
+
+
 def test_envelope_case_world_start_is_the_goal_frame_start():
     """scripts/envelope.py places starts in the goal frame; its conversion must invert the
     controller's frame change (a wrong rotation would test other cases than it says)."""
