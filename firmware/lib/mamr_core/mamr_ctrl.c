@@ -502,9 +502,6 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     return 1;
 }
 
-/* The braked pivot's extra force: while a brake is on and the robot has made no progress
- * (the watchdog's anchor) for more than a quarter of stall_ms, pivot_trim_mN_per_s per s
- * beyond that; nothing once it moves or the brakes release (never held into free driving). */
 /* Above this heading rate [BAM/s] (2 deg/s) the robot is turning: a slow pivot, not stuck. */
 #define MAMR_PIVOT_TURNING_BAM_S INT32_C(364)
 
