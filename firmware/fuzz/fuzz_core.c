@@ -29,7 +29,9 @@
  * range and later than the last one (while the stream is fresh), STOP halts, a driving robot
  * with no accepted pose for more than timeout_ms is SAFE at the next poll, and EXCITE is refused
  * unless armed and within its limits, changes the outputs only at a control step, to exactly the
- * commanded ones, and stops the robot when it runs out. */
+ * commanded ones, and stops the robot when it runs out. In every mode the outputs fit it: ALIGN
+ * and APPROACH_X drive the sequence's force within the speed loop's trim, and further (up to the
+ * drive limit) only with a brake on, where the braked pivot's trim may push. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -174,6 +176,15 @@ static int32_t speed_trim(const model_t *m)
     return param(m, MAMR_PARAM_SPEED_GAIN_MN_PER_MM) ? param(m, MAMR_PARAM_SPEED_TRIM_MAX_MN) : 0;
 }
 
+/* The braked pivot's extra force (pivot_trim in mamr_ctrl.c): only with a brake on and
+ * pivot_trim_mN_per_s set, and only ever away from zero, up to the drive limit. How long the robot
+ * has been stuck is the core's to judge, so with a brake on the harness bounds the magnitude by
+ * the limit alone; with both brakes off it must be the sequence's force (+- the speed loop). */
+static int pivot_may_push(const model_t *m, const mamr_outputs_t *o)
+{
+    return (o->brake1 || o->brake2) && param(m, MAMR_PARAM_PIVOT_TRIM_MN_PER_S) != 0;
+}
+
 static int driving_mode(uint8_t mode)
 {
     return mode == MAMR_MODE_ALIGN || mode == MAMR_MODE_APPROACH_X || mode == MAMR_MODE_EXCITE;
@@ -213,21 +224,27 @@ static void check_outputs(const model_t *m)
         if (o.brake1 && o.brake2) FAIL("ALIGN with both brakes on");
         /* The direction is the controller's (towards the goal along its axis); the magnitude
          * is align_drive_mN plus the speed loop's correction, at most speed_trim_max_mN either
-         * way (none with the loop off), within the drive limit. */
+         * way (none with the loop off), plus the braked pivot's push (only up), within the
+         * drive limit. */
         int32_t a = param(m, MAMR_PARAM_ALIGN_DRIVE_MN); /* its sign is not the direction */
         int32_t d = o.drive_mN < 0 ? -o.drive_mN : o.drive_mN;
         a = a < 0 ? -a : a;
         int32_t trim = speed_trim(m);
-        if (d != 0 && (d < a - trim || d > a + trim || d > MAMR_DRIVE_LIMIT_MN)) {
-            FAIL("ALIGN drive %d is not +-align_drive_mN (+- speed_trim_max_mN)", o.drive_mN);
+        int32_t hi = pivot_may_push(m, &o) ? MAMR_DRIVE_LIMIT_MN : a + trim;
+        if (d != 0 && (d < a - trim || d > hi || d > MAMR_DRIVE_LIMIT_MN)) {
+            FAIL("ALIGN drive %d is not +-align_drive_mN (+- speed_trim_max_mN, + the pivot "
+                 "trim with a brake on)", o.drive_mN);
         }
         break;
     }
     default: { /* APPROACH_X */
         if (o.brake1 && o.brake2) FAIL("APPROACH_X with both brakes on");
         int32_t d = o.drive_mN < 0 ? -o.drive_mN : o.drive_mN;
-        if (d > param(m, MAMR_PARAM_DRIVE_MAX_MN) + speed_trim(m) || d > MAMR_DRIVE_LIMIT_MN) {
-            FAIL("APPROACH_X drive %d beyond drive_max_mN (+ speed_trim_max_mN)", o.drive_mN);
+        int32_t hi = pivot_may_push(m, &o) ? MAMR_DRIVE_LIMIT_MN
+                                           : param(m, MAMR_PARAM_DRIVE_MAX_MN) + speed_trim(m);
+        if (d > hi || d > MAMR_DRIVE_LIMIT_MN) {
+            FAIL("APPROACH_X drive %d beyond drive_max_mN (+ speed_trim_max_mN, + the pivot "
+                 "trim with a brake on)", o.drive_mN);
         }
         break;
     }

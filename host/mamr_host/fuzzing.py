@@ -327,6 +327,16 @@ def seed_corpus() -> dict[str, bytes]:
     seeds["stall_halts"] = (
         _Seed().frame("SET_PARAM", param_id=_param_id("stall_ms"), value=100)
         .frame("START").poses(15, 0.0, 0.3).frame("START").poses(2, 0.0, 0.3).bytes())
+    # The braked pivot's trim: stuck with a brake on for over half of stall_ms, the drive grows
+    # past align_drive_mN (the speed loop off here: up to 5 N more) before the watchdog halts.
+    seeds["braked_pivot_pushes"] = (
+        _Seed().frame("SET_PARAM", param_id=_param_id("speed_gain_mN_per_mm"), value=0)
+        .frame("SET_PARAM", param_id=_param_id("stall_ms"), value=800)
+        .frame("START").poses(42, 0.0, 0.3, dt_ms=20, step_us=20_000).bytes())
+    seeds["stuck_on_the_line_no_push"] = (  # both brakes off: no trim, ALIGN's force exactly
+        _Seed().frame("SET_PARAM", param_id=_param_id("speed_gain_mN_per_mm"), value=0)
+        .frame("SET_PARAM", param_id=_param_id("stall_ms"), value=800)
+        .frame("START").poses(42, 0.0, 0.0, dt_ms=20, step_us=20_000).bytes())
     seeds["gave_up_halts"] = (
         _Seed().frame("SET_PARAM", **dwell).frame("SET_PARAM", param_id=_param_id("realign_max"),
                                                   value=0)

@@ -87,6 +87,8 @@ MUTANTS = {
     "timestamps_not_monotonic": (
         "mamr_ctrl.c", "return !c->have_pose || (int32_t)(pose->t_us - c->last_t_us) > 0;",
         "(void)c; return 1;"),
+    "pivot_trim_without_a_brake": (
+        "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2) ||", "!c->anchor_valid ||"),
     "stop_ignored": (
         "mamr_core.c", "        mamr_ctrl_stop(&self->ctrl);\n", ""),
 }

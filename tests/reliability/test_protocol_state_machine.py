@@ -122,6 +122,21 @@ def speed_loop(lag: int, p: dict, f_mN: int, dx: int, dy: int, dt_us: int | None
     return (-out if f_mN < 0 else out), lag
 
 
+def pivot_trim(f_mN: int, p: dict, braked: bool, anchor, t_us: int, de_theta: int) -> int:
+    """The braked pivot's push (docs/controller.md): with a brake on, the robot turning under
+    2 deg/s (364 BAM/s) and no progress for over half of stall_ms, pivot_trim_mN_per_s per s
+    beyond that is added to the force, up to the 20 N limit; nothing otherwise."""
+    rate, half_us = p["pivot_trim_mN_per_s"], p["stall_ms"] * 1000 // 2
+    if rate == 0 or f_mN == 0 or half_us == 0 or anchor is None or not braked \
+            or abs(de_theta) > 364:
+        return f_mN
+    stuck = (t_us - anchor[0]) % 2**32
+    if stuck <= half_us:
+        return f_mN
+    out = min(20_000, abs(f_mN) + (stuck - half_us) // 1000 * rate // 1000)
+    return -out if f_mN < 0 else out
+
+
 def algorithm1(prev: int, f: int, on: int, off: int) -> int:
     """Brake side (+1 brake 1, -1 brake 2, 0 none) with the threshold band and hysteresis."""
     off = min(off, on)
@@ -393,6 +408,20 @@ class ProtocolMachine(RuleBasedStateMachine):
         for _ in range(n):
             self.pose(kind="at_goal", dt_ms=dt_ms, x=0, y=0, yaw=0)
 
+    @rule(stall_ms=st.sampled_from([300, 800]), n=st.integers(10, 90),
+          y_um=st.sampled_from([0, 400_000, -400_000]), turn_bam=st.sampled_from([0, 0, 40]))
+    def stuck(self, stall_ms, n, y_um, turn_bam):
+        """START, then poses 10 ms apart of a robot whose centre does not move: with a brake on
+        and not turning, the braked pivot's trim pushes after half of stall_ms (not with both
+        brakes off, nor while it turns in place); the no-progress watchdog halts it at
+        stall_ms."""
+        self._set_param(protocol.param_by_name("stall_ms").id, stall_ms)
+        self.start()
+        x = self.params["goal_x_um"] - 500_000 if abs(self.params["goal_x_um"]) < LIMIT_UM \
+            else 0
+        for k in range(n):  # 40 BAM per 10 ms: 22 deg/s, over the trim's 2 deg/s
+            self.pose(kind="next", dt_ms=10, x=x, y=y_um, yaw=k * turn_bam)
+
     @rule(n=st.integers(20, 90), dt_ms=st.integers(5, 30), step_um=st.integers(-3000, 3000),
           y_um=st.sampled_from([0, 20_000, 60_000, 400_000]), every=st.integers(3, 30),
           gap_ms=st.sampled_from([0, 0, 300, 6000]))
@@ -548,6 +577,11 @@ class ProtocolMachine(RuleBasedStateMachine):
         braked = self.braking or self.mode == MODE["HALTED"]  # a halt this step brakes
         drive, self.speed_lag = speed_loop(self.speed_lag, p, drive, x - lx, y - ly,
                                            self._speed_dt(t_us, prev, braked), heading)
+        if self.mode in (MODE["ALIGN"], MODE["APPROACH_X"]):
+            pushed = pivot_trim(drive, p, self.side != 0, self.anchor, t_us, f["de_theta_bam_s"])
+            if pushed != drive:
+                event("the braked pivot's trim pushed")
+            drive = pushed
         if self.mode == MODE["EXCITE"]:
             ex = self.ex
             if ex["pending"]:
@@ -684,6 +718,10 @@ MUTANTS = {
         "    return 0;"),
     "stale_stream_keeps_history": (
         "mamr_ctrl.c", "        c->have_pose = 0; /* stale stream", "        (void)0; /* stale stream"),
+    "pivot_trim_without_a_brake": (
+        "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2) ||", "!c->anchor_valid ||"),
+    "pivot_trim_while_turning": (
+        "mamr_ctrl.c", "mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S", "0"),
     "speed_loop_integrates_against_a_brake": (
         "mamr_ctrl.c", "    if (c->speed_braked) {\n        c->speed_free_t_us",
         "    if (0) {\n        c->speed_free_t_us"),
