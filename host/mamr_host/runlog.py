@@ -98,6 +98,10 @@ COLUMN_INFO = {
     "telemetry": ("int", "0/1", "the row holds the TELEMETRY that answered its pose; 0: no "
                   "control step ran (invalid pose) or its telemetry never came, and the "
                   "telemetry cells are blank"),
+    "full_telemetry": ("int", "0/1", "the TELEMETRY was the full one, its counters, faults, "
+                       "halt_reason and attempts sent with this step; 0: a TELEMETRY_COMPACT, "
+                       "whose counters are those of the last full one (blank where telemetry is "
+                       "0)"),
     "reason": ("str", "", "why a pose was invalid or has no telemetry"),
     "t_capture": ("float", "s", "capture time on the source's clock"),
     "t_host_send": ("float", "s", "host monotonic clock at send"),

@@ -42,7 +42,7 @@ log = logging.getLogger(__name__)
 
 #: Extra run-log columns written by the stream, after the fixed ones (see runlog.BASE_COLUMNS).
 STREAM_COLUMNS = [
-    "seq", "valid", "telemetry", "reason", "t_capture", "t_host_send", "t_host_recv",
+    "seq", "valid", "telemetry", "full_telemetry", "reason", "t_capture", "t_host_send", "t_host_recv",
     "latency_ms", "e_x", "e_y", "e_theta", "de_theta", LAW_OUT_FIELD, "compute_us",
     *TELEMETRY_COUNTERS[:6], "event", *TELEMETRY_COUNTERS[6:],
 ]
@@ -389,13 +389,16 @@ class Streamer:
             if item.name != "TELEMETRY":
                 continue
             source.on_telemetry(item.fields, t_recv)
-            self._telemetry(item.fields, t_recv)
+            self._telemetry(item.fields, t_recv, item.compact)
         # rows are flushed by the caller in send order
 
-    def _telemetry(self, f: dict, t_recv: float) -> None:
-        """One TELEMETRY frame: mode, counters and status, and its pose's row."""
+    def _telemetry(self, f: dict, t_recv: float, compact: bool) -> None:
+        """One TELEMETRY frame (``compact``: it came as TELEMETRY_COMPACT, its counters carried
+        forward by the reader): mode, counters and status, and its pose's row."""
         self._on_telemetry(f, t_recv)
-        self.rows.telemetry(f, t_recv, self._telemetry_cells)
+        full = int(not compact)
+        self.rows.telemetry(f, t_recv, lambda fields, t, lat: {
+            **self._telemetry_cells(fields, t, lat), "full_telemetry": full})
         self.result.telemetry = self.rows.joined
 
     def _on_answer(self, fr, t_recv: float) -> None:
@@ -489,7 +492,7 @@ class Streamer:
                 try:
                     for fr in client.receive(self.cfg.final_slice):
                         if fr.name == "TELEMETRY":
-                            self._telemetry(fr.fields, time.monotonic())
+                            self._telemetry(fr.fields, time.monotonic(), fr.compact)
                 except LinkLost:
                     break
             self._poll_mode(client, writer)
@@ -545,5 +548,5 @@ class Streamer:
             except queue.Empty:
                 return
             if not isinstance(item, LinkLost) and item.name == "TELEMETRY":
-                self._telemetry(item.fields, t_recv)
+                self._telemetry(item.fields, t_recv, item.compact)
 

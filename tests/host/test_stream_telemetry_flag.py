@@ -31,3 +31,40 @@ def test_invalid_poses_are_flagged_and_stay_typed(vb, tmp_path):
     assert answered["brake1"].notna().all() and answered["ctrl_mode"].ne("").all()
     assert df.loc[df.telemetry == 0, "brake1"].isna().all()
     assert df.attrs["meta"]["columns"]["telemetry"]["type"] == "int"
+
+
+def test_rows_say_whether_their_counters_came_with_them(vb, tmp_path):
+    """``full_telemetry`` marks the rows whose TELEMETRY was the full one: the first answer,
+    every answer after a counter rose (an invalid pose is counted in pose_rejects), and at least
+    every tenth (MAMR_TELEMETRY_FULL_EVERY); the others were TELEMETRY_COMPACT, whose counters
+    the reader carried forward. Blank where no telemetry came."""
+    pd = pytest.importorskip("pandas")
+    track = tmp_path / "t.csv"
+    invalid = (12, 13, 40)
+    lines = ["t,x,y,theta,valid"] + [
+        f"{i * 0.01:.2f},{-0.2 + 0.002 * i:.4f},0.6,0,{0 if i in invalid else 1}"
+        for i in range(70)]
+    track.write_text("\n".join(lines) + "\n")
+    log = tmp_path / "run.csv"
+    Streamer(StreamConfig(port=f"pty:{vb.path}", source=f"replay:{track}", log_path=str(log),
+                          goal=(2.3, 0.0, 0.0))).run()
+    df = api.log_frame(log)
+    assert str(df["full_telemetry"].dtype) == "Int64"
+    assert df.attrs["meta"]["columns"]["full_telemetry"]["unit"] == "0/1"
+    assert df.loc[df.telemetry == 0, "full_telemetry"].isna().all()
+    answered = df[df.telemetry == 1].reset_index(drop=True)
+    full = answered["full_telemetry"].astype(int).tolist()
+    assert set(full) == {0, 1} and full[0] == 1
+    run = 0
+    for f in full:  # never more than 9 compact ones in a row
+        run = 0 if f else run + 1
+        assert run < 10
+    # the first answer after each counter rise is a full one, and it shows the rise
+    rose = answered.index[answered["pose_rejects"].diff().fillna(0) > 0].tolist()
+    assert len(rose) == 2  # 12-13 and 40 (rows 12 and 13 fall between the same two answers)
+    assert all(full[i] == 1 for i in rose)
+    # a compact row's counters are the last full row's
+    for i, f in enumerate(full):
+        if not f:
+            last = max(j for j in range(i) if full[j])
+            assert answered.loc[i, "pose_rejects"] == answered.loc[last, "pose_rejects"]
