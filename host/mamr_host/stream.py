@@ -33,6 +33,7 @@ from .sources.calibration import Calibration
 from .link import ByteLink, LinkLost, open_link
 from .runlog import RunLogWriter
 from .sources import Pose, PoseGuard, PoseSource, open_source
+from .heading_check import HeadingCheck
 from .stream_parts import CaptureClock, LinkHealth, RowJoiner, StartArming, percentiles, \
     send_jitter
 from .wire import LAW_OUT_FIELD, TELEMETRY_COUNTERS, FrameSender, decode_telemetry, \
@@ -91,6 +92,9 @@ class StreamConfig:
     command_line: str = ""
     metadata: dict = field(default_factory=dict)  # extra metadata for the log header
     on_row: object = None  # callable(row dict) after each row is logged (--plot-live's feed)
+    # Does the robot move along its reported heading (mamr_host.heading_check)? "stop": STOP
+    # the run when it does not; "warn": say so and drive on; "off".
+    heading_check: str = "stop"
 
 
 @dataclass
@@ -110,6 +114,7 @@ class StreamResult:
     stop_acked: bool = False
     ended_by: str = ""
     warnings: list = field(default_factory=list)
+    heading_check: dict = field(default_factory=dict)  # HeadingCheck.summary(), and its message
 
 
 class _Reader(threading.Thread):
@@ -158,6 +163,7 @@ class Streamer:
         self.start = StartArming(cfg.start_retry, cfg.start_tries)
         self.health = LinkHealth(cfg, self.status, self.warn, self.result.warnings)
         self.clock = CaptureClock()  # capture times -> POSE t_us (replaced for each run)
+        self.heading = HeadingCheck()
         self._mode = ""
         self._parked_since: float | None = None
 
@@ -437,11 +443,31 @@ class Streamer:
         def write(row: dict) -> None:
             row["telemetry"] = int("mode" in row)  # blank telemetry cells otherwise
             writer.write_row(row)
+            if row["telemetry"]:
+                self._check_heading(writer, row)
             if self.cfg.on_row is not None:
                 self.cfg.on_row(row)
 
         self.rows.flush(write, force_before)
         self.result.telemetry_lost = self.rows.lost
+
+    def _check_heading(self, writer, row: dict) -> None:
+        """An answered row into the heading check; its finding is said, logged, and (by
+        default) ends the run, which then sends STOP."""
+        if self.cfg.heading_check == "off":
+            return
+        found = self.heading.feed(row["t"], row["x"], row["y"], row["theta"], row["drive"],
+                                  row["brake1"], row["brake2"])
+        if found is None:
+            return
+        text = found.message()
+        self.result.heading_check["message"] = text
+        writer.event(f"heading check: {text}", found.t)
+        if self.cfg.heading_check == "stop":
+            self.warn(f"{text}; stopping (--heading-check warn drives on)")
+            self.stop_requested = self.stop_requested or "heading check"
+        else:
+            self.warn(text)
 
     # --- faults -------------------------------------------------------------------------------
     def _reconnect(self, exc, link, client, reader, writer):
@@ -517,6 +543,7 @@ class Streamer:
             if link is not None:
                 link.close()
         self.result.final_mode = self._mode
+        self.result.heading_check.update(self.heading.summary())
         self.result.latency_ms = percentiles(self.rows.latencies)
         self.result.send_jitter_ms = send_jitter(self.health.sends)
         failed = writer.failed if writer is not None else None

@@ -106,6 +106,11 @@ def register(subparsers) -> None:
                    help="accept bit-identical consecutive poses (a system that quantises or "
                    "smooths to exact repeats); by default 3+ in a row count as a frozen bridge")
     add_plot_live_option(p, "the run")
+    p.add_argument("--heading-check", choices=("stop", "warn", "off"), default="stop",
+                   help="compare where the robot moves with the heading the mocap reports "
+                   "(straight runs with the brakes off): stop (default) sends STOP when they "
+                   "disagree by more than 35 deg twice in a row (a wrong body_yaw or up axis), "
+                   "warn only says so, off skips it")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--force", action="store_true", help="overwrite an existing --log file")
     p.set_defaults(func=run)
@@ -148,7 +153,7 @@ def run(args) -> int:
         calibration=load_calibration(args.calibration) if args.calibration else None,
         log_format=args.log_format, baud=args.baud, spec=args.spec,
         stale_timeout=args.stale_ms / 1000.0 if args.stale_ms else None,
-        allow_identical=args.allow_identical,
+        allow_identical=args.allow_identical, heading_check=args.heading_check,
         command_line=shlex.join(["mamr-host", *sys.argv[1:]]))
     tty = sys.stderr.isatty()
 
@@ -213,6 +218,8 @@ def run(args) -> int:
 
 def exit_status(args, r) -> tuple[int, str]:
     """(status, why) of a run whose STOP was acknowledged: 0 when it ended as asked, else 3."""
+    if r.ended_by == "heading check":
+        return 3, f"stopped by the heading check: {r.heading_check.get('message', '')}"
     if args.stop_when_parked is not None and r.ended_by != "parked":
         return 3, (f"the run ended by {r.ended_by or 'an error'}, not by PARKED for "
                    f"{args.stop_when_parked:g} s as --stop-when-parked asked (final mode "

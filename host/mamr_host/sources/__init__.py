@@ -32,9 +32,10 @@ SOURCE_HELP = """pose sources (--source):
   udp://[HOST]:PORT[?format=json|binary]
                                 datagrams from your own bridge (formats: docs in mamr_host.sources.udp)
   replay:LOG.csv[?speed=1]      replay a run log or a t,x,y,theta CSV at its recorded timing
-  sim[:PRESET][?c0=x,y,theta&noise=M&noise_deg=D&rate=HZ]
+  sim[:PRESET][?c0=x,y,theta&noise=M&noise_deg=D&rate=HZ&heading_bias=DEG]
                                 the dynamics model as a virtual robot, driven by the board's telemetry;
-                                PRESET a built-in name or a preset file (sim:lab.toml)"""
+                                PRESET a built-in name or a preset file (sim:lab.toml);
+                                heading_bias: a mis-calibrated heading (the heading check's test)"""
 
 
 def _float(q: dict, key: str, default: float | None) -> float | None:
@@ -76,7 +77,8 @@ def open_source(spec: str, cal: Calibration | None = None) -> PoseSource:
                         rate=_float(q, "rate", 100.0), noise_m=_float(q, "noise", 0.0),
                         noise_deg=_float(q, "noise_deg", 0.0), latency=_float(q, "latency", 0.0),
                         dropout=_float(q, "dropout", 0.0), seed=int(_float(q, "seed", 0)),
-                        scenario=q.pop("scenario", None), speed=_float(q, "speed", 1.0))
+                        scenario=q.pop("scenario", None), speed=_float(q, "speed", 1.0),
+                        heading_bias_deg=_float(q, "heading_bias", 0.0))
     elif scheme == "udp":
         from .udp import UdpSource
         q = dict(parse_qsl(split.query))

@@ -5,12 +5,14 @@ model's poses, and every TELEMETRY it sends back (brake bits and drive command) 
 model's input for the next frame period. URL::
 
     sim[:PRESET][?c0=x,y,theta][&scenario=NAME][&rate=100][&noise=0.0005][&noise_deg=0.2]
-       [&latency=0][&dropout=0][&seed=0][&speed=1]
+       [&latency=0][&dropout=0][&seed=0][&speed=1][&heading_bias=0]
 
 c0 in m, m, deg (default: the scenario's, else the paper's full-parking start -0.2,0.6,0);
 PRESET a :mod:`mamr_host.dynamics` preset (default: the scenario's, else ``paper_093_dc``: the
 paper's equations with a DC-motor drive, whose speed stays bounded under a constant force); noise in
-m and deg (default 0: noise-free); latency in s; dropout the fraction of lost frames.
+m and deg (default 0: noise-free); latency in s; dropout the fraction of lost frames;
+heading_bias in deg is added to every heading the source reports (a robot whose calibration's
+body_yaw is off by that much: what the stream's heading check catches).
 
 The model advances exactly one frame period per frame, and frames are paced by the wall clock,
 so a late host slows simulated time instead of skipping model steps. ``speed=4`` runs the model
@@ -37,7 +39,8 @@ class SimSource(PoseSource):
     def __init__(self, preset: str | None = None, c0: tuple[float, float, float] | None = None,
                  rate: float = 100.0, noise_m: float = 0.0, noise_deg: float = 0.0,
                  latency: float = 0.0, dropout: float = 0.0, seed: int = 0,
-                 scenario: str | None = None, speed: float = 1.0) -> None:
+                 scenario: str | None = None, speed: float = 1.0,
+                 heading_bias_deg: float = 0.0) -> None:
         if scenario:
             from ..scenarios import get_scenario
             sc = get_scenario(scenario)
@@ -49,6 +52,10 @@ class SimSource(PoseSource):
             raise UserError(f"sim source rate: expected 0 < rate <= 1000 Hz, found {rate}")
         if not (math.isfinite(speed) and 0 < speed <= 20):
             raise UserError(f"sim source speed: expected 0 < speed <= 20, found {speed}")
+        if not (math.isfinite(heading_bias_deg) and -360 <= heading_bias_deg <= 360):
+            raise UserError(f"sim source heading_bias: expected -360..360 deg, found "
+                            f"{heading_bias_deg}")
+        self.heading_bias = math.radians(heading_bias_deg)
         self.rate, self.speed = float(rate), float(speed)
         # Frames per wall-clock second: a faster-than-real-time sim sends proportionally more.
         self.nominal_rate = self.rate * self.speed
@@ -113,7 +120,8 @@ class SimSource(PoseSource):
             return Pose(f.t, math.nan, math.nan, math.nan, False, "lost tracking (sim dropout)",
                         self._k)
         self._awaiting = time.monotonic()
-        return Pose(float(f.t), float(f.x), float(f.y), float(f.theta), True, "", self._k)
+        return Pose(float(f.t), float(f.x), float(f.y), float(f.theta) + self.heading_bias, True,
+                    "", self._k)
 
     def truth(self) -> tuple[float, float, float]:
         """True pose (m, m, rad) of the model now."""
@@ -123,4 +131,5 @@ class SimSource(PoseSource):
         return {"kind": "sim", "preset": self.preset, "c0": list(self.c0),
                 "rate_hz": self.rate, "speed": self.speed, "noise_m": self.noise_m,
                 "noise_deg": self.noise_deg, "latency_s": self.latency,
-                "dropout": self.dropout, "seed": self.seed, "scenario": self.scenario}
+                "dropout": self.dropout, "seed": self.seed, "scenario": self.scenario,
+                "heading_bias_deg": math.degrees(self.heading_bias)}
