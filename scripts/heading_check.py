@@ -78,8 +78,8 @@ def main() -> int:
           f"--seed {args.seed} --biases {args.biases}"
           + (f" --duration {args.duration:g}" if args.duration else "") + "`\n")
     print("| heading bias | runs | check fired | median time to fire | median offset found | "
-          "runs parked (SIL) |")
-    print("|---:|---:|---:|---:|---:|---:|")
+          "worst run judged: median / max over runs | runs parked (SIL) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
     from concurrent.futures import ProcessPoolExecutor
 
     for b in biases:
@@ -88,7 +88,9 @@ def main() -> int:
         fired = [x for x in rows if x["fired"]]
         t = f"{median(x['t'] for x in fired):.1f} s" if fired else "-"
         off = f"{median(x['offset'] for x in fired):+.0f} deg" if fired else "-"
-        print(f"| {b:g} deg | {len(rows)} | {len(fired)} | {t} | {off} | "
+        worst = [abs(x["worst"]) for x in rows if x["worst"] is not None]
+        w = f"{median(worst):.0f} / {max(worst):.0f} deg" if worst else "-"
+        print(f"| {b:g} deg | {len(rows)} | {len(fired)} | {t} | {off} | {w} | "
               f"{sum(x['parked'] for x in rows)} |", flush=True)
         if b == 0 and fired:
             for i, x in enumerate(rows):
