@@ -68,6 +68,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, help="s of each run (default: the set's)")
     ap.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
     args = ap.parse_args()
+    from mamr_host.heading_check import circular_mean_deg
     from mamr_host.robustness import sampling
     from mamr_host.robustness.uncertainty import load_set
 
@@ -77,7 +78,7 @@ def main() -> int:
     print(f"`python3 scripts/heading_check.py --set {args.set} --samples {args.samples} "
           f"--seed {args.seed} --biases {args.biases}"
           + (f" --duration {args.duration:g}" if args.duration else "") + "`\n")
-    print("| heading bias | runs | check fired | median time to fire | median offset found | "
+    print("| heading bias | runs | check fired | median time to fire | mean offset found | "
           "worst run judged: median / max over runs | runs parked (SIL) |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
     from concurrent.futures import ProcessPoolExecutor
@@ -87,7 +88,7 @@ def main() -> int:
             rows = list(pool.map(run_one, exps, [b] * len(exps), [args.duration] * len(exps)))
         fired = [x for x in rows if x["fired"]]
         t = f"{median(x['t'] for x in fired):.1f} s" if fired else "-"
-        off = f"{median(x['offset'] for x in fired):+.0f} deg" if fired else "-"
+        off = f"{circular_mean_deg([x['offset'] for x in fired]):+.0f} deg" if fired else "-"
         worst = [abs(x["worst"]) for x in rows if x["worst"] is not None]
         w = f"{median(worst):.0f} / {max(worst):.0f} deg" if worst else "-"
         print(f"| {b:g} deg | {len(rows)} | {len(fired)} | {t} | {off} | {w} | "

@@ -15,7 +15,7 @@ the direction of that motion minus the direction the drive pushes (the heading, 
 reversing), in (-180, 180] deg. A robot whose heading is right shows a few degrees (the lateral
 slip of the omni rollers, the braked pivots just before); a heading off by 90 deg shows ~90. The
 check raises its finding after ``needed`` segments in a row are off by more than
-``max_angle_deg``, with their median as the likely heading error; any good segment in between
+``max_angle_deg``, with their mean direction as the likely heading error; any good segment in between
 starts the count again, so one odd stretch (a bump, a push) is never enough.
 """
 
@@ -36,12 +36,19 @@ def wrap_deg(a: float) -> float:
     return a
 
 
+def circular_mean_deg(values) -> float:
+    """Mean direction of angles (deg), in (-180, 180]: +179 and -179 average to 180, not 0."""
+    sx = sum(math.cos(math.radians(v)) for v in values)
+    sy = sum(math.sin(math.radians(v)) for v in values)
+    return wrap_deg(math.degrees(math.atan2(sy, sx)))
+
+
 @dataclass
 class HeadingFinding:
     """The heading check's verdict: the robot does not move along its reported heading."""
 
     t: float             # s, run time of the row that decided it
-    offset_deg: float    # median misalignment of the deciding segments (motion - heading)
+    offset_deg: float    # mean direction of the deciding segments' misalignment (motion - heading)
     segments: list       # misalignments of the deciding segments, deg
 
     def message(self) -> str:
@@ -96,14 +103,15 @@ class HeadingCheck:
             return None
         self._bad.append(off)
         if len(self._bad) >= self.needed and self.finding is None:
-            self.finding = HeadingFinding(t, median(self._bad), list(self._bad))
+            self.finding = HeadingFinding(t, circular_mean_deg(self._bad), list(self._bad))
             return self.finding
         return None
 
     def summary(self) -> dict:
-        """What the run's result reports: segments judged, their median and worst."""
+        """What the run's result reports: segments judged, the median size of their
+        misalignment and the worst one."""
         j = self.judged
         return {"segments": len(j),
-                "median_deg": round(median(j), 1) if j else None,
+                "median_abs_deg": round(median(abs(a) for a in j), 1) if j else None,
                 "worst_deg": round(max(j, key=abs), 1) if j else None,
                 "finding": None if self.finding is None else round(self.finding.offset_deg, 1)}

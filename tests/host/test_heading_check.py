@@ -166,3 +166,20 @@ def test_a_right_heading_parks_without_a_finding(port, tmp_path):
     assert out.returncode == 0, out.stderr
     meta, rows = read_run_log(log)
     assert not [e for _t, e in events(rows) if e.startswith("heading check")]
+
+
+def test_a_reversed_heading_averages_to_180_not_0():
+    """Misalignments either side of +-180 (a rigid body defined backwards, in noise) are one
+    direction: the finding says 180, not their arithmetic median near 0."""
+    check = HeadingCheck()
+    x = t = 0.0
+    found = None
+    check.feed(t, x, 0.0, 181.0, 4.5, 0, 0)
+    for heading in (181.0, 178.0):  # moving along +x: motion - heading = +179, then -179.5
+        for _ in range(20):  # 20 rows of 5.1 mm: one segment each
+            x += 0.0051
+            t += 0.01
+            found = check.feed(t, x, 0.0, heading, 4.5, 0, 0) or found
+    assert found is not None and [round(a) for a in found.segments] == [179, -180]
+    assert abs(wrap_deg(found.offset_deg - 180.0)) < 1.0
+    assert "add +180 deg to it" in found.message()
