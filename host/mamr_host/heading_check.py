@@ -67,7 +67,7 @@ class HeadingCheck:
 
     min_travel_m: float = 0.10
     max_turn_deg: float = 8.0
-    max_angle_deg: float = 35.0
+    max_angle_deg: float = 25.0
     needed: int = 2
     judged: list = field(default_factory=list)  # misalignment of every judged segment, deg
     finding: HeadingFinding | None = None

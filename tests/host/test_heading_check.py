@@ -64,7 +64,8 @@ def test_a_wrong_heading_is_found_with_its_error(bias):
 
 def test_small_errors_braked_pivots_and_turns_are_not_findings():
     check = HeadingCheck()
-    # 20 deg off: within the tolerance (the controller still parks; the calibration is off)
+    # 20 deg off: under the tolerance, not a finding (the robot then parks 20 deg off: the
+    # check is for gross errors; calibrate measures body_yaw for the small ones)
     assert drive_straight(check, heading_deg=20.0, motion_deg=0.0) is None
     # a braked pivot moves the centre sideways to the heading: never judged
     assert drive_straight(check, heading_deg=0.0, motion_deg=90.0, brakes=(1, 0)) is None
@@ -90,7 +91,7 @@ def test_one_odd_segment_between_good_ones_is_not_enough():
             y += 0.0051 * math.sin(math.radians(motion))
             t += 0.01
             assert check.feed(t, x, y, 0.0, 4.5, 0, 0) is None
-    assert sum(abs(a) > 35 for a in check.judged) == 3 and check.finding is None
+    assert sum(abs(a) > 25 for a in check.judged) == 3 and check.finding is None
 
 
 def _stream(port, log, *extra, timeout=90.0):
