@@ -52,11 +52,12 @@ class HeadingFinding:
     segments: list       # misalignments of the deciding segments, deg
 
     def message(self) -> str:
-        return (f"the robot moves at {self.offset_deg:+.0f} deg to the heading the mocap reports "
+        o = wrap_deg(float(round(self.offset_deg)))  # whole degrees; -180 reads as +180
+        return (f"the robot moves at {o:+.0f} deg to the heading the mocap reports "
                 f"({len(self.segments)} straight runs with the brakes off: "
                 f"{', '.join(f'{a:+.0f}' for a in self.segments)} deg). The reported heading is "
                 f"not the robot's: if the calibration's body_yaw is what is off, add "
-                f"{self.offset_deg:+.0f} deg to it (mamr-host calibrate --body-yaw; the robot's x "
+                f"{o:+.0f} deg to it (mamr-host calibrate --body-yaw; the robot's x "
                 f"axis is its drive direction); else check the rigid body's axes and the "
                 f"mocap's up axis (--up)")
 
@@ -68,7 +69,7 @@ class HeadingCheck:
     min_travel_m: float = 0.10
     max_turn_deg: float = 8.0
     max_angle_deg: float = 25.0
-    needed: int = 2
+    needed: int = 3
     judged: list = field(default_factory=list)  # misalignment of every judged segment, deg
     finding: HeadingFinding | None = None
     _start: tuple | None = None  # (x, y, heading deg, drive sign) where the segment began

@@ -56,7 +56,7 @@ def test_a_wrong_heading_is_found_with_its_error(bias):
     found = drive_straight(check, heading_deg=10.0 + bias, motion_deg=10.0)
     assert found is not None
     assert abs(wrap_deg(found.offset_deg + bias)) < 1.0  # motion - reported = -bias
-    assert found.t < 0.45  # two segments of 10 cm at 0.5 m/s: 0.4 s
+    assert found.t < 0.65  # three segments of 10 cm at 0.5 m/s: 0.6 s
     assert f"add {wrap_deg(-bias):+.0f} deg to it" in found.message()
     # and it is said once
     assert drive_straight(check, heading_deg=10.0 + bias, motion_deg=10.0, t0=5.0) is None
@@ -122,7 +122,7 @@ def test_stream_stops_a_robot_whose_heading_is_off(port, tmp_path):
     assert "STOP (ACK)" in texts and "end: heading check" in texts
     t_found = [t for t, e in events(rows) if e.startswith("heading check:")][0]
     print(f"found at {t_found:.1f} s")
-    assert t_found < 30.0  # two straight runs of 10 cm at ALIGN's ~0.1 m/s, between brake pulses
+    assert t_found < 30.0  # three straight runs of 10 cm at ALIGN's ~0.1 m/s, between brake pulses
 
 
 def test_warn_drives_on(port, tmp_path):
@@ -176,11 +176,11 @@ def test_a_reversed_heading_averages_to_180_not_0():
     x = t = 0.0
     found = None
     check.feed(t, x, 0.0, 181.0, 4.5, 0, 0)
-    for heading in (181.0, 178.0):  # moving along +x: motion - heading = +179, then -179.5
+    for heading in (181.0, 178.0, 178.0):  # moving along +x: motion - heading +179, -179.5, -178
         for _ in range(20):  # 20 rows of 5.1 mm: one segment each
             x += 0.0051
             t += 0.01
             found = check.feed(t, x, 0.0, heading, 4.5, 0, 0) or found
-    assert found is not None and [round(a) for a in found.segments] == [179, -180]
+    assert found is not None and [round(a) for a in found.segments] == [179, -180, -178]
     assert abs(wrap_deg(found.offset_deg - 180.0)) < 1.0
     assert "add +180 deg to it" in found.message()
