@@ -415,6 +415,9 @@ PARAMS: tuple[Param, ...] = (
       "braked pivot: force added per s the robot stays stuck (no progress, turning under "
       "2 deg/s) beyond half of stall_ms while a brake is on; zero again once it moves or turns "
       "or the brakes release; 0 = off"),
+    P(40, "align_turn_back_um", "um", 1000000, 0, 10000000,
+      "ALIGN turns back towards the goal once it has passed the goal's x by more than this "
+      "along the goal axis (a slow alignment stays near the goal's x); 0 = off"),
 )
 
 #: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).

@@ -539,6 +539,10 @@ class ProtocolMachine(RuleBasedStateMachine):
         if self.mode == MODE["ALIGN"]:
             if self.dir == 0:
                 self.dir = self._align_dir(f["e_x_um"])
+            elif (p["align_turn_back_um"] and not p["free_x"]
+                  and (-f["e_x_um"] if self.dir > 0 else f["e_x_um"]) > p["align_turn_back_um"]):
+                self.dir = -self.dir  # passed the goal's x: back towards it
+                event("ALIGN turned back towards the goal")
             inside = abs(f["e_y_um"]) <= p["tol_y_um"] and abs(f["e_theta_bam"]) <= \
                 p["tol_theta_bam"]
             if not inside:

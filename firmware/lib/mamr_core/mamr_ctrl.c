@@ -289,6 +289,17 @@ static uint8_t inside_park_tol(const mamr_ctrl_t *c, const mamr_params_t *p, uin
             mamr_abs32(c->err.e_x_um) <= (p->v[MAMR_PARAM_TOL_X_UM] << shift));
 }
 
+/* ALIGN has passed the goal's x by more than align_turn_back_um along the goal axis (x not
+ * free): it turns back towards the goal. A slow alignment (low roller resistance, a slow pose
+ * stream: tens of seconds) then ends near the goal's x, not metres past it for a crawling x
+ * approach to bring back. |e_x| < 2^28 (the pose limit): the negation fits int32. */
+static uint8_t turned_back(const mamr_ctrl_t *c, const mamr_params_t *p)
+{
+    int32_t back = p->v[MAMR_PARAM_ALIGN_TURN_BACK_UM];
+    int32_t past = c->dir > 0 ? -c->err.e_x_um : c->err.e_x_um;
+    return back != 0 && !p->v[MAMR_PARAM_FREE_X] && past > back;
+}
+
 /* Mode transitions of the driving sequence (docs/controller.md). */
 static void advance_sequence(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t pose_t_us)
 {
@@ -296,6 +307,8 @@ static void advance_sequence(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t po
     case MAMR_MODE_ALIGN:
         if (c->dir == 0) {
             c->dir = mamr_ctrl_align_dir(c->err.e_x_um, p);
+        } else if (turned_back(c, p)) {
+            c->dir = (int8_t)-c->dir;
         }
         if (converged_for_dwell(c, p, pose_t_us)) {
             c->mode = p->v[MAMR_PARAM_FREE_X] ? MAMR_MODE_PARKED : MAMR_MODE_APPROACH_X;

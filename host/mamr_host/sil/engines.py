@@ -283,6 +283,12 @@ class FloatEngine:
             return -1 if self.p["align_drive_mN"] < 0 else 1
         return 1 if e_x >= 0 else -1
 
+    def _turned_back(self, e_x: float) -> bool:
+        """ALIGN passed the goal's x by more than align_turn_back_um (mamr_ctrl.c's turned_back)."""
+        back = self.p["align_turn_back_um"]
+        past = -e_x if self.dir > 0 else e_x
+        return back != 0 and not self.p["free_x"] and past * 1e6 > back
+
     def _inside_park_tol(self, e_x, e_y, e_th, scale: int, check_x: bool) -> bool:
         p = self.p
         return (abs(e_y) * 1e6 <= p["park_tol_y_um"] * scale
@@ -294,6 +300,8 @@ class FloatEngine:
         if self.mode == "ALIGN":
             if self.dir == 0:
                 self.dir = self._align_dir(e_x)
+            elif self._turned_back(e_x):
+                self.dir = -self.dir
             inside = (abs(e_y) * 1e6 <= p["tol_y_um"]
                       and abs(e_th) / (2 * math.pi) * BAM_PER_TURN <= p["tol_theta_bam"])
             if not inside:
