@@ -726,6 +726,8 @@ MUTANTS = {
         "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2) ||", "!c->anchor_valid ||"),
     "pivot_trim_while_turning": (
         "mamr_ctrl.c", "mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S", "0"),
+    "align_never_turns_back": (
+        "mamr_ctrl.c", "            c->dir = (int8_t)-c->dir;", "            (void)0;"),
     "speed_loop_integrates_against_a_brake": (
         "mamr_ctrl.c", "    if (c->speed_braked) {\n        c->speed_free_t_us",
         "    if (0) {\n        c->speed_free_t_us"),
