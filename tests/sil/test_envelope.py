@@ -173,20 +173,24 @@ def _parks_sooner_than_with(sc: Scenario, t_max: float, params: dict, by: float)
 def test_goal_far_beside_the_start_parks_sooner_with_the_steeper_approach():
     """A goal 3 m beside the start and 2 m ahead (prototype): at the table's 22 deg approach
     alignment needs ~7.5 m along the axis and overshoots the goal's x by ~5 m; the steeper
-    approach beyond steer_from_um aligns sooner and parks well inside 120 s (measured 67.5 s
-    against 109.2 s with steer_bam_per_m = 0)."""
+    approach beyond steer_from_um aligns sooner and parks well inside 120 s. Measured 67.5 s
+    against 109.2 s with steer_bam_per_m = 0 before ALIGN's turn back; with it (which keeps the
+    steer-less run within 1 m of the goal's x) 53.1 s against 69.5 s."""
     sc = Scenario("beside_3m", "beside_3m", (0.0, 0.0, 0.0), Goal(2.0, 3.0, 0.0),
                   preset="prototype", duration=120.0)
-    _parks_sooner_than_with(sc, t_max=90.0, params={"steer_bam_per_m": 0}, by=20.0)
+    _parks_sooner_than_with(sc, t_max=90.0, params={"steer_bam_per_m": 0}, by=10.0)
 
 
 def test_goal_4m_beside_parks_sooner_with_the_60_deg_cap():
     """Beyond 1.575 m of |e_y| the 35 deg cap held the approach at 57 deg: a goal 4 m beside,
     1 m behind and at 30 deg (prototype) parked at 102.8 s. The 60 deg default parks it at
-    83.8 s (and without the steer it does not park in 150 s)."""
+    83.8 s (and without the steer it did not park in 150 s). Both with ALIGN's turn back off: it
+    keeps either cap's run within 1 m of the goal's x (68.5 s with 60 deg, 66.7 s with 35 deg,
+    98.6 s without the steer), so the cap shows only on the long trip it was made for."""
+    off = {"align_turn_back_um": 0}
     sc = Scenario("beside_4m", "beside_4m", (0.0, 0.0, 0.0), Goal(-1.0, 4.0, 30.0),
-                  preset="prototype", duration=150.0)
-    _parks_sooner_than_with(sc, t_max=95.0, params={"steer_max_bam": 6372}, by=10.0)
+                  preset="prototype", duration=150.0, params=off)
+    _parks_sooner_than_with(sc, t_max=95.0, params={**off, "steer_max_bam": 6372}, by=10.0)
 
 
 def test_speed_loop_parks_a_robot_whose_motor_the_forces_do_not_move():
