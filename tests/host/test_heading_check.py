@@ -56,7 +56,7 @@ def test_a_wrong_heading_is_found_with_its_error(bias):
     found = drive_straight(check, heading_deg=10.0 + bias, motion_deg=10.0)
     assert found is not None
     assert abs(wrap_deg(found.offset_deg + bias)) < 1.0  # motion - reported = -bias
-    assert found.t < 0.45  # two segments of 10 cm at 0.5 m/s: 0.4 s
+    assert found.t < 0.65  # three segments of 10 cm at 0.5 m/s: 0.6 s
     assert f"add {wrap_deg(-bias):+.0f} deg to it" in found.message()
     # and it is said once
     assert drive_straight(check, heading_deg=10.0 + bias, motion_deg=10.0, t0=5.0) is None
@@ -64,7 +64,8 @@ def test_a_wrong_heading_is_found_with_its_error(bias):
 
 def test_small_errors_braked_pivots_and_turns_are_not_findings():
     check = HeadingCheck()
-    # 20 deg off: within the tolerance (the controller still parks; the calibration is off)
+    # 20 deg off: under the tolerance, not a finding (the robot then parks 20 deg off: the
+    # check is for gross errors; calibrate measures body_yaw for the small ones)
     assert drive_straight(check, heading_deg=20.0, motion_deg=0.0) is None
     # a braked pivot moves the centre sideways to the heading: never judged
     assert drive_straight(check, heading_deg=0.0, motion_deg=90.0, brakes=(1, 0)) is None
@@ -90,7 +91,7 @@ def test_one_odd_segment_between_good_ones_is_not_enough():
             y += 0.0051 * math.sin(math.radians(motion))
             t += 0.01
             assert check.feed(t, x, y, 0.0, 4.5, 0, 0) is None
-    assert sum(abs(a) > 35 for a in check.judged) == 3 and check.finding is None
+    assert sum(abs(a) > 25 for a in check.judged) == 3 and check.finding is None
 
 
 def _stream(port, log, *extra, timeout=90.0):
@@ -121,7 +122,7 @@ def test_stream_stops_a_robot_whose_heading_is_off(port, tmp_path):
     assert "STOP (ACK)" in texts and "end: heading check" in texts
     t_found = [t for t, e in events(rows) if e.startswith("heading check:")][0]
     print(f"found at {t_found:.1f} s")
-    assert t_found < 30.0  # two straight runs of 10 cm at ALIGN's ~0.1 m/s, between brake pulses
+    assert t_found < 30.0  # three straight runs of 10 cm at ALIGN's ~0.1 m/s, between brake pulses
 
 
 def test_warn_drives_on(port, tmp_path):
@@ -166,3 +167,20 @@ def test_a_right_heading_parks_without_a_finding(port, tmp_path):
     assert out.returncode == 0, out.stderr
     meta, rows = read_run_log(log)
     assert not [e for _t, e in events(rows) if e.startswith("heading check")]
+
+
+def test_a_reversed_heading_averages_to_180_not_0():
+    """Misalignments either side of +-180 (a rigid body defined backwards, in noise) are one
+    direction: the finding says 180, not their arithmetic median near 0."""
+    check = HeadingCheck()
+    x = t = 0.0
+    found = None
+    check.feed(t, x, 0.0, 181.0, 4.5, 0, 0)
+    for heading in (181.0, 178.0, 178.0):  # moving along +x: motion - heading +179, -179.5, -178
+        for _ in range(20):  # 20 rows of 5.1 mm: one segment each
+            x += 0.0051
+            t += 0.01
+            found = check.feed(t, x, 0.0, heading, 4.5, 0, 0) or found
+    assert found is not None and [round(a) for a in found.segments] == [179, -180, -178]
+    assert abs(wrap_deg(found.offset_deg - 180.0)) < 1.0
+    assert "add +180 deg to it" in found.message()
