@@ -539,6 +539,10 @@ class ProtocolMachine(RuleBasedStateMachine):
         if self.mode == MODE["ALIGN"]:
             if self.dir == 0:
                 self.dir = self._align_dir(f["e_x_um"])
+            elif (p["align_turn_back_um"] and not p["free_x"]
+                  and (-f["e_x_um"] if self.dir > 0 else f["e_x_um"]) > p["align_turn_back_um"]):
+                self.dir = -self.dir  # passed the goal's x: back towards it
+                event("ALIGN turned back towards the goal")
             inside = abs(f["e_y_um"]) <= p["tol_y_um"] and abs(f["e_theta_bam"]) <= \
                 p["tol_theta_bam"]
             if not inside:
@@ -722,6 +726,8 @@ MUTANTS = {
         "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2) ||", "!c->anchor_valid ||"),
     "pivot_trim_while_turning": (
         "mamr_ctrl.c", "mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S", "0"),
+    "align_never_turns_back": (
+        "mamr_ctrl.c", "            c->dir = (int8_t)-c->dir;", "            (void)0;"),
     "speed_loop_integrates_against_a_brake": (
         "mamr_ctrl.c", "    if (c->speed_braked) {\n        c->speed_free_t_us",
         "    if (0) {\n        c->speed_free_t_us"),
