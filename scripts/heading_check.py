@@ -1,4 +1,4 @@
-"""How well the stream's heading check (mamr_host.heading_check) tells a wrong heading from a right one.
+"""How well the stream's heading check tells a wrong heading from a right one.
 
     python3 scripts/heading_check.py                       # lab_any_goal, 60 samples, seed 5
     python3 scripts/heading_check.py --set lab_bad_mocap --samples 100 --biases 0,10,30,90,180

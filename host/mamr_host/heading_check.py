@@ -15,8 +15,10 @@ the direction of that motion minus the direction the drive pushes (the heading, 
 reversing), in (-180, 180] deg. A robot whose heading is right shows a few degrees (the lateral
 slip of the omni rollers, the braked pivots just before); a heading off by 90 deg shows ~90. The
 check raises its finding after ``needed`` segments in a row are off by more than
-``max_angle_deg``, with their mean direction as the likely heading error; any good segment in between
-starts the count again, so one odd stretch (a bump, a push) is never enough.
+``max_angle_deg``, with their mean direction as the likely heading error. Any good segment in
+between starts the count again, so one odd stretch (a bump, a push) is never enough. The
+defaults and what they were measured on: docs/streaming.md, "The heading check"
+(scripts/heading_check.py).
 """
 
 from __future__ import annotations

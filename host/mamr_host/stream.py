@@ -30,10 +30,10 @@ from . import protocol as P
 from .board_client import BoardClient, BoardError
 from .errors import UserError
 from .sources.calibration import Calibration
+from .heading_check import HeadingCheck
 from .link import ByteLink, LinkLost, open_link
 from .runlog import RunLogWriter
 from .sources import Pose, PoseGuard, PoseSource, open_source
-from .heading_check import HeadingCheck
 from .stream_parts import CaptureClock, LinkHealth, RowJoiner, StartArming, percentiles, \
     send_jitter
 from .wire import LAW_OUT_FIELD, TELEMETRY_COUNTERS, FrameSender, decode_telemetry, \
@@ -43,8 +43,8 @@ log = logging.getLogger(__name__)
 
 #: Extra run-log columns written by the stream, after the fixed ones (see runlog.BASE_COLUMNS).
 STREAM_COLUMNS = [
-    "seq", "valid", "telemetry", "full_telemetry", "reason", "t_capture", "t_host_send", "t_host_recv",
-    "latency_ms", "e_x", "e_y", "e_theta", "de_theta", LAW_OUT_FIELD, "compute_us",
+    "seq", "valid", "telemetry", "full_telemetry", "reason", "t_capture", "t_host_send",
+    "t_host_recv", "latency_ms", "e_x", "e_y", "e_theta", "de_theta", LAW_OUT_FIELD, "compute_us",
     *TELEMETRY_COUNTERS[:6], "event", *TELEMETRY_COUNTERS[6:],
 ]
 

@@ -109,8 +109,8 @@ def register(subparsers) -> None:
     p.add_argument("--heading-check", choices=("stop", "warn", "off"), default="stop",
                    help="compare where the robot moves with the heading the mocap reports "
                    "(straight runs with the brakes off): stop (default) sends STOP when they "
-                   "disagree by more than 25 deg three times in a row (a wrong body_yaw or up axis), "
-                   "warn only says so, off skips it")
+                   "disagree by more than 25 deg three times in a row (a wrong body_yaw or up "
+                   "axis), warn only says so, off skips it")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--force", action="store_true", help="overwrite an existing --log file")
     p.set_defaults(func=run)
