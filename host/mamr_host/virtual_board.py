@@ -119,7 +119,7 @@ LOOP_CHUNK = 32
 #: do; an rx call that ran a control step (a POSE) or took another frame; a tx call that encoded
 #: a new frame. Without them a burst of requests would be answered faster than the board does.
 #: The step's rx call and the TELEMETRY's tx call are benchmarks/RESULTS.md's means over the
-#: full parking run (3,924 and 1,636 cycles at 16 MHz; a test keeps them within 10 % of it).
+#: full parking run, rounded (tests/pil/test_pil_serial_timing.py keeps them within 10 % of it).
 LOOP_PASS_S = 43e-6
 RX_STEP_S = 245e-6
 RX_FRAME_S = 50e-6

@@ -9,16 +9,23 @@ from mamr_host import api
 from mamr_host.stream import StreamConfig, Streamer
 
 
-def test_invalid_poses_are_flagged_and_stay_typed(vb, tmp_path):
-    pd = pytest.importorskip("pandas")
+def stream_track(vb, tmp_path, n: int, invalid: tuple[int, ...]):
+    """Stream n poses 10 ms apart along y = 0.6 to the virtual board, those in ``invalid``
+    marked invalid; returns the run log's path."""
     track = tmp_path / "t.csv"
     lines = ["t,x,y,theta,valid"] + [
-        f"{i * 0.01:.2f},{-0.2 + 0.002 * i:.4f},0.6,0,{0 if i in (5, 6, 30) else 1}"
-        for i in range(50)]
+        f"{i * 0.01:.2f},{-0.2 + 0.002 * i:.4f},0.6,0,{0 if i in invalid else 1}"
+        for i in range(n)]
     track.write_text("\n".join(lines) + "\n")
     log = tmp_path / "run.csv"
     Streamer(StreamConfig(port=f"pty:{vb.path}", source=f"replay:{track}", log_path=str(log),
                           goal=(2.3, 0.0, 0.0))).run()
+    return log
+
+
+def test_invalid_poses_are_flagged_and_stay_typed(vb, tmp_path):
+    pd = pytest.importorskip("pandas")
+    log = stream_track(vb, tmp_path, 50, (5, 6, 30))
     plain = pd.read_csv(log)  # no options: the flag is an integer column with no blanks
     assert str(plain["telemetry"].dtype) == "int64"
     assert ((plain["telemetry"] == 0) == (plain["valid"] == 0)).all()  # only invalid ones here
@@ -38,17 +45,8 @@ def test_rows_say_whether_their_counters_came_with_them(vb, tmp_path):
     every answer after a counter rose (an invalid pose is counted in pose_rejects), and at least
     every tenth (MAMR_TELEMETRY_FULL_EVERY); the others were TELEMETRY_COMPACT, whose counters
     the reader carried forward. Blank where no telemetry came."""
-    pd = pytest.importorskip("pandas")
-    track = tmp_path / "t.csv"
-    invalid = (12, 13, 40)
-    lines = ["t,x,y,theta,valid"] + [
-        f"{i * 0.01:.2f},{-0.2 + 0.002 * i:.4f},0.6,0,{0 if i in invalid else 1}"
-        for i in range(70)]
-    track.write_text("\n".join(lines) + "\n")
-    log = tmp_path / "run.csv"
-    Streamer(StreamConfig(port=f"pty:{vb.path}", source=f"replay:{track}", log_path=str(log),
-                          goal=(2.3, 0.0, 0.0))).run()
-    df = api.log_frame(log)
+    pytest.importorskip("pandas")
+    df = api.log_frame(stream_track(vb, tmp_path, 70, (12, 13, 40)))
     assert str(df["full_telemetry"].dtype) == "Int64"
     assert df.attrs["meta"]["columns"]["full_telemetry"]["unit"] == "0/1"
     assert df.loc[df.telemetry == 0, "full_telemetry"].isna().all()
