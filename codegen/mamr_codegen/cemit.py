@@ -16,7 +16,7 @@ from .lut import FRAC_BITS, Lut, Warp
 from .model import INPUT_NAMES
 from .units import RAW_PER_UNIT
 
-ABI_VERSION = 2
+ABI_VERSION = 3
 RAW_UNITS = {"e_theta": "binary angle (65536/turn)", "e_y": "mm", "de_theta": "binary angle/s"}
 
 
@@ -62,6 +62,10 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
         f"#define MAMR_LUT_FLASH_BYTES {lut.flash_bytes}",
         "/* 1 when mamr_lut_eval(-x) == -mamr_lut_eval(x) exactly (odd warps, antisymmetric table). */",
         f"#define MAMR_LUT_ODD {int(lut.is_odd)}",
+        "/* 1 when only the e_y >= 0 planes are stored (MAMR_LUT_N_E_Y_STORED of them): the lookup",
+        " * evaluates e_y < 0 as -F(-x), exact because MAMR_LUT_ODD. */",
+        f"#define MAMR_LUT_HALF {int(lut.half)}",
+        f"#define MAMR_LUT_N_E_Y_STORED {lut.stored_table.shape[1]}",
         "",
         (
             f"/* [brake] Algorithm 1 in raw output units: threshold {spec.brake.threshold:g}, "
@@ -92,7 +96,7 @@ def emit_header(lut: Lut, spec_label: str, command: str) -> str:
     lines += [
         "/* Compile-time checks for small targets: sizes as generated, index fits uint16_t. */",
         f"typedef char mamr_lut_check_entries[(sizeof(mamr_lut_entries) == {lut.table_bytes}u) ? 1 : -1];",
-        f"typedef char mamr_lut_check_index[({lut.table.size}ul <= 65535ul) ? 1 : -1];",
+        f"typedef char mamr_lut_check_index[({lut.stored_table.size}ul <= 65535ul) ? 1 : -1];",
         "",
         "#endif /* MAMR_LUT_DEFINE_TABLE */",
         "",
@@ -146,21 +150,24 @@ def _axis_block(name: str, lo: float, hi: float, warp: Warp, nodes: np.ndarray) 
 
 
 def _table_block(lut: Lut, ctype: str) -> list[str]:
-    """Entries in C order [e_theta][e_y][de_theta], one line per (e_theta, e_y) pair."""
-    n0, n1, n2 = lut.points
+    """Stored entries in C order [e_theta][e_y][de_theta], one line per (e_theta, e_y) pair."""
+    stored = lut.stored_table
+    n0, n1, n2 = stored.shape
+    j0 = lut.points[1] - n1  # the first stored e_y plane (0 unless half)
     how = (
         "F of the float design at each grid node"
         if lut.spec.lut.fit == "nodes"
         else "entries least-squares fitted to F near the brake thresholds (lut.fit)"
     )
+    which = f"e_y planes {j0}..{lut.points[1] - 1} (e_y >= 0; the rest by symmetry)" if lut.half else "all"
     lines = [
-        f"/* [lut] {how}, Q{lut.entry_q}; index (i*{n1} + j)*{n2} + k. */",
-        f"static const {ctype} mamr_lut_entries[{lut.table.size}] MAMR_PGM = {{",
+        f"/* [lut] {how}, Q{lut.entry_q}; {which}; index (i*{n1} + j - {j0})*{n2} + k. */",
+        f"static const {ctype} mamr_lut_entries[{stored.size}] MAMR_PGM = {{",
     ]
     for i in range(n0):
         for j in range(n1):
-            row = ", ".join(str(int(v)) for v in lut.table[i, j])
-            lines.append(f"    /* {i:2d},{j:2d} */ {row},")
+            row = ", ".join(str(int(v)) for v in stored[i, j])
+            lines.append(f"    /* {i:2d},{j + j0:2d} */ {row},")
     lines += ["};", ""]
     return lines
 

@@ -20,6 +20,11 @@ Table layout and arithmetic (mirrored line by line in firmware/lib/mamr_core/mam
   ``round((256 a + (b - a) f) / 256)`` rounded half away from zero: odd under (a, b, f) ->
   (-b, -a, 256 - f), so on an antisymmetric table with odd warps the lookup of -x is exactly
   minus the lookup of x.
+* That exactness halves the flash: when the lookup is odd and e_y has a node at 0 (odd point
+  count), only the planes e_y >= 0 are stored (``Lut.stored_table``) and the C evaluates an input
+  with e_y < 0 as minus the lookup of its mirror (each odd axis' sign test flipped). This twin
+  keeps the whole table: the C's answers from the half must equal its answers from the whole,
+  which is what the tests compare.
 * Output raw F in Q``out_q``: F = raw / 2^out_q (MAMR_LUT_OUT_SCALE in the header).
 
 Entries are the float design at the grid nodes (``fit = "nodes"``) or fitted so that the
@@ -201,9 +206,21 @@ class Lut:
         return tuple(w.points for w in self.warps)  # type: ignore[return-value]
 
     @property
+    def half(self) -> bool:
+        """True when only the e_y >= 0 half of the table is stored (``stored_table``): the
+        lookup is exactly odd and e_y has a node at 0, so the firmware evaluates an input with
+        e_y < 0 as -F(-x) on that half. Same answers, bit for bit; ~46 % less flash."""
+        return self.is_odd and self.points[1] % 2 == 1
+
+    @property
+    def stored_table(self) -> np.ndarray:
+        """The entries the firmware keeps: the e_y >= 0 planes when ``half``, else the table."""
+        return self.table[:, self.points[1] // 2:, :] if self.half else self.table
+
+    @property
     def table_bytes(self) -> int:
-        """Flash taken by the entries alone."""
-        return self.table.size * self.entry_bits // 8
+        """Flash taken by the stored entries alone."""
+        return self.stored_table.size * self.entry_bits // 8
 
     @property
     def flash_bytes(self) -> int:

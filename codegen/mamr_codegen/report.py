@@ -46,6 +46,7 @@ class SizeReport:
 
     points: tuple[int, int, int]
     entry_bits: int
+    half_table: bool  # only the e_y >= 0 planes stored (Lut.half)
     table_bytes: int
     flash_bytes: int
     is_spec_size: bool
@@ -122,6 +123,7 @@ def measure_lut(lut: Lut, sets: dict, truth: dict) -> SizeReport:
     return SizeReport(
         points=lut.points,
         entry_bits=lut.entry_bits,
+        half_table=lut.half,
         table_bytes=lut.table_bytes,
         flash_bytes=lut.flash_bytes,
         is_spec_size=lut.points == tuple(lut.spec.lut.points),

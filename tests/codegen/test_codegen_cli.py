@@ -135,7 +135,10 @@ def test_report_json(small_spec, capsys):
     for s in sizes:
         assert s["random"]["points"] == 20000 and s["grid"]["points"] == 11**3
         assert 0 <= s["random"]["agreement_percent"] <= 100
-        assert s["flash_bytes"] > s["table_bytes"] == np.prod(s["points"]) * s["entry_bits"] // 8
+        n0, n1, n2 = s["points"]
+        planes = n1 // 2 + 1 if s["half_table"] else n1  # the half: e_y >= 0 only
+        assert s["half_table"] == (n1 % 2 == 1)  # the small spec is antisymmetric
+        assert s["flash_bytes"] > s["table_bytes"] == n0 * planes * n2 * s["entry_bits"] // 8
     bigger = sorted(sizes, key=lambda s: s["flash_bytes"])
     assert bigger[-1]["random"]["rms_error"] < bigger[0]["random"]["rms_error"]
 

@@ -93,6 +93,48 @@ def test_other_layouts_are_bit_identical_too(printed_spec, options, tmp_path):
     np.testing.assert_array_equal(run_c_lookup(exe, raw), lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2]))
 
 
+@pytest.mark.parametrize(
+    "options",
+    [
+        LutOptions(points=(18, 17, 17), entry_bits=16, breakpoints="adaptive", fit="nodes"),
+        LutOptions(points=(6, 3, 7), entry_bits=8, breakpoints="uniform", fit="nodes"),
+        LutOptions(points=(5, 5, 4), entry_bits=16, breakpoints="uniform", fit="least_squares"),
+    ],
+    ids=["int16-18x17x17", "int8-6x3x7", "int16-5x5x4-fitted"],
+)
+def test_half_tables_answer_as_the_whole_one(paper_spec, options, tmp_path):
+    # The C keeps only the e_y >= 0 planes and looks e_y < 0 up as minus its mirror; the twin
+    # evaluates the whole table, so equality is the proof that nothing was lost.
+    lut = compile_lut(dataclasses.replace(paper_spec, lut=options))
+    n0, n1, n2 = lut.points
+    assert lut.half and lut.stored_table.shape == (n0, n1 // 2 + 1, n2)
+    assert f"mamr_lut_entries[{n0 * (n1 // 2 + 1) * n2}]" in emit_header(lut, "s", "c")
+    exe = build_for_lut(lut, tmp_path)
+    raw = _raw_inputs(lut, 20_000, seed=3)
+    np.testing.assert_array_equal(run_c_lookup(exe, raw), lut.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2]))
+
+
+def test_half_table_with_full_scale_entries(paper_spec, tmp_path):
+    # An arbitrary antisymmetric table with entries up to +-126: the rounding and sign-split paths
+    # with the largest products, mirrored.
+    lut = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(7, 5, 6), entry_bits=8, fit="nodes")))
+    r = np.random.default_rng(11).integers(-63, 64, size=lut.table.shape)
+    wild = dataclasses.replace(lut, table=r - r[::-1, ::-1, ::-1])
+    assert wild.half and np.abs(wild.table).max() > 100
+    exe = build_for_lut(wild, tmp_path)
+    raw = _raw_inputs(wild, 20_000, seed=12)
+    np.testing.assert_array_equal(run_c_lookup(exe, raw), wild.eval_raw(raw[:, 0], raw[:, 1], raw[:, 2]))
+
+
+def test_tables_that_are_not_odd_keep_every_plane(printed_spec, paper_spec):
+    even_e_y = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(5, 4, 5), fit="nodes")))
+    not_odd = compile_lut(dataclasses.replace(printed_spec, lut=LutOptions(points=(5, 5, 5), fit="nodes")))
+    for lut in (even_e_y, not_odd):
+        assert not lut.half and lut.stored_table.shape == lut.points
+        assert "#define MAMR_LUT_HALF 0" in emit_header(lut, "s", "c")
+    assert even_e_y.is_odd  # odd, but e_y has no node at 0 to mirror about
+
+
 def _asymmetric(spec):
     """The spec with e_y's universe shifted off centre: its warp is not odd (u = W(x - lo))."""
     e_theta, e_y, de_theta = spec.inputs
@@ -251,4 +293,6 @@ def test_explicit_and_uniform_breakpoints(paper_spec):
         assert np.max(np.abs(nodes - np.array(want))) <= (1 << warp.shift)
     uniform = compile_lut(dataclasses.replace(paper_spec, lut=LutOptions(points=(5, 3, 4), breakpoints="uniform", fit="nodes")))
     np.testing.assert_allclose(uniform.axes[0], [-16384, -8192, 0, 8192, 16384], atol=1 << uniform.warps[0].shift)
-    assert uniform.flash_bytes == 5 * 3 * 4 * 2 + sum(2 * len(w.knots) for w in uniform.warps)
+    # Odd: only the e_y >= 0 planes (2 of 3) are stored.
+    assert uniform.half and uniform.stored_table.shape == (5, 2, 4)
+    assert uniform.flash_bytes == 5 * 2 * 4 * 2 + sum(2 * len(w.knots) for w in uniform.warps)
