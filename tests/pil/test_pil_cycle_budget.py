@@ -225,7 +225,13 @@ CHECKER = textwrap.dedent(r"""
             CHECK(mamr_mul_q14(a, 16384) == a && mamr_mul_q14(a, -16384) == -a);
             CHECK(mamr_mul_q14(a, 0) == 0);
         }
-        static const int32_t edge_a[] = {0, 1, -1, 16383, -16384, 65535, -65536,
+        for (int32_t a = -32768; a <= 32767; a++)      /* mul_q14's 16-bit path, every a */
+            for (int j = 0; j < 64; j++) {
+                int16_t c = (int16_t)((int32_t)(next() % 32769u) - 16384);
+                CHECK(mamr_mul_q14(a, c) == mul_q14_plain(a, c));
+            }
+        static const int32_t edge_a[] = {0, 1, -1, 16383, -16384, 32767, -32768, 32768, -32769,
+                                         65535, -65536,
                                          (1 << 30) - 1, -(1 << 30) + 1};
         static const int16_t edge_c[] = {0, 1, -1, 16384, -16384, 12345};
         for (unsigned i = 0; i < sizeof edge_a / sizeof edge_a[0]; i++)
