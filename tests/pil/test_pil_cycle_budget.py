@@ -225,11 +225,16 @@ CHECKER = textwrap.dedent(r"""
             CHECK(mamr_mul_q14(a, 16384) == a && mamr_mul_q14(a, -16384) == -a);
             CHECK(mamr_mul_q14(a, 0) == 0);
         }
-        for (int32_t a = -32768; a <= 32767; a++)      /* mul_q14's 16-bit path, every a */
+        for (int32_t a = -40000; a <= 40000; a++)      /* mul_q14_small: its 16-bit path, every a */
             for (int j = 0; j < 64; j++) {
                 int16_t c = (int16_t)((int32_t)(next() % 32769u) - 16384);
-                CHECK(mamr_mul_q14(a, c) == mul_q14_plain(a, c));
+                CHECK(mamr_mul_q14_small(a, c) == mul_q14_plain(a, c));
             }
+        for (int i = 0; i < 2000000; i++) {           /* and beyond it, over the contract */
+            int32_t a = (int32_t)(next() % ((1u << 31) - 1u)) - ((1 << 30) - 1);
+            int16_t c = (int16_t)((int32_t)(next() % 32769u) - 16384);
+            CHECK(mamr_mul_q14_small(a, c) == mul_q14_plain(a, c));
+        }
         static const int32_t edge_a[] = {0, 1, -1, 16383, -16384, 32767, -32768, 32768, -32769,
                                          65535, -65536,
                                          (1 << 30) - 1, -(1 << 30) + 1};

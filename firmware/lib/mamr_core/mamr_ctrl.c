@@ -172,8 +172,8 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
         int32_t ahead = mamr_div1000((int32_t)((uint32_t)vref * dt_us));
         /* Path along the tracked heading in the direction of the drive [um]; the rough sine
          * (a few % of the speed) keeps the ~800-cycle polynomial off the control step. */
-        int32_t moved = mamr_mul_q14(dx_um, mamr_ctrl_sin_rough_q14((uint16_t)(heading_bam + 16384u))) +
-                        mamr_mul_q14(dy_um, mamr_ctrl_sin_rough_q14(heading_bam));
+        int32_t moved = mamr_mul_q14_small(dx_um, mamr_ctrl_sin_rough_q14((uint16_t)(heading_bam + 16384u))) +
+                        mamr_mul_q14_small(dy_um, mamr_ctrl_sin_rough_q14(heading_bam));
         if (f_mN < 0) {
             moved = -moved;
         }

@@ -71,18 +71,25 @@ static inline int32_t mamr_asr14(int32_t v)
  * 32x32 routine) and no sum overflows: |4 ah c| <= 2^30, |al c| < 2^30. */
 static inline int32_t mamr_mul_q14(int32_t a, int16_t c)
 {
-    /* |a| < 2^15 (the speed loop's per-pose path): one 16x16 product, the same value (ah is 0
-     * or -1 there, and 4 ah c + (al c) / 2^14 = a c / 2^14 floored either way). */
-    int16_t a16 = (int16_t)a;
-    if ((int32_t)a16 == a) {
-        MAMR_OPAQUE16(a16);
-        return mamr_asr14((int32_t)a16 * c);
-    }
     int16_t ah = (int16_t)(a >> 16);
     uint16_t al = (uint16_t)a;
     MAMR_OPAQUE16(ah);
     MAMR_OPAQUE16(al);
     return (int32_t)ah * c * 4 + mamr_asr14((int32_t)al * c);
+}
+
+/* mamr_mul_q14 for values that are mostly small (the speed loop's path over one pose
+ * interval): one 16x16 product when |a| < 2^15, the same value (ah is 0 or -1 there, and
+ * 4 ah c + (al c) / 2^14 = a c / 2^14 floored either way). The goal rotation's metres keep
+ * the plain form: the test would cost them. */
+static inline int32_t mamr_mul_q14_small(int32_t a, int16_t c)
+{
+    int16_t a16 = (int16_t)a;
+    if ((int32_t)a16 == a) {
+        MAMR_OPAQUE16(a16);
+        return mamr_asr14((int32_t)a16 * c);
+    }
+    return mamr_mul_q14(a, c);
 }
 
 /* v / 1000 as C truncates it, for any v > INT32_MIN. Magnitudes below 2^24 (16 m in um) skip
