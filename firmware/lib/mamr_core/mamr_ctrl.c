@@ -473,6 +473,31 @@ static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, u
                     p->v[MAMR_PARAM_EST_BETA_Q16], coast);
 }
 
+/* The yaw damper's rate (mamr_law_fuzzy.c): d(yaw)/dt of the raw poses through a first-order
+ * low pass of time constant 2^MAMR_YAW_RATE_TAU_SHIFT / 65536 s, r += (dyaw - r dt) / tau.
+ * Unlike the tracker's rate it assumes nothing about a coasting turn. The differences telescope,
+ * so capture noise sigma leaves about sigma / tau in it. A pose after a gap restarts it at 0. */
+#define MAMR_YAW_RATE_TAU_SHIFT 13 /* 8192 / 65536 s = 0.125 s */
+static void yaw_rate_step(mamr_ctrl_t *c, const mamr_msg_pose_t *pose)
+{
+    uint32_t dt_us = (uint32_t)(pose->t_us - c->last_t_us);
+    int32_t r = c->yaw_rate_bam_s;
+    if (!c->have_pose || dt_us == 0u || dt_us > MAMR_EST_MAX_GAP_US) {
+        r = 0;
+    } else {
+        /* dt <= 0.5 s: dt_us * 4295 < 2^32; dt capped at tau keeps the filter from overshooting. */
+        uint32_t dt_q16s = (dt_us * 4295u) >> 16;
+        if (dt_q16s > (UINT32_C(1) << MAMR_YAW_RATE_TAU_SHIFT)) {
+            dt_q16s = UINT32_C(1) << MAMR_YAW_RATE_TAU_SHIFT;
+        }
+        /* |d| < 2^14 and |r| <= 2^15, dt_q16s <= 2^13: both products under 2^30. */
+        int32_t d = mamr_clamp32(mamr_bam_diff(pose->yaw_bam, c->last_yaw_bam), -16383, 16383);
+        r += (d * 65536 - r * (int32_t)dt_q16s) >> MAMR_YAW_RATE_TAU_SHIFT;
+    }
+    c->yaw_rate_bam_s = mamr_sat16(r);
+    c->last_yaw_bam = pose->yaw_bam;
+}
+
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us)
 {
@@ -490,6 +515,7 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
         mamr_est_reset(&c->est); /* a pose after a gap restarts the tracker */
     }
     est_step(c, p, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us));
+    yaw_rate_step(c, pose);
     c->err.de_theta_bam_s = mamr_sat16(-(int32_t)mamr_est_rate_bam_s(&c->est));
     c->err.e_theta_bam = mamr_bam_diff((uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM],
                                        mamr_est_heading_bam(&c->est));
@@ -501,7 +527,7 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
     mamr_law_in_t in = {c->err.e_x_um, c->err.e_y_um, c->err.e_theta_bam,
                         c->err.de_theta_bam_s, c->drive_mN,
                         (int8_t)(c->drive_mN < 0 || (c->drive_mN == 0 && c->dir < 0) ? -1 : 1),
-                        (uint8_t)(p->v[MAMR_PARAM_FREE_X] != 0)};
+                        (uint8_t)(p->v[MAMR_PARAM_FREE_X] != 0), c->yaw_rate_bam_s};
     mamr_law_out_t out;
     mamr_law_step(&c->law, p, &in, &out);
     c->err.law_out_raw = out.u_raw;

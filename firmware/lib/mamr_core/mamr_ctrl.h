@@ -57,6 +57,8 @@ typedef struct {
     uint32_t last_t_us;     /* capture time of the last accepted pose [us, host clock] */
     int32_t last_x_um;      /* position of the last accepted pose [um, world] */
     int32_t last_y_um;      /* [um, world] */
+    uint16_t last_yaw_bam;  /* measured yaw of the last accepted pose [BAM] */
+    int16_t yaw_rate_bam_s; /* yaw rate of the raw poses, low-passed over MAMR_YAW_RATE_TAU [BAM/s] */
     /* Drive speed loop: how far the robot lags the path it would have covered at the
      * reference speed since START [um, along its heading; clamped by the trim bound]. */
     int32_t speed_lag_um;
