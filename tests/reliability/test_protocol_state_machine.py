@@ -27,6 +27,7 @@ reports; everything that decides modes, brakes and drive from those numbers is m
 
 from __future__ import annotations
 
+import math
 import os
 import struct
 from collections import Counter
@@ -151,6 +152,28 @@ def algorithm1(prev: int, f: int, on: int, off: int) -> int:
     return 0
 
 
+def yaw_rate(r: int, have: bool, last_t: int, t_us: int, yaw: int, last_yaw: int) -> int:
+    """The yaw damper's rate [BAM/s] (docs/controller.md): d(yaw)/dt of the raw poses through a
+    first-order low pass of 8192 / 65536 s (the interval in 2^-16 s, capped at it); 0 on the
+    first pose after a gap."""
+    dt = (t_us - last_t) % 2**32
+    if not have or dt == 0 or dt > 500_000:
+        return 0
+    dq = min((dt * 4295) >> 16, 8192)
+    d = max(-16383, min(16383, (yaw - last_yaw + 32768) % 65536 - 32768))
+    return max(-32768, min(32767, r + ((d * 65536 - r * dq) >> 13)))
+
+
+def yaw_damp(p: dict, f: int, rate: int, law_dir: int) -> int:
+    """The yaw damper's brake where Algorithm 1 brakes neither wheel: the one that stops a turn
+    carrying e_theta (in the forward mirror) back against F's side faster than yaw_damp_bam_s."""
+    de = rate if law_dir < 0 else -rate
+    on = p["yaw_damp_bam_s"]
+    if on == 0 or abs(de) < on or not ((f > 0 > de) or (f < 0 < de)):
+        return 0
+    return 1 if de > 0 else -1
+
+
 def param_values(p) -> st.SearchStrategy[int]:
     """Values for SET_PARAM: the bounds, just outside them, the default, anything in range."""
     inside = st.integers(p.min, p.max)
@@ -194,6 +217,7 @@ class ProtocolMachine(RuleBasedStateMachine):
         self.ex_out: tuple[int, int, int] | None = None  # (drive, b1, b2) expected in EXCITE
         self.counts = dict.fromkeys(COUNTERS, 0)
         self.last_xy = (0, 0)  # position of the last accepted pose, um
+        self.yaw_rate, self.last_yaw = 0, 0  # the yaw damper's rate [BAM/s]; last yaw [BAM]
         self.braking = False  # a brake commanded (the speed loop holds over such intervals)
         self.speed_lag, self.speed_free_t = 0, 0  # speed loop: lag um, brakes-off since us
         if params is None:
@@ -422,6 +446,24 @@ class ProtocolMachine(RuleBasedStateMachine):
         for k in range(n):  # 40 BAM per 10 ms: 22 deg/s, over the trim's 2 deg/s
             self.pose(kind="next", dt_ms=10, x=x, y=y_um, yaw=k * turn_bam)
 
+    @rule(n=st.integers(8, 30), past_um=st.sampled_from([1_600_000, 3_000_000]),
+          turn_bam=st.sampled_from([0, 300, -300]))
+    def align_past_goal(self, n, past_um, turn_bam):
+        """START 0.3 m before the goal on its axis, facing across it, then poses 10 ms apart
+        ever farther along the axis, to past_um beyond the goal's x, the heading swinging by
+        turn_bam a pose: ALIGN turns back towards the goal once past it by align_turn_back_um,
+        and the yaw damper sees the swing."""
+        self.start()
+        gx, gy = self.params["goal_x_um"], self.params["goal_y_um"]
+        beta = self.params["goal_beta_bam"] * 2 * math.pi / 65536
+        if abs(gx) > LIMIT_UM - 4_000_000 or abs(gy) > LIMIT_UM - 4_000_000:
+            gx, gy = 0, 0
+        yaw = (self.params["goal_beta_bam"] + 16384) & 0xFFFF  # 90 deg off: still aligning
+        for k in range(n):
+            d = -300_000 + (past_um + 300_000) * k // (n - 1)
+            self.pose(kind="next", dt_ms=10, x=gx + round(d * math.cos(beta)),
+                      y=gy + round(d * math.sin(beta)), yaw=(yaw + (k % 4 - 1) * turn_bam) & 0xFFFF)
+
     @rule(n=st.integers(20, 90), dt_ms=st.integers(5, 30), step_um=st.integers(-3000, 3000),
           y_um=st.sampled_from([0, 20_000, 60_000, 400_000]), every=st.integers(3, 30),
           gap_ms=st.sampled_from([0, 0, 300, 6000]))
@@ -481,6 +523,9 @@ class ProtocolMachine(RuleBasedStateMachine):
         assert tel.fields["pose_seq"] == seq
         assert tel.fields["pose_t_us"] == t
         prev = (self.have_pose, self.last_t, self.last_xy)
+        self.yaw_rate = yaw_rate(self.yaw_rate, self.have_pose, self.last_t, t, yaw & 0xFFFF,
+                                 self.last_yaw)
+        self.last_yaw = yaw & 0xFFFF
         self.have_pose, self.last_t, self.last_rx = True, t, self.now
         self.host_t = t
         self._step(tel.fields, t, x, y, prev)
@@ -576,13 +621,16 @@ class ProtocolMachine(RuleBasedStateMachine):
         if law_dir != self.law_dir:
             self.side, self.law_dir = 0, law_dir
         self.side = algorithm1(self.side, f["law_out_raw"], p["brake_on_raw"], p["brake_off_raw"])
+        brake = self.side or yaw_damp(p, f["law_out_raw"], self.yaw_rate, law_dir)
+        if brake != self.side and self.mode in (MODE["ALIGN"], MODE["APPROACH_X"]):
+            event("the yaw damper braked")
         heading = (p["goal_beta_bam"] - f["e_theta_bam"]) & 0xFFFF  # the tracker's, reported
         lx, ly = prev[2]
         braked = self.braking or self.mode == MODE["HALTED"]  # a halt this step brakes
         drive, self.speed_lag = speed_loop(self.speed_lag, p, drive, x - lx, y - ly,
                                            self._speed_dt(t_us, prev, braked), heading)
         if self.mode in (MODE["ALIGN"], MODE["APPROACH_X"]):
-            pushed = pivot_trim(drive, p, self.side != 0, self.anchor, t_us, f["de_theta_bam_s"])
+            pushed = pivot_trim(drive, p, brake != 0, self.anchor, t_us, f["de_theta_bam_s"])
             if pushed != drive:
                 event("the braked pivot's trim pushed")
             drive = pushed
@@ -604,8 +652,7 @@ class ProtocolMachine(RuleBasedStateMachine):
             assert (o.drive_mN, o.brake1, o.brake2) == self.ex_out
         elif self.mode in DRIVING:
             # the law already looked up the forward mirror: its brake is the brake, unswapped
-            assert (o.drive_mN, o.brake1, o.brake2) == (drive, int(self.side > 0),
-                                                         int(self.side < 0))
+            assert (o.drive_mN, o.brake1, o.brake2) == (drive, int(brake > 0), int(brake < 0))
         elif self.mode == MODE["PARKED"]:
             pb = int(p["parked_brakes"] != 0)
             assert (o.drive_mN, o.brake1, o.brake2) == (0, pb, pb)
@@ -728,6 +775,9 @@ MUTANTS = {
         "mamr_ctrl.c", "mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S", "0"),
     "align_never_turns_back": (
         "mamr_ctrl.c", "            c->dir = (int8_t)-c->dir;", "            (void)0;"),
+    "no_yaw_damper": (
+        "mamr_law_fuzzy.c", "s->r[SIDE] != 0 ? s->r[SIDE] : yaw_damp(p, in, out->u_raw)",
+        "s->r[SIDE] != 0 ? s->r[SIDE] : 0 * yaw_damp(p, in, out->u_raw)"),
     "speed_loop_integrates_against_a_brake": (
         "mamr_ctrl.c", "    if (c->speed_braked) {\n        c->speed_free_t_us",
         "    if (0) {\n        c->speed_free_t_us"),

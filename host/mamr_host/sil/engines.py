@@ -92,6 +92,9 @@ class FloatEngine:
         self.anchor: tuple[float, float, float] | None = None  # watchdog (t, x, y)
         self.last_xy = (0.0, 0.0)  # m, world position of the last accepted pose
         self.speed_free_t = 0.0  # s, capture time since which both brakes have been released
+        self.yaw_rate = 0.0  # rad/s, the raw poses' low-passed yaw rate (the yaw damper's)
+        self.last_yaw = 0.0  # rad, measured yaw of the last accepted pose
+        self.damp = 0  # the yaw damper's brake this step (+1, -1, 0)
 
     def configure(self, goal: Goal, params: dict[str, int], t: float = 0.0) -> None:
         unknown = set(params) - set(self.p)
@@ -223,6 +226,26 @@ class FloatEngine:
         rate = self.rate + self.p["est_beta_q16"] / 65536.0 * residual / dt
         self.rate = max(-RATE_MAX, min(RATE_MAX, rate))
 
+    def _yaw_rate_step(self, s: PoseSample) -> None:
+        """yaw_rate_step (mamr_ctrl.c): d(yaw)/dt of the raw poses through a first-order low
+        pass of time constant YAW_RATE_TAU_S (the interval capped at it); 0 after a gap."""
+        dt = s.t - self.last_t if self.have_pose else 0.0
+        if not (0.0 < dt <= MAX_GAP_S):
+            self.yaw_rate = 0.0
+        else:
+            dt = min(dt, YAW_RATE_TAU_S)
+            self.yaw_rate += (_wrap(s.theta - self.last_yaw) - self.yaw_rate * dt) / YAW_RATE_TAU_S
+        self.last_yaw = s.theta
+
+    def _yaw_damp(self, F: float, direction: int) -> int:
+        """yaw_damp (mamr_law_fuzzy.c): where Algorithm 1 brakes neither wheel, the brake that
+        stops a turn carrying e_theta back against F's side faster than yaw_damp_bam_s."""
+        on = self.p["yaw_damp_bam_s"] * 2.0 * math.pi / BAM_PER_TURN
+        de = self.yaw_rate if direction < 0 else -self.yaw_rate  # the forward mirror
+        if on == 0 or abs(de) < on or not ((F > 0 > de) or (F < 0 < de)):
+            return 0
+        return 1 if de > 0 else -1
+
     def _steer(self, e_y: float, e_th: float) -> float:
         """mamr_law_steer: beyond steer_from, the heading error the table sees shifts towards
         the goal line by up to steer_max (a steeper approach far from the line)."""
@@ -243,6 +266,7 @@ class FloatEngine:
         e_th = self._steer(e_y, e_th)
         F = float(self.fuzzy(math.degrees(e_th), e_y, math.degrees(de_th))) + self.f_offset
         self.side = self._algorithm1(F)
+        self.damp = 0 if self.side else self._yaw_damp(F, direction)
         return F
 
     def pose(self, t: float, s: PoseSample) -> Telemetry | None:
@@ -260,6 +284,7 @@ class FloatEngine:
         if not self.have_pose:
             self.primed = False
         self._track(s)
+        self._yaw_rate_step(s)
         e_th, de_th = _wrap(beta - self.heading), -self.rate
         self._advance(s.t, e_x, e_y, e_th)  # dwell on the capture clock, as the firmware
         if self._driving() and self._stalled(s):
@@ -343,7 +368,8 @@ class FloatEngine:
 
     def _set_outputs(self) -> None:
         if self._driving():
-            self.b1, self.b2 = int(self.side > 0), int(self.side < 0)
+            brake = self.side or self.damp
+            self.b1, self.b2 = int(brake > 0), int(brake < 0)
         elif self.mode == "PARKED":
             self.drive = 0.0
             self.b1 = self.b2 = int(self.p["parked_brakes"] != 0)
@@ -358,6 +384,8 @@ class FloatEngine:
 
 #: The tracker restarts after a capture gap longer than this (MAMR_EST_MAX_GAP_US).
 MAX_GAP_S = 0.5
+#: The yaw damper's rate filter time constant (2^MAMR_YAW_RATE_TAU_SHIFT / 65536 s).
+YAW_RATE_TAU_S = 8192 / 65536
 #: Tracked rate bound: int16 BAM/s (MAMR_EST_RATE_MAX_Q8).
 RATE_MAX = 32767 * 2.0 * math.pi / BAM_PER_TURN
 #: |lag| bound of the drive speed loop (MAMR_SPEED_LAG_MAX_UM) [m].
