@@ -34,6 +34,7 @@ static void forget_history(mamr_ctrl_t *c)
     c->converged = 0;
     mamr_law_reset(&c->law);
     c->anchor_valid = 0;
+    c->yaw_memo.valid = 0;
 }
 
 /* (Re-)enter ALIGN: its drive direction is chosen from the next pose. */
@@ -440,6 +441,65 @@ static uint8_t est_same(const mamr_est_t *a, const mamr_est_t *b)
            a->primed == b->primed;
 }
 
+/* The yaw damper's rate (mamr_law_fuzzy.c): d(yaw)/dt of the raw poses through a first-order
+ * low pass, r += (dyaw - r dt) / tau, time in ticks of 256 us (3,906 a second: the interval's
+ * upper bytes, no shift) and tau = 512 ticks (0.131 s). Unlike the tracker's rate it assumes
+ * nothing about a coasting turn. The differences telescope, so capture noise sigma leaves
+ * about sigma / tau in it. 0 after a gap (have_pose = 0). Two 16x16 products (the AVR's MUL). */
+#define MAMR_YAW_RATE_TAU_TICKS 512u
+static int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_t dt_us, uint16_t yaw_bam,
+                             uint16_t last_yaw_bam)
+{
+    if (!have_pose || dt_us == 0u || dt_us > MAMR_EST_MAX_GAP_US) {
+        return 0;
+    }
+    /* dt <= 0.5 s: under 2^11 ticks; capped at tau (the filter then takes the mean rate). */
+    uint16_t ticks = (uint16_t)(dt_us >> 8);
+    if (ticks > MAMR_YAW_RATE_TAU_TICKS) {
+        ticks = MAMR_YAW_RATE_TAU_TICKS;
+    }
+    int16_t d = mamr_bam_diff(yaw_bam, last_yaw_bam);
+    d = d > 16383 ? 16383 : (d < -16383 ? -16383 : d);
+    int16_t per_s = 3906;
+    MAMR_OPAQUE16(d);
+    MAMR_OPAQUE16(per_s);
+    MAMR_OPAQUE16(ticks);
+    MAMR_OPAQUE16(r);
+    /* |d| * 3906 < 2^26 and |r| * ticks <= 2^15 * 2^9: the sum fits int32. */
+    int32_t step = (int32_t)d * per_s - (int32_t)r * (int16_t)ticks;
+    return (int16_t)mamr_clamp32((int32_t)r + (step >> 9), -32767, 32767);
+}
+
+/* Worked out ahead by mamr_ctrl_pose_prepare, as the tracker's update is. */
+static void yaw_rate_prepare(mamr_ctrl_t *c, uint32_t t_us, uint16_t yaw_bam)
+{
+    mamr_yaw_memo_t *m = &c->yaw_memo;
+    m->have_pose = c->have_pose;
+    m->t_us = t_us;
+    m->yaw_bam = yaw_bam;
+    m->rate_after = yaw_rate_next(c->have_pose, c->yaw_rate_bam_s, (uint32_t)(t_us - c->last_t_us),
+                                  yaw_bam, c->last_yaw_bam);
+    m->valid = 1;
+}
+
+/* This pose's rate: the memo's when it was computed from the same inputs, else computed now.
+ * The state it reads (last_t_us, last_yaw_bam, the rate) changes only in a step, which uses the
+ * memo up, and at START (forget_history); have_pose also when the stream went stale. */
+static void yaw_rate_step(mamr_ctrl_t *c, const mamr_msg_pose_t *pose)
+{
+    mamr_yaw_memo_t *m = &c->yaw_memo;
+    if (m->valid && m->t_us == pose->t_us && m->yaw_bam == pose->yaw_bam &&
+        m->have_pose == c->have_pose) {
+        c->yaw_rate_bam_s = m->rate_after;
+    } else {
+        c->yaw_rate_bam_s = yaw_rate_next(c->have_pose, c->yaw_rate_bam_s,
+                                          (uint32_t)(pose->t_us - c->last_t_us), pose->yaw_bam,
+                                          c->last_yaw_bam);
+    }
+    c->last_yaw_bam = pose->yaw_bam;
+    m->valid = 0;
+}
+
 void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
                             uint16_t yaw_bam)
 {
@@ -456,6 +516,7 @@ void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_u
     mamr_est_update(&m->after, m->yaw_bam, m->dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
                     p->v[MAMR_PARAM_EST_BETA_Q16], m->coast_q8);
     m->valid = 1;
+    yaw_rate_prepare(c, t_us, yaw_bam); /* the yaw damper's rate, ahead too */
 }
 
 /* The tracker's update for this pose: the memo's result when it was computed from the same
@@ -471,31 +532,6 @@ static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, u
     }
     mamr_est_update(&c->est, yaw_bam, dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
                     p->v[MAMR_PARAM_EST_BETA_Q16], coast);
-}
-
-/* The yaw damper's rate (mamr_law_fuzzy.c): d(yaw)/dt of the raw poses through a first-order
- * low pass of time constant 2^MAMR_YAW_RATE_TAU_SHIFT / 65536 s, r += (dyaw - r dt) / tau.
- * Unlike the tracker's rate it assumes nothing about a coasting turn. The differences telescope,
- * so capture noise sigma leaves about sigma / tau in it. A pose after a gap restarts it at 0. */
-#define MAMR_YAW_RATE_TAU_SHIFT 13 /* 8192 / 65536 s = 0.125 s */
-static void yaw_rate_step(mamr_ctrl_t *c, const mamr_msg_pose_t *pose)
-{
-    uint32_t dt_us = (uint32_t)(pose->t_us - c->last_t_us);
-    int32_t r = c->yaw_rate_bam_s;
-    if (!c->have_pose || dt_us == 0u || dt_us > MAMR_EST_MAX_GAP_US) {
-        r = 0;
-    } else {
-        /* dt <= 0.5 s: dt_us * 4295 < 2^32; dt capped at tau keeps the filter from overshooting. */
-        uint32_t dt_q16s = (dt_us * 4295u) >> 16;
-        if (dt_q16s > (UINT32_C(1) << MAMR_YAW_RATE_TAU_SHIFT)) {
-            dt_q16s = UINT32_C(1) << MAMR_YAW_RATE_TAU_SHIFT;
-        }
-        /* |d| < 2^14 and |r| <= 2^15, dt_q16s <= 2^13: both products under 2^30. */
-        int32_t d = mamr_clamp32(mamr_bam_diff(pose->yaw_bam, c->last_yaw_bam), -16383, 16383);
-        r += (d * 65536 - r * (int32_t)dt_q16s) >> MAMR_YAW_RATE_TAU_SHIFT;
-    }
-    c->yaw_rate_bam_s = mamr_sat16(r);
-    c->last_yaw_bam = pose->yaw_bam;
 }
 
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,

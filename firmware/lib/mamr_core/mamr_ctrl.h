@@ -37,6 +37,17 @@ typedef struct {
     mamr_est_t after;     /* tracker state it produced */
 } mamr_est_memo_t;
 
+/* The yaw damper's rate for the next pose, worked out ahead (mamr_ctrl_pose_prepare) from the
+ * pose's time and yaw; the step takes it only if they and have_pose match (the rest of what it
+ * reads changes only in a step, which clears valid, or at START). */
+typedef struct {
+    uint8_t valid;        /* 1 = rate_after holds a computed update */
+    uint8_t have_pose;    /* have_pose when it was computed */
+    uint32_t t_us;        /* the pose's capture time [us] */
+    uint16_t yaw_bam;     /* and yaw [BAM] */
+    int16_t rate_after;   /* the rate it gives [BAM/s] */
+} mamr_yaw_memo_t;
+
 /* Controller state. Zeroed by mamr_ctrl_init; no hidden globals. */
 typedef struct {
     /* Actuator commands, valid in every mode. */
@@ -58,7 +69,8 @@ typedef struct {
     int32_t last_x_um;      /* position of the last accepted pose [um, world] */
     int32_t last_y_um;      /* [um, world] */
     uint16_t last_yaw_bam;  /* measured yaw of the last accepted pose [BAM] */
-    int16_t yaw_rate_bam_s; /* yaw rate of the raw poses, low-passed over MAMR_YAW_RATE_TAU [BAM/s] */
+    int16_t yaw_rate_bam_s; /* the yaw damper's rate: the raw poses', low-passed [BAM/s] */
+    mamr_yaw_memo_t yaw_memo; /* its next value, computed ahead with the tracker's */
     /* Drive speed loop: how far the robot lags the path it would have covered at the
      * reference speed since START [um, along its heading; clamped by the trim bound]. */
     int32_t speed_lag_um;
