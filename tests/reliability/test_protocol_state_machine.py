@@ -154,14 +154,14 @@ def algorithm1(prev: int, f: int, on: int, off: int) -> int:
 
 def yaw_rate(r: int, have: bool, last_t: int, t_us: int, yaw: int, last_yaw: int) -> int:
     """The yaw damper's rate [BAM/s] (docs/controller.md): d(yaw)/dt of the raw poses through a
-    first-order low pass of 8192 / 65536 s (the interval in 2^-16 s, capped at it); 0 on the
-    first pose after a gap."""
+    first-order low pass, time in ticks of 256 us (3,906 a second), tau 512 ticks (the interval
+    capped at it); 0 on the first pose after a gap."""
     dt = (t_us - last_t) % 2**32
     if not have or dt == 0 or dt > 500_000:
         return 0
-    dq = min((dt * 4295) >> 16, 8192)
+    ticks = min(dt >> 8, 512)
     d = max(-16383, min(16383, (yaw - last_yaw + 32768) % 65536 - 32768))
-    return max(-32768, min(32767, r + ((d * 65536 - r * dq) >> 13)))
+    return max(-32767, min(32767, r + ((d * 3906 - r * ticks) >> 9)))
 
 
 def yaw_damp(p: dict, f: int, rate: int, law_dir: int) -> int:

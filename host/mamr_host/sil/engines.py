@@ -227,7 +227,7 @@ class FloatEngine:
         self.rate = max(-RATE_MAX, min(RATE_MAX, rate))
 
     def _yaw_rate_step(self, s: PoseSample) -> None:
-        """yaw_rate_step (mamr_ctrl.c): d(yaw)/dt of the raw poses through a first-order low
+        """yaw_rate_next (mamr_ctrl.c): d(yaw)/dt of the raw poses through a first-order low
         pass of time constant YAW_RATE_TAU_S (the interval capped at it); 0 after a gap."""
         dt = s.t - self.last_t if self.have_pose else 0.0
         if not (0.0 < dt <= MAX_GAP_S):
@@ -384,8 +384,8 @@ class FloatEngine:
 
 #: The tracker restarts after a capture gap longer than this (MAMR_EST_MAX_GAP_US).
 MAX_GAP_S = 0.5
-#: The yaw damper's rate filter time constant (2^MAMR_YAW_RATE_TAU_SHIFT / 65536 s).
-YAW_RATE_TAU_S = 8192 / 65536
+#: The yaw damper's rate filter time constant (MAMR_YAW_RATE_TAU_TICKS of 256 us).
+YAW_RATE_TAU_S = 512 * 256e-6
 #: Tracked rate bound: int16 BAM/s (MAMR_EST_RATE_MAX_Q8).
 RATE_MAX = 32767 * 2.0 * math.pi / BAM_PER_TURN
 #: |lag| bound of the drive speed loop (MAMR_SPEED_LAG_MAX_UM) [m].
