@@ -108,17 +108,18 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  rx call 5,166, rx + tx 7,263, pose->brake 2,770: inside them.
 #   then the fuzzy law's yaw damper (param 41; its rate worked out ahead in pose_prepare, so the
 #                  pose -> brake path keeps only the memo's check and the damper's compare):
-#                  pose->brake max 2,846 on full_parking (2,753 before it), 2,570 near_goal
-#                  (2,401); rx call 4,860 / 5,140 (4,647 / 5,000). Of the ~90 cycles on the
-#                  brake path, ~50-85 are the code (measured with the damper off: 2,838), the
-#                  rest which steps now switch a pin. Brake budget 2,830 -> 2,930 (max + ~3 %).
+#                  pose->brake max 2,833 on full_parking (2,753 before it), 2,515 near_goal
+#                  (2,401); rx call 4,758 / 5,137 (4,647 / 5,000). The maximum moved by 40-130
+#                  cycles between builds of nearly the same code (which steps switch a pin, where
+#                  an interrupt falls); with the damper compiled in but off, 2,838. Brake budget
+#                  2,830 -> 2,920 (max + ~3 %). Flash 22,754 B, RAM 945 B.
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_350, "step": 7_590, "brake": 2_930},
+    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_350, "step": 7_590, "brake": 2_920},
 }
 
 

@@ -445,10 +445,11 @@ static uint8_t est_same(const mamr_est_t *a, const mamr_est_t *b)
  * low pass, r += (dyaw - r dt) / tau, time in ticks of 256 us (3,906 a second: the interval's
  * upper bytes, no shift) and tau = 512 ticks (0.131 s). Unlike the tracker's rate it assumes
  * nothing about a coasting turn. The differences telescope, so capture noise sigma leaves
- * about sigma / tau in it. 0 after a gap (have_pose = 0). Two 16x16 products (the AVR's MUL). */
+ * about sigma / tau in it. 0 after a gap (have_pose = 0). Two 16x16 products (the AVR's MUL).
+ * Out of line: the step and its work ahead share one copy. */
 #define MAMR_YAW_RATE_TAU_TICKS 512u
-static int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_t dt_us, uint16_t yaw_bam,
-                             uint16_t last_yaw_bam)
+static MAMR_NOINLINE int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_t dt_us,
+                                           uint16_t yaw_bam, uint16_t last_yaw_bam)
 {
     if (!have_pose || dt_us == 0u || dt_us > MAMR_EST_MAX_GAP_US) {
         return 0;
