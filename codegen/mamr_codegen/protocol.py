@@ -418,10 +418,11 @@ PARAMS: tuple[Param, ...] = (
     P(40, "align_turn_back_um", "um", 1000000, 0, 10000000,
       "ALIGN turns back towards the goal once it has passed the goal's x by more than this "
       "along the goal axis (a slow alignment stays near the goal's x); 0 = off"),
-    P(41, "yaw_damp_bam_s", "BAM/s", 1820, 0, 16384,
+    P(41, "yaw_damp_bam_s", "BAM/s", 0, 0, 16384,
       "fuzzy law's yaw damper: where Algorithm 1 brakes neither wheel and the yaw rate of the "
-      "raw poses (low-passed over 0.125 s) carries e_theta back against F's side faster than "
-      "this, brake the wheel that stops the turn (1820 = 10 deg/s); 0 = off"),
+      "raw poses (low-passed over 0.131 s) carries e_theta back against F's side faster than "
+      "this, brake the wheel that stops the turn; 0 = off (default: it costs brake switches on "
+      "well-damped robots); 1820 = 10 deg/s for robots with low roller resistance"),
 )
 
 #: Poses with |x| or |y| beyond this are rejected (also keeps the fixed-point maths in range).

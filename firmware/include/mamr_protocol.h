@@ -7,7 +7,7 @@
 
 #define MAMR_PROTOCOL_ABI 1 /* shape of this header (see mamr_core.c) */
 #define MAMR_PROTOCOL_VERSION 5u
-#define MAMR_PROTOCOL_HASH 0xA6B785EAUL /* reported in INFO */
+#define MAMR_PROTOCOL_HASH 0xF87D22AAUL /* reported in INFO */
 #define MAMR_PROTOCOL_DEFAULT_BAUD 250000UL /* = platformio.ini monitor_speed */
 
 /* Framing: COBS, 0x00-delimited; payload = id u8, seq u16 LE, body, CRC-16 LE. */
@@ -29,7 +29,7 @@
 
 /* EEPROM image: magic u16, layout u16, int32 per parameter, CRC-16 (all LE). */
 #define MAMR_EEPROM_MAGIC 0x524Du
-#define MAMR_EEPROM_LAYOUT 0xE8B9u /* digest of the param table */
+#define MAMR_EEPROM_LAYOUT 0xE17Fu /* digest of the param table */
 #define MAMR_EEPROM_IMAGE_LEN 174u
 
 /* Little-endian byte access: the wire is LE whatever the CPU is, and never relies on struct
@@ -189,7 +189,7 @@ static inline uint16_t mamr_mode_step_next(uint8_t from)
 #define MAMR_PARAM_STEER_MAX_BAM 38u /* [BAM] fuzzy law: the most the approach steepens (10923 = 60 deg; only goals more than 1.575 m beside reach 35 deg and more) */
 #define MAMR_PARAM_PIVOT_TRIM_MN_PER_S 39u /* [mN/s] braked pivot: force added per s the robot stays stuck (no progress, turning under 2 deg/s) beyond half of stall_ms while a brake is on; zero again once it moves or turns or the brakes release; 0 = off */
 #define MAMR_PARAM_ALIGN_TURN_BACK_UM 40u /* [um] ALIGN turns back towards the goal once it has passed the goal's x by more than this along the goal axis (a slow alignment stays near the goal's x); 0 = off */
-#define MAMR_PARAM_YAW_DAMP_BAM_S 41u /* [BAM/s] fuzzy law's yaw damper: where Algorithm 1 brakes neither wheel and the yaw rate of the raw poses (low-passed over 0.125 s) carries e_theta back against F's side faster than this, brake the wheel that stops the turn (1820 = 10 deg/s); 0 = off */
+#define MAMR_PARAM_YAW_DAMP_BAM_S 41u /* [BAM/s] fuzzy law's yaw damper: where Algorithm 1 brakes neither wheel and the yaw rate of the raw poses (low-passed over 0.131 s) carries e_theta back against F's side faster than this, brake the wheel that stops the turn; 0 = off (default: it costs brake switches on well-damped robots); 1820 = 10 deg/s for robots with low roller resistance */
 /* X(id, default, min, max): defaults named MAMR_LUT_* come from mamr_lut_table.h */
 #define MAMR_PARAM_TABLE(X) \
     X(MAMR_PARAM_ALIGN_DRIVE_MN, 4500L, (-20000L), 20000L) \
@@ -233,7 +233,7 @@ static inline uint16_t mamr_mode_step_next(uint8_t from)
     X(MAMR_PARAM_STEER_MAX_BAM, 10923L, 0L, 16384L) \
     X(MAMR_PARAM_PIVOT_TRIM_MN_PER_S, 15000L, 0L, 20000L) \
     X(MAMR_PARAM_ALIGN_TURN_BACK_UM, 1000000L, 0L, 10000000L) \
-    X(MAMR_PARAM_YAW_DAMP_BAM_S, 1820L, 0L, 16384L) \
+    X(MAMR_PARAM_YAW_DAMP_BAM_S, 0L, 0L, 16384L) \
     /* end of table */
 
 /* POSE (host->robot): One mocap sample; a valid one runs one control step and is answered by TELEMETRY. */

@@ -106,13 +106,14 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  lut unchanged (496 + 3 % = 511 <= 515, the table code is unchanged).
 #                  Re-checked after merging main's watchdog work (Timer1 heartbeat): 40 s max
 #                  rx call 5,166, rx + tx 7,263, pose->brake 2,770: inside them.
-#   then the fuzzy law's yaw damper (param 41; its rate worked out ahead in pose_prepare, so the
-#                  pose -> brake path keeps only the memo's check and the damper's compare):
-#                  pose->brake max 2,833 on full_parking (2,753 before it), 2,515 near_goal
-#                  (2,401); rx call 4,758 / 5,137 (4,647 / 5,000). The maximum moved by 40-130
+#   then the fuzzy law's yaw damper (param 41, off by default; its rate is computed on every pose,
+#                  worked out ahead in pose_prepare, so the pose -> brake path keeps only the
+#                  memo's check and the damper's compare): pose->brake max 2,846 on full_parking
+#                  (2,753 before it), 2,555 near_goal (2,401); rx call 4,872 / 5,127 (4,647 /
+#                  5,000). With the damper on (1820) 2,833 / 2,515. The maximum moved by 40-130
 #                  cycles between builds of nearly the same code (which steps switch a pin, where
-#                  an interrupt falls); with the damper compiled in but off, 2,838. Brake budget
-#                  2,830 -> 2,920 (max + ~3 %). Flash 22,754 B, RAM 945 B.
+#                  an interrupt falls). Brake budget 2,830 -> 2,920 (max + ~3 %). Flash 22,754 B,
+#                  RAM 945 B.
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step

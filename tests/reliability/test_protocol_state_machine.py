@@ -452,7 +452,8 @@ class ProtocolMachine(RuleBasedStateMachine):
         """START 0.3 m before the goal on its axis, facing across it, then poses 10 ms apart
         ever farther along the axis, to past_um beyond the goal's x, the heading swinging by
         turn_bam a pose: ALIGN turns back towards the goal once past it by align_turn_back_um,
-        and the yaw damper sees the swing."""
+        and the yaw damper (on here, at 10 deg/s) sees the swing."""
+        self._set_param(protocol.param_by_name("yaw_damp_bam_s").id, 1820)
         self.start()
         gx, gy = self.params["goal_x_um"], self.params["goal_y_um"]
         beta = self.params["goal_beta_bam"] * 2 * math.pi / 65536

@@ -4,9 +4,7 @@ axis while it aligned, end ALIGN 3-4 m past the goal's x and run out of time cra
 APPROACH_X. Samples 3 and 40 of `mamr-host robustness lab_low_rate_low_roller --samples 300
 --seed 3`: with the turn back they park; with it off (the controller before it) they are still in
 APPROACH_X at 120 s. Batch engine (equal to SIL: tests/host/test_batch_equality.py) and the float
-twin (FloatEngine._turned_back). All with the yaw damper off (yaw_damp_bam_s = 0): it damps the
-heading swing that made these alignments slow, and parks both samples with or without the turn
-back (tests/sil/test_yaw_damp.py)."""
+twin (FloatEngine._turned_back)."""
 
 from __future__ import annotations
 
@@ -18,8 +16,7 @@ from mamr_host.batch import run_batch
 from mamr_host.robustness import sampling
 from mamr_host.robustness.uncertainty import load_set
 
-NO_DAMPER = {"yaw_damp_bam_s": 0}
-OFF = {"align_turn_back_um": 0, **NO_DAMPER}
+OFF = {"align_turn_back_um": 0}
 
 
 def _samples(params: dict[str, int]) -> list:
@@ -29,7 +26,7 @@ def _samples(params: dict[str, int]) -> list:
 
 
 def test_slow_alignments_that_ran_out_of_time_now_park():
-    on = run_batch(_samples(NO_DAMPER))
+    on = run_batch(_samples({}))
     assert [r["final_mode"] for r in on] == ["PARKED", "PARKED"], on
 
 
@@ -39,7 +36,7 @@ def test_without_the_turn_back_they_are_still_crawling_back_at_the_end():
     assert all(abs(r["e_x"]) > 0.3 for r in off), off
 
 
-@pytest.mark.parametrize("params, mode, farthest", [(NO_DAMPER, "PARKED", (0.95, 1.1)),
+@pytest.mark.parametrize("params, mode, farthest", [({}, "PARKED", (0.95, 1.1)),
                                                     (OFF, "APPROACH_X", (3.5, 4.5))])
 def test_the_float_twin_turns_back_at_the_same_distance(params, mode, farthest):
     """Sample 3 on the float twin: the same outcome, and ALIGN never farther past the goal's x
