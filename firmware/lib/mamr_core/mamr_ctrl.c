@@ -150,8 +150,40 @@ int16_t mamr_ctrl_sin_rough_q14(uint16_t bam)
     return (int16_t)mamr_asr14((int32_t)z * (int32_t)rest);
 }
 
-int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
-                             int32_t dx_um, int32_t dy_um, uint32_t dt_us, uint16_t heading_bam)
+/* The reference path [um] over dt_us for the mode's force |f| (f > 0, dt_us <= the tracker's
+ * longest gap). Reference speed [mm/s]: |f| <= 32768 mN times <= 200 mm/s/N fits int32. Its
+ * path over dt [um]: vref <= 6554 mm/s times dt <= 5e5 us < 2^32, and vref is at most 4000 mm/s
+ * with the forces' parameter ranges (then < 2^31). */
+static int32_t speed_ahead_um(int32_t f, const mamr_params_t *p, uint32_t dt_us)
+{
+    int32_t above = f - p->v[MAMR_PARAM_VREF_DEAD_MN];
+    int32_t vref = above > 0 ? mamr_div1000(above * p->v[MAMR_PARAM_VREF_MM_S_PER_N]) : 0;
+    return mamr_div1000((int32_t)((uint32_t)vref * dt_us));
+}
+
+/* speed_ahead_um through the memo (NULL: none): the same number either way. */
+static int32_t speed_ahead_memo(mamr_speed_memo_t *m, int32_t f, const mamr_params_t *p,
+                                uint32_t dt_us)
+{
+    if (m == 0) {
+        return speed_ahead_um(f, p, dt_us);
+    }
+    if (!m->valid || m->f_mN != (int16_t)f || m->dt_us != dt_us ||
+        m->dead_mN != p->v[MAMR_PARAM_VREF_DEAD_MN] ||
+        m->vref_per_N != p->v[MAMR_PARAM_VREF_MM_S_PER_N]) {
+        m->valid = 1;
+        m->f_mN = (int16_t)f; /* |f_mN| <= 32768: -32768 for 32768 keeps the key distinct */
+        m->dt_us = dt_us;
+        m->dead_mN = p->v[MAMR_PARAM_VREF_DEAD_MN];
+        m->vref_per_N = p->v[MAMR_PARAM_VREF_MM_S_PER_N];
+        m->ahead_um = speed_ahead_um(f, p, dt_us);
+    }
+    return m->ahead_um;
+}
+
+static int16_t speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN, int32_t dx_um,
+                          int32_t dy_um, uint32_t dt_us, uint16_t heading_bam,
+                          mamr_speed_memo_t *memo)
 {
     int32_t gain = p->v[MAMR_PARAM_SPEED_GAIN_MN_PER_MM];
     int32_t f = mamr_abs32(f_mN);
@@ -163,13 +195,7 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
     int32_t trim = 0; /* lag * gain / 1000 [mN], once lag is final */
     uint8_t have_trim = 0;
     if (dt_us <= MAMR_EST_MAX_GAP_US) {
-        /* Reference speed [mm/s]: |f| <= 32767 mN times <= 200 mm/s/N fits int32. Its path
-         * over dt [um]: vref <= 6554 mm/s times dt <= 5e5 us < 2^32, and vref is at most
-         * 4000 mm/s with the forces' parameter ranges (then < 2^31). */
-        int32_t above = f - p->v[MAMR_PARAM_VREF_DEAD_MN];
-        int32_t vref = above > 0 ? mamr_div1000(above * p->v[MAMR_PARAM_VREF_MM_S_PER_N]) : 0;
-        /* (above <= 32767 and vref_mm_s_per_N <= 200 by its range) */
-        int32_t ahead = mamr_div1000((int32_t)((uint32_t)vref * dt_us));
+        int32_t ahead = speed_ahead_memo(memo, f, p, dt_us);
         /* Path along the tracked heading in the direction of the drive [um]; the rough sine
          * (a few % of the speed) keeps the ~800-cycle polynomial off the control step. */
         int32_t moved = mamr_mul_q14_small(dx_um, mamr_ctrl_sin_rough_q14((uint16_t)(heading_bam + 16384u))) +
@@ -195,6 +221,12 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
     int32_t out = f + mamr_clamp32(trim, -tmax, tmax);
     out = mamr_clamp32(out, 0, MAMR_DRIVE_LIMIT_MN);
     return (int16_t)(f_mN < 0 ? -out : out);
+}
+
+int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
+                             int32_t dx_um, int32_t dy_um, uint32_t dt_us, uint16_t heading_bam)
+{
+    return speed_loop(lag_um, p, f_mN, dx_um, dy_um, dt_us, heading_bam, 0);
 }
 
 /* The paper's frame change: rotate the world by -beta about the goal so that parking at
@@ -526,10 +558,13 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
 static int16_t pivot_trim(const mamr_ctrl_t *c, const mamr_params_t *p, int16_t f, uint32_t t_us)
 {
     int32_t rate = p->v[MAMR_PARAM_PIVOT_TRIM_MN_PER_S];
+    if (rate == 0 || f == 0 || !c->anchor_valid || !(c->brake1 || c->brake2)) {
+        return f; /* the common case, before the ms -> us conversion */
+    }
     uint32_t from_us = ms_to_us(p->v[MAMR_PARAM_STALL_MS]) >> 1;
     uint32_t stuck_us = (uint32_t)(t_us - c->anchor_t_us);
-    if (rate == 0 || f == 0 || from_us == 0 || !c->anchor_valid || !(c->brake1 || c->brake2) ||
-        stuck_us <= from_us || mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S) {
+    if (from_us == 0 || stuck_us <= from_us ||
+        mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S) {
         return f;
     }
     /* ms beyond the half: under stall_ms / 2 <= 30000 (the watchdog halts at stall_ms, before
@@ -545,9 +580,9 @@ void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_ms
      * integrates) in every mode, as the step always did; its force is the command only where
      * set_outputs left the law's drive standing (the driving modes but EXCITE, whose command
      * is the host's). */
-    int16_t f = mamr_ctrl_speed_loop(&c->speed_lag_um, p, c->law_drive_mN,
-                                     pose->x_um - c->last_x_um, pose->y_um - c->last_y_um,
-                                     speed_dt_us(c, p, pose), mamr_est_heading_bam(&c->est));
+    int16_t f = speed_loop(&c->speed_lag_um, p, c->law_drive_mN, pose->x_um - c->last_x_um,
+                           pose->y_um - c->last_y_um, speed_dt_us(c, p, pose),
+                           mamr_est_heading_bam(&c->est), &c->speed_memo);
     if (c->mode == MAMR_MODE_ALIGN || c->mode == MAMR_MODE_APPROACH_X) {
         c->drive_mN = pivot_trim(c, p, f, pose->t_us);
     }

@@ -37,6 +37,18 @@ typedef struct {
     mamr_est_t after;     /* tracker state it produced */
 } mamr_est_memo_t;
 
+/* The speed loop's reference path over one pose interval, the last one computed, by every
+ * input it is a function of (mamr_ctrl_pose_finish): while the mode's force and the pose rate
+ * hold, the next interval's is the same number, and two divisions and a product are saved. */
+typedef struct {
+    uint8_t valid;
+    int16_t f_mN;         /* |the mode's force| */
+    uint32_t dt_us;       /* the interval */
+    int32_t dead_mN;      /* vref_dead_mN */
+    int32_t vref_per_N;   /* vref_mm_s_per_N */
+    int32_t ahead_um;     /* the reference path over dt_us */
+} mamr_speed_memo_t;
+
 /* Controller state. Zeroed by mamr_ctrl_init; no hidden globals. */
 typedef struct {
     /* Actuator commands, valid in every mode. */
@@ -62,6 +74,7 @@ typedef struct {
     int32_t speed_lag_um;
     uint32_t speed_free_t_us; /* capture time since which both brakes have been released [us] */
     uint8_t speed_braked;   /* 1 = a brake was on over the interval this step closes */
+    mamr_speed_memo_t speed_memo; /* the speed loop's last reference path */
     int16_t law_drive_mN;   /* this step's drive before the speed loop's trim [mN] */
     /* No-progress watchdog: where the robot was when it last made progress. */
     uint8_t anchor_valid;   /* 0 = the next driving step sets the anchor */
