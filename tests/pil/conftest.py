@@ -39,6 +39,11 @@ def bare_elf(harness: Path, pil_build_dir: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
+def rx_isr_elf(harness: Path, pil_build_dir: Path) -> Path:
+    return build_bare("rx_isr_burst.c", pil_build_dir / "fixtures")
+
+
+@pytest.fixture(scope="session")
 def busy_elf(harness: Path, pil_build_dir: Path) -> Path:
     return build_bare("busy_loop.c", pil_build_dir / "fixtures")
 

@@ -126,6 +126,18 @@ def test_rx_overrun_loses_bytes_like_the_hardware(bare_elf):
         assert board.info()["rx_lost"] == "4"
 
 
+def test_rx_interrupt_fires_again_while_a_byte_is_unread(rx_isr_elf):
+    # rx_isr_burst.c: 'C' keeps interrupts off for 2.5 frames, so 'a' and 'b' both wait in the
+    # two-byte receive buffer. RXC is a level: the ISR must run twice after sei(), with no
+    # third byte to push 'b' out (the end byte of a POSE frame once waited for the next frame).
+    with booted(rx_isr_elf) as board:
+        board.write(b"Cab")
+        board.run_cycles(20 * FRAME)
+        assert board.read() == b"Cab"
+        assert not board.history.lost
+        assert board.info()["rx_queued"] == "0"
+
+
 def test_halt_is_reported_and_time_stops(bare_elf):
     with booted(bare_elf) as board:
         board.write(b"Q")

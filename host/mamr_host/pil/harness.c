@@ -49,7 +49,7 @@
  *   S <cycle> reset <pc hex>  the MCU was reset (watchdog); the run goes on from the vector
  *
  * Fidelity notes: UART frames take exactly (1 + data + parity + stop) bit times from UBRR0/U2X0
- * both ways; TWI address and data bytes take 9 SCL periods from TWBR/TWPS (simavr's own
+ * both ways, and RXC stays raised while a received byte is unread (pil_uart.c); TWI address and data bytes take 9 SCL periods from TWBR/TWPS (simavr's own
  * pacing is corrected), SLA+W ends with the datasheet's status 0x18/0x20 (simavr 1.6 says
  * 0x28/0x30, as for a data byte), and writing TWINT = 1 clears TWINT, so polled drivers work.
  */

@@ -119,6 +119,26 @@ static avr_cycle_count_t rx_bit_timer(avr_t *avr, avr_cycle_count_t when, void *
 	return 0;
 }
 
+/* RXC is a level on the real part: while an unread byte waits in the two-byte receive buffer
+ * the flag stays set and the interrupt fires again after RETI. simavr raises it as an edge per
+ * byte and clears it when serviced; its own RX pump re-raises it while bytes wait, but that pump
+ * is bypassed here (rx_bit_timer). So after a UDR0 read that leaves a byte behind (two had
+ * arrived before the ISR ran: interrupts off or another ISR running for over a byte-time), raise
+ * RXC again, or that byte waits for the next one to arrive: a POSE frame's end byte then waited
+ * for the next frame (seen at 1 MBd: the last POSE of a burst was never answered). */
+static avr_io_read_t udr_read_simavr;
+static void *udr_read_param;
+
+static uint8_t udr_read_hook(avr_t *avr, avr_io_addr_t addr, void *param)
+{
+	(void)param;
+	uint8_t v = udr_read_simavr(avr, addr, udr_read_param);
+	avr_uart_t *u = H.uart;
+	if (!uart_fifo_isempty(&u->input) && (avr->data[REG_UCSR0B] & (1 << BIT_RXEN0)))
+		avr_raise_interrupt(avr, &u->rxc);
+	return v;
+}
+
 /* Append host bytes to the RX queue and start the wire if it is idle. */
 void pil_uart_rx_queue(const uint8_t *data, size_t n)
 {
@@ -150,6 +170,15 @@ void pil_uart_attach(avr_t *avr)
 		pil_die("simavr's %s model has no UART0", avr->mmcu);
 	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
 			uart_tx_hook, NULL);
+	/* simavr keeps one read handler per register and refuses a second: wrap its UDR0 one. */
+	avr_io_addr_t a = AVR_DATA_TO_IO(H.uart->r_udr);
+	if (avr->io[a].r.c == udr_read_hook)
+		return; /* attached already */
+	if (!avr->io[a].r.c)
+		pil_die("simavr's UART0 has no UDR0 read handler");
+	udr_read_simavr = avr->io[a].r.c;
+	udr_read_param = avr->io[a].r.param;
+	avr->io[a].r.c = udr_read_hook;
 }
 
 /* After an MCU reset: frames on the wire are cut off, the byte being received is lost. */
