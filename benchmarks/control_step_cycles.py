@@ -14,6 +14,10 @@ every call of a few ELF symbols that the firmware keeps out of line for this pur
   ``mamr_fw_tx`` call (TELEMETRY encoded: pack, CRC, COBS; the HAL then moves the bytes from
   the core's frame buffer into the UART ring, outside the call);
 * ``rx per byte``: the other ``mamr_fw_rx`` calls of the frame (one byte each at 250 kBd);
+  the default build works ahead in two of them (MAMR_CORE_WORK_AHEAD: the tracker's update, then
+  the whole step on a copy of the controller, taken at the frame's end), so
+* CPU a pose: every ``mamr_fw_rx`` call since the previous step's plus this step's
+  ``mamr_fw_tx`` call, what a pose costs wherever its work runs;
 * pose-frame end byte -> brake pin change (cycles; frames that changed a brake).
 
 Interrupts that land inside a call are counted in it (the UART ISRs, timer0's millis tick):
@@ -49,7 +53,8 @@ def step_cycles(calls) -> dict[str, list[int]]:
     rx = [c for c in calls if c.name == RX]
     tx = [c for c in calls if c.name == TX]
     rx_starts, tx_starts = [c.cycle for c in rx], [c.cycle for c in tx]
-    step_rx, step_tx, step_total, step_rx_ids = [], [], [], set()
+    step_rx, step_tx, step_total, step_rx_ids, pose_cpu = [], [], [], set(), []
+    previous = -1
     for done in (c for c in calls if c.name == DONE):
         i = bisect.bisect_left(rx_starts, done.cycle) - 1   # last rx call begun before it
         j = bisect.bisect_left(tx_starts, done.cycle)       # first tx call after it
@@ -59,8 +64,10 @@ def step_cycles(calls) -> dict[str, list[int]]:
         step_rx.append(rx[i].cycles)
         step_tx.append(tx[j].cycles)
         step_total.append(rx[i].cycles + tx[j].cycles)
+        pose_cpu.append(sum(c.cycles for c in rx[previous + 1:i + 1]) + tx[j].cycles)
+        previous = i
     other_rx = [c.cycles for k, c in enumerate(rx) if k not in step_rx_ids]
-    return {"step": step_total, "step_rx": step_rx, "step_tx": step_tx,
+    return {"step": step_total, "step_rx": step_rx, "step_tx": step_tx, "pose_cpu": pose_cpu,
             "rx_other": other_rx, "lut": [c.cycles for c in calls if c.name == LUT]}
 
 
@@ -127,6 +134,7 @@ def measure(elf=None, scenario: str = "full_parking", duration: float | None = N
         "step_rx_cycles_by_mode": by_mode(telemetry, per["step_rx"]),
         "step_tx_cycles": _stats(per["step_tx"]),
         "rx_byte_cycles": _stats(per["rx_other"]),
+        "pose_cpu_cycles": _stats(per["pose_cpu"]),
         "compute_us_cycles": _stats([f["compute_us"] * F_CPU // 1_000_000 for f in telemetry]),
         "pose_to_brake_cycles": _stats(latency),
     }
@@ -156,6 +164,7 @@ def report(r: dict) -> str:
         *[_line(f"    in {mode}", st) for mode, st in r["step_rx_cycles_by_mode"].items()],
         _line("  tx call that encoded TELEMETRY", r["step_tx_cycles"]),
         _line("other rx calls (per byte)", r["rx_byte_cycles"]),
+        _line("CPU a pose (all rx calls + tx)", r["pose_cpu_cycles"]),
         _line("firmware compute_us x 16", r["compute_us_cycles"]),
         _line("pose end byte -> brake pin", r["pose_to_brake_cycles"]),
     ]

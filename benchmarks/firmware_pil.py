@@ -167,7 +167,7 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
         "control_step_cycles_by_mode": {
             mode: stats(v) for mode, v in _by_mode(tel, per["step"]).items()},
         "step_rx_cycles": stats(per["step_rx"]), "step_tx_cycles": stats(per["step_tx"]),
-        "rx_byte_cycles": stats(per["rx_other"]), "lut_eval_cycles": stats(per["lut"]),
+        "rx_byte_cycles": stats(per["rx_other"]), "pose_cpu_cycles": stats(per["pose_cpu"]), "lut_eval_cycles": stats(per["lut"]),
         "compute_us": stats(compute_us),
         "compute_cycles": stats([u * F_CPU_HZ // 1_000_000 for u in compute_us]),
         "lut_helpers": helpers,

@@ -294,10 +294,13 @@ def markdown(r: dict, command: str) -> str:
             "core's frame buffer into the UART ring, outside the call); interrupts "
             "landing inside them are counted, as the firmware pays for them. The default "
             "build works ahead (`MAMR_CORE_WORK_AHEAD`, docs/hardware.md): the heading "
-            "tracker's update runs in the rx call of the byte that completes the POSE's valid "
-            "flag (protocol 5 sends capture time, yaw and valid before x and y: at least 11 "
-            "bytes before its end), so it is counted in the other rx calls, not in the "
-            "step: the CPU a pose costs is the step plus its other rx calls. The reply is "
+            "tracker's update (and a copy of the controller) runs in the rx call of the byte "
+            "that completes the POSE's valid flag (protocol 5 sends capture time, yaw and valid "
+            "before x and y: at least 11 bytes before its end), and the whole step up to the "
+            "brakes, on that copy, in the rx call of the body's last byte (three byte-times "
+            "before the end), taken at the frame's end if nothing it read changed. Both are "
+            "counted in the other rx calls, not in the step: the CPU a pose costs is the step "
+            "plus its other rx calls (the row \"CPU a pose\"). The reply is "
             "mostly TELEMETRY_COMPACT (26 B body), the full TELEMETRY (45 B) when its tail "
             "changed and every 10th step (docs/protocol.md), so the tx figure mixes both. "
             "Cross-check: each "
@@ -321,6 +324,8 @@ def markdown(r: dict, command: str) -> str:
             row("of which: the `mamr_fw_rx` call that ran the step", sc.get("step_rx_cycles")),
             row("of which: the `mamr_fw_tx` call that encoded its TELEMETRY", sc.get("step_tx_cycles")),
             row("other `mamr_fw_rx` calls (a byte each)", sc.get("rx_byte_cycles")),
+            row("CPU a pose: every `mamr_fw_rx` call since the previous step + its TELEMETRY "
+                "encode", sc.get("pose_cpu_cycles")),
             row("`mamr_lut_eval` in the image", sc.get("lut_eval_cycles")),
             row("control step (compute_us)", sc["compute_us"], True),
             row("control step in cycles (compute_us x 16)", sc["compute_cycles"]),

@@ -209,15 +209,22 @@ static void pump_tx(void)
 // started when the previous one is done, so poses keep being served (a blank EEPROM: ~250 ms).
 // The core refuses configuration and START meanwhile. Then every byte is read back and the
 // core answers the SAVE_PARAMS: ACK, or NAK EEPROM if a cell did not keep its value.
-static uint8_t g_save_image[MAMR_EEPROM_IMAGE_LEN];
+// The image is not copied into a buffer: its bytes are read from the core as they are written
+// (170 B of RAM saved; the core refuses configuration until the save is confirmed, so the
+// values stay as taken). Once per image its CRC, then ~40 cycles a byte.
+static uint16_t g_save_crc; // the image's CRC, from mamr_core_eeprom_take
 static uint8_t g_save_pos;
 static bool g_saving;
+
+static uint8_t image_byte(uint8_t i)
+{
+    return mamr_core_eeprom_byte(&g_core, i, g_save_crc);
+}
 
 static void persist_params(void)
 {
     if (!g_saving) {
-        if (!mamr_core_eeprom_dirty(&g_core) ||
-            !mamr_core_eeprom_image(&g_core, g_save_image, sizeof g_save_image)) {
+        if (!mamr_core_eeprom_take(&g_core, &g_save_crc)) {
             return;
         }
         g_saving = true;
@@ -226,16 +233,17 @@ static void persist_params(void)
     if (!eeprom_is_ready()) {
         return; // the previous byte is still being written
     }
-    while (g_save_pos < sizeof g_save_image) {
+    while (g_save_pos < MAMR_EEPROM_IMAGE_LEN) {
         uint8_t i = g_save_pos++;
-        if (eeprom_read_byte((const uint8_t *)(uintptr_t)i) != g_save_image[i]) {
-            eeprom_write_byte((uint8_t *)(uintptr_t)i, g_save_image[i]); // starts, returns
+        uint8_t b = image_byte(i);
+        if (eeprom_read_byte((const uint8_t *)(uintptr_t)i) != b) {
+            eeprom_write_byte((uint8_t *)(uintptr_t)i, b); // starts, returns
             return;
         }
     }
     uint8_t ok = 1;
-    for (uint8_t i = 0; i < sizeof g_save_image; i++) {
-        ok &= eeprom_read_byte((const uint8_t *)(uintptr_t)i) == g_save_image[i];
+    for (uint8_t i = 0; i < MAMR_EEPROM_IMAGE_LEN; i++) {
+        ok &= eeprom_read_byte((const uint8_t *)(uintptr_t)i) == image_byte(i);
     }
     g_saving = false;
     mamr_core_eeprom_saved(&g_core, ok);

@@ -106,13 +106,25 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  lut unchanged (496 + 3 % = 511 <= 515, the table code is unchanged).
 #                  Re-checked after merging main's watchdog work (Timer1 heartbeat): 40 s max
 #                  rx call 5,166, rx + tx 7,263, pose->brake 2,770: inside them.
+#   then issue 19 (this tree): half the table in flash, the speed loop's reference path memo,
+#                  and the step run ahead on a copy of the controller once the POSE's body is in
+#                  (taken at the frame's end: benchmarks/control_step_cycles.py). Over this
+#                  test's runs (8 s full_parking, 5 s near_goal), max (mean): lookup 487 (392);
+#                  rx call 5,368 (2,693) / 5,722 (2,174): the max is a frame whose body and end
+#                  arrive in one chunk, so its step runs ahead and is taken in the same call;
+#                  rx + tx 6,927 / 7,305; pose->brake 2,317 (2,151) / 1,845, down from 2,737 /
+#                  2,462 on the tree before. The CPU a pose costs, all its rx calls and its
+#                  reply, rose 10,363 -> 12,366 mean (the copy, two stream-timeout tests, the
+#                  second controller behind a pointer). Budgets: step_rx 5,722 -> 5,900; step
+#                  unchanged (7,305 < 7,590); brake lowered 2,830 -> 2,400 (2,317 + ~3 %), so a
+#                  step that stops being taken from the work ahead fails here.
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_350, "step": 7_590, "brake": 2_830},
+    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_900, "step": 7_590, "brake": 2_400},
 }
 
 

@@ -88,9 +88,9 @@ MUTANTS = {
         "mamr_ctrl.c", "return !c->have_pose || (int32_t)(pose->t_us - c->last_t_us) > 0;",
         "(void)c; return 1;"),
     "pivot_trim_without_a_brake": (
-        "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2) ||", "!c->anchor_valid ||"),
+        "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2)) {", "!c->anchor_valid) {"),
     "stop_ignored": (
-        "mamr_core.c", "        mamr_ctrl_stop(&self->ctrl);\n", ""),
+        "mamr_core.c", "        mamr_ctrl_stop(self->ctrl);\n", ""),
 }
 
 

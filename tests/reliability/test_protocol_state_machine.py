@@ -709,21 +709,21 @@ class ProtocolMachine(RuleBasedStateMachine):
 # The model must be able to fail: each mutant core breaks one rule and the machine must notice.
 MUTANTS = {
     "config_accepted_while_driving": (
-        "mamr_core.c", "    if (mamr_ctrl_driving(&self->ctrl)) {\n        nak(self, req, MAMR_NAK_REASON_BUSY);",
-        "    if (0 && mamr_ctrl_driving(&self->ctrl)) {\n        nak(self, req, MAMR_NAK_REASON_BUSY);"),
+        "mamr_core.c", "    if (mamr_ctrl_driving(self->ctrl)) {\n        nak(self, req, MAMR_NAK_REASON_BUSY);",
+        "    if (0 && mamr_ctrl_driving(self->ctrl)) {\n        nak(self, req, MAMR_NAK_REASON_BUSY);"),
     "crc_errors_not_counted": (
         "mamr_core.c", "            self->counters.crc_errors++;\n", ""),
     "excite_never_runs_out": (
         "mamr_core.c", "    } else if ((uint32_t)(t_us - e->since_us) >= e->duration_us) {",
         "    } else if (0) {"),
     "excite_applied_at_once": (
-        "mamr_core.c", "    mamr_ctrl_excite(&self->ctrl, now_us);\n    return 0;",
-        "    mamr_ctrl_excite(&self->ctrl, now_us);\n    self->ctrl.drive_mN = m.drive_mN;\n"
+        "mamr_core.c", "    mamr_ctrl_excite(self->ctrl, now_us);\n    return 0;",
+        "    mamr_ctrl_excite(self->ctrl, now_us);\n    self->ctrl->drive_mN = m.drive_mN;\n"
         "    return 0;"),
     "stale_stream_keeps_history": (
         "mamr_ctrl.c", "        c->have_pose = 0; /* stale stream", "        (void)0; /* stale stream"),
     "pivot_trim_without_a_brake": (
-        "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2) ||", "!c->anchor_valid ||"),
+        "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2)) {", "!c->anchor_valid) {"),
     "pivot_trim_while_turning": (
         "mamr_ctrl.c", "mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S", "0"),
     "align_never_turns_back": (

@@ -32,10 +32,11 @@ size_t mamr_core_sizeof(void)
 void mamr_core_init(mamr_core_t *self, const uint8_t *eeprom_image, uint16_t len)
 {
     *self = (mamr_core_t){0};
-    mamr_ctrl_init(&self->ctrl);
+    self->ctrl = &self->ctrl_buf[0];
+    mamr_ctrl_init(self->ctrl, &self->ctrl_memo);
     mamr_frame_rx_reset(&self->rx);
     self->eeprom_status = mamr_params_load(&self->params, eeprom_image, len);
-    mamr_ctrl_refresh_goal(&self->ctrl, &self->params);
+    mamr_ctrl_refresh_goal(self->ctrl, &self->params);
 }
 
 /* Queue an answer; when the queue is full the answer is lost and counted. */
@@ -67,7 +68,7 @@ static void answer(mamr_core_t *self, const uint8_t *req, uint8_t reason)
 /* Snapshot what a control step produced for the next TELEMETRY. */
 static void queue_telemetry(mamr_core_t *self, uint16_t seq, uint32_t t_us)
 {
-    const mamr_ctrl_t *c = &self->ctrl;
+    const mamr_ctrl_t *c = self->ctrl;
     if (self->telemetry_pending) {
         self->counters.tx_overruns++; /* the previous step's report was never sent */
     }
@@ -115,7 +116,7 @@ static void track_pose_seq(mamr_core_t *self, uint16_t seq)
 static void excite_step(mamr_core_t *self, uint32_t t_us)
 {
     mamr_excite_t *e = &self->excite;
-    mamr_ctrl_t *c = &self->ctrl;
+    mamr_ctrl_t *c = self->ctrl;
     if (e->pending) {
         e->pending = 0;
         e->since_us = t_us;
@@ -133,7 +134,7 @@ static MAMR_NOINLINE uint8_t on_excite(mamr_core_t *self, const uint8_t *body, u
 {
     mamr_msg_excite_t m;
     mamr_msg_excite_unpack(&m, body);
-    uint8_t mode = self->ctrl.mode;
+    uint8_t mode = self->ctrl->mode;
     int32_t fmax = self->params.v[MAMR_PARAM_EXCITE_MAX_MN];
     if (self->faults & MAMR_CORE_HALTING_FAULTS) {
         return MAMR_NAK_REASON_FAULT;
@@ -154,8 +155,70 @@ static MAMR_NOINLINE uint8_t on_excite(mamr_core_t *self, const uint8_t *body, u
     self->excite.drive_mN = m.drive_mN;
     self->excite.duration_us = (uint32_t)m.duration_ms * 1000u;
     self->excite.pending = 1;
-    mamr_ctrl_excite(&self->ctrl, now_us);
+    mamr_ctrl_excite(self->ctrl, now_us);
     return 0;
+}
+
+/* The actuator commands of a controller (mamr_core_outputs: the live one). */
+static void outputs_of(const mamr_ctrl_t *c, mamr_outputs_t *out)
+{
+    out->brake1 = c->brake1;
+    out->brake2 = c->brake2;
+    out->drive_mN = c->drive_mN;
+    out->mode = c->mode;
+}
+
+#if MAMR_CORE_WORK_AHEAD
+/* The controller buffer that is not the live one: where a step runs ahead. */
+static mamr_ctrl_t *spec_ctrl(mamr_core_t *self)
+{
+    return self->ctrl == &self->ctrl_buf[0] ? &self->ctrl_buf[1] : &self->ctrl_buf[0];
+}
+#endif
+
+/* mamr_ctrl_pose for this frame (its body unpacked into *pose): the step run ahead when it read
+ * what the step would read now (the controller unchanged since its copy, the same
+ * stream-timeout decision; the parameters change only by frames, and none came between), its
+ * HAL time stamp made the frame end's; else run now. The brakes switch the moment the step is
+ * decided: before the pose is unpacked and the copy goes back. */
+static uint8_t pose_step(mamr_core_t *self, const uint8_t *body, mamr_msg_pose_t *pose,
+                         uint32_t now_us)
+{
+#if MAMR_CORE_WORK_AHEAD
+    mamr_core_spec_t *s = &self->spec;
+    if ((s->state == MAMR_CORE_SPEC_ACCEPTED || s->state == MAMR_CORE_SPEC_REFUSED) &&
+        s->gen == self->ctrl_gen &&
+        s->stale == mamr_ctrl_stream_stale(self->ctrl, &self->params, now_us)) {
+        uint8_t accepted = s->state == MAMR_CORE_SPEC_ACCEPTED;
+        mamr_ctrl_t *c = spec_ctrl(self);
+        s->state = MAMR_CORE_SPEC_NONE;
+        if (accepted) {
+            c->last_rx_us = now_us;
+            if (self->on_outputs) {
+                mamr_outputs_t out;
+                outputs_of(c, &out);
+                self->on_outputs(&out);
+            }
+        }
+        self->ctrl = c; /* the step's result is the controller now: no copy back */
+        mamr_msg_pose_unpack(pose, body);
+        return accepted;
+    }
+    s->state = MAMR_CORE_SPEC_NONE;
+#endif
+    mamr_msg_pose_unpack(pose, body);
+    uint8_t accepted = mamr_ctrl_pose(self->ctrl, &self->params, pose, now_us);
+    if (accepted) {
+        if (self->ctrl->mode == MAMR_MODE_EXCITE) {
+            excite_step(self, pose->t_us);
+        }
+        if (self->on_outputs) {
+            mamr_outputs_t out; /* act first: the reply is built after the brakes have switched */
+            outputs_of(self->ctrl, &out);
+            self->on_outputs(&out);
+        }
+    }
+    return accepted;
 }
 
 /* POSE: the brake decision first and the brakes switched by the hook; everything that does
@@ -163,18 +226,9 @@ static MAMR_NOINLINE uint8_t on_excite(mamr_core_t *self, const uint8_t *body, u
 static void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body, uint32_t now_us)
 {
     mamr_msg_pose_t pose;
-    mamr_msg_pose_unpack(&pose, body);
-    uint8_t accepted = mamr_ctrl_pose(&self->ctrl, &self->params, &pose, now_us);
+    uint8_t accepted = pose_step(self, body, &pose, now_us);
     if (accepted) {
-        if (self->ctrl.mode == MAMR_MODE_EXCITE) {
-            excite_step(self, pose.t_us);
-        }
-        if (self->on_outputs) {
-            mamr_outputs_t out; /* act first: the reply is built after the brakes have switched */
-            mamr_core_outputs(self, &out);
-            self->on_outputs(&out);
-        }
-        mamr_ctrl_pose_finish(&self->ctrl, &self->params, &pose);
+        mamr_ctrl_pose_finish(self->ctrl, &self->params, &pose);
     }
     uint16_t seq = mamr_get_u16le(req + 1);
     track_pose_seq(self, seq);
@@ -204,7 +258,7 @@ static uint8_t apply_goal(mamr_core_t *self, const uint8_t *body)
  * and while a save is being written so the image on its way to EEPROM stays the one asked for. */
 static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const uint8_t *body)
 {
-    if (mamr_ctrl_driving(&self->ctrl)) {
+    if (mamr_ctrl_driving(self->ctrl)) {
         nak(self, req, MAMR_NAK_REASON_BUSY);
         return;
     }
@@ -231,7 +285,7 @@ static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const u
     } else {
         mamr_params_defaults(&self->params);
     }
-    mamr_ctrl_refresh_goal(&self->ctrl, &self->params);
+    mamr_ctrl_refresh_goal(self->ctrl, &self->params);
     answer(self, req, r);
 }
 
@@ -262,7 +316,7 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
         } else if (self->saving || self->eeprom_dirty) {
             nak(self, req, MAMR_NAK_REASON_BUSY);
         } else {
-            mamr_ctrl_start(&self->ctrl, now_us);
+            mamr_ctrl_start(self->ctrl, now_us);
             answer(self, req, 0);
         }
         break;
@@ -272,7 +326,7 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
         answer(self, req, self->faults & MAMR_CORE_HALTING_FAULTS ? MAMR_NAK_REASON_FAULT : 0);
         break;
     case MAMR_MSG_STOP:
-        mamr_ctrl_stop(&self->ctrl);
+        mamr_ctrl_stop(self->ctrl);
         answer(self, req, 0);
         break;
     case MAMR_MSG_EXCITE:
@@ -295,15 +349,12 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
     }
 }
 
-/* Work ahead on a POSE's tracker update while the rest of its frame arrives (docs/hardware.md):
+/* Work ahead on a POSE while the rest of its frame arrives (MAMR_CORE_WORK_AHEAD, mamr_core.h):
  * protocol 5 sends the capture time, yaw and valid flag first, so x, y, CRC and delimiter (at
- * least eleven byte-times) are still on the wire while it runs. Worth it where a byte takes
- * longer than the work's share (250 and 500 kBd: the brakes switch sooner); it costs CPU a
- * pose (the memo's copies and checks), so builds whose pose rate the CPU limits may set 0. */
-#ifndef MAMR_CORE_WORK_AHEAD
-#define MAMR_CORE_WORK_AHEAD 1
-#endif
+ * least eleven byte-times) are still on the wire when the tracker's update runs; the whole
+ * step follows once the body is in. */
 
+#if MAMR_CORE_WORK_AHEAD
 /* Decoded length of a POSE frame once its capture time, yaw and valid flag are in. */
 #define POSE_YAW_IN_LEN (MAMR_FRAME_HEADER_LEN + MAMR_POSE_VALID_OFS + 1u)
 MAMR_STATIC_ASSERT(MAMR_POSE_T_US_OFS + 4u <= MAMR_POSE_VALID_OFS &&
@@ -322,8 +373,50 @@ static MAMR_NOINLINE void pose_yaw_in(mamr_core_t *self)
     if (body[MAMR_POSE_VALID_OFS] != 1u) {
         return;
     }
-    mamr_ctrl_pose_prepare(&self->ctrl, &self->params, mamr_get_u32le(body + MAMR_POSE_T_US_OFS),
+    mamr_ctrl_pose_prepare(self->ctrl, &self->params, mamr_get_u32le(body + MAMR_POSE_T_US_OFS),
                            mamr_get_u16le(body + MAMR_POSE_YAW_BAM_OFS));
+    /* The copy for the step to run ahead once the body is in (pose_body_in): made now, with
+     * eleven byte-times to spare, not then, with three. Not in EXCITE (its step applies the
+     * host's command, which frames may change). */
+    if (self->ctrl->mode != MAMR_MODE_EXCITE) {
+        mamr_core_spec_t *s = &self->spec;
+        *spec_ctrl(self) = *self->ctrl;
+        s->gen = self->ctrl_gen;
+        s->state = MAMR_CORE_SPEC_COPIED;
+    }
+}
+
+/* Decoded length of a POSE frame once its body is in (the CRC's two bytes to come). */
+#define POSE_BODY_IN_LEN (MAMR_FRAME_HEADER_LEN + MAMR_MSG_POSE_LEN)
+
+/* A POSE frame's body is in: run its step on the copy pose_yaw_in made, if the controller has
+ * not changed since (pose_step takes the result at the frame's end if it still has not). */
+static MAMR_NOINLINE void pose_body_in(mamr_core_t *self, uint32_t now_us)
+{
+    mamr_core_spec_t *s = &self->spec;
+    if (s->gen != self->ctrl_gen) {
+        s->state = MAMR_CORE_SPEC_NONE;
+        return;
+    }
+    mamr_msg_pose_t pose;
+    mamr_msg_pose_unpack(&pose, self->rx.buf + MAMR_FRAME_HEADER_LEN);
+    mamr_ctrl_t *c = spec_ctrl(self);
+    s->stale = mamr_ctrl_stream_stale(c, &self->params, now_us);
+    s->state = mamr_ctrl_pose_decided(c, &self->params, &pose, now_us, s->stale)
+                   ? MAMR_CORE_SPEC_ACCEPTED
+                   : MAMR_CORE_SPEC_REFUSED;
+}
+#endif
+
+/* The HAL's side of time passing (the pose timeout): SAFE if the stream went silent. A change
+ * of mode is the only change it makes, and it invalidates a step run ahead. */
+static void poll_ctrl(mamr_core_t *self, uint32_t now_us)
+{
+    uint8_t mode = self->ctrl->mode;
+    mamr_ctrl_poll(self->ctrl, &self->params, now_us);
+    if (self->ctrl->mode != mode) {
+        self->ctrl_gen++;
+    }
 }
 
 void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t now_us)
@@ -331,10 +424,16 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
     for (uint16_t i = 0; i < n; i++) {
         uint8_t event = mamr_frame_rx_byte(&self->rx, bytes[i]);
         if (event == MAMR_FRAME_NONE) {
-            if (MAMR_CORE_WORK_AHEAD && self->rx.len == POSE_YAW_IN_LEN &&
-                self->rx.buf[0] == MAMR_MSG_POSE && !self->ctrl.est_memo.valid) {
-                pose_yaw_in(self);
+#if MAMR_CORE_WORK_AHEAD
+            if (self->rx.buf[0] == MAMR_MSG_POSE) {
+                if (self->rx.len == POSE_YAW_IN_LEN && !self->ctrl_memo.est.valid) {
+                    pose_yaw_in(self);
+                } else if (self->rx.len == POSE_BODY_IN_LEN &&
+                           self->spec.state == MAMR_CORE_SPEC_COPIED) {
+                    pose_body_in(self, now_us);
+                }
             }
+#endif
             continue;
         }
         switch (event) {
@@ -342,7 +441,7 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
             /* Time first, so a frame that arrives after a silent gap still finds the robot
              * SAFE even if the HAL never polled in between. Once per frame, not per call: a
              * byte that completes nothing changes no state, and the HAL polls every loop. */
-            mamr_ctrl_poll(&self->ctrl, &self->params, now_us);
+            poll_ctrl(self, now_us);
             self->frames++;
             dispatch(self, self->rx.buf,
                      (uint8_t)(self->rx.len - MAMR_FRAME_HEADER_LEN - MAMR_FRAME_CRC_LEN), now_us);
@@ -358,13 +457,17 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
         default:
             break;
         }
-        self->ctrl.est_memo.valid = 0; /* work ahead is for the frame that just ended only */
+        /* work ahead is for the frame that just ended only */
+        self->ctrl_memo.est.valid = 0;
+#if MAMR_CORE_WORK_AHEAD
+        self->spec.state = MAMR_CORE_SPEC_NONE;
+#endif
     }
 }
 
 void mamr_core_poll(mamr_core_t *self, uint32_t now_us)
 {
-    mamr_ctrl_poll(&self->ctrl, &self->params, now_us);
+    poll_ctrl(self, now_us);
 }
 
 /* Body of a queued answer; returns its message id (the body length follows from it). */
@@ -374,7 +477,7 @@ static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_
     if (r->msg == MAMR_MSG_INFO) {
         const mamr_board_t *b = &self->board;
         mamr_msg_info_t m = {MAMR_FW_VERSION, MAMR_PROTOCOL_VERSION, MAMR_PROTOCOL_HASH,
-                             mamr_lut_spec_hash(), self->eeprom_status, self->ctrl.mode,
+                             mamr_lut_spec_hash(), self->eeprom_status, self->ctrl->mode,
                              MAMR_PARAM_COUNT, self->faults, b->reset_flags, b->protection,
                              b->bus_recoveries, b->uart_overruns, b->uart_frame_errors,
                              MAMR_LAW};
@@ -523,10 +626,7 @@ void mamr_core_on_outputs(mamr_core_t *self, mamr_core_outputs_fn fn)
 
 void mamr_core_outputs(const mamr_core_t *self, mamr_outputs_t *out)
 {
-    out->brake1 = self->ctrl.brake1;
-    out->brake2 = self->ctrl.brake2;
-    out->drive_mN = self->ctrl.drive_mN;
-    out->mode = self->ctrl.mode;
+    outputs_of(self->ctrl, out);
 }
 
 void mamr_core_set_compute_us(mamr_core_t *self, uint16_t us)
@@ -560,15 +660,31 @@ uint16_t mamr_core_eeprom_image(mamr_core_t *self, uint8_t *out, uint16_t cap)
     return n;
 }
 
+uint8_t mamr_core_eeprom_take(mamr_core_t *self, uint16_t *crc)
+{
+    if (!self->eeprom_dirty) {
+        return 0;
+    }
+    self->eeprom_dirty = 0;
+    *crc = mamr_params_image_crc(&self->params);
+    return 1;
+}
+
+uint8_t mamr_core_eeprom_byte(const mamr_core_t *self, uint8_t i, uint16_t crc)
+{
+    return mamr_params_image_byte(&self->params, i, crc);
+}
+
 void mamr_core_faults(mamr_core_t *self, uint8_t active)
 {
     self->faults_active = active;
     self->faults |= active;
-    mamr_ctrl_t *c = &self->ctrl;
+    mamr_ctrl_t *c = self->ctrl;
     if ((self->faults & MAMR_CORE_HALTING_FAULTS) && c->mode != MAMR_MODE_SAFE &&
         c->mode != MAMR_MODE_STOPPED) {
         mamr_ctrl_stop(c); /* drive off, both brakes on */
         c->mode = MAMR_MODE_SAFE;
+        self->ctrl_gen++; /* a step run ahead on the controller before this is not taken */
     }
 }
 
@@ -603,7 +719,7 @@ uint8_t mamr_core_fault_flags(const mamr_core_t *self)
 
 uint8_t mamr_core_mode(const mamr_core_t *self)
 {
-    return self->ctrl.mode;
+    return self->ctrl->mode;
 }
 
 uint8_t mamr_core_eeprom_status(const mamr_core_t *self)

@@ -91,12 +91,39 @@ typedef struct {
     uint8_t pending;       /* 1 = received, applied by the next accepted pose */
 } mamr_excite_t;
 
+/* Work ahead on a POSE while the rest of its frame arrives (mamr_core.c, docs/hardware.md):
+ * the tracker's update once its capture time, yaw and valid flag are in, and the whole brake
+ * decision, on a copy of the controller, once its body is in. Worth it where a byte takes
+ * longer than the work's share (250 and 500 kBd: the brakes switch sooner); it costs CPU a pose
+ * (the copies and checks), so builds whose pose rate the CPU limits may set 0. */
+#ifndef MAMR_CORE_WORK_AHEAD
+#define MAMR_CORE_WORK_AHEAD 1
+#endif
+
+/* A POSE's control step run ahead on a copy of the controller (made once the capture time, yaw
+ * and valid flag are in) the moment the frame's body is in (CRC and delimiter, three
+ * byte-times, still on the wire), taken at the frame's end only if what it read is still the
+ * same then: the same function of the same values. */
+#define MAMR_CORE_SPEC_NONE 0u     /* nothing run ahead for the frame being received */
+#define MAMR_CORE_SPEC_COPIED 1u   /* the controller copied (time, yaw and valid in), not run */
+#define MAMR_CORE_SPEC_ACCEPTED 2u /* run: the pose was accepted, ctrl holds the step's result */
+#define MAMR_CORE_SPEC_REFUSED 3u  /* run: the pose was refused (ctrl as mamr_ctrl_pose left it) */
+typedef struct {
+    uint8_t state;      /* MAMR_CORE_SPEC_*; the copy is the core's other ctrl_buf */
+    uint8_t gen;        /* the core's ctrl_gen when the controller was copied */
+    uint8_t stale;      /* mamr_ctrl_stream_stale at the time it ran */
+} mamr_core_spec_t;
+
 /* Faults that halt the robot and refuse START until CLEAR_FAULTS. */
 #define MAMR_CORE_HALTING_FAULTS (MAMR_FAULT_DRIVE | MAMR_FAULT_RESET)
 
 typedef struct mamr_core {
     mamr_params_t params;     /* RAM parameters (MAMR_PARAM_* ids) */
-    mamr_ctrl_t ctrl;         /* controller state and outputs */
+    mamr_ctrl_t *ctrl;        /* controller state and outputs: one of ctrl_buf */
+    /* The controller, and with MAMR_CORE_WORK_AHEAD a second one where a POSE's step runs
+     * ahead on a copy: taken, it becomes the live one (no copy back). */
+    mamr_ctrl_t ctrl_buf[1 + MAMR_CORE_WORK_AHEAD];
+    mamr_ctrl_memo_t ctrl_memo; /* the controller's memos (ctrl.memo points here) */
     mamr_frame_rx_t rx;       /* frame being received */
     mamr_counters_t counters; /* link and pose error counters */
     mamr_msg_telemetry_t telemetry; /* last step's report, counters filled when encoded */
@@ -125,6 +152,12 @@ typedef struct mamr_core {
     uint8_t save_req[3];      /* id and seq of that SAVE_PARAMS, for its ACK or NAK */
     mamr_core_outputs_fn on_outputs; /* HAL hook run right after each control step, or NULL */
     mamr_excite_t excite;     /* the open-loop command of mode EXCITE */
+    /* Changes whenever something outside a frame's own handling changes the controller (the
+     * HAL's poll and faults), so a step run ahead on an older copy is not taken. */
+    uint8_t ctrl_gen;
+#if MAMR_CORE_WORK_AHEAD
+    mamr_core_spec_t spec;    /* the frame being received: its step run ahead */
+#endif
 } mamr_core_t;
 
 /* sizeof(mamr_core_t), for callers that allocate it (ctypes). */
@@ -176,6 +209,13 @@ uint8_t mamr_core_eeprom_dirty(const mamr_core_t *self);
 /* Write the EEPROM image (MAMR_EEPROM_IMAGE_LEN bytes) into out and clear the dirty flag;
  * returns the length, or 0 if cap is too small. */
 uint16_t mamr_core_eeprom_image(mamr_core_t *self, uint8_t *out, uint16_t cap);
+
+/* The same without a buffer (the UNO's RAM has no 170 B to spare): after SAVE_PARAMS, take
+ * the save (clears the dirty flag, *crc = the image's CRC; 0 if there is none), then read the
+ * image a byte at a time. Exact only while the save is confirmed (mamr_core_confirm_saves):
+ * configuration is refused until mamr_core_eeprom_saved, so the values stay as taken. */
+uint8_t mamr_core_eeprom_take(mamr_core_t *self, uint16_t *crc);
+uint8_t mamr_core_eeprom_byte(const mamr_core_t *self, uint8_t i, uint16_t crc);
 
 /* Fault conditions the HAL sees now (MAMR_FAULT_* bits), called every loop: each latches until
  * CLEAR_FAULTS; a halting one (MAMR_CORE_HALTING_FAULTS) puts the robot in SAFE, drive off and

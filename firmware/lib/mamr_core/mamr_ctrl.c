@@ -19,9 +19,11 @@ static MAMR_NOINLINE uint32_t ms_to_us(int32_t ms)
     return m * MAMR_US_PER_MS;
 }
 
-void mamr_ctrl_init(mamr_ctrl_t *c)
+void mamr_ctrl_init(mamr_ctrl_t *c, mamr_ctrl_memo_t *memo)
 {
     *c = (mamr_ctrl_t){0};
+    *memo = (mamr_ctrl_memo_t){0};
+    c->memo = memo;
     c->mode = MAMR_MODE_IDLE;
 }
 
@@ -475,7 +477,7 @@ static uint8_t est_same(const mamr_est_t *a, const mamr_est_t *b)
 void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
                             uint16_t yaw_bam)
 {
-    mamr_est_memo_t *m = &c->est_memo;
+    mamr_est_memo_t *m = &c->memo->est;
     if (c->have_pose) {
         m->before = c->est;
     } else {
@@ -494,7 +496,7 @@ void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_u
  * inputs (the same function of the same values), else computed now. */
 static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, uint32_t dt_us)
 {
-    const mamr_est_memo_t *m = &c->est_memo;
+    const mamr_est_memo_t *m = &c->memo->est;
     int16_t coast = est_coast_q8(c, p);
     if (m->valid && m->yaw_bam == yaw_bam && m->dt_us == dt_us && m->coast_q8 == coast &&
         est_same(&m->before, &c->est)) {
@@ -505,11 +507,22 @@ static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, u
                     p->v[MAMR_PARAM_EST_BETA_Q16], coast);
 }
 
+uint8_t mamr_ctrl_stream_stale(const mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
+{
+    return c->have_pose &&
+           (uint32_t)(now_us - c->last_rx_us) > ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
+}
+
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us)
 {
-    uint32_t timeout_us = ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
-    if (c->have_pose && (uint32_t)(now_us - c->last_rx_us) > timeout_us) {
+    return mamr_ctrl_pose_decided(c, p, pose, now_us, mamr_ctrl_stream_stale(c, p, now_us));
+}
+
+uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
+                               const mamr_msg_pose_t *pose, uint32_t now_us, uint8_t stale)
+{
+    if (stale) {
         c->have_pose = 0; /* stale stream: a restarted host may send any timestamp */
     }
     if (!pose_acceptable(c, pose)) {
@@ -582,7 +595,7 @@ void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_ms
      * is the host's). */
     int16_t f = speed_loop(&c->speed_lag_um, p, c->law_drive_mN, pose->x_um - c->last_x_um,
                            pose->y_um - c->last_y_um, speed_dt_us(c, p, pose),
-                           mamr_est_heading_bam(&c->est), &c->speed_memo);
+                           mamr_est_heading_bam(&c->est), &c->memo->speed);
     if (c->mode == MAMR_MODE_ALIGN || c->mode == MAMR_MODE_APPROACH_X) {
         c->drive_mN = pivot_trim(c, p, f, pose->t_us);
     }

@@ -49,6 +49,15 @@ typedef struct {
     int32_t ahead_um;     /* the reference path over dt_us */
 } mamr_speed_memo_t;
 
+/* The controller's memos: results of pure functions kept with the inputs they came from, so
+ * they never change what the controller computes, only when. Outside mamr_ctrl_t (which points
+ * to them): a copy of the controller (the core's speculative step, mamr_core.c) shares them
+ * and stays small. */
+typedef struct {
+    mamr_est_memo_t est;     /* the tracker's next update, computed ahead while a POSE arrives */
+    mamr_speed_memo_t speed; /* the speed loop's last reference path */
+} mamr_ctrl_memo_t;
+
 /* Controller state. Zeroed by mamr_ctrl_init; no hidden globals. */
 typedef struct {
     /* Actuator commands, valid in every mode. */
@@ -61,7 +70,7 @@ typedef struct {
     int8_t dir;             /* drive direction of this ALIGN: +1 forward, -1 backward, 0 unset */
     mamr_law_t law;         /* the turn-command law's memory */
     mamr_est_t est;         /* heading tracker */
-    mamr_est_memo_t est_memo; /* its next update, computed ahead while a POSE frame arrives */
+    mamr_ctrl_memo_t *memo; /* its memos (mamr_ctrl_init) */
     uint8_t have_pose;      /* 1 = last_* below describe an accepted pose */
     uint8_t converged;      /* 1 = y and theta inside their bands since converged_since_us */
     uint32_t converged_since_us; /* capture time of the pose convergence began [us, host clock] */
@@ -74,7 +83,6 @@ typedef struct {
     int32_t speed_lag_um;
     uint32_t speed_free_t_us; /* capture time since which both brakes have been released [us] */
     uint8_t speed_braked;   /* 1 = a brake was on over the interval this step closes */
-    mamr_speed_memo_t speed_memo; /* the speed loop's last reference path */
     int16_t law_drive_mN;   /* this step's drive before the speed loop's trim [mN] */
     /* No-progress watchdog: where the robot was when it last made progress. */
     uint8_t anchor_valid;   /* 0 = the next driving step sets the anchor */
@@ -89,8 +97,8 @@ typedef struct {
     int16_t sin_beta_q14;   /* sin(beta) [Q14] */
 } mamr_ctrl_t;
 
-/* Reset state: IDLE, outputs off. */
-void mamr_ctrl_init(mamr_ctrl_t *c);
+/* Reset state: IDLE, outputs off; memo (cleared here) is where its memos live. */
+void mamr_ctrl_init(mamr_ctrl_t *c, mamr_ctrl_memo_t *memo);
 
 /* Arm (START): ALIGN with fresh history; the pose timeout starts counting at now_us. */
 void mamr_ctrl_start(mamr_ctrl_t *c, uint32_t now_us);
@@ -117,6 +125,11 @@ static inline uint8_t mamr_ctrl_driving(const mamr_ctrl_t *c)
 /* Time passes: SAFE if driving and no valid pose for timeout_ms. */
 void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
 
+/* True if a pose arriving at now_us finds the stream stale: the last accepted one (or START)
+ * older than timeout_ms. mamr_ctrl_pose then forgets the pose history first (a restarted host
+ * may send any timestamp); the only way the HAL time enters its result but for last_rx_us. */
+uint8_t mamr_ctrl_stream_stale(const mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
+
 /* One pose, in two calls. mamr_ctrl_pose returns 1 if the pose was accepted and a control
  * step ran, 0 if it was rejected (state kept). On 1 the mode and the brakes are decided (the
  * caller may switch the brakes at once); mamr_ctrl_pose_finish must follow with the same pose
@@ -124,13 +137,18 @@ void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
  * previous one. Nothing the brakes depend on is left to the second call. */
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us);
+
+/* mamr_ctrl_pose with its stream-timeout decision made by the caller: stale is
+ * mamr_ctrl_stream_stale(c, p, now_us) (computed once where the caller needs it too). */
+uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
+                               const mamr_msg_pose_t *pose, uint32_t now_us, uint8_t stale);
 void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose);
 
 /* Work ahead for a pose whose frame has not ended yet (its capture time and yaw are in, the
  * rest is still arriving): compute the heading tracker's update mamr_ctrl_pose would make for
- * them now, into c->est_memo. Changes nothing else. mamr_ctrl_pose uses the memo only if its
+ * them now, into c->memo->est. Changes nothing else. mamr_ctrl_pose uses the memo only if its
  * tracker inputs (state, yaw, interval, known input) turn out the same, with the same
- * parameters: the caller clears est_memo.valid when the frame ends, and parameters change only
+ * parameters: the caller clears memo->est.valid when the frame ends, and parameters change only
  * between frames. */
 void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
                             uint16_t yaw_bam);

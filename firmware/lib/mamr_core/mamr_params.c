@@ -104,17 +104,43 @@ uint8_t mamr_params_load(mamr_params_t *p, const uint8_t *image, uint16_t len)
     return MAMR_EEPROM_STATUS_OK;
 }
 
+/* Byte i (< MAMR_EEPROM_IMAGE_LEN - 2) of the image before its CRC: magic, layout digest, then
+ * the values, little-endian. */
+static uint8_t image_byte(const mamr_params_t *p, uint8_t i)
+{
+    if (i < MAMR_EEPROM_VALUES_AT) {
+        uint16_t head = i < 2u ? MAMR_EEPROM_MAGIC : MAMR_EEPROM_LAYOUT;
+        return (uint8_t)(head >> (8u * (i & 1u)));
+    }
+    uint8_t k = (uint8_t)(i - MAMR_EEPROM_VALUES_AT);
+    return (uint8_t)((uint32_t)p->v[k >> 2] >> (8u * (k & 3u)));
+}
+
+uint16_t mamr_params_image_crc(const mamr_params_t *p)
+{
+    uint16_t crc = MAMR_CRC16_INIT;
+    for (uint8_t i = 0; i < MAMR_EEPROM_IMAGE_LEN - 2u; i++) {
+        crc = mamr_crc16_update(crc, image_byte(p, i));
+    }
+    return (uint16_t)(crc ^ MAMR_CRC16_XOROUT);
+}
+
+uint8_t mamr_params_image_byte(const mamr_params_t *p, uint8_t i, uint16_t crc)
+{
+    if (i < MAMR_EEPROM_IMAGE_LEN - 2u) {
+        return image_byte(p, i);
+    }
+    return (uint8_t)(crc >> (8u * (uint8_t)(i - (MAMR_EEPROM_IMAGE_LEN - 2u))));
+}
+
 uint16_t mamr_params_store(const mamr_params_t *p, uint8_t *out, uint16_t cap)
 {
     if (cap < MAMR_EEPROM_IMAGE_LEN) {
         return 0;
     }
-    mamr_put_u16le(out, MAMR_EEPROM_MAGIC);
-    mamr_put_u16le(out + 2, MAMR_EEPROM_LAYOUT);
-    for (uint8_t id = 0; id < MAMR_PARAM_COUNT; id++) {
-        mamr_put_u32le(out + MAMR_EEPROM_VALUES_AT + 4u * id, (uint32_t)p->v[id]);
+    uint16_t crc = mamr_params_image_crc(p);
+    for (uint8_t i = 0; i < MAMR_EEPROM_IMAGE_LEN; i++) {
+        out[i] = mamr_params_image_byte(p, i, crc);
     }
-    uint16_t n = MAMR_EEPROM_IMAGE_LEN - 2u;
-    mamr_put_u16le(out + n, mamr_crc16(out, n));
     return MAMR_EEPROM_IMAGE_LEN;
 }

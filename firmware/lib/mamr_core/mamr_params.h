@@ -36,6 +36,12 @@ uint8_t mamr_params_set(mamr_params_t *p, uint8_t id, int32_t value);
  * parameter is at its default (a half-loaded table would be worse than none). */
 uint8_t mamr_params_load(mamr_params_t *p, const uint8_t *image, uint16_t len);
 
+/* The EEPROM image a byte at a time, without a buffer for it (170 B of the UNO's RAM): its CRC
+ * (computed once), then byte i (< MAMR_EEPROM_IMAGE_LEN) of the image with that CRC. The
+ * values must not change in between (the core refuses configuration while a save runs). */
+uint16_t mamr_params_image_crc(const mamr_params_t *p);
+uint8_t mamr_params_image_byte(const mamr_params_t *p, uint8_t i, uint16_t crc);
+
 /* Write the EEPROM image of p into out; returns MAMR_EEPROM_IMAGE_LEN, or 0 if cap is smaller. */
 uint16_t mamr_params_store(const mamr_params_t *p, uint8_t *out, uint16_t cap);
 
