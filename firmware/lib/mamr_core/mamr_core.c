@@ -32,7 +32,9 @@ size_t mamr_core_sizeof(void)
 void mamr_core_init(mamr_core_t *self, const uint8_t *eeprom_image, uint16_t len)
 {
     *self = (mamr_core_t){0};
+#if MAMR_CORE_WORK_AHEAD
     self->ctrl = &self->ctrl_buf[0];
+#endif
     mamr_ctrl_init(self->ctrl, &self->ctrl_memo);
     mamr_frame_rx_reset(&self->rx);
     self->eeprom_status = mamr_params_load(&self->params, eeprom_image, len);

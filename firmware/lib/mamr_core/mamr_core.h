@@ -119,10 +119,16 @@ typedef struct {
 
 typedef struct mamr_core {
     mamr_params_t params;     /* RAM parameters (MAMR_PARAM_* ids) */
+#if MAMR_CORE_WORK_AHEAD
     mamr_ctrl_t *ctrl;        /* controller state and outputs: one of ctrl_buf */
-    /* The controller, and with MAMR_CORE_WORK_AHEAD a second one where a POSE's step runs
-     * ahead on a copy: taken, it becomes the live one (no copy back). */
-    mamr_ctrl_t ctrl_buf[1 + MAMR_CORE_WORK_AHEAD];
+    /* The controller and a second one where a POSE's step runs ahead on a copy: taken, it
+     * becomes the live one (no copy back). */
+    mamr_ctrl_t ctrl_buf[2];
+#else
+    /* controller state and outputs: an array of one, so self->ctrl reads as a pointer (as
+     * with the work ahead) at a fixed place (no pointer to load) */
+    mamr_ctrl_t ctrl[1];
+#endif
     mamr_ctrl_memo_t ctrl_memo; /* the controller's memos (ctrl.memo points here) */
     mamr_frame_rx_t rx;       /* frame being received */
     mamr_counters_t counters; /* link and pose error counters */
