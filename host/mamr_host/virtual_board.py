@@ -120,8 +120,11 @@ LOOP_CHUNK = 32
 #: a new frame. Without them a burst of requests would be answered faster than the board does.
 #: The step's rx call and the TELEMETRY's tx call are benchmarks/RESULTS.md's means over the
 #: full parking run, rounded (tests/pil/test_pil_serial_timing.py keeps them within 10 % of it).
+#: The step's rx call is the frame end's: the work ahead (the tracker, then the step on a copy of
+#: the controller) runs in the calls of earlier bytes, which the model charges nothing, as it
+#: charges no received byte.
 LOOP_PASS_S = 43e-6
-RX_STEP_S = 245e-6
+RX_STEP_S = 156e-6
 RX_FRAME_S = 50e-6
 TX_FRAME_S = 102e-6
 
