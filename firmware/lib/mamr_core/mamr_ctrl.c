@@ -19,9 +19,11 @@ static MAMR_NOINLINE uint32_t ms_to_us(int32_t ms)
     return m * MAMR_US_PER_MS;
 }
 
-void mamr_ctrl_init(mamr_ctrl_t *c)
+void mamr_ctrl_init(mamr_ctrl_t *c, mamr_ctrl_memo_t *memo)
 {
     *c = (mamr_ctrl_t){0};
+    *memo = (mamr_ctrl_memo_t){0};
+    c->memo = memo;
     c->mode = MAMR_MODE_IDLE;
 }
 
@@ -34,7 +36,6 @@ static void forget_history(mamr_ctrl_t *c)
     c->converged = 0;
     mamr_law_reset(&c->law);
     c->anchor_valid = 0;
-    c->yaw_memo.valid = 0;
 }
 
 /* (Re-)enter ALIGN: its drive direction is chosen from the next pose. */
@@ -151,8 +152,40 @@ int16_t mamr_ctrl_sin_rough_q14(uint16_t bam)
     return (int16_t)mamr_asr14((int32_t)z * (int32_t)rest);
 }
 
-int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
-                             int32_t dx_um, int32_t dy_um, uint32_t dt_us, uint16_t heading_bam)
+/* The reference path [um] over dt_us for the mode's force |f| (f > 0, dt_us <= the tracker's
+ * longest gap). Reference speed [mm/s]: |f| <= 32768 mN times <= 200 mm/s/N fits int32. Its
+ * path over dt [um]: vref <= 6554 mm/s times dt <= 5e5 us < 2^32, and vref is at most 4000 mm/s
+ * with the forces' parameter ranges (then < 2^31). */
+static int32_t speed_ahead_um(int32_t f, const mamr_params_t *p, uint32_t dt_us)
+{
+    int32_t above = f - p->v[MAMR_PARAM_VREF_DEAD_MN];
+    int32_t vref = above > 0 ? mamr_div1000(above * p->v[MAMR_PARAM_VREF_MM_S_PER_N]) : 0;
+    return mamr_div1000((int32_t)((uint32_t)vref * dt_us));
+}
+
+/* speed_ahead_um through the memo (NULL: none): the same number either way. */
+static int32_t speed_ahead_memo(mamr_speed_memo_t *m, int32_t f, const mamr_params_t *p,
+                                uint32_t dt_us)
+{
+    if (m == 0) {
+        return speed_ahead_um(f, p, dt_us);
+    }
+    if (!m->valid || m->f_mN != (int16_t)f || m->dt_us != dt_us ||
+        m->dead_mN != p->v[MAMR_PARAM_VREF_DEAD_MN] ||
+        m->vref_per_N != p->v[MAMR_PARAM_VREF_MM_S_PER_N]) {
+        m->valid = 1;
+        m->f_mN = (int16_t)f; /* |f_mN| <= 32768: -32768 for 32768 keeps the key distinct */
+        m->dt_us = dt_us;
+        m->dead_mN = p->v[MAMR_PARAM_VREF_DEAD_MN];
+        m->vref_per_N = p->v[MAMR_PARAM_VREF_MM_S_PER_N];
+        m->ahead_um = speed_ahead_um(f, p, dt_us);
+    }
+    return m->ahead_um;
+}
+
+static int16_t speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN, int32_t dx_um,
+                          int32_t dy_um, uint32_t dt_us, uint16_t heading_bam,
+                          mamr_speed_memo_t *memo)
 {
     int32_t gain = p->v[MAMR_PARAM_SPEED_GAIN_MN_PER_MM];
     int32_t f = mamr_abs32(f_mN);
@@ -164,13 +197,7 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
     int32_t trim = 0; /* lag * gain / 1000 [mN], once lag is final */
     uint8_t have_trim = 0;
     if (dt_us <= MAMR_EST_MAX_GAP_US) {
-        /* Reference speed [mm/s]: |f| <= 32767 mN times <= 200 mm/s/N fits int32. Its path
-         * over dt [um]: vref <= 6554 mm/s times dt <= 5e5 us < 2^32, and vref is at most
-         * 4000 mm/s with the forces' parameter ranges (then < 2^31). */
-        int32_t above = f - p->v[MAMR_PARAM_VREF_DEAD_MN];
-        int32_t vref = above > 0 ? mamr_div1000(above * p->v[MAMR_PARAM_VREF_MM_S_PER_N]) : 0;
-        /* (above <= 32767 and vref_mm_s_per_N <= 200 by its range) */
-        int32_t ahead = mamr_div1000((int32_t)((uint32_t)vref * dt_us));
+        int32_t ahead = speed_ahead_memo(memo, f, p, dt_us);
         /* Path along the tracked heading in the direction of the drive [um]; the rough sine
          * (a few % of the speed) keeps the ~800-cycle polynomial off the control step. */
         int32_t moved = mamr_mul_q14_small(dx_um, mamr_ctrl_sin_rough_q14((uint16_t)(heading_bam + 16384u))) +
@@ -196,6 +223,12 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
     int32_t out = f + mamr_clamp32(trim, -tmax, tmax);
     out = mamr_clamp32(out, 0, MAMR_DRIVE_LIMIT_MN);
     return (int16_t)(f_mN < 0 ? -out : out);
+}
+
+int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
+                             int32_t dx_um, int32_t dy_um, uint32_t dt_us, uint16_t heading_bam)
+{
+    return speed_loop(lag_um, p, f_mN, dx_um, dy_um, dt_us, heading_bam, 0);
 }
 
 /* The paper's frame change: rotate the world by -beta about the goal so that parking at
@@ -445,11 +478,10 @@ static uint8_t est_same(const mamr_est_t *a, const mamr_est_t *b)
  * low pass, r += (dyaw - r dt) / tau, time in ticks of 256 us (3,906 a second: the interval's
  * upper bytes, no shift) and tau = 512 ticks (0.131 s). Unlike the tracker's rate it assumes
  * nothing about a coasting turn. The differences telescope, so capture noise sigma leaves
- * about sigma / tau in it. 0 after a gap (have_pose = 0). Two 16x16 products (the AVR's MUL).
- * Out of line: the step and its work ahead share one copy. */
+ * about sigma / tau in it. 0 after a gap (have_pose = 0). Two 16x16 products (the AVR's MUL). */
 #define MAMR_YAW_RATE_TAU_TICKS 512u
-static MAMR_NOINLINE int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_t dt_us,
-                                           uint16_t yaw_bam, uint16_t last_yaw_bam)
+static int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_t dt_us, uint16_t yaw_bam,
+                             uint16_t last_yaw_bam)
 {
     if (!have_pose || dt_us == 0u || dt_us > MAMR_EST_MAX_GAP_US) {
         return 0;
@@ -471,40 +503,20 @@ static MAMR_NOINLINE int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_
     return (int16_t)mamr_clamp32((int32_t)r + (step >> 9), -32767, 32767);
 }
 
-/* Worked out ahead by mamr_ctrl_pose_prepare, as the tracker's update is. */
-static void yaw_rate_prepare(mamr_ctrl_t *c, uint32_t t_us, uint16_t yaw_bam)
-{
-    mamr_yaw_memo_t *m = &c->yaw_memo;
-    m->have_pose = c->have_pose;
-    m->t_us = t_us;
-    m->yaw_bam = yaw_bam;
-    m->rate_after = yaw_rate_next(c->have_pose, c->yaw_rate_bam_s, (uint32_t)(t_us - c->last_t_us),
-                                  yaw_bam, c->last_yaw_bam);
-    m->valid = 1;
-}
-
-/* This pose's rate: the memo's when it was computed from the same inputs, else computed now.
- * The state it reads (last_t_us, last_yaw_bam, the rate) changes only in a step, which uses the
- * memo up, and at START (forget_history); have_pose also when the stream went stale. */
+/* This pose's rate (the step runs ahead on a copy of the controller while the frame's last bytes
+ * arrive: mamr_core.c). */
 static void yaw_rate_step(mamr_ctrl_t *c, const mamr_msg_pose_t *pose)
 {
-    mamr_yaw_memo_t *m = &c->yaw_memo;
-    if (m->valid && m->t_us == pose->t_us && m->yaw_bam == pose->yaw_bam &&
-        m->have_pose == c->have_pose) {
-        c->yaw_rate_bam_s = m->rate_after;
-    } else {
-        c->yaw_rate_bam_s = yaw_rate_next(c->have_pose, c->yaw_rate_bam_s,
-                                          (uint32_t)(pose->t_us - c->last_t_us), pose->yaw_bam,
-                                          c->last_yaw_bam);
-    }
+    c->yaw_rate_bam_s = yaw_rate_next(c->have_pose, c->yaw_rate_bam_s,
+                                      (uint32_t)(pose->t_us - c->last_t_us), pose->yaw_bam,
+                                      c->last_yaw_bam);
     c->last_yaw_bam = pose->yaw_bam;
-    m->valid = 0;
 }
 
 void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
                             uint16_t yaw_bam)
 {
-    mamr_est_memo_t *m = &c->est_memo;
+    mamr_est_memo_t *m = &c->memo->est;
     if (c->have_pose) {
         m->before = c->est;
     } else {
@@ -517,14 +529,13 @@ void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_u
     mamr_est_update(&m->after, m->yaw_bam, m->dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
                     p->v[MAMR_PARAM_EST_BETA_Q16], m->coast_q8);
     m->valid = 1;
-    yaw_rate_prepare(c, t_us, yaw_bam); /* the yaw damper's rate, ahead too */
 }
 
 /* The tracker's update for this pose: the memo's result when it was computed from the same
  * inputs (the same function of the same values), else computed now. */
 static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, uint32_t dt_us)
 {
-    const mamr_est_memo_t *m = &c->est_memo;
+    const mamr_est_memo_t *m = &c->memo->est;
     int16_t coast = est_coast_q8(c, p);
     if (m->valid && m->yaw_bam == yaw_bam && m->dt_us == dt_us && m->coast_q8 == coast &&
         est_same(&m->before, &c->est)) {
@@ -535,11 +546,22 @@ static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, u
                     p->v[MAMR_PARAM_EST_BETA_Q16], coast);
 }
 
+uint8_t mamr_ctrl_stream_stale(const mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
+{
+    return c->have_pose &&
+           (uint32_t)(now_us - c->last_rx_us) > ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
+}
+
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us)
 {
-    uint32_t timeout_us = ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
-    if (c->have_pose && (uint32_t)(now_us - c->last_rx_us) > timeout_us) {
+    return mamr_ctrl_pose_decided(c, p, pose, now_us, mamr_ctrl_stream_stale(c, p, now_us));
+}
+
+uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
+                               const mamr_msg_pose_t *pose, uint32_t now_us, uint8_t stale)
+{
+    if (stale) {
         c->have_pose = 0; /* stale stream: a restarted host may send any timestamp */
     }
     if (!pose_acceptable(c, pose)) {
@@ -589,10 +611,13 @@ uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_po
 static int16_t pivot_trim(const mamr_ctrl_t *c, const mamr_params_t *p, int16_t f, uint32_t t_us)
 {
     int32_t rate = p->v[MAMR_PARAM_PIVOT_TRIM_MN_PER_S];
+    if (rate == 0 || f == 0 || !c->anchor_valid || !(c->brake1 || c->brake2)) {
+        return f; /* the common case, before the ms -> us conversion */
+    }
     uint32_t from_us = ms_to_us(p->v[MAMR_PARAM_STALL_MS]) >> 1;
     uint32_t stuck_us = (uint32_t)(t_us - c->anchor_t_us);
-    if (rate == 0 || f == 0 || from_us == 0 || !c->anchor_valid || !(c->brake1 || c->brake2) ||
-        stuck_us <= from_us || mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S) {
+    if (from_us == 0 || stuck_us <= from_us ||
+        mamr_abs32(c->err.de_theta_bam_s) > MAMR_PIVOT_TURNING_BAM_S) {
         return f;
     }
     /* ms beyond the half: under stall_ms / 2 <= 30000 (the watchdog halts at stall_ms, before
@@ -608,9 +633,9 @@ void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_ms
      * integrates) in every mode, as the step always did; its force is the command only where
      * set_outputs left the law's drive standing (the driving modes but EXCITE, whose command
      * is the host's). */
-    int16_t f = mamr_ctrl_speed_loop(&c->speed_lag_um, p, c->law_drive_mN,
-                                     pose->x_um - c->last_x_um, pose->y_um - c->last_y_um,
-                                     speed_dt_us(c, p, pose), mamr_est_heading_bam(&c->est));
+    int16_t f = speed_loop(&c->speed_lag_um, p, c->law_drive_mN, pose->x_um - c->last_x_um,
+                           pose->y_um - c->last_y_um, speed_dt_us(c, p, pose),
+                           mamr_est_heading_bam(&c->est), &c->memo->speed);
     if (c->mode == MAMR_MODE_ALIGN || c->mode == MAMR_MODE_APPROACH_X) {
         c->drive_mN = pivot_trim(c, p, f, pose->t_us);
     }
