@@ -118,6 +118,10 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  second controller behind a pointer). Budgets: step_rx 5,722 -> 5,900; step
 #                  unchanged (7,305 < 7,590); brake lowered 2,830 -> 2,400 (2,317 + ~3 %), so a
 #                  step that stops being taken from the work ahead fails here.
+#   then the fuzzy law's yaw damper (param 41, off by default; its rate is not computed while
+#                  off): pose->brake max 2,320 / 1,991, rx call 5,445 / 5,800, inside the
+#                  budgets. Switched on (1820) it is 2,665 / 2,193 and 5,722 / 6,078: over them
+#                  (docs/controller.md, "Yaw damper"), one reason it is off by default.
 #   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
 #   lut_mean: mamr_lut_eval, mean over the run (the target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step

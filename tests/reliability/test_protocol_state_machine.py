@@ -524,8 +524,8 @@ class ProtocolMachine(RuleBasedStateMachine):
         assert tel.fields["pose_seq"] == seq
         assert tel.fields["pose_t_us"] == t
         prev = (self.have_pose, self.last_t, self.last_xy)
-        self.yaw_rate = yaw_rate(self.yaw_rate, self.have_pose, self.last_t, t, yaw & 0xFFFF,
-                                 self.last_yaw)
+        self.yaw_rate = 0 if self.params["yaw_damp_bam_s"] == 0 else yaw_rate(
+            self.yaw_rate, self.have_pose, self.last_t, t, yaw & 0xFFFF, self.last_yaw)
         self.last_yaw = yaw & 0xFFFF
         self.have_pose, self.last_t, self.last_rx = True, t, self.now
         self.host_t = t

@@ -503,13 +503,16 @@ static int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_t dt_us, uint1
     return (int16_t)mamr_clamp32((int32_t)r + (step >> 9), -32767, 32767);
 }
 
-/* This pose's rate (the step runs ahead on a copy of the controller while the frame's last bytes
- * arrive: mamr_core.c). */
-static void yaw_rate_step(mamr_ctrl_t *c, const mamr_msg_pose_t *pose)
+/* This pose's rate; 0 while the damper is off, so the default step does not pay for it (the
+ * step's cycles count on the pose -> brake path: it runs ahead while the frame's last bytes
+ * arrive, mamr_core.c). Switched on, the rate starts from 0. */
+static void yaw_rate_step(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
 {
-    c->yaw_rate_bam_s = yaw_rate_next(c->have_pose, c->yaw_rate_bam_s,
-                                      (uint32_t)(pose->t_us - c->last_t_us), pose->yaw_bam,
-                                      c->last_yaw_bam);
+    c->yaw_rate_bam_s = p->v[MAMR_PARAM_YAW_DAMP_BAM_S] == 0
+                            ? 0
+                            : yaw_rate_next(c->have_pose, c->yaw_rate_bam_s,
+                                            (uint32_t)(pose->t_us - c->last_t_us), pose->yaw_bam,
+                                            c->last_yaw_bam);
     c->last_yaw_bam = pose->yaw_bam;
 }
 
@@ -574,7 +577,7 @@ uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
         mamr_est_reset(&c->est); /* a pose after a gap restarts the tracker */
     }
     est_step(c, p, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us));
-    yaw_rate_step(c, pose);
+    yaw_rate_step(c, p, pose);
     c->err.de_theta_bam_s = mamr_sat16(-(int32_t)mamr_est_rate_bam_s(&c->est));
     c->err.e_theta_bam = mamr_bam_diff((uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM],
                                        mamr_est_heading_bam(&c->est));

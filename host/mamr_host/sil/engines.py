@@ -230,8 +230,8 @@ class FloatEngine:
         """yaw_rate_next (mamr_ctrl.c): d(yaw)/dt of the raw poses through a first-order low
         pass of time constant YAW_RATE_TAU_S (the interval capped at it); 0 after a gap."""
         dt = s.t - self.last_t if self.have_pose else 0.0
-        if not (0.0 < dt <= MAX_GAP_S):
-            self.yaw_rate = 0.0
+        if self.p["yaw_damp_bam_s"] == 0 or not (0.0 < dt <= MAX_GAP_S):
+            self.yaw_rate = 0.0  # off: not computed (mamr_ctrl.c's yaw_rate_step)
         else:
             dt = min(dt, YAW_RATE_TAU_S)
             self.yaw_rate += (_wrap(s.theta - self.last_yaw) - self.yaw_rate * dt) / YAW_RATE_TAU_S
