@@ -47,7 +47,8 @@ typedef struct {
     int8_t dir;             /* +1 the drive pushes forward, -1 backward */
     uint8_t free_x;         /* 1 = x is not the controller's (free_x goal) */
     int16_t yaw_rate_bam_s; /* yaw rate of the raw poses, not the tracker's (no known input):
-                             * d(yaw)/dt low-passed over ~0.125 s [BAM/s] */
+                             * d(yaw)/dt low-passed over 0.131 s; 0 while the fuzzy law's yaw
+                             * damper is off [BAM/s] */
 } mamr_law_in_t;
 
 /* What it decides. */
