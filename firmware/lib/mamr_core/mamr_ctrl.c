@@ -474,6 +474,48 @@ static uint8_t est_same(const mamr_est_t *a, const mamr_est_t *b)
            a->primed == b->primed;
 }
 
+/* The yaw damper's rate (mamr_law_fuzzy.c): d(yaw)/dt of the raw poses through a first-order
+ * low pass, r += (dyaw - r dt) / tau, time in ticks of 256 us (3,906 a second: the interval's
+ * upper bytes, no shift) and tau = 512 ticks (0.131 s). Unlike the tracker's rate it assumes
+ * nothing about a coasting turn. The differences telescope, so capture noise sigma leaves
+ * about sigma / tau in it. 0 after a gap (have_pose = 0). Two 16x16 products (the AVR's MUL). */
+#define MAMR_YAW_RATE_TAU_TICKS 512u
+static int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_t dt_us, uint16_t yaw_bam,
+                             uint16_t last_yaw_bam)
+{
+    if (!have_pose || dt_us == 0u || dt_us > MAMR_EST_MAX_GAP_US) {
+        return 0;
+    }
+    /* dt <= 0.5 s: under 2^11 ticks; capped at tau (the filter then takes the mean rate). */
+    uint16_t ticks = (uint16_t)(dt_us >> 8);
+    if (ticks > MAMR_YAW_RATE_TAU_TICKS) {
+        ticks = MAMR_YAW_RATE_TAU_TICKS;
+    }
+    int16_t d = mamr_bam_diff(yaw_bam, last_yaw_bam);
+    d = d > 16383 ? 16383 : (d < -16383 ? -16383 : d);
+    int16_t per_s = 3906;
+    MAMR_OPAQUE16(d);
+    MAMR_OPAQUE16(per_s);
+    MAMR_OPAQUE16(ticks);
+    MAMR_OPAQUE16(r);
+    /* |d| * 3906 < 2^26 and |r| * ticks <= 2^15 * 2^9: the sum fits int32. */
+    int32_t step = (int32_t)d * per_s - (int32_t)r * (int16_t)ticks;
+    return (int16_t)mamr_clamp32((int32_t)r + (step >> 9), -32767, 32767);
+}
+
+/* This pose's rate; 0 while the damper is off, so the default step does not pay for it (the
+ * step's cycles count on the pose -> brake path: it runs ahead while the frame's last bytes
+ * arrive, mamr_core.c). Switched on, the rate starts from 0. */
+static void yaw_rate_step(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
+{
+    c->yaw_rate_bam_s = p->v[MAMR_PARAM_YAW_DAMP_BAM_S] == 0
+                            ? 0
+                            : yaw_rate_next(c->have_pose, c->yaw_rate_bam_s,
+                                            (uint32_t)(pose->t_us - c->last_t_us), pose->yaw_bam,
+                                            c->last_yaw_bam);
+    c->last_yaw_bam = pose->yaw_bam;
+}
+
 void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
                             uint16_t yaw_bam)
 {
@@ -535,6 +577,7 @@ uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
         mamr_est_reset(&c->est); /* a pose after a gap restarts the tracker */
     }
     est_step(c, p, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us));
+    yaw_rate_step(c, p, pose);
     c->err.de_theta_bam_s = mamr_sat16(-(int32_t)mamr_est_rate_bam_s(&c->est));
     c->err.e_theta_bam = mamr_bam_diff((uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM],
                                        mamr_est_heading_bam(&c->est));
@@ -546,7 +589,7 @@ uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
     mamr_law_in_t in = {c->err.e_x_um, c->err.e_y_um, c->err.e_theta_bam,
                         c->err.de_theta_bam_s, c->drive_mN,
                         (int8_t)(c->drive_mN < 0 || (c->drive_mN == 0 && c->dir < 0) ? -1 : 1),
-                        (uint8_t)(p->v[MAMR_PARAM_FREE_X] != 0)};
+                        (uint8_t)(p->v[MAMR_PARAM_FREE_X] != 0), c->yaw_rate_bam_s};
     mamr_law_out_t out;
     mamr_law_step(&c->law, p, &in, &out);
     c->err.law_out_raw = out.u_raw;
