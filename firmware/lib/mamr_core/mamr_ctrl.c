@@ -200,7 +200,8 @@ static int16_t speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
         int32_t ahead = speed_ahead_memo(memo, f, p, dt_us);
         /* Path along the tracked heading in the direction of the drive [um]; the rough sine
          * (a few % of the speed) keeps the ~800-cycle polynomial off the control step. */
-        int32_t moved = mamr_mul_q14_small(dx_um, mamr_ctrl_sin_rough_q14((uint16_t)(heading_bam + 16384u))) +
+        int16_t cos_h = mamr_ctrl_sin_rough_q14((uint16_t)(heading_bam + 16384u));
+        int32_t moved = mamr_mul_q14_small(dx_um, cos_h) +
                         mamr_mul_q14_small(dy_um, mamr_ctrl_sin_rough_q14(heading_bam));
         if (f_mN < 0) {
             moved = -moved;

@@ -149,23 +149,26 @@ MAMR_NOINLINE int16_t mamr_lut_eval(int16_t e_theta_bam, int16_t e_y_mm, int16_t
      * two look up -x when flipped: below their centre when x > 0, i.e. (x < 0) != flip; at
      * x = 0 either side is the centre. One sign test of x ^ e_y. */
     uint16_t uj = MAMR_LUT_U(E_Y, e_y_mm, 0u, 0);
-    uint16_t ui = MAMR_LUT_U(E_THETA, e_theta_bam, MAMR_LUT_E_THETA_CENTER, (int16_t)(e_theta_bam ^ e_y_mm) < 0);
+    uint16_t ui = MAMR_LUT_U(E_THETA, e_theta_bam, MAMR_LUT_E_THETA_CENTER,
+                             (int16_t)(e_theta_bam ^ e_y_mm) < 0);
     uint16_t uk = MAMR_LUT_U(DE_THETA, de_theta_bam_s, MAMR_LUT_DE_THETA_CENTER,
                              (int16_t)(de_theta_bam_s ^ e_y_mm) < 0);
 #else
     const uint8_t flip = 0;
     uint16_t uj = MAMR_LUT_U(E_Y, e_y_mm, MAMR_LUT_E_Y_CENTER, e_y_mm < 0);
     uint16_t ui = MAMR_LUT_U(E_THETA, e_theta_bam, MAMR_LUT_E_THETA_CENTER, e_theta_bam < 0);
-    uint16_t uk = MAMR_LUT_U(DE_THETA, de_theta_bam_s, MAMR_LUT_DE_THETA_CENTER, de_theta_bam_s < 0);
+    uint16_t uk = MAMR_LUT_U(DE_THETA, de_theta_bam_s, MAMR_LUT_DE_THETA_CENTER,
+                             de_theta_bam_s < 0);
 #endif
     uint8_t fi = (uint8_t)ui, fj = (uint8_t)uj, fk = (uint8_t)uk;
     /* (ci * N1 + cj) * N2 + ck < 2^16 (the header checks the table size): byte products; the
      * row ci * N1 + cj fits a byte when N0 * N1 <= 256 (the half table of 18 x 9), saving one. */
     uint16_t row = (uint16_t)(mamr_mul_u8u8((uint8_t)(ui >> 8), MAMR_LUT_N_E_Y_STORED) +
                               (uint16_t)(uj >> 8));
-    uint16_t row_high = MAMR_LUT_N_E_THETA * MAMR_LUT_N_E_Y_STORED <= 256
-                            ? 0u
-                            : (uint16_t)(mamr_mul_u8u8((uint8_t)(row >> 8), MAMR_LUT_N_DE_THETA) << 8);
+    uint16_t row_high =
+        MAMR_LUT_N_E_THETA * MAMR_LUT_N_E_Y_STORED <= 256
+            ? 0u
+            : (uint16_t)(mamr_mul_u8u8((uint8_t)(row >> 8), MAMR_LUT_N_DE_THETA) << 8);
     uint16_t index = (uint16_t)(mamr_mul_u8u8((uint8_t)row, MAMR_LUT_N_DE_THETA) + row_high +
                                 (uint16_t)(uk >> 8));
     const mamr_lut_entry_t *p = &mamr_lut_entries[index];
