@@ -14,15 +14,12 @@ import pytest
 
 from mamr_host.batch import run_batch
 from mamr_host.robustness import sampling
-from mamr_host.robustness.uncertainty import load_set
 
 OFF = {"align_turn_back_um": 0}
 
 
 def _samples(params: dict[str, int]) -> list:
-    uset = load_set("lab_low_rate_low_roller")
-    exps = sampling.experiments(uset, sampling.draw(uset, 300, seed=3), params)
-    return [exps[3], exps[40]]
+    return sampling.picked("lab_low_rate_low_roller", 300, 3, [3, 40], params)
 
 
 def test_slow_alignments_that_ran_out_of_time_now_park():

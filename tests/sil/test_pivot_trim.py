@@ -9,13 +9,10 @@ import pytest
 
 from mamr_host.batch import run_batch
 from mamr_host.robustness import sampling
-from mamr_host.robustness.uncertainty import load_set
 
 
 def _heavy_samples(params: dict[str, int]) -> list:
-    uset = load_set("lab_heavy")
-    exps = sampling.experiments(uset, sampling.draw(uset, 300, seed=3), params)
-    return [exps[2], exps[16]]
+    return sampling.picked("lab_heavy", 300, 3, [2, 16], params)
 
 
 @pytest.fixture(scope="module")

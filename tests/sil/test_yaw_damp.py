@@ -12,16 +12,13 @@ import pytest
 
 from mamr_host.batch import run_batch
 from mamr_host.robustness import sampling
-from mamr_host.robustness.uncertainty import load_set
 
 ON = {"yaw_damp_bam_s": 1820}  # 10 deg/s, the tuned value (the default is 0 = off)
 OFF = {"yaw_damp_bam_s": 0}
 
 
 def _samples(params: dict[str, int]) -> list:
-    uset = load_set("lab_low_rate_low_roller")
-    exps = sampling.experiments(uset, sampling.draw(uset, 300, seed=3), params)
-    return [exps[25], exps[35]]
+    return sampling.picked("lab_low_rate_low_roller", 300, 3, [25, 35], params)
 
 
 def test_slow_alignments_park_with_the_damper():

@@ -16,7 +16,7 @@ from ..dynamics import MocapParams, RobotParams, get_preset
 from ..dynamics.params import BrakeActuator, DCMotorDrive, ParameterError
 from ..errors import UserError
 from ..scenarios import Goal, Scenario
-from .uncertainty import SetError, UncertaintySet
+from .uncertainty import SetError, UncertaintySet, load_set
 
 SAMPLERS = ("lhs", "sobol", "random")
 #: Goal when a set names none: 7 m ahead on the world x axis (the sweep's default goal).
@@ -141,3 +141,11 @@ def experiments(uset: UncertaintySet, samples: Samples, params: dict[str, int] |
         out.append(Experiment(scenario=sc, robot=robot_for(uset, q), mocap=mocap_for(q),
                               seed=samples.seeds[i]))
     return out
+
+
+def picked(set_name: str, n: int, seed: int, indices, params: dict[str, int] | None = None):
+    """Samples ``indices`` of ``mamr-host robustness SET --samples n --seed seed`` as
+    experiments (firmware ``params`` for each): a run named in a robustness report, again."""
+    uset = load_set(set_name)
+    exps = experiments(uset, draw(uset, n, seed=seed), params)
+    return [exps[i] for i in indices]
