@@ -53,11 +53,22 @@ def render(text: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    path = Path((argv or sys.argv[1:] or [str(DOC)])[0])
-    text = path.read_text(encoding="utf-8")
+    import argparse
+
+    ap = argparse.ArgumentParser(
+        prog="python3 -m mamr_host.robustness.doctables",
+        description="Rewrite the generated tables (uncertainty keys, failure classes, tuning "
+                    "knobs) of docs/robustness.md from the code that defines them.")
+    ap.add_argument("doc", nargs="?", type=Path, default=DOC,
+                    help="the page to rewrite (default: docs/robustness.md)")
+    args = ap.parse_args(argv)
+    try:
+        text = args.doc.read_text(encoding="utf-8")
+    except OSError as exc:
+        ap.error(f"{args.doc}: cannot read it ({exc.strerror})")
     new = render(text)
     if new != text:
-        path.write_text(new, encoding="utf-8")
+        args.doc.write_text(new, encoding="utf-8")
     return 0
 
 
