@@ -44,6 +44,11 @@ def rx_isr_elf(harness: Path, pil_build_dir: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
+def isr_call_elf(harness: Path, pil_build_dir: Path) -> Path:
+    return build_bare("isr_in_call.c", pil_build_dir / "fixtures")
+
+
+@pytest.fixture(scope="session")
 def busy_elf(harness: Path, pil_build_dir: Path) -> Path:
     return build_bare("busy_loop.c", pil_build_dir / "fixtures")
 

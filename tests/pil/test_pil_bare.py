@@ -241,6 +241,27 @@ def test_profiled_function_cycles_are_exact(bare_elf):
     assert calls[0].cycles == calls[1].cycles
 
 
+def test_profiled_calls_count_the_interrupt_handlers_apart(isr_call_elf):
+    # isr_in_call.c: work() is 20,000 cycles of its own; a timer handler of ~200 cycles cuts in
+    # every 1,000 cycles. The call's cycles hold the handlers'; its own cycles do not.
+    with PilBoard(isr_call_elf) as board:
+        board.profile("work")
+        result = board.run_until(200_000)
+        calls = board.calls()
+        pins = board.pin_events()
+    assert result.reason == "halted" or result.state == "done", result
+    assert [c.name for c in calls] == ["work"] * 3
+    for call in calls:
+        handlers = [e for e in pins if e.pin == "B2" and e.level is not None
+                    and call.cycle <= e.cycle < call.cycle + call.cycles]
+        assert 18 <= len(handlers) <= 26                 # ~24 of them fell inside the call
+        # 200 cycles of spinning plus the handler's saves, restores and RETI (~33) each
+        assert 200 * len(handlers) <= call.isr_cycles <= 250 * len(handlers)
+        # the CPU's ~5 cycles of taking each interrupt stay with the call (pil_io.c)
+        assert 20_000 <= call.own_cycles <= 20_012 + 8 * len(handlers)
+        assert call.cycles == call.own_cycles + call.isr_cycles
+
+
 def test_profiling_an_unknown_function_is_refused(bare_elf):
     with booted(bare_elf) as board:
         with pytest.raises(PilError, match="no function uart_get"):

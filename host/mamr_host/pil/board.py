@@ -121,10 +121,17 @@ class PwmEvent:
 @dataclass(frozen=True)
 class FunctionCall:
     """One call of a profiled function: entered at ``cycle``, returned ``cycles`` later
-    (interrupts taken meanwhile included: that is what the firmware's time budget sees)."""
+    (interrupts taken meanwhile included: that is what the firmware's time budget sees), of
+    which ``isr_cycles`` ran interrupt handlers (from their vector to their RETI)."""
     cycle: int
     name: str
     cycles: int
+    isr_cycles: int = 0
+
+    @property
+    def own_cycles(self) -> int:
+        """The call's cycles without the interrupt handlers': what its code costs."""
+        return self.cycles - self.isr_cycles
 
 
 @dataclass(frozen=True)
@@ -465,7 +472,7 @@ class PilBoard:
             self.history.pwm.append(ev)
             self._pwm_unread.append(ev)
         elif kind == "F":
-            call = FunctionCall(cycle, rest[0], int(rest[1]))
+            call = FunctionCall(cycle, rest[0], int(rest[1]), int(rest[2]))
             self.history.calls.append(call)
             self._calls_unread.append(call)
         elif kind == "S" and rest[0] == "reset":

@@ -43,8 +43,9 @@
  *   I <cycle> <aa> E          end (STOP) of a transaction to the emulated device;
  *   I <cycle> <aa> N          address <aa> (7-bit) not acknowledged: no such device on the bus
  *   W <cycle> <register> <value>  PWM register change (OCR0A..OCR2B, TCCR0A/1A/2A), polled
- *   F <cycle> <fn> <cycles>   a profiled function, called at <cycle>, returned <cycles> later
- *                             (sent at the return, so it may follow events stamped later)
+ *   F <cycle> <fn> <cycles> <isr>  a profiled function, called at <cycle>, returned <cycles>
+ *                             later, <isr> of them in interrupt handlers (sent at the return,
+ *                             so it may follow events stamped later)
  *   S <cycle> <done|crashed> <pc hex>  the firmware halted (sleep with interrupts off / crash)
  *   S <cycle> reset <pc hex>  the MCU was reset (watchdog); the run goes on from the vector
  *
@@ -132,6 +133,7 @@ static void reset_hook(avr_io_t *io)
 	pil_uart_after_reset(avr);
 	pil_pwm_after_reset(avr);
 	pil_extint_after_reset(avr);
+	pil_profile_after_reset();
 	if (H.run_target > avr->cycle)
 		avr_cycle_timer_register(avr, H.run_target - avr->cycle, target_timer, NULL);
 }

@@ -93,10 +93,14 @@ typedef struct harness_t {
 	avr_cycle_count_t twi_msg_cycle;
 	int twi_sla_w;          /* the last master byte was SLA+W: fix simavr's status code */
 	unsigned long twi_stretched;
-	/* function profiling: cycles from entry (CALL done) to return, per call */
+	/* function profiling: cycles from entry (CALL done) to return, per call, and how many of
+	 * them went to interrupt handlers (isr_cycles, a running total, at entry) */
 	struct { char name[64]; uint32_t entry; uint32_t ret; uint16_t sp; int active;
-		avr_cycle_count_t start; } prof[MAX_PROFILED];
+		avr_cycle_count_t start; avr_cycle_count_t isr_at_start; } prof[MAX_PROFILED];
 	int nprof;
+	/* the interrupt handler being run, while profiling: from its vector to its RETI */
+	struct { int active; uint32_t ret; uint16_t sp; avr_cycle_count_t start; } isr;
+	avr_cycle_count_t isr_cycles; /* all handlers' cycles so far */
 	int strict_level_int;   /* keep simavr's per-cycle polling of low-level INT0/INT1 */
 	/* run control */
 	avr_io_t reset_watch;   /* our own IO module: simavr calls its reset() on every MCU reset */
@@ -138,6 +142,7 @@ void pil_pwm_after_reset(avr_t *avr);
 void pil_extint_attach(avr_t *avr);
 void pil_extint_after_reset(avr_t *avr);
 void pil_profile_check(avr_t *avr);
+void pil_profile_after_reset(void);
 void pil_cmd_profile(const char *name);
 
 #endif

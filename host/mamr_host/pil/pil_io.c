@@ -93,10 +93,35 @@ static uint16_t avr_sp(const avr_t *avr)
 	return avr->data[0x5D] | (avr->data[0x5E] << 8);
 }
 
-/* After each instruction: a profiled function was entered or returned. An interrupt taken right
- * at the CALL or the RET shifts that edge by the ISR's length: the ISR's cost is in the call. */
+/* The ATmega328P's vector table: 26 vectors of 4 bytes (a JMP each) from address 0. */
+#define PIL_VECTORS_END (26u * 4u)
+
+/* The PC is at an interrupt vector (not the reset vector): simavr has just taken an interrupt,
+ * pushing the return address. Nothing else jumps into the table. */
+static int at_interrupt_vector(const avr_t *avr)
+{
+	return avr->pc >= 4u && avr->pc < PIL_VECTORS_END;
+}
+
+/* After each instruction: an interrupt handler was entered or returned (its cycles, from the
+ * vector to the RETI, are counted apart), then a profiled function was entered or returned.
+ * The handler's edges come first: an interrupt taken right at a function's RET returns to the
+ * caller, where the call's end is seen, in the same check. An interrupt taken right at the CALL
+ * or the RET shifts that edge by the handler's length; the CPU's few cycles of taking an
+ * interrupt (pushing the PC) stay with what it interrupted. Handlers do not nest here (the
+ * firmware's do not re-enable interrupts). */
 void pil_profile_check(avr_t *avr)
 {
+	if (!H.isr.active && at_interrupt_vector(avr)) {
+		uint16_t sp = avr_sp(avr);
+		H.isr.ret = 2u * ((uint32_t)avr->data[sp + 1] << 8 | avr->data[sp + 2]);
+		H.isr.sp = sp;
+		H.isr.start = avr->cycle;
+		H.isr.active = 1;
+	} else if (H.isr.active && avr->pc == H.isr.ret && avr_sp(avr) == H.isr.sp + 2) {
+		H.isr.active = 0;
+		H.isr_cycles += avr->cycle - H.isr.start;
+	}
 	for (int i = 0; i < H.nprof; i++) {
 		typeof(H.prof[0]) *f = &H.prof[i];
 		if (!f->active && avr->pc == f->entry) {
@@ -104,13 +129,23 @@ void pil_profile_check(avr_t *avr)
 			f->ret = 2u * ((uint32_t)avr->data[sp + 1] << 8 | avr->data[sp + 2]);
 			f->sp = sp;
 			f->start = avr->cycle;
+			f->isr_at_start = H.isr_cycles;
 			f->active = 1;
 		} else if (f->active && avr->pc == f->ret && avr_sp(avr) == f->sp + 2) {
 			f->active = 0;
-			pil_event('F', "%" PRIu64 " %s %" PRIu64, (uint64_t)f->start, f->name,
-					(uint64_t)(avr->cycle - f->start));
+			pil_event('F', "%" PRIu64 " %s %" PRIu64 " %" PRIu64, (uint64_t)f->start, f->name,
+					(uint64_t)(avr->cycle - f->start),
+					(uint64_t)(H.isr_cycles - f->isr_at_start));
 		}
 	}
+}
+
+/* A reset abandons the handler and the calls being run. */
+void pil_profile_after_reset(void)
+{
+	H.isr.active = 0;
+	for (int i = 0; i < H.nprof; i++)
+		H.prof[i].active = 0;
 }
 
 /* PROFILE <function>: time every later call of a function (by ELF symbol). */
