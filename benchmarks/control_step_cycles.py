@@ -7,15 +7,18 @@ The closed loop of ``mamr-host sim --engine pil`` runs the offline AVR image; th
 every call of a few ELF symbols that the firmware keeps out of line for this purpose
 (firmware/src/main.cpp, firmware/lib/mamr_core/mamr_lut.c):
 
-* ``mamr_lut_eval``: the fuzzy lookup alone;
+* ``mamr_lut_eval``: the fuzzy lookup alone, its own cycles (the interrupt handlers that cut
+  into it counted apart: the step runs ahead while the frame's last bytes arrive, so their
+  receive interrupts land in it about half the time);
 * control step: the ``mamr_fw_rx`` call that ran the step (the chunk holding the POSE frame's
   last byte: COBS, CRC check, dispatch, errors, rate, lookup, Algorithm 1, sequence, telemetry
   snapshot; identified by the ``mamr_fw_step_done`` call that follows it) plus the next
   ``mamr_fw_tx`` call (TELEMETRY encoded: pack, CRC, COBS; the HAL then moves the bytes from
   the core's frame buffer into the UART ring, outside the call);
 * ``rx per byte``: the other ``mamr_fw_rx`` calls of the frame (one byte each at 250 kBd);
-  the default build works ahead in two of them (MAMR_CORE_WORK_AHEAD: the tracker's update, then
-  the whole step on a copy of the controller, taken at the frame's end), so
+  the default build works ahead in two of them (MAMR_CORE_WORK_AHEAD: the step's head, the
+  tracker, on a copy of the controller, then the rest of the step up to the brakes on it,
+  taken at the frame's end), so
 * CPU a pose: every ``mamr_fw_rx`` call since the previous step's plus this step's
   ``mamr_fw_tx`` call, what a pose costs wherever its work runs;
 * pose-frame end byte -> brake pin change (cycles; frames that changed a brake).
@@ -68,7 +71,7 @@ def step_cycles(calls) -> dict[str, list[int]]:
         previous = i
     other_rx = [c.cycles for k, c in enumerate(rx) if k not in step_rx_ids]
     return {"step": step_total, "step_rx": step_rx, "step_tx": step_tx, "pose_cpu": pose_cpu,
-            "rx_other": other_rx, "lut": [c.cycles for c in calls if c.name == LUT]}
+            "rx_other": other_rx, "lut": [c.own_cycles for c in calls if c.name == LUT]}
 
 
 def _profiled_pil_engine(elf, kept: list):

@@ -292,13 +292,16 @@ def markdown(r: dict, command: str) -> str:
             "validation, rate, the lookup, Algorithm 1, TELEMETRY snapshot) plus the next "
             "`mamr_fw_tx` call (TELEMETRY packed, CRC, COBS; the HAL then copies it from the "
             "core's frame buffer into the UART ring, outside the call); interrupts "
-            "landing inside them are counted, as the firmware pays for them. The default "
-            "build works ahead (`MAMR_CORE_WORK_AHEAD`, docs/hardware.md): the heading "
-            "tracker's update (and a copy of the controller) runs in the rx call of the byte "
-            "that completes the POSE's valid flag (protocol 5 sends capture time, yaw and valid "
-            "before x and y: at least 11 bytes before its end), and the whole step up to the "
-            "brakes, on that copy, in the rx call of the body's last byte (three byte-times "
-            "before the end), taken at the frame's end if nothing it read changed. Both are "
+            "landing inside them are counted, as the firmware pays for them (but for "
+            "`mamr_lut_eval`, timed by its own cycles: the handlers that cut into it apart). "
+            "The default build works ahead (`MAMR_CORE_WORK_AHEAD`, docs/hardware.md): a copy "
+            "of the controller is made and the step's head (the stream-timeout test, the time "
+            "checks, the heading tracker) runs on it in the rx call of the byte that completes "
+            "the POSE's valid flag (protocol 5 sends capture time, yaw and valid before x and "
+            "y: at least 11 bytes before its end), and the rest of the step up to the brakes, "
+            "on that copy, in the rx call of the body's last byte (three byte-times before the "
+            "end); the frame's end takes it, before the dispatch, if nothing it read changed. "
+            "Both are "
             "counted in the other rx calls, not in the step: the CPU a pose costs is the step "
             "plus its other rx calls (the row \"CPU a pose\"). The reply is "
             "mostly TELEMETRY_COMPACT (26 B body), the full TELEMETRY (45 B) when its tail "
@@ -326,7 +329,8 @@ def markdown(r: dict, command: str) -> str:
             row("other `mamr_fw_rx` calls (a byte each)", sc.get("rx_byte_cycles")),
             row("CPU a pose: every `mamr_fw_rx` call since the previous step + its TELEMETRY "
                 "encode", sc.get("pose_cpu_cycles")),
-            row("`mamr_lut_eval` in the image", sc.get("lut_eval_cycles")),
+            row("`mamr_lut_eval` in the image (its own cycles, interrupts apart)",
+                sc.get("lut_eval_cycles")),
             row("control step (compute_us)", sc["compute_us"], True),
             row("control step in cycles (compute_us x 16)", sc["compute_cycles"]),
             row("POSE end byte -> brake pin", sc["pose_end_to_brake_pin_cycles"]),

@@ -4,14 +4,14 @@
 #include "mamr_hal.h"
 #include "mamr_pins.h"
 
-static uint8_t g_brake_on[2];       // last applied state
+static uint8_t g_brake_on;           // bit i: brake i + 1 applied (the pins' last state)
+static uint8_t g_brake_held;         // bit i: brake i + 1 already dropped to the hold duty
 static uint32_t g_brake_since_ms[2]; // when it engaged
-static uint8_t g_brake_held[2];      // 1 = already dropped to the hold duty
 
 void mamr_hal_safe_pins(void)
 {
     mamr_pins_init();
-    g_brake_on[0] = g_brake_on[1] = 0;
+    g_brake_on = 0;
 }
 
 void mamr_hal_emergency_halt(void)
@@ -20,41 +20,38 @@ void mamr_hal_emergency_halt(void)
 #if MAMR_DRIVE_HBRIDGE
     mamr_pins_hbridge(false, 0);
 #endif
-    mamr_pins_brake(0, 255);
-    mamr_pins_brake(1, 255);
-    for (uint8_t i = 0; i < 2; i++) {
-        g_brake_on[i] = 1; // what the pins are now: on, at full current
-        g_brake_held[i] = 1;
-    }
+    mamr_pins_brakes_full(3u, 3u);
+    g_brake_on = 3u; // what the pins are now: on, at full current
+    g_brake_held = 3u;
 }
 
-// One brake: full current to pull the plunger in, then a lower PWM that still holds it, so
-// the solenoid does not overheat during long ALIGN phases.
-static void brake_apply(uint8_t i, uint8_t on, uint32_t now_ms)
-{
-    if (!on) {
-        if (g_brake_on[i]) {
-            mamr_pins_brake(i, 0);
-        }
-        g_brake_on[i] = 0;
-        return;
-    }
-    if (!g_brake_on[i]) {
-        g_brake_on[i] = 1;
-        g_brake_held[i] = 0;
-        g_brake_since_ms[i] = now_ms;
-        mamr_pins_brake(i, 255);
-    } else if (!g_brake_held[i] && MAMR_BRAKE_HOLD_DUTY < 255 &&
-               (uint32_t)(now_ms - g_brake_since_ms[i]) >= MAMR_BRAKE_PULLIN_MS) {
-        g_brake_held[i] = 1;
-        mamr_pins_brake(i, MAMR_BRAKE_HOLD_DUTY);
-    }
-}
-
+// Full current to pull a plunger in, then a lower PWM that still holds it, so the solenoid does
+// not overheat during long ALIGN phases. The pins of the brakes that engage or release switch
+// first, both in one write, and the bookkeeping follows: this runs in the control step's hook,
+// between a pose frame's end and the brake pin (docs/hardware.md).
 void mamr_hal_brakes(uint8_t brake1, uint8_t brake2, uint32_t now_ms)
 {
-    brake_apply(0, brake1, now_ms);
-    brake_apply(1, brake2, now_ms);
+    uint8_t on = (uint8_t)((brake1 ? 1u : 0u) | (brake2 ? 2u : 0u));
+    uint8_t changed = (uint8_t)(on ^ g_brake_on);
+    if (changed) {
+        mamr_pins_brakes_full(changed, on);
+        g_brake_on = on;
+        g_brake_held &= (uint8_t)~changed;
+        if (changed & 1u) {
+            g_brake_since_ms[0] = now_ms;
+        }
+        if (changed & 2u) {
+            g_brake_since_ms[1] = now_ms;
+        }
+    }
+    uint8_t pulling = (uint8_t)(on & ~g_brake_held); // on at full current
+    for (uint8_t i = 0; MAMR_BRAKE_HOLD_DUTY < 255 && pulling && i < 2; i++) {
+        if (((pulling >> i) & 1u) &&
+            (uint32_t)(now_ms - g_brake_since_ms[i]) >= MAMR_BRAKE_PULLIN_MS) {
+            g_brake_held |= (uint8_t)(1u << i);
+            mamr_pins_brake(i, MAMR_BRAKE_HOLD_DUTY);
+        }
+    }
 }
 
 // LED patterns: 8 slots of 125 ms per second, bit i = LED on in slot i (docs/hardware.md).

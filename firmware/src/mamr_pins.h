@@ -65,6 +65,19 @@ static inline void mamr_pins_brake(uint8_t i, uint8_t duty)
     TCCR0A |= com;
 }
 
+// Both brakes at once, for those in `changed` (bit 0 = brake 1, bit 1 = brake 2): fully on where
+// `on` has the bit, off where not; the others keep their pin and PWM. One write of each
+// register, so a decision that swaps the brakes switches both in the same cycles.
+static inline void mamr_pins_brakes_full(uint8_t changed, uint8_t on)
+{
+    static_assert(PD5 == 5 && PD6 == 6 && COM0B1 == 5 && COM0A1 == 7,
+                  "brake i's port bit is 5 + i, its COM bit 5 (brake 1) or 7 (brake 2)");
+    uint8_t com = (uint8_t)(((changed & 1u) << 5) | ((changed & 2u) << 6));
+    uint8_t bits = (uint8_t)((changed & 3u) << 5);
+    TCCR0A &= (uint8_t)~com; // back to plain port pins
+    PORTD = (uint8_t)((PORTD & (uint8_t)~bits) | ((uint8_t)(on << 5) & bits));
+}
+
 // H-bridge: direction on D4 (HIGH = reverse), PWM duty 0..255 on D3 (OC2B).
 static inline void mamr_pins_hbridge(bool reverse, uint8_t duty)
 {

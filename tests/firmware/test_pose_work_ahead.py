@@ -1,6 +1,6 @@
-"""The core's work ahead on a POSE (MAMR_CORE_WORK_AHEAD: the heading tracker's update computed
-while the rest of the frame arrives, x and y included since protocol 5, kept in a memo keyed by
-its inputs) changes when the work is done, never what comes out: the core built with it and
+"""The core's work ahead on a POSE (MAMR_CORE_WORK_AHEAD: the step's head, the heading tracker,
+run on a copy of the controller while x and y arrive, the rest once they are in, taken at the
+frame's end) changes when the work is done, never what comes out: the core built with it and
 without it answer the same byte stream with the same bytes and the same outputs, however the
 stream is cut into calls. And TELEMETRY_COMPACT loses nothing: completed by the host's reader,
 the default build's replies are, field for field, the full ones of a build that sends the full
@@ -12,6 +12,7 @@ import random
 
 import pytest
 
+from mamr_codegen import protocol as definition
 from mamr_host import protocol as proto
 from mamr_host.firmware_build import build_core_library
 from mamr_host.sil.hostcore import HostCore
@@ -34,8 +35,8 @@ def full_every_step(tmp_path_factory):
 def _stream(seed: int) -> list[tuple[bytes, int]]:
     """(bytes, HAL time of their arrival) of a driven run that exercises the tracker's every
     path: steady 10 ms poses with noise, yaw jumps (the wide gain), gaps past 65 ms and past
-    the tracker's 0.5 s, a stale stream (pose timeout), invalid poses, a GET_PARAM and a torn
-    frame between poses. Cut into random pieces, the
+    the tracker's 0.5 s, a stale stream (pose timeout), invalid poses, positions out of range,
+    timestamps that do not increase, a GET_PARAM and a torn frame between poses. Cut into random pieces, the
     stream also meets a halting fault or a pose timeout between two pieces of a frame."""
     rng = random.Random(seed)
     send = FrameSender(first=1)
@@ -51,7 +52,11 @@ def _stream(seed: int) -> list[tuple[bytes, int]]:
         if i == 400:
             now += 400_000  # longer than the pose timeout: SAFE, a stale stream
         valid = 0 if rng.random() < 0.02 else 1
-        frame = send.frame("POSE", t_us=t & 0xFFFFFFFF, x_um=x, y_um=y, yaw_bam=yaw, valid=valid)
+        # refused on what arrives last (the position out of range: the step's head has run on
+        # the copy by then) or on what arrives first (a timestamp that does not increase)
+        fx = x if rng.random() > 0.02 else rng.choice([1, -1]) * (definition.POSE_LIMIT_UM + 1)
+        ft = t if rng.random() > 0.02 else t - gap
+        frame = send.frame("POSE", t_us=ft & 0xFFFFFFFF, x_um=fx, y_um=y, yaw_bam=yaw, valid=valid)
         if rng.random() < 0.03:
             out.append((frame[: rng.randrange(1, len(frame) - 1)], now))  # torn, then resent
         if rng.random() < 0.02:

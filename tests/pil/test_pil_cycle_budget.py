@@ -122,13 +122,27 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  off): pose->brake max 2,320 / 1,991, rx call 5,445 / 5,800, inside the
 #                  budgets. Switched on (1820) it is 2,665 / 2,193 and 5,722 / 6,078: over them
 #                  (docs/controller.md, "Yaw damper"), one reason it is off by default.
-#   lut:      mamr_lut_eval, one call (max; interrupts landing inside it included)
-#   lut_mean: mamr_lut_eval, mean over the run (the issue's target: <= 400)
+#   then issue 19 (this tree): the step split into a head (stream-timeout test, time checks,
+#                  tracker) run on the copy at the valid byte and the rest at the body's last
+#                  byte (the tracker's memo is gone: the head replaces it), the step taken at
+#                  the frame's end before the time poll and the dispatch, the brake pins of
+#                  both brakes switched in one write before the hold bookkeeping, and the
+#                  loop's housekeeping held back (1 ms at most) while a step waits for its
+#                  frame's end. The lookup is timed by its own cycles now (the PIL profiler
+#                  counts interrupt handlers apart): the work ahead runs while the CRC bytes
+#                  arrive, so their receive interrupts land in it half the time (with them,
+#                  max 565, mean 443). Over this test's runs, max (mean): lookup 397 (390) /
+#                  389; rx call 4,724 (2,656) / 5,084 (2,111); rx + tx 6,283 / 6,667;
+#                  pose->brake 1,388 (1,222) / 975 (from 2,317 / 1,845). CPU a pose 11,798
+#                  mean (12,366 before). Flash 23,884 B, RAM 874 B. Budgets: these maxima +
+#                  ~3 %: lut 410, step_rx 5,240, step 6,870, brake 1,430.
+#   lut:      mamr_lut_eval, one call, its own cycles (max; interrupt handlers apart)
+#   lut_mean: mamr_lut_eval, its own cycles, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 515, "lut_mean": 400, "step_rx": 5_900, "step": 7_590, "brake": 2_400},
+    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 5_240, "step": 6_870, "brake": 1_430},
 }
 
 

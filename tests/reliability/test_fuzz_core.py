@@ -85,8 +85,8 @@ MUTANTS = {
         "mamr_ctrl.c", "    c->drive_mN = 0;\n    c->brake1 = 0;\n    c->brake2 = 0;\n}",
         "    c->drive_mN = 0;\n}"),
     "timestamps_not_monotonic": (
-        "mamr_ctrl.c", "return !c->have_pose || (int32_t)(pose->t_us - c->last_t_us) > 0;",
-        "(void)c; return 1;"),
+        "mamr_ctrl.c", "if (valid != 1 || (c->have_pose && (int32_t)(t_us - c->last_t_us) <= 0)) {",
+        "if (valid != 1) {"),
     "pivot_trim_without_a_brake": (
         "mamr_ctrl.c", "!c->anchor_valid || !(c->brake1 || c->brake2)) {", "!c->anchor_valid) {"),
     "stop_ignored": (

@@ -178,35 +178,19 @@ static mamr_ctrl_t *spec_ctrl(mamr_core_t *self)
 }
 #endif
 
-/* mamr_ctrl_pose for this frame (its body unpacked into *pose): the step run ahead when it read
- * what the step would read now (the controller unchanged since its copy, the same
- * stream-timeout decision; the parameters change only by frames, and none came between), its
- * HAL time stamp made the frame end's; else run now. The brakes switch the moment the step is
- * decided: before the pose is unpacked and the copy goes back. */
+/* mamr_ctrl_pose for this frame (its body unpacked into *pose): the step run ahead when
+ * pose_end_in took it, else run now. The brakes switch the moment the step is decided: before
+ * the pose is unpacked. */
 static uint8_t pose_step(mamr_core_t *self, const uint8_t *body, mamr_msg_pose_t *pose,
                          uint32_t now_us)
 {
 #if MAMR_CORE_WORK_AHEAD
-    mamr_core_spec_t *s = &self->spec;
-    if ((s->state == MAMR_CORE_SPEC_ACCEPTED || s->state == MAMR_CORE_SPEC_REFUSED) &&
-        s->gen == self->ctrl_gen &&
-        s->stale == mamr_ctrl_stream_stale(self->ctrl, &self->params, now_us)) {
-        uint8_t accepted = s->state == MAMR_CORE_SPEC_ACCEPTED;
-        mamr_ctrl_t *c = spec_ctrl(self);
-        s->state = MAMR_CORE_SPEC_NONE;
-        if (accepted) {
-            c->last_rx_us = now_us;
-            if (self->on_outputs) {
-                mamr_outputs_t out;
-                outputs_of(c, &out);
-                self->on_outputs(&out);
-            }
-        }
-        self->ctrl = c; /* the step's result is the controller now: no copy back */
+    uint8_t state = self->spec.state;
+    self->spec.state = MAMR_CORE_SPEC_NONE;
+    if (state == MAMR_CORE_SPEC_TAKEN || state == MAMR_CORE_SPEC_TAKEN_REFUSED) {
         mamr_msg_pose_unpack(pose, body);
-        return accepted;
+        return state == MAMR_CORE_SPEC_TAKEN;
     }
-    s->state = MAMR_CORE_SPEC_NONE;
 #endif
     mamr_msg_pose_unpack(pose, body);
     uint8_t accepted = mamr_ctrl_pose(self->ctrl, &self->params, pose, now_us);
@@ -353,8 +337,8 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
 
 /* Work ahead on a POSE while the rest of its frame arrives (MAMR_CORE_WORK_AHEAD, mamr_core.h):
  * protocol 5 sends the capture time, yaw and valid flag first, so x, y, CRC and delimiter (at
- * least eleven byte-times) are still on the wire when the tracker's update runs; the whole
- * step follows once the body is in. */
+ * least eleven byte-times) are still on the wire when the step's head runs on a copy of the
+ * controller; the rest follows once the body is in, and the frame's end takes the result. */
 
 #if MAMR_CORE_WORK_AHEAD
 /* Decoded length of a POSE frame once its capture time, yaw and valid flag are in. */
@@ -365,34 +349,36 @@ MAMR_STATIC_ASSERT(MAMR_POSE_T_US_OFS + 4u <= MAMR_POSE_VALID_OFS &&
                        MAMR_POSE_VALID_OFS + 1u <= MAMR_POSE_Y_UM_OFS,
                    pose_time_yaw_and_valid_arrive_before_the_position);
 
-/* A POSE frame's capture time, yaw and valid flag are in: work ahead on the heading tracker,
- * so that less is left between the frame's end and the brakes (an invalid pose runs no step:
- * nothing to prepare). Exact: the step takes the result only if its inputs are the same then
- * (mamr_ctrl_pose_prepare). */
-static MAMR_NOINLINE void pose_yaw_in(mamr_core_t *self)
+/* A POSE frame's capture time, yaw and valid flag are in: copy the controller and run the
+ * step's head on the copy (mamr_ctrl_pose_head: the tracker), with eleven byte-times to spare,
+ * and take the stream-timeout test for it (pose_end_in takes the step only if the test reads
+ * the same at the frame's end). An invalid pose runs no step: nothing to work on. Not in
+ * EXCITE (its step applies the host's command, which frames may change). */
+static MAMR_NOINLINE void pose_yaw_in(mamr_core_t *self, uint32_t now_us)
 {
     const uint8_t *body = self->rx.buf + MAMR_FRAME_HEADER_LEN;
-    if (body[MAMR_POSE_VALID_OFS] != 1u) {
+    if (body[MAMR_POSE_VALID_OFS] != 1u || self->ctrl->mode == MAMR_MODE_EXCITE) {
         return;
     }
-    mamr_ctrl_pose_prepare(self->ctrl, &self->params, mamr_get_u32le(body + MAMR_POSE_T_US_OFS),
-                           mamr_get_u16le(body + MAMR_POSE_YAW_BAM_OFS));
-    /* The copy for the step to run ahead once the body is in (pose_body_in): made now, with
-     * eleven byte-times to spare, not then, with three. Not in EXCITE (its step applies the
-     * host's command, which frames may change). */
-    if (self->ctrl->mode != MAMR_MODE_EXCITE) {
-        mamr_core_spec_t *s = &self->spec;
-        *spec_ctrl(self) = *self->ctrl;
-        s->gen = self->ctrl_gen;
-        s->state = MAMR_CORE_SPEC_COPIED;
-    }
+    mamr_core_spec_t *s = &self->spec;
+    mamr_ctrl_t *c = spec_ctrl(self);
+    *c = *self->ctrl;
+    s->gen = self->ctrl_gen;
+    s->stale = mamr_ctrl_stream_stale(c, &self->params, now_us);
+    s->pose.t_us = mamr_get_u32le(body + MAMR_POSE_T_US_OFS);
+    s->pose.yaw_bam = mamr_get_u16le(body + MAMR_POSE_YAW_BAM_OFS);
+    s->pose.valid = 1u;
+    s->state = mamr_ctrl_pose_head(c, &self->params, s->pose.t_us, s->pose.yaw_bam, 1u, s->stale)
+                   ? MAMR_CORE_SPEC_HEAD
+                   : MAMR_CORE_SPEC_REFUSED;
 }
 
 /* Decoded length of a POSE frame once its body is in (the CRC's two bytes to come). */
 #define POSE_BODY_IN_LEN (MAMR_FRAME_HEADER_LEN + MAMR_MSG_POSE_LEN)
 
-/* A POSE frame's body is in: run its step on the copy pose_yaw_in made, if the controller has
- * not changed since (pose_step takes the result at the frame's end if it still has not). */
+/* A POSE frame's body is in: run the rest of its step on the copy, if the controller has not
+ * changed since it was made. A position out of range, which mamr_ctrl_pose refuses before the
+ * head, leaves nothing to take: the step runs at the frame's end. */
 static MAMR_NOINLINE void pose_body_in(mamr_core_t *self, uint32_t now_us)
 {
     mamr_core_spec_t *s = &self->spec;
@@ -400,13 +386,51 @@ static MAMR_NOINLINE void pose_body_in(mamr_core_t *self, uint32_t now_us)
         s->state = MAMR_CORE_SPEC_NONE;
         return;
     }
-    mamr_msg_pose_t pose;
-    mamr_msg_pose_unpack(&pose, self->rx.buf + MAMR_FRAME_HEADER_LEN);
-    mamr_ctrl_t *c = spec_ctrl(self);
-    s->stale = mamr_ctrl_stream_stale(c, &self->params, now_us);
-    s->state = mamr_ctrl_pose_decided(c, &self->params, &pose, now_us, s->stale)
+    const uint8_t *body = self->rx.buf + MAMR_FRAME_HEADER_LEN;
+    s->pose.x_um = (int32_t)mamr_get_u32le(body + MAMR_POSE_X_UM_OFS);
+    s->pose.y_um = (int32_t)mamr_get_u32le(body + MAMR_POSE_Y_UM_OFS);
+    s->state = mamr_ctrl_pose_rest(spec_ctrl(self), &self->params, &s->pose, now_us)
                    ? MAMR_CORE_SPEC_ACCEPTED
-                   : MAMR_CORE_SPEC_REFUSED;
+                   : MAMR_CORE_SPEC_NONE;
+}
+
+/* Decoded length of a whole POSE frame (the one dispatch takes). */
+#define POSE_END_IN_LEN (POSE_BODY_IN_LEN + MAMR_FRAME_CRC_LEN)
+
+/* A POSE frame ended (CRC good) with its step run ahead: take it, before the time poll and the
+ * dispatch, if they would have run the same step (the same function of the same values): the
+ * frame has a POSE's length (dispatch runs on_pose, whose step would run now), nothing bumped
+ * ctrl_gen since the copy, poll_ctrl changes nothing (not late, or not driving) and the
+ * stream-timeout test reads what the step was given (the parameters change only by frames,
+ * and none came between). Then the brakes switch now, the step's HAL time stamp is made now's
+ * and the copy becomes the controller (a pointer, no copy back); pose_step only unpacks the
+ * pose. Taken or not, the time poll that follows finds nothing to do that it would not have. */
+static MAMR_NOINLINE void pose_end_in(mamr_core_t *self, uint32_t now_us)
+{
+    mamr_core_spec_t *s = &self->spec;
+    uint8_t state = s->state;
+    if ((state != MAMR_CORE_SPEC_ACCEPTED && state != MAMR_CORE_SPEC_REFUSED) ||
+        s->gen != self->ctrl_gen || self->rx.len != POSE_END_IN_LEN) {
+        return;
+    }
+    const mamr_ctrl_t *live = self->ctrl;
+    uint8_t late = mamr_ctrl_stream_late(live, &self->params, now_us);
+    if ((late && mamr_ctrl_driving(live)) || (uint8_t)(late && live->have_pose) != s->stale) {
+        return; /* SAFE by the poll, or a stale test that reads otherwise: the step runs now */
+    }
+    mamr_ctrl_t *c = spec_ctrl(self);
+    if (state == MAMR_CORE_SPEC_ACCEPTED) {
+        c->last_rx_us = now_us;
+        if (self->on_outputs) {
+            mamr_outputs_t out;
+            outputs_of(c, &out);
+            self->on_outputs(&out);
+        }
+        s->state = MAMR_CORE_SPEC_TAKEN;
+    } else {
+        s->state = MAMR_CORE_SPEC_TAKEN_REFUSED; /* as the refusal left it (stale: forgotten) */
+    }
+    self->ctrl = c;
 }
 #endif
 
@@ -428,10 +452,11 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
         if (event == MAMR_FRAME_NONE) {
 #if MAMR_CORE_WORK_AHEAD
             if (self->rx.buf[0] == MAMR_MSG_POSE) {
-                if (self->rx.len == POSE_YAW_IN_LEN && !self->ctrl_memo.est.valid) {
-                    pose_yaw_in(self);
+                /* once each (a COBS code byte leaves the length as it was) */
+                if (self->rx.len == POSE_YAW_IN_LEN && self->spec.state == MAMR_CORE_SPEC_NONE) {
+                    pose_yaw_in(self, now_us);
                 } else if (self->rx.len == POSE_BODY_IN_LEN &&
-                           self->spec.state == MAMR_CORE_SPEC_COPIED) {
+                           self->spec.state == MAMR_CORE_SPEC_HEAD) {
                     pose_body_in(self, now_us);
                 }
             }
@@ -443,6 +468,11 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
             /* Time first, so a frame that arrives after a silent gap still finds the robot
              * SAFE even if the HAL never polled in between. Once per frame, not per call: a
              * byte that completes nothing changes no state, and the HAL polls every loop. */
+#if MAMR_CORE_WORK_AHEAD
+            if (self->rx.buf[0] == MAMR_MSG_POSE) {
+                pose_end_in(self, now_us);
+            }
+#endif
             poll_ctrl(self, now_us);
             self->frames++;
             dispatch(self, self->rx.buf,
@@ -459,9 +489,8 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
         default:
             break;
         }
-        /* work ahead is for the frame that just ended only */
-        self->ctrl_memo.est.valid = 0;
 #if MAMR_CORE_WORK_AHEAD
+        /* work ahead is for the frame that just ended only */
         self->spec.state = MAMR_CORE_SPEC_NONE;
 #endif
     }
@@ -646,6 +675,16 @@ uint16_t mamr_core_steps(const mamr_core_t *self)
 uint16_t mamr_core_frames(const mamr_core_t *self)
 {
     return self->frames;
+}
+
+uint8_t mamr_core_step_waiting(const mamr_core_t *self)
+{
+#if MAMR_CORE_WORK_AHEAD
+    return self->spec.state == MAMR_CORE_SPEC_ACCEPTED;
+#else
+    (void)self;
+    return 0;
+#endif
 }
 
 uint8_t mamr_core_eeprom_dirty(const mamr_core_t *self)

@@ -100,18 +100,21 @@ typedef struct {
 #define MAMR_CORE_WORK_AHEAD 1
 #endif
 
-/* A POSE's control step run ahead on a copy of the controller (made once the capture time, yaw
- * and valid flag are in) the moment the frame's body is in (CRC and delimiter, three
- * byte-times, still on the wire), taken at the frame's end only if what it read is still the
- * same then: the same function of the same values. */
+/* A POSE's control step run ahead on a copy of the controller: its head (mamr_ctrl_pose_head)
+ * once the capture time, yaw and valid flag are in, the rest the moment the frame's body is in
+ * (CRC and delimiter, three byte-times, still on the wire), taken at the frame's end only if
+ * what it read is still the same then: the same function of the same values. */
 #define MAMR_CORE_SPEC_NONE 0u     /* nothing run ahead for the frame being received */
-#define MAMR_CORE_SPEC_COPIED 1u   /* the controller copied (time, yaw and valid in), not run */
-#define MAMR_CORE_SPEC_ACCEPTED 2u /* run: the pose was accepted, ctrl holds the step's result */
-#define MAMR_CORE_SPEC_REFUSED 3u  /* run: the pose was refused (ctrl as mamr_ctrl_pose left it) */
+#define MAMR_CORE_SPEC_HEAD 1u     /* the controller copied and the head run on the copy */
+#define MAMR_CORE_SPEC_ACCEPTED 2u /* the rest run: accepted, the copy holds the step's result */
+#define MAMR_CORE_SPEC_REFUSED 3u  /* the head refused it (the copy as mamr_ctrl_pose leaves it) */
+#define MAMR_CORE_SPEC_TAKEN 4u    /* accepted and taken at the frame's end, before the dispatch */
+#define MAMR_CORE_SPEC_TAKEN_REFUSED 5u /* refused, and that taken at the frame's end */
 typedef struct {
     uint8_t state;      /* MAMR_CORE_SPEC_*; the copy is the core's other ctrl_buf */
     uint8_t gen;        /* the core's ctrl_gen when the controller was copied */
-    uint8_t stale;      /* mamr_ctrl_stream_stale at the time it ran */
+    uint8_t stale;      /* mamr_ctrl_stream_stale when the copy was made (the step's) */
+    mamr_msg_pose_t pose; /* the frame's pose, filled as its fields arrive */
 } mamr_core_spec_t;
 
 /* Faults that halt the robot and refuse START until CLEAR_FAULTS. */
@@ -208,6 +211,11 @@ uint16_t mamr_core_steps(const mamr_core_t *self);
 /* CRC-valid frames handled so far (wraps): the HAL compares it around mamr_core_rx to know
  * whether a command may have changed the outputs. */
 uint16_t mamr_core_frames(const mamr_core_t *self);
+
+/* 1 while a POSE frame's step has run ahead and waits for the frame's end (its CRC and
+ * delimiter, three byte-times): the HAL may hold back work that would delay that end's call
+ * (and the brakes). Always 0 without MAMR_CORE_WORK_AHEAD. */
+uint8_t mamr_core_step_waiting(const mamr_core_t *self);
 
 /* 1 after SAVE_PARAMS until the HAL has taken the image. */
 uint8_t mamr_core_eeprom_dirty(const mamr_core_t *self);

@@ -94,10 +94,14 @@ void mamr_ctrl_excite(mamr_ctrl_t *c, uint32_t now_us)
     }
 }
 
+uint8_t mamr_ctrl_stream_late(const mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
+{
+    return (uint32_t)(now_us - c->last_rx_us) > ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
+}
+
 void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
 {
-    uint32_t timeout_us = ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
-    if (mamr_ctrl_driving(c) && (uint32_t)(now_us - c->last_rx_us) > timeout_us) {
+    if (mamr_ctrl_driving(c) && mamr_ctrl_stream_late(c, p, now_us)) {
         c->mode = MAMR_MODE_SAFE;
         outputs_halt(c);
         c->halt_reason = MAMR_HALT_REASON_NONE;
@@ -235,9 +239,8 @@ int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_
 /* The paper's frame change: rotate the world by -beta about the goal so that parking at
  * heading beta becomes parking along the x' axis with theta_d' = 0. */
 static void goal_errors_rotated(const mamr_params_t *p, int16_t cb, int16_t sb, int32_t x_um,
-                                int32_t y_um, uint16_t yaw_bam, mamr_ctrl_errors_t *err)
+                                int32_t y_um, mamr_ctrl_errors_t *err)
 {
-    uint16_t beta = (uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM];
     int32_t dx = x_um - p->v[MAMR_PARAM_GOAL_X_UM]; /* |d| <= 2e8 < 2^30 */
     int32_t dy = y_um - p->v[MAMR_PARAM_GOAL_Y_UM];
     int32_t xg, yg;
@@ -252,14 +255,14 @@ static void goal_errors_rotated(const mamr_params_t *p, int16_t cb, int16_t sb, 
     }
     err->e_x_um = -xg;
     err->e_y_um = -yg;
-    err->e_theta_bam = mamr_bam_diff(beta, yaw_bam);
 }
 
 void mamr_ctrl_goal_errors(const mamr_params_t *p, int32_t x_um, int32_t y_um, uint16_t yaw_bam,
                            mamr_ctrl_errors_t *err)
 {
     uint16_t beta = (uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM];
-    goal_errors_rotated(p, mamr_cos_q14(beta), mamr_sin_q14(beta), x_um, y_um, yaw_bam, err);
+    goal_errors_rotated(p, mamr_cos_q14(beta), mamr_sin_q14(beta), x_um, y_um, err);
+    err->e_theta_bam = mamr_bam_diff(beta, yaw_bam);
 }
 
 void mamr_ctrl_refresh_goal(mamr_ctrl_t *c, const mamr_params_t *p)
@@ -273,17 +276,11 @@ void mamr_ctrl_refresh_goal(mamr_ctrl_t *c, const mamr_params_t *p)
     }
 }
 
-/* Accept only tracked, in-range poses whose timestamp increases while the stream is fresh. */
-static uint8_t pose_acceptable(const mamr_ctrl_t *c, const mamr_msg_pose_t *pose)
+/* A position inside the pose limit (the rest of the acceptance is the head's). */
+static uint8_t pose_in_range(const mamr_msg_pose_t *pose)
 {
-    if (pose->valid != 1) {
-        return 0;
-    }
-    if (pose->x_um < -MAMR_POSE_LIMIT_UM || pose->x_um > MAMR_POSE_LIMIT_UM ||
-        pose->y_um < -MAMR_POSE_LIMIT_UM || pose->y_um > MAMR_POSE_LIMIT_UM) {
-        return 0;
-    }
-    return !c->have_pose || (int32_t)(pose->t_us - c->last_t_us) > 0;
+    return pose->x_um >= -MAMR_POSE_LIMIT_UM && pose->x_um <= MAMR_POSE_LIMIT_UM &&
+           pose->y_um >= -MAMR_POSE_LIMIT_UM && pose->y_um <= MAMR_POSE_LIMIT_UM;
 }
 
 /* Track how long y and theta have stayed inside their bands; true once for dwell_ms. Timed on
@@ -468,13 +465,6 @@ static int16_t est_coast_q8(const mamr_ctrl_t *c, const mamr_params_t *p)
                          ? p->v[MAMR_PARAM_EST_COAST_Q8] : 256);
 }
 
-/* True if two tracker states are the same, field by field. */
-static uint8_t est_same(const mamr_est_t *a, const mamr_est_t *b)
-{
-    return a->heading_q16 == b->heading_q16 && a->rate_q8 == b->rate_q8 &&
-           a->primed == b->primed;
-}
-
 /* The yaw damper's rate (mamr_law_fuzzy.c): d(yaw)/dt of the raw poses through a first-order
  * low pass, r += (dyaw - r dt) / tau, time in ticks of 256 us (3,906 a second: the interval's
  * upper bytes, no shift) and tau = 512 ticks (0.131 s). Unlike the tracker's rate it assumes
@@ -507,81 +497,51 @@ static int16_t yaw_rate_next(uint8_t have_pose, int16_t r, uint32_t dt_us, uint1
 /* This pose's rate; 0 while the damper is off, so the default step does not pay for it (the
  * step's cycles count on the pose -> brake path: it runs ahead while the frame's last bytes
  * arrive, mamr_core.c). Switched on, the rate starts from 0. */
-static void yaw_rate_step(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
+static void yaw_rate_step(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
+                          uint16_t yaw_bam)
 {
     c->yaw_rate_bam_s = p->v[MAMR_PARAM_YAW_DAMP_BAM_S] == 0
                             ? 0
                             : yaw_rate_next(c->have_pose, c->yaw_rate_bam_s,
-                                            (uint32_t)(pose->t_us - c->last_t_us), pose->yaw_bam,
+                                            (uint32_t)(t_us - c->last_t_us), yaw_bam,
                                             c->last_yaw_bam);
-    c->last_yaw_bam = pose->yaw_bam;
-}
-
-void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
-                            uint16_t yaw_bam)
-{
-    mamr_est_memo_t *m = &c->memo->est;
-    if (c->have_pose) {
-        m->before = c->est;
-    } else {
-        mamr_est_reset(&m->before); /* as mamr_ctrl_pose restarts it after a gap */
-    }
-    m->yaw_bam = yaw_bam;
-    m->dt_us = (uint32_t)(t_us - c->last_t_us);
-    m->coast_q8 = est_coast_q8(c, p);
-    m->after = m->before;
-    mamr_est_update(&m->after, m->yaw_bam, m->dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
-                    p->v[MAMR_PARAM_EST_BETA_Q16], m->coast_q8);
-    m->valid = 1;
-}
-
-/* The tracker's update for this pose: the memo's result when it was computed from the same
- * inputs (the same function of the same values), else computed now. */
-static void est_step(mamr_ctrl_t *c, const mamr_params_t *p, uint16_t yaw_bam, uint32_t dt_us)
-{
-    const mamr_est_memo_t *m = &c->memo->est;
-    int16_t coast = est_coast_q8(c, p);
-    if (m->valid && m->yaw_bam == yaw_bam && m->dt_us == dt_us && m->coast_q8 == coast &&
-        est_same(&m->before, &c->est)) {
-        c->est = m->after;
-        return;
-    }
-    mamr_est_update(&c->est, yaw_bam, dt_us, p->v[MAMR_PARAM_EST_ALPHA_Q8],
-                    p->v[MAMR_PARAM_EST_BETA_Q16], coast);
+    c->last_yaw_bam = yaw_bam;
 }
 
 uint8_t mamr_ctrl_stream_stale(const mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
 {
-    return c->have_pose &&
-           (uint32_t)(now_us - c->last_rx_us) > ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
+    return c->have_pose && mamr_ctrl_stream_late(c, p, now_us);
 }
 
-uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
-                       uint32_t now_us)
-{
-    return mamr_ctrl_pose_decided(c, p, pose, now_us, mamr_ctrl_stream_stale(c, p, now_us));
-}
-
-uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
-                               const mamr_msg_pose_t *pose, uint32_t now_us, uint8_t stale)
+uint8_t mamr_ctrl_pose_head(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
+                            uint16_t yaw_bam, uint8_t valid, uint8_t stale)
 {
     if (stale) {
         c->have_pose = 0; /* stale stream: a restarted host may send any timestamp */
     }
-    if (!pose_acceptable(c, pose)) {
+    /* Tracked, and its timestamp increases (unless it is the first after a gap). */
+    if (valid != 1 || (c->have_pose && (int32_t)(t_us - c->last_t_us) <= 0)) {
         return 0;
     }
-    mamr_ctrl_refresh_goal(c, p); /* a no-op unless beta changed without a refresh */
-    goal_errors_rotated(p, c->cos_beta_q14, c->sin_beta_q14, pose->x_um, pose->y_um,
-                        pose->yaw_bam, &c->err);
     if (!c->have_pose) {
         mamr_est_reset(&c->est); /* a pose after a gap restarts the tracker */
     }
-    est_step(c, p, pose->yaw_bam, (uint32_t)(pose->t_us - c->last_t_us));
-    yaw_rate_step(c, p, pose);
+    mamr_est_update(&c->est, yaw_bam, (uint32_t)(t_us - c->last_t_us),
+                    p->v[MAMR_PARAM_EST_ALPHA_Q8], p->v[MAMR_PARAM_EST_BETA_Q16],
+                    est_coast_q8(c, p));
+    yaw_rate_step(c, p, t_us, yaw_bam);
     c->err.de_theta_bam_s = mamr_sat16(-(int32_t)mamr_est_rate_bam_s(&c->est));
     c->err.e_theta_bam = mamr_bam_diff((uint16_t)p->v[MAMR_PARAM_GOAL_BETA_BAM],
                                        mamr_est_heading_bam(&c->est));
+    return 1;
+}
+
+/* mamr_ctrl_pose_rest for a position already in range. */
+static void pose_rest_in_range(mamr_ctrl_t *c, const mamr_params_t *p,
+                               const mamr_msg_pose_t *pose, uint32_t now_us)
+{
+    mamr_ctrl_refresh_goal(c, p); /* a no-op unless beta changed without a refresh */
+    goal_errors_rotated(p, c->cos_beta_q14, c->sin_beta_q14, pose->x_um, pose->y_um, &c->err);
     advance_sequence(c, p, pose->t_us);
     if (mamr_ctrl_driving(c) && stalled(c, p, pose)) {
         halt(c, MAMR_HALT_REASON_NO_PROGRESS);
@@ -601,6 +561,32 @@ uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
     c->drive_mN = out.drive_mN; /* the speed loop's trim follows in mamr_ctrl_pose_finish */
     set_outputs(c, p, out.brake);
     c->last_rx_us = now_us;
+}
+
+uint8_t mamr_ctrl_pose_rest(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
+                            uint32_t now_us)
+{
+    if (!pose_in_range(pose)) {
+        return 0;
+    }
+    pose_rest_in_range(c, p, pose, now_us);
+    return 1;
+}
+
+uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
+                       uint32_t now_us)
+{
+    uint8_t stale = mamr_ctrl_stream_stale(c, p, now_us);
+    if (!pose_in_range(pose)) {
+        if (stale) {
+            c->have_pose = 0; /* as on every refusal */
+        }
+        return 0;
+    }
+    if (!mamr_ctrl_pose_head(c, p, pose->t_us, pose->yaw_bam, pose->valid, stale)) {
+        return 0;
+    }
+    pose_rest_in_range(c, p, pose, now_us);
     return 1;
 }
 

@@ -25,18 +25,6 @@ typedef struct {
 /* Largest drive force the controller commands [mN] (the drive parameters' range). */
 #define MAMR_DRIVE_LIMIT_MN 20000
 
-/* One heading-tracker update computed ahead (mamr_ctrl_pose_prepare): the inputs it was
- * computed from and its result. mamr_ctrl_pose takes the result only when its own inputs are
- * the same, so the memo changes when the work is done, never what it gives. */
-typedef struct {
-    uint8_t valid;        /* 1 = the fields below hold a computed update */
-    uint16_t yaw_bam;     /* measured yaw it was given [BAM] */
-    uint32_t dt_us;       /* capture interval it was given [us] */
-    int16_t coast_q8;     /* known input it was given [1/256] (0..256) */
-    mamr_est_t before;    /* tracker state it started from */
-    mamr_est_t after;     /* tracker state it produced */
-} mamr_est_memo_t;
-
 /* The speed loop's reference path over one pose interval, the last one computed, by every
  * input it is a function of (mamr_ctrl_pose_finish): while the mode's force and the pose rate
  * hold, the next interval's is the same number, and two divisions and a product are saved. */
@@ -54,7 +42,6 @@ typedef struct {
  * to them): a copy of the controller (the core's speculative step, mamr_core.c) shares them
  * and stays small. */
 typedef struct {
-    mamr_est_memo_t est;     /* the tracker's next update, computed ahead while a POSE arrives */
     mamr_speed_memo_t speed; /* the speed loop's last reference path */
 } mamr_ctrl_memo_t;
 
@@ -127,6 +114,10 @@ static inline uint8_t mamr_ctrl_driving(const mamr_ctrl_t *c)
 /* Time passes: SAFE if driving and no valid pose for timeout_ms. */
 void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
 
+/* True if the last accepted pose (or START) is older than timeout_ms at now_us: what both
+ * mamr_ctrl_poll (while driving) and mamr_ctrl_stream_stale (once a pose was accepted) test. */
+uint8_t mamr_ctrl_stream_late(const mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
+
 /* True if a pose arriving at now_us finds the stream stale: the last accepted one (or START)
  * older than timeout_ms. mamr_ctrl_pose then forgets the pose history first (a restarted host
  * may send any timestamp); the only way the HAL time enters its result but for last_rx_us. */
@@ -140,20 +131,23 @@ uint8_t mamr_ctrl_stream_stale(const mamr_ctrl_t *c, const mamr_params_t *p, uin
 uint8_t mamr_ctrl_pose(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
                        uint32_t now_us);
 
-/* mamr_ctrl_pose with its stream-timeout decision made by the caller: stale is
- * mamr_ctrl_stream_stale(c, p, now_us) (computed once where the caller needs it too). */
-uint8_t mamr_ctrl_pose_decided(mamr_ctrl_t *c, const mamr_params_t *p,
-                               const mamr_msg_pose_t *pose, uint32_t now_us, uint8_t stale);
 void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose);
 
-/* Work ahead for a pose whose frame has not ended yet (its capture time and yaw are in, the
- * rest is still arriving): compute the heading tracker's update mamr_ctrl_pose would make for
- * them now, into c->memo->est. Changes nothing else. mamr_ctrl_pose uses the memo only if its
- * tracker inputs (state, yaw, interval, known input) turn out the same, with the same
- * parameters: the caller clears memo->est.valid when the frame ends, and parameters change only
- * between frames. */
-void mamr_ctrl_pose_prepare(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
-                            uint16_t yaw_bam);
+/* mamr_ctrl_pose's first call in two parts, for a caller that works ahead while a POSE frame
+ * arrives (mamr_core.c): mamr_ctrl_pose(c, p, pose, now_us) is, on the same state,
+ *   stale = mamr_ctrl_stream_stale(c, p, now_us);
+ *   head = mamr_ctrl_pose_head(c, p, pose->t_us, pose->yaw_bam, pose->valid, stale);
+ *   head ? mamr_ctrl_pose_rest(c, p, pose, now_us) : 0
+ * but for a pose out of range that passes the head: mamr_ctrl_pose refuses it before the
+ * head's work (the caller then has to run mamr_ctrl_pose on the state from before the head).
+ * The head reads only the pose's capture time, yaw and valid flag (they arrive first): the
+ * stream-timeout reset, the time checks and the heading tracker; 0 if the pose is refused on
+ * those (the state is then what mamr_ctrl_pose leaves on a refusal). The rest reads the
+ * position: 0 if it is out of range, else the step up to the brakes. */
+uint8_t mamr_ctrl_pose_head(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
+                            uint16_t yaw_bam, uint8_t valid, uint8_t stale);
+uint8_t mamr_ctrl_pose_rest(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose,
+                            uint32_t now_us);
 
 /* Algorithm 1 with a threshold band: new brake state (+1, 0, -1) from F and the previous
  * state. |F| >= on engages; an engaged side holds while |F| > off (off >= on: no hysteresis). */

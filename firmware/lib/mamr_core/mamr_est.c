@@ -26,7 +26,7 @@ static int32_t predicted_turn_q16(int32_t r_q8, uint32_t dt_q16s)
     return (int32_t)whole * dt + (int32_t)(((uint32_t)frac * dt) >> 8);
 }
 
-/* Out of line: the step and its work ahead (mamr_ctrl_pose_prepare) share one copy. */
+/* Out of line: one copy for the step's head, however its callers are inlined. */
 MAMR_NOINLINE void mamr_est_update(mamr_est_t *e, uint16_t yaw_bam, uint32_t dt_us,
                                    int32_t alpha_q8, int32_t beta_q16, int32_t coast_q8)
 {
