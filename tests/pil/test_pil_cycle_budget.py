@@ -128,21 +128,22 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  the frame's end before the time poll and the dispatch, the brake pins of
 #                  both brakes switched in one write before the hold bookkeeping, and the
 #                  loop's housekeeping held back (1 ms at most) while a step waits for its
-#                  frame's end. The lookup is timed by its own cycles now (the PIL profiler
-#                  counts interrupt handlers apart): the work ahead runs while the CRC bytes
-#                  arrive, so their receive interrupts land in it half the time (with them,
-#                  max 565, mean 443). Over this test's runs, max (mean): lookup 397 (390) /
-#                  389; rx call 4,724 (2,656) / 5,084 (2,111); rx + tx 6,283 / 6,667;
-#                  pose->brake 1,388 (1,222) / 975 (from 2,317 / 1,845). CPU a pose 11,798
-#                  mean (12,366 before). Flash 23,884 B, RAM 874 B. Budgets: these maxima +
-#                  ~3 %: lut 410, step_rx 5,240, step 6,870, brake 1,430.
+#                  frame's end (from its valid flag on). The lookup is timed by its own
+#                  cycles now (the PIL profiler counts interrupt handlers apart): the work
+#                  ahead runs while the CRC bytes arrive, so their receive interrupts land in it
+#                  half the time (with them, max 565, mean 443). Over this test's runs, max
+#                  (mean): lookup 397 (390) / 389; rx call 3,377 (2,656) / 3,399 (2,107): the
+#                  housekeeping no longer lands in it; rx + tx 5,581 / 5,627; pose->brake 1,269
+#                  (1,187) / 1,110 (from 2,317 / 1,845). CPU a pose 11,816 mean (12,366
+#                  before). Flash 23,886 B, RAM 874 B. Budgets: these maxima + ~3 %: lut 410,
+#                  step_rx 3,500, step 5,800, brake 1,310.
 #   lut:      mamr_lut_eval, one call, its own cycles (max; interrupt handlers apart)
 #   lut_mean: mamr_lut_eval, its own cycles, mean over the run (the target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 5_240, "step": 6_870, "brake": 1_430},
+    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 3_500, "step": 5_800, "brake": 1_310},
 }
 
 

@@ -680,7 +680,7 @@ uint16_t mamr_core_frames(const mamr_core_t *self)
 uint8_t mamr_core_step_waiting(const mamr_core_t *self)
 {
 #if MAMR_CORE_WORK_AHEAD
-    return self->spec.state == MAMR_CORE_SPEC_ACCEPTED;
+    return self->spec.state == MAMR_CORE_SPEC_HEAD || self->spec.state == MAMR_CORE_SPEC_ACCEPTED;
 #else
     (void)self;
     return 0;

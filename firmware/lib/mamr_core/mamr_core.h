@@ -212,9 +212,9 @@ uint16_t mamr_core_steps(const mamr_core_t *self);
  * whether a command may have changed the outputs. */
 uint16_t mamr_core_frames(const mamr_core_t *self);
 
-/* 1 while a POSE frame's step has run ahead and waits for the frame's end (its CRC and
- * delimiter, three byte-times): the HAL may hold back work that would delay that end's call
- * (and the brakes). Always 0 without MAMR_CORE_WORK_AHEAD. */
+/* 1 while a POSE frame's step is being worked ahead, from its valid flag to the frame's end
+ * (eleven byte-times): the HAL may hold back work that would delay the rx calls of the body's
+ * last byte and of the end (and so the brakes). Always 0 without MAMR_CORE_WORK_AHEAD. */
 uint8_t mamr_core_step_waiting(const mamr_core_t *self);
 
 /* 1 after SAVE_PARAMS until the HAL has taken the image. */
