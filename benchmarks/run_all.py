@@ -174,12 +174,20 @@ def headline(r: dict) -> list[tuple[str, str]]:
         ("same, fastest float form (precomputed samples, rules per term)",
          (f"{_c(cyc['fis_per_term']['mean'])} cycles mean = {_us(cyc['fis_per_term']['mean'])} "
          f"us: **{m['ratio_vs_lut']['fis_per_term']:g}x the LUT**")),
-        ((f"whole control step on the UNO image ({sc['scenario']} in the loop): last byte of "
-         "the POSE frame in (decode, CRC, step, LUT) + its TELEMETRY encoded"),
+        ((f"control step on the UNO image ({sc['scenario']} in the loop): the rx call of the "
+         "POSE frame's last byte (CRC check, the step taken or run, speed loop, TELEMETRY "
+         "snapshot) + its TELEMETRY encoded; the default build decides the brakes in earlier "
+         "rx calls (work ahead)"),
          (f"{_c(step['mean'])} cycles mean, max {_c(step['max'])} = {_us(step['max'])} us "
           f"({100 * step['max'] / (F_CPU * 0.010):.1f} % of a 10 ms mocap period)")
          if step else "not measurable in this image (no mamr_fw_rx symbol)"),
     ]
+    cpu = sc.get("pose_cpu_cycles")
+    if cpu:
+        rows.append(("CPU a pose on the UNO image: every rx call of its frame + its TELEMETRY "
+                     "encoded (the work ahead included)",
+                     f"{_c(cpu['mean'])} cycles mean, max {_c(cpu['max'])} = "
+                     f"{_us(cpu['mean'])} us mean"))
     lat = sc.get("pose_end_to_brake_pin_cycles")
     if lat:
         rows.append(("pose frame end byte -> brake pin",
