@@ -142,3 +142,40 @@ def test_compact_telemetry_completed_by_the_host_is_the_full_one(cores, full_eve
         run = run + 1 if f.compact else 0
         assert run < 10
     assert len(tx) < 0.8 * len(want_tx)  # what it is for: fewer bytes on the wire
+
+
+def test_step_waiting_spans_a_pose_from_its_valid_flag_to_its_end(cores):
+    # The HAL holds its housekeeping back while this is 1 (firmware/src/main.cpp): it must end
+    # with the frame, whatever the frame turns out to be, and never start without a step.
+    ahead, plain = cores
+    send = FrameSender(first=1)
+    for lib, works_ahead in ((ahead, True), (plain, False)):
+        core = HostCore(lib)
+        core.rx(send.frame("START"), 1_000)
+        for k, (x, valid) in enumerate([(0, 1), (0, 0), (definition.POSE_LIMIT_UM + 1, 1),
+                                         (0, 1)]):
+            frame = send.frame("POSE", t_us=10_000 * (k + 1), x_um=x, y_um=0, yaw_bam=0,
+                               valid=valid)
+            waiting = []
+            for i in range(len(frame)):
+                core.rx(frame[i:i + 1], 2_000 + 10_000 * k + 40 * i)
+                waiting.append(core.step_waiting)
+            assert not waiting[-1]  # the frame's end takes or drops the step
+            if works_ahead and valid:
+                assert any(waiting) and not waiting[0]
+                first = waiting.index(True)
+                assert len(frame) - first >= 10  # x, y, CRC and delimiter still to come
+                held = waiting[first:-1]
+                if x == 0:
+                    assert all(held)  # held from the valid flag to the end
+                else:
+                    # out of range: the rest of the step refuses it once the body is in, and
+                    # the step runs at the end: nothing is left to wait for
+                    assert held[:4] == [True] * 4 and held[-3:] == [False] * 3
+            else:
+                assert not any(waiting)  # an invalid pose or no work ahead: nothing held
+        torn = send.frame("POSE", t_us=90_000, x_um=0, y_um=0, yaw_bam=0, valid=1)
+        core.rx(torn[:-4], 95_000)
+        assert core.step_waiting == works_ahead
+        core.rx(b"\x00", 95_500)  # the torn frame ends (CRC error): nothing waits any more
+        assert not core.step_waiting

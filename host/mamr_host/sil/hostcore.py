@@ -63,6 +63,7 @@ _SIGNATURES = {
     "mamr_core_outputs": (None, [ctypes.c_void_p, ctypes.POINTER(OutputsC)]),
     "mamr_core_set_compute_us": (None, [ctypes.c_void_p, ctypes.c_uint16]),
     "mamr_core_steps": (ctypes.c_uint16, [ctypes.c_void_p]),
+    "mamr_core_step_waiting": (ctypes.c_uint8, [ctypes.c_void_p]),
     "mamr_core_eeprom_dirty": (ctypes.c_uint8, [ctypes.c_void_p]),
     "mamr_core_eeprom_image": (ctypes.c_uint16, [ctypes.c_void_p, ctypes.c_char_p,
                                                  ctypes.c_uint16]),
@@ -152,6 +153,11 @@ class HostCore:
     @property
     def steps(self) -> int:
         return self.lib.mamr_core_steps(self._self)
+
+    @property
+    def step_waiting(self) -> bool:
+        """A POSE's step is being worked ahead (from its valid flag to its frame's end)."""
+        return bool(self.lib.mamr_core_step_waiting(self._self))
 
     @property
     def mode(self) -> int:
