@@ -187,9 +187,13 @@ static uint8_t pose_step(mamr_core_t *self, const uint8_t *body, mamr_msg_pose_t
 #if MAMR_CORE_WORK_AHEAD
     uint8_t state = self->spec.state;
     self->spec.state = MAMR_CORE_SPEC_NONE;
-    if (state == MAMR_CORE_SPEC_TAKEN || state == MAMR_CORE_SPEC_TAKEN_REFUSED) {
-        mamr_msg_pose_unpack(pose, body);
-        return state == MAMR_CORE_SPEC_TAKEN;
+    if (state == MAMR_CORE_SPEC_TAKEN) {
+        *pose = self->spec.pose; /* the body as pose_yaw_in and pose_body_in unpacked it */
+        return 1;
+    }
+    if (state == MAMR_CORE_SPEC_TAKEN_REFUSED) {
+        mamr_msg_pose_unpack(pose, body); /* the head refused it: x and y were not unpacked */
+        return 0;
     }
 #endif
     mamr_msg_pose_unpack(pose, body);
@@ -403,20 +407,21 @@ static MAMR_NOINLINE void pose_body_in(mamr_core_t *self, uint32_t now_us)
  * ctrl_gen since the copy, poll_ctrl changes nothing (not late, or not driving) and the
  * stream-timeout test reads what the step was given (the parameters change only by frames,
  * and none came between). Then the brakes switch now, the step's HAL time stamp is made now's
- * and the copy becomes the controller (a pointer, no copy back); pose_step only unpacks the
- * pose. Taken or not, the time poll that follows finds nothing to do that it would not have. */
-static MAMR_NOINLINE void pose_end_in(mamr_core_t *self, uint32_t now_us)
+ * and the copy becomes the controller (a pointer, no copy back); pose_step only hands over the
+ * pose. 1 if taken: then the time poll would change nothing (the stream was not late, or the
+ * robot not driving) and is skipped. */
+static MAMR_NOINLINE uint8_t pose_end_in(mamr_core_t *self, uint32_t now_us)
 {
     mamr_core_spec_t *s = &self->spec;
     uint8_t state = s->state;
     if ((state != MAMR_CORE_SPEC_ACCEPTED && state != MAMR_CORE_SPEC_REFUSED) ||
         s->gen != self->ctrl_gen || self->rx.len != POSE_END_IN_LEN) {
-        return;
+        return 0;
     }
     const mamr_ctrl_t *live = self->ctrl;
     uint8_t late = mamr_ctrl_stream_late(live, &self->params, now_us);
     if ((late && mamr_ctrl_driving(live)) || (uint8_t)(late && live->have_pose) != s->stale) {
-        return; /* SAFE by the poll, or a stale test that reads otherwise: the step runs now */
+        return 0; /* SAFE by the poll, or a stale test that reads otherwise: the step runs now */
     }
     mamr_ctrl_t *c = spec_ctrl(self);
     if (state == MAMR_CORE_SPEC_ACCEPTED) {
@@ -431,6 +436,7 @@ static MAMR_NOINLINE void pose_end_in(mamr_core_t *self, uint32_t now_us)
         s->state = MAMR_CORE_SPEC_TAKEN_REFUSED; /* as the refusal left it (stale: forgotten) */
     }
     self->ctrl = c;
+    return 1;
 }
 #endif
 
@@ -469,11 +475,13 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
              * SAFE even if the HAL never polled in between. Once per frame, not per call: a
              * byte that completes nothing changes no state, and the HAL polls every loop. */
 #if MAMR_CORE_WORK_AHEAD
-            if (self->rx.buf[0] == MAMR_MSG_POSE) {
-                pose_end_in(self, now_us);
+            /* A step pose_end_in takes was taken because this poll would change nothing. */
+            if (self->rx.buf[0] != MAMR_MSG_POSE || !pose_end_in(self, now_us)) {
+                poll_ctrl(self, now_us);
             }
-#endif
+#else
             poll_ctrl(self, now_us);
+#endif
             self->frames++;
             dispatch(self, self->rx.buf,
                      (uint8_t)(self->rx.len - MAMR_FRAME_HEADER_LEN - MAMR_FRAME_CRC_LEN), now_us);
