@@ -92,12 +92,20 @@ _SIGNATURES = {
 }
 
 
+#: Exported by newer cores than some this host still loads (tests/host runs the protocol-4
+#: core against it): declared where the library has them; calling one it lacks raises
+#: AttributeError naming the symbol.
+_NOT_IN_EVERY_CORE = {"mamr_core_step_waiting"}
+
+
 def load_library(path: Path | str) -> ctypes.CDLL:
     """Load (once per path) the host core library and declare every exported signature."""
     key = str(path)
     if key not in _LIBS:
         lib = ctypes.CDLL(key)
         for name, (restype, argtypes) in _SIGNATURES.items():
+            if name in _NOT_IN_EVERY_CORE and not hasattr(lib, name):
+                continue
             fn = getattr(lib, name)
             fn.restype = restype
             fn.argtypes = argtypes
