@@ -33,28 +33,36 @@ import numpy as np
 MembershipFn = Callable[[np.ndarray, tuple[float, ...]], np.ndarray]
 
 
+def _edge(y: np.ndarray, inside: np.ndarray, num: Callable[[np.ndarray], np.ndarray],
+          den: float) -> None:
+    """y = num(x) / den where ``inside`` (in place). Only there: np.where would divide at every
+    point and warn of overflow at points far outside a narrow edge, then discard the result."""
+    y[inside] = num(inside) / den
+
+
 def trimf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
     """Triangle; a == b or b == c give a vertical edge exactly as MATLAB does."""
     a, b, c = p
-    y = np.zeros_like(x, dtype=float)
+    x = np.asarray(x, dtype=float)
+    y = np.zeros_like(x)
     if a != b:
-        rising = (a < x) & (x < b)
-        y = np.where(rising, (x - a) / (b - a), y)
+        _edge(y, (a < x) & (x < b), lambda m: x[m] - a, b - a)
     if b != c:
-        falling = (b < x) & (x < c)
-        y = np.where(falling, (c - x) / (c - b), y)
-    return np.where(x == b, 1.0, y)
+        _edge(y, (b < x) & (x < c), lambda m: c - x[m], c - b)
+    y[x == b] = 1.0
+    return y
 
 
 def trapmf(x: np.ndarray, p: tuple[float, ...]) -> np.ndarray:
     """Trapezoid as the minimum of a rising and a falling edge (MATLAB's construction)."""
     a, b, c, d = p
+    x = np.asarray(x, dtype=float)
     rise = np.where(x >= b, 1.0, 0.0)
     if a != b:
-        rise = np.where((a <= x) & (x < b), (x - a) / (b - a), rise)
+        _edge(rise, (a <= x) & (x < b), lambda m: x[m] - a, b - a)
     fall = np.where(x <= c, 1.0, 0.0)
     if c != d:
-        fall = np.where((c < x) & (x <= d), (d - x) / (d - c), fall)
+        _edge(fall, (c < x) & (x <= d), lambda m: d - x[m], d - c)
     return np.minimum(rise, fall)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -156,3 +157,16 @@ def test_shifted_parameters_move_the_function(kind, data, d):
     x = np.linspace(-60, 60, 241)
     moved = membership.evaluate(kind, membership.shifted(kind, params, d), x + d)
     np.testing.assert_allclose(moved, membership.evaluate(kind, params, x), atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["trimf", "trapmf"])
+def test_points_far_outside_a_narrow_edge_raise_no_warning(kind):
+    # A rising edge 1e-300 wide: dividing at 1e308 overflows. Only the points on the edge are
+    # divided (hypothesis once found np.where's discarded overflow as a RuntimeWarning).
+    params = (0.0, 1e-300, 1.0) if kind == "trimf" else (0.0, 1e-300, 1.0, 2.0)
+    x = np.array([-1e308, 5e-301, 0.5, 1e308])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        y = membership.evaluate(kind, params, x)
+    assert y[0] == 0.0 and y[1] == pytest.approx(0.5) and y[3] == 0.0
+    assert y[2] == pytest.approx(0.5 if kind == "trimf" else 1.0, rel=1e-12)
