@@ -309,7 +309,9 @@ def test_calibrate_command_with_the_mock_mocap(tmp_path, capsys):
     body = f"mamr(2.0,0.15,-1.0,{q[0]},{q[1]},{q[2]},{q[3]})"
     out = tmp_path / "lab.json"
     rc = main(["calibrate", "--source", f"mock://?body=mamr&rigid_bodies={body}", "--up", "y",
-               "--at", "-0.2,0.6,0", "--seconds", "0.5", "--ref-point", "0.05,0",
+               # 1.5 s: calibrate wants 10 frames, and a loaded machine (CI) slows the mock's
+               # stream well below its rate (0.5 s once left it short)
+               "--at", "-0.2,0.6,0", "--seconds", "1.5", "--ref-point", "0.05,0",
                "--out", str(out)])
     assert rc == 0 and capsys.readouterr().out.strip() == str(out)
     cal = load_calibration(out)
