@@ -6,7 +6,7 @@
 
 static uint8_t g_brake_on;           // bit i: brake i + 1 applied (the pins' last state)
 static uint8_t g_brake_held;         // bit i: brake i + 1 already dropped to the hold duty
-static uint32_t g_brake_since_ms[2]; // when it engaged
+static uint32_t g_brake_since_ms[2]; // when it last switched (engaged, for the pull-in)
 
 void mamr_hal_safe_pins(void)
 {
