@@ -325,9 +325,9 @@ void loop()
     bool frame = pump_rx();
     uint32_t now_ms = millis();
     // Not while a POSE's step is worked ahead (from its valid flag to its end): the
-    // housekeeping (~660 cycles, ~9,600 with a write to the shield, in PIL) would hold the
-    // body's last byte or the end's, and the brakes. Put off by one millisecond at most, so a frame that never ends
-    // cannot keep the pose timeout from being polled.
+    // housekeeping (a write to the shield among it) would hold the rx call of the body's last
+    // byte or of the end, and the brakes (docs/hardware.md). Put off by one millisecond at
+    // most, so a frame that never ends cannot keep the pose timeout from being polled.
     uint8_t since = (uint8_t)((uint8_t)now_ms - g_house_ms);
     if (frame || (since != 0 && (since > 1 || !mamr_core_step_waiting(&g_core)))) {
         g_house_ms = (uint8_t)now_ms;

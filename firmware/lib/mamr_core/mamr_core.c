@@ -170,6 +170,16 @@ static void outputs_of(const mamr_ctrl_t *c, mamr_outputs_t *out)
     out->mode = c->mode;
 }
 
+/* A step has decided: the HAL's hook switches the brakes now, before the reply is built. */
+static void act(const mamr_core_t *self, const mamr_ctrl_t *c)
+{
+    if (self->on_outputs) {
+        mamr_outputs_t out;
+        outputs_of(c, &out);
+        self->on_outputs(&out);
+    }
+}
+
 #if MAMR_CORE_WORK_AHEAD
 /* The controller buffer that is not the live one: where a step runs ahead. */
 static mamr_ctrl_t *spec_ctrl(mamr_core_t *self)
@@ -202,11 +212,7 @@ static uint8_t pose_step(mamr_core_t *self, const uint8_t *body, mamr_msg_pose_t
         if (self->ctrl->mode == MAMR_MODE_EXCITE) {
             excite_step(self, pose->t_us);
         }
-        if (self->on_outputs) {
-            mamr_outputs_t out; /* act first: the reply is built after the brakes have switched */
-            outputs_of(self->ctrl, &out);
-            self->on_outputs(&out);
-        }
+        act(self, self->ctrl);
     }
     return accepted;
 }
@@ -404,36 +410,28 @@ static MAMR_NOINLINE void pose_body_in(mamr_core_t *self, uint32_t now_us)
 /* A POSE frame ended (CRC good) with its step run ahead: take it, before the time poll and the
  * dispatch, if they would have run the same step (the same function of the same values): the
  * frame has a POSE's length (dispatch runs on_pose, whose step would run now), nothing bumped
- * ctrl_gen since the copy, poll_ctrl changes nothing (not late, or not driving) and the
- * stream-timeout test reads what the step was given (the parameters change only by frames,
- * and none came between). Then the brakes switch now, the step's HAL time stamp is made now's
- * and the copy becomes the controller (a pointer, no copy back); pose_step only hands over the
- * pose. 1 if taken: then the time poll would change nothing (the stream was not late, or the
- * robot not driving) and is skipped. */
+ * ctrl_gen since the copy, and the stream is not late (then poll_ctrl changes nothing and the
+ * stream-timeout test reads 0) while the step was given 0 too (the parameters change only by
+ * frames, and none came between). A late stream, rare, is left to the poll and the dispatch.
+ * Taken, the brakes switch now, the step's HAL time stamp is made now's and the copy becomes
+ * the controller (a pointer, no copy back); pose_step only hands over the pose. 1 if taken:
+ * the time poll, which would change nothing, is then skipped. */
 static MAMR_NOINLINE uint8_t pose_end_in(mamr_core_t *self, uint32_t now_us)
 {
     mamr_core_spec_t *s = &self->spec;
     uint8_t state = s->state;
-    if ((state != MAMR_CORE_SPEC_ACCEPTED && state != MAMR_CORE_SPEC_REFUSED) ||
-        s->gen != self->ctrl_gen || self->rx.len != POSE_END_IN_LEN) {
+    if ((state != MAMR_CORE_SPEC_ACCEPTED && state != MAMR_CORE_SPEC_REFUSED) || s->stale ||
+        s->gen != self->ctrl_gen || self->rx.len != POSE_END_IN_LEN ||
+        mamr_ctrl_stream_late(self->ctrl, &self->params, now_us)) {
         return 0;
-    }
-    const mamr_ctrl_t *live = self->ctrl;
-    uint8_t late = mamr_ctrl_stream_late(live, &self->params, now_us);
-    if ((late && mamr_ctrl_driving(live)) || (uint8_t)(late && live->have_pose) != s->stale) {
-        return 0; /* SAFE by the poll, or a stale test that reads otherwise: the step runs now */
     }
     mamr_ctrl_t *c = spec_ctrl(self);
     if (state == MAMR_CORE_SPEC_ACCEPTED) {
         c->last_rx_us = now_us;
-        if (self->on_outputs) {
-            mamr_outputs_t out;
-            outputs_of(c, &out);
-            self->on_outputs(&out);
-        }
+        act(self, c);
         s->state = MAMR_CORE_SPEC_TAKEN;
     } else {
-        s->state = MAMR_CORE_SPEC_TAKEN_REFUSED; /* as the refusal left it (stale: forgotten) */
+        s->state = MAMR_CORE_SPEC_TAKEN_REFUSED; /* as the refusal left it */
     }
     self->ctrl = c;
     return 1;

@@ -92,8 +92,8 @@ typedef struct {
 } mamr_excite_t;
 
 /* Work ahead on a POSE while the rest of its frame arrives (mamr_core.c, docs/hardware.md):
- * the tracker's update once its capture time, yaw and valid flag are in, and the whole brake
- * decision, on a copy of the controller, once its body is in. Worth it where a byte takes
+ * on a copy of the controller, the step's head once its capture time, yaw and valid flag are
+ * in, the rest of the brake decision once its body is in. Worth it where a byte takes
  * longer than the work's share (250 and 500 kBd: the brakes switch sooner); it costs CPU a pose
  * (the copies and checks), so builds whose pose rate the CPU limits may set 0. */
 #ifndef MAMR_CORE_WORK_AHEAD
