@@ -88,7 +88,14 @@ class SerialLink(ByteLink):
     def _set_timeout(self, timeout: float) -> None:
         # pyserial reprograms the tty (tcsetattr) on every timeout change: only when it changes.
         if self._ser.timeout != timeout:
-            self._ser.timeout = timeout
+            try:
+                self._ser.timeout = timeout
+            except ValueError as exc:
+                # A non-standard baud (250000) is set again by an ioctl; on a device that went
+                # away in between, pyserial reports its EIO as "Failed to set custom baud rate".
+                if isinstance(exc.__context__, OSError):
+                    raise exc.__context__ from None
+                raise
 
     def read(self, timeout: float) -> bytes:
         try:

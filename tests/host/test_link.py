@@ -55,6 +55,28 @@ def test_a_closed_pty_is_link_lost(pty_pair):
     link.close()
 
 
+def test_a_device_gone_while_the_timeout_is_set_is_link_lost(pty_pair, monkeypatch):
+    # The race CI once hit: the cable goes between pyserial's tcsetattr and its custom-baud
+    # ioctl (250000 is not a standard rate), and pyserial wraps that EIO in a ValueError. A
+    # pty cannot be made to fail at that one ioctl, so the port's reconfiguration raises as
+    # pyserial does there.
+    import errno
+    _master, path = pty_pair
+    link = open_link(f"pty:{path}")
+
+    def custom_baud_fails(*_args, **_kwargs):
+        try:
+            raise OSError(errno.EIO, "Input/output error")
+        except OSError as e:
+            raise ValueError(f"Failed to set custom baud rate (250000): {e}")
+
+    monkeypatch.setattr(link._ser, "_reconfigure_port", custom_baud_fails)
+    with pytest.raises(LinkLost, match="device gone"):
+        link.read(0.037)  # a new timeout: pyserial reconfigures the port
+    monkeypatch.undo()
+    link.close()
+
+
 def test_missing_port_is_a_one_line_error(tmp_path):
     with pytest.raises(UserError, match=r"no such port .*ttyNOPE.*plugged in"):
         open_link(str(tmp_path / "ttyNOPE"))
