@@ -25,6 +25,7 @@ from mamr_host.avr_toolchain import program_flags
 
 ROOT = Path(__file__).resolve().parents[2]
 CORE = ROOT / "firmware/lib/mamr_core"
+PROTOCOL_H = ROOT / "firmware/include/mamr_protocol.h"
 INCLUDE = ROOT / "firmware/include"
 # The seam checks' AVR programs: the toolchain definition's flags for a bare program
 # (platformio.ini's board, the firmware's -Os and C standard, warnings as errors).
@@ -481,7 +482,9 @@ def test_lookup_port_seam_asm_equals_portable_c_on_the_avr(harness, tmp_path):
 # Both are built for the AVR (the fold with MAMR_CRC_PORTABLE, its symbols renamed) and run
 # against each other on the simulated CPU: one byte from every register value (the step only
 # depends on (high byte ^ data, low byte), so this is exhaustive), and whole buffers of every
-# length 0..300 (the loop runs in chunks of at most 255 bytes).
+# length 0..300 (the loop runs in chunks of at most 255 bytes); and the frame encoder, whose one
+# pass does the CRC and finds COBS's zeros, frame for frame on bodies of every length, from no
+# zeros to all zeros, with ids and seqs that are zero or hold one.
 CRC_RENAME = ["-Dmamr_crc16=c_crc16", "-Dmamr_crc16_update=c_crc16_update",
               "-Dmamr_frame_encode=c_frame_encode", "-Dmamr_frame_rx_byte=c_frame_rx_byte",
               "-Dmamr_frame_rx_reset=c_frame_rx_reset"]
@@ -492,7 +495,9 @@ CRC_MAIN = textwrap.dedent(r"""
     #include "mamr_frame.h"
     uint16_t c_crc16(const uint8_t *, uint16_t);
     uint16_t c_crc16_update(uint16_t, uint8_t);
+    uint16_t c_frame_encode(uint8_t *, uint16_t, uint8_t, uint16_t, const uint8_t *, uint8_t);
     static uint8_t buf[300];
+    static uint16_t zero_crcs;
     int main(void)
     {
         seam_begin();
@@ -505,6 +510,32 @@ CRC_MAIN = textwrap.dedent(r"""
         uint16_t s = 12345;
         for (uint16_t i = 0; i < sizeof buf; i++) { s = (uint16_t)(s * 25173u + 13849u); buf[i] = (uint8_t)(s >> 8); }
         for (uint16_t n = 0; n <= sizeof buf; n++, checked++) bad += mamr_crc16(buf, n) != c_crc16(buf, n);
+        /* The encoder's CRC and COBS pass: bodies of every length, zeros from none to all (and
+         * so CRC bytes that are zero too), against the portable encoder, byte for byte. */
+        static uint8_t body[MAMR_FRAME_HEADER_LEN + MAMR_FRAME_MAX_BODY], a[MAMR_FRAME_MAX_PAYLOAD + 2], b[sizeof a];
+        for (uint8_t round = 0; round < 4 * 9; round++)
+            for (uint8_t len = 0; len <= MAMR_FRAME_MAX_BODY; len++, checked++) {
+                uint8_t density = round % 9u;
+                for (uint8_t i = 0; i < len; i++) {
+                    s = (uint16_t)(s * 25173u + 13849u);
+                    body[MAMR_FRAME_HEADER_LEN + i] = (uint8_t)(s >> 8) % 8u < density ? 0u : (uint8_t)s;
+                }
+                s = (uint16_t)(s * 25173u + 13849u);
+                uint8_t id = (uint8_t)(density & 1u ? 0u : s);
+                uint16_t seq = (uint16_t)(density & 2u ? s & 0xFF00u : s);
+                uint8_t *in = body + MAMR_FRAME_HEADER_LEN;
+                uint16_t na = mamr_frame_encode(a, sizeof a, id, seq, in, len);
+                uint16_t nb = c_frame_encode(b, sizeof b, id, seq, in, len);
+                uint8_t differ = na != nb || na == 0;
+                for (uint16_t i = 0; i < na && !differ; i++) differ = a[i] != b[i];
+                bad += differ;
+                body[0] = id;
+                body[1] = (uint8_t)seq;
+                body[2] = (uint8_t)(seq >> 8);
+                uint16_t crc = c_crc16(body, (uint16_t)(MAMR_FRAME_HEADER_LEN + len));
+                zero_crcs += (uint8_t)crc == 0 || (uint8_t)(crc >> 8) == 0;
+            }
+        bad += zero_crcs < 4; /* the cases above must include zero CRC bytes */
         seam_report(bad, checked);
     }
 """)
@@ -517,8 +548,9 @@ def test_crc_port_seam_table_and_asm_equal_the_portable_fold_on_the_avr(harness,
     table = next(int(line.split()[0], 16) for line in symbols.splitlines() if line.endswith(" mamr_crc16_table"))
     assert table % 256 == 0  # the assembly loop indexes it with one register
     bad, checked = _run_seam_check(elf, 400_000_000)
-    assert checked == 65536 + 301
-    assert bad == 0, f"{bad} of {checked} CRCs differ between the AVR table and the portable fold"
+    max_body = int(re.search(r"#define MAMR_FRAME_MAX_BODY (\d+)u", PROTOCOL_H.read_text()).group(1))
+    assert checked == 65536 + 301 + 4 * 9 * (max_body + 1)
+    assert bad == 0, f"{bad} of {checked} CRCs or frames differ between the AVR table and the portable fold"
 
 
 # ---------------------------------------------------------------- the division's port seam

@@ -188,43 +188,47 @@ static mamr_ctrl_t *spec_ctrl(mamr_core_t *self)
 }
 #endif
 
-/* mamr_ctrl_pose for this frame (its body unpacked into *pose): the step run ahead when
- * pose_end_in took it, else run now. The brakes switch the moment the step is decided: before
- * the pose is unpacked. */
-static uint8_t pose_step(mamr_core_t *self, const uint8_t *body, mamr_msg_pose_t *pose,
-                         uint32_t now_us)
+/* mamr_ctrl_pose for this frame: the step run ahead when pose_end_in took it, else run now
+ * on the body unpacked into *scratch. The brakes switch the moment the step is decided: before
+ * the pose is unpacked. Returns the pose the step ran on (the run-ahead's own, not copied:
+ * pose_yaw_in and pose_body_in unpacked it as the body arrived) and sets *accepted. */
+static const mamr_msg_pose_t *pose_step(mamr_core_t *self, const uint8_t *body,
+                                        mamr_msg_pose_t *scratch, uint32_t now_us,
+                                        uint8_t *accepted)
 {
 #if MAMR_CORE_WORK_AHEAD
     uint8_t state = self->spec.state;
     self->spec.state = MAMR_CORE_SPEC_NONE;
     if (state == MAMR_CORE_SPEC_TAKEN) {
-        *pose = self->spec.pose; /* the body as pose_yaw_in and pose_body_in unpacked it */
-        return 1;
+        *accepted = 1;
+        return &self->spec.pose;
     }
     if (state == MAMR_CORE_SPEC_TAKEN_REFUSED) {
-        mamr_msg_pose_unpack(pose, body); /* the head refused it: x and y were not unpacked */
-        return 0;
+        *accepted = 0; /* the head refused it: x and y were not unpacked */
+        mamr_msg_pose_unpack(scratch, body);
+        return scratch;
     }
 #endif
-    mamr_msg_pose_unpack(pose, body);
-    uint8_t accepted = mamr_ctrl_pose(self->ctrl, &self->params, pose, now_us);
-    if (accepted) {
+    mamr_msg_pose_unpack(scratch, body);
+    *accepted = mamr_ctrl_pose(self->ctrl, &self->params, scratch, now_us);
+    if (*accepted) {
         if (self->ctrl->mode == MAMR_MODE_EXCITE) {
-            excite_step(self, pose->t_us);
+            excite_step(self, scratch->t_us);
         }
         act(self, self->ctrl);
     }
-    return accepted;
+    return scratch;
 }
 
 /* POSE: the brake decision first and the brakes switched by the hook; everything that does
  * not feed the brakes (the speed loop's trim, the seq bookkeeping, TELEMETRY) after it. */
 static void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body, uint32_t now_us)
 {
-    mamr_msg_pose_t pose;
-    uint8_t accepted = pose_step(self, body, &pose, now_us);
+    mamr_msg_pose_t scratch;
+    uint8_t accepted;
+    const mamr_msg_pose_t *pose = pose_step(self, body, &scratch, now_us, &accepted);
     if (accepted) {
-        mamr_ctrl_pose_finish(self->ctrl, &self->params, &pose);
+        mamr_ctrl_pose_finish(self->ctrl, &self->params, pose);
     }
     uint16_t seq = mamr_get_u16le(req + 1);
     track_pose_seq(self, seq);
@@ -233,7 +237,7 @@ static void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body, 
         return;
     }
     self->steps++;
-    queue_telemetry(self, seq, pose.t_us);
+    queue_telemetry(self, seq, pose->t_us);
 }
 
 /* GOAL: the four goal parameters at once, all or nothing. */

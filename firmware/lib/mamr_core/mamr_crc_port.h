@@ -4,7 +4,8 @@
  * value of "old high byte XOR data byte", 512 B, aligned to 256 so one register indexes it) and
  * a short assembly loop over a buffer, about 17 cycles a byte (the portable fold below costs
  * about 30 there). Everywhere else, and on the AVR with MAMR_CRC_PORTABLE: the portable C
- * fold, which needs no table. The table is computed by the compiler from the same fold (the
+ * fold, which needs no table. The frame encoder's CRC pass also finds the zeros COBS replaces
+ * (mamr_crc16_table_cobs): one loop over the payload instead of two. The table is computed by the compiler from the same fold (the
  * macros below), so there are no hand-written numbers to drift; tests/pil/test_pil_cycle_budget.py
  * runs both on the simulated AVR against each other (every register value, many buffers) and
  * the host's against the bitwise definition for every register and byte.
@@ -72,6 +73,54 @@ static inline uint16_t mamr_crc16_table_run(uint16_t crc, const uint8_t *data, u
                      :
                      : "memory");
     return crc;
+}
+
+/* The frame encoder's one pass over n >= 1 payload bytes at p (mamr_frame.c): their CRC
+ * (*crc updated), and COBS in place: at each zero byte, the previous code byte at *code gets
+ * the distance to it and the zero becomes the next code byte (*code updated; blocks stay below
+ * 256 bytes). ~19 cycles a byte, 9 more a zero, against 17 + ~12 for two loops. Z indexes the
+ * table as in the run above and, for one store at each zero, the code byte. */
+static inline void mamr_crc16_table_cobs(uint16_t *crc, uint8_t *p, uint8_t n, uint8_t **code)
+{
+    uint16_t z = (uint16_t)mamr_crc16_table;
+    uint8_t page = (uint8_t)(z >> 8);
+    uint16_t c = *crc;
+    uint8_t *at = *code;
+    uint8_t b, t;
+    __asm__ volatile("1:\n\t"
+                     "ld %[b], %a[p]+\n\t"
+                     "mov %A[z], %[b]\n\t"
+                     "eor %A[z], %B[crc]\n\t"
+                     "lpm %[t], Z\n\t"
+                     "eor %[t], %A[crc]\n\t"
+                     "inc %B[z]\n\t"
+                     "lpm %A[crc], Z\n\t"
+                     "dec %B[z]\n\t"
+                     "mov %B[crc], %[t]\n\t"
+                     "tst %[b]\n\t"
+                     "breq 2f\n\t"
+                     "dec %[n]\n\t"
+                     "brne 1b\n\t"
+                     "rjmp 3f\n\t"
+                     /* a zero at p - 1: *code = p - 1 - code, code = p - 1 */
+                     "2:\n\t"
+                     "movw %A[z], %A[at]\n\t"
+                     "movw %A[at], %A[p]\n\t"
+                     "subi %A[at], 1\n\t"
+                     "sbci %B[at], 0\n\t"
+                     "mov %[t], %A[at]\n\t"
+                     "sub %[t], %A[z]\n\t"
+                     "st Z, %[t]\n\t"
+                     "mov %B[z], %[page]\n\t"
+                     "dec %[n]\n\t"
+                     "brne 1b\n\t"
+                     "3:\n\t"
+                     : [crc] "+d"(c), [p] "+x"(p), [n] "+r"(n), [b] "=&r"(b), [t] "=&r"(t),
+                       [z] "+z"(z), [at] "+d"(at), [page] "+r"(page) /* an output: not ZH */
+                     :
+                     : "memory");
+    *crc = c;
+    *code = at;
 }
 #else
 #define MAMR_CRC_TABLE 0

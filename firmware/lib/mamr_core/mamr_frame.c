@@ -17,6 +17,28 @@ static inline uint16_t crc16_step(uint16_t crc, uint8_t byte)
 #endif
 }
 
+/* The encoder's pass over n >= 1 payload bytes at p: their CRC into *crc, and COBS in place:
+ * each zero byte becomes a code byte and the one before it (*code) gets the distance. */
+static inline void crc16_cobs(uint16_t *crc, uint8_t *p, uint8_t n, uint8_t **code)
+{
+#if MAMR_CRC_TABLE
+    mamr_crc16_table_cobs(crc, p, n, code);
+#else
+    uint16_t c = *crc;
+    uint8_t *at = *code;
+    do {
+        uint8_t b = *p++;
+        c = mamr_crc16_fold(c, b);
+        if (b == 0) {
+            *at = (uint8_t)(p - 1 - at);
+            at = p - 1;
+        }
+    } while (--n);
+    *crc = c;
+    *code = at;
+#endif
+}
+
 uint16_t mamr_crc16_update(uint16_t crc, uint8_t byte)
 {
     return crc16_step(crc, byte);
@@ -136,17 +158,22 @@ uint16_t mamr_frame_encode(uint8_t *out, uint16_t cap, uint8_t id, uint16_t seq,
             payload[MAMR_FRAME_HEADER_LEN + i] = body[i];
         }
     }
+    /* CRC and COBS in place in one pass over the covered bytes: every zero (and out[0])
+     * becomes the distance to the next zero or to the end. Blocks stay below 254 bytes, so no
+     * 0xFF split is ever needed. */
     uint8_t covered = (uint8_t)(n - MAMR_FRAME_CRC_LEN);
-    mamr_put_u16le(payload + covered, mamr_crc16(payload, covered));
-    /* COBS in place, one pass: every zero (and out[0]) becomes the distance to the next zero
-     * or to the end. Blocks stay below 254 bytes, so no 0xFF split is ever needed. */
-    uint8_t code_at = 0;
-    for (uint8_t i = 1; i <= n; i++) {
-        if (out[i] == 0) {
-            out[code_at] = (uint8_t)(i - code_at);
-            code_at = i;
+    uint8_t *code = out;
+    uint16_t crc = MAMR_CRC16_INIT;
+    crc16_cobs(&crc, payload, covered, &code);
+    uint8_t *at = payload + covered;
+    mamr_put_u16le(at, (uint16_t)(crc ^ MAMR_CRC16_XOROUT));
+    for (uint8_t i = 0; i < MAMR_FRAME_CRC_LEN; i++, at++) {
+        if (*at == 0) {
+            *code = (uint8_t)(at - code);
+            code = at;
         }
     }
+    uint8_t code_at = (uint8_t)(code - out);
     out[code_at] = (uint8_t)(n + 1u - code_at);
     out[n + 1u] = MAMR_FRAME_DELIMITER;
     return (uint16_t)(n + 2u);
