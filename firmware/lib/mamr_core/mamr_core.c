@@ -67,14 +67,16 @@ static void answer(mamr_core_t *self, const uint8_t *req, uint8_t reason)
     reply(self, reason ? MAMR_MSG_NAK : MAMR_MSG_ACK, req, reason);
 }
 
-/* Snapshot what a control step produced for the next TELEMETRY. */
+/* Snapshot what a control step produced for the next TELEMETRY: its head, the part the
+ * compact one carries, and the step's halt reason and attempts (the rest of the tail, the
+ * counters, is read when the reply is encoded, as it always was). */
 static void queue_telemetry(mamr_core_t *self, uint16_t seq, uint32_t t_us)
 {
     const mamr_ctrl_t *c = self->ctrl;
     if (self->telemetry_pending) {
         self->counters.tx_overruns++; /* the previous step's report was never sent */
     }
-    mamr_msg_telemetry_t *t = &self->telemetry;
+    mamr_msg_telemetry_compact_t *t = &self->telemetry;
     t->pose_seq = seq;
     t->pose_t_us = t_us;
     t->mode = c->mode;
@@ -86,9 +88,9 @@ static void queue_telemetry(mamr_core_t *self, uint16_t seq, uint32_t t_us)
     t->e_theta_bam = c->err.e_theta_bam;
     t->de_theta_bam_s = c->err.de_theta_bam_s;
     t->law_out_raw = c->err.law_out_raw;
-    t->halt_reason = c->halt_reason;
-    t->attempts = c->attempts;
     t->compute_us = 0;
+    self->tel_halt_reason = c->halt_reason; /* the step's, though they go in the tail */
+    self->tel_attempts = c->attempts;
     self->telemetry_pending = 1;
 }
 
@@ -550,9 +552,13 @@ static uint8_t reply_body(const mamr_core_t *self, const mamr_reply_t *r, uint8_
 MAMR_STATIC_ASSERT(TAIL_TX_OVERRUNS >= 1u && TAIL_TX_OVERRUNS + 2u < MAMR_TELEMETRY_TAIL_LEN,
                    tx_overruns_sits_inside_the_tail);
 
-/* Copy n >= 1 bytes from to last; nonzero if any differed. */
+/* Copy n >= 1 bytes from to last; nonzero if any differed. The pointers are opaque to the
+ * compiler: knowing both inside one struct, it would index them from one register pair and
+ * recompute the other's address every byte (13 cycles a byte against 11). */
 static uint8_t sync_bytes(uint8_t *last, const uint8_t *from, uint8_t n)
 {
+    MAMR_OPAQUE_PTR(last);
+    MAMR_OPAQUE_PTR(from);
     uint8_t diff = 0;
     do {
         uint8_t b = *from++;
@@ -560,6 +566,25 @@ static uint8_t sync_bytes(uint8_t *last, const uint8_t *from, uint8_t n)
         *last++ = b;
     } while (--n);
     return diff;
+}
+
+/* The TELEMETRY tail (what the compact one leaves out) packed at tail, straight from where
+ * the values live. */
+static void pack_telemetry_tail(const mamr_core_t *self, uint8_t *tail)
+{
+    const mamr_counters_t *k = &self->counters;
+    uint8_t *b = tail - MAMR_MSG_TELEMETRY_COMPACT_LEN; /* the offsets are the full body's */
+    mamr_put_u16le(b + MAMR_TELEMETRY_CRC_ERRORS_OFS, k->crc_errors);
+    mamr_put_u16le(b + MAMR_TELEMETRY_FRAMING_ERRORS_OFS, k->framing_errors);
+    mamr_put_u16le(b + MAMR_TELEMETRY_UNKNOWN_MSGS_OFS, k->unknown_msgs);
+    mamr_put_u16le(b + MAMR_TELEMETRY_POSE_REJECTS_OFS, k->pose_rejects);
+    mamr_put_u16le(b + MAMR_TELEMETRY_POSE_GAPS_OFS, k->pose_gaps);
+    mamr_put_u16le(b + MAMR_TELEMETRY_TX_OVERRUNS_OFS, k->tx_overruns);
+    b[MAMR_TELEMETRY_FAULTS_OFS] = self->faults;
+    mamr_put_u16le(b + MAMR_TELEMETRY_UART_OVERRUNS_OFS, self->board.uart_overruns);
+    mamr_put_u16le(b + MAMR_TELEMETRY_UART_FRAME_ERRORS_OFS, self->board.uart_frame_errors);
+    b[MAMR_TELEMETRY_HALT_REASON_OFS] = self->tel_halt_reason;
+    b[MAMR_TELEMETRY_ATTEMPTS_OFS] = self->tel_attempts;
 }
 
 /* Full or compact TELEMETRY for a packed body whose tail (what the compact one leaves out)
@@ -595,18 +620,8 @@ static void load_next_frame(mamr_core_t *self)
         self->reply_head = (uint8_t)((self->reply_head + 1u) % MAMR_CORE_REPLY_SLOTS);
         self->reply_count--;
     } else if (self->telemetry_pending) {
-        mamr_msg_telemetry_t *t = &self->telemetry;
-        const mamr_counters_t *k = &self->counters;
-        t->crc_errors = k->crc_errors;
-        t->framing_errors = k->framing_errors;
-        t->unknown_msgs = k->unknown_msgs;
-        t->pose_rejects = k->pose_rejects;
-        t->pose_gaps = k->pose_gaps;
-        t->tx_overruns = k->tx_overruns;
-        t->faults = self->faults;
-        t->uart_overruns = self->board.uart_overruns;
-        t->uart_frame_errors = self->board.uart_frame_errors;
-        mamr_msg_telemetry_pack(t, body);
+        mamr_msg_telemetry_compact_pack(&self->telemetry, body);
+        pack_telemetry_tail(self, body + MAMR_MSG_TELEMETRY_COMPACT_LEN);
         id = telemetry_kind(self, body + MAMR_MSG_TELEMETRY_COMPACT_LEN);
         len = id == MAMR_MSG_TELEMETRY ? MAMR_MSG_TELEMETRY_LEN : MAMR_MSG_TELEMETRY_COMPACT_LEN;
         self->telemetry_pending = 0;

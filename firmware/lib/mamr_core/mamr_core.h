@@ -135,7 +135,10 @@ typedef struct mamr_core {
     mamr_ctrl_memo_t ctrl_memo; /* the controller's memos (ctrl.memo points here) */
     mamr_frame_rx_t rx;       /* frame being received */
     mamr_counters_t counters; /* link and pose error counters */
-    mamr_msg_telemetry_t telemetry; /* last step's report, counters filled when encoded */
+    mamr_msg_telemetry_compact_t telemetry; /* last step's report: the head (the tail is
+                                             * packed when it is encoded) */
+    uint8_t tel_halt_reason;        /* the step's halt_reason and attempts, for the tail */
+    uint8_t tel_attempts;
     uint8_t telemetry_pending;      /* 1 = telemetry not yet encoded */
     uint8_t tel_compact_left; /* compact TELEMETRY allowed before the next full one (0 = full) */
     uint8_t tel_tail[MAMR_TELEMETRY_TAIL_LEN]; /* the tail of the last full TELEMETRY sent */

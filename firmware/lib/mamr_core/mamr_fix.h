@@ -50,6 +50,9 @@ static inline int16_t mamr_bam_diff(uint16_t a, uint16_t b)
 #else
 #define MAMR_OPAQUE16(x) ((void)0)
 #endif
+/* The same for a pointer: where it points is no longer known (two pointers into one struct are
+ * then kept in two register pairs, not indexed from one). */
+#define MAMR_OPAQUE_PTR(p) MAMR_OPAQUE16(p)
 
 /* Keep a function out of line (flash is the UNO's scarcest resource; or a PIL timing point). */
 #if defined(__GNUC__)
