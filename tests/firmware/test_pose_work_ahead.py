@@ -32,22 +32,45 @@ def full_every_step(tmp_path_factory):
                               defines=("-DMAMR_TELEMETRY_FULL_EVERY=1",))
 
 
-def _stream(seed: int) -> list[tuple[bytes, int]]:
-    """(bytes, HAL time of their arrival) of a driven run that exercises the tracker's every
+def _with_crc(head: bytes) -> bytes:
+    return head + proto.crc16(head).to_bytes(2, "little")
+
+
+def _bad_crc(payload: bytes) -> bytes:
+    return bytes([payload[0] ^ 0x01]) + payload[1:]
+
+
+def _frame_of(payload: bytes) -> bytes:
+    return proto.cobs_encode(payload) + bytes([definition.FRAME_DELIMITER])
+
+
+def _stream(seed: int) -> list[tuple[bytes, int, bool]]:
+    """(bytes, HAL time of their arrival, calm) of a driven run that exercises the tracker's every
     path: steady 10 ms poses with noise, yaw jumps (the wide gain), gaps past 65 ms and past
     the tracker's 0.5 s, a stale stream (pose timeout), invalid poses, positions out of range,
-    timestamps that do not increase, a GET_PARAM and a torn frame between poses. Cut into random pieces, the
+    timestamps that do not increase, a GET_PARAM and a torn frame between poses, and every
+    TELEMETRY tail value changing (a CRC error, an unknown message, a seq gap; the UART's,
+    reported by the HAL in _run; a halt for no progress, stall_ms shortened to 300, while the
+    poses hold still, then START again; the poses of the hold are calm: _run cuts no halting
+    fault or stale stream into them). Cut into random pieces, the
     stream also meets a halting fault or a pose timeout between two pieces of a frame."""
     rng = random.Random(seed)
     send = FrameSender(first=1)
     now, t, x, y, yaw = 1_000_000, 5_000_000, -600_000, 300_000, 3000
-    out = [(send.frame("START"), now)]
+    stall = proto.param_by_name("stall_ms").id
+    out = [(send.frame("SET_PARAM", param_id=stall, value=300), now, False),
+           (send.frame("START"), now, False)]
     for i in range(700):
         gap = rng.choice([10_000] * 30 + [3_000, 70_000, 120_000, 600_000])
+        if 240 <= i < 300:
+            gap = 10_000  # (no pose timeout meanwhile)
         now += gap + rng.randrange(0, 300)
         t += gap
-        x += 4_000 + rng.randrange(-300, 300)
-        y -= rng.randrange(0, 600)
+        if not 250 <= i < 300:  # held still: HALTED (no progress) until START again
+            x += 4_000 + rng.randrange(-300, 300)
+            y -= rng.randrange(0, 600)
+        if i in (240, 320):
+            out.append((send.frame("START"), now, False))
         yaw = (yaw + rng.randrange(-200, 200) + (rng.choice([0] * 40 + [9000, -12000]))) & 0xFFFF
         if i == 400:
             now += 400_000  # longer than the pose timeout: SAFE, a stale stream
@@ -58,16 +81,24 @@ def _stream(seed: int) -> list[tuple[bytes, int]]:
         ft = t if rng.random() > 0.02 else t - gap
         frame = send.frame("POSE", t_us=ft & 0xFFFFFFFF, x_um=fx, y_um=y, yaw_bam=yaw, valid=valid)
         if rng.random() < 0.03:
-            out.append((frame[: rng.randrange(1, len(frame) - 1)], now))  # torn, then resent
+            out.append((frame[: rng.randrange(1, len(frame) - 1)], now, False))  # torn, then resent
         if rng.random() < 0.02:
-            out.append((send.frame("GET_PARAM", param_id=17), now))
-        out.append((frame, now + 88))
+            out.append((send.frame("GET_PARAM", param_id=17), now, False))
+        if rng.random() < 0.01:  # a CRC error, an unknown message, a lost pose (a seq gap)
+            out.append((_frame_of(_bad_crc(proto.encode_payload("STOP", send.take()))), now, False))
+        if rng.random() < 0.01:
+            out.append((_frame_of(_with_crc(bytes([0x7E, *send.take().to_bytes(2, "little")]))),
+                        now, False))
+        if rng.random() < 0.01:
+            send.take()
+        out.append((frame, now + 88, 240 <= i < 300))
     return out
 
 
 def _run(lib, stream, cut: str, seed: int) -> tuple[bytes, list]:
     core, rng, tx, outs = HostCore(lib), random.Random(seed), b"", []
-    for data, now in stream:
+    rng_board, board = random.Random(seed + 1000), {"uart_overruns": 0, "uart_frame_errors": 0}
+    for data, now, calm in stream:
         if cut == "frame":
             pieces = [data]
         elif cut == "byte":
@@ -75,7 +106,7 @@ def _run(lib, stream, cut: str, seed: int) -> tuple[bytes, list]:
         else:
             cuts = sorted(rng.sample(range(1, len(data)), min(3, len(data) - 1)))
             pieces = [data[a:b] for a, b in zip([0, *cuts], [*cuts, len(data)])]
-        late = cut == "random" and len(data) > 20 and rng.random() < 0.1
+        late = cut == "random" and len(data) > 20 and rng.random() < 0.1 and not calm
         if late:
             pieces = [data[:-2], data[-2:]]  # all but its last CRC byte and the delimiter
         fault = late and rng.random() < 0.5
@@ -95,6 +126,14 @@ def _run(lib, stream, cut: str, seed: int) -> tuple[bytes, list]:
         if late:
             core.rx(proto.encode_frame("START", 0), now + 300)  # and the host starts again
         core.poll(now + 500)
+        # the HAL reports UART errors now and then (latched as a fault, cleared at times)
+        uart = rng_board.random() < 0.02
+        if uart:
+            board["uart_overruns" if rng_board.random() < 0.5 else "uart_frame_errors"] += 1
+        core.set_board(**board)
+        core.faults(proto.enum_value("FAULT", "UART") if uart else 0)
+        if rng_board.random() < 0.01:
+            core.rx(proto.encode_frame("CLEAR_FAULTS", 0), now + 600)
         tx += core.tx()
         o = core.outputs()
         outs.append((o.brake1, o.brake2, o.drive_mN, o.mode))
@@ -132,10 +171,11 @@ def test_compact_telemetry_completed_by_the_host_is_the_full_one(cores, full_eve
     # mostly compact, and a full one wherever the counters changed (the rejected poses, the
     # GET_PARAMs between poses do not change them; the torn frames do)
     assert len(compact) > len(telemetry) // 2
-    rose = [b for a, b in zip(telemetry, telemetry[1:])
-            if a.fields["pose_rejects"] != b.fields["pose_rejects"]
-            or a.fields["framing_errors"] != b.fields["framing_errors"]]
-    assert rose and not any(f.compact for f in rose)
+    tail = ("pose_rejects", "framing_errors", "crc_errors", "unknown_msgs", "pose_gaps",
+            "uart_overruns", "uart_frame_errors", "faults", "halt_reason")
+    for name in tail:
+        rose = [b for a, b in zip(telemetry, telemetry[1:]) if a.fields[name] != b.fields[name]]
+        assert rose and not any(f.compact for f in rose), name
     # at least every MAMR_TELEMETRY_FULL_EVERY-th (10) step is full
     run = 0
     for f in telemetry:

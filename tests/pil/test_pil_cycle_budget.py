@@ -141,13 +141,22 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  where the body's last byte finds the loop, which changes elsewhere shift
 #                  (1,269 -> 1,395 when the end call lost its redundant time poll), so it keeps
 #                  that much room and stays under the issue's 100 us (1,600 cycles).
+#   then issue 19 (this tree): the frame encoder's CRC and COBS in one assembly pass, the
+#                  TELEMETRY tail packed and compared only when one of its values was marked
+#                  as changed (mamr_core.c's count_error/set_faults/set_board), the snapshot
+#                  holding only the compact head, on_pose reading the run-ahead's pose in
+#                  place, mamr_ctrl_pose_finish out of line. Over this test's runs, max (mean):
+#                  lookup 397 (390) / 389; rx call 3,102 (2,374) / 3,110 (1,902); rx + tx
+#                  4,885 (3,398) / 4,923 (2,954); pose->brake 1,351 (1,232) / 1,084. Flash
+#                  23,572 B, RAM 858 B. Budgets: step_rx 3,200, step 5,070 (+ ~3 %); lut and
+#                  brake unchanged.
 #   lut:      mamr_lut_eval, one call, its own cycles (max; interrupt handlers apart)
 #   lut_mean: mamr_lut_eval, its own cycles, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 3_500, "step": 5_800, "brake": 1_500},
+    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 3_200, "step": 5_070, "brake": 1_500},
 }
 
 

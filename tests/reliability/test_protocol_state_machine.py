@@ -760,7 +760,7 @@ MUTANTS = {
         "mamr_core.c", "    if (mamr_ctrl_driving(self->ctrl)) {\n        nak(self, req, MAMR_NAK_REASON_BUSY);",
         "    if (0 && mamr_ctrl_driving(self->ctrl)) {\n        nak(self, req, MAMR_NAK_REASON_BUSY);"),
     "crc_errors_not_counted": (
-        "mamr_core.c", "            self->counters.crc_errors++;\n", ""),
+        "mamr_core.c", "            count_error(self, &self->counters.crc_errors, 1);\n", ""),
     "excite_never_runs_out": (
         "mamr_core.c", "    } else if ((uint32_t)(t_us - e->since_us) >= e->duration_us) {",
         "    } else if (0) {"),

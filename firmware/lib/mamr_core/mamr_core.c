@@ -41,6 +41,24 @@ void mamr_core_init(mamr_core_t *self, const uint8_t *eeprom_image, uint16_t len
     mamr_ctrl_refresh_goal(self->ctrl, &self->params);
 }
 
+/* The TELEMETRY tail's values (mamr_protocol.h: what the compact one leaves out; tx_overruns
+ * aside) change only through the three helpers below, which mark the tail: an unmarked tail
+ * is the one last compared, so telemetry_kind need not pack and compare it again. Marking
+ * more often than needed costs a compare, never a byte: the compare decides. */
+static void count_error(mamr_core_t *self, uint16_t *counter, uint16_t by)
+{
+    *counter = (uint16_t)(*counter + by);
+    self->tel_tail_dirty = 1;
+}
+
+static void set_faults(mamr_core_t *self, uint8_t faults)
+{
+    if (faults != self->faults) {
+        self->faults = faults;
+        self->tel_tail_dirty = 1;
+    }
+}
+
 /* Queue an answer; when the queue is full the answer is lost and counted. */
 static void reply(mamr_core_t *self, uint8_t msg, const uint8_t *req, uint8_t arg)
 {
@@ -89,8 +107,11 @@ static void queue_telemetry(mamr_core_t *self, uint16_t seq, uint32_t t_us)
     t->de_theta_bam_s = c->err.de_theta_bam_s;
     t->law_out_raw = c->err.law_out_raw;
     t->compute_us = 0;
-    self->tel_halt_reason = c->halt_reason; /* the step's, though they go in the tail */
-    self->tel_attempts = c->attempts;
+    if (c->halt_reason != self->tel_halt_reason || c->attempts != self->tel_attempts) {
+        self->tel_halt_reason = c->halt_reason; /* the step's, though they go in the tail */
+        self->tel_attempts = c->attempts;
+        self->tel_tail_dirty = 1;
+    }
     self->telemetry_pending = 1;
 }
 
@@ -106,7 +127,9 @@ static void track_pose_seq(mamr_core_t *self, uint16_t seq)
     if (self->have_pose_seq) {
         uint16_t gap = (uint16_t)(seq - self->last_pose_seq - 1u);
         if (gap < 0x8000u) {
-            self->counters.pose_gaps = (uint16_t)(self->counters.pose_gaps + gap);
+            if (gap) {
+                count_error(self, &self->counters.pose_gaps, gap);
+            }
         } else if ((uint16_t)(self->last_pose_seq - seq) < POSE_SEQ_LATE_WINDOW) {
             return;
         }
@@ -235,7 +258,7 @@ static void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body, 
     uint16_t seq = mamr_get_u16le(req + 1);
     track_pose_seq(self, seq);
     if (!accepted) {
-        self->counters.pose_rejects++;
+        count_error(self, &self->counters.pose_rejects, 1);
         return;
     }
     self->steps++;
@@ -301,7 +324,7 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
     const uint8_t *body = req + MAMR_FRAME_HEADER_LEN;
     int16_t want = mamr_msg_request_len(id);
     if (want < 0 || want != body_len) {
-        self->counters.unknown_msgs++;
+        count_error(self, &self->counters.unknown_msgs, 1);
         nak(self, req, want < 0 ? (id & 0x80u ? MAMR_NAK_REASON_NOT_FOR_ROBOT
                                               : MAMR_NAK_REASON_UNKNOWN_MSG)
                                 : MAMR_NAK_REASON_BAD_LENGTH);
@@ -324,7 +347,7 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
         break;
     case MAMR_MSG_CLEAR_FAULTS:
         /* Only what is gone clears: a driver that still does not answer stays latched. */
-        self->faults = self->faults_active;
+        set_faults(self, self->faults_active);
         answer(self, req, self->faults & MAMR_CORE_HALTING_FAULTS ? MAMR_NAK_REASON_FAULT : 0);
         break;
     case MAMR_MSG_STOP:
@@ -491,12 +514,12 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
                      (uint8_t)(self->rx.len - MAMR_FRAME_HEADER_LEN - MAMR_FRAME_CRC_LEN), now_us);
             break;
         case MAMR_FRAME_ERR_CRC:
-            self->counters.crc_errors++;
+            count_error(self, &self->counters.crc_errors, 1);
             break;
         case MAMR_FRAME_ERR_COBS:
         case MAMR_FRAME_ERR_SHORT:
         case MAMR_FRAME_ERR_LONG:
-            self->counters.framing_errors++;
+            count_error(self, &self->counters.framing_errors, 1);
             break;
         default:
             break;
@@ -587,12 +610,20 @@ static void pack_telemetry_tail(const mamr_core_t *self, uint8_t *tail)
     b[MAMR_TELEMETRY_ATTEMPTS_OFS] = self->tel_attempts;
 }
 
-/* Full or compact TELEMETRY for a packed body whose tail (what the compact one leaves out)
- * is at tail: the compact one when the host already has this tail (tx_overruns aside) and the
- * full one is not due; else the full one. The tail is remembered either way: it differs only
- * in tx_overruns when the compact one goes, which is never compared. */
-static uint8_t telemetry_kind(mamr_core_t *self, const uint8_t *tail)
+/* Full or compact TELEMETRY for a body whose head is packed and whose tail (what the compact
+ * one leaves out) goes at tail: the compact one when the host already has this tail
+ * (tx_overruns aside) and the full one is not due; else the full one, its tail packed. A tail
+ * not marked since it was last compared is the host's (the compare is then skipped); a
+ * compared one is remembered either way: it differs only in tx_overruns when the compact one
+ * goes, which is never compared. */
+static uint8_t telemetry_kind(mamr_core_t *self, uint8_t *tail)
 {
+    if (!self->tel_tail_dirty && self->tel_compact_left) {
+        self->tel_compact_left--;
+        return MAMR_MSG_TELEMETRY_COMPACT;
+    }
+    pack_telemetry_tail(self, tail);
+    self->tel_tail_dirty = 0;
     uint8_t *last = self->tel_tail;
     uint8_t diff = sync_bytes(last, tail, TAIL_TX_OVERRUNS);
     last[TAIL_TX_OVERRUNS] = tail[TAIL_TX_OVERRUNS];
@@ -621,7 +652,6 @@ static void load_next_frame(mamr_core_t *self)
         self->reply_count--;
     } else if (self->telemetry_pending) {
         mamr_msg_telemetry_compact_pack(&self->telemetry, body);
-        pack_telemetry_tail(self, body + MAMR_MSG_TELEMETRY_COMPACT_LEN);
         id = telemetry_kind(self, body + MAMR_MSG_TELEMETRY_COMPACT_LEN);
         len = id == MAMR_MSG_TELEMETRY ? MAMR_MSG_TELEMETRY_LEN : MAMR_MSG_TELEMETRY_COMPACT_LEN;
         self->telemetry_pending = 0;
@@ -744,7 +774,7 @@ uint8_t mamr_core_eeprom_byte(const mamr_core_t *self, uint8_t i, uint16_t crc)
 void mamr_core_faults(mamr_core_t *self, uint8_t active)
 {
     self->faults_active = active;
-    self->faults |= active;
+    set_faults(self, (uint8_t)(self->faults | active));
     mamr_ctrl_t *c = self->ctrl;
     if ((self->faults & MAMR_CORE_HALTING_FAULTS) && c->mode != MAMR_MODE_SAFE &&
         c->mode != MAMR_MODE_STOPPED) {
@@ -756,6 +786,10 @@ void mamr_core_faults(mamr_core_t *self, uint8_t active)
 
 void mamr_core_set_board(mamr_core_t *self, const mamr_board_t *board)
 {
+    if (board->uart_overruns != self->board.uart_overruns ||
+        board->uart_frame_errors != self->board.uart_frame_errors) {
+        self->tel_tail_dirty = 1; /* the two of its fields in the tail */
+    }
     self->board = *board;
 }
 
@@ -770,11 +804,8 @@ void mamr_core_eeprom_saved(mamr_core_t *self, uint8_t ok)
         return;
     }
     self->saving = 0;
-    if (ok) {
-        self->faults &= (uint8_t)~MAMR_FAULT_EEPROM;
-    } else {
-        self->faults |= MAMR_FAULT_EEPROM;
-    }
+    set_faults(self, ok ? (uint8_t)(self->faults & ~MAMR_FAULT_EEPROM)
+                        : (uint8_t)(self->faults | MAMR_FAULT_EEPROM));
     answer(self, self->save_req, ok ? 0 : MAMR_NAK_REASON_EEPROM);
 }
 

@@ -142,6 +142,7 @@ typedef struct mamr_core {
     uint8_t telemetry_pending;      /* 1 = telemetry not yet encoded */
     uint8_t tel_compact_left; /* compact TELEMETRY allowed before the next full one (0 = full) */
     uint8_t tel_tail[MAMR_TELEMETRY_TAIL_LEN]; /* the tail of the last full TELEMETRY sent */
+    uint8_t tel_tail_dirty;   /* 1 = a tail value may differ from tel_tail (mamr_core.c) */
     mamr_reply_t replies[MAMR_CORE_REPLY_SLOTS]; /* FIFO of answers */
     uint8_t reply_head;       /* index of the oldest answer */
     uint8_t reply_count;      /* answers queued */

@@ -30,6 +30,14 @@ class CountersC(ctypes.Structure):
     _fields_ = [(name, ctypes.c_uint16) for name in CORE_COUNTERS]
 
 
+class BoardC(ctypes.Structure):
+    """``mamr_board_t``."""
+
+    _fields_ = [("uart_overruns", ctypes.c_uint16), ("uart_frame_errors", ctypes.c_uint16),
+                ("bus_recoveries", ctypes.c_uint16), ("reset_flags", ctypes.c_uint8),
+                ("protection", ctypes.c_uint8)]
+
+
 ParamsC = ctypes.c_int32 * len(definition.PARAMS)  # mamr_params_t
 
 
@@ -59,6 +67,7 @@ _SIGNATURES = {
     "mamr_core_rx": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint16, ctypes.c_uint32]),
     "mamr_core_poll": (None, [ctypes.c_void_p, ctypes.c_uint32]),
     "mamr_core_faults": (None, [ctypes.c_void_p, ctypes.c_uint8]),
+    "mamr_core_set_board": (None, [ctypes.c_void_p, ctypes.POINTER(BoardC)]),
     "mamr_core_tx": (ctypes.c_uint16, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint16]),
     "mamr_core_outputs": (None, [ctypes.c_void_p, ctypes.POINTER(OutputsC)]),
     "mamr_core_set_compute_us": (None, [ctypes.c_void_p, ctypes.c_uint16]),
@@ -143,6 +152,11 @@ class HostCore:
         """The board's fault conditions present now (MAMR_FAULT_* bits), as the HAL reports
         them; the core latches each and goes SAFE on a halting one."""
         self.lib.mamr_core_faults(self._self, active & 0xFF)
+
+    def set_board(self, **fields: int) -> None:
+        """What the HAL knows about the board (``mamr_board_t`` fields; the others 0), as it
+        reports it every housekeeping pass: the UART counters go into TELEMETRY."""
+        self.lib.mamr_core_set_board(self._self, ctypes.byref(BoardC(**fields)))
 
     def tx(self, cap: int = 4096) -> bytes:
         """Everything the core wants to send (up to ``cap`` bytes)."""
