@@ -42,9 +42,10 @@ void mamr_core_init(mamr_core_t *self, const uint8_t *eeprom_image, uint16_t len
 }
 
 /* The TELEMETRY tail's values (mamr_protocol.h: what the compact one leaves out; tx_overruns
- * aside) change only through the three helpers below, which mark the tail: an unmarked tail
- * is the one last compared, so telemetry_kind need not pack and compare it again. Marking
- * more often than needed costs a compare, never a byte: the compare decides. */
+ * aside) change only where the tail is marked: the two helpers below, mamr_core_set_board (the
+ * UART counters) and queue_telemetry (the step's halt reason and attempts). An unmarked tail is
+ * the one last compared, so telemetry_kind need not pack and compare it again. Marking more
+ * often than needed costs a compare, never a byte: the compare decides. */
 static void count_error(mamr_core_t *self, uint16_t *counter, uint16_t by)
 {
     *counter = (uint16_t)(*counter + by);
