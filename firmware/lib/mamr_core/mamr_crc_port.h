@@ -115,7 +115,7 @@ static inline void mamr_crc16_table_cobs(uint16_t *crc, uint8_t *p, uint8_t n, u
                      "dec %[n]\n\t"
                      "brne 1b\n\t"
                      "3:\n\t"
-                     : [crc] "+d"(c), [p] "+x"(p), [n] "+r"(n), [b] "=&r"(b), [t] "=&r"(t),
+                     : [crc] "+r"(c), [p] "+x"(p), [n] "+r"(n), [b] "=&r"(b), [t] "=&r"(t),
                        [z] "+z"(z), [at] "+d"(at), [page] "+r"(page) /* an output: not ZH */
                      :
                      : "memory");
