@@ -43,6 +43,16 @@ static inline uint16_t mamr_crc16_fold(uint16_t crc, uint8_t byte)
 static const uint8_t mamr_crc16_table[512] __attribute__((aligned(256))) PROGMEM = {
     MAMR_CRC_R256(MAMR_CRC_NEW_HI), MAMR_CRC_R256(MAMR_CRC_NEW_LO)};
 
+/* The table step of the assembly loops below, once ZL holds x0 (the register's high byte XOR
+ * the data byte) and ZH the table's page: crc = (lo ^ hi_table[x0]) << 8 | lo_table[x0]. */
+#define MAMR_CRC_ASM_LOOKUP \
+    "lpm %[t], Z\n\t"       \
+    "eor %[t], %A[crc]\n\t" \
+    "inc %B[z]\n\t"         \
+    "lpm %A[crc], Z\n\t"    \
+    "dec %B[z]\n\t"         \
+    "mov %B[crc], %[t]\n\t"
+
 /* One byte by the table (for callers that feed bytes one at a time). */
 static inline uint16_t mamr_crc16_table_update(uint16_t crc, uint8_t byte)
 {
@@ -61,12 +71,7 @@ static inline uint16_t mamr_crc16_table_run(uint16_t crc, const uint8_t *data, u
                      "ld %[t], %a[p]+\n\t"
                      "eor %[t], %B[crc]\n\t"
                      "mov %A[z], %[t]\n\t"
-                     "lpm %[t], Z\n\t"
-                     "eor %[t], %A[crc]\n\t"
-                     "inc %B[z]\n\t"
-                     "lpm %A[crc], Z\n\t"
-                     "dec %B[z]\n\t"
-                     "mov %B[crc], %[t]\n\t"
+                     MAMR_CRC_ASM_LOOKUP
                      "dec %[n]\n\t"
                      "brne 1b\n\t"
                      : [crc] "+r"(crc), [p] "+e"(data), [n] "+r"(n), [t] "=&r"(t), [z] "+z"(z)
@@ -91,12 +96,7 @@ static inline void mamr_crc16_table_cobs(uint16_t *crc, uint8_t *p, uint8_t n, u
                      "ld %[b], %a[p]+\n\t"
                      "mov %A[z], %[b]\n\t"
                      "eor %A[z], %B[crc]\n\t"
-                     "lpm %[t], Z\n\t"
-                     "eor %[t], %A[crc]\n\t"
-                     "inc %B[z]\n\t"
-                     "lpm %A[crc], Z\n\t"
-                     "dec %B[z]\n\t"
-                     "mov %B[crc], %[t]\n\t"
+                     MAMR_CRC_ASM_LOOKUP
                      "tst %[b]\n\t"
                      "breq 2f\n\t"
                      "dec %[n]\n\t"

@@ -619,7 +619,8 @@ static int16_t pivot_trim(const mamr_ctrl_t *c, const mamr_params_t *p, int16_t 
 
 /* Out of line: inlined into the core's dispatch (LTO), with its registers all taken, it cost
  * ~75 cycles more a pose and ~400 bytes more flash (benchmarks/control_step_cycles.py). */
-MAMR_NOINLINE void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
+MAMR_NOINLINE void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p,
+                                         const mamr_msg_pose_t *pose)
 {
     /* Same sign as the sequence's (mamr_law.h); the speed loop keeps it. It runs (and
      * integrates) in every mode, as the step always did; its force is the command only where
