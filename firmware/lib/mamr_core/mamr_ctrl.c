@@ -5,6 +5,12 @@
 
 #define MAMR_US_PER_MS ((uint32_t)1000u) /* uint32_t on every target: same results */
 
+/* 0: the speed loop computes its reference path every step instead of through the memo (the
+ * same numbers: tests/firmware/test_speed_memo.py builds both and compares them). */
+#ifndef MAMR_CTRL_SPEED_MEMO
+#define MAMR_CTRL_SPEED_MEMO 1
+#endif
+
 /* A parameter in ms as us, wrapping like the plain uint32_t product. Parameters up to 65535 ms
  * take the AVR's 16x16 multiply instead of the 32x32 routine (this runs for every received
  * byte). Out of line: three inlined copies cost ~130 bytes of flash. */
@@ -156,33 +162,44 @@ int16_t mamr_ctrl_sin_rough_q14(uint16_t bam)
     return (int16_t)mamr_asr14((int32_t)z * (int32_t)rest);
 }
 
-/* The reference path [um] over dt_us for the mode's force |f| (f > 0, dt_us <= the tracker's
- * longest gap). Reference speed [mm/s]: |f| <= 32768 mN times <= 200 mm/s/N fits int32. Its
- * path over dt [um]: vref <= 6554 mm/s times dt <= 5e5 us < 2^32, and vref is at most 4000 mm/s
- * with the forces' parameter ranges (then < 2^31). */
-static int32_t speed_ahead_um(int32_t f, const mamr_params_t *p, uint32_t dt_us)
+/* The reference speed [mm/s] for the mode's force |f| (f > 0): |f| <= 32768 mN times
+ * <= 200 mm/s/N fits int32. */
+static int32_t speed_vref_mm_s(int32_t f, const mamr_params_t *p)
 {
     int32_t above = f - p->v[MAMR_PARAM_VREF_DEAD_MN];
-    int32_t vref = above > 0 ? mamr_div1000(above * p->v[MAMR_PARAM_VREF_MM_S_PER_N]) : 0;
-    return mamr_div1000((int32_t)((uint32_t)vref * dt_us));
+    return above > 0 ? mamr_div1000(above * p->v[MAMR_PARAM_VREF_MM_S_PER_N]) : 0;
 }
 
-/* speed_ahead_um through the memo (NULL: none): the same number either way. */
+/* The reference path [um] over dt_us at vref (dt_us <= the tracker's longest gap): vref <=
+ * 6554 mm/s times dt <= 5e5 us < 2^32, and vref is at most 4000 mm/s with the forces'
+ * parameter ranges (then < 2^31). */
+static int32_t speed_path_um(int32_t vref_mm_s, uint32_t dt_us)
+{
+    return mamr_div1000((int32_t)((uint32_t)vref_mm_s * dt_us));
+}
+
+/* The reference path over dt_us for |f|, through the memo (NULL: none): the same number
+ * either way. Two levels: the speed by the force and its parameters, the path by the
+ * interval too, so a stream whose intervals jitter by a microsecond (a 120 Hz capture's
+ * 8,333/8,334 us) pays one product and division a step, not two. */
 static int32_t speed_ahead_memo(mamr_speed_memo_t *m, int32_t f, const mamr_params_t *p,
                                 uint32_t dt_us)
 {
-    if (m == 0) {
-        return speed_ahead_um(f, p, dt_us);
+    if (m == 0 || !MAMR_CTRL_SPEED_MEMO) {
+        return speed_path_um(speed_vref_mm_s(f, p), dt_us);
     }
-    if (!m->valid || m->f_mN != (int16_t)f || m->dt_us != dt_us ||
-        m->dead_mN != p->v[MAMR_PARAM_VREF_DEAD_MN] ||
+    if (!m->valid || m->f_mN != (int16_t)f || m->dead_mN != p->v[MAMR_PARAM_VREF_DEAD_MN] ||
         m->vref_per_N != p->v[MAMR_PARAM_VREF_MM_S_PER_N]) {
         m->valid = 1;
         m->f_mN = (int16_t)f; /* |f_mN| <= 32768: -32768 for 32768 keeps the key distinct */
-        m->dt_us = dt_us;
         m->dead_mN = p->v[MAMR_PARAM_VREF_DEAD_MN];
         m->vref_per_N = p->v[MAMR_PARAM_VREF_MM_S_PER_N];
-        m->ahead_um = speed_ahead_um(f, p, dt_us);
+        m->vref_mm_s = speed_vref_mm_s(f, p);
+        m->dt_us = dt_us;
+        m->ahead_um = speed_path_um(m->vref_mm_s, dt_us);
+    } else if (m->dt_us != dt_us) {
+        m->dt_us = dt_us;
+        m->ahead_um = speed_path_um(m->vref_mm_s, dt_us);
     }
     return m->ahead_um;
 }

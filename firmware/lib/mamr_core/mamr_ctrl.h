@@ -25,15 +25,17 @@ typedef struct {
 /* Largest drive force the controller commands [mN] (the drive parameters' range). */
 #define MAMR_DRIVE_LIMIT_MN 20000
 
-/* The speed loop's reference path over one pose interval, the last one computed, by every
- * input it is a function of (mamr_ctrl_pose_finish): while the mode's force and the pose rate
- * hold, the next interval's is the same number, and two divisions and a product are saved. */
+/* The speed loop's reference speed and path over one pose interval, the last ones computed,
+ * by every input they are functions of (mamr_ctrl_pose_finish): while the mode's force holds,
+ * the speed is the same number, and while the pose rate holds too, the path: two divisions
+ * and two products saved, or one of each when only the interval changed. */
 typedef struct {
     uint8_t valid;
     int16_t f_mN;         /* |the mode's force| */
     uint32_t dt_us;       /* the interval */
     int32_t dead_mN;      /* vref_dead_mN */
     int32_t vref_per_N;   /* vref_mm_s_per_N */
+    int32_t vref_mm_s;    /* the reference speed for f_mN */
     int32_t ahead_um;     /* the reference path over dt_us */
 } mamr_speed_memo_t;
 
