@@ -124,9 +124,9 @@ LOOP_CHUNK = 32
 #: the controller) runs in the calls of earlier bytes, which the model charges nothing, as it
 #: charges no received byte.
 LOOP_PASS_S = 43e-6
-RX_STEP_S = 156e-6
+RX_STEP_S = 138e-6
 RX_FRAME_S = 50e-6
-TX_FRAME_S = 102e-6
+TX_FRAME_S = 64e-6
 
 
 class UnoSerial:
