@@ -149,7 +149,9 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  lookup 397 (390) / 389; rx call 3,102 (2,374) / 3,110 (1,902); rx + tx
 #                  4,885 (3,398) / 4,923 (2,954); pose->brake 1,351 (1,232) / 1,084. Flash
 #                  23,572 B, RAM 858 B. Budgets: step_rx 3,200, step 5,070 (+ ~3 %); lut and
-#                  brake unchanged.
+#                  brake unchanged. Then the speed memo's second level (the reference speed
+#                  apart from the path): the same maxima within a few cycles on these exact
+#                  100 Hz streams (it helps jittering ones); flash 23,634 B, RAM 862 B.
 #   lut:      mamr_lut_eval, one call, its own cycles (max; interrupt handlers apart)
 #   lut_mean: mamr_lut_eval, its own cycles, mean over the run (the target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
