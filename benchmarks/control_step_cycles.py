@@ -2,6 +2,7 @@
 
     python3 benchmarks/control_step_cycles.py                    # full_parking, 40 s
     python3 benchmarks/control_step_cycles.py --duration 8 --json
+    python3 benchmarks/control_step_cycles.py --duration 8 --mocap-rate 120
 
 The closed loop of ``mamr-host sim --engine pil`` runs the offline AVR image; the harness times
 every call of a few ELF symbols that the firmware keeps out of line for this purpose
@@ -21,7 +22,8 @@ every call of a few ELF symbols that the firmware keeps out of line for this pur
   taken at the frame's end), so
 * CPU a pose: every ``mamr_fw_rx`` call since the previous step's plus this step's
   ``mamr_fw_tx`` call, what a pose costs wherever its work runs;
-* pose-frame end byte -> brake pin change (cycles; frames that changed a brake).
+* pose-frame end byte -> brake pin change (cycles; frames that changed a brake);
+* the parts of the step the core keeps out of line (PARTS), their own cycles.
 
 Interrupts that land inside a call are counted in it (the UART ISRs, timer0's millis tick):
 that is what the step costs the firmware. Figures are printed (or emitted as JSON with --json,
@@ -33,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import bisect
+import fnmatch
 import json
 import sys
 from pathlib import Path
@@ -41,6 +44,15 @@ from statistics import mean
 F_CPU = 16_000_000
 BRAKE_PINS = ("D5", "D6")  # firmware/src/mamr_hal.h
 RX, TX, DONE, LUT = "mamr_fw_rx", "mamr_fw_tx", "mamr_fw_step_done", "mamr_lut_eval"
+# Parts of the control step that the core keeps out of line (mamr_core.c, mamr_ctrl.c), timed
+# by their own cycles (interrupts apart; LTO may suffix the names, hence the patterns): what
+# docs/hardware.md's "After the pins" table is made of.
+PARTS = {
+    "mamr_ctrl_pose_finish*": ("mamr_ctrl_pose_finish", "the speed loop and the pivot's trim"),
+    "pose_end_in*": ("pose_end_in", "the run-ahead step taken, the brake hook"),
+    "dispatch*": ("dispatch", "every frame's; a POSE's holds the finish, the seq counting and "
+                  "the TELEMETRY snapshot"),
+}
 
 
 def _stats(values: list[int]) -> dict:
@@ -70,8 +82,34 @@ def step_cycles(calls) -> dict[str, list[int]]:
         pose_cpu.append(sum(c.cycles for c in rx[previous + 1:i + 1]) + tx[j].cycles)
         previous = i
     other_rx = [c.cycles for k, c in enumerate(rx) if k not in step_rx_ids]
+    parts = {pattern: [c.own_cycles for c in calls if fnmatch.fnmatchcase(c.name, pattern)]
+             for pattern in PARTS}
     return {"step": step_total, "step_rx": step_rx, "step_tx": step_tx, "pose_cpu": pose_cpu,
-            "rx_other": other_rx, "lut": [c.own_cycles for c in calls if c.name == LUT]}
+            "rx_other": other_rx, "lut": [c.own_cycles for c in calls if c.name == LUT],
+            "parts": parts}
+
+
+def profile_symbols(board) -> list[str]:
+    """Profile the step's symbols on ``board`` (a PilBoard); the parts an image lacks (another
+    build inlined them) are skipped. -> the symbols and patterns profiled."""
+    from mamr_host.pil import PilError
+
+    done = []
+    for symbol in (RX, TX, DONE, LUT, *PARTS):
+        try:
+            board.profile(symbol)
+        except PilError:
+            if symbol not in PARTS:
+                raise
+            continue
+        done.append(symbol)
+    return done
+
+
+def parts_stats(per: dict) -> dict[str, dict]:
+    """The parts' statistics by function name, each with what it does (the ones that ran)."""
+    return {PARTS[k][0]: {**_stats(v), "what": PARTS[k][1]} for k, v in per["parts"].items()
+            if v}
 
 
 def _profiled_pil_engine(elf, kept: list):
@@ -79,8 +117,7 @@ def _profiled_pil_engine(elf, kept: list):
     from mamr_host.sil.engine import make_engine
 
     engine = make_engine("pil", elf=elf)
-    for symbol in (RX, TX, DONE, LUT):
-        engine.board.profile(symbol)
+    profile_symbols(engine.board)
     close = engine.close
 
     def close_keeping_history():
@@ -114,7 +151,8 @@ def by_mode(telemetry, cycles: list[int]) -> dict[str, dict]:
     return {mode: _stats(v) for mode, v in groups.items()}
 
 
-def measure(elf=None, scenario: str = "full_parking", duration: float | None = None) -> dict:
+def measure(elf=None, scenario: str = "full_parking", duration: float | None = None,
+            mocap_rate: float | None = None) -> dict:
     """Every figure of this benchmark as a JSON-able dict (cycles at 16 MHz)."""
     from mamr_host.firmware_build import build_firmware
     from mamr_host.pil import default_build_dir, frame_end_to_pin_latency
@@ -123,13 +161,19 @@ def measure(elf=None, scenario: str = "full_parking", duration: float | None = N
     if elf is None:
         build = build_firmware("uno", out_dir=default_build_dir() / "firmware" / "uno")
         elf = build.elf
-    history, calls, telemetry = run_profiled(elf, scenario, duration)
+    from mamr_host.scenarios import get_scenario
+
+    run = get_scenario(scenario)
+    if mocap_rate is not None:
+        run = run.with_overrides(mocap_rate=mocap_rate)
+    history, calls, telemetry = run_profiled(elf, run, duration)
     per = step_cycles(calls)
     latency = [x.cycles for x in frame_end_to_pin_latency(history.uart_rx, history.pins,
                                                           watch=BRAKE_PINS)
                if x.cycles is not None]
     out = {
         "elf": str(elf), "scenario": scenario, "duration_s": duration,
+        "mocap_rate_hz": run.mocap_rate,
         "control_steps": len(telemetry),
         "lut_eval_cycles": _stats(per["lut"]),
         "control_step_cycles": _stats(per["step"]),
@@ -138,6 +182,7 @@ def measure(elf=None, scenario: str = "full_parking", duration: float | None = N
         "step_tx_cycles": _stats(per["step_tx"]),
         "rx_byte_cycles": _stats(per["rx_other"]),
         "pose_cpu_cycles": _stats(per["pose_cpu"]),
+        "step_parts_cycles": parts_stats(per),
         "compute_us_cycles": _stats([f["compute_us"] * F_CPU // 1_000_000 for f in telemetry]),
         "pose_to_brake_cycles": _stats(latency),
     }
@@ -157,6 +202,7 @@ def _line(label: str, s: dict) -> str:
 def report(r: dict) -> str:
     lines = [f"{r['elf']}: scenario {r['scenario']}"
              + (f" ({r['duration_s']:g} s)" if r["duration_s"] else "")
+             + f", poses at {r['mocap_rate_hz']:g} Hz"
              + f", {r['control_steps']} control steps"]
     if "flash_bytes" in r:
         lines.append(f"image: flash {r['flash_bytes']} B, static RAM {r['ram_bytes']} B")
@@ -166,6 +212,7 @@ def report(r: dict) -> str:
         _line("  rx call that ran the step", r["step_rx_cycles"]),
         *[_line(f"    in {mode}", st) for mode, st in r["step_rx_cycles_by_mode"].items()],
         _line("  tx call that encoded TELEMETRY", r["step_tx_cycles"]),
+        *[_line(f"  part: {name}", st) for name, st in r["step_parts_cycles"].items()],
         _line("other rx calls (per byte)", r["rx_byte_cycles"]),
         _line("CPU a pose (all rx calls + tx)", r["pose_cpu_cycles"]),
         _line("firmware compute_us x 16", r["compute_us_cycles"]),
@@ -179,9 +226,12 @@ def main() -> int:
     parser.add_argument("--scenario", default="full_parking")
     parser.add_argument("--duration", type=float, help="s of the scenario (default: all)")
     parser.add_argument("--elf", type=Path, help="firmware ELF (default: the offline build)")
+    parser.add_argument("--mocap-rate", type=float, metavar="HZ",
+                        help="pose rate instead of the scenario's (e.g. 120: capture times "
+                        "rounded to the us, 8,333/8,334 us apart)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args()
-    r = measure(args.elf, args.scenario, args.duration)
+    r = measure(args.elf, args.scenario, args.duration, args.mocap_rate)
     print(json.dumps(r, indent=2) if args.json else report(r))
     return 0
 

@@ -42,7 +42,7 @@ from mamr_host import protocol
 from mamr_host.dynamics.sensor import PoseSample
 from mamr_host.firmware_build import build_firmware
 from mamr_host.firmware_build_ini import read_env
-from mamr_host.pil import F_CPU_HZ, PilError, call_stats, frame_end_to_pin_latency, stack_use
+from mamr_host.pil import F_CPU_HZ, frame_end_to_pin_latency, stack_use
 from mamr_host.scenarios import Goal, get_scenario
 from mamr_host.sil import closed_loop
 from mamr_host.pil.engine import BOOT_S, BRAKE_PINS, PilEngine
@@ -55,11 +55,9 @@ from figures_out import add_json_option, emit
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "build" / "bench" / "firmware"
-# The symbols firmware/src/main.cpp keeps out of line for timing (each one is skipped if this
-# image has no such symbol). The lookup has no out-of-line helpers: its warps and
-# interpolations are inlined into mamr_lut_eval.
-STEP_SYMBOLS = (csc.RX, csc.TX, csc.DONE, csc.LUT)
-PROFILED = STEP_SYMBOLS
+# The symbols firmware/src/main.cpp keeps out of line for timing, and the step's parts the core
+# keeps out of line (csc.profile_symbols: a part this image lacks is skipped). The lookup has no
+# out-of-line helpers: its warps and interpolations are inlined into mamr_lut_eval.
 RATE_LADDER = (100, 200, 300, 400, 450, 475, 500, 525, 550, 575, 600, 700, 800, 1000, 1100, 1200)
 # The faster builds of platformio.ini (MAMR_UART_BAUD) and the rates tried on each: up to and
 # past the rate the replies allow at that speed (protocol 5, mostly TELEMETRY_COMPACT: 1,433 Hz
@@ -103,12 +101,7 @@ class _Capture:
 
     def __call__(self):
         self.engine = PilEngine(elf=self.elf)
-        for fn in PROFILED:
-            try:
-                self.engine.board.profile(fn)
-            except PilError:  # LTO inlined that helper in this build: nothing to time
-                continue
-            self.profiled.append(fn)
+        self.profiled = csc.profile_symbols(self.engine.board)
         engine, close = self.engine, self.engine.close
 
         def close_reading_the_stack():  # the paint is read while the harness still runs
@@ -149,14 +142,6 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
             brake_lat.append(pin_lat[f["pose_seq"]].cycles)
         prev_out = f["outputs"] & 3
     per = csc.step_cycles(h.calls)
-    helpers = {}
-    for fn in (f for f in cap.profiled if f not in STEP_SYMBOLS):
-        try:
-            st = call_stats(h.calls, fn)
-        except ValueError:
-            continue
-        helpers[fn] = {"calls_per_step": round(st.count / max(1, len(tel)), 2),
-                       "mean": round(st.mean, 1), "max": st.max}
     cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
     summary = res.summary()
     return {
@@ -170,7 +155,7 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
         "rx_byte_cycles": stats(per["rx_other"]), "pose_cpu_cycles": stats(per["pose_cpu"]), "lut_eval_cycles": stats(per["lut"]),
         "compute_us": stats(compute_us),
         "compute_cycles": stats([u * F_CPU_HZ // 1_000_000 for u in compute_us]),
-        "lut_helpers": helpers,
+        "step_parts_cycles": csc.parts_stats(per),
         "pose_end_to_brake_pin_cycles": stats(brake_lat) if brake_lat else None,
         "pose_end_to_reply_first_byte_cycles": stats(reply_lat),
         "lost_rx_bytes": len(h.lost),

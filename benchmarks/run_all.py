@@ -343,9 +343,8 @@ def markdown(r: dict, command: str) -> str:
             row("control step in cycles (compute_us x 16)", sc["compute_cycles"]),
             row("POSE end byte -> brake pin", sc["pose_end_to_brake_pin_cycles"]),
             row("POSE end byte -> first TELEMETRY byte out", sc["pose_end_to_reply_first_byte_cycles"])]
-    for fn, h in sc["lut_helpers"].items():
-        out.append(f"| LUT helper `{fn}` (not inlined by LTO), {h['calls_per_step']:g} calls "
-                   f"per step | {h['mean']:,.0f} cycles | - | {h['max']:,} | - |")
+    out += [row(f"part of the step, its own cycles: `{name}` ({st['what']})", st)
+            for name, st in sc.get("step_parts_cycles", {}).items()]
     out += ["", (f"Image: flash {img['flash']:,} B (budget {img['flash_budget']:,} B), of which "
             f"the fuzzy LUT (table, axes, lookup code: `mamr_lut_*` symbols) {img['lut_flash']:,}"
             f" B; static RAM {img['ram']:,} B (budget {img['ram_budget']:,} B); soft-float "
