@@ -221,12 +221,22 @@ def report(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _positive_hz(text: str) -> float:
+    try:
+        hz = float(text)
+    except ValueError:
+        hz = 0.0
+    if not hz > 0 or hz == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a pose rate in Hz above 0, got {text!r}")
+    return hz
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="full_parking")
     parser.add_argument("--duration", type=float, help="s of the scenario (default: all)")
     parser.add_argument("--elf", type=Path, help="firmware ELF (default: the offline build)")
-    parser.add_argument("--mocap-rate", type=float, metavar="HZ",
+    parser.add_argument("--mocap-rate", type=_positive_hz, metavar="HZ",
                         help="pose rate instead of the scenario's (e.g. 120: capture times "
                         "rounded to the us, 8,333/8,334 us apart)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
