@@ -23,7 +23,10 @@ every call of a few ELF symbols that the firmware keeps out of line for this pur
 * CPU a pose: every ``mamr_fw_rx`` call since the previous step's plus this step's
   ``mamr_fw_tx`` call, what a pose costs wherever its work runs;
 * pose-frame end byte -> brake pin change (cycles; frames that changed a brake);
-* the parts of the step the core keeps out of line (PARTS), their own cycles.
+* the parts of the step the core keeps out of line (PARTS), their own cycles;
+* the work a step leaves for later (LATER: the speed loop's integration of its interval, run
+  by the firmware's loop once the reply is in the UART ring, mamr_core_idle), its own cycles;
+  CPU a pose counts its calls outside the rx calls too.
 
 Interrupts that land inside a call are counted in it (the UART ISRs, timer0's millis tick):
 that is what the step costs the firmware. Figures are printed (or emitted as JSON with --json,
@@ -54,6 +57,13 @@ PARTS = {
                   "the TELEMETRY snapshot"),
 }
 
+# Work a step leaves for after its reply (mamr_ctrl_catch_up, mamr_ctrl.h): not in the step's
+# calls, but in CPU a pose.
+LATER = {
+    "mamr_ctrl_speed_update*": ("mamr_ctrl_speed_update",
+                                "the speed loop's integration of the step's interval"),
+}
+
 
 def _stats(values: list[int]) -> dict:
     if not values:
@@ -68,6 +78,16 @@ def step_cycles(calls) -> dict[str, list[int]]:
     rx = [c for c in calls if c.name == RX]
     tx = [c for c in calls if c.name == TX]
     rx_starts, tx_starts = [c.cycle for c in rx], [c.cycle for c in tx]
+    later = {pattern: [c for c in calls if fnmatch.fnmatchcase(c.name, pattern)]
+             for pattern in LATER}
+
+    def outside_rx(c) -> bool:
+        i = bisect.bisect_right(rx_starts, c.cycle) - 1
+        return i < 0 or c.cycle >= rx[i].cycle + rx[i].cycles
+
+    # the later work that ran outside the rx calls (an rx call's is counted in it already)
+    apart = sorted((c.cycle, c.cycles) for cs in later.values() for c in cs if outside_rx(c))
+    apart_starts = [a[0] for a in apart]
     step_rx, step_tx, step_total, step_rx_ids, pose_cpu = [], [], [], set(), []
     previous = -1
     for done in (c for c in calls if c.name == DONE):
@@ -79,14 +99,19 @@ def step_cycles(calls) -> dict[str, list[int]]:
         step_rx.append(rx[i].cycles)
         step_tx.append(tx[j].cycles)
         step_total.append(rx[i].cycles + tx[j].cycles)
-        pose_cpu.append(sum(c.cycles for c in rx[previous + 1:i + 1]) + tx[j].cycles)
+        # and the later work between the previous step's rx call and this one's
+        lo = bisect.bisect_left(apart_starts, rx[previous].cycle if previous >= 0 else -1)
+        hi = bisect.bisect_left(apart_starts, rx[i].cycle)
+        pose_cpu.append(sum(c.cycles for c in rx[previous + 1:i + 1]) + tx[j].cycles
+                        + sum(a[1] for a in apart[lo:hi]))
         previous = i
     other_rx = [c.cycles for k, c in enumerate(rx) if k not in step_rx_ids]
     parts = {pattern: [c.own_cycles for c in calls if fnmatch.fnmatchcase(c.name, pattern)]
              for pattern in PARTS}
     return {"step": step_total, "step_rx": step_rx, "step_tx": step_tx, "pose_cpu": pose_cpu,
             "rx_other": other_rx, "lut": [c.own_cycles for c in calls if c.name == LUT],
-            "parts": parts}
+            "parts": parts,
+            "later": {k: [c.own_cycles for c in v] for k, v in later.items()}}
 
 
 def profile_symbols(board) -> list[str]:
@@ -95,11 +120,11 @@ def profile_symbols(board) -> list[str]:
     from mamr_host.pil import PilError
 
     done = []
-    for symbol in (RX, TX, DONE, LUT, *PARTS):
+    for symbol in (RX, TX, DONE, LUT, *PARTS, *LATER):
         try:
             board.profile(symbol)
         except PilError:
-            if symbol not in PARTS:
+            if symbol not in PARTS and symbol not in LATER:
                 raise
             continue
         done.append(symbol)
@@ -109,6 +134,12 @@ def profile_symbols(board) -> list[str]:
 def parts_stats(per: dict) -> dict[str, dict]:
     """The parts' statistics by function name, each with what it does (the ones that ran)."""
     return {PARTS[k][0]: {**_stats(v), "what": PARTS[k][1]} for k, v in per["parts"].items()
+            if v}
+
+
+def later_stats(per: dict) -> dict[str, dict]:
+    """The same for the work left for later (LATER)."""
+    return {LATER[k][0]: {**_stats(v), "what": LATER[k][1]} for k, v in per["later"].items()
             if v}
 
 
@@ -183,6 +214,7 @@ def measure(elf=None, scenario: str = "full_parking", duration: float | None = N
         "rx_byte_cycles": _stats(per["rx_other"]),
         "pose_cpu_cycles": _stats(per["pose_cpu"]),
         "step_parts_cycles": parts_stats(per),
+        "later_cycles": later_stats(per),
         "compute_us_cycles": _stats([f["compute_us"] * F_CPU // 1_000_000 for f in telemetry]),
         "pose_to_brake_cycles": _stats(latency),
     }
@@ -213,6 +245,7 @@ def report(r: dict) -> str:
         *[_line(f"    in {mode}", st) for mode, st in r["step_rx_cycles_by_mode"].items()],
         _line("  tx call that encoded TELEMETRY", r["step_tx_cycles"]),
         *[_line(f"  part: {name}", st) for name, st in r["step_parts_cycles"].items()],
+        *[_line(f"later: {name}", st) for name, st in r.get("later_cycles", {}).items()],
         _line("other rx calls (per byte)", r["rx_byte_cycles"]),
         _line("CPU a pose (all rx calls + tx)", r["pose_cpu_cycles"]),
         _line("firmware compute_us x 16", r["compute_us_cycles"]),

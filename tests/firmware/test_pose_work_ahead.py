@@ -184,14 +184,19 @@ def test_compact_telemetry_completed_by_the_host_is_the_full_one(cores, full_eve
     assert len(tx) < 0.8 * len(want_tx)  # what it is for: fewer bytes on the wire
 
 
-def test_step_waiting_spans_a_pose_from_its_valid_flag_to_its_end(cores):
-    # The HAL holds its housekeeping back while this is 1 (firmware/src/main.cpp): it must end
-    # with the frame, whatever the frame turns out to be, and never start without a step.
+def test_step_waiting_spans_a_pose_frame_from_its_first_byte_to_its_end(cores):
+    # The HAL holds its housekeeping back while this is 1 (firmware/src/main.cpp): from a POSE
+    # frame's id byte (a pass of housekeeping just before the valid flag would push the step's
+    # head, and so the body's last byte and the brakes, back as much), and it must end with
+    # the frame, whatever the frame turns out to be. Other frames hold nothing.
     ahead, plain = cores
     send = FrameSender(first=1)
     for lib, works_ahead in ((ahead, True), (plain, False)):
         core = HostCore(lib)
-        core.rx(send.frame("START"), 1_000)
+        start = send.frame("START")
+        for i in range(len(start)):
+            core.rx(start[i:i + 1], 1_000 + 40 * i)
+            assert not core.step_waiting
         for k, (x, valid) in enumerate([(0, 1), (0, 0), (definition.POSE_LIMIT_UM + 1, 1),
                                          (0, 1)]):
             frame = send.frame("POSE", t_us=10_000 * (k + 1), x_um=x, y_um=0, yaw_bam=0,
@@ -201,19 +206,13 @@ def test_step_waiting_spans_a_pose_from_its_valid_flag_to_its_end(cores):
                 core.rx(frame[i:i + 1], 2_000 + 10_000 * k + 40 * i)
                 waiting.append(core.step_waiting)
             assert not waiting[-1]  # the frame's end takes or drops the step
-            if works_ahead and valid:
-                assert any(waiting) and not waiting[0]
-                first = waiting.index(True)
-                assert len(frame) - first >= 10  # x, y, CRC and delimiter still to come
-                held = waiting[first:-1]
-                if x == 0:
-                    assert all(held)  # held from the valid flag to the end
-                else:
-                    # out of range: the rest of the step refuses it once the body is in, and
-                    # the step runs at the end: nothing is left to wait for
-                    assert held[:4] == [True] * 4 and held[-3:] == [False] * 3
+            if works_ahead:
+                # byte 0 is COBS's code byte, byte 1 the message id
+                assert waiting[:2] == [False, True] and all(waiting[1:-1]), waiting
             else:
-                assert not any(waiting)  # an invalid pose or no work ahead: nothing held
+                assert not any(waiting)  # no work ahead: nothing held
+            core.poll(2_000 + 10_000 * k + 5_000)
+            assert not core.step_waiting  # and not after it, while the link is quiet
         torn = send.frame("POSE", t_us=90_000, x_um=0, y_um=0, yaw_bam=0, valid=1)
         core.rx(torn[:-4], 95_000)
         assert core.step_waiting == works_ahead

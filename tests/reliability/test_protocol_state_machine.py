@@ -102,25 +102,32 @@ def sin_rough_q14(bam: int) -> int:
     return (z * (32768 - abs(z))) >> 14
 
 
-def speed_loop(lag: int, p: dict, f_mN: int, dx: int, dy: int, dt_us: int | None,
-               heading: int) -> tuple[int, int]:
-    """(force, lag) of the drive speed loop (docs/controller.md): the mode's force plus
-    speed_gain * lag, lag integrating reference speed minus speed along the heading."""
-    gain, f = p["speed_gain_mN_per_mm"], abs(f_mN)
+def speed_out(lag: int, p: dict, f_mN: int) -> int:
+    """The drive speed loop's command (docs/controller.md): the mode's force plus
+    speed_gain * lag, with the lag as the intervals before this step left it."""
+    gain, f, tmax = p["speed_gain_mN_per_mm"], abs(f_mN), p["speed_trim_max_mN"]
     if gain == 0 or f == 0:
-        return f_mN, lag
-    tmax = p["speed_trim_max_mN"]
-    if dt_us is not None and dt_us <= 500_000:
-        above = f - p["vref_dead_mN"]
-        vref = c_div(above * p["vref_mm_s_per_N"], 1000) if above > 0 else 0
-        ahead = c_div(vref * dt_us, 1000)
-        moved = ((dx * sin_rough_q14(heading + 16384)) >> 14) + ((dy * sin_rough_q14(heading)) >> 14)
-        moved = -moved if f_mN < 0 else moved
-        nxt = max(-2_000_000, min(2_000_000, lag + ahead - moved))
-        if abs(c_div(nxt * gain, 1000)) <= tmax or abs(nxt) < abs(lag):
-            lag = nxt
+        return f_mN
     out = max(0, min(20_000, f + max(-tmax, min(tmax, c_div(lag * gain, 1000)))))
-    return (-out if f_mN < 0 else out), lag
+    return -out if f_mN < 0 else out
+
+
+def speed_integrate(lag: int, p: dict, f_mN: int, dx: int, dy: int, dt_us: int | None,
+                    heading: int) -> int:
+    """The lag after the step's interval (integrated after the step's command): reference
+    speed minus speed along the heading, held at the correction's bound (anti-windup)."""
+    gain, f = p["speed_gain_mN_per_mm"], abs(f_mN)
+    if gain == 0 or f == 0 or dt_us is None or dt_us > 500_000:
+        return lag
+    above = f - p["vref_dead_mN"]
+    vref = c_div(above * p["vref_mm_s_per_N"], 1000) if above > 0 else 0
+    ahead = c_div(vref * dt_us, 1000)
+    moved = ((dx * sin_rough_q14(heading + 16384)) >> 14) + ((dy * sin_rough_q14(heading)) >> 14)
+    moved = -moved if f_mN < 0 else moved
+    nxt = max(-2_000_000, min(2_000_000, lag + ahead - moved))
+    if abs(c_div(nxt * gain, 1000)) <= p["speed_trim_max_mN"] or abs(nxt) < abs(lag):
+        return nxt
+    return lag
 
 
 def pivot_trim(f_mN: int, p: dict, braked: bool, anchor, t_us: int, de_theta: int) -> int:
@@ -628,8 +635,9 @@ class ProtocolMachine(RuleBasedStateMachine):
         heading = (p["goal_beta_bam"] - f["e_theta_bam"]) & 0xFFFF  # the tracker's, reported
         lx, ly = prev[2]
         braked = self.braking or self.mode == MODE["HALTED"]  # a halt this step brakes
-        drive, self.speed_lag = speed_loop(self.speed_lag, p, drive, x - lx, y - ly,
-                                           self._speed_dt(t_us, prev, braked), heading)
+        dt = self._speed_dt(t_us, prev, braked)
+        drive, law_drive = speed_out(self.speed_lag, p, drive), drive
+        self.speed_lag = speed_integrate(self.speed_lag, p, law_drive, x - lx, y - ly, dt, heading)
         if self.mode in (MODE["ALIGN"], MODE["APPROACH_X"]):
             pushed = pivot_trim(drive, p, brake != 0, self.anchor, t_us, f["de_theta_bam_s"])
             if pushed != drive:
@@ -779,6 +787,8 @@ MUTANTS = {
     "no_yaw_damper": (
         "mamr_law_fuzzy.c", "s->r[SIDE] != 0 ? s->r[SIDE] : yaw_damp(p, in, out->u_raw)",
         "s->r[SIDE] != 0 ? s->r[SIDE] : 0 * yaw_damp(p, in, out->u_raw)"),
+    "speed_interval_never_integrated": (
+        "mamr_ctrl.c", "    later->pending = 1;\n", "    later->pending = 0;\n"),
     "speed_loop_integrates_against_a_brake": (
         "mamr_ctrl.c", "    if (c->speed_braked) {\n        c->speed_free_t_us",
         "    if (0) {\n        c->speed_free_t_us"),
@@ -791,7 +801,9 @@ def test_the_model_catches_a_core_that_breaks_a_rule(name, tmp_path, monkeypatch
     monkeypatch.setattr(Wire, "library", str(build_core_library(tmp_path / "lib", project)))
     with pytest.raises(AssertionError):
         run_state_machine_as_test(ProtocolMachine, settings=settings(
-            max_examples=300, stateful_step_count=50, deadline=None, phases=[Phase.generate],
+            # Up to 1,000 examples: a run stops at the first one the model catches, and the
+            # yaw damper's mutant needed over 300 once the speed loop's timing changed the path.
+            max_examples=1000, stateful_step_count=50, deadline=None, phases=[Phase.generate],
             database=None, suppress_health_check=list(HealthCheck),
             # One fixed search: a random one missed the stale-stream mutant once in ~10 runs.
             derandomize=True))

@@ -321,6 +321,9 @@ static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const u
 static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_t body_len,
                                    uint32_t now_us)
 {
+    /* Before any frame changes the parameters or the controller (a POSE's step run ahead
+     * found it done: pose_yaw_in). */
+    mamr_ctrl_catch_up(self->ctrl, &self->params);
     uint8_t id = req[0];
     const uint8_t *body = req + MAMR_FRAME_HEADER_LEN;
     int16_t want = mamr_msg_request_len(id);
@@ -402,9 +405,11 @@ static MAMR_NOINLINE void pose_yaw_in(mamr_core_t *self, uint32_t now_us)
     }
     mamr_core_spec_t *s = &self->spec;
     mamr_ctrl_t *c = spec_ctrl(self);
+    mamr_ctrl_catch_up(self->ctrl, &self->params); /* once, not on the copy */
     *c = *self->ctrl;
     s->gen = self->ctrl_gen;
     s->stale = mamr_ctrl_stream_stale(c, &self->params, now_us);
+    s->timeout_us = mamr_ctrl_timeout_us(&self->params); /* the frame end's test, made ready */
     s->pose.t_us = mamr_get_u32le(body + MAMR_POSE_T_US_OFS);
     s->pose.yaw_bam = mamr_get_u16le(body + MAMR_POSE_YAW_BAM_OFS);
     s->pose.valid = 1u;
@@ -452,7 +457,7 @@ static MAMR_NOINLINE uint8_t pose_end_in(mamr_core_t *self, uint32_t now_us)
     uint8_t state = s->state;
     if ((state != MAMR_CORE_SPEC_ACCEPTED && state != MAMR_CORE_SPEC_REFUSED) || s->stale ||
         s->gen != self->ctrl_gen || self->rx.len != POSE_END_IN_LEN ||
-        mamr_ctrl_stream_late(self->ctrl, &self->params, now_us)) {
+        (uint32_t)(now_us - self->ctrl->last_rx_us) > s->timeout_us) { /* stream_late */
         return 0;
     }
     mamr_ctrl_t *c = spec_ctrl(self);
@@ -535,6 +540,11 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
 void mamr_core_poll(mamr_core_t *self, uint32_t now_us)
 {
     poll_ctrl(self, now_us);
+}
+
+void mamr_core_idle(mamr_core_t *self)
+{
+    mamr_ctrl_catch_up(self->ctrl, &self->params);
 }
 
 /* Body of a queued answer; returns its message id (the body length follows from it). */
@@ -736,7 +746,10 @@ uint16_t mamr_core_frames(const mamr_core_t *self)
 uint8_t mamr_core_step_waiting(const mamr_core_t *self)
 {
 #if MAMR_CORE_WORK_AHEAD
-    return self->spec.state == MAMR_CORE_SPEC_HEAD || self->spec.state == MAMR_CORE_SPEC_ACCEPTED;
+    /* From its first byte: the head runs at the valid flag, and a pass of work held up just
+     * before it pushes the body's last byte (and the brakes) back as much. */
+    return (self->rx.code != 0 && self->rx.len != 0 && self->rx.buf[0] == MAMR_MSG_POSE) ||
+           self->spec.state == MAMR_CORE_SPEC_HEAD || self->spec.state == MAMR_CORE_SPEC_ACCEPTED;
 #else
     (void)self;
     return 0;

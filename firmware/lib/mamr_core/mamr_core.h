@@ -114,6 +114,7 @@ typedef struct {
     uint8_t state;      /* MAMR_CORE_SPEC_*; the copy is the core's other ctrl_buf */
     uint8_t gen;        /* the core's ctrl_gen when the controller was copied */
     uint8_t stale;      /* mamr_ctrl_stream_stale when the copy was made (the step's) */
+    uint32_t timeout_us; /* timeout_ms in us, for the frame end's stream-timeout test */
     mamr_msg_pose_t pose; /* the frame's pose, filled as its fields arrive */
 } mamr_core_spec_t;
 
@@ -186,6 +187,11 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
 /* Let time pass: a driving robot with no valid pose for timeout_ms goes SAFE. */
 void mamr_core_poll(mamr_core_t *self, uint32_t now_us);
 
+/* Spare time, once the last step's TELEMETRY is on its way: run the work the step left for
+ * later (the speed loop's integration of its interval, mamr_ctrl_catch_up). Optional: the
+ * next frame runs it first if this did not; when it runs changes no result. */
+void mamr_core_idle(mamr_core_t *self);
+
 /* Have fn called with the outputs right after every control step, inside mamr_core_rx, before
  * the step's TELEMETRY is snapshot (NULL: no hook, the host builds' default). The HAL still
  * applies mamr_core_outputs every loop; the hook only applies them sooner. fn must be short
@@ -216,9 +222,9 @@ uint16_t mamr_core_steps(const mamr_core_t *self);
  * whether a command may have changed the outputs. */
 uint16_t mamr_core_frames(const mamr_core_t *self);
 
-/* 1 while a POSE frame's step is being worked ahead, from its valid flag to the frame's end
- * (eleven byte-times): the HAL may hold back work that would delay the rx calls of the body's
- * last byte and of the end (and so the brakes). Always 0 without MAMR_CORE_WORK_AHEAD. */
+/* 1 while a POSE frame is coming in and its step is worked ahead, from the frame's first byte
+ * to its end: the HAL may hold back work that would delay the rx calls of the body's last byte
+ * and of the end (and so the brakes). Always 0 without MAMR_CORE_WORK_AHEAD. */
 uint8_t mamr_core_step_waiting(const mamr_core_t *self);
 
 /* 1 after SAVE_PARAMS until the HAL has taken the image. */

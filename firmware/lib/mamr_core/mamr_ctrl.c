@@ -61,6 +61,7 @@ void mamr_ctrl_start(mamr_ctrl_t *c, uint32_t now_us)
     c->attempts = 0;
     c->last_rx_us = now_us;
     c->speed_lag_um = 0;
+    c->memo->later.pending = 0; /* the last run's interval is not integrated into the new lag */
     /* Nothing moves until the first valid pose has run a step. */
     c->drive_mN = 0;
     c->brake1 = 0;
@@ -100,9 +101,14 @@ void mamr_ctrl_excite(mamr_ctrl_t *c, uint32_t now_us)
     }
 }
 
+uint32_t mamr_ctrl_timeout_us(const mamr_params_t *p)
+{
+    return ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
+}
+
 uint8_t mamr_ctrl_stream_late(const mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
 {
-    return (uint32_t)(now_us - c->last_rx_us) > ms_to_us(p->v[MAMR_PARAM_TIMEOUT_MS]);
+    return (uint32_t)(now_us - c->last_rx_us) > mamr_ctrl_timeout_us(p);
 }
 
 void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us)
@@ -204,45 +210,68 @@ static int32_t speed_ahead_memo(mamr_speed_memo_t *m, int32_t f, const mamr_para
     return m->ahead_um;
 }
 
-static int16_t speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN, int32_t dx_um,
-                          int32_t dy_um, uint32_t dt_us, uint16_t heading_bam,
-                          mamr_speed_memo_t *memo)
+/* The speed loop's correction lag * gain / 1000 [mN], through the memo (NULL: none): the
+ * integration computes it for the lag it keeps, and the next step's command takes the same
+ * (and a hold keeps the lag, so the product too). */
+static MAMR_NOINLINE int32_t speed_trim_miss(mamr_speed_memo_t *m, int32_t lag, int32_t gain)
+{
+    m->trim_valid = 1;
+    m->trim_lag_um = lag;
+    m->trim_gain = gain;
+    m->trim_mN = mamr_div1000(lag * gain);
+    return m->trim_mN;
+}
+
+static inline int32_t speed_trim_memo(mamr_speed_memo_t *m, int32_t lag, int32_t gain)
+{
+    if (m == 0 || !MAMR_CTRL_SPEED_MEMO) {
+        return mamr_div1000(lag * gain);
+    }
+    if (!m->trim_valid || m->trim_lag_um != lag || m->trim_gain != gain) {
+        return speed_trim_miss(m, lag, gain);
+    }
+    return m->trim_mN;
+}
+
+/* The speed loop's integration over one pose interval: lag += the reference path for |f_mN|
+ * over dt_us (dt_us > MAMR_EST_MAX_GAP_US: hold) minus the path moved along the tracked heading
+ * (cos_h, sin_h: its rough cosine and sine, mamr_ctrl_sin_rough_q14) in the drive's direction,
+ * unless the correction is at its bound and the lag would grow (anti-windup). Nothing while
+ * the loop is off (gain 0) or the mode has no force. */
+static void speed_integrate(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
+                            int32_t dx_um, int32_t dy_um, uint32_t dt_us, int16_t cos_h,
+                            int16_t sin_h, mamr_speed_memo_t *memo)
 {
     int32_t gain = p->v[MAMR_PARAM_SPEED_GAIN_MN_PER_MM];
-    int32_t f = mamr_abs32(f_mN);
-    if (gain == 0 || f == 0) {
+    if (gain == 0 || f_mN == 0 || dt_us > MAMR_EST_MAX_GAP_US) {
+        return;
+    }
+    int32_t lag = *lag_um;
+    int32_t ahead = speed_ahead_memo(memo, mamr_abs32(f_mN), p, dt_us);
+    int32_t moved = mamr_mul_q14_small(dx_um, cos_h) + mamr_mul_q14_small(dy_um, sin_h);
+    if (f_mN < 0) {
+        moved = -moved;
+    }
+    int32_t next = mamr_clamp32(lag + ahead - moved, -MAMR_SPEED_LAG_MAX_UM,
+                                MAMR_SPEED_LAG_MAX_UM);
+    /* The memo keeps the accepted lag's correction for the output that follows. */
+    if (mamr_abs32(speed_trim_memo(memo, next, gain)) <= p->v[MAMR_PARAM_SPEED_TRIM_MAX_MN] ||
+        mamr_abs32(next) < mamr_abs32(lag)) {
+        *lag_um = next;
+    }
+}
+
+/* The force to command: the mode's force f_mN (its sign is the direction) plus the lag's
+ * correction, bounded by speed_trim_max_mN; |F| <= MAMR_DRIVE_LIMIT_MN, same sign as f_mN. */
+static int16_t speed_output(int32_t lag_um, const mamr_params_t *p, int16_t f_mN,
+                            mamr_speed_memo_t *memo)
+{
+    int32_t gain = p->v[MAMR_PARAM_SPEED_GAIN_MN_PER_MM];
+    if (gain == 0 || f_mN == 0) {
         return f_mN;
     }
     int32_t tmax = p->v[MAMR_PARAM_SPEED_TRIM_MAX_MN];
-    int32_t lag = *lag_um;
-    int32_t trim = 0; /* lag * gain / 1000 [mN], once lag is final */
-    uint8_t have_trim = 0;
-    if (dt_us <= MAMR_EST_MAX_GAP_US) {
-        int32_t ahead = speed_ahead_memo(memo, f, p, dt_us);
-        /* Path along the tracked heading in the direction of the drive [um]; the rough sine
-         * (a few % of the speed) keeps the ~800-cycle polynomial off the control step. */
-        int16_t cos_h = mamr_ctrl_sin_rough_q14((uint16_t)(heading_bam + 16384u));
-        int32_t moved = mamr_mul_q14_small(dx_um, cos_h) +
-                        mamr_mul_q14_small(dy_um, mamr_ctrl_sin_rough_q14(heading_bam));
-        if (f_mN < 0) {
-            moved = -moved;
-        }
-        int32_t next = mamr_clamp32(lag + ahead - moved, -MAMR_SPEED_LAG_MAX_UM,
-                                    MAMR_SPEED_LAG_MAX_UM);
-        /* Anti-windup: no further integration while the correction is at its bound. The
-         * correction of the new lag is the output's, so it is computed once. */
-        int32_t next_trim = mamr_div1000(next * gain);
-        if (mamr_abs32(next_trim) <= tmax || mamr_abs32(next) < mamr_abs32(lag)) {
-            lag = next;
-            *lag_um = lag;
-            trim = next_trim;
-            have_trim = 1;
-        }
-    }
-    if (!have_trim) {
-        trim = mamr_div1000(lag * gain);
-    }
-    int32_t out = f + mamr_clamp32(trim, -tmax, tmax);
+    int32_t out = mamr_abs32(f_mN) + mamr_clamp32(speed_trim_memo(memo, lag_um, gain), -tmax, tmax);
     out = mamr_clamp32(out, 0, MAMR_DRIVE_LIMIT_MN);
     return (int16_t)(f_mN < 0 ? -out : out);
 }
@@ -250,7 +279,10 @@ static int16_t speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
 int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
                              int32_t dx_um, int32_t dy_um, uint32_t dt_us, uint16_t heading_bam)
 {
-    return speed_loop(lag_um, p, f_mN, dx_um, dy_um, dt_us, heading_bam, 0);
+    speed_integrate(lag_um, p, f_mN, dx_um, dy_um, dt_us,
+                    mamr_ctrl_sin_rough_q14((uint16_t)(heading_bam + 16384u)),
+                    mamr_ctrl_sin_rough_q14(heading_bam), 0);
+    return speed_output(*lag_um, p, f_mN, 0);
 }
 
 /* The paper's frame change: rotate the world by -beta about the goal so that parking at
@@ -447,31 +479,32 @@ static void set_outputs(mamr_ctrl_t *c, const mamr_params_t *p, int8_t brake)
     }
 }
 
-/* The interval the speed loop integrates over: the capture interval this pose closes, or
- * UINT32_MAX (hold) after a gap, while a brake was on over it and for speed_settle_ms after
- * (a braked wheel takes the drive's force and slows the robot: the loop is for the motor's
- * losses; pushing harder against a brake would turn the robot faster than the law assumes),
- * unless the robot is stuck: no progress for a quarter of stall_ms (the watchdog's anchor).
- * Run by mamr_ctrl_pose_finish: the brakes over the interval are speed_braked. */
-static uint32_t speed_dt_us(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_msg_pose_t *pose)
+/* The interval the speed loop integrates over: the capture interval the last pose closed
+ * (later), or UINT32_MAX (hold) after a gap, while a brake was on over it and for
+ * speed_settle_ms after (a braked wheel takes the drive's force and slows the robot: the loop is
+ * for the motor's losses; pushing harder against a brake would turn the robot faster than the
+ * law assumes), unless the robot is stuck: no progress for a quarter of stall_ms (the
+ * watchdog's anchor). Run by mamr_ctrl_speed_update: the brakes over the interval are
+ * speed_braked, and the pose that closed it is last_t_us. */
+static uint32_t speed_dt_us(mamr_ctrl_t *c, const mamr_params_t *p, const mamr_speed_later_t *later)
 {
-    uint32_t dt = (uint32_t)(pose->t_us - c->last_t_us);
-    if (!c->have_pose) {
-        c->speed_free_t_us = pose->t_us;
+    uint32_t t_us = c->last_t_us;
+    if (!later->had_pose) {
+        c->speed_free_t_us = t_us;
         return UINT32_MAX;
     }
     if (c->anchor_valid && p->v[MAMR_PARAM_STALL_MS] != 0 &&
-        (uint32_t)(pose->t_us - c->anchor_t_us) >= (ms_to_us(p->v[MAMR_PARAM_STALL_MS]) >> 2)) {
-        return dt; /* stuck, braked or not */
+        (uint32_t)(t_us - c->anchor_t_us) >= (ms_to_us(p->v[MAMR_PARAM_STALL_MS]) >> 2)) {
+        return later->dt_us; /* stuck, braked or not */
     }
     if (c->speed_braked) {
-        c->speed_free_t_us = pose->t_us;
+        c->speed_free_t_us = t_us;
         return UINT32_MAX;
     }
-    if ((uint32_t)(pose->t_us - c->speed_free_t_us) < ms_to_us(p->v[MAMR_PARAM_SPEED_SETTLE_MS])) {
+    if ((uint32_t)(t_us - c->speed_free_t_us) < ms_to_us(p->v[MAMR_PARAM_SPEED_SETTLE_MS])) {
         return UINT32_MAX;
     }
-    return dt;
+    return later->dt_us;
 }
 
 /* The tracker's known input over the interval this pose closes: the brakes as they were, only
@@ -533,6 +566,7 @@ uint8_t mamr_ctrl_stream_stale(const mamr_ctrl_t *c, const mamr_params_t *p, uin
 uint8_t mamr_ctrl_pose_head(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t t_us,
                             uint16_t yaw_bam, uint8_t valid, uint8_t stale)
 {
+    mamr_ctrl_catch_up(c, p); /* the last interval's integration, before this pose's inputs */
     if (stale) {
         c->have_pose = 0; /* stale stream: a restarted host may send any timestamp */
     }
@@ -642,15 +676,32 @@ MAMR_NOINLINE void mamr_ctrl_pose_finish(mamr_ctrl_t *c, const mamr_params_t *p,
     /* Same sign as the sequence's (mamr_law.h); the speed loop keeps it. It runs (and
      * integrates) in every mode, as the step always did; its force is the command only where
      * set_outputs left the law's drive standing (the driving modes but EXCITE, whose command
-     * is the host's). */
-    int16_t f = speed_loop(&c->speed_lag_um, p, c->law_drive_mN, pose->x_um - c->last_x_um,
-                           pose->y_um - c->last_y_um, speed_dt_us(c, p, pose),
-                           mamr_est_heading_bam(&c->est), &c->memo->speed);
+     * is the host's). The command takes the lag as the poses before this one left it; this
+     * interval's integration waits for mamr_ctrl_catch_up (mamr_ctrl.h). */
+    int16_t f = speed_output(c->speed_lag_um, p, c->law_drive_mN, &c->memo->speed);
     if (c->mode == MAMR_MODE_ALIGN || c->mode == MAMR_MODE_APPROACH_X) {
         c->drive_mN = pivot_trim(c, p, f, pose->t_us);
     }
+    mamr_speed_later_t *later = &c->memo->later;
+    later->pending = 1;
+    later->had_pose = c->have_pose;
+    later->dt_us = (uint32_t)(pose->t_us - c->last_t_us);
+    later->dx_um = pose->x_um - c->last_x_um;
+    later->dy_um = pose->y_um - c->last_y_um;
     c->have_pose = 1;
     c->last_t_us = pose->t_us;
     c->last_x_um = pose->x_um;
     c->last_y_um = pose->y_um;
+}
+
+MAMR_NOINLINE void mamr_ctrl_speed_update(mamr_ctrl_t *c, const mamr_params_t *p)
+{
+    mamr_speed_later_t *later = &c->memo->later;
+    later->pending = 0;
+    /* The rough sine (a few % of the speed) keeps the ~800-cycle polynomial away. */
+    uint16_t heading = mamr_est_heading_bam(&c->est);
+    speed_integrate(&c->speed_lag_um, p, c->law_drive_mN, later->dx_um, later->dy_um,
+                    speed_dt_us(c, p, later),
+                    mamr_ctrl_sin_rough_q14((uint16_t)(heading + 16384u)),
+                    mamr_ctrl_sin_rough_q14(heading), &c->memo->speed);
 }

@@ -37,14 +37,34 @@ typedef struct {
     int32_t vref_per_N;   /* vref_mm_s_per_N */
     int32_t vref_mm_s;    /* the reference speed for f_mN */
     int32_t ahead_um;     /* the reference path over dt_us */
+    uint8_t trim_valid;
+    int32_t trim_lag_um;  /* the lag */
+    int32_t trim_gain;    /* speed_gain_mN_per_mm */
+    int32_t trim_mN;      /* the correction lag * gain / 1000 */
 } mamr_speed_memo_t;
 
 /* The controller's memos: results of pure functions kept with the inputs they came from, so
  * they never change what the controller computes, only when. Outside mamr_ctrl_t (which points
  * to them): a copy of the controller (the core's speculative step, mamr_core.c) shares them
  * and stays small. */
+/* The interval the last step closed, which the speed loop integrates later
+ * (mamr_ctrl_catch_up): what mamr_ctrl_pose_finish overwrites of it. The rest (the step's
+ * force, the tracked heading, the watchdog's anchor, the brakes over the interval) stays in
+ * the controller until the next step's head, which catches up first. */
 typedef struct {
-    mamr_speed_memo_t speed; /* the speed loop's last reference path */
+    uint8_t pending;  /* 1 = not integrated yet */
+    uint8_t had_pose; /* the step found a previous pose (else no interval) */
+    uint32_t dt_us;   /* capture time since the previous pose [us] */
+    int32_t dx_um;    /* the position's change since [um, world] */
+    int32_t dy_um;
+} mamr_speed_later_t;
+
+typedef struct {
+    mamr_speed_memo_t speed;  /* the speed loop's last reference path */
+    /* Not a memo: work the live controller's last step left, shared by the core's two
+     * controller buffers because at most one has any (the work ahead copies the controller
+     * only once it is done, mamr_core.c). */
+    mamr_speed_later_t later;
 } mamr_ctrl_memo_t;
 
 /* Controller state. Zeroed by mamr_ctrl_init; no hidden globals. */
@@ -120,6 +140,9 @@ void mamr_ctrl_poll(mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
  * mamr_ctrl_poll (while driving) and mamr_ctrl_stream_stale (once a pose was accepted) test. */
 uint8_t mamr_ctrl_stream_late(const mamr_ctrl_t *c, const mamr_params_t *p, uint32_t now_us);
 
+/* timeout_ms in us: mamr_ctrl_stream_late is (uint32_t)(now_us - c->last_rx_us) > this. */
+uint32_t mamr_ctrl_timeout_us(const mamr_params_t *p);
+
 /* True if a pose arriving at now_us finds the stream stale: the last accepted one (or START)
  * older than timeout_ms. mamr_ctrl_pose then forgets the pose history first (a restarted host
  * may send any timestamp); the only way the HAL time enters its result but for last_rx_us. */
@@ -166,6 +189,25 @@ int8_t mamr_ctrl_align_dir(int32_t e_x_um, const mamr_params_t *p);
  * f_mN (or 0), |F| <= MAMR_DRIVE_LIMIT_MN. */
 int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
                              int32_t dx_um, int32_t dy_um, uint32_t dt_us, uint16_t heading_bam);
+
+/* The speed loop's integration of the interval the last accepted pose closed (lag += the
+ * reference path minus the path moved), which mamr_ctrl_pose_finish leaves pending: the step's
+ * command takes the lag as the poses before it left it, so the integration (~900 AVR cycles)
+ * need not run between a pose and its TELEMETRY. It must run before anything that reads or
+ * changes what it reads: the next step (mamr_ctrl_pose_head runs it first), and every
+ * parameter write; mamr_core.c runs it in its poll (the firmware's idle loop) and before each
+ * frame's dispatch, the work ahead and a fault's stop. A pure function of the state: when it
+ * runs never changes what it computes. */
+void mamr_ctrl_speed_update(mamr_ctrl_t *c, const mamr_params_t *p);
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline void mamr_ctrl_catch_up(mamr_ctrl_t *c, const mamr_params_t *p)
+{
+    if (c->memo->later.pending) {
+        mamr_ctrl_speed_update(c, p);
+    }
+}
 
 /* Rough sine of a binary angle in Q14 (parabola, |error| < 0.056): the speed loop's
  * projection on the heading, where a few % do not matter and cycles do. */

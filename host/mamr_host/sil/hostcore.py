@@ -66,6 +66,7 @@ _SIGNATURES = {
     "mamr_core_init": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint16]),
     "mamr_core_rx": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint16, ctypes.c_uint32]),
     "mamr_core_poll": (None, [ctypes.c_void_p, ctypes.c_uint32]),
+    "mamr_core_idle": (None, [ctypes.c_void_p]),
     "mamr_core_faults": (None, [ctypes.c_void_p, ctypes.c_uint8]),
     "mamr_core_set_board": (None, [ctypes.c_void_p, ctypes.POINTER(BoardC)]),
     "mamr_core_tx": (ctypes.c_uint16, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint16]),
@@ -147,6 +148,11 @@ class HostCore:
 
     def poll(self, now_us: int) -> None:
         self.lib.mamr_core_poll(self._self, now_us & 0xFFFFFFFF)
+
+    def idle(self) -> None:
+        """Spare time: the work the last step left for later (the firmware's loop runs it once
+        the reply is in the UART ring; the next frame runs it first if this was not called)."""
+        self.lib.mamr_core_idle(self._self)
 
     def faults(self, active: int) -> None:
         """The board's fault conditions present now (MAMR_FAULT_* bits), as the HAL reports
