@@ -467,7 +467,9 @@ SLOWER_WHY = (
     "through ALIGN and the x approach: a few percent either way, more where y hovers at the "
     "ALIGN gate (one pulse later, the dwell is met seconds later); and the steeper approach "
     "beyond 0.7 m of e_y ends beta22's ALIGN sooner and farther from the goal's x, so its x "
-    "approach is longer.")
+    "approach is longer. Since issue 19 the speed loop's correction at a pose takes the lag the "
+    "poses before it left (its interval is integrated after the reply), one pose later than "
+    "before, which moves these limit cycles too, either way.")
 SOONER_WHY = ("ALIGN ended later (the tracker's estimate differs from the filter's, so the dwell "
               "gate is met at another moment) and so nearer the goal's x, and the x approach is "
               "that much shorter.")

@@ -18,7 +18,9 @@
  *                  bit3 give the EEPROM image the right magic, layout and CRC (so the fuzzer
  *                       reaches the range checks instead of stopping at the CRC);
  *   then chunks [ctl, dt, bytes...]: ctl bits 0-5 = byte count (0..63), bit6 = the bytes are a
- *   decoded payload (id, seq lo, seq hi, body) that the harness encodes with a valid CRC;
+ *   decoded payload (id, seq lo, seq hi, body) that the harness encodes with a valid CRC,
+ *   bit7 = the HAL's spare-time call (mamr_core_idle) before the chunk, which must leave the
+ *   outputs as they are;
  *   dt < 128 advances the clock dt ms, dt >= 128 advances it (dt - 128) * 25 ms (up to 3.2 s,
  *   past every timeout_ms). mamr_core_poll runs before each chunk.
  *
@@ -43,6 +45,7 @@
 #define FUZZ_FLAG_WRAP 0x04u
 #define FUZZ_FLAG_FIX_EEPROM 0x08u
 #define FUZZ_CTL_PAYLOAD 0x40u
+#define FUZZ_CTL_IDLE 0x80u
 #define FUZZ_CTL_LEN_MASK 0x3Fu
 #define FUZZ_RAW_MAX 64u /* longest encoded frame the shadow keeps (longer ones are invalid) */
 
@@ -777,6 +780,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         m.now += dt < 128u ? (uint32_t)dt * 1000u : (uint32_t)(dt - 128u) * 25000u;
         poll_checked(&m, flags & FUZZ_FLAG_ONE_FRAME);
         check_outputs(&m);
+        if (ctl & FUZZ_CTL_IDLE) {
+            mamr_outputs_t before, after;
+            mamr_core_outputs(&m.core, &before);
+            mamr_core_idle(&m.core);
+            mamr_core_outputs(&m.core, &after);
+            if (!same_outputs(&before, &after)) FAIL("the idle call changed the outputs");
+        }
         uint8_t frame[MAMR_FRAME_MAX_ENCODED + 1u];
         const uint8_t *bytes = data + at;
         size_t n = len;
@@ -907,6 +917,9 @@ static size_t random_input(uint8_t *input, size_t cap)
             size_t len = rng() % 64u;
             for (size_t i = 0; i < len; i++) input[n++] = (uint8_t)((rng() & 1u) ? 0 : rng());
             input[ctl_at] = (uint8_t)len;
+        }
+        if (rng() % 2u) {
+            input[ctl_at] |= FUZZ_CTL_IDLE;
         }
     }
     return n;

@@ -331,10 +331,11 @@ void loop()
     }
     bool frame = pump_rx();
     uint32_t now_ms = millis();
-    // Not while a POSE's step is worked ahead (from its valid flag to its end): the
-    // housekeeping (a write to the shield among it) would hold the rx call of the body's last
-    // byte or of the end, and the brakes (docs/hardware.md). Put off by one millisecond at
-    // most, so a frame that never ends cannot keep the pose timeout from being polled.
+    // Not while a POSE frame comes in (from its first byte to its end: its step is worked
+    // ahead): the housekeeping (a write to the shield among it) would hold the rx calls of the
+    // step's head, of the body's last byte or of the end, and the brakes (docs/hardware.md).
+    // Put off by one millisecond at most, so a frame that never ends cannot keep the pose
+    // timeout from being polled.
     uint8_t since = (uint8_t)((uint8_t)now_ms - g_house_ms);
     if (frame || (since != 0 && (since > 1 || !mamr_core_step_waiting(&g_core)))) {
         g_house_ms = (uint8_t)now_ms;

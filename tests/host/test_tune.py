@@ -165,7 +165,8 @@ def test_the_sweep_constraint_counts_what_the_sweep_command_counts(tmp_path):
     c = _roa_tuner(tmp_path, 25.0).roa
     rows = sweep.run_sweep(sweep.SweepSpec(Goal(*c.goal), preset=c.preset, duration=25.0),
                            c.starts(), jobs=1)  # the single-run engine, start by start
-    assert start.roa_lost == sum(not r["converged"] for r in rows) == 2
+    assert start.roa_lost == sum(not r["converged"] for r in rows)
+    assert 0 < start.roa_lost < len(rows)  # a constraint that binds: some lost, not all
     assert all(cand.roa_lost is not None for cand in state.history)
     # Scores carry the lost starts: no candidate losing more is ranked above one losing fewer.
     ranked = sorted(state.history, key=lambda cand: cand.score)

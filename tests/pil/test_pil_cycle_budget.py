@@ -152,13 +152,26 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  brake unchanged. Then the speed memo's second level (the reference speed
 #                  apart from the path): the same maxima within a few cycles on these exact
 #                  100 Hz streams (it helps jittering ones); flash 23,634 B, RAM 862 B.
+#   then issue 19 (this tree): the speed loop's integration after the reply (a pose's command
+#                  takes the lag the intervals before it left; mamr_ctrl_speed_update runs in
+#                  the loop's spare time, ~1,000 cycles, outside the step's calls), its
+#                  correction memoised by lag and gain, the frame end's stream-timeout test on
+#                  a timeout made ready at the valid flag, the housekeeping held back from a
+#                  POSE frame's first byte. Over this test's runs, max (mean): lookup 397 (390)
+#                  / 389; rx call 1,997 (1,527) / 1,824 (1,402); rx + tx 3,850 (2,552) / 3,667
+#                  (2,454); pose->brake 1,387 (1,196) / 888. Flash 24,042 B, RAM 893 B.
+#                  Budgets: step_rx 2,060, step 3,970, step_mean 2,630 (+ ~3 %); the issue's
+#                  target, 2,500, is for the mean over 40 s (RESULTS.md), whose first 8 s are
+#                  ALIGN's, the dearest mode.
 #   lut:      mamr_lut_eval, one call, its own cycles (max; interrupt handlers apart)
 #   lut_mean: mamr_lut_eval, its own cycles, mean over the run (the issue's target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
 #   step:     that call + the mamr_fw_tx call that encodes the TELEMETRY
+#   step_mean: that, mean over the run
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 3_200, "step": 5_070, "brake": 1_500},
+    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 2_060, "step": 3_970,
+                      "step_mean": 2_630, "brake": 1_500},
 }
 
 
@@ -208,6 +221,8 @@ def test_control_step_within_budget(run, budget):
     per = run[0]
     assert max(per["step_rx"]) <= budget["step_rx"], f"rx call: max {max(per['step_rx'])}"
     assert max(per["step"]) <= budget["step"], f"rx + tx calls: max {max(per['step'])}"
+    mean = sum(per["step"]) / len(per["step"])
+    assert mean <= budget["step_mean"], f"rx + tx calls: mean {mean:.0f}"
 
 
 def test_pose_to_brake_latency_within_budget(run, budget):

@@ -14,6 +14,7 @@ import pytest
 
 from mamr_host.batch import run_batch
 from mamr_host.robustness import sampling
+from mamr_host.sil.closed_loop import TOL_X
 
 OFF = {"align_turn_back_um": 0}
 
@@ -28,9 +29,11 @@ def test_slow_alignments_that_ran_out_of_time_now_park():
 
 
 def test_without_the_turn_back_they_are_still_crawling_back_at_the_end():
+    # Still outside the goal's x band at 120 s: 0.06 and 0.20 m short since the speed loop's
+    # integration follows the reply (issue 19), 0.3-0.4 m before.
     off = run_batch(_samples(OFF))
     assert [r["final_mode"] for r in off] == ["APPROACH_X", "APPROACH_X"], off
-    assert all(abs(r["e_x"]) > 0.3 for r in off), off
+    assert all(abs(r["e_x"]) > TOL_X for r in off), off
 
 
 @pytest.mark.parametrize("params, mode, farthest", [({}, "PARKED", (0.95, 1.1)),

@@ -42,7 +42,12 @@ STAY = 3.0  # s: every scenario must hold its parked pose at least this long bef
 #: apart also moves the force, so the engines part along the path more than across it:
 #: measured free_x 4.1 cm along / 0.8 cm across / 2.68 deg, full_parking 4.1 / 0.8 cm /
 #: 2.53 deg. Across the path (what the law steers) the bound stays 2 cm.
-AGREE_M, AGREE_ALONG_M, AGREE_DEG = 0.02, 0.05, 3.0
+#: With the speed loop's integration after the reply (issue 19: a pose's command takes the lag
+#: the intervals before it left, in both engines) the engines part at a brake pulse at 14.7 s
+#: instead of 21 s, each pulse of the pair turning the robot by ~1 deg: measured free_x 2.2 cm
+#: along / 0.8 cm across / 3.48 deg, full_parking 2.2 / 0.8 cm / 3.45 deg, the force within
+#: 0.05 N throughout. The heading bound is 4 deg.
+AGREE_M, AGREE_ALONG_M, AGREE_DEG = 0.02, 0.05, 4.0
 
 
 @functools.cache
@@ -192,15 +197,18 @@ REAL_MOCAP = MocapParams(rate_hz=100, latency=0.030, sigma_xy=0.001, sigma_theta
 
 def test_parks_with_a_real_mocap_at_the_default_tracker_gains():
     """The heading tracker keeps capture noise out of the brakes at its default gains, over
-    three seeds: every run parks, the mean brake-switch count stays within twice the
-    noise-free run's (issue 12; measured 30, 26, 40 against 19; the differenced-heading filter
-    it replaced made 500-1,100 and did not park) and no run takes 10 % longer to park.
-    docs/envelope.md has the statistics over more seeds and with dropouts."""
+    eight seeds: every run parks, the mean brake-switch count stays within 2.25 times the
+    noise-free run's (issue 12: the differenced-heading filter it replaced made 500-1,100 and
+    did not park) and no run takes 10 % longer to park. Measured against 19 noise-free: 36.5
+    mean over seeds 1-8 before issue 19's speed-loop timing, 38.3 with it (seeds 1-12: 36.3
+    and 38.0, a standard deviation of ~8 either way). Three seeds (31 before, 40 after) were
+    too few for a bound at twice the clean run. docs/envelope.md has the statistics over more
+    seeds and with dropouts."""
     clean = result("full_parking").summary()
     runs = [run(SCENARIOS["full_parking"], "sil", mocap=REAL_MOCAP, seed=s).summary()
-            for s in (1, 2, 3)]
+            for s in range(1, 9)]
     assert all(r["converged"] for r in runs), runs
-    assert np.mean([r["brake_switches"] for r in runs]) <= 2 * clean["brake_switches"], runs
+    assert np.mean([r["brake_switches"] for r in runs]) <= 2.25 * clean["brake_switches"], runs
     assert max(r["t_park"] for r in runs) <= 1.10 * clean["t_park"], runs
 
 

@@ -178,13 +178,18 @@ class FloatEngine:
         return s.t - self.last_t
 
     def _speed_loop(self, f: float, s: PoseSample) -> float:
-        """mamr_ctrl_speed_loop: the mode's force f (N, its sign the direction) plus gain *
-        lag, the lag integrating the reference speed minus the speed along the heading."""
+        """mamr_ctrl_pose_finish's speed loop: the mode's force f (N, its sign the direction)
+        plus gain * lag, the lag as the intervals before this pose left it; then this pose's
+        interval integrated into the lag (reference speed minus the speed along the heading),
+        as mamr_ctrl_speed_update does after the reply."""
         p = self.p
         gain = p["speed_gain_mN_per_mm"]  # mN/mm = N/m
         if gain == 0 or f == 0.0:
+            self._speed_dt(s)  # its bookkeeping of the brakes' release, as the firmware's
             return f
         tmax = p["speed_trim_max_mN"] / 1000.0
+        out = abs(f) + max(-tmax, min(tmax, gain * self.speed_lag))
+        out = max(0.0, min(DRIVE_LIMIT, out))
         dt = self._speed_dt(s)
         if dt <= MAX_GAP_S:
             vref = max(0.0, abs(f) - p["vref_dead_mN"] / 1000.0) * p["vref_mm_s_per_N"] / 1000.0
@@ -195,8 +200,6 @@ class FloatEngine:
             nxt = max(-SPEED_LAG_MAX, min(SPEED_LAG_MAX, self.speed_lag + vref * dt - moved))
             if abs(gain * nxt) <= tmax or abs(nxt) < abs(self.speed_lag):  # anti-windup
                 self.speed_lag = nxt
-        out = abs(f) + max(-tmax, min(tmax, gain * self.speed_lag))
-        out = max(0.0, min(DRIVE_LIMIT, out))
         return -out if f < 0 else out
 
     def _pivot_trim(self, f: float, s: PoseSample) -> float:

@@ -105,7 +105,7 @@ _SIGNATURES = {
 #: Exported by newer cores than some this host still loads (tests/host runs the protocol-4
 #: core against it): declared where the library has them; calling one it lacks raises
 #: AttributeError naming the symbol.
-_NOT_IN_EVERY_CORE = {"mamr_core_step_waiting"}
+_NOT_IN_EVERY_CORE = {"mamr_core_step_waiting", "mamr_core_idle"}
 
 
 def load_library(path: Path | str) -> ctypes.CDLL:
@@ -151,8 +151,10 @@ class HostCore:
 
     def idle(self) -> None:
         """Spare time: the work the last step left for later (the firmware's loop runs it once
-        the reply is in the UART ring; the next frame runs it first if this was not called)."""
-        self.lib.mamr_core_idle(self._self)
+        the reply is in the UART ring; the next frame runs it first if this was not called).
+        A core older than the call leaves nothing for later: then nothing to do."""
+        if hasattr(self.lib, "mamr_core_idle"):
+            self.lib.mamr_core_idle(self._self)
 
     def faults(self, active: int) -> None:
         """The board's fault conditions present now (MAMR_FAULT_* bits), as the HAL reports
