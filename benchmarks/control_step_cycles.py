@@ -53,7 +53,7 @@ RX, TX, DONE, LUT = "mamr_fw_rx", "mamr_fw_tx", "mamr_fw_step_done", "mamr_lut_e
 PARTS = {
     "mamr_ctrl_pose_finish*": ("mamr_ctrl_pose_finish", "the speed loop and the pivot's trim"),
     "pose_end_in*": ("pose_end_in", "the run-ahead step taken, the brake hook"),
-    "dispatch*": ("dispatch", "every frame's; a POSE's holds the finish, the seq counting and "
+    "on_pose*": ("on_pose", "a POSE frame's: the finish, the seq counting and "
                   "the TELEMETRY snapshot"),
 }
 

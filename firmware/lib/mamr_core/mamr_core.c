@@ -24,6 +24,9 @@ MAMR_STATIC_ASSERT(MAMR_MSG_TELEMETRY_COMPACT_LEN == MAMR_TELEMETRY_CRC_ERRORS_O
 MAMR_STATIC_ASSERT(MAMR_TELEMETRY_FULL_EVERY >= 1 && MAMR_TELEMETRY_FULL_EVERY <= 255,
                    full_telemetry_interval_is_counted_in_a_byte);
 
+/* Decoded length of a whole POSE frame: id, seq, body, CRC (the one on_pose takes). */
+#define POSE_FRAME_LEN (MAMR_FRAME_HEADER_LEN + MAMR_MSG_POSE_LEN + MAMR_FRAME_CRC_LEN)
+
 size_t mamr_core_sizeof(void)
 {
     return sizeof(mamr_core_t);
@@ -248,7 +251,8 @@ static const mamr_msg_pose_t *pose_step(mamr_core_t *self, const uint8_t *body,
 
 /* POSE: the brake decision first and the brakes switched by the hook; everything that does
  * not feed the brakes (the speed loop's trim, the seq bookkeeping, TELEMETRY) after it. */
-static void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body, uint32_t now_us)
+static MAMR_NOINLINE void on_pose(mamr_core_t *self, const uint8_t *req, const uint8_t *body,
+                                  uint32_t now_us)
 {
     mamr_msg_pose_t scratch;
     uint8_t accepted;
@@ -439,8 +443,6 @@ static MAMR_NOINLINE void pose_body_in(mamr_core_t *self, uint32_t now_us)
                    : MAMR_CORE_SPEC_NONE;
 }
 
-/* Decoded length of a whole POSE frame (the one dispatch takes). */
-#define POSE_END_IN_LEN (POSE_BODY_IN_LEN + MAMR_FRAME_CRC_LEN)
 
 /* A POSE frame ended (CRC good) with its step run ahead: take it, before the time poll and the
  * dispatch, if they would have run the same step (the same function of the same values): the
@@ -456,7 +458,7 @@ static MAMR_NOINLINE uint8_t pose_end_in(mamr_core_t *self, uint32_t now_us)
     mamr_core_spec_t *s = &self->spec;
     uint8_t state = s->state;
     if ((state != MAMR_CORE_SPEC_ACCEPTED && state != MAMR_CORE_SPEC_REFUSED) || s->stale ||
-        s->gen != self->ctrl_gen || self->rx.len != POSE_END_IN_LEN ||
+        s->gen != self->ctrl_gen || self->rx.len != POSE_FRAME_LEN ||
         (uint32_t)(now_us - self->ctrl->last_rx_us) > s->timeout_us) { /* stream_late */
         return 0;
     }
@@ -516,8 +518,15 @@ void mamr_core_rx(mamr_core_t *self, const uint8_t *bytes, uint16_t n, uint32_t 
             poll_ctrl(self, now_us);
 #endif
             self->frames++;
-            dispatch(self, self->rx.buf,
-                     (uint8_t)(self->rx.len - MAMR_FRAME_HEADER_LEN - MAMR_FRAME_CRC_LEN), now_us);
+            if (self->rx.buf[0] == MAMR_MSG_POSE && self->rx.len == POSE_FRAME_LEN) {
+                /* the common frame, without the dispatch's entry (its registers: ~80 cycles) */
+                mamr_ctrl_catch_up(self->ctrl, &self->params); /* as the dispatch would */
+                on_pose(self, self->rx.buf, self->rx.buf + MAMR_FRAME_HEADER_LEN, now_us);
+            } else {
+                dispatch(self, self->rx.buf,
+                         (uint8_t)(self->rx.len - MAMR_FRAME_HEADER_LEN - MAMR_FRAME_CRC_LEN),
+                         now_us);
+            }
             break;
         case MAMR_FRAME_ERR_CRC:
             count_error(self, &self->counters.crc_errors, 1);
