@@ -51,7 +51,8 @@ RX, TX, DONE, LUT = "mamr_fw_rx", "mamr_fw_tx", "mamr_fw_step_done", "mamr_lut_e
 # by their own cycles (interrupts apart; LTO may suffix the names, hence the patterns): what
 # docs/hardware.md's "After the pins" table is made of.
 PARTS = {
-    "mamr_ctrl_pose_finish*": ("mamr_ctrl_pose_finish", "the speed loop and the pivot's trim"),
+    "mamr_ctrl_pose_finish*": ("mamr_ctrl_pose_finish", "the speed loop's command and the "
+                               "pivot's trim"),
     "pose_end_in*": ("pose_end_in", "the run-ahead step taken, the brake hook"),
     "on_pose*": ("on_pose", "a POSE frame's: the finish, the seq counting and "
                   "the TELEMETRY snapshot"),

@@ -156,6 +156,7 @@ def scenario_run(elf: str, scenario: str = "full_parking", duration: float | Non
         "compute_us": stats(compute_us),
         "compute_cycles": stats([u * F_CPU_HZ // 1_000_000 for u in compute_us]),
         "step_parts_cycles": csc.parts_stats(per),
+        "later_cycles": csc.later_stats(per),
         "pose_end_to_brake_pin_cycles": stats(brake_lat) if brake_lat else None,
         "pose_end_to_reply_first_byte_cycles": stats(reply_lat),
         "lost_rx_bytes": len(h.lost),

@@ -175,7 +175,7 @@ def headline(r: dict) -> list[tuple[str, str]]:
          (f"{_c(cyc['fis_per_term']['mean'])} cycles mean = {_us(cyc['fis_per_term']['mean'])} "
          f"us: **{m['ratio_vs_lut']['fis_per_term']:g}x the LUT**")),
         ((f"control step on the UNO image ({sc['scenario']} in the loop): the rx call of the "
-         "POSE frame's last byte (CRC check, the step taken or run, speed loop, TELEMETRY "
+         "POSE frame's last byte (CRC check, the step taken or run, speed loop's command, TELEMETRY "
          "snapshot) + its TELEMETRY encoded; the default build decides the brakes in earlier "
          "rx calls (work ahead)"),
          (f"{_c(step['mean'])} cycles mean, max {_c(step['max'])} = {_us(step['max'])} us "
@@ -185,7 +185,8 @@ def headline(r: dict) -> list[tuple[str, str]]:
     cpu = sc.get("pose_cpu_cycles")
     if cpu:
         rows.append(("CPU a pose on the UNO image: every rx call of its frame + its TELEMETRY "
-                     "encoded (the work ahead included)",
+                     "encoded (the work ahead included) + the work the step left for after "
+                     "the reply",
                      f"{_c(cpu['mean'])} cycles mean, max {_c(cpu['max'])} = "
                      f"{_us(cpu['mean'])} us mean"))
     lat = sc.get("pose_end_to_brake_pin_cycles")
@@ -310,8 +311,10 @@ def markdown(r: dict, command: str) -> str:
             "on that copy, in the rx call of the body's last byte (three byte-times before the "
             "end); the frame's end takes it, before the dispatch, if nothing it read changed. "
             "Both are "
-            "counted in the other rx calls, not in the step: the CPU a pose costs is the step "
-            "plus its other rx calls (the row \"CPU a pose\"). The reply is "
+            "counted in the other rx calls, not in the step; and the speed loop's integration "
+            "of the pose's interval runs after the reply, in the loop's spare time "
+            "(`mamr_ctrl_speed_update`, the row \"later\"): the CPU a pose costs is the step "
+            "plus its other rx calls plus that (the row \"CPU a pose\"). The reply is "
             "mostly TELEMETRY_COMPACT (26 B body), the full TELEMETRY (45 B) when its tail "
             "changed and every 10th step (docs/protocol.md), so the tx figure mixes both. "
             "Cross-check: each "
@@ -336,7 +339,7 @@ def markdown(r: dict, command: str) -> str:
             row("of which: the `mamr_fw_tx` call that encoded its TELEMETRY", sc.get("step_tx_cycles")),
             row("other `mamr_fw_rx` calls (a byte each)", sc.get("rx_byte_cycles")),
             row("CPU a pose: every `mamr_fw_rx` call since the previous step + its TELEMETRY "
-                "encode", sc.get("pose_cpu_cycles")),
+                "encode + the later work outside them", sc.get("pose_cpu_cycles")),
             row("`mamr_lut_eval` in the image (its own cycles, interrupts apart)",
                 sc.get("lut_eval_cycles")),
             row("control step (compute_us)", sc["compute_us"], True),
@@ -345,6 +348,8 @@ def markdown(r: dict, command: str) -> str:
             row("POSE end byte -> first TELEMETRY byte out", sc["pose_end_to_reply_first_byte_cycles"])]
     out += [row(f"part of the step, its own cycles: `{name}` ({st['what']})", st)
             for name, st in sc.get("step_parts_cycles", {}).items()]
+    out += [row(f"later, after the reply, its own cycles: `{name}` ({st['what']})", st)
+            for name, st in sc.get("later_cycles", {}).items()]
     out += ["", (f"Image: flash {img['flash']:,} B (budget {img['flash_budget']:,} B), of which "
             f"the fuzzy LUT (table, axes, lookup code: `mamr_lut_*` symbols) {img['lut_flash']:,}"
             f" B; static RAM {img['ram']:,} B (budget {img['ram_budget']:,} B); soft-float "
