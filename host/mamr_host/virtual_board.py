@@ -122,11 +122,13 @@ LOOP_CHUNK = 32
 #: full parking run, rounded (tests/pil/test_pil_serial_timing.py keeps them within 10 % of it).
 #: The step's rx call is the frame end's: the work ahead (the tracker, then the step on a copy of
 #: the controller) runs in the calls of earlier bytes, which the model charges nothing, as it
-#: charges no received byte.
+#: charges no received byte. LATER_S is the work a step leaves for after its reply (the speed
+#: loop's integration, mamr_core_idle at the pass's end), RESULTS.md's mean too.
 LOOP_PASS_S = 43e-6
-RX_STEP_S = 138e-6
+RX_STEP_S = 88e-6
 RX_FRAME_S = 50e-6
 TX_FRAME_S = 64e-6
+LATER_S = 63e-6
 
 
 class UnoSerial:
@@ -233,6 +235,7 @@ class UnoSerial:
         t = max(t, self._pass_at)
         cpu = 1.0 if self.cpu else 0.0
         cost = cpu * LOOP_PASS_S
+        later = False  # a step ran: its later work follows the pass's tx
         for _ in range(2):
             if not self._rx_ring:
                 break
@@ -243,6 +246,7 @@ class UnoSerial:
             self._core_has_more = True
             if self.engine.core.steps != steps:
                 cost += cpu * RX_STEP_S
+                later = True
             elif 0 in chunk:
                 cost += cpu * RX_FRAME_S
         room = min(UART_RING_ROOM - len(self._tx_ring), LOOP_CHUNK)
@@ -255,6 +259,8 @@ class UnoSerial:
                 self._tx_start = max(t + cost, self._tx_start)
             self._tx_ring += out
         self._core_has_more = len(out) == room
+        if later:
+            cost += cpu * LATER_S
         self._pass_at = t + cost
 
 class VirtualBoard:

@@ -157,12 +157,13 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  the loop's spare time, ~1,000 cycles, outside the step's calls), its
 #                  correction memoised by lag and gain, the frame end's stream-timeout test on
 #                  a timeout made ready at the valid flag, the housekeeping held back from a
-#                  POSE frame's first byte. Over this test's runs, max (mean): lookup 397 (390)
-#                  / 389; rx call 1,997 (1,527) / 1,824 (1,402); rx + tx 3,850 (2,552) / 3,667
-#                  (2,454); pose->brake 1,387 (1,196) / 888. Flash 24,042 B, RAM 893 B.
-#                  Budgets: step_rx 2,060, step 3,970, step_mean 2,630 (+ ~3 %); the issue's
-#                  target, 2,500, is for the mean over 40 s (RESULTS.md), whose first 8 s are
-#                  ALIGN's, the dearest mode.
+#                  POSE frame's first byte, a POSE frame handed to on_pose without the
+#                  dispatch's entry. Over this test's runs, max (mean): lookup 397 (390) / 389;
+#                  rx call 1,954 (1,484) / 1,781 (1,358); rx + tx 3,807 (2,509) / 3,624
+#                  (2,409); pose->brake 1,315 (1,191) / 1,060. Flash 24,202 B, RAM 893 B.
+#                  Budgets: step_rx 2,020, step 3,930, step_mean 2,590 (+ ~3 %); the issue's
+#                  target, 2,500, is for the mean over 40 s (RESULTS.md: 2,440), whose first
+#                  8 s are ALIGN's, the dearest mode.
 #   lut:      mamr_lut_eval, one call, its own cycles (max; interrupt handlers apart)
 #   lut_mean: mamr_lut_eval, its own cycles, mean over the run (the target: <= 400)
 #   step_rx:  the mamr_fw_rx call that decodes the POSE and runs the step
@@ -170,8 +171,8 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #   step_mean: that, mean over the run
 #   brake:    POSE frame end byte -> brake pin change
 BUDGETS = {
-    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 2_060, "step": 3_970,
-                      "step_mean": 2_630, "brake": 1_500},
+    (18, 17, 17, 8): {"lut": 410, "lut_mean": 400, "step_rx": 2_020, "step": 3_930,
+                      "step_mean": 2_590, "brake": 1_500},
 }
 
 
