@@ -59,12 +59,23 @@ def _stream(seed: int) -> list[tuple[bytes, int]]:
     return out
 
 
-def _run(lib, stream) -> tuple[bytes, list]:
+def _run(lib, stream, rng: random.Random | None = None) -> tuple[bytes, list]:
+    """Bytes out and outputs after each frame. With rng, each frame is cut into random pieces
+    and the core's spare-time call (HostCore.idle, the firmware's loop after each reply) is
+    made at random between them and after the reply."""
     core, tx, outs = HostCore(lib), b"", []
     for data, now in stream:
-        core.rx(data, now)
+        i = 0
+        while i < len(data):
+            n = rng.randrange(1, len(data) - i + 1) if rng else len(data)
+            core.rx(data[i:i + n], now)
+            i += n
+            if rng and rng.random() < 0.5:
+                core.idle()
         core.poll(now + 100)
         tx += core.tx()
+        if rng and rng.random() < 0.5:
+            core.idle()
         o = core.outputs()
         outs.append((o.brake1, o.brake2, o.drive_mN, o.mode))
     return tx, outs
@@ -89,27 +100,6 @@ def test_speed_memo_changes_no_byte_and_no_output(cores, seed):
     assert tx == want_tx
 
 
-def _run_idling(lib, stream, rng) -> tuple[bytes, list]:
-    """_run, with the stream's frames cut into random pieces and the core's spare-time call
-    (HostCore.idle, the firmware's loop after each reply) made at random between them."""
-    core, tx, outs = HostCore(lib), b"", []
-    for data, now in stream:
-        i = 0
-        while i < len(data):
-            n = rng.randrange(1, len(data) - i + 1)
-            core.rx(data[i:i + n], now)
-            i += n
-            if rng.random() < 0.5:
-                core.idle()
-        core.poll(now + 100)
-        tx += core.tx()
-        if rng.random() < 0.5:
-            core.idle()
-        o = core.outputs()
-        outs.append((o.brake1, o.brake2, o.drive_mN, o.mode))
-    return tx, outs
-
-
 @pytest.mark.parametrize("seed", [3, 4])
 def test_when_the_speed_loop_integrates_changes_no_byte_and_no_output(cores, seed):
     # A step's command takes the lag the intervals before it left; its own interval is
@@ -120,6 +110,6 @@ def test_when_the_speed_loop_integrates_changes_no_byte_and_no_output(cores, see
     want_tx, want_outs = _run(memo, stream)  # never idle: each next frame catches up
     assert len({o[2] for o in want_outs}) > 100  # the loop trims: there is a lag to get wrong
     for k in range(2):
-        tx, outs = _run_idling(memo, stream, random.Random(seed * 10 + k))
+        tx, outs = _run(memo, stream, random.Random(seed * 10 + k))
         assert outs == want_outs
         assert tx == want_tx
