@@ -325,8 +325,8 @@ static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const u
 static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_t body_len,
                                    uint32_t now_us)
 {
-    /* Before any frame changes the parameters or the controller (a POSE's step run ahead
-     * found it done: pose_yaw_in). */
+    /* Before any frame changes the parameters or the controller (a POSE of the right length
+     * goes to on_pose, which mamr_core_rx has caught up for). */
     mamr_ctrl_catch_up(self->ctrl, &self->params);
     uint8_t id = req[0];
     const uint8_t *body = req + MAMR_FRAME_HEADER_LEN;
@@ -339,7 +339,7 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
         return;
     }
     switch (id) {
-    case MAMR_MSG_POSE:
+    case MAMR_MSG_POSE: /* mamr_core_rx hands these to on_pose itself; kept for any caller */
         on_pose(self, req, body, now_us);
         break;
     case MAMR_MSG_START:
@@ -443,13 +443,13 @@ static MAMR_NOINLINE void pose_body_in(mamr_core_t *self, uint32_t now_us)
                    : MAMR_CORE_SPEC_NONE;
 }
 
-
-/* A POSE frame ended (CRC good) with its step run ahead: take it, before the time poll and the
- * dispatch, if they would have run the same step (the same function of the same values): the
- * frame has a POSE's length (dispatch runs on_pose, whose step would run now), nothing bumped
- * ctrl_gen since the copy, and the stream is not late (then poll_ctrl changes nothing and the
- * stream-timeout test reads 0) while the step was given 0 too (the parameters change only by
- * frames, and none came between). A late stream, rare, is left to the poll and the dispatch.
+/* A POSE frame ended (CRC good) with its step run ahead: take it, before the time poll and
+ * on_pose, if they would have run the same step (the same function of the same values): the
+ * frame has a POSE's length (mamr_core_rx hands it to on_pose, whose step would run now),
+ * nothing bumped ctrl_gen since the copy, and the stream is not late (then poll_ctrl changes
+ * nothing and the stream-timeout test reads 0) while the step was given 0 too (the parameters
+ * change only by frames, and none came between). A late stream, rare, is left to the poll and
+ * on_pose.
  * Taken, the brakes switch now, the step's HAL time stamp is made now's and the copy becomes
  * the controller (a pointer, no copy back); pose_step only hands over the pose. 1 if taken:
  * the time poll, which would change nothing, is then skipped. */

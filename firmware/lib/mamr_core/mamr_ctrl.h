@@ -37,16 +37,12 @@ typedef struct {
     int32_t vref_per_N;   /* vref_mm_s_per_N */
     int32_t vref_mm_s;    /* the reference speed for f_mN */
     int32_t ahead_um;     /* the reference path over dt_us */
-    uint8_t trim_valid;
+    uint8_t trim_valid;   /* 1 = the three below belong together */
     int32_t trim_lag_um;  /* the lag */
     int32_t trim_gain;    /* speed_gain_mN_per_mm */
     int32_t trim_mN;      /* the correction lag * gain / 1000 */
 } mamr_speed_memo_t;
 
-/* The controller's memos: results of pure functions kept with the inputs they came from, so
- * they never change what the controller computes, only when. Outside mamr_ctrl_t (which points
- * to them): a copy of the controller (the core's speculative step, mamr_core.c) shares them
- * and stays small. */
 /* The interval the last step closed, which the speed loop integrates later
  * (mamr_ctrl_catch_up): what mamr_ctrl_pose_finish overwrites of it. The rest (the step's
  * force, the tracked heading, the watchdog's anchor, the brakes over the interval) stays in
@@ -59,6 +55,10 @@ typedef struct {
     int32_t dy_um;
 } mamr_speed_later_t;
 
+/* The controller's memos: results of pure functions kept with the inputs they came from, so
+ * they never change what the controller computes, only when. Outside mamr_ctrl_t (which points
+ * to them): a copy of the controller (the core's speculative step, mamr_core.c) shares them
+ * and stays small. */
 typedef struct {
     mamr_speed_memo_t speed;  /* the speed loop's last reference path */
     /* Not a memo: work the live controller's last step left, shared by the core's two
@@ -182,22 +182,25 @@ int8_t mamr_ctrl_algorithm1(int8_t prev, int16_t f_raw, int32_t on_raw, int32_t 
  * (+1 forward when it lies ahead, e_x >= 0), or the sign of align_drive_mN with free_x. */
 int8_t mamr_ctrl_align_dir(int32_t e_x_um, const mamr_params_t *p);
 
-/* The drive speed loop: the mode's force f_mN (its sign is the direction) plus
- * speed_gain * lag, where lag integrates the reference speed (from |f_mN|, the nominal motor)
- * minus the speed measured along the tracked heading between the poses dx_um, dy_um and
- * dt_us apart (dt_us > MAMR_EST_MAX_GAP_US: hold). Returns the force to command, same sign as
- * f_mN (or 0), |F| <= MAMR_DRIVE_LIMIT_MN. */
+/* The drive speed loop over one interval, as a pure function: lag integrates the reference
+ * speed (from |f_mN|, the nominal motor) minus the speed measured along the tracked heading
+ * between the poses dx_um, dy_um and dt_us apart (dt_us > MAMR_EST_MAX_GAP_US: hold); returns
+ * the mode's force f_mN (its sign is the direction) plus speed_gain * the new lag, same sign as
+ * f_mN (or 0), |F| <= MAMR_DRIVE_LIMIT_MN. The controller runs the same two halves the other
+ * way round: a step commands with the lag so far and integrates after its reply. */
 int16_t mamr_ctrl_speed_loop(int32_t *lag_um, const mamr_params_t *p, int16_t f_mN,
                              int32_t dx_um, int32_t dy_um, uint32_t dt_us, uint16_t heading_bam);
 
 /* The speed loop's integration of the interval the last accepted pose closed (lag += the
  * reference path minus the path moved), which mamr_ctrl_pose_finish leaves pending: the step's
- * command takes the lag as the poses before it left it, so the integration (~900 AVR cycles)
+ * command takes the lag as the poses before it left it, so the integration (~1,000 AVR cycles)
  * need not run between a pose and its TELEMETRY. It must run before anything that reads or
- * changes what it reads: the next step (mamr_ctrl_pose_head runs it first), and every
- * parameter write; mamr_core.c runs it in its poll (the firmware's idle loop) and before each
- * frame's dispatch, the work ahead and a fault's stop. A pure function of the state: when it
- * runs never changes what it computes. */
+ * changes what it reads: the next step (mamr_ctrl_pose_head runs it first) and every frame
+ * (a parameter write, START); mamr_core.c runs it in mamr_core_idle (the firmware's loop,
+ * after the reply), before each frame is handled and before the work ahead copies the
+ * controller. Nothing else between two steps changes its inputs (a timeout's SAFE and a
+ * fault's stop only switch the outputs and the mode), so when it runs never changes what it
+ * computes. */
 void mamr_ctrl_speed_update(mamr_ctrl_t *c, const mamr_params_t *p);
 #if defined(__GNUC__)
 __attribute__((always_inline))
