@@ -107,12 +107,16 @@ def step_cycles(calls) -> dict[str, list[int]]:
                         + sum(a[1] for a in apart[lo:hi]))
         previous = i
     other_rx = [c.cycles for k, c in enumerate(rx) if k not in step_rx_ids]
+    # later work that ran inside a step's own rx call (then it is in the row after all)
+    in_step = sum(1 for cs in later.values() for c in cs if not outside_rx(c)
+                  and bisect.bisect_right(rx_starts, c.cycle) - 1 in step_rx_ids)
     parts = {pattern: [c.own_cycles for c in calls if fnmatch.fnmatchcase(c.name, pattern)]
              for pattern in PARTS}
     return {"step": step_total, "step_rx": step_rx, "step_tx": step_tx, "pose_cpu": pose_cpu,
             "rx_other": other_rx, "lut": [c.own_cycles for c in calls if c.name == LUT],
             "parts": parts,
-            "later": {k: [c.own_cycles for c in v] for k, v in later.items()}}
+            "later": {k: [c.own_cycles for c in v] for k, v in later.items()},
+            "later_in_step": in_step}
 
 
 def profile_symbols(board) -> list[str]:

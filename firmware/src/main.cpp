@@ -142,13 +142,6 @@ extern "C" __attribute__((noinline)) uint8_t mamr_fw_tx(const uint8_t **bytes)
     return n > 0xFFu ? 0xFFu : (uint8_t)n;
 }
 
-// The core's spare-time work (the speed loop's integration a step leaves for later), run once
-// the step's TELEMETRY is in the UART ring. Out of line for PIL's CPU-a-pose figure.
-extern "C" __attribute__((noinline)) void mamr_fw_idle(void)
-{
-    mamr_core_idle(&g_core);
-}
-
 // Called once right after each mamr_fw_rx call that ran a control step, with its duration.
 extern "C" __attribute__((noinline)) void mamr_fw_step_done(uint32_t dt_us)
 {
@@ -342,7 +335,9 @@ void loop()
         housekeeping(now_ms);
     }
     pump_tx();
-    mamr_fw_idle(); // after pump_tx: the reply is not held for it
+    // The core's spare-time work (the speed loop's integration a step leaves for later; PIL
+    // times it as mamr_ctrl_speed_update): after pump_tx, so the reply is not held for it.
+    mamr_core_idle(&g_core);
     persist_params(); // every pass: the next EEPROM cell starts the moment the last is done
     // Fed only here, once per complete pass: a loop that hangs or stops coming round (a bug, a
     // stack overflow, a peripheral wait gone wrong, interrupts on or off) is stopped within

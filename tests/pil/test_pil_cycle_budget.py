@@ -226,6 +226,16 @@ def test_control_step_within_budget(run, budget):
     assert mean <= budget["step_mean"], f"rx + tx calls: mean {mean:.0f}"
 
 
+def test_the_speed_loop_integrates_after_the_reply(run):
+    # mamr_ctrl_speed_update runs once a step, in the loop's spare time (mamr_core_idle after
+    # pump_tx), never inside the rx call that runs the step: the row leaves it out because the
+    # firmware does.
+    per, _history, telemetry = run
+    later = next(iter(per["later"].values()))
+    assert len(later) >= len(telemetry) - 1, (len(later), len(telemetry))
+    assert per["later_in_step"] == 0
+
+
 def test_pose_to_brake_latency_within_budget(run, budget):
     from mamr_host.pil import frame_end_to_pin_latency
 

@@ -199,9 +199,10 @@ def test_parks_with_a_real_mocap_at_the_default_tracker_gains():
     """The heading tracker keeps capture noise out of the brakes at its default gains, over
     eight seeds: every run parks, the mean brake-switch count stays within 2.25 times the
     noise-free run's (issue 12: the differenced-heading filter it replaced made 500-1,100 and
-    did not park) and no run takes 10 % longer to park. Measured against 19 noise-free: 36.5
-    mean over seeds 1-8 before issue 19's speed-loop timing, 38.3 with it (seeds 1-12: 36.3
-    and 38.0, a standard deviation of ~8 either way). Three seeds (31 before, 40 after) were
+    did not park) and no run takes 10 % longer to park. Measured against 19 noise-free, by
+    these runs on a590f61 (before issue 19's speed-loop timing) and after it: 36.5 and 38.3
+    mean over seeds 1-8 (over seeds 1-12: 36.3 and 38.0, a standard deviation of ~8 either
+    way). Three seeds (31 before, 40 after) were
     too few for a bound at twice the clean run. docs/envelope.md has the statistics over more
     seeds and with dropouts."""
     clean = result("full_parking").summary()

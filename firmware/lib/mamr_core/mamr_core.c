@@ -325,8 +325,8 @@ static void on_config(mamr_core_t *self, const uint8_t *req, uint8_t id, const u
 static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_t body_len,
                                    uint32_t now_us)
 {
-    /* Before any frame changes the parameters or the controller (a POSE of the right length
-     * goes to on_pose, which mamr_core_rx has caught up for). */
+    /* Before any frame changes the parameters or the controller. Not a POSE of the right
+     * length: mamr_core_rx hands those to on_pose (one of another length is refused here). */
     mamr_ctrl_catch_up(self->ctrl, &self->params);
     uint8_t id = req[0];
     const uint8_t *body = req + MAMR_FRAME_HEADER_LEN;
@@ -339,9 +339,6 @@ static MAMR_NOINLINE void dispatch(mamr_core_t *self, const uint8_t *req, uint8_
         return;
     }
     switch (id) {
-    case MAMR_MSG_POSE: /* mamr_core_rx hands these to on_pose itself; kept for any caller */
-        on_pose(self, req, body, now_us);
-        break;
     case MAMR_MSG_START:
         /* The one hook of the board's faults in the control path: a halted board stays so. */
         if (self->faults & MAMR_CORE_HALTING_FAULTS) {
@@ -756,9 +753,9 @@ uint8_t mamr_core_step_waiting(const mamr_core_t *self)
 {
 #if MAMR_CORE_WORK_AHEAD
     /* From its first byte: the head runs at the valid flag, and a pass of work held up just
-     * before it pushes the body's last byte (and the brakes) back as much. */
-    return (self->rx.code != 0 && self->rx.len != 0 && self->rx.buf[0] == MAMR_MSG_POSE) ||
-           self->spec.state == MAMR_CORE_SPEC_HEAD || self->spec.state == MAMR_CORE_SPEC_ACCEPTED;
+     * before it pushes the body's last byte (and the brakes) back as much. A step worked ahead
+     * always waits inside its frame (the frame's end or error ends it). */
+    return self->rx.code != 0 && self->rx.len != 0 && self->rx.buf[0] == MAMR_MSG_POSE;
 #else
     (void)self;
     return 0;
