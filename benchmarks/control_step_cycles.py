@@ -73,9 +73,12 @@ def _stats(values: list[int]) -> dict:
             "max": max(values)}
 
 
-def step_cycles(calls) -> dict[str, list[int]]:
+def step_cycles(calls) -> dict:
     """Per control step: cycles of the rx call that ran it, of the tx call that encoded its
-    TELEMETRY, and their sum; plus the lookup's calls and the byte-by-byte rx calls."""
+    TELEMETRY, and their sum; plus the lookup's calls, the byte-by-byte rx calls, the parts
+    (PARTS) and the later work (LATER) by pattern, and how many later calls ran inside a step's
+    rx call. CPU a pose counts the later work that ran outside the rx calls in the window up to
+    the next step's rx call (so a step's is in the next pose's figure: the same mean)."""
     rx = [c for c in calls if c.name == RX]
     tx = [c for c in calls if c.name == TX]
     rx_starts, tx_starts = [c.cycle for c in rx], [c.cycle for c in tx]
@@ -100,7 +103,8 @@ def step_cycles(calls) -> dict[str, list[int]]:
         step_rx.append(rx[i].cycles)
         step_tx.append(tx[j].cycles)
         step_total.append(rx[i].cycles + tx[j].cycles)
-        # and the later work between the previous step's rx call and this one's
+        # and the later work between the previous step's rx call and this one's (the
+        # previous step's)
         lo = bisect.bisect_left(apart_starts, rx[previous].cycle if previous >= 0 else -1)
         hi = bisect.bisect_left(apart_starts, rx[i].cycle)
         pose_cpu.append(sum(c.cycles for c in rx[previous + 1:i + 1]) + tx[j].cycles

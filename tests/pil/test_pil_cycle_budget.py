@@ -159,10 +159,10 @@ RUNS = {"full_parking": ("full_parking", 8.0), "near_goal": ((2.15, 0.01, 1.0), 
 #                  a timeout made ready at the valid flag, the housekeeping held back from a
 #                  POSE frame's first byte, a POSE frame handed to on_pose without the
 #                  dispatch's entry. Over this test's runs, max (mean): lookup 397 (390) / 389;
-#                  rx call 1,954 (1,484) / 1,781 (1,358); rx + tx 3,807 (2,509) / 3,624
-#                  (2,409); pose->brake 1,315 (1,191) / 1,060. Flash 24,202 B, RAM 893 B.
+#                  rx call 1,957 (1,487) / 1,784 (1,361); rx + tx 3,810 (2,512) / 3,627
+#                  (2,412); pose->brake 1,267 (1,173) / 1,076. Flash 24,206 B, RAM 893 B.
 #                  Budgets: step_rx 2,020, step 3,930, step_mean 2,590 (+ ~3 %); the issue's
-#                  target, 2,500, is for the mean over 40 s (RESULTS.md: 2,440), whose first
+#                  target, 2,500, is for the mean over 40 s (RESULTS.md: 2,443), whose first
 #                  8 s are ALIGN's, the dearest mode.
 #   lut:      mamr_lut_eval, one call, its own cycles (max; interrupt handlers apart)
 #   lut_mean: mamr_lut_eval, its own cycles, mean over the run (the target: <= 400)
